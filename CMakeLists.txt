@@ -1,0 +1,165 @@
+cmake_minimum_required(VERSION 3.16)
+project(fcmnet CXX)
+
+# ---------------------------------------------------------------------------------------------------
+# Build settings
+# ---------------------------------------------------------------------------------------------------
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+option(FCMNET_NATIVE "Compile with -march=native (Eigen falls back to SSE2 without it: 3.3x slower)" ON)
+if(FCMNET_NATIVE)
+  add_compile_options(-march=native)
+endif()
+# Our own code: warnings are errors. Third-party headers are included as SYSTEM below.
+set(FCMNET_WARNINGS -Wall -Wextra -Werror)
+
+# ---------------------------------------------------------------------------------------------------
+# Dependencies
+# ---------------------------------------------------------------------------------------------------
+set(FCMNET_CATKIN_DEPS
+  roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
+  tf2 tf2_ros message_runtime)
+find_package(catkin REQUIRED COMPONENTS
+  roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
+  tf2 tf2_ros message_generation)
+find_package(Eigen3 REQUIRED)
+find_package(Bullet REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(Threads REQUIRED)
+find_package(benchmark QUIET)
+
+file(GLOB FCMNET_MSG_FILES RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/msg CONFIGURE_DEPENDS msg/*.msg)
+file(GLOB FCMNET_SRV_FILES RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/srv CONFIGURE_DEPENDS srv/*.srv)
+if(FCMNET_MSG_FILES)
+  add_message_files(FILES ${FCMNET_MSG_FILES})
+endif()
+if(FCMNET_SRV_FILES)
+  add_service_files(FILES ${FCMNET_SRV_FILES})
+endif()
+if(FCMNET_MSG_FILES OR FCMNET_SRV_FILES)
+  generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+endif()
+
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES fcmnet_core fcmnet_bridge
+  CATKIN_DEPENDS ${FCMNET_CATKIN_DEPS}
+  DEPENDS EIGEN3 BULLET)
+
+# ---------------------------------------------------------------------------------------------------
+# fcmnet_core: ROS-free. Three parts (so each can be built and tested on its own), one target.
+#   fcmnet_nn    include/fcmnet/core  src/core   tensors, layers, the FCMNet model, weight files
+#   fcmnet_sim   include/fcmnet/sim   src/sim    the Bullet arena, vectorized arenas, the oracle
+#   fcmnet_train include/fcmnet/train src/train  rollouts, GAE, PPO, Adam, evaluation, checkpoints
+# ---------------------------------------------------------------------------------------------------
+function(fcmnet_core_part name dir)
+  file(GLOB_RECURSE srcs CONFIGURE_DEPENDS ${dir}/*.cpp)
+  if(srcs)
+    add_library(${name} STATIC ${srcs})
+    target_compile_options(${name} PRIVATE ${FCMNET_WARNINGS})
+    set(vis PUBLIC)
+  else()
+    add_library(${name} INTERFACE)
+    set(vis INTERFACE)
+  endif()
+  target_include_directories(${name} ${vis} ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_include_directories(${name} SYSTEM ${vis} ${EIGEN3_INCLUDE_DIRS} ${BULLET_INCLUDE_DIRS})
+  target_link_libraries(${name} ${vis} nlohmann_json::nlohmann_json Threads::Threads ${ARGN})
+endfunction()
+fcmnet_core_part(fcmnet_nn src/core)
+fcmnet_core_part(fcmnet_sim src/sim ${BULLET_LIBRARIES})
+fcmnet_core_part(fcmnet_train src/train fcmnet_nn fcmnet_sim yaml-cpp)
+add_library(fcmnet_core INTERFACE)
+target_link_libraries(fcmnet_core INTERFACE fcmnet_train fcmnet_nn fcmnet_sim)
+
+# The `fcmnet` command-line tool (no ROS master needed). Each subcommand lives in its own
+# src/tools/cmd_*.cpp and registers itself (src/tools/command.h).
+file(GLOB FCMNET_TOOL_SRC CONFIGURE_DEPENDS src/tools/*.cpp)
+add_executable(fcmnet ${FCMNET_TOOL_SRC})
+target_compile_options(fcmnet PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(fcmnet PRIVATE fcmnet_core)
+set_target_properties(fcmnet PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CATKIN_DEVEL_PREFIX}/${CATKIN_GLOBAL_BIN_DESTINATION})
+
+# ---------------------------------------------------------------------------------------------------
+# fcmnet_bridge: the ROS side (conversions, node classes); nodes are src/nodes/<name>_node.cpp.
+# ---------------------------------------------------------------------------------------------------
+file(GLOB_RECURSE FCMNET_BRIDGE_SRC CONFIGURE_DEPENDS src/bridge/*.cpp)
+if(FCMNET_BRIDGE_SRC)
+  add_library(fcmnet_bridge STATIC ${FCMNET_BRIDGE_SRC})
+  target_compile_options(fcmnet_bridge PRIVATE ${FCMNET_WARNINGS})
+  set(vis PUBLIC)
+else()
+  add_library(fcmnet_bridge INTERFACE)
+  set(vis INTERFACE)
+endif()
+target_include_directories(fcmnet_bridge ${vis} include ${CATKIN_DEVEL_PREFIX}/${CATKIN_GLOBAL_INCLUDE_DESTINATION})
+target_include_directories(fcmnet_bridge SYSTEM ${vis} ${catkin_INCLUDE_DIRS})
+target_link_libraries(fcmnet_bridge ${vis} fcmnet_core ${catkin_LIBRARIES})
+if(FCMNET_MSG_FILES OR FCMNET_SRV_FILES)
+  add_dependencies(fcmnet_bridge ${PROJECT_NAME}_generate_messages_cpp)
+endif()
+
+file(GLOB FCMNET_NODE_SRC CONFIGURE_DEPENDS src/nodes/*_node.cpp)
+foreach(src ${FCMNET_NODE_SRC})
+  get_filename_component(node ${src} NAME_WE)
+  add_executable(${node} ${src})
+  target_compile_options(${node} PRIVATE ${FCMNET_WARNINGS})
+  target_link_libraries(${node} PRIVATE fcmnet_bridge)
+endforeach()
+
+# ---------------------------------------------------------------------------------------------------
+# Tests. test/unit/test_<part>_*.cpp: gtest without a master, linking only the part it tests
+# (nn, sim, train; bridge tests link fcmnet_bridge). test/ros/: rostests (see test/ros/CMakeLists.txt).
+# Test executables are built by the `tests` target.
+# ---------------------------------------------------------------------------------------------------
+if(CATKIN_ENABLE_TESTING)
+  file(GLOB FCMNET_UNIT_TESTS CONFIGURE_DEPENDS test/unit/test_*.cpp)
+  foreach(src ${FCMNET_UNIT_TESTS})
+    get_filename_component(t ${src} NAME_WE)
+    catkin_add_gtest(${t} ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+    target_compile_options(${t} PRIVATE ${FCMNET_WARNINGS})
+    target_include_directories(${t} PRIVATE test/unit)
+    if(t MATCHES "^test_nn_")
+      target_link_libraries(${t} fcmnet_nn)
+    elseif(t MATCHES "^test_sim_")
+      target_link_libraries(${t} fcmnet_sim)
+    elseif(t MATCHES "^test_bridge_")
+      target_link_libraries(${t} fcmnet_bridge)
+    else()
+      target_link_libraries(${t} fcmnet_core)
+    endif()
+  endforeach()
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/CMakeLists.txt)
+    add_subdirectory(test/ros)
+  endif()
+endif()
+
+# ---------------------------------------------------------------------------------------------------
+# Benchmarks (not built by default: `cmake --build build --target benchmarks`).
+#   bench/bench_<name>.cpp -> bench_<name>; linked with Google Benchmark when the file includes it.
+# ---------------------------------------------------------------------------------------------------
+add_custom_target(benchmarks)
+file(GLOB FCMNET_BENCH_SRC CONFIGURE_DEPENDS bench/bench_*.cpp)
+foreach(src ${FCMNET_BENCH_SRC})
+  get_filename_component(b ${src} NAME_WE)
+  add_executable(${b} EXCLUDE_FROM_ALL ${src})
+  target_compile_options(${b} PRIVATE ${FCMNET_WARNINGS})
+  target_link_libraries(${b} PRIVATE fcmnet_core)
+  file(READ ${src} bench_text)
+  if(bench_text MATCHES "benchmark/benchmark.h")
+    target_link_libraries(${b} PRIVATE benchmark::benchmark)
+  endif()
+  add_dependencies(benchmarks ${b})
+endforeach()
+
+# ---------------------------------------------------------------------------------------------------
+# Install
+# ---------------------------------------------------------------------------------------------------
+install(DIRECTORY include/fcmnet/ DESTINATION ${CATKIN_GLOBAL_INCLUDE_DESTINATION}/fcmnet)
+install(DIRECTORY launch config rviz models DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(TARGETS fcmnet DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
