@@ -1,0 +1,35 @@
+#pragma once
+/// @file oracle_robot.h
+/// A scripted robot for a team that runs before any learning exists: it reads its critic state
+/// (which, unlike the observation, contains its own goal), picks the scripted oracle's action
+/// (fcmnet::sim::oracleAction) and publishes it for the same (episode, step).
+
+#include <ros/ros.h>
+
+#include "fcmnet/CriticState.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/sim/arena.h"
+
+namespace fcmnet::bridge {
+
+struct OracleRobotOptions {
+  int index = 0;        ///< this robot's index i (namespace robot_<i>)
+  int robots = 5;       ///< team size n
+  sim::ArenaOptions arena;  ///< dynamics the oracle plans with
+  static OracleRobotOptions fromParams(ParamReader& params);
+};
+
+class OracleRobot {
+ public:
+  OracleRobot(ros::NodeHandle nh, const OracleRobotOptions& options);
+  uint64_t actionsSent() const { return sent_; }
+
+ private:
+  void onState(const fcmnet::CriticState::ConstPtr& msg);
+  OracleRobotOptions opt_;
+  ros::Publisher action_pub_;
+  ros::Subscriber state_sub_;
+  uint64_t sent_ = 0, dropped_ = 0;
+};
+
+}  // namespace fcmnet::bridge

@@ -1,0 +1,51 @@
+#pragma once
+/// @file params.h
+/// Start-up parameter reading for the nodes: every private (`~`) parameter is read once, checked
+/// against its allowed range, and any parameter the node does not know is an error (a typo).
+/// Errors are std::invalid_argument with the parameter's name, the value and what is allowed; the
+/// node's main() turns them into ROS_FATAL and a non-zero exit.
+
+#include <xmlrpcpp/XmlRpcValue.h>
+
+#include <cstdint>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace ros {
+class NodeHandle;
+}
+
+namespace fcmnet::bridge {
+
+class ParamReader {
+ public:
+  /// Reads all parameters under the private handle's namespace.
+  explicit ParamReader(const ros::NodeHandle& private_nh);
+  /// From an XML-RPC struct (what the parameter server returns for a namespace); `ns` is used in
+  /// error messages only. For tests and for nodes that get parameters elsewhere.
+  ParamReader(XmlRpc::XmlRpcValue params, std::string ns);
+
+  int64_t integer(const std::string& name, int64_t def, int64_t min, int64_t max);
+  double real(const std::string& name, double def, double min, double max);
+  bool boolean(const std::string& name, bool def);
+  /// `allowed` empty: any string.
+  std::string str(const std::string& name, const std::string& def,
+                  const std::vector<std::string>& allowed = {});
+  /// A value the user must choose: missing is an error.
+  std::string requiredStr(const std::string& name);
+  bool has(const std::string& name) const;
+
+  /// Throws if a parameter was set that no accessor asked for.
+  void finish() const;
+
+ private:
+  [[noreturn]] void fail(const std::string& name, const std::string& value,
+                         const std::string& allowed) const;
+  std::string valueText(const std::string& name) const;
+  XmlRpc::XmlRpcValue params_;
+  std::string ns_;
+  std::set<std::string> used_;
+};
+
+}  // namespace fcmnet::bridge

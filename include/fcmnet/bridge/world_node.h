@@ -1,0 +1,94 @@
+#pragma once
+/// @file world_node.h
+/// The world node: owns one arena (fcmnet::sim::Arena) and steps it in lockstep with the team.
+///
+/// Per step: publish /clock, each robot's observation and critic state, tf for every robot and goal,
+/// markers; then wait for every robot's action for this (episode, step) until the deadline (wall
+/// time). A missing action is applied as a no-op and counted. See README "world_node" for topics,
+/// services and parameters.
+
+#include <ros/ros.h>
+#include <tf2_ros/transform_broadcaster.h>
+
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <std_srvs/Empty.h>
+#include <std_srvs/SetBool.h>
+
+#include "fcmnet/Action.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/sim/arena.h"
+
+namespace fcmnet::bridge {
+
+/// Start-up options of the world node, filled from `~` parameters in one place.
+struct WorldNodeOptions {
+  sim::ArenaOptions arena;
+  uint64_t seed = 0;
+  double rate_hz = 0.0;          ///< 0: lockstep, step as soon as all actions are in [Hz]
+  double deadline_s = 1.0;       ///< wait for actions at most this long per step [s]
+  double wait_for_robots_s = 10.0;  ///< at start, wait this long for every robot to connect [s]
+  int64_t max_episodes = 0;      ///< stop (exit 0) after this many episodes; 0 = run forever
+  std::string world_frame = "world";
+  bool publish_markers = true;
+
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
+  static WorldNodeOptions fromParams(ParamReader& params);
+};
+
+class WorldNode {
+ public:
+  WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options);
+  /// Runs the simulation loop until ROS shuts down or max_episodes episodes are done.
+  /// Needs a spinner running (main() starts an AsyncSpinner).
+  void run();
+
+  /// Summary of the episodes so far, as one JSON line.
+  std::string summaryJson() const;
+
+ private:
+  void onAction(int robot, const ros::MessageEvent<const fcmnet::Action>& event);
+  bool onReset(std_srvs::Empty::Request&, std_srvs::Empty::Response&);
+  bool onPause(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
+  void waitForRobots();
+  void publishStep();
+  void publishMarkers(const ros::Time& stamp);
+  void finishEpisode(bool success);
+
+  ros::NodeHandle nh_;
+  WorldNodeOptions opt_;
+  int n_;
+  sim::Arena arena_;
+
+  ros::Publisher clock_pub_, result_pub_, stats_pub_, marker_pub_;
+  std::vector<ros::Publisher> obs_pub_, state_pub_;
+  std::vector<ros::Subscriber> action_sub_;
+  ros::ServiceServer reset_srv_, pause_srv_;
+  tf2_ros::TransformBroadcaster tf_;
+
+  // Shared with the callbacks (guarded by mutex_).
+  mutable std::mutex mutex_;
+  std::condition_variable cv_;
+  uint64_t wait_episode_ = 0;
+  uint32_t wait_step_ = 0;
+  std::vector<int> actions_;      ///< -1: not received for the current step
+  int received_ = 0;
+  bool reset_requested_ = false;
+  bool paused_ = false;
+  std::vector<uint32_t> missed_, rejected_;
+
+  // Owned by the loop thread.
+  uint64_t total_steps_ = 0;
+  uint64_t episodes_done_ = 0, successes_ = 0;
+  double sum_lengths_ = 0, sum_sq_lengths_ = 0;
+  uint32_t episode_missed_ = 0;
+  std::vector<double> returns_;
+  ros::WallTime episode_start_;
+  double last_wait_s_ = 0;
+};
+
+}  // namespace fcmnet::bridge

@@ -1,0 +1,42 @@
+<launch>
+  <!-- A simulated team: world_node (the Bullet arena) plus one controller node per robot, each in
+       its namespace robot_<i>. Example: roslaunch fcmnet team.launch robots:=5 rviz:=true -->
+  <arg name="robots" default="5" doc="team size n, 2..16"/>
+  <arg name="seed" default="0" doc="arena seed"/>
+  <arg name="rviz" default="false" doc="start rviz with rviz/team.rviz"/>
+  <arg name="controller" default="oracle" doc="oracle: scripted robots that know their own goal"/>
+  <arg name="preset" default="reference" doc="reference | bullet_contacts"/>
+  <arg name="episodes" default="0" doc="world stops (and the launch ends) after this many episodes; 0 = forever"/>
+  <arg name="deadline_s" default="1.0" doc="how long the world waits for a step's actions [s]"/>
+  <arg name="rate_hz" default="0" doc="0: lockstep; else a fixed control rate [Hz]"/>
+  <arg name="world_frame" default="world"/>
+  <arg name="walls" default="false" doc="bullet_contacts only: static walls around the arena"/>
+  <arg name="wait_for_robots_s" default="10.0" doc="at start, wait this long for the robots to connect [s]"/>
+  <arg name="required" default="true" doc="end the whole launch when the world node exits"/>
+  <arg name="skip" default="-1" doc="leave robot i's controller out (a robot that never answers)"/>
+
+  <param name="/use_sim_time" value="true"/>
+
+  <node pkg="fcmnet" type="world_node" name="world" output="screen" required="$(arg required)">
+    <rosparam command="load" file="$(find fcmnet)/config/world.yaml"/>
+    <param name="robots" value="$(arg robots)"/>
+    <param name="seed" value="$(arg seed)"/>
+    <param name="preset" value="$(arg preset)"/>
+    <param name="max_episodes" value="$(arg episodes)"/>
+    <param name="deadline_s" value="$(arg deadline_s)"/>
+    <param name="rate_hz" value="$(arg rate_hz)"/>
+    <param name="world_frame" value="$(arg world_frame)"/>
+    <param name="walls" value="$(arg walls)"/>
+    <param name="wait_for_robots_s" value="$(arg wait_for_robots_s)"/>
+  </node>
+
+  <include file="$(find fcmnet)/launch/robots.launch">
+    <arg name="i" value="0"/>
+    <arg name="robots" value="$(arg robots)"/>
+    <arg name="controller" value="$(arg controller)"/>
+    <arg name="preset" value="$(arg preset)"/>
+    <arg name="skip" value="$(arg skip)"/>
+  </include>
+
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/team.rviz"/>
+</launch>

@@ -1,0 +1,10 @@
+# Published by world_node on world_stats after every step: counters since start.
+std_msgs/Header header
+uint64 episode
+uint32 step
+uint64 total_steps
+uint64 episodes_done
+uint64 successes
+uint32[] missed_actions        # per robot: deadline passed without an action (applied as a no-op)
+uint32[] rejected_actions      # per robot: malformed or for another step (dropped)
+float64 last_step_wait_s       # wall time from publishing observations to the last action (or deadline)

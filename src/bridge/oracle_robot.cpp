@@ -1,0 +1,56 @@
+#include "fcmnet/bridge/oracle_robot.h"
+
+#include "fcmnet/Action.h"
+#include "fcmnet/bridge/conversions.h"
+#include "fcmnet/sim/oracle.h"
+
+namespace fcmnet::bridge {
+
+OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
+  OracleRobotOptions o;
+  o.robots = static_cast<int>(p.integer("robots", 5, 2, 16));
+  o.index = static_cast<int>(p.integer("index", -1, 0, 15));
+  if (!p.has("index")) p.requiredStr("index");  // throws: ~index must be given
+  if (o.index >= o.robots)
+    throw std::invalid_argument("parameter ~index = " + std::to_string(o.index) +
+                                " is invalid: must be < ~robots = " + std::to_string(o.robots));
+  o.arena.num_agents = o.robots;
+  o.arena.preset = p.str("preset", "reference", {"reference", "bullet_contacts"});
+  p.finish();
+  o.arena.validate();
+  return o;
+}
+
+OracleRobot::OracleRobot(ros::NodeHandle nh, const OracleRobotOptions& options) : opt_(options) {
+  action_pub_ = nh.advertise<fcmnet::Action>("action", 10);
+  state_sub_ = nh.subscribe("critic_state", 10, &OracleRobot::onState, this,
+                            ros::TransportHints().tcpNoDelay());
+  ROS_INFO("oracle robot %d of %d ready", opt_.index, opt_.robots);
+}
+
+void OracleRobot::onState(const fcmnet::CriticState::ConstPtr& msg) {
+  try {
+    const std::string err = validateCriticState(*msg, opt_.robots, opt_.index);
+    if (!err.empty()) {
+      ++dropped_;
+      ROS_WARN_THROTTLE(5.0, "oracle robot %d: dropped critic state: %s (%lu dropped)", opt_.index,
+                        err.c_str(), static_cast<unsigned long>(dropped_));
+      return;
+    }
+    const OwnState s = ownStateFromCriticState(*msg);
+    fcmnet::Action a;
+    a.header.stamp = msg->header.stamp;
+    a.header.frame_id = msg->header.frame_id;
+    a.episode = msg->episode;
+    a.step = msg->step;
+    a.robot = static_cast<uint16_t>(opt_.index);
+    a.action = static_cast<uint8_t>(sim::oracleAction(s.position, s.velocity, s.goal, opt_.arena));
+    action_pub_.publish(a);
+    ++sent_;
+  } catch (const std::exception& e) {
+    ++dropped_;
+    ROS_ERROR_THROTTLE(5.0, "oracle robot %d: %s", opt_.index, e.what());
+  }
+}
+
+}  // namespace fcmnet::bridge

@@ -1,0 +1,129 @@
+#include "fcmnet/bridge/params.h"
+
+#include <ros/node_handle.h>
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+namespace fcmnet::bridge {
+
+ParamReader::ParamReader(const ros::NodeHandle& private_nh) : ns_(private_nh.getNamespace()) {
+  XmlRpc::XmlRpcValue v;
+  if (private_nh.getParam(ns_, v) && v.getType() == XmlRpc::XmlRpcValue::TypeStruct) params_ = v;
+}
+
+ParamReader::ParamReader(XmlRpc::XmlRpcValue params, std::string ns)
+    : params_(std::move(params)), ns_(std::move(ns)) {}
+
+bool ParamReader::has(const std::string& name) const {
+  return params_.getType() == XmlRpc::XmlRpcValue::TypeStruct && params_.hasMember(name);
+}
+
+std::string ParamReader::valueText(const std::string& name) const {
+  XmlRpc::XmlRpcValue v = params_;  // operator[] is non-const
+  XmlRpc::XmlRpcValue& x = v[name];
+  switch (x.getType()) {
+    case XmlRpc::XmlRpcValue::TypeString:
+      return "'" + static_cast<std::string>(x) + "'";
+    case XmlRpc::XmlRpcValue::TypeInt:
+      return std::to_string(static_cast<int>(x));
+    case XmlRpc::XmlRpcValue::TypeDouble: {
+      std::ostringstream os;
+      os << static_cast<double>(x);
+      return os.str();
+    }
+    case XmlRpc::XmlRpcValue::TypeBoolean:
+      return static_cast<bool>(x) ? "true" : "false";
+    default:
+      return x.toXml();
+  }
+}
+
+void ParamReader::fail(const std::string& name, const std::string& value,
+                       const std::string& allowed) const {
+  std::string ns = ns_;
+  if (!ns.empty() && ns.back() != '/') ns += '/';
+  throw std::invalid_argument("parameter " + ns + name + " = " + value + " is invalid: " + allowed);
+}
+
+int64_t ParamReader::integer(const std::string& name, int64_t def, int64_t min, int64_t max) {
+  used_.insert(name);
+  if (!has(name)) return def;
+  XmlRpc::XmlRpcValue& x = params_[name];
+  if (x.getType() != XmlRpc::XmlRpcValue::TypeInt) fail(name, valueText(name), "expected an integer");
+  const int64_t v = static_cast<int>(x);
+  if (v < min || v > max)
+    fail(name, valueText(name),
+         "allowed range [" + std::to_string(min) + ", " + std::to_string(max) + "]");
+  return v;
+}
+
+double ParamReader::real(const std::string& name, double def, double min, double max) {
+  used_.insert(name);
+  if (!has(name)) return def;
+  XmlRpc::XmlRpcValue& x = params_[name];
+  double v = 0;
+  if (x.getType() == XmlRpc::XmlRpcValue::TypeDouble)
+    v = static_cast<double>(x);
+  else if (x.getType() == XmlRpc::XmlRpcValue::TypeInt)
+    v = static_cast<int>(x);
+  else
+    fail(name, valueText(name), "expected a number");
+  if (!std::isfinite(v) || v < min || v > max) {
+    std::ostringstream os;
+    os << "allowed range [" << min << ", " << max << "]";
+    fail(name, valueText(name), os.str());
+  }
+  return v;
+}
+
+bool ParamReader::boolean(const std::string& name, bool def) {
+  used_.insert(name);
+  if (!has(name)) return def;
+  XmlRpc::XmlRpcValue& x = params_[name];
+  if (x.getType() != XmlRpc::XmlRpcValue::TypeBoolean)
+    fail(name, valueText(name), "expected true or false");
+  return static_cast<bool>(x);
+}
+
+std::string ParamReader::str(const std::string& name, const std::string& def,
+                             const std::vector<std::string>& allowed) {
+  used_.insert(name);
+  std::string v = def;
+  if (has(name)) {
+    XmlRpc::XmlRpcValue& x = params_[name];
+    if (x.getType() != XmlRpc::XmlRpcValue::TypeString) fail(name, valueText(name), "expected a string");
+    v = static_cast<std::string>(x);
+  }
+  if (allowed.empty()) return v;
+  for (const auto& a : allowed)
+    if (a == v) return v;
+  std::string list;
+  for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+  fail(name, "'" + v + "'", "allowed values: " + list);
+}
+
+std::string ParamReader::requiredStr(const std::string& name) {
+  if (!has(name)) {
+    used_.insert(name);
+    fail(name, "(not set)", "this parameter is required");
+  }
+  return str(name, "");
+}
+
+void ParamReader::finish() const {
+  if (params_.getType() != XmlRpc::XmlRpcValue::TypeStruct) return;
+  std::string unknown;
+  XmlRpc::XmlRpcValue v = params_;
+  for (auto it = v.begin(); it != v.end(); ++it)
+    if (!used_.count(it->first)) unknown += (unknown.empty() ? "" : ", ") + it->first;
+  if (!unknown.empty()) {
+    std::string known;
+    for (const auto& k : used_) known += (known.empty() ? "" : ", ") + k;
+    throw std::invalid_argument("unknown parameter(s) under " + ns_ + ": " + unknown +
+                                " (known: " + known + ")");
+  }
+}
+
+}  // namespace fcmnet::bridge

@@ -1,0 +1,338 @@
+#include "fcmnet/bridge/world_node.h"
+
+#include <geometry_msgs/TransformStamped.h>
+#include <rosgraph_msgs/Clock.h>
+#include <visualization_msgs/MarkerArray.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "fcmnet/CriticState.h"
+#include "fcmnet/EpisodeResult.h"
+#include "fcmnet/Observation.h"
+#include "fcmnet/WorldStats.h"
+#include "fcmnet/bridge/conversions.h"
+
+namespace fcmnet::bridge {
+
+WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
+  WorldNodeOptions o;
+  o.arena.num_agents = static_cast<int>(p.integer("robots", 5, 2, 16));
+  o.arena.preset = p.str("preset", "reference", {"reference", "bullet_contacts"});
+  o.arena.max_steps = static_cast<int>(p.integer("max_steps", 1024, 1, 1000000));
+  o.arena.success_radius_m = p.real("success_radius_m", 0.1, 1e-3, 10.0);
+  o.arena.goal_teleport_prob = p.real("goal_teleport_prob", 0.005, 0.0, 1.0);
+  o.arena.walls = p.boolean("walls", false);
+  o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
+  o.rate_hz = p.real("rate_hz", 0.0, 0.0, 10000.0);
+  o.deadline_s = p.real("deadline_s", 1.0, 1e-4, 60.0);
+  o.wait_for_robots_s = p.real("wait_for_robots_s", 10.0, 0.0, 600.0);
+  o.max_episodes = p.integer("max_episodes", 0, 0, INT32_MAX);
+  o.world_frame = p.str("world_frame", "world");
+  if (o.world_frame.empty()) throw std::invalid_argument("parameter ~world_frame must not be empty");
+  o.publish_markers = p.boolean("publish_markers", true);
+  p.finish();
+  o.arena.validate();
+  return o;
+}
+
+namespace {
+std::string robotNs(int i) { return "robot_" + std::to_string(i); }
+}  // namespace
+
+WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
+    : nh_(nh),
+      opt_(options),
+      n_(options.arena.num_agents),
+      arena_(options.arena, options.seed),
+      actions_(n_, -1),
+      missed_(n_, 0),
+      rejected_(n_, 0),
+      returns_(n_, 0.0) {
+  ros::NodeHandle pnh("~");
+  clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", 1);
+  result_pub_ = nh_.advertise<fcmnet::EpisodeResult>("episode_result", 100);
+  stats_pub_ = nh_.advertise<fcmnet::WorldStats>("world_stats", 10);
+  marker_pub_ = nh_.advertise<visualization_msgs::MarkerArray>("markers", 10);
+  for (int i = 0; i < n_; ++i) {
+    ros::NodeHandle rnh(nh_, robotNs(i));
+    obs_pub_.push_back(rnh.advertise<fcmnet::Observation>("observation", 10));
+    state_pub_.push_back(rnh.advertise<fcmnet::CriticState>("critic_state", 10));
+    // One handler for every robot, bound to its index (no copy-pasted callbacks).
+    boost::function<void(const ros::MessageEvent<const fcmnet::Action>&)> cb =
+        [this, i](const ros::MessageEvent<const fcmnet::Action>& ev) { onAction(i, ev); };
+    action_sub_.push_back(rnh.subscribe<fcmnet::Action>("action", 10, cb, ros::VoidConstPtr(),
+                                                         ros::TransportHints().tcpNoDelay()));
+  }
+  reset_srv_ = pnh.advertiseService("reset", &WorldNode::onReset, this);
+  pause_srv_ = pnh.advertiseService("pause", &WorldNode::onPause, this);
+  ROS_INFO("world: %d robots, preset %s, seed %lu, %s, deadline %.3f s", n_,
+           opt_.arena.preset.c_str(), static_cast<unsigned long>(opt_.seed),
+           opt_.rate_hz > 0 ? ("rate " + std::to_string(opt_.rate_hz) + " Hz").c_str() : "lockstep",
+           opt_.deadline_s);
+}
+
+void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action>& event) {
+  try {
+    const fcmnet::Action& a = *event.getConstMessage();
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (a.robot != robot || a.action > 4 || a.episode != wait_episode_ || a.step != wait_step_) {
+      ++rejected_[robot];
+      ROS_WARN_THROTTLE(5.0,
+                        "world: dropped action on robot_%d/action (robot %u, action %u, episode %lu "
+                        "step %u; waiting for episode %lu step %u)",
+                        robot, a.robot, a.action, static_cast<unsigned long>(a.episode), a.step,
+                        static_cast<unsigned long>(wait_episode_), wait_step_);
+      return;
+    }
+    if (actions_[robot] < 0) ++received_;
+    actions_[robot] = a.action;
+    if (received_ == n_) cv_.notify_all();
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(5.0, "world: error handling an action of robot %d: %s", robot, e.what());
+  }
+}
+
+bool WorldNode::onReset(std_srvs::Empty::Request&, std_srvs::Empty::Response&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  reset_requested_ = true;
+  cv_.notify_all();
+  return true;
+}
+
+bool WorldNode::onPause(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  paused_ = req.data;
+  res.success = true;
+  res.message = paused_ ? "paused" : "running";
+  cv_.notify_all();
+  return true;
+}
+
+void WorldNode::waitForRobots() {
+  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(opt_.wait_for_robots_s);
+  while (ros::ok() && ros::WallTime::now() < until) {
+    bool all = true;
+    for (int i = 0; i < n_; ++i)
+      all = all && action_sub_[i].getNumPublishers() > 0 &&
+            (obs_pub_[i].getNumSubscribers() > 0 || state_pub_[i].getNumSubscribers() > 0);
+    if (all) {
+      ROS_INFO("world: all %d robots connected", n_);
+      return;
+    }
+    ros::WallDuration(0.01).sleep();
+  }
+  for (int i = 0; i < n_; ++i)
+    if (action_sub_[i].getNumPublishers() == 0)
+      ROS_WARN("world: no publisher on robot_%d/action after %.1f s; its actions will be no-ops", i,
+               opt_.wait_for_robots_s);
+}
+
+void WorldNode::publishStep() {
+  const ros::Time stamp(static_cast<double>(total_steps_) * opt_.arena.dt_s);
+  rosgraph_msgs::Clock clock;
+  clock.clock = stamp;
+  clock_pub_.publish(clock);
+
+  std::vector<geometry_msgs::TransformStamped> tfs;
+  tfs.reserve(2 * n_);
+  for (int i = 0; i < n_; ++i) {
+    auto obs = boost::make_shared<fcmnet::Observation>();
+    auto st = boost::make_shared<fcmnet::CriticState>();
+    fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
+    fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
+    obs_pub_[i].publish(obs);
+    state_pub_[i].publish(st);
+    tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/base_link", arena_.position(i), stamp));
+    tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/goal", arena_.goal(i), stamp));
+  }
+  tf_.sendTransform(tfs);
+  if (opt_.publish_markers && marker_pub_.getNumSubscribers() > 0) publishMarkers(stamp);
+}
+
+void WorldNode::publishMarkers(const ros::Time& stamp) {
+  visualization_msgs::MarkerArray arr;
+  for (int i = 0; i < n_; ++i) {
+    const std_msgs::ColorRGBA c = robotColor(i, n_);
+    visualization_msgs::Marker robot;
+    robot.header.frame_id = opt_.world_frame;
+    robot.header.stamp = stamp;
+    robot.ns = "robots";
+    robot.id = i;
+    robot.type = visualization_msgs::Marker::SPHERE;
+    robot.action = visualization_msgs::Marker::ADD;
+    robot.pose.position.x = arena_.position(i).x();
+    robot.pose.position.y = arena_.position(i).y();
+    robot.pose.orientation.w = 1.0;
+    const double d = 2.0 * std::max(opt_.arena.robot_radius_m, 0.05);
+    robot.scale.x = robot.scale.y = robot.scale.z = d;
+    robot.color = c;
+    arr.markers.push_back(robot);
+
+    visualization_msgs::Marker goal = robot;
+    goal.ns = "goals";
+    goal.type = visualization_msgs::Marker::CYLINDER;
+    goal.pose.position.x = arena_.goal(i).x();
+    goal.pose.position.y = arena_.goal(i).y();
+    goal.scale.x = goal.scale.y = 2.0 * opt_.arena.success_radius_m;
+    goal.scale.z = 0.01;
+    goal.color.a = 0.5;
+    arr.markers.push_back(goal);
+
+    visualization_msgs::Marker line = robot;
+    line.ns = "to_goal";
+    line.type = visualization_msgs::Marker::LINE_LIST;
+    line.pose = geometry_msgs::Pose();
+    line.pose.orientation.w = 1.0;
+    line.scale.x = 0.005;
+    line.scale.y = line.scale.z = 0.0;
+    line.color.a = 0.35;
+    geometry_msgs::Point a, b;
+    a.x = arena_.position(i).x();
+    a.y = arena_.position(i).y();
+    b.x = arena_.goal(i).x();
+    b.y = arena_.goal(i).y();
+    line.points = {a, b};
+    arr.markers.push_back(line);
+  }
+  visualization_msgs::Marker text;
+  text.header.frame_id = opt_.world_frame;
+  text.header.stamp = stamp;
+  text.ns = "status";
+  text.id = 0;
+  text.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
+  text.pose.position.x = 0.0;
+  text.pose.position.y = 1.25;
+  text.pose.orientation.w = 1.0;
+  text.scale.z = 0.1;
+  text.color.r = text.color.g = text.color.b = text.color.a = 1.0;
+  std::ostringstream os;
+  os << "episode " << arena_.episode() << "  step " << arena_.stepCount() << "  done "
+     << episodes_done_ << " (" << successes_ << " solved)";
+  text.text = os.str();
+  arr.markers.push_back(text);
+  marker_pub_.publish(arr);
+}
+
+void WorldNode::finishEpisode(bool success) {
+  const int length = arena_.stepCount();
+  fcmnet::EpisodeResult r;
+  r.header.stamp = ros::Time(static_cast<double>(total_steps_) * opt_.arena.dt_s);
+  r.header.frame_id = opt_.world_frame;
+  r.episode = arena_.episode();
+  r.length = static_cast<uint32_t>(length);
+  r.success = success;
+  r.returns.assign(returns_.begin(), returns_.end());
+  r.missed_actions = episode_missed_;
+  r.wall_time_s = (ros::WallTime::now() - episode_start_).toSec();
+  result_pub_.publish(r);
+  ++episodes_done_;
+  if (success) ++successes_;
+  sum_lengths_ += length;
+  sum_sq_lengths_ += static_cast<double>(length) * length;
+  ROS_INFO("world: episode %lu %s after %d steps (missed actions %u)",
+           static_cast<unsigned long>(r.episode), success ? "solved" : "ended", length,
+           episode_missed_);
+  std::fill(returns_.begin(), returns_.end(), 0.0);
+  episode_missed_ = 0;
+  episode_start_ = ros::WallTime::now();
+}
+
+void WorldNode::run() {
+  waitForRobots();
+  episode_start_ = ros::WallTime::now();
+  ros::WallTime next_tick = ros::WallTime::now();
+  const double period = opt_.rate_hz > 0 ? 1.0 / opt_.rate_hz : 0.0;
+  const double deadline = period > 0 ? std::min(opt_.deadline_s, period) : opt_.deadline_s;
+  while (ros::ok()) {
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return !paused_ || !ros::ok(); });
+      if (paused_) continue;
+      if (reset_requested_) {
+        reset_requested_ = false;
+        lock.unlock();
+        if (arena_.stepCount() > 0) finishEpisode(false);
+        arena_.reset();
+        lock.lock();
+      }
+      wait_episode_ = arena_.episode();
+      wait_step_ = static_cast<uint32_t>(arena_.stepCount());
+      std::fill(actions_.begin(), actions_.end(), -1);
+      received_ = 0;
+    }
+    const ros::WallTime t0 = ros::WallTime::now();
+    publishStep();
+    std::vector<int> acts(n_, 0);
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait_for(lock, std::chrono::duration<double>(deadline),
+                   [&] { return received_ == n_ || !ros::ok(); });
+      for (int i = 0; i < n_; ++i) {
+        if (actions_[i] < 0) {
+          ++missed_[i];
+          ++episode_missed_;
+        } else {
+          acts[i] = actions_[i];
+        }
+      }
+      // Anything arriving from now on is for a finished step.
+      wait_step_ = UINT32_MAX;
+    }
+    last_wait_s_ = (ros::WallTime::now() - t0).toSec();
+    if (!ros::ok()) break;
+
+    const sim::StepResult res = arena_.step(acts.data());
+    ++total_steps_;
+    for (int i = 0; i < n_; ++i) returns_[i] += arena_.rewards()[i];
+
+    fcmnet::WorldStats stats;
+    stats.header.stamp = ros::Time(static_cast<double>(total_steps_) * opt_.arena.dt_s);
+    stats.episode = arena_.episode();
+    stats.step = static_cast<uint32_t>(arena_.stepCount());
+    stats.total_steps = total_steps_;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stats.missed_actions = missed_;
+      stats.rejected_actions = rejected_;
+    }
+    stats.last_step_wait_s = last_wait_s_;
+
+    if (res.done) {
+      finishEpisode(res.success);
+      arena_.reset();
+    }
+    stats.episodes_done = episodes_done_;
+    stats.successes = successes_;
+    stats_pub_.publish(stats);
+    if (opt_.max_episodes > 0 && episodes_done_ >= static_cast<uint64_t>(opt_.max_episodes)) break;
+    if (period > 0) {
+      next_tick += ros::WallDuration(period);
+      const ros::WallTime now = ros::WallTime::now();
+      if (next_tick > now)
+        (next_tick - now).sleep();
+      else
+        next_tick = now;
+    }
+  }
+}
+
+std::string WorldNode::summaryJson() const {
+  std::ostringstream os;
+  const double n = static_cast<double>(episodes_done_);
+  const double mean = n > 0 ? sum_lengths_ / n : 0.0;
+  const double var = n > 1 ? (sum_sq_lengths_ - n * mean * mean) / (n - 1) : 0.0;
+  const double ci95 = n > 1 ? 1.96 * std::sqrt(std::max(var, 0.0) / n) : 0.0;
+  uint64_t missed = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto m : missed_) missed += m;
+  }
+  os << "{\"robots\": " << n_ << ", \"episodes\": " << episodes_done_
+     << ", \"mean_episode_length\": " << mean << ", \"ci95\": " << ci95
+     << ", \"success_rate\": " << (n > 0 ? successes_ / n : 0.0) << ", \"total_steps\": "
+     << total_steps_ << ", \"missed_actions\": " << missed << "}";
+  return os.str();
+}
+
+}  // namespace fcmnet::bridge

@@ -1,0 +1,152 @@
+// Start-up parameter validation and message conversions of the ROS side (no master needed).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/oracle_robot.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/bridge/world_node.h"
+
+using fcmnet::bridge::ParamReader;
+
+namespace {
+
+XmlRpc::XmlRpcValue dict() {
+  XmlRpc::XmlRpcValue v;
+  v.begin();  // make it a struct
+  v["_"] = 0;
+  v.clear();
+  XmlRpc::XmlRpcValue s;
+  s["robots"] = 5;  // becomes TypeStruct
+  return s;
+}
+
+std::string errorOf(XmlRpc::XmlRpcValue v) {
+  try {
+    ParamReader p(v, "/world");
+    fcmnet::bridge::WorldNodeOptions::fromParams(p);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(WorldParams, DefaultsAreValid) {
+  XmlRpc::XmlRpcValue v = dict();
+  ParamReader p(v, "/world");
+  const auto o = fcmnet::bridge::WorldNodeOptions::fromParams(p);
+  EXPECT_EQ(o.arena.num_agents, 5);
+  EXPECT_EQ(o.arena.preset, "reference");
+  EXPECT_EQ(o.world_frame, "world");
+  EXPECT_DOUBLE_EQ(o.deadline_s, 1.0);
+}
+
+TEST(WorldParams, OutOfRangeNamesParameterValueAndRange) {
+  XmlRpc::XmlRpcValue v = dict();
+  v["robots"] = 1;
+  const std::string e = errorOf(v);
+  EXPECT_NE(e.find("/world/robots"), std::string::npos) << e;
+  EXPECT_NE(e.find("= 1"), std::string::npos) << e;
+  EXPECT_NE(e.find("[2, 16]"), std::string::npos) << e;
+}
+
+TEST(WorldParams, WrongTypeAndBadChoiceAndUnknownKey) {
+  XmlRpc::XmlRpcValue a = dict();
+  a["deadline_s"] = std::string("fast");
+  EXPECT_NE(errorOf(a).find("deadline_s = 'fast' is invalid: expected a number"), std::string::npos)
+      << errorOf(a);
+  XmlRpc::XmlRpcValue b = dict();
+  b["preset"] = std::string("mujoco");
+  EXPECT_NE(errorOf(b).find("allowed values: reference, bullet_contacts"), std::string::npos)
+      << errorOf(b);
+  XmlRpc::XmlRpcValue c = dict();
+  c["dedline_s"] = 0.5;
+  EXPECT_NE(errorOf(c).find("unknown parameter(s) under /world: dedline_s"), std::string::npos)
+      << errorOf(c);
+  XmlRpc::XmlRpcValue d = dict();
+  d["deadline_s"] = -1.0;
+  EXPECT_NE(errorOf(d).find("deadline_s = -1"), std::string::npos) << errorOf(d);
+}
+
+TEST(WorldParams, IntegerAcceptedForReal) {
+  XmlRpc::XmlRpcValue v = dict();
+  v["deadline_s"] = 2;
+  ParamReader p(v, "/world");
+  EXPECT_DOUBLE_EQ(fcmnet::bridge::WorldNodeOptions::fromParams(p).deadline_s, 2.0);
+}
+
+TEST(OracleParams, IndexRequiredAndBelowRobots) {
+  XmlRpc::XmlRpcValue v = dict();
+  v["robots"] = 3;
+  {
+    ParamReader p(v, "/robot_0/oracle");
+    EXPECT_THROW(fcmnet::bridge::OracleRobotOptions::fromParams(p), std::invalid_argument);
+  }
+  v["index"] = 3;
+  try {
+    ParamReader p(v, "/robot_3/oracle");
+    fcmnet::bridge::OracleRobotOptions::fromParams(p);
+    FAIL() << "index 3 of 3 accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("~index = 3"), std::string::npos) << e.what();
+  }
+  v["index"] = 2;
+  ParamReader p(v, "/robot_2/oracle");
+  EXPECT_EQ(fcmnet::bridge::OracleRobotOptions::fromParams(p).index, 2);
+}
+
+TEST(Conversions, ObservationAndCriticStateMatchArena) {
+  fcmnet::sim::ArenaOptions ao;
+  ao.num_agents = 4;
+  fcmnet::sim::Arena arena(ao, 11);
+  const int acts[4] = {1, 2, 3, 4};
+  for (int k = 0; k < 5; ++k) arena.step(acts);
+  for (int i = 0; i < 4; ++i) {
+    fcmnet::Observation obs;
+    fcmnet::CriticState st;
+    fcmnet::bridge::fillObservation(arena, i, ros::Time(1.5), "world", obs);
+    fcmnet::bridge::fillCriticState(arena, i, ros::Time(1.5), "world", st);
+    EXPECT_EQ(obs.robot, i);
+    EXPECT_EQ(obs.robots, 4);
+    EXPECT_EQ(obs.step, 5u);
+    EXPECT_EQ(obs.header.frame_id, "world");
+    ASSERT_EQ(obs.data.size(), 10u);
+    EXPECT_FLOAT_EQ(obs.data[0], static_cast<float>(arena.position(i).x()));
+    EXPECT_FLOAT_EQ(obs.data[3], static_cast<float>(arena.velocity(i).y()));
+    EXPECT_EQ(fcmnet::bridge::validateObservation(obs, 4, i), "");
+    EXPECT_EQ(fcmnet::bridge::validateCriticState(st, 4, i), "");
+    const auto own = fcmnet::bridge::ownStateFromCriticState(st);
+    EXPECT_NEAR(own.goal.x(), arena.goal(i).x(), 1e-6);
+    EXPECT_NEAR(own.goal.y(), arena.goal(i).y(), 1e-6);
+    EXPECT_NEAR(own.position.x(), arena.position(i).x(), 1e-6);
+    EXPECT_NEAR(own.velocity.y(), arena.velocity(i).y(), 1e-6);
+    // Malformed copies are rejected with a reason.
+    auto bad = obs;
+    bad.data.pop_back();
+    EXPECT_NE(fcmnet::bridge::validateObservation(bad, 4, i), "");
+    bad = obs;
+    bad.data[2] = std::nanf("");
+    EXPECT_NE(fcmnet::bridge::validateObservation(bad, 4, i), "");
+    EXPECT_NE(fcmnet::bridge::validateObservation(obs, 4, (i + 1) % 4), "");
+    EXPECT_NE(fcmnet::bridge::validateObservation(obs, 5, i), "");
+  }
+}
+
+TEST(Conversions, TransformAndColours) {
+  const auto t = fcmnet::bridge::makeTransform("world", "robot_1/base_link", {0.5, -0.25}, ros::Time(2));
+  EXPECT_EQ(t.header.frame_id, "world");
+  EXPECT_EQ(t.child_frame_id, "robot_1/base_link");
+  EXPECT_DOUBLE_EQ(t.transform.translation.x, 0.5);
+  EXPECT_DOUBLE_EQ(t.transform.translation.y, -0.25);
+  EXPECT_DOUBLE_EQ(t.transform.rotation.w, 1.0);
+  for (int n : {2, 5, 16})
+    for (int i = 0; i < n; ++i)
+      for (int j = i + 1; j < n; ++j) {
+        const auto a = fcmnet::bridge::robotColor(i, n), b = fcmnet::bridge::robotColor(j, n);
+        EXPECT_GT(std::fabs(a.r - b.r) + std::fabs(a.g - b.g) + std::fabs(a.b - b.b), 0.05)
+            << "robots " << i << " and " << j << " of " << n << " look alike";
+      }
+}
+
+}  // namespace
