@@ -16,6 +16,11 @@ if(FCMNET_NATIVE)
 endif()
 # Our own code: warnings are errors. Third-party headers are included as SYSTEM below.
 set(FCMNET_WARNINGS -Wall -Wextra -Werror)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12 reports false "may be used uninitialized" inside its own AVX-512 intrinsics when Eigen's
+  # kernels are inlined into our code (avx512fintrin.h, `__Y`); it is not about our code.
+  list(APPEND FCMNET_WARNINGS -Wno-maybe-uninitialized)
+endif()
 
 # ---------------------------------------------------------------------------------------------------
 # Dependencies
