@@ -1,0 +1,38 @@
+#pragma once
+/// @file model_config.h
+/// The configuration of an FCMNet model (DESIGN.md §2): variant, sizes and communication settings.
+/// Stored in the weight file's metadata.
+
+#include <string>
+
+namespace fcmnet {
+
+/// Model configuration. Defaults are the reference settings for n = 5.
+struct ModelConfig {
+  std::string variant = "fcmnet";  ///< fcmnet | nocomm | commnet
+  int num_agents = 5;              ///< n, [1, 64]
+  int hidden = 64;                 ///< H of every LSTM cell, [1, 1024]
+  int actor_embed = 128;           ///< actor encoder width, [1, 4096]
+  int critic_embed = 256;          ///< critic encoder width, [1, 4096]
+  int num_actions = 5;             ///< categorical actions, [2, 64]
+  std::string order = "fixed";     ///< fixed | random (one permutation per (seed, episode, step))
+  double loss_prob = 0.0;          ///< probability that an actor message is lost, [0, 1)
+  int bits = 0;                    ///< 0: real-valued messages; 1..64: binarized actor messages
+  int commnet_rounds = 1;          ///< commnet only: communication rounds per step, [1, 16]
+
+  /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).
+  int obsDim() const { return 4 + 2 * (num_agents - 1); }
+  /// Critic state size of one robot: own position, goal, velocity (6), all positions, goals,
+  /// velocities (6n).
+  int stateDim() const { return 6 + 6 * num_agents; }
+  bool randomOrder() const { return order == "random"; }
+
+  /// @throw std::invalid_argument naming the field, its value and what is allowed.
+  void validate() const;
+  /// Human-readable one-line description.
+  std::string describe() const;
+  bool operator==(const ModelConfig& o) const;
+  bool operator!=(const ModelConfig& o) const { return !(*this == o); }
+};
+
+}  // namespace fcmnet

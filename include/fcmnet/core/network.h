@@ -1,0 +1,212 @@
+#pragma once
+/// @file network.h
+/// One FCMNet network (actor or critic; DESIGN.md §2) with a hand-written batched forward and
+/// backward pass over B samples, each one time step of one arena with all n robots.
+///
+/// For robot i of a sample (rows are sample-major, robot-minor: row = b*n + i):
+///   x_i = tanh(W_e·input_i + b_e)
+///   LSTM cell (PyTorch gate order i, f, g, o):
+///     [i f g o] = W_ih·x + b_ih + W_hh·h + b_hh
+///     c' = σ(f)⊙c + σ(i)⊙tanh(g),  h' = σ(o)⊙tanh(c')
+///   channel k (fcmnet): chain = robot order without k, then k; the cell at position p takes x of
+///     its robot and the (h, c) of position p-1 (zero at p = 0, or when the message is lost); the
+///     robot's output on channel k is the h of its own cell. Binarized actor messages pass through
+///     enc1 (2H->H tanh), enc2 (H->bits tanh), b(x) (straight-through), dec1 (bits->H tanh),
+///     dec2 (H->2H linear), split into (h, c).
+///   self-memory: LSTM(x_i, (h, c) of t-1)
+///   commnet: z^0 = h_mem; z^{r+1}_i = tanh(W_r·[x_i; mean_{j≠i} z^r_j] + b_r); head sees
+///     [z^R; h_mem].
+///   head: linear on [ch0 .. ch_{n-1}, mem] ((n+1)H), [mem] (nocomm) or [z^R, mem] (commnet).
+///
+/// Performance: W_ih·x of every cell is one GEMM (all channels read the same x); each channel
+/// position is one GEMM over the whole batch; the first cell of every chain skips W_hh·h (zero
+/// state). Workspaces are allocated once; forward/backward do not allocate (Eigen's GEMM blocking
+/// buffers aside, which malloc recycles).
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "fcmnet/core/model_config.h"
+#include "fcmnet/core/parameters.h"
+#include "fcmnet/core/step_key.h"
+
+namespace fcmnet {
+
+enum class Variant { kFcmnet, kNocomm, kCommnet };
+Variant parseVariant(const std::string& name);
+
+/// The shape of one network, derived from a ModelConfig.
+struct NetworkSpec {
+  std::string prefix;  ///< "actor" or "critic" (tensor name prefix)
+  Variant variant = Variant::kFcmnet;
+  int n = 5;
+  int in_dim = 12;
+  int embed = 128;
+  int hidden = 64;
+  int out = 5;
+  int bits = 0;             ///< binarized messages (actor only)
+  int commnet_rounds = 1;
+  bool random_order = false;
+  double loss_prob = 0.0;   ///< actor only
+
+  /// Number of LSTM cells per robot: n channels + memory (fcmnet) or the memory alone.
+  int numCells() const { return variant == Variant::kFcmnet ? n + 1 : 1; }
+  /// Index of the memory cell among the cells.
+  int memCell() const { return numCells() - 1; }
+  int numChannels() const { return variant == Variant::kFcmnet ? n : 0; }
+  /// Width of the head input.
+  int headIn() const;
+  /// The tensors of this network (DESIGN.md §2 names) in flat order.
+  ParameterLayout layout() const;
+};
+
+NetworkSpec actorSpec(const ModelConfig& config);
+NetworkSpec criticSpec(const ModelConfig& config);
+
+/// Inputs of one batched forward.
+template <typename T>
+struct ForwardArgs {
+  int batch = 0;                   ///< B samples
+  const T* input = nullptr;        ///< [B*n][in_dim]
+  const T* mem_h = nullptr;        ///< self-memory h [B*n][H] as recorded while acting; null = 0
+  const T* mem_c = nullptr;        ///< self-memory c [B*n][H]; null = 0
+  const StepKey* keys = nullptr;   ///< [B]; needed for random order, loss, stochastic bits
+  const int* order = nullptr;      ///< optional override of the robot order [B][n]
+  const uint8_t* lost = nullptr;   ///< optional override of the loss mask [B][n][n]
+                                   ///< (channel, receiving position; 1 = lost)
+  bool stochastic = false;         ///< binarizer samples (training/acting) or takes sign (eval)
+  bool apply_loss = false;         ///< draw message loss with spec.loss_prob from the keys
+  bool reuse_noise = false;        ///< testing: b = x + ε with ε of the previous forward
+  /// Outputs (required: head; optional: new memory).
+  T* head = nullptr;               ///< [B*n][out]
+  T* new_mem_h = nullptr;          ///< [B*n][H]
+  T* new_mem_c = nullptr;          ///< [B*n][H]
+};
+
+/// Inputs/outputs of one batched backward (after a forward on the same workspace).
+template <typename T>
+struct BackwardArgs {
+  const T* d_head = nullptr;       ///< [B*n][out] (required)
+  const T* d_new_mem_h = nullptr;  ///< optional [B*n][H]
+  const T* d_new_mem_c = nullptr;  ///< optional [B*n][H]
+  T* grad = nullptr;               ///< flat gradient, ACCUMULATED into (required)
+  T* d_mem_h = nullptr;            ///< optional d(initial memory) [B*n][H] (overwritten)
+  T* d_mem_c = nullptr;
+};
+
+/// Caches and scratch of one network for up to `max_batch` samples (allocated once).
+template <typename T>
+class Workspace {
+ public:
+  Workspace(const NetworkSpec& spec, int max_batch);
+  int maxBatch() const { return max_batch_; }
+  int batch() const { return batch_; }
+  /// Robot order [b][n] and loss mask [b][n][n] used by the last forward.
+  const int* order(int b) const { return order_.data() + size_t(b) * spec_.n; }
+  const uint8_t* lost(int b) const { return lost_.data() + size_t(b) * spec_.n * spec_.n; }
+  /// Channel chains [b][k][n] of the last forward.
+  const int* chain(int b, int k) const {
+    return chain_.data() + (size_t(b) * spec_.n + k) * spec_.n;
+  }
+  /// Head input features of the last forward [B*n][headIn].
+  const T* headInput() const { return head_in_.data(); }
+
+ private:
+  template <typename U>
+  friend class Network;
+  NetworkSpec spec_;
+  int max_batch_ = 0;
+  int batch_ = 0;
+  bool has_mem_h_ = false, has_mem_c_ = false;
+  std::vector<int> order_, chain_;
+  std::vector<uint8_t> lost_;
+  std::vector<T> in_, x_;          // input copy [R][in], encoder output [R][E]
+  std::vector<T> gates_;           // [R][cells*4H] pre-act -> activations -> d(pre-act)
+  std::vector<T> mem_h0_, mem_c0_; // initial memory [R][H]
+  std::vector<T> mem_c1_;          // new memory c [R][H]
+  std::vector<T> head_in_;         // [R][F]
+  std::vector<T> d_head_in_;       // [R][F]
+  std::vector<T> dx_;              // [R][E]
+  // channels, per (k, p): compact over the batch
+  std::vector<T> hin_, cin_;       // [k][p][B][H] input state of the cell at p
+  std::vector<T> cout_;            // [k][p][B][H] c' of the cell
+  std::vector<T> hh_;              // [B][4H] scratch: W_hh·h
+  std::vector<T> dgate_;           // [B][4H] scratch: compact d(gates)
+  std::vector<T> dh_, dc_;         // [B][H] message gradients
+  std::vector<T> mem_tmp_;         // [R][H] scratch
+  // codec, per (k, p) for p = 0..n-2 (message from p to p+1)
+  std::vector<T> msg_, e1_, e2_, bits_, d1_;  // [k][p][B][2H|H|bits|bits|H]
+  std::vector<T> noise_;                      // [k][p][B][bits] ε = b - x
+  std::vector<T> cs_a_, cs_b_, cs_c_;         // codec scratch [B][2H]
+  // commnet, per round r: input z [R][E+H], output [R][H]
+  std::vector<T> cz_, cout_r_;
+  std::vector<T> cdz_, cdz2_, cdzin_;  // commnet backward scratch
+  std::vector<T> bias_;                // b_ih + b_hh of every cell [cells*4H]
+  std::vector<T> row_scratch_;         // [6H] per-row kernel scratch
+};
+
+/// The forward and backward of one network (stateless; parameters passed in as a flat array).
+template <typename T>
+class Network {
+ public:
+  explicit Network(const NetworkSpec& spec);
+  const NetworkSpec& spec() const { return spec_; }
+  const ParameterLayout& layout() const { return layout_; }
+
+  /// Batched forward; caches what backward needs in `ws`.
+  /// @throw std::invalid_argument on a batch larger than the workspace or missing pointers.
+  void forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const;
+  /// Backward of the last forward on `ws`; accumulates parameter gradients into args.grad.
+  void backward(const T* params, const BackwardArgs<T>& args, Workspace<T>& ws) const;
+
+ private:
+  void encoder(const T* params, Workspace<T>& ws, int R) const;
+  /// Column of the memory output in the head input.
+  int memOffset() const {
+    return spec_.variant == Variant::kFcmnet ? spec_.n * spec_.hidden
+                                             : (spec_.variant == Variant::kCommnet ? spec_.hidden : 0);
+  }
+  void channelsForward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const;
+  void commnetForward(const T* params, Workspace<T>& ws, int R) const;
+  void channelsBackward(const T* params, Workspace<T>& ws, T* grad) const;
+  void commnetBackward(const T* params, Workspace<T>& ws, T* grad, int R) const;
+
+  NetworkSpec spec_;
+  ParameterLayout layout_;
+  // offsets into the flat array
+  size_t enc_w_, enc_b_, wih_, bih_, bhh_, whh_, head_w_, head_b_;
+  std::vector<size_t> cn_w_, cn_b_;                       // commnet rounds
+  std::vector<size_t> cd_[8];                             // codec per channel: w1 b1 w2 b2 w3 b3 w4 b4
+};
+
+/// A batched forward/backward split over a fixed number of threads: samples are cut into
+/// `threads` contiguous chunks; each chunk has its own workspace and gradient buffer; gradients are
+/// reduced in chunk order. Deterministic for a fixed thread count.
+template <typename T>
+class BatchRunner {
+ public:
+  BatchRunner(const NetworkSpec& spec, int max_batch, int threads);
+  int threads() const { return threads_; }
+  const Network<T>& network() const { return net_; }
+  void forward(const T* params, const ForwardArgs<T>& args);
+  void backward(const T* params, const BackwardArgs<T>& args);
+
+ private:
+  Network<T> net_;
+  int threads_;
+  int batch_ = 0;
+  std::vector<std::unique_ptr<Workspace<T>>> ws_;
+  std::vector<std::vector<T>> grads_;
+  std::vector<int> begin_;
+};
+
+extern template class Workspace<float>;
+extern template class Workspace<double>;
+extern template class Network<float>;
+extern template class Network<double>;
+extern template class BatchRunner<float>;
+extern template class BatchRunner<double>;
+
+}  // namespace fcmnet

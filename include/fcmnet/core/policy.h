@@ -1,0 +1,101 @@
+#pragma once
+/// @file policy.h
+/// Categorical policy over `A` actions given logits z:
+///   log π(a) = z_a - logsumexp(z),  H = -Σ π log π,
+///   ∂ log π(a)/∂z_j = [j = a] - π_j,  ∂H/∂z_j = -π_j (log π_j + H).
+
+#include <algorithm>
+#include <cmath>
+
+namespace fcmnet {
+
+/// out[j] = log softmax(z)_j (stable: max subtracted first).
+template <typename T>
+inline void logSoftmax(const T* z, int A, T* out) {
+  T m = z[0];
+  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
+  T s = 0;
+  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  const T lse = m + std::log(s);
+  for (int j = 0; j < A; ++j) out[j] = z[j] - lse;
+}
+
+template <typename T>
+inline T logProb(const T* z, int A, int action) {
+  T m = z[0];
+  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
+  T s = 0;
+  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  return z[action] - m - std::log(s);
+}
+
+template <typename T>
+inline T entropy(const T* z, int A) {
+  T m = z[0];
+  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
+  T s = 0;
+  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  const T lse = m + std::log(s);
+  T h = 0;
+  for (int j = 0; j < A; ++j) {
+    const T lp = z[j] - lse;
+    h -= std::exp(lp) * lp;
+  }
+  return h;
+}
+
+/// d[j] += scale · ∂ log π(action)/∂z_j.
+template <typename T>
+inline void logProbGrad(const T* z, int A, int action, T scale, T* d) {
+  T m = z[0];
+  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
+  T s = 0;
+  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  for (int j = 0; j < A; ++j) d[j] += scale * ((j == action ? T(1) : T(0)) - std::exp(z[j] - m) / s);
+}
+
+/// d[j] += scale · ∂H/∂z_j.
+template <typename T>
+inline void entropyGrad(const T* z, int A, T scale, T* d) {
+  T m = z[0];
+  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
+  T s = 0;
+  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  const T lse = m + std::log(s);
+  T h = 0;
+  for (int j = 0; j < A; ++j) {
+    const T lp = z[j] - lse;
+    h -= std::exp(lp) * lp;
+  }
+  for (int j = 0; j < A; ++j) {
+    const T lp = z[j] - lse;
+    d[j] += scale * (-std::exp(lp) * (lp + h));
+  }
+}
+
+/// Index of the largest logit (the first one on ties).
+template <typename T>
+inline int argmaxAction(const T* z, int A) {
+  int best = 0;
+  for (int j = 1; j < A; ++j)
+    if (z[j] > z[best]) best = j;
+  return best;
+}
+
+/// Inverse-CDF sample given a uniform u in [0, 1).
+template <typename T>
+inline int sampleAction(const T* z, int A, double u) {
+  T m = z[0];
+  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
+  double s = 0;
+  for (int j = 0; j < A; ++j) s += std::exp(static_cast<double>(z[j] - m));
+  const double target = u * s;
+  double acc = 0;
+  for (int j = 0; j < A; ++j) {
+    acc += std::exp(static_cast<double>(z[j] - m));
+    if (target < acc) return j;
+  }
+  return A - 1;
+}
+
+}  // namespace fcmnet

@@ -1,0 +1,116 @@
+#pragma once
+/// @file robot_step.h
+/// Inference for execution: the step-wise per-robot API of the ROS policy node (each robot runs
+/// its own cells as messages arrive) and the centralized one-sample team forward.
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "fcmnet/core/model_config.h"
+#include "fcmnet/core/network.h"
+#include "fcmnet/core/parameters.h"
+#include "fcmnet/core/step_key.h"
+
+namespace fcmnet {
+
+/// The actor of a model: its config and float parameters.
+class ActorModel {
+ public:
+  /// @throw std::invalid_argument when the parameters are not laid out for the config's actor.
+  ActorModel(const ModelConfig& config, Parameters<float> params);
+  const ModelConfig& config() const { return config_; }
+  const NetworkSpec& spec() const { return spec_; }
+  const Parameters<float>& params() const { return params_; }
+  const Network<float>& network() const { return net_; }
+
+ private:
+  ModelConfig config_;
+  NetworkSpec spec_;
+  Parameters<float> params_;
+  Network<float> net_;
+};
+
+/// One message between two cells of a channel: the (h, c) of the sender's cell, H floats each,
+/// or, for binarized models, the encoded bits packed LSB-first (bit j in byte j/8, 1 = +1).
+struct WireMessage {
+  std::vector<float> h, c;
+  std::vector<uint8_t> bits;
+  bool binary() const { return !bits.empty(); }
+  bool empty() const { return h.empty() && bits.empty(); }
+};
+
+/// Packs ±1 values (x >= 0 -> 1) into ceil(n/8) bytes; unpacks to ±1.
+void packBits(const float* pm1, int n, uint8_t* out);
+void unpackBits(const uint8_t* in, int n, float* pm1_out);
+
+/// Step-wise inference of one robot. Per step: begin(), then runChannel() for every channel, in
+/// any order, each as soon as its incoming message is there (or known lost), then finish(). Gives
+/// the same logits and actions as the batched team forward (within float rounding).
+class RobotStep {
+ public:
+  /// @throw std::invalid_argument for a robot outside [0, n) or the commnet variant (whose
+  /// communication is not a chain).
+  RobotStep(const ActorModel& model, int robot);
+
+  /// Zero self-memory (episode start).
+  void resetMemory();
+  void setMemory(const float* h, const float* c);
+  const std::vector<float>& memoryH() const { return mem_h_; }
+  const std::vector<float>& memoryC() const { return mem_c_; }
+
+  /// Starts a step: encodes the observation [obs_dim], computes W_ih·x of every cell and the
+  /// self-memory cell. `stochastic`: sample the binarizer (training) instead of taking the sign.
+  void begin(const float* obs, const StepKey& key, bool stochastic = false);
+  /// This robot's position in a channel's chain, and its neighbours there (-1 = none).
+  int position(int channel) const;
+  int predecessor(int channel) const;
+  int successor(int channel) const;
+  /// Whether loss injection (config.loss_prob, from the step key) drops the message INTO this
+  /// robot's cell of `channel` (never at position 0).
+  bool incomingLost(int channel) const;
+  /// Runs this robot's cell of `channel`. `in`: the predecessor's message; nullptr = first cell
+  /// or lost (zero state). Returns the message for the successor (empty if this robot is last).
+  /// @throw std::invalid_argument on a malformed message, std::logic_error out of sequence.
+  WireMessage runChannel(int channel, const WireMessage* in);
+  bool channelDone(int channel) const { return done_[channel] != 0; }
+
+  struct Result {
+    std::vector<float> logits;
+    int action = 0;
+  };
+  /// Head and action (argmax when greedy, else sampled with `uniform`); commits the new memory.
+  /// @throw std::logic_error when a channel has not run.
+  Result finish(bool greedy, double uniform = 0.0);
+
+ private:
+  const ActorModel& model_;
+  int robot_;
+  int n_, H_, E_, G_, ldg_;
+  StepKey key_;
+  bool stochastic_ = false;
+  bool begun_ = false;
+  std::vector<int> order_, chains_;  // chains_[k*n + p]
+  std::vector<uint8_t> done_;
+  std::vector<float> mem_h_, mem_c_, new_c_;
+  std::vector<float> x_, gates_, head_in_, hh_, cout_, hin_, cin_, msg_, e1_, e2_, d1_, d2_;
+};
+
+/// The centralized one-sample team forward (all n robots, actor only), reusing one workspace.
+class TeamForward {
+ public:
+  explicit TeamForward(const ActorModel& model);
+  /// obs [n][obs_dim], mem_h/mem_c [n][H] (null = zero), logits [n][A], new memory [n][H]
+  /// (optional). Order and loss come from the key (or the optional overrides order [n], lost
+  /// [n][n] as in ForwardArgs).
+  void run(const float* obs, const float* mem_h, const float* mem_c, const StepKey& key,
+           bool stochastic, bool apply_loss, float* logits, float* new_mem_h = nullptr,
+           float* new_mem_c = nullptr, const int* order = nullptr, const uint8_t* lost = nullptr);
+  const Workspace<float>& workspace() const { return ws_; }
+
+ private:
+  const ActorModel& model_;
+  Workspace<float> ws_;
+};
+
+}  // namespace fcmnet

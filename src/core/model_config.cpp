@@ -1,0 +1,59 @@
+#include "fcmnet/core/model_config.h"
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+namespace fcmnet {
+
+namespace {
+void checkRange(const char* field, int v, int lo, int hi) {
+  if (v < lo || v > hi)
+    throw std::invalid_argument(std::string("ModelConfig.") + field + " = " + std::to_string(v) +
+                                ": must be in [" + std::to_string(lo) + ", " + std::to_string(hi) +
+                                "]");
+}
+}  // namespace
+
+void ModelConfig::validate() const {
+  if (variant != "fcmnet" && variant != "nocomm" && variant != "commnet")
+    throw std::invalid_argument("ModelConfig.variant = '" + variant +
+                                "': must be one of fcmnet|nocomm|commnet");
+  checkRange("num_agents", num_agents, 1, 64);
+  checkRange("hidden", hidden, 1, 1024);
+  checkRange("actor_embed", actor_embed, 1, 4096);
+  checkRange("critic_embed", critic_embed, 1, 4096);
+  checkRange("num_actions", num_actions, 2, 64);
+  checkRange("bits", bits, 0, 64);
+  checkRange("commnet_rounds", commnet_rounds, 1, 16);
+  if (order != "fixed" && order != "random")
+    throw std::invalid_argument("ModelConfig.order = '" + order + "': must be fixed|random");
+  if (!(loss_prob >= 0.0 && loss_prob < 1.0))
+    throw std::invalid_argument("ModelConfig.loss_prob = " + std::to_string(loss_prob) +
+                                ": must be in [0, 1)");
+  if (variant != "fcmnet" && bits != 0)
+    throw std::invalid_argument("ModelConfig.bits = " + std::to_string(bits) + ": variant '" +
+                                variant + "' has no messages to binarize (bits must be 0)");
+  if (variant != "fcmnet" && loss_prob != 0.0)
+    throw std::invalid_argument("ModelConfig.loss_prob = " + std::to_string(loss_prob) +
+                                ": variant '" + variant + "' has no messages to lose (must be 0)");
+}
+
+std::string ModelConfig::describe() const {
+  std::ostringstream os;
+  os << "variant=" << variant << " num_agents=" << num_agents << " obs_dim=" << obsDim()
+     << " state_dim=" << stateDim() << " hidden=" << hidden << " actor_embed=" << actor_embed
+     << " critic_embed=" << critic_embed << " num_actions=" << num_actions << " order=" << order
+     << " loss_prob=" << loss_prob << " bits=" << bits;
+  if (variant == "commnet") os << " commnet_rounds=" << commnet_rounds;
+  return os.str();
+}
+
+bool ModelConfig::operator==(const ModelConfig& o) const {
+  return variant == o.variant && num_agents == o.num_agents && hidden == o.hidden &&
+         actor_embed == o.actor_embed && critic_embed == o.critic_embed &&
+         num_actions == o.num_actions && order == o.order && loss_prob == o.loss_prob &&
+         bits == o.bits && commnet_rounds == o.commnet_rounds;
+}
+
+}  // namespace fcmnet

@@ -1,0 +1,706 @@
+#include "fcmnet/core/network.h"
+
+#include <algorithm>
+#include <cstring>
+#include <stdexcept>
+#include <thread>
+
+#include "fcmnet/core/lstm_kernels.h"
+
+namespace fcmnet {
+
+using namespace kernels;
+
+Variant parseVariant(const std::string& name) {
+  if (name == "fcmnet") return Variant::kFcmnet;
+  if (name == "nocomm") return Variant::kNocomm;
+  if (name == "commnet") return Variant::kCommnet;
+  throw std::invalid_argument("variant '" + name + "': must be one of fcmnet|nocomm|commnet");
+}
+
+int NetworkSpec::headIn() const {
+  switch (variant) {
+    case Variant::kFcmnet:
+      return (n + 1) * hidden;
+    case Variant::kNocomm:
+      return hidden;
+    case Variant::kCommnet:
+      return 2 * hidden;
+  }
+  return hidden;
+}
+
+ParameterLayout NetworkSpec::layout() const {
+  ParameterLayout l;
+  const std::string p = prefix + ".";
+  const int G = 4 * hidden;
+  auto cellName = [&](int c) {
+    return c == memCell() ? p + "memory" : p + "channel" + std::to_string(c);
+  };
+  l.add(p + "encoder.weight", {embed, in_dim});
+  l.add(p + "encoder.bias", {embed});
+  for (int c = 0; c < numCells(); ++c) l.add(cellName(c) + ".weight_ih", {G, embed});
+  for (int c = 0; c < numCells(); ++c) l.add(cellName(c) + ".bias_ih", {G});
+  for (int c = 0; c < numCells(); ++c) l.add(cellName(c) + ".bias_hh", {G});
+  for (int c = 0; c < numCells(); ++c) l.add(cellName(c) + ".weight_hh", {G, hidden});
+  if (variant == Variant::kCommnet) {
+    for (int r = 0; r < commnet_rounds; ++r) {
+      const std::string q = p + "commnet.round" + std::to_string(r);
+      l.add(q + ".weight", {hidden, embed + hidden});
+      l.add(q + ".bias", {hidden});
+    }
+  }
+  if (bits > 0) {
+    for (int k = 0; k < numChannels(); ++k) {
+      const std::string q = p + "channel" + std::to_string(k) + ".codec.";
+      l.add(q + "enc1.weight", {hidden, 2 * hidden});
+      l.add(q + "enc1.bias", {hidden});
+      l.add(q + "enc2.weight", {bits, hidden});
+      l.add(q + "enc2.bias", {bits});
+      l.add(q + "dec1.weight", {hidden, bits});
+      l.add(q + "dec1.bias", {hidden});
+      l.add(q + "dec2.weight", {2 * hidden, hidden});
+      l.add(q + "dec2.bias", {2 * hidden});
+    }
+  }
+  l.add(p + "head.weight", {out, headIn()});
+  l.add(p + "head.bias", {out});
+  return l;
+}
+
+NetworkSpec actorSpec(const ModelConfig& config) {
+  config.validate();
+  NetworkSpec s;
+  s.prefix = "actor";
+  s.variant = parseVariant(config.variant);
+  s.n = config.num_agents;
+  s.in_dim = config.obsDim();
+  s.embed = config.actor_embed;
+  s.hidden = config.hidden;
+  s.out = config.num_actions;
+  s.bits = s.variant == Variant::kFcmnet ? config.bits : 0;
+  s.commnet_rounds = config.commnet_rounds;
+  s.random_order = config.randomOrder();
+  s.loss_prob = s.variant == Variant::kFcmnet ? config.loss_prob : 0.0;
+  return s;
+}
+
+NetworkSpec criticSpec(const ModelConfig& config) {
+  NetworkSpec s = actorSpec(config);
+  s.prefix = "critic";
+  s.in_dim = config.stateDim();
+  s.embed = config.critic_embed;
+  s.out = 1;
+  s.bits = 0;
+  s.loss_prob = 0.0;
+  return s;
+}
+
+// ------------------------------------------------------------------------------------------------
+// Workspace
+// ------------------------------------------------------------------------------------------------
+
+template <typename T>
+Workspace<T>::Workspace(const NetworkSpec& spec, int max_batch) : spec_(spec), max_batch_(max_batch) {
+  if (max_batch < 1) throw std::invalid_argument("Workspace: max_batch must be >= 1");
+  const size_t B = max_batch, n = spec.n, R = B * n, H = spec.hidden, E = spec.embed;
+  const size_t cells = spec.numCells(), K = spec.numChannels(), F = spec.headIn();
+  order_.resize(B * n);
+  chain_.resize(B * n * n);
+  lost_.resize(B * n * n);
+  in_.resize(R * spec.in_dim);
+  x_.resize(R * E);
+  gates_.resize(R * cells * 4 * H);
+  mem_h0_.resize(R * H);
+  mem_c0_.resize(R * H);
+  mem_c1_.resize(R * H);
+  head_in_.resize(R * F);
+  d_head_in_.resize(R * F);
+  dx_.resize(R * E);
+  hin_.resize(K * n * B * H);
+  cin_.resize(K * n * B * H);
+  cout_.resize(K * n * B * H);
+  hh_.resize(B * 4 * H);
+  dgate_.resize(B * 4 * H);
+  dh_.resize(B * H);
+  dc_.resize(B * H);
+  mem_tmp_.resize(R * 4 * H);
+  if (spec.bits > 0) {
+    const size_t P = K * n * B;
+    msg_.resize(P * 2 * H);
+    e1_.resize(P * H);
+    e2_.resize(P * spec.bits);
+    bits_.resize(P * spec.bits);
+    noise_.resize(P * spec.bits);
+    d1_.resize(P * H);
+    cs_a_.resize(B * 2 * H);
+    cs_b_.resize(B * 2 * H);
+    cs_c_.resize(B * 2 * H + B * spec.bits);
+  }
+  if (spec.variant == Variant::kCommnet) {
+    cz_.resize(size_t(spec.commnet_rounds) * R * (E + H));
+    cout_r_.resize(size_t(spec.commnet_rounds) * R * H);
+    cdz_.resize(R * H);
+    cdz2_.resize(R * H);
+    cdzin_.resize(R * (E + H));
+  }
+  bias_.resize(cells * 4 * H);
+  row_scratch_.resize(8 * H);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Network
+// ------------------------------------------------------------------------------------------------
+
+template <typename T>
+Network<T>::Network(const NetworkSpec& spec) : spec_(spec), layout_(spec.layout()) {
+  const std::string p = spec.prefix + ".";
+  enc_w_ = layout_.find(p + "encoder.weight").offset;
+  enc_b_ = layout_.find(p + "encoder.bias").offset;
+  const std::string first = spec.variant == Variant::kFcmnet ? p + "channel0" : p + "memory";
+  wih_ = layout_.find(first + ".weight_ih").offset;
+  bih_ = layout_.find(first + ".bias_ih").offset;
+  bhh_ = layout_.find(first + ".bias_hh").offset;
+  whh_ = layout_.find(first + ".weight_hh").offset;
+  head_w_ = layout_.find(p + "head.weight").offset;
+  head_b_ = layout_.find(p + "head.bias").offset;
+  if (spec.variant == Variant::kCommnet) {
+    for (int r = 0; r < spec.commnet_rounds; ++r) {
+      const std::string q = p + "commnet.round" + std::to_string(r);
+      cn_w_.push_back(layout_.find(q + ".weight").offset);
+      cn_b_.push_back(layout_.find(q + ".bias").offset);
+    }
+  }
+  if (spec.bits > 0) {
+    static const char* names[8] = {"enc1.weight", "enc1.bias", "enc2.weight", "enc2.bias",
+                                   "dec1.weight", "dec1.bias", "dec2.weight", "dec2.bias"};
+    for (int k = 0; k < spec.numChannels(); ++k)
+      for (int j = 0; j < 8; ++j)
+        cd_[j].push_back(
+            layout_.find(p + "channel" + std::to_string(k) + ".codec." + names[j]).offset);
+  }
+}
+
+template <typename T>
+void Network<T>::encoder(const T* params, Workspace<T>& ws, int R) const {
+  const int E = spec_.embed, I = spec_.in_dim;
+  gemmNT<T>(R, E, I, ws.in_.data(), I, params + enc_w_, I, ws.x_.data(), E, false);
+  addBias<T>(R, E, ws.x_.data(), E, params + enc_b_);
+  tanhRows<T>(R, E, ws.x_.data(), E);
+}
+
+template <typename T>
+void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const {
+  const int B = args.batch, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
+  const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
+  if (B < 1 || B > ws.max_batch_)
+    throw std::invalid_argument("Network::forward: batch " + std::to_string(B) +
+                                " outside [1, " + std::to_string(ws.max_batch_) + "]");
+  if (!args.input || !args.head)
+    throw std::invalid_argument("Network::forward: input and head must be given");
+  if (ws.spec_.prefix != spec_.prefix || ws.spec_.headIn() != F || ws.spec_.n != n ||
+      ws.spec_.bits != spec_.bits || ws.spec_.in_dim != spec_.in_dim || ws.spec_.embed != E)
+    throw std::invalid_argument("Network::forward: workspace built for another network");
+  ws.batch_ = B;
+  ws.has_mem_h_ = args.mem_h != nullptr;
+  ws.has_mem_c_ = args.mem_c != nullptr;
+
+  // --- communication plan: order, chains, loss mask ---
+  if (spec_.variant == Variant::kFcmnet) {
+    const bool need_keys = (spec_.random_order && !args.order) ||
+                           (args.apply_loss && spec_.loss_prob > 0 && !args.lost) ||
+                           (spec_.bits > 0 && args.stochastic && !args.reuse_noise);
+    if (need_keys && !args.keys)
+      throw std::invalid_argument("Network::forward: keys needed (random order, loss or bits)");
+    for (int b = 0; b < B; ++b) {
+      int* ord = ws.order_.data() + size_t(b) * n;
+      if (args.order) {
+        std::vector<uint8_t> seen(n, 0);
+        for (int i = 0; i < n; ++i) {
+          const int r = args.order[size_t(b) * n + i];
+          if (r < 0 || r >= n || seen[r])
+            throw std::invalid_argument("Network::forward: order of sample " + std::to_string(b) +
+                                        " is not a permutation of 0.." + std::to_string(n - 1));
+          seen[r] = 1;
+          ord[i] = r;
+        }
+      } else {
+        robotOrder(args.keys ? args.keys[b] : StepKey{}, n, spec_.random_order, ord);
+      }
+      for (int k = 0; k < n; ++k) channelChain(k, ord, n, ws.chain_.data() + (size_t(b) * n + k) * n);
+      uint8_t* lost = ws.lost_.data() + size_t(b) * n * n;
+      for (int k = 0; k < n; ++k)
+        for (int p = 0; p < n; ++p) {
+          uint8_t l = 0;
+          if (p > 0) {
+            if (args.lost)
+              l = args.lost[(size_t(b) * n + k) * n + p] ? 1 : 0;
+            else if (args.apply_loss && spec_.loss_prob > 0)
+              l = messageLost(args.keys[b], k, p, spec_.loss_prob) ? 1 : 0;
+          }
+          lost[k * n + p] = l;
+        }
+    }
+  }
+
+  // --- encoder and W_ih·x of every cell at once ---
+  std::memcpy(ws.in_.data(), args.input, sizeof(T) * size_t(R) * spec_.in_dim);
+  encoder(params, ws, R);
+  {
+    const T* bi = params + bih_;
+    const T* bh = params + bhh_;
+    for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
+  }
+  gemmNT<T>(R, ldg, E, ws.x_.data(), E, params + wih_, E, ws.gates_.data(), ldg, false);
+  addBias<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
+
+
+  // --- self-memory cell (all rows) ---
+  {
+    const int mo = spec_.memCell() * G;
+    const int hoff = memOffset();
+    if (args.mem_h) {
+      std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
+      gemmNT<T>(R, G, H, ws.mem_h0_.data(), H, params + whh_ + size_t(spec_.memCell()) * G * H, H,
+                ws.gates_.data() + mo, ldg, true);
+    }
+    if (args.mem_c) std::memcpy(ws.mem_c0_.data(), args.mem_c, sizeof(T) * size_t(R) * H);
+    for (int r = 0; r < R; ++r)
+      lstmRow<T>(ws.gates_.data() + size_t(r) * ldg + mo, nullptr,
+                 args.mem_c ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
+                 ws.mem_c1_.data() + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + hoff, H);
+  }
+
+  if (spec_.variant == Variant::kFcmnet) channelsForward(params, args, ws);
+  if (spec_.variant == Variant::kCommnet) commnetForward(params, ws, R);
+
+  // --- head ---
+  gemmNT<T>(R, spec_.out, F, ws.head_in_.data(), F, params + head_w_, F, args.head, spec_.out,
+            false);
+  addBias<T>(R, spec_.out, args.head, spec_.out, params + head_b_);
+  if (args.new_mem_h)
+    for (int r = 0; r < R; ++r)
+      std::memcpy(args.new_mem_h + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + memOffset(),
+                  sizeof(T) * H);
+  if (args.new_mem_c)
+    std::memcpy(args.new_mem_c, ws.mem_c1_.data(), sizeof(T) * size_t(R) * H);
+}
+
+template <typename T>
+void Network<T>::channelsForward(const T* params, const ForwardArgs<T>& args,
+                                 Workspace<T>& ws) const {
+  const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
+  const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
+  const size_t BH = size_t(B) * H;
+  auto st = [&](std::vector<T>& v, int k, int p) {  // per (k, p) compact [B][H] block
+    return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
+  };
+  (void)BH;
+  for (int k = 0; k < n; ++k) {
+    const T* whh = params + whh_ + size_t(k) * G * H;
+    for (int p = 0; p < n; ++p) {
+      T* hin = st(ws.hin_, k, p);
+      T* cin = st(ws.cin_, k, p);
+      T* cout = st(ws.cout_, k, p);
+      if (p > 0) gemmNT<T>(B, G, H, hin, H, whh, H, ws.hh_.data(), G, false);
+      for (int b = 0; b < B; ++b) {
+        const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
+        lstmRow<T>(ws.gates_.data() + size_t(row) * ldg + size_t(k) * G,
+                   p > 0 ? ws.hh_.data() + size_t(b) * G : nullptr,
+                   p > 0 ? cin + size_t(b) * H : nullptr, cout + size_t(b) * H,
+                   ws.head_in_.data() + size_t(row) * F + size_t(k) * H, H);
+      }
+      if (p == n - 1) break;
+      T* hnext = st(ws.hin_, k, p + 1);
+      T* cnext = st(ws.cin_, k, p + 1);
+      if (nb == 0) {
+        for (int b = 0; b < B; ++b) {
+          const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
+          if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
+            std::fill_n(hnext + size_t(b) * H, H, T(0));
+            std::fill_n(cnext + size_t(b) * H, H, T(0));
+          } else {
+            std::memcpy(hnext + size_t(b) * H, ws.head_in_.data() + size_t(row) * F + size_t(k) * H,
+                        sizeof(T) * H);
+            std::memcpy(cnext + size_t(b) * H, cout + size_t(b) * H, sizeof(T) * H);
+          }
+        }
+        continue;
+      }
+      // binarized message: enc1 -> enc2 -> b(x) -> dec1 -> dec2
+      const size_t blk = (size_t(k) * n + p) * size_t(ws.max_batch_);
+      T* msg = ws.msg_.data() + blk * 2 * H;
+      T* e1 = ws.e1_.data() + blk * H;
+      T* e2 = ws.e2_.data() + blk * nb;
+      T* bits = ws.bits_.data() + blk * nb;
+      T* noise = ws.noise_.data() + blk * nb;
+      T* d1 = ws.d1_.data() + blk * H;
+      T* d2 = ws.cs_a_.data();
+      for (int b = 0; b < B; ++b) {
+        const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
+        std::memcpy(msg + size_t(b) * 2 * H, ws.head_in_.data() + size_t(row) * F + size_t(k) * H,
+                    sizeof(T) * H);
+        std::memcpy(msg + size_t(b) * 2 * H + H, cout + size_t(b) * H, sizeof(T) * H);
+      }
+      gemmNT<T>(B, H, 2 * H, msg, 2 * H, params + cd_[0][k], 2 * H, e1, H, false);
+      addBias<T>(B, H, e1, H, params + cd_[1][k]);
+      tanhRows<T>(B, H, e1, H);
+      gemmNT<T>(B, nb, H, e1, H, params + cd_[2][k], H, e2, nb, false);
+      addBias<T>(B, nb, e2, nb, params + cd_[3][k]);
+      tanhRows<T>(B, nb, e2, nb);
+      for (int b = 0; b < B; ++b)
+        for (int j = 0; j < nb; ++j) {
+          const size_t q = size_t(b) * nb + j;
+          if (args.reuse_noise) {
+            bits[q] = e2[q] + noise[q];
+          } else {
+            const double u = args.stochastic ? binarizeUniform(args.keys[b], k, p + 1, j) : 0.0;
+            bits[q] = binarize<T>(e2[q], u, args.stochastic);
+            noise[q] = bits[q] - e2[q];
+          }
+        }
+      gemmNT<T>(B, H, nb, bits, nb, params + cd_[4][k], nb, d1, H, false);
+      addBias<T>(B, H, d1, H, params + cd_[5][k]);
+      tanhRows<T>(B, H, d1, H);
+      gemmNT<T>(B, 2 * H, H, d1, H, params + cd_[6][k], H, d2, 2 * H, false);
+      addBias<T>(B, 2 * H, d2, 2 * H, params + cd_[7][k]);
+      for (int b = 0; b < B; ++b) {
+        if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
+          std::fill_n(hnext + size_t(b) * H, H, T(0));
+          std::fill_n(cnext + size_t(b) * H, H, T(0));
+        } else {
+          std::memcpy(hnext + size_t(b) * H, d2 + size_t(b) * 2 * H, sizeof(T) * H);
+          std::memcpy(cnext + size_t(b) * H, d2 + size_t(b) * 2 * H + H, sizeof(T) * H);
+        }
+      }
+    }
+  }
+}
+
+template <typename T>
+void Network<T>::commnetForward(const T* params, Workspace<T>& ws, int R) const {
+  const int n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn(), Z = E + H;
+  const int B = R / n;
+  const T inv = n > 1 ? T(1) / T(n - 1) : T(0);
+  for (int r = 0; r < spec_.commnet_rounds; ++r) {
+    const T* prev = r == 0 ? ws.head_in_.data() + memOffset() : ws.cout_r_.data() + size_t(r - 1) * R * H;
+    const int ldp = r == 0 ? F : H;
+    T* z = ws.cz_.data() + size_t(r) * R * Z;
+    for (int b = 0; b < B; ++b) {
+      // sum of the team's states, then mean of the others = (sum - own) / (n - 1)
+      ArrMap<T> sum(ws.row_scratch_.data(), H);
+      sum.setZero();
+      for (int i = 0; i < n; ++i) sum += CArrMap<T>(prev + size_t(b * n + i) * ldp, H);
+      for (int i = 0; i < n; ++i) {
+        const int row = b * n + i;
+        std::memcpy(z + size_t(row) * Z, ws.x_.data() + size_t(row) * E, sizeof(T) * E);
+        ArrMap<T>(z + size_t(row) * Z + E, H) = (sum - CArrMap<T>(prev + size_t(row) * ldp, H)) * inv;
+      }
+    }
+    T* out = ws.cout_r_.data() + size_t(r) * R * H;
+    gemmNT<T>(R, H, Z, z, Z, params + cn_w_[r], Z, out, H, false);
+    addBias<T>(R, H, out, H, params + cn_b_[r]);
+    tanhRows<T>(R, H, out, H);
+  }
+  const T* last = ws.cout_r_.data() + size_t(spec_.commnet_rounds - 1) * R * H;
+  for (int row = 0; row < R; ++row)
+    std::memcpy(ws.head_in_.data() + size_t(row) * F, last + size_t(row) * H, sizeof(T) * H);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Backward
+// ------------------------------------------------------------------------------------------------
+
+template <typename T>
+void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspace<T>& ws) const {
+  const int B = ws.batch_, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
+  const int G = 4 * H, cells = spec_.numCells(), ldg = cells * G, R = B * n, O = spec_.out;
+  if (B < 1) throw std::invalid_argument("Network::backward: no forward on this workspace");
+  if (!args.d_head || !args.grad)
+    throw std::invalid_argument("Network::backward: d_head and grad must be given");
+  T* grad = args.grad;
+
+  // --- head ---
+  gemmNN<T>(R, F, O, args.d_head, O, params + head_w_, F, ws.d_head_in_.data(), F, false);
+  gemmTN<T>(O, F, R, args.d_head, O, ws.head_in_.data(), F, grad + head_w_, F);
+  addColSum<T>(R, O, args.d_head, O, grad + head_b_);
+
+  if (spec_.variant == Variant::kCommnet) commnetBackward(params, ws, grad, R);
+  if (spec_.variant == Variant::kFcmnet) channelsBackward(params, ws, grad);
+
+  // --- self-memory cell ---
+  {
+    const int mo = spec_.memCell() * G, hoff = memOffset();
+    T* scratch = ws.row_scratch_.data();
+    T* dg = scratch + 2 * H;  // [4H]
+    for (int r = 0; r < R; ++r) {
+      T* a = ws.gates_.data() + size_t(r) * ldg + mo;
+      lstmBackRow<T>(a, ws.has_mem_c_ ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
+                     ws.mem_c1_.data() + size_t(r) * H,
+                     ws.d_head_in_.data() + size_t(r) * F + hoff,
+                     args.d_new_mem_h ? args.d_new_mem_h + size_t(r) * H : nullptr,
+                     args.d_new_mem_c ? args.d_new_mem_c + size_t(r) * H : nullptr, dg,
+                     args.d_mem_c ? args.d_mem_c + size_t(r) * H : nullptr, scratch, H);
+      std::memcpy(a, dg, sizeof(T) * G);
+    }
+    const T* whh = params + whh_ + size_t(spec_.memCell()) * G * H;
+    if (ws.has_mem_h_)
+      gemmTN<T>(G, H, R, ws.gates_.data() + mo, ldg, ws.mem_h0_.data(), H,
+                grad + whh_ + size_t(spec_.memCell()) * G * H, H);
+    if (args.d_mem_h)
+      gemmNN<T>(R, H, G, ws.gates_.data() + mo, ldg, whh, H, args.d_mem_h, H, false);
+  }
+
+  // --- W_ih of every cell, biases, encoder ---
+  gemmTN<T>(ldg, E, R, ws.gates_.data(), ldg, ws.x_.data(), E, grad + wih_, E);
+  addColSum<T>(R, ldg, ws.gates_.data(), ldg, grad + bih_);
+  {
+    // d b_hh == d b_ih: accumulate the same column sums
+    addColSum<T>(R, ldg, ws.gates_.data(), ldg, grad + bhh_);
+  }
+  gemmNN<T>(R, E, ldg, ws.gates_.data(), ldg, params + wih_, E, ws.dx_.data(), E,
+            spec_.variant == Variant::kCommnet);
+  // encoder: d pre = dx ⊙ (1 - x²)
+  for (int r = 0; r < R; ++r) {
+    ArrMap<T> d(ws.dx_.data() + size_t(r) * E, E);
+    CArrMap<T> x(ws.x_.data() + size_t(r) * E, E);
+    d = d * (T(1) - x * x);
+  }
+  gemmTN<T>(E, spec_.in_dim, R, ws.dx_.data(), E, ws.in_.data(), spec_.in_dim, grad + enc_w_,
+            spec_.in_dim);
+  addColSum<T>(R, E, ws.dx_.data(), E, grad + enc_b_);
+}
+
+template <typename T>
+void Network<T>::channelsBackward(const T* params, Workspace<T>& ws, T* grad) const {
+  const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
+  const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
+  auto st = [&](std::vector<T>& v, int k, int p) {
+    return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
+  };
+  T* scratch = ws.row_scratch_.data();
+  T* dh = ws.dh_.data();
+  T* dc = ws.dc_.data();
+  for (int k = 0; k < n; ++k) {
+    const T* whh = params + whh_ + size_t(k) * G * H;
+    for (int p = n - 1; p >= 0; --p) {
+      const bool last = p == n - 1;
+      for (int b = 0; b < B; ++b) {
+        const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
+        T* a = ws.gates_.data() + size_t(row) * ldg + size_t(k) * G;
+        T* dg = ws.dgate_.data() + size_t(b) * G;
+        lstmBackRow<T>(a, p > 0 ? st(ws.cin_, k, p) + size_t(b) * H : nullptr,
+                       st(ws.cout_, k, p) + size_t(b) * H,
+                       ws.d_head_in_.data() + size_t(row) * F + size_t(k) * H,
+                       last ? nullptr : dh + size_t(b) * H, last ? nullptr : dc + size_t(b) * H, dg,
+                       p > 0 ? dc + size_t(b) * H : nullptr, scratch, H);
+        std::memcpy(a, dg, sizeof(T) * G);
+      }
+      if (p == 0) break;
+      gemmTN<T>(G, H, B, ws.dgate_.data(), G, st(ws.hin_, k, p), H, grad + whh_ + size_t(k) * G * H,
+                H);
+      gemmNN<T>(B, H, G, ws.dgate_.data(), G, whh, H, dh, H, false);
+      for (int b = 0; b < B; ++b)
+        if (ws.lost_[(size_t(b) * n + k) * n + p]) {
+          std::fill_n(dh + size_t(b) * H, H, T(0));
+          std::fill_n(dc + size_t(b) * H, H, T(0));
+        }
+      if (nb == 0) continue;
+      // codec backward for the message from p-1 to p
+      const size_t blk = (size_t(k) * n + (p - 1)) * size_t(ws.max_batch_);
+      const T* msg = ws.msg_.data() + blk * 2 * H;
+      const T* e1 = ws.e1_.data() + blk * H;
+      const T* e2 = ws.e2_.data() + blk * nb;
+      const T* bits = ws.bits_.data() + blk * nb;
+      const T* d1 = ws.d1_.data() + blk * H;
+      T* dd2 = ws.cs_a_.data();  // [B][2H]
+      T* dd1 = ws.cs_b_.data();  // [B][H]
+      T* dbits = ws.cs_c_.data();  // [B][nb]
+      for (int b = 0; b < B; ++b) {
+        std::memcpy(dd2 + size_t(b) * 2 * H, dh + size_t(b) * H, sizeof(T) * H);
+        std::memcpy(dd2 + size_t(b) * 2 * H + H, dc + size_t(b) * H, sizeof(T) * H);
+      }
+      gemmTN<T>(2 * H, H, B, dd2, 2 * H, d1, H, grad + cd_[6][k], H);
+      addColSum<T>(B, 2 * H, dd2, 2 * H, grad + cd_[7][k]);
+      gemmNN<T>(B, H, 2 * H, dd2, 2 * H, params + cd_[6][k], H, dd1, H, false);
+      for (size_t q = 0; q < size_t(B) * H; ++q) dd1[q] *= T(1) - d1[q] * d1[q];
+      gemmTN<T>(H, nb, B, dd1, H, bits, nb, grad + cd_[4][k], nb);
+      addColSum<T>(B, H, dd1, H, grad + cd_[5][k]);
+      gemmNN<T>(B, nb, H, dd1, H, params + cd_[4][k], nb, dbits, nb, false);
+      // straight-through: d b / d x = 1
+      for (size_t q = 0; q < size_t(B) * nb; ++q) dbits[q] *= T(1) - e2[q] * e2[q];
+      gemmTN<T>(nb, H, B, dbits, nb, e1, H, grad + cd_[2][k], H);
+      addColSum<T>(B, nb, dbits, nb, grad + cd_[3][k]);
+      gemmNN<T>(B, H, nb, dbits, nb, params + cd_[2][k], H, dd1, H, false);
+      for (size_t q = 0; q < size_t(B) * H; ++q) dd1[q] *= T(1) - e1[q] * e1[q];
+      gemmTN<T>(H, 2 * H, B, dd1, H, msg, 2 * H, grad + cd_[0][k], 2 * H);
+      addColSum<T>(B, H, dd1, H, grad + cd_[1][k]);
+      gemmNN<T>(B, 2 * H, H, dd1, H, params + cd_[0][k], 2 * H, dd2, 2 * H, false);
+      for (int b = 0; b < B; ++b) {
+        std::memcpy(dh + size_t(b) * H, dd2 + size_t(b) * 2 * H, sizeof(T) * H);
+        std::memcpy(dc + size_t(b) * H, dd2 + size_t(b) * 2 * H + H, sizeof(T) * H);
+      }
+    }
+  }
+}
+
+template <typename T>
+void Network<T>::commnetBackward(const T* params, Workspace<T>& ws, T* grad, int R) const {
+  const int n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn(), Z = E + H;
+  const int B = R / n;
+  const T inv = n > 1 ? T(1) / T(n - 1) : T(0);
+  T* dz = ws.cdz_.data();
+  T* dzin = ws.cdzin_.data();
+  for (int row = 0; row < R; ++row)
+    std::memcpy(dz + size_t(row) * H, ws.d_head_in_.data() + size_t(row) * F, sizeof(T) * H);
+  std::fill(ws.dx_.begin(), ws.dx_.begin() + size_t(R) * E, T(0));
+  for (int r = spec_.commnet_rounds - 1; r >= 0; --r) {
+    const T* out = ws.cout_r_.data() + size_t(r) * R * H;
+    for (size_t q = 0; q < size_t(R) * H; ++q) dz[q] *= T(1) - out[q] * out[q];
+    const T* z = ws.cz_.data() + size_t(r) * R * Z;
+    gemmTN<T>(H, Z, R, dz, H, z, Z, grad + cn_w_[r], Z);
+    addColSum<T>(R, H, dz, H, grad + cn_b_[r]);
+    gemmNN<T>(R, Z, H, dz, H, params + cn_w_[r], Z, dzin, Z, false);
+    // dx += dzin[:, :E]; d prev_j = Σ_{i≠j} dcbar_i / (n-1)
+    T* dprev = ws.cdz2_.data();
+    for (int b = 0; b < B; ++b) {
+      ArrMap<T> sum(ws.row_scratch_.data(), H);
+      sum.setZero();
+      for (int i = 0; i < n; ++i) sum += CArrMap<T>(dzin + size_t(b * n + i) * Z + E, H);
+      for (int i = 0; i < n; ++i) {
+        const int row = b * n + i;
+        ArrMap<T>(ws.dx_.data() + size_t(row) * E, E) += CArrMap<T>(dzin + size_t(row) * Z, E);
+        ArrMap<T>(dprev + size_t(row) * H, H) = (sum - CArrMap<T>(dzin + size_t(row) * Z + E, H)) * inv;
+      }
+    }
+    std::memcpy(dz, dprev, sizeof(T) * size_t(R) * H);
+  }
+  // z^0 is the memory output: add into its head-input gradient
+  const int hoff = memOffset();
+  for (int row = 0; row < R; ++row)
+    ArrMap<T>(ws.d_head_in_.data() + size_t(row) * F + hoff, H) += CArrMap<T>(dz + size_t(row) * H, H);
+}
+
+// ------------------------------------------------------------------------------------------------
+// BatchRunner
+// ------------------------------------------------------------------------------------------------
+
+template <typename T>
+BatchRunner<T>::BatchRunner(const NetworkSpec& spec, int max_batch, int threads)
+    : net_(spec), threads_(threads) {
+  if (threads < 1 || threads > 64)
+    throw std::invalid_argument("BatchRunner: threads " + std::to_string(threads) +
+                                " outside [1, 64]");
+  const int per = (max_batch + threads - 1) / threads;
+  for (int t = 0; t < threads; ++t) {
+    ws_.emplace_back(new Workspace<T>(spec, std::max(1, per)));
+    if (threads > 1) grads_.emplace_back(net_.layout().size(), T(0));
+  }
+  begin_.resize(threads + 1);
+}
+
+template <typename T>
+void BatchRunner<T>::forward(const T* params, const ForwardArgs<T>& args) {
+  const int n = net_.spec().n, H = net_.spec().hidden, O = net_.spec().out;
+  const int I = net_.spec().in_dim;
+  batch_ = args.batch;
+  const int T_ = std::min(threads_, std::max(1, batch_));
+  for (int t = 0; t <= threads_; ++t) begin_[t] = t <= T_ ? int(int64_t(batch_) * t / T_) : batch_;
+  auto chunk = [&](int t) {
+    const int b0 = begin_[t], nb = begin_[t + 1] - b0;
+    if (nb <= 0) return;
+    ForwardArgs<T> a = args;
+    const size_t r0 = size_t(b0) * n;
+    a.batch = nb;
+    a.input = args.input + r0 * I;
+    if (args.mem_h) a.mem_h = args.mem_h + r0 * H;
+    if (args.mem_c) a.mem_c = args.mem_c + r0 * H;
+    if (args.keys) a.keys = args.keys + b0;
+    if (args.order) a.order = args.order + r0;
+    if (args.lost) a.lost = args.lost + r0 * n;
+    a.head = args.head + r0 * O;
+    if (args.new_mem_h) a.new_mem_h = args.new_mem_h + r0 * H;
+    if (args.new_mem_c) a.new_mem_c = args.new_mem_c + r0 * H;
+    net_.forward(params, a, *ws_[t]);
+  };
+  if (T_ == 1) {
+    chunk(0);
+    return;
+  }
+  std::vector<std::thread> pool;
+  std::exception_ptr err[64];
+  for (int t = 1; t < T_; ++t)
+    pool.emplace_back([&, t] {
+      try {
+        chunk(t);
+      } catch (...) {
+        err[t] = std::current_exception();
+      }
+    });
+  try {
+    chunk(0);
+  } catch (...) {
+    err[0] = std::current_exception();
+  }
+  for (auto& th : pool) th.join();
+  for (int t = 0; t < T_; ++t)
+    if (err[t]) std::rethrow_exception(err[t]);
+}
+
+template <typename T>
+void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
+  const int n = net_.spec().n, H = net_.spec().hidden, O = net_.spec().out;
+  const int T_ = std::min(threads_, std::max(1, batch_));
+  auto chunk = [&](int t) {
+    const int b0 = begin_[t], nb = begin_[t + 1] - b0;
+    if (nb <= 0) return;
+    BackwardArgs<T> a = args;
+    const size_t r0 = size_t(b0) * n;
+    a.d_head = args.d_head + r0 * O;
+    if (args.d_new_mem_h) a.d_new_mem_h = args.d_new_mem_h + r0 * H;
+    if (args.d_new_mem_c) a.d_new_mem_c = args.d_new_mem_c + r0 * H;
+    if (args.d_mem_h) a.d_mem_h = args.d_mem_h + r0 * H;
+    if (args.d_mem_c) a.d_mem_c = args.d_mem_c + r0 * H;
+    if (T_ > 1) {
+      std::fill(grads_[t].begin(), grads_[t].end(), T(0));
+      a.grad = grads_[t].data();
+    }
+    net_.backward(params, a, *ws_[t]);
+  };
+  if (T_ == 1) {
+    chunk(0);
+    return;
+  }
+  std::vector<std::thread> pool;
+  std::exception_ptr err[64];
+  for (int t = 1; t < T_; ++t)
+    pool.emplace_back([&, t] {
+      try {
+        chunk(t);
+      } catch (...) {
+        err[t] = std::current_exception();
+      }
+    });
+  try {
+    chunk(0);
+  } catch (...) {
+    err[0] = std::current_exception();
+  }
+  for (auto& th : pool) th.join();
+  for (int t = 0; t < T_; ++t)
+    if (err[t]) std::rethrow_exception(err[t]);
+  const size_t P = net_.layout().size();
+  for (int t = 0; t < T_; ++t) {
+    const T* g = grads_[t].data();
+    for (size_t i = 0; i < P; ++i) args.grad[i] += g[i];
+  }
+}
+
+template class Workspace<float>;
+template class Workspace<double>;
+template class Network<float>;
+template class Network<double>;
+template class BatchRunner<float>;
+template class BatchRunner<double>;
+
+}  // namespace fcmnet

@@ -1,0 +1,255 @@
+#include "fcmnet/core/robot_step.h"
+
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+#include "fcmnet/core/lstm_kernels.h"
+#include "fcmnet/core/policy.h"
+
+namespace fcmnet {
+
+using namespace kernels;
+
+ActorModel::ActorModel(const ModelConfig& config, Parameters<float> params)
+    : config_(config), spec_(actorSpec(config)), params_(std::move(params)), net_(spec_) {
+  if (params_.size() != net_.layout().size())
+    throw std::invalid_argument("ActorModel: parameters have " + std::to_string(params_.size()) +
+                                " values, the actor of this config needs " +
+                                std::to_string(net_.layout().size()));
+}
+
+void packBits(const float* pm1, int n, uint8_t* out) {
+  for (int i = 0; i < (n + 7) / 8; ++i) out[i] = 0;
+  for (int j = 0; j < n; ++j)
+    if (pm1[j] >= 0.f) out[j / 8] = static_cast<uint8_t>(out[j / 8] | (1u << (j % 8)));
+}
+
+void unpackBits(const uint8_t* in, int n, float* pm1_out) {
+  for (int j = 0; j < n; ++j) pm1_out[j] = (in[j / 8] >> (j % 8)) & 1u ? 1.f : -1.f;
+}
+
+namespace {
+size_t offsetOf(const ActorModel& m, const std::string& name) {
+  return m.network().layout().find(m.spec().prefix + "." + name).offset;
+}
+}  // namespace
+
+RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_(robot) {
+  const NetworkSpec& s = model.spec();
+  if (robot < 0 || robot >= s.n)
+    throw std::invalid_argument("RobotStep: robot " + std::to_string(robot) + " outside [0, " +
+                                std::to_string(s.n) + ")");
+  if (s.variant == Variant::kCommnet)
+    throw std::invalid_argument("RobotStep: variant commnet has no per-robot chain inference");
+  n_ = s.n;
+  H_ = s.hidden;
+  E_ = s.embed;
+  G_ = 4 * H_;
+  ldg_ = s.numCells() * G_;
+  order_.resize(n_);
+  chains_.resize(size_t(n_) * n_);
+  done_.assign(n_, 0);
+  mem_h_.assign(H_, 0.f);
+  mem_c_.assign(H_, 0.f);
+  new_c_.resize(H_);
+  x_.resize(E_);
+  gates_.resize(ldg_);
+  head_in_.resize(s.headIn());
+  hh_.resize(G_);
+  cout_.resize(H_);
+  hin_.resize(H_);
+  cin_.resize(H_);
+  msg_.resize(2 * H_);
+  e1_.resize(H_);
+  e2_.resize(std::max(1, s.bits));
+  d1_.resize(H_);
+  d2_.resize(2 * H_);
+}
+
+void RobotStep::resetMemory() {
+  std::fill(mem_h_.begin(), mem_h_.end(), 0.f);
+  std::fill(mem_c_.begin(), mem_c_.end(), 0.f);
+}
+
+void RobotStep::setMemory(const float* h, const float* c) {
+  std::memcpy(mem_h_.data(), h, sizeof(float) * H_);
+  std::memcpy(mem_c_.data(), c, sizeof(float) * H_);
+}
+
+void RobotStep::begin(const float* obs, const StepKey& key, bool stochastic) {
+  const NetworkSpec& s = model_.spec();
+  const float* P = model_.params().data();
+  key_ = key;
+  stochastic_ = stochastic;
+  gemmNT<float>(1, E_, s.in_dim, obs, s.in_dim, P + offsetOf(model_, "encoder.weight"), s.in_dim,
+                x_.data(), E_, false);
+  addBias<float>(1, E_, x_.data(), E_, P + offsetOf(model_, "encoder.bias"));
+  tanhRows<float>(1, E_, x_.data(), E_);
+  const std::string first = s.variant == Variant::kFcmnet ? "channel0" : "memory";
+  const float* bi = P + offsetOf(model_, first + ".bias_ih");
+  const float* bh = P + offsetOf(model_, first + ".bias_hh");
+  gemmNT<float>(1, ldg_, E_, x_.data(), E_, P + offsetOf(model_, first + ".weight_ih"), E_,
+                gates_.data(), ldg_, false);
+  for (int j = 0; j < ldg_; ++j) gates_[j] += bi[j] + bh[j];
+  // self-memory cell
+  const int mc = s.memCell();
+  const float* whh = P + offsetOf(model_, first + ".weight_hh") + size_t(mc) * G_ * H_;
+  float* a = gates_.data() + size_t(mc) * G_;
+  gemmNT<float>(1, G_, H_, mem_h_.data(), H_, whh, H_, a, G_, true);
+  const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;
+  lstmRow<float>(a, nullptr, mem_c_.data(), new_c_.data(), head_in_.data() + hoff, H_);
+  // chains
+  robotOrder(key, n_, s.random_order, order_.data());
+  for (int k = 0; k < s.numChannels(); ++k) channelChain(k, order_.data(), n_, &chains_[size_t(k) * n_]);
+  std::fill(done_.begin(), done_.end(), 0);
+  begun_ = true;
+}
+
+int RobotStep::position(int channel) const {
+  if (channel < 0 || channel >= model_.spec().numChannels())
+    throw std::invalid_argument("RobotStep: channel " + std::to_string(channel) + " outside [0, " +
+                                std::to_string(model_.spec().numChannels()) + ")");
+  if (!begun_) throw std::logic_error("RobotStep: begin() has not been called");
+  for (int p = 0; p < n_; ++p)
+    if (chains_[size_t(channel) * n_ + p] == robot_) return p;
+  return -1;
+}
+
+int RobotStep::predecessor(int channel) const {
+  const int p = position(channel);
+  return p == 0 ? -1 : chains_[size_t(channel) * n_ + p - 1];
+}
+
+int RobotStep::successor(int channel) const {
+  const int p = position(channel);
+  return p == n_ - 1 ? -1 : chains_[size_t(channel) * n_ + p + 1];
+}
+
+bool RobotStep::incomingLost(int channel) const {
+  const int p = position(channel);
+  return p > 0 && messageLost(key_, channel, p, model_.spec().loss_prob);
+}
+
+WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
+  const NetworkSpec& s = model_.spec();
+  const float* P = model_.params().data();
+  const int p = position(k);
+  if (done_[k]) throw std::logic_error("RobotStep: channel " + std::to_string(k) + " already ran");
+  if (p == 0 && in) throw std::invalid_argument("RobotStep: the first cell of a chain takes no message");
+  const int nb = s.bits;
+  const std::string ch = "channel" + std::to_string(k);
+  const float* hin = nullptr;
+  const float* cin = nullptr;
+  if (in) {
+    if (nb > 0) {
+      if (in->bits.size() != size_t((nb + 7) / 8) || !in->h.empty())
+        throw std::invalid_argument("RobotStep: binarized message on channel " + std::to_string(k) +
+                                    " must carry " + std::to_string((nb + 7) / 8) + " bytes");
+      unpackBits(in->bits.data(), nb, e2_.data());
+      gemmNT<float>(1, H_, nb, e2_.data(), nb, P + offsetOf(model_, ch + ".codec.dec1.weight"), nb,
+                    d1_.data(), H_, false);
+      addBias<float>(1, H_, d1_.data(), H_, P + offsetOf(model_, ch + ".codec.dec1.bias"));
+      tanhRows<float>(1, H_, d1_.data(), H_);
+      gemmNT<float>(1, 2 * H_, H_, d1_.data(), H_, P + offsetOf(model_, ch + ".codec.dec2.weight"),
+                    H_, d2_.data(), 2 * H_, false);
+      addBias<float>(1, 2 * H_, d2_.data(), 2 * H_, P + offsetOf(model_, ch + ".codec.dec2.bias"));
+      hin = d2_.data();
+      cin = d2_.data() + H_;
+    } else {
+      if (in->h.size() != size_t(H_) || in->c.size() != size_t(H_) || in->binary())
+        throw std::invalid_argument("RobotStep: message on channel " + std::to_string(k) +
+                                    " must carry h and c of " + std::to_string(H_) + " floats");
+      for (int j = 0; j < H_; ++j)
+        if (!std::isfinite(in->h[j]) || !std::isfinite(in->c[j]))
+          throw std::invalid_argument("RobotStep: non-finite message on channel " +
+                                      std::to_string(k));
+      hin = in->h.data();
+      cin = in->c.data();
+    }
+  }
+  float* a = gates_.data() + size_t(k) * G_;
+  float* hout = head_in_.data() + size_t(k) * H_;
+  if (hin) {
+    const float* whh = P + offsetOf(model_, "channel0.weight_hh") + size_t(k) * G_ * H_;
+    gemmNT<float>(1, G_, H_, hin, H_, whh, H_, hh_.data(), G_, false);
+    lstmRow<float>(a, hh_.data(), cin, cout_.data(), hout, H_);
+  } else if (p > 0) {
+    // lost message: the batched forward multiplies a zero state; the same as no state
+    std::fill(hh_.begin(), hh_.end(), 0.f);
+    std::fill(cin_.begin(), cin_.end(), 0.f);
+    lstmRow<float>(a, hh_.data(), cin_.data(), cout_.data(), hout, H_);
+  } else {
+    lstmRow<float>(a, nullptr, nullptr, cout_.data(), hout, H_);
+  }
+  done_[k] = 1;
+  WireMessage out;
+  if (p == n_ - 1) return out;
+  if (nb == 0) {
+    out.h.assign(hout, hout + H_);
+    out.c.assign(cout_.begin(), cout_.end());
+    return out;
+  }
+  std::memcpy(msg_.data(), hout, sizeof(float) * H_);
+  std::memcpy(msg_.data() + H_, cout_.data(), sizeof(float) * H_);
+  gemmNT<float>(1, H_, 2 * H_, msg_.data(), 2 * H_, P + offsetOf(model_, ch + ".codec.enc1.weight"),
+                2 * H_, e1_.data(), H_, false);
+  addBias<float>(1, H_, e1_.data(), H_, P + offsetOf(model_, ch + ".codec.enc1.bias"));
+  tanhRows<float>(1, H_, e1_.data(), H_);
+  gemmNT<float>(1, nb, H_, e1_.data(), H_, P + offsetOf(model_, ch + ".codec.enc2.weight"), H_,
+                e2_.data(), nb, false);
+  addBias<float>(1, nb, e2_.data(), nb, P + offsetOf(model_, ch + ".codec.enc2.bias"));
+  tanhRows<float>(1, nb, e2_.data(), nb);
+  for (int j = 0; j < nb; ++j) {
+    const double u = stochastic_ ? binarizeUniform(key_, k, p + 1, j) : 0.0;
+    e2_[j] = binarize<float>(e2_[j], u, stochastic_);
+  }
+  out.bits.resize((nb + 7) / 8);
+  packBits(e2_.data(), nb, out.bits.data());
+  return out;
+}
+
+RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
+  const NetworkSpec& s = model_.spec();
+  if (!begun_) throw std::logic_error("RobotStep: finish() before begin()");
+  for (int k = 0; k < s.numChannels(); ++k)
+    if (!done_[k])
+      throw std::logic_error("RobotStep: channel " + std::to_string(k) + " has not run");
+  const float* P = model_.params().data();
+  const int F = s.headIn();
+  Result r;
+  r.logits.resize(s.out);
+  gemmNT<float>(1, s.out, F, head_in_.data(), F, P + offsetOf(model_, "head.weight"), F,
+                r.logits.data(), s.out, false);
+  addBias<float>(1, s.out, r.logits.data(), s.out, P + offsetOf(model_, "head.bias"));
+  r.action = greedy ? argmaxAction(r.logits.data(), s.out)
+                    : sampleAction(r.logits.data(), s.out, uniform);
+  const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;
+  std::memcpy(mem_h_.data(), head_in_.data() + hoff, sizeof(float) * H_);
+  mem_c_ = new_c_;
+  begun_ = false;
+  return r;
+}
+
+TeamForward::TeamForward(const ActorModel& model) : model_(model), ws_(model.spec(), 1) {}
+
+void TeamForward::run(const float* obs, const float* mem_h, const float* mem_c,
+                      const StepKey& key, bool stochastic, bool apply_loss, float* logits,
+                      float* new_mem_h, float* new_mem_c, const int* order, const uint8_t* lost) {
+  ForwardArgs<float> a;
+  a.batch = 1;
+  a.input = obs;
+  a.mem_h = mem_h;
+  a.mem_c = mem_c;
+  a.keys = &key;
+  a.order = order;
+  a.lost = lost;
+  a.stochastic = stochastic;
+  a.apply_loss = apply_loss;
+  a.head = logits;
+  a.new_mem_h = new_mem_h;
+  a.new_mem_c = new_mem_c;
+  model_.network().forward(model_.params().data(), a, ws_);
+}
+
+}  // namespace fcmnet

@@ -1,0 +1,323 @@
+#include "fcmnet/core/weights_file.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "fcmnet/core/io.h"
+#include "fcmnet/core/network.h"
+
+#if !defined(__BYTE_ORDER__) || __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "weight files are little-endian; this code assumes a little-endian host"
+#endif
+
+namespace fcmnet {
+
+using nlohmann::json;
+
+namespace {
+
+[[noreturn]] void fail(const std::string& what) { throw WeightsError("weights: " + what); }
+
+std::string hex8(uint32_t v) {
+  char buf[9];
+  std::snprintf(buf, sizeof buf, "%08x", v);
+  return buf;
+}
+
+std::string numStr(double v) {
+  std::ostringstream os;
+  os.precision(17);
+  os << v;
+  return os.str();
+}
+
+/// JSON nesting depth outside strings (guards the recursive parser against deep nesting).
+int maxDepth(const char* p, size_t n) {
+  int depth = 0, best = 0;
+  bool in_str = false;
+  for (size_t i = 0; i < n; ++i) {
+    const char ch = p[i];
+    if (in_str) {
+      if (ch == '\\')
+        ++i;
+      else if (ch == '"')
+        in_str = false;
+    } else if (ch == '"') {
+      in_str = true;
+    } else if (ch == '{' || ch == '[') {
+      best = std::max(best, ++depth);
+    } else if (ch == '}' || ch == ']') {
+      --depth;
+    }
+  }
+  return best;
+}
+
+const std::string& metaStr(const json& meta, const char* key) {
+  auto it = meta.find(key);
+  if (it == meta.end()) fail(std::string("metadata is missing '") + key + "'");
+  if (!it->is_string()) fail(std::string("metadata '") + key + "' must be a string");
+  return it->get_ref<const std::string&>();
+}
+
+int metaInt(const json& meta, const char* key) {
+  const std::string& s = metaStr(meta, key);
+  errno = 0;
+  char* end = nullptr;
+  const long v = std::strtol(s.c_str(), &end, 10);
+  if (s.empty() || *end != '\0' || errno == ERANGE || v < -1000000000L || v > 1000000000L)
+    fail(std::string("metadata '") + key + "' = '" + s + "' is not an integer");
+  return static_cast<int>(v);
+}
+
+double metaReal(const json& meta, const char* key) {
+  const std::string& s = metaStr(meta, key);
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (s.empty() || *end != '\0' || !std::isfinite(v))
+    fail(std::string("metadata '") + key + "' = '" + s + "' is not a finite number");
+  return v;
+}
+
+void compareConfig(const ModelConfig& got, const ModelConfig& want) {
+  auto mism = [](const char* field, const std::string& g, const std::string& w) {
+    fail(std::string("metadata ") + field + " is " + g + ", expected " + w);
+  };
+  if (got.variant != want.variant) mism("variant", got.variant, want.variant);
+  if (got.num_agents != want.num_agents)
+    mism("num_agents", std::to_string(got.num_agents), std::to_string(want.num_agents));
+  if (got.hidden != want.hidden)
+    mism("hidden", std::to_string(got.hidden), std::to_string(want.hidden));
+  if (got.actor_embed != want.actor_embed)
+    mism("actor_embed", std::to_string(got.actor_embed), std::to_string(want.actor_embed));
+  if (got.critic_embed != want.critic_embed)
+    mism("critic_embed", std::to_string(got.critic_embed), std::to_string(want.critic_embed));
+  if (got.num_actions != want.num_actions)
+    mism("num_actions", std::to_string(got.num_actions), std::to_string(want.num_actions));
+  if (got.bits != want.bits) mism("bits", std::to_string(got.bits), std::to_string(want.bits));
+  if (got.order != want.order) mism("order", got.order, want.order);
+  if (got.loss_prob != want.loss_prob)
+    mism("loss_prob", numStr(got.loss_prob), numStr(want.loss_prob));
+  if (got.commnet_rounds != want.commnet_rounds)
+    mism("commnet_rounds", std::to_string(got.commnet_rounds),
+         std::to_string(want.commnet_rounds));
+}
+
+}  // namespace
+
+std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor,
+                               const Parameters<float>& critic) {
+  config.validate();
+  const ParameterLayout la = actorSpec(config).layout(), lc = criticSpec(config).layout();
+  if (actor.size() != la.size() || critic.size() != lc.size())
+    throw std::invalid_argument("saveWeights: parameters do not match the config (actor " +
+                                std::to_string(actor.size()) + " vs " + std::to_string(la.size()) +
+                                ", critic " + std::to_string(critic.size()) + " vs " +
+                                std::to_string(lc.size()) + ")");
+  for (const Parameters<float>* p : {&actor, &critic})
+    for (size_t i = 0; i < p->size(); ++i)
+      if (!std::isfinite(p->data()[i]))
+        throw std::invalid_argument("saveWeights: non-finite parameter at flat index " +
+                                    std::to_string(i));
+  const size_t data_bytes = (actor.size() + critic.size()) * sizeof(float);
+  std::string data(data_bytes, '\0');
+  std::memcpy(&data[0], actor.data(), actor.size() * sizeof(float));
+  std::memcpy(&data[0] + actor.size() * sizeof(float), critic.data(),
+              critic.size() * sizeof(float));
+
+  json header = json::object();
+  json meta = json::object();
+  meta["format"] = kWeightsFormat;
+  meta["version"] = std::to_string(kWeightsVersion);
+  meta["variant"] = config.variant;
+  meta["num_agents"] = std::to_string(config.num_agents);
+  meta["obs_dim"] = std::to_string(config.obsDim());
+  meta["state_dim"] = std::to_string(config.stateDim());
+  meta["hidden"] = std::to_string(config.hidden);
+  meta["actor_embed"] = std::to_string(config.actor_embed);
+  meta["critic_embed"] = std::to_string(config.critic_embed);
+  meta["num_actions"] = std::to_string(config.num_actions);
+  meta["bits"] = std::to_string(config.bits);
+  meta["order"] = config.order;
+  meta["loss_prob"] = numStr(config.loss_prob);
+  meta["commnet_rounds"] = std::to_string(config.commnet_rounds);
+  meta["crc32"] = hex8(crc32(data.data(), data.size()));
+  header["__metadata__"] = meta;
+  size_t base = 0;
+  for (const ParameterLayout* l : {&la, &lc}) {
+    for (const TensorInfo& t : l->tensors()) {
+      json e = json::object();
+      e["dtype"] = "F32";
+      e["shape"] = t.shape;
+      e["data_offsets"] = {(base + t.offset) * sizeof(float),
+                           (base + t.offset + t.size) * sizeof(float)};
+      header[t.name] = e;
+    }
+    base += l->size();
+  }
+  std::string h = header.dump();
+  while ((8 + h.size()) % 8 != 0) h.push_back(' ');  // data 8-byte aligned (safetensors habit)
+  std::string out(8, '\0');
+  const uint64_t n = h.size();
+  for (int i = 0; i < 8; ++i) out[i] = static_cast<char>((n >> (8 * i)) & 0xff);
+  out += h;
+  out += data;
+  return out;
+}
+
+void saveWeights(const std::string& path, const ModelConfig& config,
+                 const Parameters<float>& actor, const Parameters<float>& critic) {
+  writeFileAtomic(path, saveWeightsToBytes(config, actor, critic));
+}
+
+WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConfig* expected) {
+  const char* p = static_cast<const char*>(bytes);
+  if (size < 8)
+    fail("file has " + std::to_string(size) + " bytes, too short for the 8-byte header length");
+  uint64_t n = 0;
+  for (int i = 0; i < 8; ++i) n |= uint64_t(static_cast<unsigned char>(p[i])) << (8 * i);
+  if (n < 2 || n > size - 8 || n > kMaxHeaderBytes)
+    fail("header length " + std::to_string(n) + " out of bounds (file has " +
+         std::to_string(size) + " bytes, header limit " + std::to_string(kMaxHeaderBytes) + ")");
+  const char* hp = p + 8;
+  if (maxDepth(hp, n) > 8) fail("header JSON is nested too deeply");
+  const json header = json::parse(hp, hp + n, nullptr, false);
+  if (header.is_discarded()) fail("header is not valid JSON");
+  if (!header.is_object()) fail("header JSON is not an object");
+  auto mit = header.find("__metadata__");
+  if (mit == header.end() || !mit->is_object()) fail("header has no __metadata__ object");
+  const json& meta = *mit;
+  if (metaStr(meta, "format") != kWeightsFormat)
+    fail("metadata format is '" + metaStr(meta, "format") + "', expected '" + kWeightsFormat + "'");
+  if (metaInt(meta, "version") != kWeightsVersion)
+    fail("metadata version " + metaStr(meta, "version") + " is not supported (expected " +
+         std::to_string(kWeightsVersion) + ")");
+  WeightsFile wf;
+  ModelConfig& c = wf.config;
+  c.variant = metaStr(meta, "variant");
+  c.num_agents = metaInt(meta, "num_agents");
+  c.hidden = metaInt(meta, "hidden");
+  c.actor_embed = metaInt(meta, "actor_embed");
+  c.critic_embed = metaInt(meta, "critic_embed");
+  c.num_actions = metaInt(meta, "num_actions");
+  c.bits = metaInt(meta, "bits");
+  c.order = metaStr(meta, "order");
+  c.loss_prob = metaReal(meta, "loss_prob");
+  c.commnet_rounds = metaInt(meta, "commnet_rounds");
+  try {
+    c.validate();
+  } catch (const std::invalid_argument& e) {
+    fail(std::string("metadata: ") + e.what());
+  }
+  if (metaInt(meta, "obs_dim") != c.obsDim())
+    fail("metadata obs_dim " + metaStr(meta, "obs_dim") + " does not match num_agents " +
+         std::to_string(c.num_agents) + " (expected " + std::to_string(c.obsDim()) + ")");
+  if (metaInt(meta, "state_dim") != c.stateDim())
+    fail("metadata state_dim " + metaStr(meta, "state_dim") + " does not match num_agents " +
+         std::to_string(c.num_agents) + " (expected " + std::to_string(c.stateDim()) + ")");
+  if (expected) compareConfig(c, *expected);
+  const std::string& crc_s = metaStr(meta, "crc32");
+  if (crc_s.size() != 8 || crc_s.find_first_not_of("0123456789abcdef") != std::string::npos)
+    fail("metadata crc32 '" + crc_s + "' is not 8 lowercase hex digits");
+  const uint32_t crc_file = static_cast<uint32_t>(std::strtoul(crc_s.c_str(), nullptr, 16));
+  for (auto it = meta.begin(); it != meta.end(); ++it)
+    if (!it->is_string()) fail("metadata '" + it.key() + "' must be a string");
+
+  const ParameterLayout la = actorSpec(c).layout(), lc = criticSpec(c).layout();
+  wf.actor = Parameters<float>(la);
+  wf.critic = Parameters<float>(lc);
+  const size_t data_size = size - 8 - n;
+  const char* data = hp + n;
+  struct Range {
+    uint64_t begin, end;
+    const TensorInfo* t;
+    float* dst;
+  };
+  std::vector<Range> ranges;
+  for (auto it = header.begin(); it != header.end(); ++it) {
+    if (it.key() == "__metadata__") continue;
+    const TensorInfo* t = la.tryFind(it.key());
+    Parameters<float>* dst = &wf.actor;
+    if (!t) {
+      t = lc.tryFind(it.key());
+      dst = &wf.critic;
+    }
+    if (!t) fail("unexpected tensor '" + it.key() + "' for this config");
+    const json& e = *it;
+    if (!e.is_object()) fail("tensor '" + t->name + "': entry is not an object");
+    auto dt = e.find("dtype");
+    if (dt == e.end() || !dt->is_string() || dt->get_ref<const std::string&>() != "F32")
+      fail("tensor '" + t->name + "': dtype must be \"F32\"");
+    auto sh = e.find("shape");
+    if (sh == e.end() || !sh->is_array()) fail("tensor '" + t->name + "': shape missing");
+    bool ok = sh->size() == t->shape.size();
+    for (size_t i = 0; ok && i < t->shape.size(); ++i)
+      ok = (*sh)[i].is_number_unsigned() && (*sh)[i].get<uint64_t>() == uint64_t(t->shape[i]);
+    if (!ok) {
+      std::string want = "[";
+      for (size_t i = 0; i < t->shape.size(); ++i) want += (i ? "," : "") + std::to_string(t->shape[i]);
+      fail("tensor '" + t->name + "': shape " + sh->dump() + ", expected " + want + "]");
+    }
+    auto off = e.find("data_offsets");
+    if (off == e.end() || !off->is_array() || off->size() != 2 || !(*off)[0].is_number_unsigned() ||
+        !(*off)[1].is_number_unsigned())
+      fail("tensor '" + t->name + "': data_offsets must be two unsigned integers");
+    const uint64_t b = (*off)[0].get<uint64_t>(), en = (*off)[1].get<uint64_t>();
+    if (b > en || en > data_size)
+      fail("tensor '" + t->name + "': data_offsets [" + std::to_string(b) + ", " +
+           std::to_string(en) + "] outside the data section of " + std::to_string(data_size) +
+           " bytes");
+    if (en - b != uint64_t(t->size) * sizeof(float))
+      fail("tensor '" + t->name + "': " + std::to_string(en - b) + " bytes, expected " +
+           std::to_string(t->size * sizeof(float)));
+    ranges.push_back({b, en, t, dst->data() + t->offset});
+  }
+  for (const ParameterLayout* l : {&la, &lc})
+    for (const TensorInfo& t : l->tensors())
+      if (!header.contains(t.name)) fail("missing tensor '" + t.name + "'");
+  std::sort(ranges.begin(), ranges.end(),
+            [](const Range& a, const Range& b) { return a.begin < b.begin; });
+  uint64_t pos = 0;
+  for (const Range& r : ranges) {
+    if (r.begin != pos)
+      fail("tensor '" + r.t->name + "' starts at byte " + std::to_string(r.begin) + ", expected " +
+           std::to_string(pos) + " (tensors must tile the data section without gaps or overlap)");
+    pos = r.end;
+  }
+  if (pos != data_size)
+    fail("data section has " + std::to_string(data_size) + " bytes, the tensors cover " +
+         std::to_string(pos));
+  const uint32_t crc_data = crc32(data, data_size);
+  if (crc_data != crc_file)
+    fail("CRC-32 mismatch: metadata says " + crc_s + ", data has " + hex8(crc_data) +
+         " (corrupted or truncated data)");
+  for (const Range& r : ranges) {
+    std::memcpy(r.dst, data + r.begin, r.end - r.begin);
+    for (size_t i = 0; i < r.t->size; ++i)
+      if (!std::isfinite(r.dst[i]))
+        fail("tensor '" + r.t->name + "' holds a non-finite value at index " + std::to_string(i));
+  }
+  return wf;
+}
+
+WeightsFile loadWeights(const std::string& path, const ModelConfig* expected) {
+  std::string bytes;
+  try {
+    bytes = readFile(path, size_t(1) << 31);
+  } catch (const std::exception& e) {
+    throw WeightsError(std::string("weights: ") + e.what());
+  }
+  try {
+    return loadWeightsFromBytes(bytes, expected);
+  } catch (const WeightsError& e) {
+    throw WeightsError(path + ": " + e.what());
+  }
+}
+
+}  // namespace fcmnet

@@ -1,0 +1,248 @@
+// Double-precision central finite-difference checks of the hand-written backward passes.
+#include <gtest/gtest.h>
+
+#include <functional>
+
+#include "fcmnet/core/lstm_kernels.h"
+#include "fcmnet/core/network.h"
+#include "fcmnet/core/policy.h"
+#include "nn_test_util.h"
+
+namespace fcmnet {
+namespace {
+
+using test::fillUniform;
+using test::relErr;
+
+constexpr double kEps = 1e-5;
+constexpr double kTol = 1e-6;
+
+/// Central difference of f at x[i].
+double numGrad(const std::function<double()>& f, double* x) {
+  const double old = *x;
+  *x = old + kEps;
+  const double fp = f();
+  *x = old - kEps;
+  const double fm = f();
+  *x = old;
+  return (fp - fm) / (2 * kEps);
+}
+
+struct Case {
+  ModelConfig config;
+  bool critic = false;
+  bool random_keys = false;
+  bool apply_loss = false;
+  bool stochastic = false;
+  bool with_memory = true;
+};
+
+/// Checks d L/d params and d L/d (initial memory) for L = <wy, head> + <wh, h'> + <wc, c'>.
+void checkNetwork(const Case& cs, int batch = 2) {
+  const NetworkSpec spec = cs.critic ? criticSpec(cs.config) : actorSpec(cs.config);
+  Network<double> net(spec);
+  Workspace<double> ws(spec, batch);
+  Parameters<double> params(net.layout());
+  fillUniform(params.data(), params.size(), 11, -0.6, 0.6);
+  const int n = spec.n, R = batch * n, H = spec.hidden, O = spec.out;
+  std::vector<double> in(size_t(R) * spec.in_dim), mh(size_t(R) * H), mc(size_t(R) * H);
+  fillUniform(in.data(), in.size(), 12);
+  fillUniform(mh.data(), mh.size(), 13, -0.5, 0.5);
+  fillUniform(mc.data(), mc.size(), 14, -0.5, 0.5);
+  std::vector<double> wy(size_t(R) * O), wh(size_t(R) * H), wc(size_t(R) * H);
+  fillUniform(wy.data(), wy.size(), 15);
+  fillUniform(wh.data(), wh.size(), 16);
+  fillUniform(wc.data(), wc.size(), 17);
+  std::vector<StepKey> keys(batch);
+  for (int b = 0; b < batch; ++b) keys[b] = {7, uint64_t(100 + b), uint64_t(3 * b + 1)};
+  std::vector<double> head(size_t(R) * O), nh(size_t(R) * H), nc(size_t(R) * H);
+
+  ForwardArgs<double> fa;
+  fa.batch = batch;
+  fa.input = in.data();
+  fa.mem_h = cs.with_memory ? mh.data() : nullptr;
+  fa.mem_c = cs.with_memory ? mc.data() : nullptr;
+  fa.keys = keys.data();
+  fa.apply_loss = cs.apply_loss;
+  fa.stochastic = cs.stochastic;
+  fa.head = head.data();
+  fa.new_mem_h = nh.data();
+  fa.new_mem_c = nc.data();
+  auto loss = [&]() {
+    net.forward(params.data(), fa, ws);
+    double l = 0;
+    for (size_t i = 0; i < head.size(); ++i) l += wy[i] * head[i];
+    for (size_t i = 0; i < nh.size(); ++i) l += wh[i] * nh[i] + wc[i] * nc[i];
+    return l;
+  };
+  loss();  // the reference forward: records the binarization noise
+  if (cs.apply_loss) {
+    int lost = 0;
+    for (int b = 0; b < batch; ++b)
+      for (int q = 0; q < n * n; ++q) lost += ws.lost(b)[q];
+    EXPECT_GT(lost, 0) << "the loss case should drop some messages";
+  }
+  std::vector<double> grad(params.size(), 0.0), dmh(mh.size()), dmc(mc.size());
+  BackwardArgs<double> ba;
+  ba.d_head = wy.data();
+  ba.d_new_mem_h = wh.data();
+  ba.d_new_mem_c = wc.data();
+  ba.grad = grad.data();
+  ba.d_mem_h = dmh.data();
+  ba.d_mem_c = dmc.data();
+  net.backward(params.data(), ba, ws);
+  fa.reuse_noise = true;  // b(x) = x + fixed ε: the straight-through gradient is exact
+
+  double worst = 0;
+  std::string worst_name;
+  for (const TensorInfo& t : params.tensors()) {
+    for (size_t i = 0; i < t.size; ++i) {
+      const double g = numGrad(loss, params.data() + t.offset + i);
+      const double e = relErr(grad[t.offset + i], g);
+      if (e > worst) {
+        worst = e;
+        worst_name = t.name + "[" + std::to_string(i) + "]";
+      }
+    }
+  }
+  EXPECT_LT(worst, kTol) << "worst parameter gradient " << worst_name;
+  if (cs.with_memory) {
+    double wm = 0;
+    for (size_t i = 0; i < mh.size(); ++i) {
+      wm = std::max(wm, relErr(dmh[i], numGrad(loss, mh.data() + i)));
+      wm = std::max(wm, relErr(dmc[i], numGrad(loss, mc.data() + i)));
+    }
+    EXPECT_LT(wm, kTol) << "self-memory input gradient";
+  }
+  // every parameter tensor of the network must receive some gradient (nothing disconnected)
+  for (const TensorInfo& t : params.tensors()) {
+    // provably unused: W_hh of the memory without initial memory, of channels with n = 1
+    if (!cs.with_memory && t.name == spec.prefix + ".memory.weight_hh") continue;
+    if (n == 1 && t.name.find(".channel0.weight_hh") != std::string::npos) continue;
+    double s = 0;
+    for (size_t i = 0; i < t.size; ++i) s += std::abs(grad[t.offset + i]);
+    EXPECT_GT(s, 0.0) << t.name << " gets no gradient";
+  }
+}
+
+TEST(NnGradients, DenseLayer) {
+  const int m = 3, k = 4, nout = 5;
+  std::vector<double> x(m * k), w(nout * k), b(nout), y(m * nout), wy(m * nout);
+  fillUniform(x.data(), x.size(), 1);
+  fillUniform(w.data(), w.size(), 2);
+  fillUniform(b.data(), b.size(), 3);
+  fillUniform(wy.data(), wy.size(), 4);
+  auto loss = [&]() {
+    kernels::gemmNT<double>(m, nout, k, x.data(), k, w.data(), k, y.data(), nout, false);
+    kernels::addBias<double>(m, nout, y.data(), nout, b.data());
+    kernels::tanhRows<double>(m, nout, y.data(), nout);
+    double l = 0;
+    for (size_t i = 0; i < y.size(); ++i) l += wy[i] * y[i];
+    return l;
+  };
+  loss();
+  std::vector<double> dpre(m * nout), dw(nout * k, 0.0), db(nout, 0.0), dx(m * k);
+  for (size_t i = 0; i < y.size(); ++i) dpre[i] = wy[i] * (1 - y[i] * y[i]);
+  kernels::gemmTN<double>(nout, k, m, dpre.data(), nout, x.data(), k, dw.data(), k);
+  kernels::addColSum<double>(m, nout, dpre.data(), nout, db.data());
+  kernels::gemmNN<double>(m, k, nout, dpre.data(), nout, w.data(), k, dx.data(), k, false);
+  for (size_t i = 0; i < w.size(); ++i) EXPECT_LT(relErr(dw[i], numGrad(loss, &w[i])), kTol);
+  for (size_t i = 0; i < b.size(); ++i) EXPECT_LT(relErr(db[i], numGrad(loss, &b[i])), kTol);
+  for (size_t i = 0; i < x.size(); ++i) EXPECT_LT(relErr(dx[i], numGrad(loss, &x[i])), kTol);
+}
+
+TEST(NnGradients, LstmCell) {
+  const int H = 5;
+  std::vector<double> pre(4 * H), cin(H), a(4 * H), c(H), h(H), wh(H), wc(H);
+  fillUniform(pre.data(), pre.size(), 21, -2, 2);
+  fillUniform(cin.data(), cin.size(), 22);
+  fillUniform(wh.data(), wh.size(), 23);
+  fillUniform(wc.data(), wc.size(), 24);
+  auto loss = [&]() {
+    a = pre;
+    kernels::lstmRow<double>(a.data(), nullptr, cin.data(), c.data(), h.data(), H);
+    double l = 0;
+    for (int j = 0; j < H; ++j) l += wh[j] * h[j] + wc[j] * c[j];
+    return l;
+  };
+  loss();
+  std::vector<double> dg(4 * H), dcin(H), scratch(2 * H);
+  kernels::lstmBackRow<double>(a.data(), cin.data(), c.data(), wh.data(), nullptr, wc.data(),
+                               dg.data(), dcin.data(), scratch.data(), H);
+  for (int j = 0; j < 4 * H; ++j) EXPECT_LT(relErr(dg[j], numGrad(loss, &pre[j])), kTol) << j;
+  for (int j = 0; j < H; ++j) EXPECT_LT(relErr(dcin[j], numGrad(loss, &cin[j])), kTol) << j;
+}
+
+TEST(NnGradients, PolicyLogProbAndEntropy) {
+  std::vector<double> z = {0.3, -1.2, 2.0, 0.1, -0.4};
+  for (int a = 0; a < 5; ++a) {
+    std::vector<double> d(5, 0.0);
+    logProbGrad(z.data(), 5, a, 1.0, d.data());
+    for (int j = 0; j < 5; ++j)
+      EXPECT_LT(relErr(d[j], numGrad([&] { return logProb(z.data(), 5, a); }, &z[j])), kTol);
+  }
+  std::vector<double> d(5, 0.0);
+  entropyGrad(z.data(), 5, 1.0, d.data());
+  for (int j = 0; j < 5; ++j)
+    EXPECT_LT(relErr(d[j], numGrad([&] { return entropy(z.data(), 5); }, &z[j])), kTol);
+  std::vector<double> ls(5);
+  logSoftmax(z.data(), 5, ls.data());
+  double s = 0;
+  for (double v : ls) s += std::exp(v);
+  EXPECT_NEAR(s, 1.0, 1e-12);
+  EXPECT_EQ(argmaxAction(z.data(), 5), 2);
+  EXPECT_EQ(sampleAction(z.data(), 5, 0.0), 0);
+  EXPECT_EQ(sampleAction(z.data(), 5, 0.999999), 4);
+}
+
+TEST(NnGradients, FcmnetActorFixedOrder) { checkNetwork({test::smallConfig()}); }
+
+TEST(NnGradients, FcmnetCritic) {
+  Case c{test::smallConfig()};
+  c.critic = true;
+  checkNetwork(c);
+}
+
+TEST(NnGradients, FcmnetZeroInitialMemory) {
+  Case c{test::smallConfig()};
+  c.with_memory = false;
+  checkNetwork(c);
+}
+
+TEST(NnGradients, FcmnetRandomOrder) {
+  Case c{test::smallConfig("fcmnet", 4)};
+  c.config.order = "random";
+  checkNetwork(c, 3);
+}
+
+TEST(NnGradients, FcmnetMessageLoss) {
+  Case c{test::smallConfig("fcmnet", 4)};
+  c.config.loss_prob = 0.3;
+  c.apply_loss = true;
+  checkNetwork(c, 3);
+}
+
+TEST(NnGradients, FcmnetBinarizedStraightThrough) {
+  Case c{test::smallConfig()};
+  c.config.bits = 3;
+  c.stochastic = true;
+  c.config.loss_prob = 0.2;
+  c.apply_loss = true;
+  checkNetwork(c, 3);
+}
+
+TEST(NnGradients, Nocomm) { checkNetwork({test::smallConfig("nocomm")}); }
+
+TEST(NnGradients, Commnet) {
+  Case c{test::smallConfig("commnet")};
+  c.config.commnet_rounds = 2;
+  checkNetwork(c);
+  c.critic = true;
+  checkNetwork(c);
+}
+
+TEST(NnGradients, SingleRobot) { checkNetwork({test::smallConfig("fcmnet", 1)}); }
+
+}  // namespace
+}  // namespace fcmnet
+FCMNET_GTEST_MAIN

@@ -1,0 +1,388 @@
+// Per-robot step-wise inference against the batched forward; the information-flow property of the
+// channels; determinism and threading of the batched forward/backward.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/policy.h"
+#include "fcmnet/core/robot_step.h"
+#include "nn_test_util.h"
+
+namespace fcmnet {
+namespace {
+
+using test::fillUniform;
+
+ActorModel makeActor(const ModelConfig& c, uint64_t seed) {
+  Parameters<float> p(actorSpec(c).layout());
+  initParameters(actorSpec(c), p, seed);
+  // larger weights than the init so that every path matters numerically
+  for (size_t i = 0; i < p.size(); ++i) p.data()[i] += 0.1f * std::sin(float(i) * 0.37f);
+  return ActorModel(c, std::move(p));
+}
+
+TEST(NnStepKey, ChainsAndOrders) {
+  int chain[5];
+  channelChain(0, std::vector<int>{0, 1, 2, 3, 4}, chain);
+  EXPECT_EQ(std::vector<int>(chain, chain + 5), (std::vector<int>{1, 2, 3, 4, 0}));
+  channelChain(4, std::vector<int>{0, 1, 2, 3, 4}, chain);
+  EXPECT_EQ(std::vector<int>(chain, chain + 5), (std::vector<int>{0, 1, 2, 3, 4}));
+  channelChain(2, std::vector<int>{3, 2, 0, 4, 1}, chain);
+  EXPECT_EQ(std::vector<int>(chain, chain + 5), (std::vector<int>{3, 0, 4, 1, 2}));
+  EXPECT_EQ(robotOrder({1, 2, 3}, 5, false), (std::vector<int>{0, 1, 2, 3, 4}));
+  std::set<std::vector<int>> seen;
+  for (uint64_t s = 0; s < 200; ++s) {
+    std::vector<int> o = robotOrder({9, 4, s}, 5, true);
+    EXPECT_EQ(o, robotOrder({9, 4, s}, 5, true));  // pure function of the key
+    std::vector<int> sorted = o;
+    std::sort(sorted.begin(), sorted.end());
+    EXPECT_EQ(sorted, (std::vector<int>{0, 1, 2, 3, 4}));
+    seen.insert(o);
+  }
+  EXPECT_GT(seen.size(), 90u);  // 200 draws of 120 permutations
+  int lost = 0;
+  for (uint64_t s = 0; s < 10000; ++s) lost += messageLost({1, 2, s}, 1, 2, 0.03);
+  EXPECT_NEAR(lost / 10000.0, 0.03, 0.006);
+  EXPECT_FALSE(messageLost({1, 2, 3}, 1, 2, 0.0));
+  EXPECT_NE(binarizeUniform({1, 2, 3}, 0, 1, 0), binarizeUniform({1, 2, 3}, 0, 1, 1));
+  EXPECT_EQ(binarize(0.3f, 0.9, false), 1.f);
+  EXPECT_EQ(binarize(-0.3f, 0.0, false), -1.f);
+  EXPECT_EQ(binarize(0.5f, 0.74, true), 1.f);   // P(+1) = 0.75
+  EXPECT_EQ(binarize(0.5f, 0.76, true), -1.f);
+}
+
+struct StepCase {
+  ModelConfig config;
+  bool stochastic = false;
+  bool loss = false;
+};
+
+/// Runs the team through RobotStep (channels in a scrambled order) and the batched forward.
+void compareRobotStep(const StepCase& sc) {
+  const ActorModel model = makeActor(sc.config, 5);
+  const int n = sc.config.num_agents, H = sc.config.hidden, A = sc.config.num_actions;
+  const int D = sc.config.obsDim();
+  std::vector<RobotStep> robots;
+  for (int i = 0; i < n; ++i) robots.emplace_back(model, i);
+  TeamForward team(model);
+  std::vector<float> mh(n * H, 0.f), mc(n * H, 0.f);
+  int lost_total = 0;
+  for (uint64_t step = 0; step < 6; ++step) {
+    const StepKey key{42, 7, step};
+    std::vector<float> obs(n * D);
+    fillUniform(obs.data(), obs.size(), 100 + step);
+    for (int i = 0; i < n; ++i) robots[i].begin(obs.data() + i * D, key, sc.stochastic);
+    // channels in a scrambled order, each chain position by position
+    const int K = model.spec().numChannels();
+    for (int kk = 0; kk < K; ++kk) {
+      const int k = (kk * 3 + 1) % K;
+      WireMessage msg;
+      int r = -1;
+      for (int i = 0; i < n; ++i)
+        if (robots[i].position(k) == 0) r = i;
+      ASSERT_GE(r, 0);
+      for (int p = 0; p < n; ++p) {
+        ASSERT_EQ(robots[r].position(k), p);
+        const bool lost = sc.loss && robots[r].incomingLost(k);
+        lost_total += lost;
+        msg = robots[r].runChannel(k, p == 0 || lost ? nullptr : &msg);
+        const int next = robots[r].successor(k);
+        if (p < n - 1) {
+          ASSERT_GE(next, 0);
+          EXPECT_EQ(robots[next].predecessor(k), r);
+          EXPECT_FALSE(msg.empty());
+          if (sc.config.bits > 0) {
+            EXPECT_EQ(msg.bits.size(), size_t((sc.config.bits + 7) / 8));
+          }
+        } else {
+          EXPECT_EQ(next, -1);
+          EXPECT_TRUE(msg.empty());
+        }
+        r = next;
+      }
+    }
+    std::vector<float> logits(n * A), nh(n * H), nc(n * H);
+    team.run(obs.data(), mh.data(), mc.data(), key, sc.stochastic, sc.loss, logits.data(),
+             nh.data(), nc.data());
+    for (int i = 0; i < n; ++i) {
+      const RobotStep::Result res = robots[i].finish(true);
+      EXPECT_EQ(res.action, argmaxAction(logits.data() + i * A, A)) << "robot " << i;
+      for (int a = 0; a < A; ++a) {
+        const float ref = logits[i * A + a];
+        EXPECT_NEAR(res.logits[a], ref, 1e-5f * std::max(1.f, std::abs(ref)))
+            << "robot " << i << " action " << a << " step " << step;
+      }
+      for (int j = 0; j < H; ++j) {
+        EXPECT_NEAR(robots[i].memoryH()[j], nh[i * H + j], 1e-5f);
+        EXPECT_NEAR(robots[i].memoryC()[j], nc[i * H + j], 1e-5f);
+      }
+    }
+    mh = nh;
+    mc = nc;
+  }
+  if (sc.loss) {
+    EXPECT_GT(lost_total, 0);
+  }
+}
+
+ModelConfig stepConfig() {
+  ModelConfig c;  // the real sizes: H = 64, n = 5
+  return c;
+}
+
+TEST(NnRobotStep, FixedOrderEqualsBatched) { compareRobotStep({stepConfig()}); }
+
+TEST(NnRobotStep, RandomOrderEqualsBatched) {
+  StepCase sc{stepConfig()};
+  sc.config.order = "random";
+  compareRobotStep(sc);
+}
+
+TEST(NnRobotStep, MessageLossEqualsBatched) {
+  StepCase sc{stepConfig()};
+  sc.config.loss_prob = 0.3;
+  sc.config.order = "random";
+  sc.loss = true;
+  compareRobotStep(sc);
+}
+
+TEST(NnRobotStep, BinarizedEqualsBatched) {
+  StepCase sc{stepConfig()};
+  sc.config.bits = 20;
+  compareRobotStep(sc);      // evaluation: sign
+  sc.stochastic = true;      // acting: the same noise from the key on both sides
+  sc.loss = true;
+  sc.config.loss_prob = 0.2;
+  compareRobotStep(sc);
+}
+
+TEST(NnRobotStep, Nocomm) { compareRobotStep({test::smallConfig("nocomm", 4)}); }
+
+TEST(NnRobotStep, RejectsMisuse) {
+  const ActorModel model = makeActor(stepConfig(), 1);
+  EXPECT_THROW(RobotStep(model, 5), std::invalid_argument);
+  RobotStep r(model, 1);
+  std::vector<float> obs(12, 0.f);
+  r.begin(obs.data(), {1, 1, 1});
+  EXPECT_THROW(r.finish(true), std::logic_error);
+  WireMessage bad;
+  bad.h.assign(3, 0.f);
+  bad.c.assign(3, 0.f);
+  EXPECT_EQ(r.position(0), 0);  // ch0 = [1,2,3,4,0]
+  EXPECT_THROW(r.runChannel(0, &bad), std::invalid_argument);
+  EXPECT_THROW(r.runChannel(1, &bad), std::invalid_argument);
+  WireMessage nan;
+  nan.h.assign(64, NAN);
+  nan.c.assign(64, 0.f);
+  EXPECT_THROW(r.runChannel(1, &nan), std::invalid_argument);
+  r.runChannel(0, nullptr);
+  EXPECT_THROW(r.runChannel(0, nullptr), std::logic_error);
+  EXPECT_THROW(r.position(7), std::invalid_argument);
+}
+
+TEST(NnRobotStep, PackBits) {
+  float v[20], w[20];
+  for (int j = 0; j < 20; ++j) v[j] = (j * 7 % 3 == 0) ? 1.f : -1.f;
+  uint8_t b[3];
+  packBits(v, 20, b);
+  unpackBits(b, 20, w);
+  for (int j = 0; j < 20; ++j) EXPECT_EQ(v[j], w[j]);
+  EXPECT_EQ(b[0] & 1, 1);  // v[0] = +1 is bit 0 of byte 0
+}
+
+/// Changing robot j's observation changes robot k's channel-c output iff j precedes k in chain c
+/// (or j == k); the self-memory output iff j == k.
+void checkInformationFlow(bool random) {
+  ModelConfig c = test::smallConfig("fcmnet", 5);
+  c.order = random ? "random" : "fixed";
+  const NetworkSpec spec = actorSpec(c);
+  Network<double> net(spec);
+  Workspace<double> ws(spec, 1);
+  Parameters<double> params(net.layout());
+  fillUniform(params.data(), params.size(), 3, -0.7, 0.7);
+  const int n = 5, D = spec.in_dim, H = spec.hidden, F = spec.headIn();
+  std::vector<double> obs(n * D), head(n * spec.out);
+  fillUniform(obs.data(), obs.size(), 4);
+  ForwardArgs<double> a;
+  a.batch = 1;
+  a.input = obs.data();
+  const StepKey key{5, 6, 7};
+  a.keys = &key;
+  a.head = head.data();
+  net.forward(params.data(), a, ws);
+  const std::vector<double> base(ws.headInput(), ws.headInput() + n * F);
+  std::vector<int> chains(n * n);
+  for (int k = 0; k < n; ++k) std::copy(ws.chain(0, k), ws.chain(0, k) + n, &chains[k * n]);
+  if (random) {
+    EXPECT_NE(std::vector<int>(ws.order(0), ws.order(0) + n), robotOrder(key, n, false));
+  }
+  for (int j = 0; j < n; ++j) {
+    std::vector<double> o2 = obs;
+    for (int d = 0; d < D; ++d) o2[j * D + d] += 0.5;
+    a.input = o2.data();
+    net.forward(params.data(), a, ws);
+    for (int k = 0; k < n; ++k) {
+      for (int ch = 0; ch <= n; ++ch) {  // ch == n: the self-memory block
+        double diff = 0;
+        for (int h = 0; h < H; ++h)
+          diff = std::max(diff, std::abs(ws.headInput()[k * F + ch * H + h] - base[k * F + ch * H + h]));
+        bool expect;
+        if (ch == n) {
+          expect = j == k;
+        } else {
+          const int* chain = &chains[ch * n];
+          const int pj = int(std::find(chain, chain + n, j) - chain);
+          const int pk = int(std::find(chain, chain + n, k) - chain);
+          expect = pj <= pk;
+        }
+        if (expect)
+          EXPECT_GT(diff, 1e-9) << "robot " << j << " should reach robot " << k << " on ch " << ch;
+        else
+          EXPECT_EQ(diff, 0.0) << "robot " << j << " must not reach robot " << k << " on ch " << ch;
+      }
+    }
+  }
+}
+
+TEST(NnInformationFlow, FixedOrder) { checkInformationFlow(false); }
+TEST(NnInformationFlow, RandomOrder) { checkInformationFlow(true); }
+
+/// Same inputs -> bitwise same outputs and gradients; a fixed thread count is deterministic and
+/// splitting over threads matches one thread closely.
+TEST(NnBatch, DeterministicAndThreaded) {
+  ModelConfig c;
+  c.order = "random";
+  c.loss_prob = 0.1;
+  c.bits = 20;
+  const NetworkSpec spec = actorSpec(c);
+  const int B = 37, n = 5, R = B * n, H = 64, A = 5;
+  Parameters<float> params(spec.layout());
+  initParameters(spec, params, 9);
+  std::vector<float> in(R * spec.in_dim), mh(R * H), mc(R * H), dy(R * A);
+  fillUniform(in.data(), in.size(), 1);
+  fillUniform(mh.data(), mh.size(), 2, -0.3, 0.3);
+  fillUniform(mc.data(), mc.size(), 3, -0.3, 0.3);
+  fillUniform(dy.data(), dy.size(), 4);
+  std::vector<StepKey> keys(B);
+  for (int b = 0; b < B; ++b) keys[b] = {1, uint64_t(b / 4), uint64_t(b)};
+  auto run = [&](int threads, std::vector<float>& head, std::vector<float>& grad,
+                 std::vector<float>& dmh) {
+    BatchRunner<float> runner(spec, B, threads);
+    head.assign(R * A, 0.f);
+    grad.assign(params.size(), 0.f);
+    dmh.assign(R * H, 0.f);
+    ForwardArgs<float> fa;
+    fa.batch = B;
+    fa.input = in.data();
+    fa.mem_h = mh.data();
+    fa.mem_c = mc.data();
+    fa.keys = keys.data();
+    fa.stochastic = true;
+    fa.apply_loss = true;
+    fa.head = head.data();
+    runner.forward(params.data(), fa);
+    BackwardArgs<float> ba;
+    ba.d_head = dy.data();
+    ba.grad = grad.data();
+    ba.d_mem_h = dmh.data();
+    runner.backward(params.data(), ba);
+  };
+  std::vector<float> h1, g1, d1, h1b, g1b, d1b, h2, g2, d2, h2b, g2b, d2b;
+  run(1, h1, g1, d1);
+  run(1, h1b, g1b, d1b);
+  run(2, h2, g2, d2);
+  run(2, h2b, g2b, d2b);
+  EXPECT_EQ(h1, h1b);
+  EXPECT_EQ(g1, g1b);
+  EXPECT_EQ(d1, d1b);
+  EXPECT_EQ(h2, h2b);
+  EXPECT_EQ(g2, g2b);
+  EXPECT_EQ(d2, d2b);
+  for (size_t i = 0; i < h1.size(); ++i) EXPECT_NEAR(h1[i], h2[i], 1e-5f);
+  double gmax = 0;
+  for (float g : g1) gmax = std::max(gmax, double(std::abs(g)));
+  for (size_t i = 0; i < g1.size(); ++i) ASSERT_NEAR(g1[i], g2[i], 1e-4 * gmax) << i;
+  for (size_t i = 0; i < d1.size(); ++i) ASSERT_NEAR(d1[i], d2[i], 1e-5f) << i;
+  for (float v : h1) ASSERT_TRUE(std::isfinite(v));
+}
+
+TEST(NnBatch, RejectsBadArguments) {
+  ModelConfig c;
+  c.order = "random";
+  const NetworkSpec spec = actorSpec(c);
+  Network<float> net(spec);
+  Workspace<float> ws(spec, 2);
+  Parameters<float> params(spec.layout());
+  std::vector<float> in(3 * 5 * 12), head(3 * 5 * 5);
+  ForwardArgs<float> fa;
+  fa.batch = 3;
+  fa.input = in.data();
+  fa.head = head.data();
+  EXPECT_THROW(net.forward(params.data(), fa, ws), std::invalid_argument);  // batch > max
+  fa.batch = 1;
+  EXPECT_THROW(net.forward(params.data(), fa, ws), std::invalid_argument);  // random order, no keys
+  const int bad_order[5] = {0, 1, 1, 3, 4};
+  fa.order = bad_order;
+  EXPECT_THROW(net.forward(params.data(), fa, ws), std::invalid_argument);
+}
+
+TEST(NnConfig, Validate) {
+  ModelConfig c;
+  EXPECT_NO_THROW(c.validate());
+  EXPECT_EQ(c.obsDim(), 12);
+  EXPECT_EQ(c.stateDim(), 36);
+  auto msg = [](ModelConfig m) {
+    try {
+      m.validate();
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  ModelConfig b = c;
+  b.variant = "lstm";
+  EXPECT_NE(msg(b).find("variant"), std::string::npos);
+  b = c;
+  b.num_agents = 0;
+  EXPECT_NE(msg(b).find("num_agents = 0"), std::string::npos);
+  b = c;
+  b.loss_prob = 1.0;
+  EXPECT_NE(msg(b).find("loss_prob"), std::string::npos);
+  b = c;
+  b.order = "sorted";
+  EXPECT_NE(msg(b).find("order"), std::string::npos);
+  b = c;
+  b.variant = "nocomm";
+  b.bits = 20;
+  EXPECT_NE(msg(b).find("bits"), std::string::npos);
+}
+
+TEST(NnInit, ForgetBiasAndOrthogonal) {
+  ModelConfig c;
+  const NetworkSpec spec = actorSpec(c);
+  Parameters<float> p(spec.layout());
+  initParameters(spec, p, 3);
+  const float* b = p.tensor("actor.channel2.bias_ih");
+  for (int j = 0; j < 256; ++j) EXPECT_EQ(b[j], (j >= 64 && j < 128) ? 1.f : 0.f);
+  for (int j = 0; j < 256; ++j) EXPECT_EQ(p.tensor("actor.memory.bias_hh")[j], 0.f);
+  for (int j = 0; j < 128; ++j) EXPECT_EQ(p.tensor("actor.encoder.bias")[j], 0.f);
+  // encoder weight [128][12]: orthonormal columns
+  const float* w = p.tensor("actor.encoder.weight");
+  for (int a = 0; a < 12; ++a)
+    for (int bb = 0; bb < 12; ++bb) {
+      double s = 0;
+      for (int i = 0; i < 128; ++i) s += double(w[i * 12 + a]) * w[i * 12 + bb];
+      EXPECT_NEAR(s, a == bb ? 1.0 : 0.0, 1e-5);
+    }
+  Parameters<float> q(spec.layout());
+  initParameters(spec, q, 3);
+  EXPECT_TRUE(std::equal(p.data(), p.data() + p.size(), q.data()));
+}
+
+}  // namespace
+}  // namespace fcmnet
+
+FCMNET_GTEST_MAIN
