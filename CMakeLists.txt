@@ -27,10 +27,10 @@ endif()
 # ---------------------------------------------------------------------------------------------------
 set(FCMNET_CATKIN_DEPS
   roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
-  tf2 tf2_ros message_runtime)
+  tf2 tf2_ros tf2_msgs message_runtime)
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
-  tf2 tf2_ros message_generation)
+  tf2 tf2_ros tf2_msgs message_generation)
 find_package(Eigen3 REQUIRED)
 find_package(Bullet REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)

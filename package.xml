@@ -26,6 +26,7 @@
   <depend>rosgraph_msgs</depend>
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
+  <depend>tf2_msgs</depend>
   <depend>bullet</depend>
 
   <exec_depend>message_runtime</exec_depend>

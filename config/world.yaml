@@ -12,3 +12,4 @@ wait_for_robots_s: 10.0  # at start, wait this long for all robots to connect [s
 max_episodes: 0          # stop after this many episodes (0 = run forever)
 world_frame: world       # fixed frame for tf and markers
 publish_markers: true    # visualization_msgs/MarkerArray on markers (only when subscribed)
+marker_rate_hz: 30.0     # markers at most this often (wall clock) [Hz]; 0 = every step

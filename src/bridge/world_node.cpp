@@ -31,6 +31,7 @@ WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
   o.world_frame = p.str("world_frame", "world");
   if (o.world_frame.empty()) throw std::invalid_argument("parameter ~world_frame must not be empty");
   o.publish_markers = p.boolean("publish_markers", true);
+  o.marker_rate_hz = p.real("marker_rate_hz", 30.0, 0.0, 10000.0);
   p.finish();
   o.arena.validate();
   return o;
@@ -147,7 +148,14 @@ void WorldNode::publishStep() {
     tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/goal", arena_.goal(i), stamp));
   }
   tf_.sendTransform(tfs);
-  if (opt_.publish_markers && marker_pub_.getNumSubscribers() > 0) publishMarkers(stamp);
+  if (opt_.publish_markers && marker_pub_.getNumSubscribers() > 0) {
+    // rviz cannot draw thousands of frames a second (lockstep runs that fast): throttle markers.
+    const ros::WallTime now = ros::WallTime::now();
+    if (opt_.marker_rate_hz <= 0 || (now - last_markers_).toSec() >= 1.0 / opt_.marker_rate_hz) {
+      last_markers_ = now;
+      publishMarkers(stamp);
+    }
+  }
 }
 
 void WorldNode::publishMarkers(const ros::Time& stamp) {

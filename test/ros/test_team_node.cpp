@@ -8,8 +8,7 @@
 //   ~timeout_s       bound on every wait (wall time)
 #include <gtest/gtest.h>
 #include <ros/ros.h>
-#include <tf2_ros/buffer.h>
-#include <tf2_ros/transform_listener.h>
+#include <tf2_msgs/TFMessage.h>
 #include <visualization_msgs/MarkerArray.h>
 
 #include <cmath>
@@ -50,13 +49,17 @@ bool waitFor(Pred pred, double timeout_s) {
   return pred();
 }
 
-class Team : public ::testing::Test {
- protected:
-  void SetUp() override {
-    p_ = readParams();
-    result_sub_ = nh_.subscribe("episode_result", 100, &Team::onResult, this);
-    stats_sub_ = nh_.subscribe("world_stats", 100, &Team::onStats, this);
-    marker_sub_ = nh_.subscribe("markers", 10, &Team::onMarkers, this);
+/// Everything the tests observe, subscribed once for the whole process (per-test subscriptions would
+/// race with callbacks in flight on the spinner threads when a fixture is destroyed). tf is read
+/// from /tf directly (child frame -> stamp -> translation): the world publishes thousands of
+/// transforms per second in lockstep, and the test must check every stamp, not an interpolation.
+class Monitor {
+ public:
+  explicit Monitor(const Params& p) : p_(p) {
+    tf_sub_ = nh_.subscribe("/tf", 1000, &Monitor::onTf, this);
+    result_sub_ = nh_.subscribe("episode_result", 100, &Monitor::onResult, this);
+    stats_sub_ = nh_.subscribe("world_stats", 100, &Monitor::onStats, this);
+    marker_sub_ = nh_.subscribe("markers", 10, &Monitor::onMarkers, this);
     for (int i = 0; i < p_.robots; ++i) {
       boost::function<void(const fcmnet::Observation::ConstPtr&)> cb =
           [this](const fcmnet::Observation::ConstPtr& m) {
@@ -76,6 +79,22 @@ class Team : public ::testing::Test {
     if (!first_stats_) first_stats_ = m;
     stats_ = m;
   }
+  void onTf(const tf2_msgs::TFMessage::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& t : m->transforms) {
+      auto& per_stamp = tf_[t.child_frame_id];
+      per_stamp[t.header.stamp.toNSec()] = t;
+      tf_parent_[t.child_frame_id] = t.header.frame_id;
+      while (per_stamp.size() > 20000) per_stamp.erase(per_stamp.begin());
+    }
+  }
+  /// The transform of `child` published with exactly `stamp`, if any (caller holds mutex_).
+  const geometry_msgs::TransformStamped* tfAt(const std::string& child, const ros::Time& stamp) {
+    auto it = tf_.find(child);
+    if (it == tf_.end()) return nullptr;
+    auto jt = it->second.find(stamp.toNSec());
+    return jt == it->second.end() ? nullptr : &jt->second;
+  }
   void onMarkers(const visualization_msgs::MarkerArray::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
     markers_ = m;
@@ -83,13 +102,30 @@ class Team : public ::testing::Test {
 
   Params p_;
   ros::NodeHandle nh_;
-  ros::Subscriber result_sub_, stats_sub_, marker_sub_;
+  std::map<std::string, std::map<uint64_t, geometry_msgs::TransformStamped>> tf_;
+  std::map<std::string, std::string> tf_parent_;
+  ros::Subscriber tf_sub_, result_sub_, stats_sub_, marker_sub_;
   std::vector<ros::Subscriber> obs_subs_;
   std::mutex mutex_;
   std::vector<fcmnet::EpisodeResult> results_;
   fcmnet::WorldStats::ConstPtr stats_, first_stats_;
   visualization_msgs::MarkerArray::ConstPtr markers_;
   std::map<int, fcmnet::Observation::ConstPtr> last_obs_;
+};
+
+Monitor* g_monitor = nullptr;
+
+class Team : public ::testing::Test {
+ protected:
+  void SetUp() override { ASSERT_NE(g_monitor, nullptr); }
+  Monitor& m_ = *g_monitor;
+  const Params& p_ = g_monitor->p_;
+  std::mutex& mutex_ = g_monitor->mutex_;
+  std::vector<fcmnet::EpisodeResult>& results_ = g_monitor->results_;
+  fcmnet::WorldStats::ConstPtr& stats_ = g_monitor->stats_;
+  fcmnet::WorldStats::ConstPtr& first_stats_ = g_monitor->first_stats_;
+  visualization_msgs::MarkerArray::ConstPtr& markers_ = g_monitor->markers_;
+  std::map<int, fcmnet::Observation::ConstPtr>& last_obs_ = g_monitor->last_obs_;
 };
 
 TEST_F(Team, FinishesEpisodes) {
@@ -108,51 +144,51 @@ TEST_F(Team, FinishesEpisodes) {
     successes += r.success;
     EXPECT_EQ(r.returns.size(), static_cast<size_t>(p_.robots));
     EXPECT_GT(r.length, 0u);
-    if (r.success) EXPECT_LT(r.length, 1024u);
-    if (p_.silent_robot < 0) EXPECT_EQ(r.missed_actions, 0u) << "episode " << r.episode;
+    if (r.success) {
+      EXPECT_LT(r.length, 1024u);
+    }
+    if (p_.silent_robot < 0) {
+      EXPECT_EQ(r.missed_actions, 0u) << "episode " << r.episode;
+    }
   }
   EXPECT_GE(successes, p_.min_successes);
 }
 
 TEST_F(Team, PublishesTfMatchingObservations) {
-  tf2_ros::Buffer buffer(ros::Duration(30.0));
-  tf2_ros::TransformListener listener(buffer);
-  // Every robot's base_link must match the position in an observation with the same stamp.
+  // Every robot's base_link must match the position in its observation with the same stamp, and
+  // its goal frame the goal another robot observes.
   for (int i = 0; i < p_.robots; ++i) {
-    fcmnet::Observation::ConstPtr obs;
+    const std::string base = "robot_" + std::to_string(i) + "/base_link";
+    const std::string goal = "robot_" + std::to_string(i) + "/goal";
+    const int j = (i + 1) % p_.robots;
+    fcmnet::Observation::ConstPtr obs, other;
+    geometry_msgs::TransformStamped t, g;
     ASSERT_TRUE(waitFor(
         [&] {
           std::lock_guard<std::mutex> lock(mutex_);
-          auto it = last_obs_.find(i);
-          if (it == last_obs_.end()) return false;
+          auto it = last_obs_.find(i), jt = last_obs_.find(j);
+          if (it == last_obs_.end() || jt == last_obs_.end()) return false;
           obs = it->second;
-          return buffer.canTransform("world", "robot_" + std::to_string(i) + "/base_link",
-                                     obs->header.stamp) &&
-                 buffer.canTransform("world", "robot_" + std::to_string(i) + "/goal",
-                                     obs->header.stamp);
+          other = jt->second;
+          const auto* a = m_.tfAt(base, obs->header.stamp);
+          const auto* b = m_.tfAt(goal, other->header.stamp);
+          if (!a || !b) return false;
+          t = *a;
+          g = *b;
+          return true;
         },
         p_.timeout_s))
-        << "no tf for robot_" << i << " at an observation's stamp";
-    const auto t = buffer.lookupTransform("world", "robot_" + std::to_string(i) + "/base_link",
-                                          obs->header.stamp);
+        << "no tf for " << base << " / " << goal << " at an observation's stamp";
+    EXPECT_EQ(t.header.frame_id, "world");
+    EXPECT_EQ(g.header.frame_id, "world");
+    ASSERT_EQ(obs->data.size(), static_cast<size_t>(4 + 2 * (p_.robots - 1)));
     EXPECT_NEAR(t.transform.translation.x, obs->data[0], 1e-5);
     EXPECT_NEAR(t.transform.translation.y, obs->data[1], 1e-5);
-    EXPECT_EQ(obs->data.size(), static_cast<size_t>(4 + 2 * (p_.robots - 1)));
-    // Another robot sees this robot's goal: it must match the goal frame at that stamp.
-    const int j = (i + 1) % p_.robots;
-    fcmnet::Observation::ConstPtr other;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      other = last_obs_[j];
-    }
-    if (other && buffer.canTransform("world", "robot_" + std::to_string(i) + "/goal",
-                                     other->header.stamp)) {
-      const auto g = buffer.lookupTransform("world", "robot_" + std::to_string(i) + "/goal",
-                                            other->header.stamp);
-      const int slot = i < j ? i : i - 1;  // j's observation lists the others' goals, skipping j
-      EXPECT_NEAR(g.transform.translation.x, other->data[4 + 2 * slot], 1e-5);
-      EXPECT_NEAR(g.transform.translation.y, other->data[5 + 2 * slot], 1e-5);
-    }
+    EXPECT_DOUBLE_EQ(t.transform.translation.z, 0.0);
+    EXPECT_DOUBLE_EQ(t.transform.rotation.w, 1.0);
+    const int slot = i < j ? i : i - 1;  // j's observation lists the others' goals, skipping j
+    EXPECT_NEAR(g.transform.translation.x, other->data[4 + 2 * slot], 1e-5);
+    EXPECT_NEAR(g.transform.translation.y, other->data[5 + 2 * slot], 1e-5);
   }
 }
 
@@ -216,8 +252,14 @@ int main(int argc, char** argv) {
   ros::init(argc, argv, "test_team");
   ros::AsyncSpinner spinner(2);
   spinner.start();
-  const int rc = RUN_ALL_TESTS();
-  spinner.stop();
+  int rc = 0;
+  {
+    Monitor monitor(readParams());
+    g_monitor = &monitor;
+    rc = RUN_ALL_TESTS();
+    spinner.stop();
+    g_monitor = nullptr;
+  }
   ros::shutdown();
   return rc;
 }

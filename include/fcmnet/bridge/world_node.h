@@ -35,6 +35,7 @@ struct WorldNodeOptions {
   int64_t max_episodes = 0;      ///< stop (exit 0) after this many episodes; 0 = run forever
   std::string world_frame = "world";
   bool publish_markers = true;
+  double marker_rate_hz = 30.0;  ///< markers at most this often (wall time) [Hz]; 0 = every step
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static WorldNodeOptions fromParams(ParamReader& params);
@@ -89,6 +90,7 @@ class WorldNode {
   std::vector<double> returns_;
   ros::WallTime episode_start_;
   double last_wait_s_ = 0;
+  ros::WallTime last_markers_;
 };
 
 }  // namespace fcmnet::bridge
