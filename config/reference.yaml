@@ -1,0 +1,56 @@
+# The reference recipe (DESIGN §4, marmotlab/FCMNet pathfinding branch): MAPPO, 16 arenas x 2048
+# steps, 8 epochs x 8 minibatches, Adam lr 4e-4 decayed linearly to 0 over 1e8 steps.
+# Every (ours) improvement is off. Keys: include/fcmnet/train/train_options.h.
+model:
+  variant: fcmnet
+  num_agents: 5
+  hidden: 64
+  order: fixed
+  loss_prob: 0.0
+  bits: 0
+arena:
+  preset: reference
+  max_steps: 1024
+  success_radius_m: 0.1
+ppo:
+  num_arenas: 16
+  rollout_steps: 2048
+  epochs: 8
+  minibatches: 8
+  actor_lr: 4.0e-4
+  critic_lr: 4.0e-4
+  lr_schedule: linear
+  lr_final_fraction: 0.0
+  adam_eps: 1.0e-5
+  adam_beta1: 0.9
+  adam_beta2: 0.999
+  clip_ratio: 0.2
+  clip_value: 0.2
+  max_grad_norm: 15.0
+  entropy_coef: 0.01
+  entropy_schedule: constant
+  entropy_coef_final: 0.01
+  gamma: 0.99
+  gae_lambda: 0.95
+  normalize_advantages: true
+  value_normalization: false
+  value_norm_beta: 0.99999
+  reward_scale: 1.0
+  bootstrap_timeouts: false
+  critic_time_input: false
+curriculum:
+  enabled: false
+  start_radius_m: 0.5
+  shrink_factor: 0.8
+  success_threshold: 0.5
+  window_episodes: 64
+run:
+  seed: 0
+  threads: 2
+  total_steps: 1e8
+  eval_interval_steps: 100000
+  eval_episodes: 16
+  checkpoint_every_updates: 10
+  keep_checkpoints: 3
+  plot_every_updates: 10
+  max_nonfinite_updates: 5

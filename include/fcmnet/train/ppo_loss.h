@@ -1,0 +1,152 @@
+#pragma once
+/// @file ppo_loss.h
+/// PPO losses with analytic gradients, templated on the scalar type (float for training, double
+/// for gradient checks). All reductions are means over the N samples given (robots folded in).
+///
+/// Policy (per sample j, with p = softmax(z_j), log π = log p[a_j], ρ = exp(log π - log π_old)):
+///   L_clip = -(1/N) Σ_j min(ρ_j·A_j, clip(ρ_j, 1-ε, 1+ε)·A_j)
+///   H      =  (1/N) Σ_j -Σ_k p_k log p_k
+///   L      =  L_clip - c_H·H
+/// The clipped term is taken (gradient zero) only when it is strictly smaller than the unclipped
+/// one, i.e. A > 0 and ρ > 1+ε, or A < 0 and ρ < 1-ε; exactly at the boundary the gradient is the
+/// unclipped one (as in PyTorch, whose clamp passes the gradient at its bounds).
+///   ∂L_clip/∂z_jk = -(1/N)·A_j·ρ_j·(1[k = a_j] - p_k)   where not clipped, else 0
+///   ∂H/∂z_jk      = -(1/N)·p_k·(log p_k + H_j)
+///
+/// Value (reference: 0.5·mean of the max of the unclipped and the clipped squared error):
+///   V_c = V_old + clip(V - V_old, -ε_v, ε_v)
+///   L_V = (1/N) Σ_j 0.5·max((V_j - R_j)², (V_c,j - R_j)²)
+///   ∂L_V/∂V_j = (1/N)·(V_j - R_j) where the unclipped error is the max (ties included), else 0.
+/// ε_v <= 0 turns value clipping off.
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+namespace fcmnet::train {
+
+template <typename S>
+struct PolicyLossStats {
+  S loss = 0;           ///< L = L_clip - c_H·H
+  S policy_loss = 0;    ///< L_clip
+  S entropy = 0;        ///< mean entropy H [nats]
+  S approx_kl = 0;      ///< mean of (ρ - 1) - log ρ (≥ 0, unbiased estimate of KL(old‖new))
+  S clip_fraction = 0;  ///< fraction of samples with |ρ - 1| > ε
+};
+
+template <typename S>
+struct ValueLossStats {
+  S loss = 0;           ///< L_V
+  S clip_fraction = 0;  ///< fraction of samples where the clipped error was taken
+};
+
+/// log-softmax of one row of `A` logits into `out` (numerically stable).
+template <typename S>
+inline void logSoftmax(const S* z, int A, S* out) {
+  S m = z[0];
+  for (int k = 1; k < A; ++k) m = z[k] > m ? z[k] : m;
+  S sum = 0;
+  for (int k = 0; k < A; ++k) sum += std::exp(z[k] - m);
+  const S lse = m + std::log(sum);
+  for (int k = 0; k < A; ++k) out[k] = z[k] - lse;
+}
+
+/// Clipped-surrogate policy loss and its gradient with respect to the logits.
+/// @param logits [N][A]; actions [N] in [0, A); old_logp, adv [N].
+/// @param dlogits [N][A], overwritten with ∂L/∂logits (may be null: loss only).
+/// @param new_logp [N], optional output of log π(a_j) under `logits`.
+/// @throw std::invalid_argument for N < 1, A < 1 (A <= 64) or an action out of range.
+template <typename S>
+PolicyLossStats<S> policyLoss(int N, int A, const S* logits, const int32_t* actions,
+                              const S* old_logp, const S* adv, S clip_ratio, S entropy_coef,
+                              S* dlogits, S* new_logp = nullptr) {
+  if (N < 1 || A < 1 || A > 64)
+    throw std::invalid_argument("policyLoss: need N >= 1 and 1 <= A <= 64 (N=" + std::to_string(N) +
+                                ", A=" + std::to_string(A) + ")");
+  PolicyLossStats<S> st;
+  const S inv_n = S(1) / S(N);
+  S lp[64];
+  for (int j = 0; j < N; ++j) {
+    const S* z = logits + size_t(j) * A;
+    const int a = actions[j];
+    if (a < 0 || a >= A)
+      throw std::invalid_argument("policyLoss: action " + std::to_string(a) + " of sample " +
+                                  std::to_string(j) + " out of range [0, " + std::to_string(A) +
+                                  ")");
+    logSoftmax(z, A, lp);
+    S h = 0;
+    for (int k = 0; k < A; ++k) h -= std::exp(lp[k]) * lp[k];
+    const S log_ratio = lp[a] - old_logp[j];
+    const S ratio = std::exp(log_ratio);
+    const S A_j = adv[j];
+    const S lo = S(1) - clip_ratio, hi = S(1) + clip_ratio;
+    const S clipped = ratio < lo ? lo : (ratio > hi ? hi : ratio);
+    const bool use_clipped = (A_j > 0 && ratio > hi) || (A_j < 0 && ratio < lo);
+    const S surr = use_clipped ? clipped * A_j : ratio * A_j;
+    st.policy_loss -= surr * inv_n;
+    st.entropy += h * inv_n;
+    st.approx_kl += ((ratio - S(1)) - log_ratio) * inv_n;
+    if (std::fabs(ratio - S(1)) > clip_ratio) st.clip_fraction += inv_n;
+    if (new_logp) new_logp[j] = lp[a];
+    if (dlogits) {
+      S* g = dlogits + size_t(j) * A;
+      // d(-surr)/d log π = -A·ρ where unclipped; d log π / d z_k = 1[k=a] - p_k.
+      const S dlogpi = use_clipped ? S(0) : -A_j * ratio * inv_n;
+      for (int k = 0; k < A; ++k) {
+        const S p = std::exp(lp[k]);
+        g[k] = dlogpi * ((k == a ? S(1) : S(0)) - p);
+        // -c·∂H/∂z = c·p_k·(log p_k + H) / N
+        g[k] += entropy_coef * inv_n * p * (lp[k] + h);
+      }
+    }
+  }
+  st.loss = st.policy_loss - entropy_coef * st.entropy;
+  return st;
+}
+
+/// Clipped value loss and its gradient with respect to the values.
+/// @param values, old_values, returns [N]; dvalues [N] overwritten (may be null).
+template <typename S>
+ValueLossStats<S> valueLoss(int N, const S* values, const S* old_values, const S* returns,
+                            S clip_value, S* dvalues) {
+  if (N < 1) throw std::invalid_argument("valueLoss: need N >= 1");
+  ValueLossStats<S> st;
+  const S inv_n = S(1) / S(N);
+  for (int j = 0; j < N; ++j) {
+    const S v = values[j];
+    const S e1 = v - returns[j];
+    S l = e1 * e1;
+    bool use_clipped = false;
+    if (clip_value > 0) {
+      S dv = v - old_values[j];
+      dv = dv < -clip_value ? -clip_value : (dv > clip_value ? clip_value : dv);
+      const S e2 = old_values[j] + dv - returns[j];
+      if (e2 * e2 > l) {
+        l = e2 * e2;
+        use_clipped = true;
+      }
+    }
+    st.loss += S(0.5) * l * inv_n;
+    if (use_clipped) st.clip_fraction += inv_n;
+    if (dvalues) dvalues[j] = use_clipped ? S(0) : e1 * inv_n;
+  }
+  return st;
+}
+
+/// In-place (x - mean) / (std + eps) with the population std (NumPy's default, as the
+/// reference). N < 2 leaves a single value at 0.
+template <typename S>
+void normalizeAdvantages(S* adv, size_t N, double eps = 1e-8) {
+  if (N == 0) return;
+  double mean = 0;
+  for (size_t j = 0; j < N; ++j) mean += double(adv[j]);
+  mean /= double(N);
+  double var = 0;
+  for (size_t j = 0; j < N; ++j) var += (double(adv[j]) - mean) * (double(adv[j]) - mean);
+  const double inv = 1.0 / (std::sqrt(var / double(N)) + eps);
+  for (size_t j = 0; j < N; ++j) adv[j] = static_cast<S>((double(adv[j]) - mean) * inv);
+}
+
+}  // namespace fcmnet::train

@@ -1,0 +1,135 @@
+#pragma once
+/// @file train_options.h
+/// Every hyper-parameter of a training run (DESIGN §4), typed, documented and loaded from YAML.
+///
+/// Scheme: the YAML file has five sections, `model:`, `arena:`, `ppo:`, `curriculum:` and `run:`,
+/// each a map of scalar keys (see config/reference.yaml). Command-line overrides name a key by its
+/// dotted path, `section.key=value`, e.g. `ppo.clip_ratio=0.1`. Keys a file leaves out keep the
+/// defaults below, which are the reference recipe *(ref)*; every *(ours)* improvement is off by
+/// default. Unknown sections or keys are errors (they are typos), as are values of the wrong type
+/// or outside the allowed range; the message names the key, the value and what is allowed.
+///
+/// Value syntax (files and overrides alike): integers as `16`, `100000` or an exactly integral
+/// `1e8`; reals as any finite decimal (`4e-4`); booleans `true` / `false`; choices as one of the
+/// listed words.
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace fcmnet::train {
+
+/// Thrown for a bad configuration; the message names the source, the key and the value.
+struct ConfigError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+/// The network (DESIGN §2).
+struct ModelSection {
+  std::string variant = "fcmnet";  ///< fcmnet | nocomm | commnet
+  int num_agents = 5;              ///< robots per team, n (2..16)
+  int hidden = 64;                 ///< LSTM size H of every channel and self-memory cell
+  std::string order = "fixed";     ///< channel order: fixed (ref, §2) | random (per step)
+  double loss_prob = 0.0;          ///< probability that an actor message is dropped [0, 1)
+  int bits = 0;                    ///< 0: real-valued messages; >0: binarized, that many bits (20)
+};
+
+/// The arena (DESIGN §3).
+struct ArenaSection {
+  std::string preset = "reference";  ///< reference | bullet_contacts
+  int max_steps = 1024;              ///< time limit of an episode [steps]
+  double success_radius_m = 0.1;     ///< all robots within this distance of their goals -> done [m]
+};
+
+/// One MAPPO update and its optimisers (DESIGN §4).
+struct PpoSection {
+  int num_arenas = 16;       ///< arenas stepped together, E
+  int rollout_steps = 2048;  ///< steps per arena per update, T (batch = E·T team steps)
+  int epochs = 8;            ///< passes over the batch per update
+  int minibatches = 8;       ///< minibatches per epoch (batch / minibatches team steps each)
+  double actor_lr = 4e-4;    ///< initial Adam learning rate of the actor
+  double critic_lr = 4e-4;   ///< initial Adam learning rate of the critic
+  std::string lr_schedule =
+      "linear";                    ///< linear (to lr·lr_final_fraction at total_steps) | constant
+  double lr_final_fraction = 0.0;  ///< learning rate at the end, as a fraction of the initial one
+  double adam_eps = 1e-5;          ///< Adam epsilon (PyTorch placement: outside the sqrt)
+  double adam_beta1 = 0.9;         ///< Adam first-moment decay
+  double adam_beta2 = 0.999;       ///< Adam second-moment decay
+  double clip_ratio = 0.2;         ///< PPO ratio clip, ε: ratio kept in [1-ε, 1+ε]
+  double clip_value = 0.2;         ///< value clip: |V - V_old| <= clip_value in the loss (0 = off)
+  double max_grad_norm = 15.0;     ///< global-norm gradient clipping per network (0 = off)
+  double entropy_coef = 0.01;      ///< entropy bonus coefficient (at the start, when annealed)
+  std::string entropy_schedule = "constant";  ///< constant (ref) | linear (to entropy_coef_final)
+  double entropy_coef_final = 0.01;           ///< entropy coefficient at total_steps (linear only)
+  double gamma = 0.99;                        ///< discount per step
+  double gae_lambda = 0.95;                   ///< GAE λ
+  bool normalize_advantages = true;           ///< (A - mean) / (std + 1e-8) per minibatch (ref: on)
+  /// *(ours)* Critic learns normalised returns (running mean / variance, MAPPO's ValueNorm).
+  bool value_normalization = false;
+  double value_norm_beta = 0.99999;  ///< decay of the value normaliser's running moments
+  double reward_scale = 1.0;         ///< *(ours)* rewards multiplied by this before GAE
+  /// *(ours)* At a time-limit end, bootstrap from V(last state) instead of treating it as terminal.
+  bool bootstrap_timeouts = false;
+  /// *(ours)* Append the fraction of the episode's time remaining to the critic's state.
+  bool critic_time_input = false;
+};
+
+/// *(ours)* Success-radius curriculum: start wide, shrink towards arena.success_radius_m each time
+/// the team succeeds often enough.
+struct CurriculumSection {
+  bool enabled = false;
+  double start_radius_m = 0.5;     ///< initial success radius [m] (>= arena.success_radius_m)
+  double shrink_factor = 0.8;      ///< radius <- max(final, radius · shrink_factor) on promotion
+  double success_threshold = 0.5;  ///< fraction of training episodes solved that promotes
+  int window_episodes = 64;        ///< episodes over which the success fraction is measured
+};
+
+/// Bookkeeping of a run.
+struct RunSection {
+  int64_t seed = 0;                 ///< master seed: arenas, initial weights, shuffling
+  int threads = 2;                  ///< worker threads for rollouts and the model
+  int64_t total_steps = 100000000;  ///< arena steps of the whole run (E·T per update) (ref 1e8)
+  int64_t eval_interval_steps = 100000;  ///< evaluate every this many arena steps
+  int eval_episodes = 16;                ///< greedy episodes per evaluation
+  int checkpoint_every_updates = 10;     ///< write a checkpoint every this many updates
+  int keep_checkpoints = 3;              ///< how many checkpoints to keep (the newest ones)
+  int plot_every_updates = 10;           ///< redraw the learning-curve PNG every this many updates
+  int max_nonfinite_updates = 5;         ///< stop after this many consecutive NaN/Inf updates
+};
+
+/// All options of a training run. Defaults: the reference recipe (config/reference.yaml).
+struct TrainOptions {
+  ModelSection model;
+  ArenaSection arena;
+  PpoSection ppo;
+  CurriculumSection curriculum;
+  RunSection run;
+};
+
+/// Loads `yaml_path` (empty: start from the defaults) and then applies `overrides`, each
+/// `section.key=value`, in order. Validates every value and the cross-field constraints.
+/// @throw ConfigError naming the file or override, the key, the value and what is allowed.
+TrainOptions loadTrainOptions(const std::string& yaml_path,
+                              const std::vector<std::string>& overrides = {});
+
+/// Parses YAML text (`source` names it in errors), then applies `overrides` as above.
+TrainOptions parseTrainOptions(const std::string& yaml_text, const std::string& source,
+                               const std::vector<std::string>& overrides = {});
+
+/// Applies one `section.key=value` override. @throw ConfigError.
+void applyOverride(TrainOptions& opts, const std::string& assignment);
+
+/// Checks ranges and cross-field constraints (minibatches <= batch, curriculum radius, ...).
+/// @throw ConfigError.
+void validate(const TrainOptions& opts);
+
+/// The effective configuration as YAML, every key present, in the file layout above; reals are
+/// written with the fewest digits that read back to the same double, so
+/// parseTrainOptions(toYaml(o)) reproduces `o` exactly.
+std::string toYaml(const TrainOptions& opts);
+
+/// All dotted keys, in file order (for help texts and tests).
+std::vector<std::string> trainOptionKeys();
+
+}  // namespace fcmnet::train

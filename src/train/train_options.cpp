@@ -1,0 +1,429 @@
+#include "fcmnet/train/train_options.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <map>
+#include <sstream>
+#include <type_traits>
+#include <utility>
+
+#include "fcmnet/core/io.h"
+
+namespace fcmnet::train {
+
+namespace {
+
+enum class Kind { kInt, kReal, kBool, kChoice };
+
+/// One configuration key: its dotted name, type, range and how to reach it in TrainOptions.
+struct Field {
+  std::string key;  // "section.name"
+  Kind kind;
+  double min = 0, max = 0;           // kInt / kReal, inclusive
+  bool min_open = false;             // kReal: (min, max]
+  std::vector<std::string> choices;  // kChoice
+  std::function<void*(TrainOptions&)> ref;
+  std::string doc;
+  bool is64 = false;  // kInt: int64_t (else int)
+};
+
+std::string formatReal(double v) {
+  // Shortest representation that reads back to the same double.
+  char buf[64];
+  for (int prec = 1; prec <= 17; ++prec) {
+    std::snprintf(buf, sizeof(buf), "%.*g", prec, v);
+    if (std::strtod(buf, nullptr) == v) break;
+  }
+  std::string s = buf;
+  // Make it look like a real (so a reader sees the type): 16 -> 16.0.
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+
+std::string formatRange(const Field& f) {
+  auto num = [&](double x) {
+    if (f.kind == Kind::kInt) return std::to_string(static_cast<int64_t>(x));
+    return formatReal(x);
+  };
+  return std::string(f.min_open ? "(" : "[") + num(f.min) + ", " + num(f.max) + "]";
+}
+
+template <typename Getter>
+Field intField(const std::string& key, Getter get, int64_t min, int64_t max, std::string doc) {
+  using T = std::remove_reference_t<decltype(get(std::declval<TrainOptions&>()))>;
+  static_assert(std::is_same_v<T, int> || std::is_same_v<T, int64_t>, "integer field type");
+  Field f{key, Kind::kInt, double(min), double(max), false, {}, nullptr, std::move(doc)};
+  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
+  f.is64 = std::is_same_v<T, int64_t>;
+  return f;
+}
+template <typename Getter>
+Field realField(const std::string& key, Getter get, double min, double max, std::string doc,
+                bool min_open = false) {
+  Field f{key, Kind::kReal, min, max, min_open, {}, nullptr, std::move(doc)};
+  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
+  return f;
+}
+template <typename Getter>
+Field boolField(const std::string& key, Getter get, std::string doc) {
+  Field f{key, Kind::kBool, 0, 0, false, {}, nullptr, std::move(doc)};
+  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
+  return f;
+}
+template <typename Getter>
+Field choiceField(const std::string& key, Getter get, std::vector<std::string> choices,
+                  std::string doc) {
+  Field f{key, Kind::kChoice, 0, 0, false, std::move(choices), nullptr, std::move(doc)};
+  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
+  return f;
+}
+
+#define FCMNET_GET(sec, name)     \
+  [](TrainOptions & o) -> auto& { \
+    return o.sec.name;            \
+  }
+
+const std::vector<Field>& fields() {
+  static const std::vector<Field> table = [] {
+    const double kInf = 1e300;
+    std::vector<Field> f;
+    // model
+    f.push_back(choiceField("model.variant", FCMNET_GET(model, variant),
+                            {"fcmnet", "nocomm", "commnet"}, "network variant (DESIGN 2)"));
+    f.push_back(
+        intField("model.num_agents", FCMNET_GET(model, num_agents), 2, 16, "robots per team, n"));
+    f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 4096, "LSTM size H"));
+    f.push_back(choiceField("model.order", FCMNET_GET(model, order), {"fixed", "random"},
+                            "channel order: fixed (ref) or a random permutation per step"));
+    f.push_back(realField("model.loss_prob", FCMNET_GET(model, loss_prob), 0.0, 0.999,
+                          "probability that an actor message is dropped"));
+    f.push_back(intField("model.bits", FCMNET_GET(model, bits), 0, 64,
+                         "0: real messages; >0: binarized messages with this many bits"));
+    // arena
+    f.push_back(choiceField("arena.preset", FCMNET_GET(arena, preset),
+                            {"reference", "bullet_contacts"}, "arena preset (DESIGN 3)"));
+    f.push_back(intField("arena.max_steps", FCMNET_GET(arena, max_steps), 1, 1000000,
+                         "episode time limit [steps]"));
+    f.push_back(realField("arena.success_radius_m", FCMNET_GET(arena, success_radius_m), 0.0, 10.0,
+                          "success radius [m]", true));
+    // ppo
+    f.push_back(
+        intField("ppo.num_arenas", FCMNET_GET(ppo, num_arenas), 1, 4096, "arenas per update, E"));
+    f.push_back(intField("ppo.rollout_steps", FCMNET_GET(ppo, rollout_steps), 1, 1000000,
+                         "steps per arena per update, T"));
+    f.push_back(intField("ppo.epochs", FCMNET_GET(ppo, epochs), 1, 1000, "epochs per update"));
+    f.push_back(intField("ppo.minibatches", FCMNET_GET(ppo, minibatches), 1, 1000000,
+                         "minibatches per epoch"));
+    f.push_back(realField("ppo.actor_lr", FCMNET_GET(ppo, actor_lr), 0.0, 1.0,
+                          "initial actor learning rate", true));
+    f.push_back(realField("ppo.critic_lr", FCMNET_GET(ppo, critic_lr), 0.0, 1.0,
+                          "initial critic learning rate", true));
+    f.push_back(choiceField("ppo.lr_schedule", FCMNET_GET(ppo, lr_schedule), {"linear", "constant"},
+                            "learning-rate schedule over total_steps"));
+    f.push_back(realField("ppo.lr_final_fraction", FCMNET_GET(ppo, lr_final_fraction), 0.0, 1.0,
+                          "final learning rate / initial (linear schedule)"));
+    f.push_back(
+        realField("ppo.adam_eps", FCMNET_GET(ppo, adam_eps), 0.0, 1.0, "Adam epsilon", true));
+    f.push_back(
+        realField("ppo.adam_beta1", FCMNET_GET(ppo, adam_beta1), 0.0, 0.999999, "Adam beta1"));
+    f.push_back(
+        realField("ppo.adam_beta2", FCMNET_GET(ppo, adam_beta2), 0.0, 0.99999999, "Adam beta2"));
+    f.push_back(realField("ppo.clip_ratio", FCMNET_GET(ppo, clip_ratio), 0.0, 1.0,
+                          "PPO ratio clip epsilon", true));
+    f.push_back(realField("ppo.clip_value", FCMNET_GET(ppo, clip_value), 0.0, kInf,
+                          "value clip (0 = off)"));
+    f.push_back(realField("ppo.max_grad_norm", FCMNET_GET(ppo, max_grad_norm), 0.0, kInf,
+                          "global gradient-norm clip per network (0 = off)"));
+    f.push_back(realField("ppo.entropy_coef", FCMNET_GET(ppo, entropy_coef), 0.0, 10.0,
+                          "entropy bonus coefficient"));
+    f.push_back(choiceField("ppo.entropy_schedule", FCMNET_GET(ppo, entropy_schedule),
+                            {"constant", "linear"}, "entropy coefficient schedule"));
+    f.push_back(realField("ppo.entropy_coef_final", FCMNET_GET(ppo, entropy_coef_final), 0.0, 10.0,
+                          "entropy coefficient at the end (linear schedule)"));
+    f.push_back(realField("ppo.gamma", FCMNET_GET(ppo, gamma), 0.0, 1.0, "discount"));
+    f.push_back(realField("ppo.gae_lambda", FCMNET_GET(ppo, gae_lambda), 0.0, 1.0, "GAE lambda"));
+    f.push_back(boolField("ppo.normalize_advantages", FCMNET_GET(ppo, normalize_advantages),
+                          "normalise advantages per minibatch"));
+    f.push_back(boolField("ppo.value_normalization", FCMNET_GET(ppo, value_normalization),
+                          "(ours) running normalisation of the critic's targets"));
+    f.push_back(realField("ppo.value_norm_beta", FCMNET_GET(ppo, value_norm_beta), 0.0, 0.99999999,
+                          "decay of the value normaliser's moments", true));
+    f.push_back(realField("ppo.reward_scale", FCMNET_GET(ppo, reward_scale), 0.0, 1e6,
+                          "(ours) reward multiplier", true));
+    f.push_back(boolField("ppo.bootstrap_timeouts", FCMNET_GET(ppo, bootstrap_timeouts),
+                          "(ours) bootstrap through time-limit ends"));
+    f.push_back(boolField("ppo.critic_time_input", FCMNET_GET(ppo, critic_time_input),
+                          "(ours) time remaining as a critic input"));
+    // curriculum
+    f.push_back(boolField("curriculum.enabled", FCMNET_GET(curriculum, enabled),
+                          "(ours) success-radius curriculum"));
+    f.push_back(realField("curriculum.start_radius_m", FCMNET_GET(curriculum, start_radius_m), 0.0,
+                          10.0, "initial success radius [m]", true));
+    f.push_back(realField("curriculum.shrink_factor", FCMNET_GET(curriculum, shrink_factor), 0.0,
+                          1.0, "radius multiplier on promotion", true));
+    f.push_back(realField("curriculum.success_threshold", FCMNET_GET(curriculum, success_threshold),
+                          0.0, 1.0, "success fraction that promotes", true));
+    f.push_back(intField("curriculum.window_episodes", FCMNET_GET(curriculum, window_episodes), 1,
+                         1000000, "episodes in the success window"));
+    // run
+    f.push_back(intField("run.seed", FCMNET_GET(run, seed), 0, INT64_MAX / 2, "master seed"));
+    f.push_back(intField("run.threads", FCMNET_GET(run, threads), 1, 256, "worker threads"));
+    f.push_back(intField("run.total_steps", FCMNET_GET(run, total_steps), 1, int64_t(1) << 50,
+                         "arena steps of the run"));
+    f.push_back(intField("run.eval_interval_steps", FCMNET_GET(run, eval_interval_steps), 1,
+                         int64_t(1) << 50, "evaluate every this many arena steps"));
+    f.push_back(intField("run.eval_episodes", FCMNET_GET(run, eval_episodes), 0, 1000000,
+                         "greedy episodes per evaluation (0 = no evaluation)"));
+    f.push_back(intField("run.checkpoint_every_updates", FCMNET_GET(run, checkpoint_every_updates),
+                         1, 1000000, "checkpoint every this many updates"));
+    f.push_back(intField("run.keep_checkpoints", FCMNET_GET(run, keep_checkpoints), 1, 1000,
+                         "checkpoints kept"));
+    f.push_back(intField("run.plot_every_updates", FCMNET_GET(run, plot_every_updates), 1, 1000000,
+                         "redraw the learning curve every this many updates"));
+    f.push_back(intField("run.max_nonfinite_updates", FCMNET_GET(run, max_nonfinite_updates), 1,
+                         1000000, "stop after this many consecutive NaN/Inf updates"));
+    return f;
+  }();
+  return table;
+}
+
+#undef FCMNET_GET
+
+size_t editDistance(const std::string& a, const std::string& b) {
+  std::vector<size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j)
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] != b[j - 1])});
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+const Field& findField(const std::string& key, const std::string& where) {
+  for (const auto& f : fields())
+    if (f.key == key) return f;
+  std::string best;
+  size_t best_d = 4;  // suggest only close matches
+  for (const auto& f : fields()) {
+    const size_t d = editDistance(key, f.key);
+    if (d < best_d) best_d = d, best = f.key;
+  }
+  std::string msg = where + ": unknown key '" + key + "'";
+  if (!best.empty()) msg += " (did you mean '" + best + "'?)";
+  throw ConfigError(msg);
+}
+
+bool parseInt(const std::string& s, int64_t* out) {
+  if (s.empty()) return false;
+  errno = 0;
+  char* end = nullptr;
+  const long long v = std::strtoll(s.c_str(), &end, 10);
+  if (*end == '\0' && errno == 0) {
+    *out = v;
+    return true;
+  }
+  // An exactly integral real such as 1e8.
+  errno = 0;
+  const double d = std::strtod(s.c_str(), &end);
+  if (*end != '\0' || errno != 0 || !std::isfinite(d) || d != std::floor(d) ||
+      std::fabs(d) > 9.0e15)
+    return false;
+  *out = static_cast<int64_t>(d);
+  return true;
+}
+
+bool parseReal(const std::string& s, double* out) {
+  if (s.empty()) return false;
+  errno = 0;
+  char* end = nullptr;
+  const double d = std::strtod(s.c_str(), &end);
+  if (*end != '\0' || errno == ERANGE || !std::isfinite(d)) return false;
+  *out = d;
+  return true;
+}
+
+void setField(TrainOptions& o, const Field& f, const std::string& value, const std::string& where) {
+  const std::string head = where + ": " + f.key + " = '" + value + "'";
+  void* p = f.ref(o);
+  switch (f.kind) {
+    case Kind::kInt: {
+      int64_t v = 0;
+      if (!parseInt(value, &v)) throw ConfigError(head + ": expected an integer");
+      if (double(v) < f.min || double(v) > f.max)
+        throw ConfigError(head + ": out of range, allowed " + formatRange(f));
+      if (f.is64)
+        *static_cast<int64_t*>(p) = v;
+      else
+        *static_cast<int*>(p) = static_cast<int>(v);
+      break;
+    }
+    case Kind::kReal: {
+      double v = 0;
+      if (!parseReal(value, &v)) throw ConfigError(head + ": expected a finite real number");
+      const bool low = f.min_open ? !(v > f.min) : !(v >= f.min);
+      if (low || v > f.max) throw ConfigError(head + ": out of range, allowed " + formatRange(f));
+      *static_cast<double*>(p) = v;
+      break;
+    }
+    case Kind::kBool: {
+      bool v;
+      if (value == "true")
+        v = true;
+      else if (value == "false")
+        v = false;
+      else
+        throw ConfigError(head + ": expected a boolean (true or false)");
+      *static_cast<bool*>(p) = v;
+      break;
+    }
+    case Kind::kChoice: {
+      if (std::find(f.choices.begin(), f.choices.end(), value) == f.choices.end()) {
+        std::string list;
+        for (const auto& c : f.choices) list += (list.empty() ? "" : " | ") + c;
+        throw ConfigError(head + ": expected one of " + list);
+      }
+      *static_cast<std::string*>(p) = value;
+      break;
+    }
+  }
+}
+
+std::string getField(const TrainOptions& o, const Field& f) {
+  void* p = f.ref(const_cast<TrainOptions&>(o));
+  switch (f.kind) {
+    case Kind::kInt:
+      return f.is64 ? std::to_string(*static_cast<int64_t*>(p))
+                    : std::to_string(*static_cast<int*>(p));
+    case Kind::kReal:
+      return formatReal(*static_cast<double*>(p));
+    case Kind::kBool:
+      return *static_cast<bool*>(p) ? "true" : "false";
+    case Kind::kChoice:
+      return *static_cast<std::string*>(p);
+  }
+  return "";
+}
+
+void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& source) {
+  if (!root || root.IsNull()) return;  // empty file: all defaults
+  if (!root.IsMap()) throw ConfigError(source + ": top level must be a map of sections");
+  for (const auto& sec : root) {
+    const std::string sname = sec.first.as<std::string>();
+    const YAML::Node& body = sec.second;
+    bool known = false;
+    for (const auto& f : fields())
+      if (f.key.compare(0, sname.size() + 1, sname + ".") == 0) known = true;
+    if (!known) {
+      // Maybe a key written at the top level without its section.
+      std::string hint;
+      for (const auto& f : fields())
+        if (f.key.substr(f.key.find('.') + 1) == sname) hint = " (did you mean '" + f.key + "'?)";
+      throw ConfigError(source + ": unknown section '" + sname +
+                        "' (sections: model, arena, ppo, curriculum, run)" + hint);
+    }
+    if (body.IsNull()) continue;
+    if (!body.IsMap()) throw ConfigError(source + ": section '" + sname + "' must be a map");
+    for (const auto& kv : body) {
+      const std::string key = sname + "." + kv.first.as<std::string>();
+      const Field& f = findField(key, source);
+      if (!kv.second.IsScalar())
+        throw ConfigError(source + ": " + key + ": expected a scalar value, not a " +
+                          (kv.second.IsMap()        ? "map"
+                           : kv.second.IsSequence() ? "list"
+                                                    : "null"));
+      setField(o, f, kv.second.Scalar(), source);
+    }
+  }
+}
+
+}  // namespace
+
+void applyOverride(TrainOptions& opts, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw ConfigError("override '" + assignment + "': expected section.key=value");
+  const std::string key = assignment.substr(0, eq);
+  const std::string where = "override '" + assignment + "'";
+  setField(opts, findField(key, where), assignment.substr(eq + 1), where);
+}
+
+void validate(const TrainOptions& o) {
+  // Ranges (also checked on load; repeated here for options built in code).
+  TrainOptions copy = o;
+  for (const auto& f : fields()) setField(copy, f, getField(o, f), "options");
+  const int64_t batch = int64_t(o.ppo.num_arenas) * o.ppo.rollout_steps;
+  if (o.ppo.minibatches > batch)
+    throw ConfigError("ppo.minibatches = " + std::to_string(o.ppo.minibatches) +
+                      ": more minibatches than team steps per update (num_arenas * "
+                      "rollout_steps = " +
+                      std::to_string(batch) + ")");
+  if (o.curriculum.enabled && o.curriculum.start_radius_m < o.arena.success_radius_m)
+    throw ConfigError(
+        "curriculum.start_radius_m = " + formatReal(o.curriculum.start_radius_m) +
+        ": must be >= arena.success_radius_m = " + formatReal(o.arena.success_radius_m));
+  if (o.model.bits > 0 && o.model.variant != "fcmnet")
+    throw ConfigError("model.bits = " + std::to_string(o.model.bits) +
+                      ": binarized messages need model.variant = fcmnet, not " + o.model.variant);
+  if (o.model.order == "random" && o.model.variant != "fcmnet")
+    throw ConfigError("model.order = random: needs model.variant = fcmnet, not " + o.model.variant);
+}
+
+TrainOptions parseTrainOptions(const std::string& yaml_text, const std::string& source,
+                               const std::vector<std::string>& overrides) {
+  TrainOptions o;
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(source + ": not valid YAML: " + e.what());
+  }
+  applyYaml(o, root, source);
+  for (const auto& a : overrides) applyOverride(o, a);
+  validate(o);
+  return o;
+}
+
+TrainOptions loadTrainOptions(const std::string& yaml_path,
+                              const std::vector<std::string>& overrides) {
+  if (yaml_path.empty()) return parseTrainOptions("", "defaults", overrides);
+  std::string text;
+  try {
+    text = readFile(yaml_path, size_t(1) << 24);
+  } catch (const std::exception& e) {
+    throw ConfigError(e.what());
+  }
+  return parseTrainOptions(text, yaml_path, overrides);
+}
+
+std::string toYaml(const TrainOptions& opts) {
+  std::ostringstream os;
+  os << "# fcmnet training options (section.key; see include/fcmnet/train/train_options.h)\n";
+  std::string section;
+  for (const auto& f : fields()) {
+    const std::string sec = f.key.substr(0, f.key.find('.'));
+    if (sec != section) {
+      os << sec << ":\n";
+      section = sec;
+    }
+    std::string line = "  " + f.key.substr(sec.size() + 1) + ": " + getField(opts, f);
+    if (line.size() < 40) line += std::string(40 - line.size(), ' ');
+    os << line << "  # " << f.doc << "\n";
+  }
+  return os.str();
+}
+
+std::vector<std::string> trainOptionKeys() {
+  std::vector<std::string> keys;
+  for (const auto& f : fields()) keys.push_back(f.key);
+  return keys;
+}
+
+}  // namespace fcmnet::train

@@ -1,0 +1,176 @@
+// Training options: the shipped configs parse, the reference recipe is DESIGN §4's, bad keys,
+// types and ranges are rejected with messages that name them, and toYaml round-trips.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "fcmnet/train/train_options.h"
+
+using fcmnet::train::ConfigError;
+using fcmnet::train::loadTrainOptions;
+using fcmnet::train::parseTrainOptions;
+using fcmnet::train::TrainOptions;
+
+namespace {
+// Runs `f`, expects a ConfigError whose message contains every one of `parts`.
+template <typename F>
+void expectError(F f, std::initializer_list<const char*> parts) {
+  try {
+    f();
+    ADD_FAILURE() << "no ConfigError thrown";
+  } catch (const ConfigError& e) {
+    const std::string msg = e.what();
+    for (const char* p : parts) EXPECT_NE(msg.find(p), std::string::npos) << msg << " lacks " << p;
+  }
+}
+}  // namespace
+
+TEST(TrainOptions, EveryShippedConfigParses) {
+  int n = 0;
+  for (const auto& entry : std::filesystem::directory_iterator("config")) {
+    const std::string path = entry.path().string();
+    if (entry.path().extension() != ".yaml") continue;
+    // Only training configs: they have a ppo: or run: section. Other YAML files (node
+    // parameters) belong to other parts.
+    const std::string name = entry.path().filename().string();
+    if (name != "reference.yaml" && name != "pathfinding.yaml") continue;
+    EXPECT_NO_THROW(loadTrainOptions(path)) << path;
+    ++n;
+  }
+  EXPECT_EQ(n, 2);
+}
+
+TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {
+  const TrainOptions o = loadTrainOptions("config/reference.yaml");
+  EXPECT_EQ(o.ppo.num_arenas, 16);
+  EXPECT_EQ(o.ppo.rollout_steps, 2048);
+  EXPECT_EQ(o.ppo.epochs, 8);
+  EXPECT_EQ(o.ppo.minibatches, 8);
+  EXPECT_DOUBLE_EQ(o.ppo.actor_lr, 4e-4);
+  EXPECT_DOUBLE_EQ(o.ppo.critic_lr, 4e-4);
+  EXPECT_EQ(o.ppo.lr_schedule, "linear");
+  EXPECT_DOUBLE_EQ(o.ppo.lr_final_fraction, 0.0);
+  EXPECT_DOUBLE_EQ(o.ppo.adam_eps, 1e-5);
+  EXPECT_DOUBLE_EQ(o.ppo.clip_ratio, 0.2);
+  EXPECT_DOUBLE_EQ(o.ppo.clip_value, 0.2);
+  EXPECT_DOUBLE_EQ(o.ppo.max_grad_norm, 15.0);
+  EXPECT_DOUBLE_EQ(o.ppo.entropy_coef, 0.01);
+  EXPECT_EQ(o.ppo.entropy_schedule, "constant");
+  EXPECT_DOUBLE_EQ(o.ppo.gamma, 0.99);
+  EXPECT_DOUBLE_EQ(o.ppo.gae_lambda, 0.95);
+  EXPECT_TRUE(o.ppo.normalize_advantages);
+  EXPECT_FALSE(o.ppo.value_normalization);
+  EXPECT_DOUBLE_EQ(o.ppo.reward_scale, 1.0);
+  EXPECT_FALSE(o.ppo.bootstrap_timeouts);
+  EXPECT_FALSE(o.ppo.critic_time_input);
+  EXPECT_FALSE(o.curriculum.enabled);
+  EXPECT_EQ(o.run.total_steps, 100000000);
+  EXPECT_EQ(o.run.eval_interval_steps, 100000);
+  EXPECT_EQ(o.run.eval_episodes, 16);
+  EXPECT_EQ(o.model.variant, "fcmnet");
+  EXPECT_EQ(o.model.num_agents, 5);
+  EXPECT_EQ(o.model.hidden, 64);
+  EXPECT_EQ(o.model.order, "fixed");
+  EXPECT_DOUBLE_EQ(o.model.loss_prob, 0.0);
+  EXPECT_EQ(o.model.bits, 0);
+  EXPECT_EQ(o.arena.preset, "reference");
+  EXPECT_EQ(o.arena.max_steps, 1024);
+  EXPECT_DOUBLE_EQ(o.arena.success_radius_m, 0.1);
+  // The struct defaults are the same recipe.
+  EXPECT_EQ(fcmnet::train::toYaml(o), fcmnet::train::toYaml(TrainOptions{}));
+}
+
+TEST(TrainOptions, OverridesUseDottedKeys) {
+  const TrainOptions o =
+      loadTrainOptions("config/reference.yaml",
+                       {"ppo.clip_ratio=0.1", "run.total_steps=2.5e6", "model.order=random",
+                        "ppo.value_normalization=true", "run.seed=42", "ppo.clip_ratio=0.15"});
+  EXPECT_DOUBLE_EQ(o.ppo.clip_ratio, 0.15);  // the last one wins
+  EXPECT_EQ(o.run.total_steps, 2500000);
+  EXPECT_EQ(o.model.order, "random");
+  EXPECT_TRUE(o.ppo.value_normalization);
+  EXPECT_EQ(o.run.seed, 42);
+}
+
+TEST(TrainOptions, UnknownKeysAreErrors) {
+  expectError([] { parseTrainOptions("ppo:\n  clip_ratoi: 0.1\n", "t.yaml"); },
+              {"t.yaml", "ppo.clip_ratoi", "did you mean 'ppo.clip_ratio'"});
+  expectError([] { parseTrainOptions("optim:\n  lr: 0.1\n", "t.yaml"); },
+              {"unknown section", "optim"});
+  expectError([] { parseTrainOptions("epochs: 3\n", "t.yaml"); }, {"epochs", "ppo.epochs"});
+  expectError([] { loadTrainOptions("", {"ppo.epoch=3"}); }, {"ppo.epoch", "did you mean"});
+  expectError([] { loadTrainOptions("", {"ppo.epochs"}); }, {"section.key=value"});
+}
+
+TEST(TrainOptions, WrongTypesAreErrors) {
+  expectError([] { parseTrainOptions("ppo:\n  epochs: many\n", "t.yaml"); },
+              {"ppo.epochs", "many", "integer"});
+  expectError([] { loadTrainOptions("", {"ppo.epochs=2.5"}); }, {"ppo.epochs", "2.5", "integer"});
+  expectError([] { loadTrainOptions("", {"ppo.gamma=high"}); }, {"ppo.gamma", "high", "real"});
+  expectError([] { loadTrainOptions("", {"ppo.gamma=nan"}); }, {"ppo.gamma", "nan"});
+  expectError([] { loadTrainOptions("", {"ppo.value_normalization=1"}); },
+              {"ppo.value_normalization", "'1'", "boolean"});
+  expectError([] { loadTrainOptions("", {"model.variant=transformer"}); },
+              {"model.variant", "transformer", "fcmnet | nocomm | commnet"});
+  expectError([] { parseTrainOptions("ppo:\n  epochs: [1, 2]\n", "t.yaml"); },
+              {"ppo.epochs", "scalar", "list"});
+  expectError([] { parseTrainOptions("ppo: 3\n", "t.yaml"); }, {"ppo", "map"});
+  expectError([] { parseTrainOptions("ppo: [\n", "t.yaml"); }, {"t.yaml", "YAML"});
+}
+
+TEST(TrainOptions, OutOfRangeIsAnError) {
+  expectError([] { loadTrainOptions("", {"ppo.clip_ratio=1.5"}); },
+              {"ppo.clip_ratio", "1.5", "(0.0, 1.0]"});
+  expectError([] { loadTrainOptions("", {"ppo.clip_ratio=0"}); }, {"ppo.clip_ratio", "(0.0"});
+  expectError([] { loadTrainOptions("", {"model.num_agents=1"}); },
+              {"model.num_agents", "'1'", "[2, 16]"});
+  expectError([] { loadTrainOptions("", {"ppo.epochs=0"}); }, {"ppo.epochs", "[1, 1000]"});
+  // Cross-field constraints.
+  expectError(
+      [] {
+        loadTrainOptions("", {"ppo.num_arenas=2", "ppo.rollout_steps=3", "ppo.minibatches=7"});
+      },
+      {"ppo.minibatches", "7", "6"});
+  expectError(
+      [] {
+        loadTrainOptions("", {"curriculum.enabled=true", "curriculum.start_radius_m=0.05"});
+      },
+      {"curriculum.start_radius_m", "arena.success_radius_m"});
+  expectError(
+      [] {
+        loadTrainOptions("", {"model.variant=nocomm", "model.bits=20"});
+      },
+      {"model.bits", "nocomm"});
+}
+
+TEST(TrainOptions, MissingFileIsAnError) {
+  EXPECT_THROW(loadTrainOptions("config/does_not_exist.yaml"), ConfigError);
+}
+
+TEST(TrainOptions, ToYamlRoundTrips) {
+  TrainOptions o = loadTrainOptions(
+      "", {"ppo.actor_lr=0.0003", "ppo.critic_lr=1.234567890123e-4", "run.seed=123456789012",
+           "model.variant=commnet", "ppo.bootstrap_timeouts=true", "curriculum.enabled=true",
+           "curriculum.start_radius_m=0.3", "ppo.gamma=0.995", "run.total_steps=123456789"});
+  const std::string y = fcmnet::train::toYaml(o);
+  const TrainOptions back = parseTrainOptions(y, "roundtrip");
+  EXPECT_EQ(fcmnet::train::toYaml(back), y);
+  EXPECT_EQ(back.ppo.critic_lr, 1.234567890123e-4);  // exact
+  EXPECT_EQ(back.ppo.actor_lr, 0.0003);
+  EXPECT_EQ(back.run.seed, 123456789012);
+  EXPECT_EQ(back.model.variant, "commnet");
+  EXPECT_TRUE(back.ppo.bootstrap_timeouts);
+  EXPECT_EQ(back.curriculum.start_radius_m, 0.3);
+  EXPECT_EQ(back.run.total_steps, 123456789);
+  // Every key is written.
+  for (const auto& k : fcmnet::train::trainOptionKeys()) {
+    const std::string leaf = k.substr(k.find('.') + 1);
+    EXPECT_NE(y.find("  " + leaf + ":"), std::string::npos) << k;
+  }
+}
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}

@@ -1,0 +1,271 @@
+// PPO losses: finite-difference gradient checks in double, hand-computed values, and the
+// clipping behaviour exactly at and around the boundaries.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "fcmnet/core/random.h"
+#include "fcmnet/train/ppo_loss.h"
+
+using fcmnet::train::normalizeAdvantages;
+using fcmnet::train::policyLoss;
+using fcmnet::train::valueLoss;
+
+namespace {
+
+double relErr(double a, double b, double scale) {
+  return std::fabs(a - b) / std::max({std::fabs(a), std::fabs(b), scale});
+}
+
+struct PolicyCase {
+  int N = 12, A = 5;
+  std::vector<double> logits, old_logp, adv;
+  std::vector<int32_t> actions;
+};
+
+// Random logits; old log-probs from perturbed logits so that ratios spread over both sides of the
+// clip range; resampled until no ratio is within 1e-3 of a clip boundary (the loss has kinks
+// there, where finite differences are meaningless).
+PolicyCase makeCase(uint64_t seed, double clip) {
+  fcmnet::Rng rng(seed);
+  PolicyCase c;
+  for (;;) {
+    c.logits.assign(c.N * c.A, 0);
+    c.old_logp.assign(c.N, 0);
+    c.adv.assign(c.N, 0);
+    c.actions.assign(c.N, 0);
+    bool ok = true;
+    for (int j = 0; j < c.N; ++j) {
+      double old_z[16];
+      for (int k = 0; k < c.A; ++k) {
+        c.logits[j * c.A + k] = rng.normal();
+        old_z[k] = c.logits[j * c.A + k] + 0.4 * rng.normal();
+      }
+      c.actions[j] = static_cast<int32_t>(rng.uniformInt(c.A));
+      double lp[16];
+      fcmnet::train::logSoftmax(old_z, c.A, lp);
+      c.old_logp[j] = lp[c.actions[j]];
+      c.adv[j] = rng.normal();
+      fcmnet::train::logSoftmax(&c.logits[j * c.A], c.A, lp);
+      const double r = std::exp(lp[c.actions[j]] - c.old_logp[j]);
+      if (std::fabs(r - (1 + clip)) < 1e-3 || std::fabs(r - (1 - clip)) < 1e-3) ok = false;
+    }
+    if (ok) return c;
+  }
+}
+
+}  // namespace
+
+TEST(PpoLoss, HandComputedUniformPolicy) {
+  // Two actions, logits 0: p = 0.5, ratio 1, A = 1, action 0.
+  const double z[2] = {0, 0}, old_lp = std::log(0.5), adv = 1;
+  const int32_t a = 0;
+  double g[2];
+  const auto st = policyLoss<double>(1, 2, z, &a, &old_lp, &adv, 0.2, 0.01, g);
+  EXPECT_NEAR(st.policy_loss, -1.0, 1e-12);
+  EXPECT_NEAR(st.entropy, std::log(2.0), 1e-12);
+  EXPECT_NEAR(st.loss, -1.0 - 0.01 * std::log(2.0), 1e-12);
+  EXPECT_NEAR(st.approx_kl, 0.0, 1e-12);
+  EXPECT_NEAR(st.clip_fraction, 0.0, 1e-12);
+  // d(-ratio)/dz = -(1[k=a] - p); the entropy is maximal: its gradient is 0.
+  EXPECT_NEAR(g[0], -0.5, 1e-12);
+  EXPECT_NEAR(g[1], 0.5, 1e-12);
+}
+
+TEST(PpoLoss, PolicyGradientMatchesFiniteDifferences) {
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    const double clip = 0.2, ent = 0.05;
+    PolicyCase c = makeCase(seed, clip);
+    std::vector<double> g(c.N * c.A);
+    const auto st = policyLoss<double>(c.N, c.A, c.logits.data(), c.actions.data(),
+                                       c.old_logp.data(), c.adv.data(), clip, ent, g.data());
+    ASSERT_GT(st.clip_fraction, 0.0) << "the case should exercise clipping";
+    ASSERT_LT(st.clip_fraction, 1.0);
+    double gmax = 0;
+    for (double x : g) gmax = std::max(gmax, std::fabs(x));
+    const double h = 1e-6;
+    for (int k = 0; k < c.N * c.A; ++k) {
+      std::vector<double> zp = c.logits, zm = c.logits;
+      zp[k] += h;
+      zm[k] -= h;
+      const double lp = policyLoss<double>(c.N, c.A, zp.data(), c.actions.data(), c.old_logp.data(),
+                                           c.adv.data(), clip, ent, nullptr)
+                            .loss;
+      const double lm = policyLoss<double>(c.N, c.A, zm.data(), c.actions.data(), c.old_logp.data(),
+                                           c.adv.data(), clip, ent, nullptr)
+                            .loss;
+      const double fd = (lp - lm) / (2 * h);
+      EXPECT_LT(relErr(g[k], fd, 1e-3 * gmax), 1e-6)
+          << "seed " << seed << " k " << k << " " << g[k] << " vs " << fd;
+    }
+  }
+}
+
+TEST(PpoLoss, EntropyGradientMatchesFiniteDifferences) {
+  // Advantages 0: only the entropy term remains.
+  PolicyCase c = makeCase(7, 0.2);
+  std::fill(c.adv.begin(), c.adv.end(), 0.0);
+  std::vector<double> g(c.N * c.A);
+  policyLoss<double>(c.N, c.A, c.logits.data(), c.actions.data(), c.old_logp.data(), c.adv.data(),
+                     0.2, 1.0, g.data());
+  const double h = 1e-6;
+  for (int k = 0; k < c.N * c.A; ++k) {
+    std::vector<double> zp = c.logits, zm = c.logits;
+    zp[k] += h;
+    zm[k] -= h;
+    const double fd = (policyLoss<double>(c.N, c.A, zp.data(), c.actions.data(), c.old_logp.data(),
+                                          c.adv.data(), 0.2, 1.0, nullptr)
+                           .loss -
+                       policyLoss<double>(c.N, c.A, zm.data(), c.actions.data(), c.old_logp.data(),
+                                          c.adv.data(), 0.2, 1.0, nullptr)
+                           .loss) /
+                      (2 * h);
+    EXPECT_LT(relErr(g[k], fd, 1e-4), 1e-6) << k;
+  }
+}
+
+TEST(PpoLoss, ClippedSamplesHaveZeroGradientAndBoundaryIsUnclipped) {
+  const int A = 3;
+  const double z[A] = {0.3, -0.2, 0.1};
+  double lp[A];
+  fcmnet::train::logSoftmax(z, A, lp);
+  const int32_t a = 1;
+  const double p[A] = {std::exp(lp[0]), std::exp(lp[1]), std::exp(lp[2])};
+  // Choose old log-probs so that ratio = exp(0.25) (above 1+eps for eps < 0.284).
+  const double old_lp = lp[a] - 0.25;
+  const double ratio = std::exp(0.25);
+  double g[A];
+  auto run = [&](double clip, double adv) {
+    return policyLoss<double>(1, A, z, &a, &old_lp, &adv, clip, 0.0, g);
+  };
+  // Exactly at the boundary (clip = ratio - 1): not clipped, full gradient, A > 0.
+  {
+    const double clip = ratio - 1.0;
+    ASSERT_EQ(1.0 + clip, ratio);
+    const auto st = run(clip, 2.0);
+    for (int k = 0; k < A; ++k) EXPECT_NEAR(g[k], -2.0 * ratio * ((k == a) - p[k]), 1e-12);
+    EXPECT_NEAR(st.policy_loss, -2.0 * ratio, 1e-12);
+    EXPECT_EQ(st.clip_fraction, 0.0);
+  }
+  // Just inside the clip region (ratio > 1+eps) with A > 0: clipped, zero gradient, loss uses
+  // the clipped ratio.
+  {
+    const double clip = ratio - 1.0 - 1e-9;
+    const auto st = run(clip, 2.0);
+    for (int k = 0; k < A; ++k) EXPECT_EQ(g[k], 0.0);
+    EXPECT_NEAR(st.policy_loss, -2.0 * (1 + clip), 1e-12);
+    EXPECT_EQ(st.clip_fraction, 1.0);
+  }
+  // Same ratio with A < 0: min picks the unclipped term (pessimistic), gradient flows.
+  {
+    const auto st = run(0.1, -2.0);
+    for (int k = 0; k < A; ++k) EXPECT_NEAR(g[k], 2.0 * ratio * ((k == a) - p[k]), 1e-12);
+    EXPECT_NEAR(st.policy_loss, 2.0 * ratio, 1e-12);
+  }
+  // Lower side: ratio = exp(-0.25) < 1 - eps with A < 0 is clipped; with A > 0 it is not.
+  {
+    const double old_lo = lp[a] + 0.25;
+    const double r = std::exp(-0.25);
+    double adv = -1.0;
+    policyLoss<double>(1, A, z, &a, &old_lo, &adv, 0.1, 0.0, g);
+    for (int k = 0; k < A; ++k) EXPECT_EQ(g[k], 0.0);
+    adv = 1.0;
+    policyLoss<double>(1, A, z, &a, &old_lo, &adv, 0.1, 0.0, g);
+    for (int k = 0; k < A; ++k) EXPECT_NEAR(g[k], -r * ((k == a) - p[k]), 1e-12);
+    // At the lower boundary exactly: unclipped.
+    adv = -1.0;
+    const double clip = 1.0 - r;
+    ASSERT_EQ(1.0 - clip, r);
+    policyLoss<double>(1, A, z, &a, &old_lo, &adv, clip, 0.0, g);
+    for (int k = 0; k < A; ++k) EXPECT_NEAR(g[k], r * ((k == a) - p[k]), 1e-12);
+  }
+}
+
+TEST(PpoLoss, StatisticsByHand) {
+  // Two samples, one action each, uniform over 2 actions; ratios exp(0.5) and 1.
+  const double z[4] = {0, 0, 0, 0};
+  const int32_t a[2] = {0, 1};
+  const double old_lp[2] = {std::log(0.5) - 0.5, std::log(0.5)};
+  const double adv[2] = {1.0, 1.0};
+  const auto st = policyLoss<double>(2, 2, z, a, old_lp, adv, 0.2, 0.0, nullptr);
+  const double r = std::exp(0.5);
+  EXPECT_NEAR(st.approx_kl, 0.5 * ((r - 1) - 0.5), 1e-12);
+  EXPECT_NEAR(st.clip_fraction, 0.5, 1e-12);
+  EXPECT_NEAR(st.policy_loss, -0.5 * (1.2 + 1.0), 1e-12);
+}
+
+TEST(PpoLoss, RejectsBadActions) {
+  const double z[2] = {0, 0}, o = 0, adv = 0;
+  const int32_t a = 2;
+  EXPECT_THROW(policyLoss<double>(1, 2, z, &a, &o, &adv, 0.2, 0.0, nullptr), std::invalid_argument);
+}
+
+TEST(ValueLoss, HandComputedAndClipped) {
+  // old 0, clip 0.2.
+  // Sample 0: V = 1, R = 2: unclipped error 1, clipped V_c = 0.2 -> error 1.8 is larger: use it,
+  //   gradient 0.
+  // Sample 1: V = 1, R = -1: unclipped error 2, clipped 1.2: unclipped, gradient (V - R)/N = 1.
+  // Sample 2: V = 0.1 (inside the clip range), R = 0.5: both equal, gradient (0.1-0.5)/3.
+  const double v[3] = {1, 1, 0.1}, old[3] = {0, 0, 0}, R[3] = {2, -1, 0.5};
+  double g[3];
+  const auto st = valueLoss<double>(3, v, old, R, 0.2, g);
+  EXPECT_NEAR(st.loss, (0.5 * 3.24 + 0.5 * 4.0 + 0.5 * 0.16) / 3.0, 1e-12);
+  EXPECT_EQ(g[0], 0.0);
+  EXPECT_NEAR(g[1], 2.0 / 3.0, 1e-12);
+  EXPECT_NEAR(g[2], -0.4 / 3.0, 1e-12);
+  EXPECT_NEAR(st.clip_fraction, 1.0 / 3.0, 1e-12);
+  // Clipping off: plain 0.5 * MSE.
+  const auto off = valueLoss<double>(3, v, old, R, 0.0, g);
+  EXPECT_NEAR(off.loss, (0.5 * 1 + 0.5 * 4 + 0.5 * 0.16) / 3.0, 1e-12);
+  EXPECT_NEAR(g[0], -1.0 / 3.0, 1e-12);
+}
+
+TEST(ValueLoss, GradientMatchesFiniteDifferences) {
+  fcmnet::Rng rng(11);
+  const int N = 20;
+  std::vector<double> v(N), old(N), R(N), g(N);
+  for (int j = 0; j < N; ++j) {
+    old[j] = rng.normal();
+    double d;
+    do d = 0.6 * rng.normal();
+    while (std::fabs(std::fabs(d) - 0.2) < 1e-3);  // away from the clip kink
+    v[j] = old[j] + d;
+    R[j] = rng.normal();
+  }
+  const auto st = valueLoss<double>(N, v.data(), old.data(), R.data(), 0.2, g.data());
+  ASSERT_GT(st.clip_fraction, 0.0);
+  const double h = 1e-6;
+  for (int j = 0; j < N; ++j) {
+    std::vector<double> vp = v, vm = v;
+    vp[j] += h;
+    vm[j] -= h;
+    const double fd = (valueLoss<double>(N, vp.data(), old.data(), R.data(), 0.2, nullptr).loss -
+                       valueLoss<double>(N, vm.data(), old.data(), R.data(), 0.2, nullptr).loss) /
+                      (2 * h);
+    EXPECT_LT(relErr(g[j], fd, 1e-4), 1e-6) << j << ": " << g[j] << " vs " << fd;
+  }
+}
+
+TEST(ValueLoss, FloatInstantiationAgreesWithDouble) {
+  const float v[2] = {1.f, 0.3f}, old[2] = {0.f, 0.f}, R[2] = {-1.f, 0.f};
+  float g[2];
+  const auto st = valueLoss<float>(2, v, old, R, 0.2f, g);
+  EXPECT_NEAR(st.loss, (0.5 * 4 + 0.5 * 0.09) / 2, 1e-6);  // sample 1: V_c = .2, error .04 < .09
+  EXPECT_NEAR(g[1], 0.3 / 2, 1e-6);
+}
+
+TEST(Advantages, NormalizedPerMinibatchWithPopulationStd) {
+  std::vector<float> a{1, 2, 3, 4};
+  normalizeAdvantages(a.data(), a.size());
+  const double sd = std::sqrt(1.25);  // population std of 1..4
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(a[i], (i + 1 - 2.5) / (sd + 1e-8), 1e-6);
+  std::vector<float> one{5};
+  normalizeAdvantages(one.data(), 1);
+  EXPECT_EQ(one[0], 0.0f);
+}
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
