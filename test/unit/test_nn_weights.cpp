@@ -1,0 +1,279 @@
+// Weight files: round trip, every rejection, a bounded random-mutation fuzz loop; the LSTM cell
+// against independently computed reference values.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <nlohmann/json.hpp>
+
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/io.h"
+#include "fcmnet/core/lstm_kernels.h"
+#include "fcmnet/core/random.h"
+#include "fcmnet/core/weights_file.h"
+#include "nn_test_util.h"
+
+namespace fcmnet {
+namespace {
+
+struct Fixture {
+  ModelConfig config;
+  Parameters<float> actor, critic;
+  std::string bytes;
+};
+
+Fixture make(const ModelConfig& c) {
+  Fixture f{c, Parameters<float>(actorSpec(c).layout()), Parameters<float>(criticSpec(c).layout()),
+            {}};
+  initParameters(actorSpec(c), f.actor, 1);
+  initParameters(criticSpec(c), f.critic, 2);
+  f.bytes = saveWeightsToBytes(c, f.actor, f.critic);
+  return f;
+}
+
+std::string errorOf(const std::string& bytes, const ModelConfig* expected = nullptr) {
+  try {
+    loadWeightsFromBytes(bytes, expected);
+  } catch (const WeightsError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+/// Splits a file into (header JSON, data) and rebuilds one from them.
+std::pair<nlohmann::json, std::string> split(const std::string& b) {
+  uint64_t n = 0;
+  std::memcpy(&n, b.data(), 8);
+  return {nlohmann::json::parse(b.substr(8, n)), b.substr(8 + n)};
+}
+std::string join(const nlohmann::json& h, const std::string& data) {
+  const std::string s = h.dump();
+  std::string out(8, '\0');
+  const uint64_t n = s.size();
+  std::memcpy(&out[0], &n, 8);
+  return out + s + data;
+}
+
+TEST(NnWeights, RoundTripEveryVariant) {
+  for (const char* v : {"fcmnet", "nocomm", "commnet"}) {
+    ModelConfig c;
+    c.variant = v;
+    if (c.variant == "fcmnet") {
+      c.bits = 20;
+      c.order = "random";
+      c.loss_prob = 0.03;
+    }
+    if (c.variant == "commnet") c.commnet_rounds = 2;
+    const Fixture f = make(c);
+    const WeightsFile w = loadWeightsFromBytes(f.bytes, &c);
+    EXPECT_EQ(w.config, c);
+    ASSERT_EQ(w.actor.size(), f.actor.size());
+    EXPECT_EQ(0, std::memcmp(w.actor.data(), f.actor.data(), f.actor.size() * 4));
+    EXPECT_EQ(0, std::memcmp(w.critic.data(), f.critic.data(), f.critic.size() * 4));
+    EXPECT_EQ(loadWeightsFromBytes(f.bytes).config, c);  // no expected config
+  }
+}
+
+TEST(NnWeights, FileNamesAndMetadataFollowTheDesign) {
+  ModelConfig c;
+  c.bits = 20;
+  const Fixture f = make(c);
+  auto [h, data] = split(f.bytes);
+  EXPECT_EQ(h["__metadata__"]["format"], "fcmnet-weights");
+  EXPECT_EQ(h["__metadata__"]["obs_dim"], "12");
+  EXPECT_EQ(h["__metadata__"]["state_dim"], "36");
+  EXPECT_EQ(h["__metadata__"]["bits"], "20");
+  EXPECT_EQ(h["actor.encoder.weight"]["shape"], nlohmann::json({128, 12}));
+  EXPECT_EQ(h["actor.channel0.weight_ih"]["shape"], nlohmann::json({256, 128}));
+  EXPECT_EQ(h["actor.channel4.weight_hh"]["shape"], nlohmann::json({256, 64}));
+  EXPECT_EQ(h["actor.memory.bias_ih"]["shape"], nlohmann::json({256}));
+  EXPECT_EQ(h["actor.head.weight"]["shape"], nlohmann::json({5, 384}));
+  EXPECT_EQ(h["critic.encoder.weight"]["shape"], nlohmann::json({256, 36}));
+  EXPECT_EQ(h["critic.head.weight"]["shape"], nlohmann::json({1, 384}));
+  EXPECT_EQ(h["actor.channel3.codec.enc2.weight"]["shape"], nlohmann::json({20, 64}));
+  EXPECT_EQ(h["actor.channel3.codec.dec2.weight"]["shape"], nlohmann::json({128, 64}));
+  EXPECT_FALSE(h.contains("critic.channel0.codec.enc1.weight"));
+  EXPECT_EQ(h["__metadata__"]["crc32"].get<std::string>().size(), 8u);
+  EXPECT_EQ((8 + f.bytes.size() - data.size()) % 8, 8 % 8);
+}
+
+TEST(NnWeights, SaveIsAtomicAndLoadsFromDisk) {
+  const Fixture f = make(ModelConfig{});
+  const std::string path = ::testing::TempDir() + "/fcmnet_weights_test.safetensors";
+  saveWeights(path, f.config, f.actor, f.critic);
+  EXPECT_EQ(readFile(path), f.bytes);
+  EXPECT_EQ(loadWeights(path).config, f.config);
+  std::remove(path.c_str());
+  const std::string err = [&] {
+    try {
+      loadWeights(path);
+    } catch (const WeightsError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  }();
+  EXPECT_NE(err.find(path), std::string::npos);
+}
+
+TEST(NnWeights, Rejections) {
+  ModelConfig c;
+  const Fixture f = make(c);
+  const std::string& b = f.bytes;
+  // truncated anywhere
+  EXPECT_NE(errorOf(b.substr(0, 5)).find("too short"), std::string::npos);
+  EXPECT_NE(errorOf(b.substr(0, 100)).find("header length"), std::string::npos);
+  EXPECT_NE(errorOf(b.substr(0, b.size() - 4)).find("outside the data section"), std::string::npos);
+  // a bit flipped in the data -> CRC
+  std::string flipped = b;
+  flipped[b.size() - 1000] ^= 0x10;
+  EXPECT_NE(errorOf(flipped).find("CRC-32 mismatch"), std::string::npos);
+  // oversized header length
+  std::string big = b;
+  const uint64_t huge = uint64_t(1) << 40;
+  std::memcpy(&big[0], &huge, 8);
+  EXPECT_NE(errorOf(big).find("out of bounds"), std::string::npos);
+  // garbage JSON
+  std::string garbage = b;
+  garbage[8] = '#';
+  EXPECT_NE(errorOf(garbage).find("not valid JSON"), std::string::npos);
+  EXPECT_NE(errorOf(join(nlohmann::json::array({1, 2}), "")).find("not an object"),
+            std::string::npos);
+  // deeply nested JSON
+  EXPECT_NE(errorOf(join(nlohmann::json::parse("[[[[[[[[[[[[1]]]]]]]]]]]]"), "")).find("deeply"),
+            std::string::npos);
+  // wrong variant / mismatching expected config, naming the field
+  ModelConfig other = c;
+  other.variant = "nocomm";
+  EXPECT_NE(errorOf(b, &other).find("variant is fcmnet, expected nocomm"), std::string::npos);
+  other = c;
+  other.num_agents = 4;
+  EXPECT_NE(errorOf(b, &other).find("num_agents is 5, expected 4"), std::string::npos);
+  other = c;
+  other.bits = 20;
+  EXPECT_NE(errorOf(b, &other).find("bits is 0, expected 20"), std::string::npos);
+
+  auto [h, data] = split(b);
+  auto with = [&](const std::function<void(nlohmann::json&, std::string&)>& edit) {
+    nlohmann::json h2 = h;
+    std::string d2 = data;
+    edit(h2, d2);
+    return errorOf(join(h2, d2));
+  };
+  EXPECT_NE(with([](auto& j, auto&) { j["actor.head.weight"]["shape"] = {5, 383}; }).find(
+                "'actor.head.weight': shape [5,383], expected [5,384]"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["actor.head.bias"]["dtype"] = "F16"; }).find("dtype"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j.erase("critic.memory.weight_hh"); })
+                .find("missing tensor 'critic.memory.weight_hh'"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["actor.extra"] = j["actor.head.bias"]; })
+                .find("unexpected tensor 'actor.extra'"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["format"] = "pytorch"; }).find("format"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["variant"] = "gru"; })
+                .find("ModelConfig.variant = 'gru'"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["hidden"] = "6x4"; })
+                .find("'hidden' = '6x4' is not an integer"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["obs_dim"] = "11"; }).find("obs_dim"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["version"] = "2"; }).find("version"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"].erase("crc32"); }).find("crc32"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) { j.erase("__metadata__"); }).find("__metadata__"),
+            std::string::npos);
+  // overlapping ranges: swap two tensors' offsets of different sizes
+  EXPECT_NE(with([](auto& j, auto&) {
+              j["actor.head.bias"]["data_offsets"] = j["actor.encoder.bias"]["data_offsets"];
+            }).find("actor.head.bias"),
+            std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) {
+              j["actor.head.bias"]["data_offsets"] = {-4, 16};
+            }).find("data_offsets"),
+            std::string::npos);
+  // a NaN with a matching CRC
+  EXPECT_NE(with([](auto& j, std::string& d) {
+              const float nan = NAN;
+              std::memcpy(&d[4 * 10], &nan, 4);
+              char buf[9];
+              std::snprintf(buf, sizeof buf, "%08x", crc32(d.data(), d.size()));
+              j["__metadata__"]["crc32"] = buf;
+            }).find("non-finite"),
+            std::string::npos);
+  // extra data after the tensors
+  EXPECT_NE(with([](auto&, std::string& d) { d += "xxxx"; }).find("tensors cover"),
+            std::string::npos);
+}
+
+/// Random mutations of a valid file (byte flips, truncation, byte runs in the header) for a
+/// bounded time: every load either succeeds or throws WeightsError; nothing else escapes.
+TEST(NnWeights, MutationFuzz) {
+  ModelConfig c = test::smallConfig();
+  c.bits = 3;
+  const Fixture f = make(c);
+  uint64_t hn = 0;
+  std::memcpy(&hn, f.bytes.data(), 8);
+  Rng rng(2024);
+  const auto t0 = std::chrono::steady_clock::now();
+  int runs = 0, ok = 0;
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(2500)) {
+    std::string m = f.bytes;
+    const int kind = int(rng.uniformInt(4));
+    const int edits = 1 + int(rng.uniformInt(4));
+    for (int e = 0; e < edits; ++e) {
+      const size_t limit = kind == 0 ? m.size() : std::min<size_t>(m.size(), 8 + hn);
+      const size_t pos = rng.uniformInt(limit);
+      if (kind == 3)
+        m.resize(rng.uniformInt(m.size() + 1));
+      else if (kind == 2)
+        m[pos] = "{}[]\",:0123456789-e. \\"[rng.uniformInt(22)];
+      else
+        m[pos] = static_cast<char>(m[pos] ^ (1u << rng.uniformInt(8)));
+      if (m.empty()) break;
+    }
+    try {
+      loadWeightsFromBytes(m);
+      ++ok;
+    } catch (const WeightsError&) {
+    }
+    ++runs;
+  }
+  EXPECT_GT(runs, 500);
+  EXPECT_LT(ok, runs);
+}
+
+// Reference values from test/unit/lstm_reference.py (plain Python, math module only):
+//   h' -0.183988228719535, 0.0763271228753028, 0.227253786275204
+//   c' -0.334886240402691, 0.141800929765772, 0.496395331783249
+TEST(NnLstmReference, MatchesIndependentPython) {
+  const int H = 3, I = 4;
+  std::vector<double> wih(4 * H * I), whh(4 * H * H), b(4 * H);
+  for (int r = 0; r < 4 * H; ++r) {
+    for (int k = 0; k < I; ++k) wih[r * I + k] = 0.1 * std::sin(1.3 * r + 0.7 * k + 0.2);
+    for (int k = 0; k < H; ++k) whh[r * H + k] = 0.2 * std::cos(0.9 * r - 1.1 * k + 0.4);
+    b[r] = (0.05 * r - 0.3) + (-0.02 * r + 0.1);
+  }
+  const std::vector<double> x = {0.5, -1.0, 0.25, 2.0}, h = {0.1, -0.2, 0.3}, c = {-0.5, 0.4, 0.9};
+  std::vector<double> a(4 * H), hh(4 * H), c2(H), h2(H);
+  kernels::gemmNT<double>(1, 4 * H, I, x.data(), I, wih.data(), I, a.data(), 4 * H, false);
+  kernels::addBias<double>(1, 4 * H, a.data(), 4 * H, b.data());
+  kernels::gemmNT<double>(1, 4 * H, H, h.data(), H, whh.data(), H, hh.data(), 4 * H, false);
+  kernels::lstmRow<double>(a.data(), hh.data(), c.data(), c2.data(), h2.data(), H);
+  const double ref_h[3] = {-0.183988228719535, 0.0763271228753028, 0.227253786275204};
+  const double ref_c[3] = {-0.334886240402691, 0.141800929765772, 0.496395331783249};
+  for (int j = 0; j < H; ++j) {
+    EXPECT_NEAR(h2[j], ref_h[j], 1e-13);
+    EXPECT_NEAR(c2[j], ref_c[j], 1e-13);
+  }
+}
+
+}  // namespace
+}  // namespace fcmnet
+
+FCMNET_GTEST_MAIN
