@@ -23,7 +23,8 @@ void orthogonalInit(double* w, int rows, int cols, double gain, uint64_t seed) {
   for (int j = 0; j < small; ++j)
     if (r(j, j) < 0) q.col(j) = -q.col(j);
   for (int i = 0; i < rows; ++i)
-    for (int j = 0; j < cols; ++j) w[size_t(i) * cols + j] = gain * (rows >= cols ? q(i, j) : q(j, i));
+    for (int j = 0; j < cols; ++j)
+      w[size_t(i) * cols + j] = gain * (rows >= cols ? q(i, j) : q(j, i));
 }
 
 template <typename T>
@@ -44,7 +45,8 @@ void initParameters(const NetworkSpec& spec, Parameters<T>& params, uint64_t see
       const double lim = 1.0 / std::sqrt(double(H));
       for (size_t i = 0; i < t.size; ++i) d[i] = static_cast<T>(rng.uniform(-lim, lim));
     } else if (endsWith(".bias_ih")) {
-      for (size_t i = 0; i < t.size; ++i) d[i] = (i >= size_t(H) && i < size_t(2 * H)) ? T(1) : T(0);
+      for (size_t i = 0; i < t.size; ++i)
+        d[i] = (i >= size_t(H) && i < size_t(2 * H)) ? T(1) : T(0);
     } else if (t.shape.size() == 1) {
       for (size_t i = 0; i < t.size; ++i) d[i] = T(0);
     } else {

@@ -101,7 +101,8 @@ NetworkSpec criticSpec(const ModelConfig& config) {
 // ------------------------------------------------------------------------------------------------
 
 template <typename T>
-Workspace<T>::Workspace(const NetworkSpec& spec, int max_batch) : spec_(spec), max_batch_(max_batch) {
+Workspace<T>::Workspace(const NetworkSpec& spec, int max_batch)
+    : spec_(spec), max_batch_(max_batch) {
   if (max_batch < 1) throw std::invalid_argument("Workspace: max_batch must be >= 1");
   const size_t B = max_batch, n = spec.n, R = B * n, H = spec.hidden, E = spec.embed;
   const size_t cells = spec.numCells(), K = spec.numChannels(), F = spec.headIn();
@@ -194,8 +195,8 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
   const int B = args.batch, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
   const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
   if (B < 1 || B > ws.max_batch_)
-    throw std::invalid_argument("Network::forward: batch " + std::to_string(B) +
-                                " outside [1, " + std::to_string(ws.max_batch_) + "]");
+    throw std::invalid_argument("Network::forward: batch " + std::to_string(B) + " outside [1, " +
+                                std::to_string(ws.max_batch_) + "]");
   if (!args.input || !args.head)
     throw std::invalid_argument("Network::forward: input and head must be given");
   if (ws.spec_.prefix != spec_.prefix || ws.spec_.headIn() != F || ws.spec_.n != n ||
@@ -227,7 +228,8 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
       } else {
         robotOrder(args.keys ? args.keys[b] : StepKey{}, n, spec_.random_order, ord);
       }
-      for (int k = 0; k < n; ++k) channelChain(k, ord, n, ws.chain_.data() + (size_t(b) * n + k) * n);
+      for (int k = 0; k < n; ++k)
+        channelChain(k, ord, n, ws.chain_.data() + (size_t(b) * n + k) * n);
       uint8_t* lost = ws.lost_.data() + size_t(b) * n * n;
       for (int k = 0; k < n; ++k)
         for (int p = 0; p < n; ++p) {
@@ -253,7 +255,6 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
   }
   gemmNT<T>(R, ldg, E, ws.x_.data(), E, params + wih_, E, ws.gates_.data(), ldg, false);
   addBias<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
-
 
   // --- self-memory cell (all rows) ---
   {
@@ -282,8 +283,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     for (int r = 0; r < R; ++r)
       std::memcpy(args.new_mem_h + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + memOffset(),
                   sizeof(T) * H);
-  if (args.new_mem_c)
-    std::memcpy(args.new_mem_c, ws.mem_c1_.data(), sizeof(T) * size_t(R) * H);
+  if (args.new_mem_c) std::memcpy(args.new_mem_c, ws.mem_c1_.data(), sizeof(T) * size_t(R) * H);
 }
 
 template <typename T>
@@ -383,7 +383,8 @@ void Network<T>::commnetForward(const T* params, Workspace<T>& ws, int R) const 
   const int B = R / n;
   const T inv = n > 1 ? T(1) / T(n - 1) : T(0);
   for (int r = 0; r < spec_.commnet_rounds; ++r) {
-    const T* prev = r == 0 ? ws.head_in_.data() + memOffset() : ws.cout_r_.data() + size_t(r - 1) * R * H;
+    const T* prev =
+        r == 0 ? ws.head_in_.data() + memOffset() : ws.cout_r_.data() + size_t(r - 1) * R * H;
     const int ldp = r == 0 ? F : H;
     T* z = ws.cz_.data() + size_t(r) * R * Z;
     for (int b = 0; b < B; ++b) {
@@ -394,7 +395,8 @@ void Network<T>::commnetForward(const T* params, Workspace<T>& ws, int R) const 
       for (int i = 0; i < n; ++i) {
         const int row = b * n + i;
         std::memcpy(z + size_t(row) * Z, ws.x_.data() + size_t(row) * E, sizeof(T) * E);
-        ArrMap<T>(z + size_t(row) * Z + E, H) = (sum - CArrMap<T>(prev + size_t(row) * ldp, H)) * inv;
+        ArrMap<T>(z + size_t(row) * Z + E, H) =
+            (sum - CArrMap<T>(prev + size_t(row) * ldp, H)) * inv;
       }
     }
     T* out = ws.cout_r_.data() + size_t(r) * R * H;
@@ -436,8 +438,7 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
     for (int r = 0; r < R; ++r) {
       T* a = ws.gates_.data() + size_t(r) * ldg + mo;
       lstmBackRow<T>(a, ws.has_mem_c_ ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
-                     ws.mem_c1_.data() + size_t(r) * H,
-                     ws.d_head_in_.data() + size_t(r) * F + hoff,
+                     ws.mem_c1_.data() + size_t(r) * H, ws.d_head_in_.data() + size_t(r) * F + hoff,
                      args.d_new_mem_h ? args.d_new_mem_h + size_t(r) * H : nullptr,
                      args.d_new_mem_c ? args.d_new_mem_c + size_t(r) * H : nullptr, dg,
                      args.d_mem_c ? args.d_mem_c + size_t(r) * H : nullptr, scratch, H);
@@ -513,8 +514,8 @@ void Network<T>::channelsBackward(const T* params, Workspace<T>& ws, T* grad) co
       const T* e2 = ws.e2_.data() + blk * nb;
       const T* bits = ws.bits_.data() + blk * nb;
       const T* d1 = ws.d1_.data() + blk * H;
-      T* dd2 = ws.cs_a_.data();  // [B][2H]
-      T* dd1 = ws.cs_b_.data();  // [B][H]
+      T* dd2 = ws.cs_a_.data();    // [B][2H]
+      T* dd1 = ws.cs_b_.data();    // [B][H]
       T* dbits = ws.cs_c_.data();  // [B][nb]
       for (int b = 0; b < B; ++b) {
         std::memcpy(dd2 + size_t(b) * 2 * H, dh + size_t(b) * H, sizeof(T) * H);
@@ -570,7 +571,8 @@ void Network<T>::commnetBackward(const T* params, Workspace<T>& ws, T* grad, int
       for (int i = 0; i < n; ++i) {
         const int row = b * n + i;
         ArrMap<T>(ws.dx_.data() + size_t(row) * E, E) += CArrMap<T>(dzin + size_t(row) * Z, E);
-        ArrMap<T>(dprev + size_t(row) * H, H) = (sum - CArrMap<T>(dzin + size_t(row) * Z + E, H)) * inv;
+        ArrMap<T>(dprev + size_t(row) * H, H) =
+            (sum - CArrMap<T>(dzin + size_t(row) * Z + E, H)) * inv;
       }
     }
     std::memcpy(dz, dprev, sizeof(T) * size_t(R) * H);
@@ -578,7 +580,8 @@ void Network<T>::commnetBackward(const T* params, Workspace<T>& ws, T* grad, int
   // z^0 is the memory output: add into its head-input gradient
   const int hoff = memOffset();
   for (int row = 0; row < R; ++row)
-    ArrMap<T>(ws.d_head_in_.data() + size_t(row) * F + hoff, H) += CArrMap<T>(dz + size_t(row) * H, H);
+    ArrMap<T>(ws.d_head_in_.data() + size_t(row) * F + hoff, H) +=
+        CArrMap<T>(dz + size_t(row) * H, H);
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -101,7 +101,8 @@ void RobotStep::begin(const float* obs, const StepKey& key, bool stochastic) {
   lstmRow<float>(a, nullptr, mem_c_.data(), new_c_.data(), head_in_.data() + hoff, H_);
   // chains
   robotOrder(key, n_, s.random_order, order_.data());
-  for (int k = 0; k < s.numChannels(); ++k) channelChain(k, order_.data(), n_, &chains_[size_t(k) * n_]);
+  for (int k = 0; k < s.numChannels(); ++k)
+    channelChain(k, order_.data(), n_, &chains_[size_t(k) * n_]);
   std::fill(done_.begin(), done_.end(), 0);
   begun_ = true;
 }
@@ -136,7 +137,8 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   const float* P = model_.params().data();
   const int p = position(k);
   if (done_[k]) throw std::logic_error("RobotStep: channel " + std::to_string(k) + " already ran");
-  if (p == 0 && in) throw std::invalid_argument("RobotStep: the first cell of a chain takes no message");
+  if (p == 0 && in)
+    throw std::invalid_argument("RobotStep: the first cell of a chain takes no message");
   const int nb = s.bits;
   const std::string ch = "channel" + std::to_string(k);
   const float* hin = nullptr;
@@ -222,8 +224,8 @@ RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
   gemmNT<float>(1, s.out, F, head_in_.data(), F, P + offsetOf(model_, "head.weight"), F,
                 r.logits.data(), s.out, false);
   addBias<float>(1, s.out, r.logits.data(), s.out, P + offsetOf(model_, "head.bias"));
-  r.action = greedy ? argmaxAction(r.logits.data(), s.out)
-                    : sampleAction(r.logits.data(), s.out, uniform);
+  r.action =
+      greedy ? argmaxAction(r.logits.data(), s.out) : sampleAction(r.logits.data(), s.out, uniform);
   const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;
   std::memcpy(mem_h_.data(), head_in_.data() + hoff, sizeof(float) * H_);
   mem_c_ = new_c_;
@@ -233,9 +235,9 @@ RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
 
 TeamForward::TeamForward(const ActorModel& model) : model_(model), ws_(model.spec(), 1) {}
 
-void TeamForward::run(const float* obs, const float* mem_h, const float* mem_c,
-                      const StepKey& key, bool stochastic, bool apply_loss, float* logits,
-                      float* new_mem_h, float* new_mem_c, const int* order, const uint8_t* lost) {
+void TeamForward::run(const float* obs, const float* mem_h, const float* mem_c, const StepKey& key,
+                      bool stochastic, bool apply_loss, float* logits, float* new_mem_h,
+                      float* new_mem_c, const int* order, const uint8_t* lost) {
   ForwardArgs<float> a;
   a.batch = 1;
   a.input = obs;

@@ -22,7 +22,9 @@ using nlohmann::json;
 
 namespace {
 
-[[noreturn]] void fail(const std::string& what) { throw WeightsError("weights: " + what); }
+[[noreturn]] void fail(const std::string& what) {
+  throw WeightsError("weights: " + what);
+}
 
 std::string hex8(uint32_t v) {
   char buf[9];
@@ -105,8 +107,7 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
   if (got.loss_prob != want.loss_prob)
     mism("loss_prob", numStr(got.loss_prob), numStr(want.loss_prob));
   if (got.commnet_rounds != want.commnet_rounds)
-    mism("commnet_rounds", std::to_string(got.commnet_rounds),
-         std::to_string(want.commnet_rounds));
+    mism("commnet_rounds", std::to_string(got.commnet_rounds), std::to_string(want.commnet_rounds));
 }
 
 }  // namespace
@@ -171,8 +172,8 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   return out;
 }
 
-void saveWeights(const std::string& path, const ModelConfig& config,
-                 const Parameters<float>& actor, const Parameters<float>& critic) {
+void saveWeights(const std::string& path, const ModelConfig& config, const Parameters<float>& actor,
+                 const Parameters<float>& critic) {
   writeFileAtomic(path, saveWeightsToBytes(config, actor, critic));
 }
 
@@ -183,8 +184,8 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   uint64_t n = 0;
   for (int i = 0; i < 8; ++i) n |= uint64_t(static_cast<unsigned char>(p[i])) << (8 * i);
   if (n < 2 || n > size - 8 || n > kMaxHeaderBytes)
-    fail("header length " + std::to_string(n) + " out of bounds (file has " +
-         std::to_string(size) + " bytes, header limit " + std::to_string(kMaxHeaderBytes) + ")");
+    fail("header length " + std::to_string(n) + " out of bounds (file has " + std::to_string(size) +
+         " bytes, header limit " + std::to_string(kMaxHeaderBytes) + ")");
   const char* hp = p + 8;
   if (maxDepth(hp, n) > 8) fail("header JSON is nested too deeply");
   const json header = json::parse(hp, hp + n, nullptr, false);
@@ -261,7 +262,8 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
       ok = (*sh)[i].is_number_unsigned() && (*sh)[i].get<uint64_t>() == uint64_t(t->shape[i]);
     if (!ok) {
       std::string want = "[";
-      for (size_t i = 0; i < t->shape.size(); ++i) want += (i ? "," : "") + std::to_string(t->shape[i]);
+      for (size_t i = 0; i < t->shape.size(); ++i)
+        want += (i ? "," : "") + std::to_string(t->shape[i]);
       fail("tensor '" + t->name + "': shape " + sh->dump() + ", expected " + want + "]");
     }
     auto off = e.find("data_offsets");

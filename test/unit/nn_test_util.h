@@ -34,8 +34,8 @@ inline double relErr(double a, double b, double floor = 1e-3) {
 }  // namespace fcmnet::test
 
 /// Each test_nn_*.cpp is its own executable (catkin_add_gtest links gtest without gtest_main).
-#define FCMNET_GTEST_MAIN                           \
-  int main(int argc, char** argv) {                 \
-    ::testing::InitGoogleTest(&argc, argv);         \
-    return RUN_ALL_TESTS();                         \
+#define FCMNET_GTEST_MAIN                   \
+  int main(int argc, char** argv) {         \
+    ::testing::InitGoogleTest(&argc, argv); \
+    return RUN_ALL_TESTS();                 \
   }

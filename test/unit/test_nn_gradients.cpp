@@ -195,7 +195,9 @@ TEST(NnGradients, PolicyLogProbAndEntropy) {
   EXPECT_EQ(sampleAction(z.data(), 5, 0.999999), 4);
 }
 
-TEST(NnGradients, FcmnetActorFixedOrder) { checkNetwork({test::smallConfig()}); }
+TEST(NnGradients, FcmnetActorFixedOrder) {
+  checkNetwork({test::smallConfig()});
+}
 
 TEST(NnGradients, FcmnetCritic) {
   Case c{test::smallConfig()};
@@ -231,7 +233,9 @@ TEST(NnGradients, FcmnetBinarizedStraightThrough) {
   checkNetwork(c, 3);
 }
 
-TEST(NnGradients, Nocomm) { checkNetwork({test::smallConfig("nocomm")}); }
+TEST(NnGradients, Nocomm) {
+  checkNetwork({test::smallConfig("nocomm")});
+}
 
 TEST(NnGradients, Commnet) {
   Case c{test::smallConfig("commnet")};
@@ -241,7 +245,9 @@ TEST(NnGradients, Commnet) {
   checkNetwork(c);
 }
 
-TEST(NnGradients, SingleRobot) { checkNetwork({test::smallConfig("fcmnet", 1)}); }
+TEST(NnGradients, SingleRobot) {
+  checkNetwork({test::smallConfig("fcmnet", 1)});
+}
 
 }  // namespace
 }  // namespace fcmnet

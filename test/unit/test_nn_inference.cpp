@@ -50,7 +50,7 @@ TEST(NnStepKey, ChainsAndOrders) {
   EXPECT_NE(binarizeUniform({1, 2, 3}, 0, 1, 0), binarizeUniform({1, 2, 3}, 0, 1, 1));
   EXPECT_EQ(binarize(0.3f, 0.9, false), 1.f);
   EXPECT_EQ(binarize(-0.3f, 0.0, false), -1.f);
-  EXPECT_EQ(binarize(0.5f, 0.74, true), 1.f);   // P(+1) = 0.75
+  EXPECT_EQ(binarize(0.5f, 0.74, true), 1.f);  // P(+1) = 0.75
   EXPECT_EQ(binarize(0.5f, 0.76, true), -1.f);
 }
 
@@ -133,7 +133,9 @@ ModelConfig stepConfig() {
   return c;
 }
 
-TEST(NnRobotStep, FixedOrderEqualsBatched) { compareRobotStep({stepConfig()}); }
+TEST(NnRobotStep, FixedOrderEqualsBatched) {
+  compareRobotStep({stepConfig()});
+}
 
 TEST(NnRobotStep, RandomOrderEqualsBatched) {
   StepCase sc{stepConfig()};
@@ -152,14 +154,16 @@ TEST(NnRobotStep, MessageLossEqualsBatched) {
 TEST(NnRobotStep, BinarizedEqualsBatched) {
   StepCase sc{stepConfig()};
   sc.config.bits = 20;
-  compareRobotStep(sc);      // evaluation: sign
-  sc.stochastic = true;      // acting: the same noise from the key on both sides
+  compareRobotStep(sc);  // evaluation: sign
+  sc.stochastic = true;  // acting: the same noise from the key on both sides
   sc.loss = true;
   sc.config.loss_prob = 0.2;
   compareRobotStep(sc);
 }
 
-TEST(NnRobotStep, Nocomm) { compareRobotStep({test::smallConfig("nocomm", 4)}); }
+TEST(NnRobotStep, Nocomm) {
+  compareRobotStep({test::smallConfig("nocomm", 4)});
+}
 
 TEST(NnRobotStep, RejectsMisuse) {
   const ActorModel model = makeActor(stepConfig(), 1);
@@ -228,7 +232,8 @@ void checkInformationFlow(bool random) {
       for (int ch = 0; ch <= n; ++ch) {  // ch == n: the self-memory block
         double diff = 0;
         for (int h = 0; h < H; ++h)
-          diff = std::max(diff, std::abs(ws.headInput()[k * F + ch * H + h] - base[k * F + ch * H + h]));
+          diff = std::max(diff,
+                          std::abs(ws.headInput()[k * F + ch * H + h] - base[k * F + ch * H + h]));
         bool expect;
         if (ch == n) {
           expect = j == k;
@@ -247,8 +252,12 @@ void checkInformationFlow(bool random) {
   }
 }
 
-TEST(NnInformationFlow, FixedOrder) { checkInformationFlow(false); }
-TEST(NnInformationFlow, RandomOrder) { checkInformationFlow(true); }
+TEST(NnInformationFlow, FixedOrder) {
+  checkInformationFlow(false);
+}
+TEST(NnInformationFlow, RandomOrder) {
+  checkInformationFlow(true);
+}
 
 /// Same inputs -> bitwise same outputs and gradients; a fixed thread count is deterministic and
 /// splitting over threads matches one thread closely.

@@ -25,8 +25,8 @@ struct Fixture {
 };
 
 Fixture make(const ModelConfig& c) {
-  Fixture f{c, Parameters<float>(actorSpec(c).layout()), Parameters<float>(criticSpec(c).layout()),
-            {}};
+  Fixture f{
+      c, Parameters<float>(actorSpec(c).layout()), Parameters<float>(criticSpec(c).layout()), {}};
   initParameters(actorSpec(c), f.actor, 1);
   initParameters(criticSpec(c), f.critic, 2);
   f.bytes = saveWeightsToBytes(c, f.actor, f.critic);
@@ -161,24 +161,29 @@ TEST(NnWeights, Rejections) {
     edit(h2, d2);
     return errorOf(join(h2, d2));
   };
-  EXPECT_NE(with([](auto& j, auto&) { j["actor.head.weight"]["shape"] = {5, 383}; }).find(
-                "'actor.head.weight': shape [5,383], expected [5,384]"),
+  EXPECT_NE(with([](auto& j, auto&) {
+              j["actor.head.weight"]["shape"] = {5, 383};
+            }).find("'actor.head.weight': shape [5,383], expected [5,384]"),
             std::string::npos);
   EXPECT_NE(with([](auto& j, auto&) { j["actor.head.bias"]["dtype"] = "F16"; }).find("dtype"),
             std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j.erase("critic.memory.weight_hh"); })
-                .find("missing tensor 'critic.memory.weight_hh'"),
+  EXPECT_NE(with([](auto& j, auto&) {
+              j.erase("critic.memory.weight_hh");
+            }).find("missing tensor 'critic.memory.weight_hh'"),
             std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["actor.extra"] = j["actor.head.bias"]; })
-                .find("unexpected tensor 'actor.extra'"),
+  EXPECT_NE(with([](auto& j, auto&) {
+              j["actor.extra"] = j["actor.head.bias"];
+            }).find("unexpected tensor 'actor.extra'"),
             std::string::npos);
   EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["format"] = "pytorch"; }).find("format"),
             std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["variant"] = "gru"; })
-                .find("ModelConfig.variant = 'gru'"),
+  EXPECT_NE(with([](auto& j, auto&) {
+              j["__metadata__"]["variant"] = "gru";
+            }).find("ModelConfig.variant = 'gru'"),
             std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["hidden"] = "6x4"; })
-                .find("'hidden' = '6x4' is not an integer"),
+  EXPECT_NE(with([](auto& j, auto&) {
+              j["__metadata__"]["hidden"] = "6x4";
+            }).find("'hidden' = '6x4' is not an integer"),
             std::string::npos);
   EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["obs_dim"] = "11"; }).find("obs_dim"),
             std::string::npos);

@@ -46,10 +46,10 @@ struct NetworkSpec {
   int embed = 128;
   int hidden = 64;
   int out = 5;
-  int bits = 0;             ///< binarized messages (actor only)
+  int bits = 0;  ///< binarized messages (actor only)
   int commnet_rounds = 1;
   bool random_order = false;
-  double loss_prob = 0.0;   ///< actor only
+  double loss_prob = 0.0;  ///< actor only
 
   /// Number of LSTM cells per robot: n channels + memory (fcmnet) or the memory alone.
   int numCells() const { return variant == Variant::kFcmnet ? n + 1 : 1; }
@@ -68,21 +68,21 @@ NetworkSpec criticSpec(const ModelConfig& config);
 /// Inputs of one batched forward.
 template <typename T>
 struct ForwardArgs {
-  int batch = 0;                   ///< B samples
-  const T* input = nullptr;        ///< [B*n][in_dim]
-  const T* mem_h = nullptr;        ///< self-memory h [B*n][H] as recorded while acting; null = 0
-  const T* mem_c = nullptr;        ///< self-memory c [B*n][H]; null = 0
-  const StepKey* keys = nullptr;   ///< [B]; needed for random order, loss, stochastic bits
-  const int* order = nullptr;      ///< optional override of the robot order [B][n]
-  const uint8_t* lost = nullptr;   ///< optional override of the loss mask [B][n][n]
-                                   ///< (channel, receiving position; 1 = lost)
-  bool stochastic = false;         ///< binarizer samples (training/acting) or takes sign (eval)
-  bool apply_loss = false;         ///< draw message loss with spec.loss_prob from the keys
-  bool reuse_noise = false;        ///< testing: b = x + ε with ε of the previous forward
+  int batch = 0;                  ///< B samples
+  const T* input = nullptr;       ///< [B*n][in_dim]
+  const T* mem_h = nullptr;       ///< self-memory h [B*n][H] as recorded while acting; null = 0
+  const T* mem_c = nullptr;       ///< self-memory c [B*n][H]; null = 0
+  const StepKey* keys = nullptr;  ///< [B]; needed for random order, loss, stochastic bits
+  const int* order = nullptr;     ///< optional override of the robot order [B][n]
+  const uint8_t* lost = nullptr;  ///< optional override of the loss mask [B][n][n]
+                                  ///< (channel, receiving position; 1 = lost)
+  bool stochastic = false;        ///< binarizer samples (training/acting) or takes sign (eval)
+  bool apply_loss = false;        ///< draw message loss with spec.loss_prob from the keys
+  bool reuse_noise = false;       ///< testing: b = x + ε with ε of the previous forward
   /// Outputs (required: head; optional: new memory).
-  T* head = nullptr;               ///< [B*n][out]
-  T* new_mem_h = nullptr;          ///< [B*n][H]
-  T* new_mem_c = nullptr;          ///< [B*n][H]
+  T* head = nullptr;       ///< [B*n][out]
+  T* new_mem_h = nullptr;  ///< [B*n][H]
+  T* new_mem_c = nullptr;  ///< [B*n][H]
 };
 
 /// Inputs/outputs of one batched backward (after a forward on the same workspace).
@@ -122,20 +122,20 @@ class Workspace {
   bool has_mem_h_ = false, has_mem_c_ = false;
   std::vector<int> order_, chain_;
   std::vector<uint8_t> lost_;
-  std::vector<T> in_, x_;          // input copy [R][in], encoder output [R][E]
-  std::vector<T> gates_;           // [R][cells*4H] pre-act -> activations -> d(pre-act)
-  std::vector<T> mem_h0_, mem_c0_; // initial memory [R][H]
-  std::vector<T> mem_c1_;          // new memory c [R][H]
-  std::vector<T> head_in_;         // [R][F]
-  std::vector<T> d_head_in_;       // [R][F]
-  std::vector<T> dx_;              // [R][E]
+  std::vector<T> in_, x_;           // input copy [R][in], encoder output [R][E]
+  std::vector<T> gates_;            // [R][cells*4H] pre-act -> activations -> d(pre-act)
+  std::vector<T> mem_h0_, mem_c0_;  // initial memory [R][H]
+  std::vector<T> mem_c1_;           // new memory c [R][H]
+  std::vector<T> head_in_;          // [R][F]
+  std::vector<T> d_head_in_;        // [R][F]
+  std::vector<T> dx_;               // [R][E]
   // channels, per (k, p): compact over the batch
-  std::vector<T> hin_, cin_;       // [k][p][B][H] input state of the cell at p
-  std::vector<T> cout_;            // [k][p][B][H] c' of the cell
-  std::vector<T> hh_;              // [B][4H] scratch: W_hh·h
-  std::vector<T> dgate_;           // [B][4H] scratch: compact d(gates)
-  std::vector<T> dh_, dc_;         // [B][H] message gradients
-  std::vector<T> mem_tmp_;         // [R][H] scratch
+  std::vector<T> hin_, cin_;  // [k][p][B][H] input state of the cell at p
+  std::vector<T> cout_;       // [k][p][B][H] c' of the cell
+  std::vector<T> hh_;         // [B][4H] scratch: W_hh·h
+  std::vector<T> dgate_;      // [B][4H] scratch: compact d(gates)
+  std::vector<T> dh_, dc_;    // [B][H] message gradients
+  std::vector<T> mem_tmp_;    // [R][H] scratch
   // codec, per (k, p) for p = 0..n-2 (message from p to p+1)
   std::vector<T> msg_, e1_, e2_, bits_, d1_;  // [k][p][B][2H|H|bits|bits|H]
   std::vector<T> noise_;                      // [k][p][B][bits] ε = b - x
@@ -165,8 +165,9 @@ class Network {
   void encoder(const T* params, Workspace<T>& ws, int R) const;
   /// Column of the memory output in the head input.
   int memOffset() const {
-    return spec_.variant == Variant::kFcmnet ? spec_.n * spec_.hidden
-                                             : (spec_.variant == Variant::kCommnet ? spec_.hidden : 0);
+    return spec_.variant == Variant::kFcmnet
+               ? spec_.n * spec_.hidden
+               : (spec_.variant == Variant::kCommnet ? spec_.hidden : 0);
   }
   void channelsForward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const;
   void commnetForward(const T* params, Workspace<T>& ws, int R) const;
@@ -177,8 +178,8 @@ class Network {
   ParameterLayout layout_;
   // offsets into the flat array
   size_t enc_w_, enc_b_, wih_, bih_, bhh_, whh_, head_w_, head_b_;
-  std::vector<size_t> cn_w_, cn_b_;                       // commnet rounds
-  std::vector<size_t> cd_[8];                             // codec per channel: w1 b1 w2 b2 w3 b3 w4 b4
+  std::vector<size_t> cn_w_, cn_b_;  // commnet rounds
+  std::vector<size_t> cd_[8];        // codec per channel: w1 b1 w2 b2 w3 b3 w4 b4
 };
 
 /// A batched forward/backward split over a fixed number of threads: samples are cut into

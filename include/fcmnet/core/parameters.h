@@ -40,7 +40,8 @@ template <typename T>
 class Parameters {
  public:
   Parameters() = default;
-  explicit Parameters(const ParameterLayout& layout) : layout_(layout), data_(layout.size(), T(0)) {}
+  explicit Parameters(const ParameterLayout& layout)
+      : layout_(layout), data_(layout.size(), T(0)) {}
 
   T* data() { return data_.data(); }
   const T* data() const { return data_.data(); }

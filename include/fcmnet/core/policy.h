@@ -51,7 +51,8 @@ inline void logProbGrad(const T* z, int A, int action, T scale, T* d) {
   for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
   T s = 0;
   for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
-  for (int j = 0; j < A; ++j) d[j] += scale * ((j == action ? T(1) : T(0)) - std::exp(z[j] - m) / s);
+  for (int j = 0; j < A; ++j)
+    d[j] += scale * ((j == action ? T(1) : T(0)) - std::exp(z[j] - m) / s);
 }
 
 /// d[j] += scale · ∂H/∂z_j.

@@ -35,8 +35,8 @@ constexpr size_t kMaxHeaderBytes = size_t(16) << 20;
 std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor,
                                const Parameters<float>& critic);
 /// Writes atomically (temporary file, fsync, rename). @throw std::runtime_error.
-void saveWeights(const std::string& path, const ModelConfig& config,
-                 const Parameters<float>& actor, const Parameters<float>& critic);
+void saveWeights(const std::string& path, const ModelConfig& config, const Parameters<float>& actor,
+                 const Parameters<float>& critic);
 
 /// Parses and validates the bytes of a weight file: magic/header length bounds, JSON, metadata
 /// (and, when `expected` is given, that it matches), every tensor's name, dtype, shape and byte

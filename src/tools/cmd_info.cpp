@@ -1,0 +1,69 @@
+// `fcmnet info W`: describes a weight file (config, parameter counts per network and tensor).
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "command.h"
+#include "fcmnet/core/network.h"
+#include "fcmnet/core/weights_file.h"
+
+namespace fcmnet::tools {
+namespace {
+
+int runInfo(Args& args) {
+  const bool as_json = args.flag("json");
+  const bool tensors = args.flag("tensors");
+  std::string path = args.str("weights", "");
+  args.finish();
+  if (path.empty()) {
+    if (args.positional().size() != 1) throw UsageError("expected one weight file");
+    path = args.positional()[0];
+  } else if (!args.positional().empty()) {
+    throw UsageError("give the weight file either as --weights or as an argument, not both");
+  }
+  const WeightsFile w = loadWeights(path);
+  const ModelConfig& c = w.config;
+  if (as_json) {
+    nlohmann::json j;
+    j["path"] = path;
+    j["config"] = {{"variant", c.variant},
+                   {"num_agents", c.num_agents},
+                   {"obs_dim", c.obsDim()},
+                   {"state_dim", c.stateDim()},
+                   {"hidden", c.hidden},
+                   {"actor_embed", c.actor_embed},
+                   {"critic_embed", c.critic_embed},
+                   {"num_actions", c.num_actions},
+                   {"order", c.order},
+                   {"loss_prob", c.loss_prob},
+                   {"bits", c.bits},
+                   {"commnet_rounds", c.commnet_rounds}};
+    j["actor_parameters"] = w.actor.size();
+    j["critic_parameters"] = w.critic.size();
+    if (tensors) {
+      for (const Parameters<float>* p : {&w.actor, &w.critic})
+        for (const TensorInfo& t : p->tensors()) j["tensors"][t.name] = t.shape;
+    }
+    std::cout << j.dump(2) << "\n";
+    return 0;
+  }
+  std::cout << path << "\n  " << c.describe() << "\n  actor:  " << w.actor.size() << " parameters ("
+            << w.actor.tensors().size() << " tensors)\n  critic: " << w.critic.size()
+            << " parameters (" << w.critic.tensors().size() << " tensors)\n";
+  if (tensors)
+    for (const Parameters<float>* p : {&w.actor, &w.critic})
+      for (const TensorInfo& t : p->tensors()) {
+        std::cout << "  " << t.name << " [";
+        for (size_t i = 0; i < t.shape.size(); ++i) std::cout << (i ? ", " : "") << t.shape[i];
+        std::cout << "]\n";
+      }
+  return 0;
+}
+
+FCMNET_COMMAND({"info",
+                "describe a weight file",
+                "W [--json] [--tensors]   (or --weights W)",
+                &runInfo,
+                {"json", "tensors"}});
+
+}  // namespace
+}  // namespace fcmnet::tools

@@ -1,0 +1,49 @@
+// `fcmnet init`: writes freshly initialised weights (DESIGN.md §2 init) for a model config.
+#include <iostream>
+
+#include "command.h"
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/weights_file.h"
+
+namespace fcmnet::tools {
+namespace {
+
+int runInit(Args& args) {
+  ModelConfig c;
+  c.variant = args.choice("variant", "fcmnet", {"fcmnet", "nocomm", "commnet"});
+  const uint64_t seed = static_cast<uint64_t>(args.integer("seed", 0, 0, INT64_MAX));
+  const std::string out = args.requiredStr("out");
+  c.num_agents = static_cast<int>(args.integer("agents", 5, 1, 64));
+  c.hidden = static_cast<int>(args.integer("hidden", 64, 1, 1024));
+  c.actor_embed = static_cast<int>(args.integer("actor-embed", 128, 1, 4096));
+  c.critic_embed = static_cast<int>(args.integer("critic-embed", 256, 1, 4096));
+  c.order = args.choice("order", "fixed", {"fixed", "random"});
+  c.loss_prob = args.real("loss-prob", 0.0, 0.0, 0.999999);
+  c.bits = static_cast<int>(args.integer("bits", 0, 0, 64));
+  c.commnet_rounds = static_cast<int>(args.integer("commnet-rounds", 1, 1, 16));
+  args.finish();
+  try {
+    c.validate();
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  const NetworkSpec as = actorSpec(c), cs = criticSpec(c);
+  Parameters<float> actor(as.layout()), critic(cs.layout());
+  initParameters(as, actor, seed);
+  initParameters(cs, critic, seed ^ 0x5bd1e995ULL);
+  saveWeights(out, c, actor, critic);
+  std::cout << "wrote " << out << ": " << c.describe() << ", " << actor.size() << " actor + "
+            << critic.size() << " critic parameters\n";
+  return 0;
+}
+
+FCMNET_COMMAND({"init",
+                "write freshly initialised weights",
+                "--out W [--variant fcmnet|nocomm|commnet] [--seed S] [--agents N] [--hidden H]\n"
+                "  [--actor-embed E] [--critic-embed E] [--order fixed|random] [--loss-prob P]\n"
+                "  [--bits 0|B] [--commnet-rounds R]",
+                &runInit,
+                {}});
+
+}  // namespace
+}  // namespace fcmnet::tools
