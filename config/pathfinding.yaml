@@ -8,6 +8,9 @@ model:
   order: fixed
   loss_prob: 0.0
   bits: 0
+  commnet_rounds: 1
+  actor_embed: 128
+  critic_embed: 256
 arena:
   preset: reference
   max_steps: 1024

@@ -105,6 +105,12 @@ const std::vector<Field>& fields() {
                           "probability that an actor message is dropped"));
     f.push_back(intField("model.bits", FCMNET_GET(model, bits), 0, 64,
                          "0: real messages; >0: binarized messages with this many bits"));
+    f.push_back(intField("model.commnet_rounds", FCMNET_GET(model, commnet_rounds), 1, 16,
+                         "commnet only: communication rounds per step"));
+    f.push_back(intField("model.actor_embed", FCMNET_GET(model, actor_embed), 1, 4096,
+                         "actor encoder width"));
+    f.push_back(intField("model.critic_embed", FCMNET_GET(model, critic_embed), 1, 4096,
+                         "critic encoder width"));
     // arena
     f.push_back(choiceField("arena.preset", FCMNET_GET(arena, preset),
                             {"reference", "bullet_contacts"}, "arena preset (DESIGN 3)"));

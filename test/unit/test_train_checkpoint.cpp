@@ -158,8 +158,3 @@ TEST(CheckpointDir, EmptyDirHasNothing) {
   EXPECT_FALSE(cd.loadLatest().has_value());
   std::filesystem::remove_all(dir);
 }
-
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

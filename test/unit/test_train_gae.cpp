@@ -115,8 +115,3 @@ TEST(Gae, RejectsMissingArrays) {
                           GaeParams{}, a.data(), a.data()),
                std::invalid_argument);
 }
-
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

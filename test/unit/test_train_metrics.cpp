@@ -133,8 +133,3 @@ TEST(Progress, FormatsStepsRateLengthAndEta) {
   EXPECT_NE(line.find("elapsed 0:16:40"), std::string::npos) << line;
   EXPECT_NE(line.find("ETA 0:16:40"), std::string::npos) << line;
 }
-
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

@@ -139,8 +139,3 @@ TEST(NumericGuard, DetectsNonFiniteAndStopsAfterKInARow) {
   EXPECT_TRUE(guard.shouldStop());
   EXPECT_EQ(guard.total(), 5);
 }
-
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

@@ -169,8 +169,3 @@ TEST(TrainOptions, ToYamlRoundTrips) {
     EXPECT_NE(y.find("  " + leaf + ":"), std::string::npos) << k;
   }
 }
-
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

@@ -264,8 +264,3 @@ TEST(Advantages, NormalizedPerMinibatchWithPopulationStd) {
   normalizeAdvantages(one.data(), 1);
   EXPECT_EQ(one[0], 0.0f);
 }
-
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

@@ -131,8 +131,3 @@ TEST(Rollout, ComputeAdvantagesUsesTheStoredArrays) {
   r.computeAdvantages({0.5, 1.0, false});
   EXPECT_NEAR(r.advantages[0], 1.0, 1e-6);
 }
-
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  return RUN_ALL_TESTS();
-}

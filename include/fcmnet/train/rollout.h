@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "fcmnet/core/random.h"
+#include "fcmnet/core/step_key.h"
 #include "fcmnet/train/gae.h"
 
 namespace fcmnet::train {
@@ -25,13 +26,10 @@ struct RolloutShape {
   int critic_hidden = 0;  ///< critic self-memory size H
 };
 
-/// What keys everything random inside the actor at one team step (DESIGN §4): with the
-/// counter-based RNG, the training forward of a sample re-derives the draws made when acting.
-struct StepKey {
-  uint64_t seed = 0;     ///< run seed (or the arena's seed)
-  uint64_t episode = 0;  ///< globally unique episode id of the arena
-  uint64_t step = 0;     ///< step within the episode
-};
+/// What keys everything random inside the actor at one team step (DESIGN §4): (run seed, episode
+/// id, step). With the counter-based RNG the training forward of a sample re-derives the draws
+/// made when acting. The model's own type, so a gathered minibatch feeds ForwardArgs::keys.
+using StepKey = fcmnet::StepKey;
 
 /// Buffers of one rollout. Fields are public vectors sized by the constructor; the `*At(t)`
 /// accessors point at step t's [E][n][dim] slab.

@@ -33,6 +33,9 @@ struct ModelSection {
   std::string order = "fixed";     ///< channel order: fixed (ref, §2) | random (per step)
   double loss_prob = 0.0;          ///< probability that an actor message is dropped [0, 1)
   int bits = 0;                    ///< 0: real-valued messages; >0: binarized, that many bits (20)
+  int commnet_rounds = 1;          ///< commnet only: communication rounds per step
+  int actor_embed = 128;           ///< actor encoder width (ref 128)
+  int critic_embed = 256;          ///< critic encoder width (ref 256)
 };
 
 /// The arena (DESIGN §3).

@@ -1,0 +1,726 @@
+#include "fcmnet/train/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <limits>
+#include <stdexcept>
+
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/io.h"
+#include "fcmnet/core/policy.h"
+#include "fcmnet/core/random.h"
+#include "fcmnet/core/step_key.h"
+#include "fcmnet/core/weights_file.h"
+#include "fcmnet/sim/vec_arena.h"
+#include "fcmnet/train/ppo_loss.h"
+
+namespace fcmnet::train {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr size_t kRecentEpisodes = 100;
+
+double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+std::string floatsToBytes(const float* p, size_t n) {
+  return std::string(reinterpret_cast<const char*>(p), n * sizeof(float));
+}
+
+void bytesToFloats(const std::string& b, float* p, size_t n, const std::string& what) {
+  if (b.size() != n * sizeof(float))
+    throw CheckpointError("checkpoint blob '" + what + "' holds " + std::to_string(b.size() / 4) +
+                          " floats, this model has " + std::to_string(n));
+  std::memcpy(p, b.data(), b.size());
+}
+
+uint64_t evalSeed(const TrainOptions& o) {
+  return counterHash(uint64_t(o.run.seed), 0xE7A1ULL);
+}
+
+}  // namespace
+
+ModelConfig modelConfigFrom(const TrainOptions& o) {
+  ModelConfig c;
+  c.variant = o.model.variant;
+  c.num_agents = o.model.num_agents;
+  c.hidden = o.model.hidden;
+  c.actor_embed = o.model.actor_embed;
+  c.critic_embed = o.model.critic_embed;
+  c.num_actions = sim::kNumActions;
+  c.order = o.model.order;
+  c.loss_prob = o.model.loss_prob;
+  c.bits = o.model.bits;
+  c.commnet_rounds = o.model.commnet_rounds;
+  c.validate();
+  return c;
+}
+
+sim::ArenaOptions arenaOptionsFrom(const TrainOptions& o, double success_radius_m) {
+  sim::ArenaOptions a;
+  a.num_agents = o.model.num_agents;
+  a.preset = o.arena.preset;
+  a.max_steps = o.arena.max_steps;
+  a.success_radius_m = success_radius_m;
+  a.validate();
+  return a;
+}
+
+EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
+                          const sim::ArenaOptions& arena, int episodes, uint64_t seed,
+                          int threads) {
+  EvalResult res;
+  if (episodes <= 0) return res;
+  const NetworkSpec spec = actorSpec(config);
+  if (actor.size() != spec.layout().size())
+    throw std::invalid_argument("evaluateGreedy: actor has " + std::to_string(actor.size()) +
+                                " parameters, the config's layout " +
+                                std::to_string(spec.layout().size()));
+  const int n = config.num_agents, H = config.hidden, A = config.num_actions;
+  sim::VecArena vec(arena, episodes, seed, 1);
+  BatchRunner<float> net(spec, episodes, std::max(1, std::min(threads, episodes)));
+  const size_t rows = size_t(episodes) * n;
+  std::vector<float> h(rows * H, 0.0f), c(rows * H, 0.0f), h2(rows * H), c2(rows * H),
+      logits(rows * A);
+  std::vector<int> actions(rows, 0);
+  std::vector<StepKey> keys(episodes);
+  std::vector<uint8_t> finished(episodes, 0);
+  res.lengths.assign(episodes, 0);
+  res.success.assign(episodes, false);
+  res.returns.assign(episodes, 0.0);
+  int left = episodes;
+  for (int64_t guard = 0; left > 0 && guard <= int64_t(arena.max_steps) + 1; ++guard) {
+    for (int e = 0; e < episodes; ++e)
+      keys[e] = {seed, vec.episodeId(e), uint64_t(vec.stepCount(e))};
+    ForwardArgs<float> fa;
+    fa.batch = episodes;
+    fa.input = vec.observations();
+    fa.mem_h = h.data();
+    fa.mem_c = c.data();
+    fa.keys = keys.data();
+    fa.stochastic = false;
+    fa.apply_loss = config.loss_prob > 0;
+    fa.head = logits.data();
+    fa.new_mem_h = h2.data();
+    fa.new_mem_c = c2.data();
+    net.forward(actor.data(), fa);
+    for (size_t r = 0; r < rows; ++r) actions[r] = argmaxAction(logits.data() + r * A, A);
+    vec.step(actions.data());
+    h.swap(h2);
+    c.swap(c2);
+    const uint8_t* done = vec.dones();
+    for (int e = 0; e < episodes; ++e)
+      if (done[e]) {
+        std::fill_n(h.begin() + size_t(e) * n * H, size_t(n) * H, 0.0f);
+        std::fill_n(c.begin() + size_t(e) * n * H, size_t(n) * H, 0.0f);
+      }
+    for (const auto& rec : vec.finished()) {
+      if (finished[rec.arena]) continue;
+      finished[rec.arena] = 1;
+      --left;
+      res.lengths[rec.arena] = rec.length;
+      res.success[rec.arena] = rec.success;
+      res.returns[rec.arena] = rec.mean_return;
+    }
+  }
+  double len = 0, succ = 0, ret = 0;
+  for (int e = 0; e < episodes; ++e) {
+    len += res.lengths[e];
+    succ += res.success[e] ? 1.0 : 0.0;
+    ret += res.returns[e];
+  }
+  res.mean_length = len / episodes;
+  res.success_rate = succ / episodes;
+  res.mean_return = ret / episodes;
+  return res;
+}
+
+std::vector<std::string> metricsColumns() {
+  return {"update",
+          "env_steps",
+          "wall_time_s",
+          "steps_per_s",
+          "train_episode_length",
+          "train_success_rate",
+          "episodes",
+          "eval_episode_length",
+          "eval_success_rate",
+          "mean_sq_dist",
+          "policy_loss",
+          "value_loss",
+          "entropy",
+          "approx_kl",
+          "clip_fraction",
+          "actor_grad_norm",
+          "critic_grad_norm",
+          "first_ratio_deviation",
+          "actor_lr",
+          "critic_lr",
+          "entropy_coef",
+          "success_radius_m",
+          "skipped_minibatches",
+          "update_seconds"};
+}
+
+std::vector<double> metricsRow(const UpdateStats& s) {
+  return {double(s.update),
+          double(s.env_steps),
+          s.wall_time_s,
+          s.steps_per_s,
+          s.train_episode_length,
+          s.train_success_rate,
+          double(s.episodes),
+          s.eval_episode_length,
+          s.eval_success_rate,
+          s.mean_sq_dist,
+          s.policy_loss,
+          s.value_loss,
+          s.entropy,
+          s.approx_kl,
+          s.clip_fraction,
+          s.actor_grad_norm,
+          s.critic_grad_norm,
+          s.first_ratio_deviation,
+          s.actor_lr,
+          s.critic_lr,
+          s.entropy_coef,
+          s.success_radius_m,
+          double(s.skipped_minibatches),
+          s.update_seconds};
+}
+
+// -------------------------------------------------------------------------------------------------
+
+Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resume,
+                 std::ostream* log)
+    : opts_(opts),
+      run_dir_(run_dir),
+      log_(log),
+      rng_(counterHash(uint64_t(opts.run.seed), 0x5A0FFULL)),
+      vnorm_(opts.ppo.value_norm_beta),
+      guard_(opts.run.max_nonfinite_updates) {
+  validate(opts_);
+  cfg_ = modelConfigFrom(opts_);
+  actor_spec_ = actorSpec(cfg_);
+  critic_spec_ = criticSpec(cfg_);
+  n_ = cfg_.num_agents;
+  E_ = opts_.ppo.num_arenas;
+  T_ = opts_.ppo.rollout_steps;
+  A_ = cfg_.num_actions;
+  H_ = cfg_.hidden;
+  obs_dim_ = cfg_.obsDim();
+  raw_state_dim_ = cfg_.stateDim();
+  state_dim_ = raw_state_dim_ + (opts_.ppo.critic_time_input ? 1 : 0);
+  critic_spec_.in_dim = state_dim_;
+  const int samples = E_ * T_;
+  mb_max_ = (samples + opts_.ppo.minibatches - 1) / opts_.ppo.minibatches;
+
+  actor_ = Parameters<float>(actor_spec_.layout());
+  critic_ = Parameters<float>(critic_spec_.layout());
+  initParameters(actor_spec_, actor_, counterHash(uint64_t(opts_.run.seed), 0xAC7ULL));
+  initParameters(critic_spec_, critic_, counterHash(uint64_t(opts_.run.seed), 0xC217ULL));
+  actor_grad_.assign(actor_.size(), 0.0f);
+  critic_grad_.assign(critic_.size(), 0.0f);
+  AdamOptions ao{opts_.ppo.adam_beta1, opts_.ppo.adam_beta2, opts_.ppo.adam_eps};
+  adam_actor_ = Adam(actor_.size(), ao);
+  adam_critic_ = Adam(critic_.size(), ao);
+  const int th = opts_.run.threads;
+  act_actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, E_, std::min(th, E_));
+  act_critic_ = std::make_unique<BatchRunner<float>>(critic_spec_, E_, std::min(th, E_));
+  train_actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, mb_max_, std::min(th, mb_max_));
+  train_critic_ =
+      std::make_unique<BatchRunner<float>>(critic_spec_, mb_max_, std::min(th, mb_max_));
+
+  RolloutShape shape;
+  shape.steps = T_;
+  shape.arenas = E_;
+  shape.agents = n_;
+  shape.obs_dim = obs_dim_;
+  shape.state_dim = state_dim_;
+  shape.actor_hidden = H_;
+  shape.critic_hidden = H_;
+  storage_ = RolloutStorage(shape);
+
+  const size_t rows = size_t(E_) * n_;
+  actor_h_.assign(rows * H_, 0.0f);
+  actor_c_.assign(rows * H_, 0.0f);
+  critic_h_.assign(rows * H_, 0.0f);
+  critic_c_.assign(rows * H_, 0.0f);
+  logits_.assign(rows * A_, 0.0f);
+  values_.assign(rows, 0.0f);
+  term_states_.assign(rows * state_dim_, 0.0f);
+  term_values_.assign(rows, 0.0f);
+  actions_.assign(rows, 0);
+  keys_.assign(E_, StepKey{});
+  const size_t mrows = size_t(mb_max_) * n_;
+  t_logits_.assign(mrows * A_, 0.0f);
+  t_dlogits_.assign(mrows * A_, 0.0f);
+  t_values_.assign(mrows, 0.0f);
+  t_dvalues_.assign(mrows, 0.0f);
+  t_adv_.assign(mrows, 0.0f);
+  t_ret_.assign(mrows, 0.0f);
+  t_old_.assign(mrows, 0.0f);
+  t_newlogp_.assign(mrows, 0.0f);
+
+  radius_ =
+      opts_.curriculum.enabled ? opts_.curriculum.start_radius_m : opts_.arena.success_radius_m;
+
+  std::filesystem::create_directories(run_dir_);
+  if (!resume && std::filesystem::exists(run_dir_ + "/checkpoints") &&
+      !std::filesystem::is_empty(run_dir_ + "/checkpoints"))
+    throw std::runtime_error("run directory '" + run_dir_ +
+                             "' already holds checkpoints: pass --resume to continue that run, "
+                             "or choose a new directory");
+  ckpt_dir_ =
+      std::make_unique<CheckpointDir>(run_dir_ + "/checkpoints", opts_.run.keep_checkpoints);
+  if (resume) {
+    std::vector<std::string> warnings;
+    auto loaded = ckpt_dir_->loadLatest(&warnings);
+    for (const auto& w : warnings)
+      if (log_) *log_ << "warning: " << w << "\n";
+    if (!loaded)
+      throw CheckpointError("--resume: no loadable checkpoint in '" + run_dir_ + "/checkpoints'");
+    restore(loaded->ckpt);
+    if (log_) *log_ << "resumed from " << loaded->path << " (update " << update_ << ")\n";
+  }
+  writeFileAtomic(run_dir_ + "/options.yaml", toYaml(opts_));
+  csv_ = std::make_unique<MetricsCsv>(run_dir_ + "/metrics.csv", metricsColumns(), resume, "update",
+                                      double(update_));
+  buildArenas(update_ == 0 ? uint64_t(opts_.run.seed)
+                           : counterHash(uint64_t(opts_.run.seed), 0xA7E4A, uint64_t(update_)));
+  start_time_ = now();
+}
+
+Trainer::~Trainer() = default;
+
+double Trainer::elapsed() const {
+  return wall_offset_ + (now() - start_time_);
+}
+
+void Trainer::buildArenas(uint64_t seed) {
+  vec_ = std::make_unique<sim::VecArena>(arenaOptionsFrom(opts_, radius_), E_, seed, 1);
+  std::fill(actor_h_.begin(), actor_h_.end(), 0.0f);
+  std::fill(actor_c_.begin(), actor_c_.end(), 0.0f);
+  std::fill(critic_h_.begin(), critic_h_.end(), 0.0f);
+  std::fill(critic_c_.begin(), critic_c_.end(), 0.0f);
+}
+
+TrainOptions Trainer::resumeOptions(const std::string& run_dir,
+                                    const std::vector<std::string>& overrides) {
+  CheckpointDir dir(run_dir + "/checkpoints", 1000000);
+  auto loaded = dir.loadLatest();
+  if (!loaded)
+    throw CheckpointError("--resume: no loadable checkpoint in '" + run_dir + "/checkpoints'");
+  return parseTrainOptions(loaded->ckpt.get("options.yaml"), loaded->path + ":options.yaml",
+                           overrides);
+}
+
+void Trainer::fillStates(const float* src, float* dst, bool terminal) const {
+  if (state_dim_ == raw_state_dim_) {
+    std::memcpy(dst, src, sizeof(float) * size_t(E_) * n_ * raw_state_dim_);
+    return;
+  }
+  const double T = opts_.arena.max_steps;
+  for (int e = 0; e < E_; ++e) {
+    const float remaining =
+        terminal ? 0.0f : static_cast<float>(1.0 - double(vec_->stepCount(e)) / T);
+    for (int i = 0; i < n_; ++i) {
+      const size_t r = size_t(e) * n_ + i;
+      std::memcpy(dst + r * state_dim_, src + r * raw_state_dim_, sizeof(float) * raw_state_dim_);
+      dst[r * state_dim_ + raw_state_dim_] = remaining;
+    }
+  }
+}
+
+void Trainer::collect(UpdateStats& st) {
+  const size_t rows = size_t(E_) * n_;
+  const size_t mem = rows * H_;
+  const bool vn = opts_.ppo.value_normalization;
+  const bool boot = opts_.ppo.bootstrap_timeouts;
+  const uint64_t seed = uint64_t(opts_.run.seed);
+  double dist_sum = 0;
+  std::vector<float> next_h(mem), next_c(mem);
+  std::vector<StepKey> next_keys(E_);
+  for (int t = 0; t < T_; ++t) {
+    for (int e = 0; e < E_; ++e) {
+      keys_[e] = {seed, vec_->episodeId(e), uint64_t(vec_->stepCount(e))};
+      next_keys[e] = {seed, keys_[e].episode, keys_[e].step + 1};
+    }
+    std::copy(keys_.begin(), keys_.end(), storage_.keysAt(t));
+    std::memcpy(storage_.obsAt(t), vec_->observations(), sizeof(float) * rows * obs_dim_);
+    fillStates(vec_->states(), storage_.statesAt(t), false);
+    std::memcpy(storage_.actorHAt(t), actor_h_.data(), sizeof(float) * mem);
+    std::memcpy(storage_.actorCAt(t), actor_c_.data(), sizeof(float) * mem);
+    std::memcpy(storage_.criticHAt(t), critic_h_.data(), sizeof(float) * mem);
+    std::memcpy(storage_.criticCAt(t), critic_c_.data(), sizeof(float) * mem);
+
+    ForwardArgs<float> fa;
+    fa.batch = E_;
+    fa.input = storage_.obsAt(t);
+    fa.mem_h = storage_.actorHAt(t);
+    fa.mem_c = storage_.actorCAt(t);
+    fa.keys = storage_.keysAt(t);
+    fa.stochastic = true;
+    fa.apply_loss = cfg_.loss_prob > 0;
+    fa.head = logits_.data();
+    fa.new_mem_h = actor_h_.data();
+    fa.new_mem_c = actor_c_.data();
+    act_actor_->forward(actor_.data(), fa);
+
+    ForwardArgs<float> fc;
+    fc.batch = E_;
+    fc.input = storage_.statesAt(t);
+    fc.mem_h = storage_.criticHAt(t);
+    fc.mem_c = storage_.criticCAt(t);
+    fc.keys = storage_.keysAt(t);
+    fc.head = values_.data();
+    fc.new_mem_h = critic_h_.data();
+    fc.new_mem_c = critic_c_.data();
+    act_critic_->forward(critic_.data(), fc);
+    if (vn) vnorm_.denormalize(values_.data(), rows);
+    std::memcpy(storage_.valuesAt(t), values_.data(), sizeof(float) * rows);
+
+    int32_t* act = storage_.actionsAt(t);
+    float* lp = storage_.logpAt(t);
+    for (int e = 0; e < E_; ++e)
+      for (int i = 0; i < n_; ++i) {
+        const size_t r = size_t(e) * n_ + i;
+        const float* z = logits_.data() + r * A_;
+        const int a = sampleAction(z, A_, actionUniform(keys_[e], i));
+        actions_[r] = a;
+        act[r] = a;
+        lp[r] = logProb(z, A_, a);
+      }
+
+    vec_->step(actions_.data());
+
+    const float* rw = vec_->rewards();
+    float* rs = storage_.rewardsAt(t);
+    const float scale = static_cast<float>(opts_.ppo.reward_scale);
+    for (size_t r = 0; r < rows; ++r) rs[r] = rw[r] * scale;
+    std::memcpy(storage_.donesAt(t), vec_->dones(), E_);
+    std::memcpy(storage_.timeoutsAt(t), vec_->timeouts(), E_);
+    bool any_timeout = false;
+    for (int e = 0; e < E_; ++e) any_timeout |= vec_->timeouts()[e] != 0;
+    if (boot && any_timeout) {
+      // V of the state the time limit cut off, with the critic memory it would have had.
+      fillStates(vec_->terminalStates(), term_states_.data(), true);
+      ForwardArgs<float> ft;
+      ft.batch = E_;
+      ft.input = term_states_.data();
+      ft.mem_h = critic_h_.data();
+      ft.mem_c = critic_c_.data();
+      ft.keys = next_keys.data();
+      ft.head = term_values_.data();
+      act_critic_->forward(critic_.data(), ft);
+      if (vn) vnorm_.denormalize(term_values_.data(), rows);
+      float* tv = storage_.terminalValuesAt(t);
+      for (int e = 0; e < E_; ++e)
+        if (vec_->timeouts()[e])
+          for (int i = 0; i < n_; ++i) tv[size_t(e) * n_ + i] = term_values_[size_t(e) * n_ + i];
+    }
+    for (int e = 0; e < E_; ++e) {
+      if (!vec_->dones()[e]) continue;
+      const size_t off = size_t(e) * n_ * H_;
+      std::fill_n(actor_h_.begin() + off, size_t(n_) * H_, 0.0f);
+      std::fill_n(actor_c_.begin() + off, size_t(n_) * H_, 0.0f);
+      std::fill_n(critic_h_.begin() + off, size_t(n_) * H_, 0.0f);
+      std::fill_n(critic_c_.begin() + off, size_t(n_) * H_, 0.0f);
+    }
+    for (const auto& rec : vec_->finished()) {
+      recent_.emplace_back(rec.length, rec.success);
+      if (recent_.size() > kRecentEpisodes) recent_.pop_front();
+      curriculum_window_.push_back(rec.success);
+      if (int(curriculum_window_.size()) > opts_.curriculum.window_episodes)
+        curriculum_window_.pop_front();
+      ++episodes_;
+    }
+    for (int e = 0; e < E_; ++e)
+      for (int i = 0; i < n_; ++i) dist_sum += vec_->arena(e).squaredDistance(i);
+  }
+  st.mean_sq_dist = dist_sum / (double(T_) * E_ * n_);
+
+  // V(s_T) for the last step's successors.
+  for (int e = 0; e < E_; ++e) keys_[e] = {seed, vec_->episodeId(e), uint64_t(vec_->stepCount(e))};
+  fillStates(vec_->states(), term_states_.data(), false);
+  ForwardArgs<float> fl;
+  fl.batch = E_;
+  fl.input = term_states_.data();
+  fl.mem_h = critic_h_.data();
+  fl.mem_c = critic_c_.data();
+  fl.keys = keys_.data();
+  fl.head = storage_.last_values.data();
+  act_critic_->forward(critic_.data(), fl);
+  if (vn) vnorm_.denormalize(storage_.last_values.data(), rows);
+}
+
+void Trainer::learn(UpdateStats& st) {
+  const bool vn = opts_.ppo.value_normalization;
+  storage_.computeAdvantages(
+      GaeParams{opts_.ppo.gamma, opts_.ppo.gae_lambda, opts_.ppo.bootstrap_timeouts});
+  if (vn) vnorm_.update(storage_.returns.data(), storage_.returns.size());
+
+  const double progress_steps = double(env_steps_);
+  const double total = double(opts_.run.total_steps);
+  const bool lin = opts_.ppo.lr_schedule == "linear";
+  const double fin = opts_.ppo.lr_final_fraction;
+  const int64_t done_steps = int64_t(progress_steps);
+  const double lr_a =
+      lin ? linearSchedule(opts_.ppo.actor_lr, opts_.ppo.actor_lr * fin, done_steps, int64_t(total))
+          : opts_.ppo.actor_lr;
+  const double lr_c = lin ? linearSchedule(opts_.ppo.critic_lr, opts_.ppo.critic_lr * fin,
+                                           done_steps, int64_t(total))
+                          : opts_.ppo.critic_lr;
+  const double ent = opts_.ppo.entropy_schedule == "linear"
+                         ? linearSchedule(opts_.ppo.entropy_coef, opts_.ppo.entropy_coef_final,
+                                          done_steps, int64_t(total))
+                         : opts_.ppo.entropy_coef;
+  st.actor_lr = lr_a;
+  st.critic_lr = lr_c;
+  st.entropy_coef = ent;
+
+  double s_pl = 0, s_vl = 0, s_ent = 0, s_kl = 0, s_cf = 0, s_an = 0, s_cn = 0;
+  int count_a = 0, count_c = 0;
+  bool first = true;
+  for (int epoch = 0; epoch < opts_.ppo.epochs; ++epoch) {
+    const auto batches = shuffledMinibatches(storage_.numSamples(), opts_.ppo.minibatches, rng_);
+    for (const auto& idx : batches) {
+      gatherMinibatch(storage_, idx.data(), int(idx.size()), &mb_);
+      const int B = mb_.size;
+      const int R = B * n_;
+      // Actor.
+      ForwardArgs<float> fa;
+      fa.batch = B;
+      fa.input = mb_.obs.data();
+      fa.mem_h = mb_.actor_h.data();
+      fa.mem_c = mb_.actor_c.data();
+      fa.keys = mb_.keys.data();
+      fa.stochastic = true;
+      fa.apply_loss = cfg_.loss_prob > 0;
+      fa.head = t_logits_.data();
+      train_actor_->forward(actor_.data(), fa);
+      std::copy(mb_.advantages.begin(), mb_.advantages.end(), t_adv_.begin());
+      if (opts_.ppo.normalize_advantages) normalizeAdvantages(t_adv_.data(), size_t(R));
+      const auto ps = policyLoss<float>(R, A_, t_logits_.data(), mb_.actions.data(),
+                                        mb_.logp.data(), t_adv_.data(), float(opts_.ppo.clip_ratio),
+                                        float(ent), t_dlogits_.data(), t_newlogp_.data());
+      if (first) {
+        double dev = 0;
+        for (int r = 0; r < R; ++r)
+          dev = std::max(dev, std::fabs(std::exp(double(t_newlogp_[r]) - double(mb_.logp[r])) - 1));
+        st.first_ratio_deviation = dev;
+      }
+      std::fill(actor_grad_.begin(), actor_grad_.end(), 0.0f);
+      BackwardArgs<float> ba;
+      ba.d_head = t_dlogits_.data();
+      ba.grad = actor_grad_.data();
+      train_actor_->backward(actor_.data(), ba);
+      const bool ok_a = std::isfinite(ps.loss) && allFinite(actor_grad_.data(), actor_grad_.size());
+      if (ok_a) {
+        s_an += clipGradNorm(actor_grad_.data(), actor_grad_.size(), opts_.ppo.max_grad_norm);
+        adam_actor_.step(actor_.data(), actor_grad_.data(), lr_a);
+        s_pl += ps.policy_loss;
+        s_ent += ps.entropy;
+        s_kl += ps.approx_kl;
+        s_cf += ps.clip_fraction;
+        ++count_a;
+      } else {
+        ++st.skipped_minibatches;
+      }
+      // Critic.
+      ForwardArgs<float> fc;
+      fc.batch = B;
+      fc.input = mb_.states.data();
+      fc.mem_h = mb_.critic_h.data();
+      fc.mem_c = mb_.critic_c.data();
+      fc.keys = mb_.keys.data();
+      fc.head = t_values_.data();
+      train_critic_->forward(critic_.data(), fc);
+      std::copy(mb_.returns.begin(), mb_.returns.end(), t_ret_.begin());
+      std::copy(mb_.values.begin(), mb_.values.end(), t_old_.begin());
+      if (vn) {
+        vnorm_.normalize(t_ret_.data(), size_t(R));
+        vnorm_.normalize(t_old_.data(), size_t(R));
+      }
+      const auto vs = valueLoss<float>(R, t_values_.data(), t_old_.data(), t_ret_.data(),
+                                       float(opts_.ppo.clip_value), t_dvalues_.data());
+      std::fill(critic_grad_.begin(), critic_grad_.end(), 0.0f);
+      BackwardArgs<float> bc;
+      bc.d_head = t_dvalues_.data();
+      bc.grad = critic_grad_.data();
+      train_critic_->backward(critic_.data(), bc);
+      const bool ok_c =
+          std::isfinite(vs.loss) && allFinite(critic_grad_.data(), critic_grad_.size());
+      if (ok_c) {
+        s_cn += clipGradNorm(critic_grad_.data(), critic_grad_.size(), opts_.ppo.max_grad_norm);
+        adam_critic_.step(critic_.data(), critic_grad_.data(), lr_c);
+        s_vl += vs.loss;
+        ++count_c;
+      } else {
+        ++st.skipped_minibatches;
+      }
+      first = false;
+    }
+  }
+  const double ia = count_a ? 1.0 / count_a : kNaN, ic = count_c ? 1.0 / count_c : kNaN;
+  st.policy_loss = s_pl * ia;
+  st.entropy = s_ent * ia;
+  st.approx_kl = s_kl * ia;
+  st.clip_fraction = s_cf * ia;
+  st.actor_grad_norm = s_an * ia;
+  st.value_loss = s_vl * ic;
+  st.critic_grad_norm = s_cn * ic;
+}
+
+void Trainer::maybeCurriculum() {
+  if (!opts_.curriculum.enabled) return;
+  const double final_r = opts_.arena.success_radius_m;
+  if (radius_ <= final_r) return;
+  if (int(curriculum_window_.size()) < opts_.curriculum.window_episodes) return;
+  int succ = 0;
+  for (bool s : curriculum_window_) succ += s ? 1 : 0;
+  if (double(succ) / curriculum_window_.size() < opts_.curriculum.success_threshold) return;
+  radius_ = std::max(final_r, radius_ * opts_.curriculum.shrink_factor);
+  curriculum_window_.clear();
+  if (log_) *log_ << "curriculum: success radius now " << radius_ << " m\n";
+  buildArenas(counterHash(uint64_t(opts_.run.seed), 0xC0441, uint64_t(update_)));
+}
+
+EvalResult Trainer::evaluate(int episodes) {
+  return evaluateGreedy(cfg_, actor_, arenaOptionsFrom(opts_, opts_.arena.success_radius_m),
+                        episodes, evalSeed(opts_), opts_.run.threads);
+}
+
+bool Trainer::step() {
+  if (env_steps_ >= opts_.run.total_steps) return false;
+  const double t0 = now();
+  UpdateStats st;
+  st.eval_episode_length = kNaN;
+  st.eval_success_rate = kNaN;
+  collect(st);
+  learn(st);
+  ++update_;
+  env_steps_ += int64_t(E_) * T_;
+  const bool bad = st.skipped_minibatches > 0;
+  guard_.record(!bad);
+  if (bad && log_) *log_ << "warning: update " << update_ << ": " << guard_.describe() << "\n";
+  // Evaluate at the first update and then every eval_interval_steps.
+  if (opts_.run.eval_episodes > 0 &&
+      (last_eval_steps_ < 0 || env_steps_ - last_eval_steps_ >= opts_.run.eval_interval_steps)) {
+    const EvalResult ev = evaluate(opts_.run.eval_episodes);
+    st.eval_episode_length = ev.mean_length;
+    st.eval_success_rate = ev.success_rate;
+    last_eval_steps_ = env_steps_;
+    last_eval_length_ = ev.mean_length;
+  }
+  maybeCurriculum();
+  st.update = update_;
+  st.env_steps = env_steps_;
+  st.episodes = episodes_;
+  st.success_radius_m = radius_;
+  if (!recent_.empty()) {
+    double l = 0, s = 0;
+    for (const auto& [len, ok] : recent_) l += len, s += ok ? 1 : 0;
+    st.train_episode_length = l / recent_.size();
+    st.train_success_rate = s / recent_.size();
+  } else {
+    st.train_episode_length = kNaN;
+    st.train_success_rate = kNaN;
+  }
+  st.update_seconds = now() - t0;
+  st.steps_per_s = double(E_) * T_ / std::max(st.update_seconds, 1e-9);
+  st.wall_time_s = elapsed();
+  last_ = st;
+  csv_->write(metricsRow(st));
+  if (log_)
+    *log_ << formatProgress(update_, env_steps_, opts_.run.total_steps, st.steps_per_s,
+                            st.train_episode_length,
+                            last_eval_steps_ < 0 ? kNaN : last_eval_length_, st.wall_time_s)
+          << "\n"
+          << std::flush;
+  if (update_ % opts_.run.checkpoint_every_updates == 0) saveCheckpoint();
+  if (update_ % opts_.run.plot_every_updates == 0) {
+    std::string w;
+    if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png", {}, &w) &&
+        log_)
+      *log_ << "warning: " << w << "\n";
+  }
+  if (on_update) on_update(st);
+  if (guard_.shouldStop())
+    throw std::runtime_error("training stopped: " + guard_.describe() +
+                             " (see run.max_nonfinite_updates)");
+  return env_steps_ < opts_.run.total_steps;
+}
+
+void Trainer::run() {
+  while (!stop_ && step()) {
+  }
+  saveCheckpoint();
+  std::string w;
+  if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png", {}, &w) &&
+      log_)
+    *log_ << "warning: " << w << "\n";
+}
+
+std::string Trainer::saveCheckpoint() {
+  Checkpoint c;
+  c.put("options.yaml", toYaml(opts_));
+  c.put("actor_params", floatsToBytes(actor_.data(), actor_.size()));
+  c.put("critic_params", floatsToBytes(critic_.data(), critic_.size()));
+  c.put("adam_actor", adam_actor_.saveState());
+  c.put("adam_critic", adam_critic_.saveState());
+  c.put("rng", std::string(reinterpret_cast<const char*>(rng_.state()), 4 * sizeof(uint64_t)));
+  c.put("value_norm", vnorm_.saveState());
+  c.putInt("update", update_);
+  c.putInt("env_steps", env_steps_);
+  c.putInt("episodes", episodes_);
+  c.putInt("last_eval_steps", last_eval_steps_);
+  c.putInt("nonfinite_consecutive", guard_.consecutive());
+  c.putReal("wall_time_s", elapsed());
+  c.putReal("success_radius_m", radius_);
+  c.putReal("last_eval_length", last_eval_length_);
+  const std::string path = ckpt_dir_->save(c, update_);
+  if (state_dim_ == raw_state_dim_) {
+    saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_, critic_);
+  } else {
+    // The weight-file format has no critic with a time input: export the actor only, with a
+    // fresh critic of the standard layout (robots run the actor alone).
+    Parameters<float> plain(criticSpec(cfg_).layout());
+    initParameters(criticSpec(cfg_), plain, 0);
+    saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_, plain);
+  }
+  return path;
+}
+
+void Trainer::restore(const Checkpoint& c) {
+  const TrainOptions saved = parseTrainOptions(c.get("options.yaml"), "checkpoint options.yaml");
+  if (modelConfigFrom(saved) != cfg_ || saved.ppo.critic_time_input != opts_.ppo.critic_time_input)
+    throw ConfigError("--resume: the checkpoint's model (" + modelConfigFrom(saved).describe() +
+                      ") differs from the configured one (" + cfg_.describe() + ")");
+  bytesToFloats(c.get("actor_params"), actor_.data(), actor_.size(), "actor_params");
+  bytesToFloats(c.get("critic_params"), critic_.data(), critic_.size(), "critic_params");
+  adam_actor_.loadState(c.get("adam_actor"));
+  adam_critic_.loadState(c.get("adam_critic"));
+  const std::string& r = c.get("rng");
+  if (r.size() != 4 * sizeof(uint64_t)) throw CheckpointError("checkpoint blob 'rng': bad size");
+  uint64_t s[4];
+  std::memcpy(s, r.data(), sizeof(s));
+  rng_.setState(s);
+  vnorm_.loadState(c.get("value_norm"));
+  update_ = c.getInt("update");
+  env_steps_ = c.getInt("env_steps");
+  episodes_ = c.getInt("episodes");
+  last_eval_steps_ = c.getInt("last_eval_steps");
+  for (int64_t i = 0, k = c.getInt("nonfinite_consecutive"); i < k; ++i) guard_.record(false);
+  wall_offset_ = c.getReal("wall_time_s");
+  radius_ = c.getReal("success_radius_m");
+  last_eval_length_ = c.getReal("last_eval_length");
+}
+
+}  // namespace fcmnet::train

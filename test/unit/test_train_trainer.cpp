@@ -1,0 +1,207 @@
+// The MAPPO trainer on a tiny model and arena: it runs, writes metrics/checkpoints/weights, the
+// training forward repeats the acting forward (PPO ratio 1 on fresh samples, also with random
+// order, message loss and binarized messages), runs are deterministic, and resume restores the
+// learner exactly.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/io.h"
+#include "fcmnet/core/weights_file.h"
+#include "fcmnet/train/metrics.h"
+#include "fcmnet/train/trainer.h"
+
+using fcmnet::train::Trainer;
+using fcmnet::train::TrainOptions;
+
+namespace {
+std::string tempDir(const std::string& name) {
+  const std::string d =
+      ::testing::TempDir() + "fcmnet_trainer_" + name + "_" + std::to_string(::getpid());
+  std::filesystem::remove_all(d);
+  return d;
+}
+
+TrainOptions tiny(std::vector<std::string> extra = {}) {
+  std::vector<std::string> o = {"model.num_agents=3",
+                                "model.hidden=8",
+                                "model.actor_embed=16",
+                                "model.critic_embed=16",
+                                "arena.max_steps=24",
+                                "ppo.num_arenas=4",
+                                "ppo.rollout_steps=16",
+                                "ppo.epochs=2",
+                                "ppo.minibatches=4",
+                                "ppo.actor_lr=1e-3",
+                                "ppo.critic_lr=1e-3",
+                                "run.total_steps=256",
+                                "run.eval_interval_steps=128",
+                                "run.eval_episodes=3",
+                                "run.threads=1",
+                                "run.checkpoint_every_updates=2",
+                                "run.plot_every_updates=1000",
+                                "run.seed=7"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  return fcmnet::train::loadTrainOptions("", o);
+}
+}  // namespace
+
+TEST(Trainer, RunsAndWritesItsRunDirectory) {
+  const std::string dir = tempDir("run");
+  Trainer tr(tiny(), dir, false);
+  int calls = 0;
+  tr.on_update = [&](const fcmnet::train::UpdateStats& s) {
+    ++calls;
+    EXPECT_EQ(s.update, calls);
+    EXPECT_EQ(s.env_steps, 64 * calls);
+    EXPECT_TRUE(std::isfinite(s.policy_loss));
+    EXPECT_TRUE(std::isfinite(s.value_loss));
+    EXPECT_GT(s.entropy, 0.5);  // near-uniform over 5 actions at the start (log 5 = 1.61)
+    EXPECT_LE(s.entropy, std::log(5.0) + 1e-6);
+    EXPECT_GE(s.mean_sq_dist, 0.0);
+    EXPECT_EQ(s.skipped_minibatches, 0);
+  };
+  tr.run();
+  EXPECT_EQ(calls, 4);
+  EXPECT_EQ(tr.envSteps(), 256);
+  const auto csv = fcmnet::train::readCsv(dir + "/metrics.csv");
+  ASSERT_EQ(csv.rows.size(), 4u);
+  const int ev = csv.column("eval_episode_length");
+  ASSERT_GE(ev, 0);
+  EXPECT_TRUE(std::isfinite(csv.rows[0][ev]));  // evaluated at the first update
+  EXPECT_TRUE(std::isnan(csv.rows[1][ev]));     // not due yet (128 steps)
+  EXPECT_TRUE(std::isfinite(csv.rows[2][ev]));
+  EXPECT_GE(csv.rows[0][ev], 1.0);
+  EXPECT_LE(csv.rows[0][ev], 24.0);
+  // The learning rate decays linearly to 0 over total_steps: 1e-3 · (1 - 64u/256).
+  const int lr = csv.column("actor_lr");
+  EXPECT_NEAR(csv.rows[0][lr], 1e-3, 1e-12);
+  EXPECT_NEAR(csv.rows[3][lr], 1e-3 * 0.25, 1e-12);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/options.yaml"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/checkpoints/latest"));
+  const fcmnet::WeightsFile w = fcmnet::loadWeights(dir + "/weights.safetensors");
+  EXPECT_EQ(w.config.num_agents, 3);
+  ASSERT_EQ(w.actor.size(), tr.actorParams().size());
+  for (size_t i = 0; i < w.actor.size(); ++i)
+    ASSERT_EQ(w.actor.data()[i], tr.actorParams().data()[i]);
+  // A second fresh run into the same directory is refused.
+  EXPECT_THROW(Trainer(tiny(), dir, false), std::runtime_error);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Trainer, FreshSamplesHaveRatioOne) {
+  for (const auto& extra : std::vector<std::vector<std::string>>{
+           {},
+           {"model.order=random", "model.loss_prob=0.3", "model.bits=6"},
+           {"model.variant=nocomm"},
+           {"model.variant=commnet"}}) {
+    const std::string dir = tempDir("ratio");
+    std::vector<std::string> o = extra;
+    o.push_back("run.total_steps=64");
+    o.push_back("run.eval_episodes=2");
+    Trainer tr(tiny(o), dir, false);
+    ASSERT_TRUE(!tr.step() || true);
+    EXPECT_LT(tr.lastStats().first_ratio_deviation, 1e-4) << ::testing::PrintToString(extra);
+    std::filesystem::remove_all(dir);
+  }
+}
+
+TEST(Trainer, DeterministicForASeed) {
+  const std::string a = tempDir("det_a"), b = tempDir("det_b");
+  Trainer ta(tiny({"run.total_steps=128"}), a, false), tb(tiny({"run.total_steps=128"}), b, false);
+  ta.run();
+  tb.run();
+  ASSERT_EQ(ta.actorParams().size(), tb.actorParams().size());
+  for (size_t i = 0; i < ta.actorParams().size(); ++i)
+    ASSERT_EQ(ta.actorParams().data()[i], tb.actorParams().data()[i]) << i;
+  for (size_t i = 0; i < ta.criticParams().size(); ++i)
+    ASSERT_EQ(ta.criticParams().data()[i], tb.criticParams().data()[i]) << i;
+  // Another seed learns something else.
+  const std::string c = tempDir("det_c");
+  Trainer tc(tiny({"run.total_steps=128", "run.seed=8"}), c, false);
+  tc.run();
+  bool differ = false;
+  for (size_t i = 0; i < ta.actorParams().size(); ++i)
+    differ |= ta.actorParams().data()[i] != tc.actorParams().data()[i];
+  EXPECT_TRUE(differ);
+  for (const auto& d : {a, b, c}) std::filesystem::remove_all(d);
+}
+
+TEST(Trainer, ResumeRestoresTheLearner) {
+  const std::string dir = tempDir("resume");
+  std::vector<float> actor, adam_m;
+  int64_t adam_t = 0;
+  {
+    Trainer tr(tiny({"ppo.value_normalization=true"}), dir, false);
+    tr.step();
+    tr.step();  // checkpoint_every_updates = 2: checkpoint of update 2
+    actor.assign(tr.actorParams().data(), tr.actorParams().data() + tr.actorParams().size());
+    adam_m = tr.actorAdam().firstMoment();
+    adam_t = tr.actorAdam().stepCount();
+    tr.step();  // a metrics row after the checkpoint, dropped on resume
+  }
+  const TrainOptions o = Trainer::resumeOptions(dir, {"run.total_steps=320"});
+  EXPECT_TRUE(o.ppo.value_normalization);
+  EXPECT_EQ(o.run.total_steps, 320);
+  Trainer tr(o, dir, true);
+  EXPECT_EQ(tr.updates(), 2);
+  EXPECT_EQ(tr.envSteps(), 128);
+  EXPECT_EQ(tr.actorAdam().stepCount(), adam_t);
+  EXPECT_EQ(tr.actorAdam().firstMoment(), adam_m);
+  for (size_t i = 0; i < actor.size(); ++i) ASSERT_EQ(tr.actorParams().data()[i], actor[i]);
+  EXPECT_EQ(fcmnet::train::readCsv(dir + "/metrics.csv").rows.size(), 2u);
+  tr.run();
+  EXPECT_EQ(tr.updates(), 5);
+  const auto csv = fcmnet::train::readCsv(dir + "/metrics.csv");
+  ASSERT_EQ(csv.rows.size(), 5u);
+  for (int u = 0; u < 5; ++u) EXPECT_EQ(csv.rows[u][0], u + 1);
+  // A different model cannot resume this run.
+  TrainOptions other = o;
+  other.model.hidden = 16;
+  EXPECT_THROW(Trainer(other, dir, true), fcmnet::train::ConfigError);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Trainer, TimeInputAndTimeoutBootstrappingRun) {
+  const std::string dir = tempDir("ours");
+  Trainer tr(tiny({"ppo.critic_time_input=true", "ppo.bootstrap_timeouts=true",
+                   "ppo.entropy_schedule=linear", "ppo.entropy_coef_final=0",
+                   "curriculum.enabled=true", "curriculum.start_radius_m=3",
+                   "curriculum.window_episodes=4", "curriculum.success_threshold=0.01"}),
+             dir, false);
+  tr.run();
+  EXPECT_EQ(tr.updates(), 4);
+  EXPECT_TRUE(std::isfinite(tr.lastStats().value_loss));
+  EXPECT_NEAR(tr.lastStats().entropy_coef, 0.01 * 0.25, 1e-12);
+  // With a 3 m radius every episode succeeds at once: the curriculum shrinks the radius.
+  EXPECT_LT(tr.successRadius(), 3.0);
+  EXPECT_GE(tr.successRadius(), 0.1);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Evaluate, GreedyEpisodesAreRecorded) {
+  const TrainOptions o = tiny();
+  const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
+  fcmnet::Parameters<float> actor(fcmnet::actorSpec(cfg).layout());
+  fcmnet::initParameters(fcmnet::actorSpec(cfg), actor, 3);
+  const auto arena = fcmnet::train::arenaOptionsFrom(o, 0.1);
+  const auto r = fcmnet::train::evaluateGreedy(cfg, actor, arena, 5, 11, 1);
+  ASSERT_EQ(r.lengths.size(), 5u);
+  double sum = 0;
+  for (int l : r.lengths) {
+    EXPECT_GE(l, 1);
+    EXPECT_LE(l, 24);
+    sum += l;
+  }
+  EXPECT_DOUBLE_EQ(r.mean_length, sum / 5);
+  // Same seed, same episodes.
+  const auto r2 = fcmnet::train::evaluateGreedy(cfg, actor, arena, 5, 11, 1);
+  EXPECT_EQ(r.lengths, r2.lengths);
+  fcmnet::Parameters<float> wrong;
+  EXPECT_THROW(fcmnet::train::evaluateGreedy(cfg, wrong, arena, 2, 1, 1), std::invalid_argument);
+}
