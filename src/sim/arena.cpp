@@ -2,6 +2,7 @@
 
 #include <btBulletDynamicsCommon.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -68,6 +69,18 @@ void ArenaOptions::validate() const {
 /// The Bullet world. Members are destroyed in reverse order: bodies are removed from the world in
 /// the destructor first.
 struct Arena::Bullet {
+  /// Bullet's default pools (4096 manifolds and algorithms, ~4 MB zeroed per world) would cost
+  /// 1.1 GB and 3.7 s for 256 arenas; size them for the pairs this world can have (beyond the
+  /// pool, Bullet falls back to the heap).
+  static btDefaultCollisionConstructionInfo poolInfo(int n, bool contacts) {
+    btDefaultCollisionConstructionInfo info;
+    const int pairs = contacts ? n * (n - 1) / 2 + 4 * n : 0;
+    info.m_defaultMaxPersistentManifoldPoolSize = std::max(8, 2 * pairs);
+    info.m_defaultMaxCollisionAlgorithmPoolSize = std::max(8, 2 * pairs);
+    return info;
+  }
+  Bullet(int n, bool contacts) : config(poolInfo(n, contacts)) {}
+
   btDefaultCollisionConfiguration config;
   btCollisionDispatcher dispatcher{&config};
   btDbvtBroadphase broadphase;
@@ -87,7 +100,7 @@ struct Arena::Bullet {
 Arena::Arena(const ArenaOptions& options, uint64_t seed)
     : opt_(options), n_(options.num_agents), seed_(seed) {
   opt_.validate();
-  bt_ = std::make_unique<Bullet>();
+  bt_ = std::make_unique<Bullet>(n_, opt_.contacts());
   btDiscreteDynamicsWorld& w = bt_->world;
   w.setGravity(btVector3(0, 0, 0));
   const bool contacts = opt_.contacts();
@@ -108,6 +121,7 @@ Arena::Arena(const ArenaOptions& options, uint64_t seed)
     body->setActivationState(DISABLE_DEACTIVATION);
     body->setLinearFactor(btVector3(1, 1, 0));
     body->setAngularFactor(btScalar(0));
+    body->setFlags(0);  // no gyroscopic term: robots never rotate (saves ~10% of a step)
     if (contacts) {
       // Speculative contacts / motion clamping for fast robots (up to ~F dt / (m damping) * dt per
       // substep, more than a radius at the defaults).

@@ -7,10 +7,11 @@
 /// under the arena's closed-form dynamics (`v <- (1 - damping) v + (F/m) dt; p <- p + v dt`, no
 /// contacts, goal assumed fixed); ties go to the lowest action index.
 ///
-/// Calibration against DESIGN §4 (2000 episodes there; 4000 here, seed 1, teleporting goals):
-/// mean length 11.71 (n = 2; DESIGN 11.8), 13.23 (3; 13.0), 14.94 (5; 14.99 +- 0.20), 16.95 (8;
-/// 17.0). A full search over all 5³ sequences with the same cost gives 11.52 / 13.04 / 14.72 /
-/// 16.69, further from the DESIGN numbers, so this is the oracle.
+/// Calibration against DESIGN §4 (2000 episodes, teleporting goals; `fcmnet oracle --seed 0`):
+/// mean episode length 11.85 (n = 2; DESIGN 11.8), 13.09 (3; 13.0), 16.76 (8; 17.0); for n = 5,
+/// 15.01 +- 0.09 over 10000 episodes (DESIGN 14.99 +- 0.20). A full search over all 5³ action
+/// sequences with the same cost gives ~0.3 shorter episodes (11.52 / 13.04 / 14.72 / 16.69 over
+/// 4000 episodes, seed 1), further from the DESIGN numbers, so this is the oracle.
 
 #include "fcmnet/sim/arena.h"
 
