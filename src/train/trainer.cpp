@@ -685,6 +685,12 @@ std::string Trainer::saveCheckpoint() {
   c.putReal("wall_time_s", elapsed());
   c.putReal("success_radius_m", radius_);
   c.putReal("last_eval_length", last_eval_length_);
+  std::string recent;
+  for (const auto& [len, ok] : recent_) {
+    const int32_t v[2] = {len, ok ? 1 : 0};
+    recent.append(reinterpret_cast<const char*>(v), sizeof(v));
+  }
+  c.put("recent_episodes", recent);
   const std::string path = ckpt_dir_->save(c, update_);
   if (state_dim_ == raw_state_dim_) {
     saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_, critic_);
@@ -721,6 +727,14 @@ void Trainer::restore(const Checkpoint& c) {
   wall_offset_ = c.getReal("wall_time_s");
   radius_ = c.getReal("success_radius_m");
   last_eval_length_ = c.getReal("last_eval_length");
+  const std::string& rec = c.get("recent_episodes");
+  if (rec.size() % 8 != 0) throw CheckpointError("checkpoint blob 'recent_episodes': bad size");
+  recent_.clear();
+  for (size_t off = 0; off < rec.size(); off += 8) {
+    int32_t v[2];
+    std::memcpy(v, rec.data() + off, sizeof(v));
+    recent_.emplace_back(v[0], v[1] != 0);
+  }
 }
 
 }  // namespace fcmnet::train
