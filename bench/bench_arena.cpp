@@ -1,10 +1,10 @@
 // Arena throughput: steps/s of one Arena and of VecArena with 1, 16 and 256 arenas (n = 5), and
 // the share of the time spent inside Bullet's btDiscreteDynamicsWorld::stepSimulation.
 //   cmake --build build --target bench_arena && build/devel/lib/fcmnet/bench_arena
-// Counters: arena_steps/s (one arena advancing one step), robot_steps/s (x n), per wall-clock
-// second (UseRealTime: the threaded runs count all threads' work); bullet_share (wall time inside
-// stepSimulation / wall time of the loop, x threads; with the arena's profiling switch on, which
-// adds two clock reads per arena step). On a shared machine compare CPU time columns too.
+// Counters: arena_steps/s (one arena advancing one step), robot_steps/s (x n), per CPU second of
+// the calling thread (per wall-clock second for the 2-thread run, UseRealTime); bullet_share (wall
+// time inside stepSimulation / wall time of the loop, x threads; with the arena's profiling switch
+// on, which adds two clock reads per arena step). On a shared machine compare CPU time columns too.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -120,16 +120,15 @@ BENCHMARK(BM_VecArena)
     ->Args({1, 1})
     ->Args({16, 1})
     ->Args({256, 1})
-    ->Args({256, 2})
-    ->UseRealTime();
+    ->Args({256, 2});
 BENCHMARK(BM_VecArenaProfiled)
     ->ArgNames({"E", "threads"})
     ->Args({1, 1})
     ->Args({16, 1})
-    ->Args({256, 1})
-    ->UseRealTime();
-BENCHMARK(BM_VecArenaContacts)->ArgNames({"E", "threads"})->Args({16, 1})->UseRealTime();
-BENCHMARK(BM_VecArenaContactsProfiled)->ArgNames({"E", "threads"})->Args({16, 1})->UseRealTime();
+    ->Args({256, 1});
+BENCHMARK(BM_VecArena)->ArgNames({"E", "threads"})->Args({256, 2})->UseRealTime();
+BENCHMARK(BM_VecArenaContacts)->ArgNames({"E", "threads"})->Args({16, 1});
+BENCHMARK(BM_VecArenaContactsProfiled)->ArgNames({"E", "threads"})->Args({16, 1});
 BENCHMARK(BM_ArenaStepObs)->ArgName("n")->Arg(2)->Arg(5)->Arg(8)->Arg(16);
 BENCHMARK(BM_OracleActions)->ArgName("n")->Arg(5);
 BENCHMARK(BM_ArenaConstruct);

@@ -66,6 +66,22 @@ void ArenaOptions::validate() const {
   }
 }
 
+/// btDiscreteDynamicsWorld that can skip collision detection: in the reference preset robots never
+/// collide (their collision mask is 0 as well), so the broadphase pass (AABB updates, tree
+/// queries; ~17% of a step) is skipped. Nothing else in the step depends on it.
+class ArenaWorld : public btDiscreteDynamicsWorld {
+ public:
+  ArenaWorld(btDispatcher* d, btBroadphaseInterface* b, btConstraintSolver* s,
+             btCollisionConfiguration* c, bool collide)
+      : btDiscreteDynamicsWorld(d, b, s, c), collide_(collide) {}
+  void performDiscreteCollisionDetection() override {
+    if (collide_) btDiscreteDynamicsWorld::performDiscreteCollisionDetection();
+  }
+
+ private:
+  bool collide_;
+};
+
 /// The Bullet world. Members are destroyed in reverse order: bodies are removed from the world in
 /// the destructor first.
 struct Arena::Bullet {
@@ -79,13 +95,15 @@ struct Arena::Bullet {
     info.m_defaultMaxCollisionAlgorithmPoolSize = std::max(8, 2 * pairs);
     return info;
   }
-  Bullet(int n, bool contacts) : config(poolInfo(n, contacts)) {}
+  Bullet(int n, bool contacts)
+      : config(poolInfo(n, contacts)),
+        world(&dispatcher, &broadphase, &solver, &config, contacts) {}
 
   btDefaultCollisionConfiguration config;
   btCollisionDispatcher dispatcher{&config};
   btDbvtBroadphase broadphase;
   btSequentialImpulseConstraintSolver solver;
-  btDiscreteDynamicsWorld world{&dispatcher, &broadphase, &solver, &config};
+  ArenaWorld world;
   std::unique_ptr<btSphereShape> sphere;
   std::unique_ptr<btBoxShape> wall_x, wall_y;
   std::vector<std::unique_ptr<btRigidBody>> robots;
