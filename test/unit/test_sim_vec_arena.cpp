@@ -113,8 +113,9 @@ TEST(VecArena, RecordReturnMatchesRewards) {
 }
 
 // Any number of threads gives bitwise the same results.
-TEST(VecArena, ThreadsDoNotChangeResults) {
+void threadsCase(const char* preset) {
   ArenaOptions o;
+  o.preset = preset;
   o.max_steps = 50;
   o.goal_teleport_prob = 0.05;
   const int E = 13, n = o.num_agents;
@@ -139,6 +140,13 @@ TEST(VecArena, ThreadsDoNotChangeResults) {
     records += one.finished().size();
   }
   EXPECT_GT(records, size_t(E));
+}
+
+TEST(VecArena, ThreadsDoNotChangeResults) {
+  for (const char* preset : {"reference", "bullet_contacts"}) {
+    SCOPED_TRACE(preset);
+    threadsCase(preset);
+  }
 }
 
 TEST(VecArena, ResetAll) {
