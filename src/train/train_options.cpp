@@ -98,7 +98,7 @@ const std::vector<Field>& fields() {
                             {"fcmnet", "nocomm", "commnet"}, "network variant (DESIGN 2)"));
     f.push_back(
         intField("model.num_agents", FCMNET_GET(model, num_agents), 2, 16, "robots per team, n"));
-    f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 4096, "LSTM size H"));
+    f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 1024, "LSTM size H"));
     f.push_back(choiceField("model.order", FCMNET_GET(model, order), {"fixed", "random"},
                             "channel order: fixed (ref) or a random permutation per step"));
     f.push_back(realField("model.loss_prob", FCMNET_GET(model, loss_prob), 0.0, 0.999,

@@ -165,7 +165,10 @@ std::vector<std::string> metricsColumns() {
           "entropy_coef",
           "success_radius_m",
           "skipped_minibatches",
-          "update_seconds"};
+          "update_seconds",
+          "collect_seconds",
+          "learn_seconds",
+          "eval_seconds"};
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
@@ -192,7 +195,10 @@ std::vector<double> metricsRow(const UpdateStats& s) {
           s.entropy_coef,
           s.success_radius_m,
           double(s.skipped_minibatches),
-          s.update_seconds};
+          s.update_seconds,
+          s.collect_seconds,
+          s.learn_seconds,
+          s.eval_seconds};
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -604,7 +610,11 @@ bool Trainer::step() {
   st.eval_episode_length = kNaN;
   st.eval_success_rate = kNaN;
   collect(st);
+  const double t1 = now();
   learn(st);
+  const double t2 = now();
+  st.collect_seconds = t1 - t0;
+  st.learn_seconds = t2 - t1;
   ++update_;
   env_steps_ += int64_t(E_) * T_;
   const bool bad = st.skipped_minibatches > 0;
@@ -613,7 +623,9 @@ bool Trainer::step() {
   // Evaluate at the first update and then every eval_interval_steps.
   if (opts_.run.eval_episodes > 0 &&
       (last_eval_steps_ < 0 || env_steps_ - last_eval_steps_ >= opts_.run.eval_interval_steps)) {
+    const double te = now();
     const EvalResult ev = evaluate(opts_.run.eval_episodes);
+    st.eval_seconds = now() - te;
     st.eval_episode_length = ev.mean_length;
     st.eval_success_rate = ev.success_rate;
     last_eval_steps_ = env_steps_;

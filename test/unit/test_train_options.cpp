@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <string>
 
+#include "fcmnet/core/io.h"
 #include "fcmnet/train/train_options.h"
 
 using fcmnet::train::ConfigError;
@@ -79,6 +80,16 @@ TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {
   EXPECT_DOUBLE_EQ(o.arena.success_radius_m, 0.1);
   // The struct defaults are the same recipe.
   EXPECT_EQ(fcmnet::train::toYaml(o), fcmnet::train::toYaml(TrainOptions{}));
+}
+
+TEST(TrainOptions, ReferenceConfigNamesEveryKey) {
+  // The reference recipe is written out in full: no key silently falls back to a default.
+  const std::string text = fcmnet::readFile("config/reference.yaml");
+  for (const auto& k : fcmnet::train::trainOptionKeys()) {
+    const std::string section = k.substr(0, k.find('.')), leaf = k.substr(k.find('.') + 1);
+    EXPECT_NE(text.find("\n" + section + ":\n"), std::string::npos) << section;
+    EXPECT_NE(text.find("\n  " + leaf + ": "), std::string::npos) << k;
+  }
 }
 
 TEST(TrainOptions, OverridesUseDottedKeys) {

@@ -86,6 +86,9 @@ struct UpdateStats {
   double success_radius_m = 0;
   int skipped_minibatches = 0;  ///< minibatches skipped for NaN/Inf (per network, summed)
   double update_seconds = 0;
+  double collect_seconds = 0;  ///< rollout collection (acting + arenas)
+  double learn_seconds = 0;    ///< GAE + PPO epochs
+  double eval_seconds = 0;     ///< greedy evaluation (0 when none ran)
 };
 
 /// The metrics.csv columns, in UpdateStats order.
