@@ -7,7 +7,10 @@
 // on, which adds two clock reads per arena step). On a shared machine compare CPU time columns too.
 #include <benchmark/benchmark.h>
 
+#include <btBulletDynamicsCommon.h>
+
 #include <chrono>
+#include <memory>
 #include <vector>
 
 #include "fcmnet/core/random.h"
@@ -105,6 +108,40 @@ void BM_OracleActions(benchmark::State& state) {
   }
 }
 
+// The DESIGN §8 anchor: a plain btDiscreteDynamicsWorld with n default sphere bodies (no gravity,
+// default pools and flags, collision detection on), one stepSimulation(0.1, 0) per iteration.
+void BM_BareBulletWorld(benchmark::State& state) {
+  const int n = int(state.range(0));
+  btDefaultCollisionConfiguration config;
+  btCollisionDispatcher dispatcher(&config);
+  btDbvtBroadphase broadphase;
+  btSequentialImpulseConstraintSolver solver;
+  btDiscreteDynamicsWorld world(&dispatcher, &broadphase, &solver, &config);
+  world.setGravity(btVector3(0, 0, 0));
+  btSphereShape sphere(0.05f);
+  std::vector<std::unique_ptr<btRigidBody>> bodies;
+  for (int i = 0; i < n; ++i) {
+    btVector3 inertia;
+    sphere.calculateLocalInertia(1, inertia);
+    bodies.push_back(std::make_unique<btRigidBody>(
+        btRigidBody::btRigidBodyConstructionInfo(1, nullptr, &sphere, inertia)));
+    btTransform t;
+    t.setIdentity();
+    t.setOrigin(btVector3(0.3f * i, 0, 0));
+    bodies.back()->setWorldTransform(t);
+    bodies.back()->setActivationState(DISABLE_DEACTIVATION);
+    world.addRigidBody(bodies.back().get());
+  }
+  int64_t k = 0;
+  for (auto _ : state) {
+    for (auto& b : bodies) b->applyCentralForce(btVector3((k & 1) ? 5.f : -5.f, 0, 0));
+    world.stepSimulation(0.1f, 0);
+    ++k;
+  }
+  for (auto& b : bodies) world.removeRigidBody(b.get());
+  state.counters["steps/s"] = benchmark::Counter(double(k), benchmark::Counter::kIsRate);
+}
+
 // Construction of one arena (a Bullet world with n bodies).
 void BM_ArenaConstruct(benchmark::State& state) {
   for (auto _ : state) {
@@ -131,5 +168,6 @@ BENCHMARK(BM_VecArenaContacts)->ArgNames({"E", "threads"})->Args({16, 1});
 BENCHMARK(BM_VecArenaContactsProfiled)->ArgNames({"E", "threads"})->Args({16, 1});
 BENCHMARK(BM_ArenaStepObs)->ArgName("n")->Arg(2)->Arg(5)->Arg(8)->Arg(16);
 BENCHMARK(BM_OracleActions)->ArgName("n")->Arg(5);
+BENCHMARK(BM_BareBulletWorld)->ArgName("n")->Arg(5);
 BENCHMARK(BM_ArenaConstruct);
 BENCHMARK_MAIN();
