@@ -183,9 +183,38 @@ Network<T>::Network(const NetworkSpec& spec) : spec_(spec), layout_(spec.layout(
 }
 
 template <typename T>
-void Network<T>::encoder(const T* params, Workspace<T>& ws, int R) const {
+void Network<T>::linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A,
+                        int lda, T* C, int ldc, bool acc) const {
+  if (tp)
+    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, acc);
+  else
+    gemmNT<T>(m, n, k, A, lda, params + off, k, C, ldc, acc);
+}
+
+template <typename T>
+void Network<T>::makePacked(const T* params, T* out) const {
+  std::memcpy(out, params, sizeof(T) * layout_.size());
+  auto pk = [&](size_t off, int rows, int cols) {
+    packWeights<T>(params + off, rows, cols, out + off);
+  };
+  const int H = spec_.hidden, G = 4 * H, E = spec_.embed, cells = spec_.numCells();
+  pk(enc_w_, E, spec_.in_dim);
+  pk(wih_, cells * G, E);
+  for (int c = 0; c < cells; ++c) pk(whh_ + size_t(c) * G * H, G, H);
+  pk(head_w_, spec_.out, spec_.headIn());
+  for (size_t r = 0; r < cn_w_.size(); ++r) pk(cn_w_[r], H, E + H);
+  for (int k = 0; k < spec_.numChannels() && spec_.bits > 0; ++k) {
+    pk(cd_[0][k], H, 2 * H);
+    pk(cd_[2][k], spec_.bits, H);
+    pk(cd_[4][k], H, spec_.bits);
+    pk(cd_[6][k], 2 * H, H);
+  }
+}
+
+template <typename T>
+void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const {
   const int E = spec_.embed, I = spec_.in_dim;
-  gemmNT<T>(R, E, I, ws.in_.data(), I, params + enc_w_, I, ws.x_.data(), E, false);
+  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, false);
   addBias<T>(R, E, ws.x_.data(), E, params + enc_b_);
   tanhRows<T>(R, E, ws.x_.data(), E);
 }
@@ -203,6 +232,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
       ws.spec_.bits != spec_.bits || ws.spec_.in_dim != spec_.in_dim || ws.spec_.embed != E)
     throw std::invalid_argument("Network::forward: workspace built for another network");
   ws.batch_ = B;
+  const T* tp = (args.packed && R <= kSmallBatchRows) ? args.packed : nullptr;
   ws.has_mem_h_ = args.mem_h != nullptr;
   ws.has_mem_c_ = args.mem_c != nullptr;
 
@@ -247,13 +277,13 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
 
   // --- encoder and W_ih·x of every cell at once ---
   std::memcpy(ws.in_.data(), args.input, sizeof(T) * size_t(R) * spec_.in_dim);
-  encoder(params, ws, R);
+  encoder(params, tp, ws, R);
   {
     const T* bi = params + bih_;
     const T* bh = params + bhh_;
     for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
   }
-  gemmNT<T>(R, ldg, E, ws.x_.data(), E, params + wih_, E, ws.gates_.data(), ldg, false);
+  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, false);
   addBias<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
 
   // --- self-memory cell (all rows) ---
@@ -262,8 +292,8 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     const int hoff = memOffset();
     if (args.mem_h) {
       std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
-      gemmNT<T>(R, G, H, ws.mem_h0_.data(), H, params + whh_ + size_t(spec_.memCell()) * G * H, H,
-                ws.gates_.data() + mo, ldg, true);
+      linear(params, tp, whh_ + size_t(spec_.memCell()) * G * H, R, G, H, ws.mem_h0_.data(), H,
+             ws.gates_.data() + mo, ldg, true);
     }
     if (args.mem_c) std::memcpy(ws.mem_c0_.data(), args.mem_c, sizeof(T) * size_t(R) * H);
     for (int r = 0; r < R; ++r)
@@ -272,12 +302,11 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
                  ws.mem_c1_.data() + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + hoff, H);
   }
 
-  if (spec_.variant == Variant::kFcmnet) channelsForward(params, args, ws);
-  if (spec_.variant == Variant::kCommnet) commnetForward(params, ws, R);
+  if (spec_.variant == Variant::kFcmnet) channelsForward(params, tp, args, ws);
+  if (spec_.variant == Variant::kCommnet) commnetForward(params, tp, ws, R);
 
   // --- head ---
-  gemmNT<T>(R, spec_.out, F, ws.head_in_.data(), F, params + head_w_, F, args.head, spec_.out,
-            false);
+  linear(params, tp, head_w_, R, spec_.out, F, ws.head_in_.data(), F, args.head, spec_.out, false);
   addBias<T>(R, spec_.out, args.head, spec_.out, params + head_b_);
   if (args.new_mem_h)
     for (int r = 0; r < R; ++r)
@@ -287,7 +316,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
 }
 
 template <typename T>
-void Network<T>::channelsForward(const T* params, const ForwardArgs<T>& args,
+void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs<T>& args,
                                  Workspace<T>& ws) const {
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
@@ -297,12 +326,12 @@ void Network<T>::channelsForward(const T* params, const ForwardArgs<T>& args,
   };
   (void)BH;
   for (int k = 0; k < n; ++k) {
-    const T* whh = params + whh_ + size_t(k) * G * H;
     for (int p = 0; p < n; ++p) {
       T* hin = st(ws.hin_, k, p);
       T* cin = st(ws.cin_, k, p);
       T* cout = st(ws.cout_, k, p);
-      if (p > 0) gemmNT<T>(B, G, H, hin, H, whh, H, ws.hh_.data(), G, false);
+      if (p > 0)
+        linear(params, tp, whh_ + size_t(k) * G * H, B, G, H, hin, H, ws.hh_.data(), G, false);
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
         lstmRow<T>(ws.gates_.data() + size_t(row) * ldg + size_t(k) * G,
@@ -342,10 +371,10 @@ void Network<T>::channelsForward(const T* params, const ForwardArgs<T>& args,
                     sizeof(T) * H);
         std::memcpy(msg + size_t(b) * 2 * H + H, cout + size_t(b) * H, sizeof(T) * H);
       }
-      gemmNT<T>(B, H, 2 * H, msg, 2 * H, params + cd_[0][k], 2 * H, e1, H, false);
+      linear(params, tp, cd_[0][k], B, H, 2 * H, msg, 2 * H, e1, H, false);
       addBias<T>(B, H, e1, H, params + cd_[1][k]);
       tanhRows<T>(B, H, e1, H);
-      gemmNT<T>(B, nb, H, e1, H, params + cd_[2][k], H, e2, nb, false);
+      linear(params, tp, cd_[2][k], B, nb, H, e1, H, e2, nb, false);
       addBias<T>(B, nb, e2, nb, params + cd_[3][k]);
       tanhRows<T>(B, nb, e2, nb);
       for (int b = 0; b < B; ++b)
@@ -359,10 +388,10 @@ void Network<T>::channelsForward(const T* params, const ForwardArgs<T>& args,
             noise[q] = bits[q] - e2[q];
           }
         }
-      gemmNT<T>(B, H, nb, bits, nb, params + cd_[4][k], nb, d1, H, false);
+      linear(params, tp, cd_[4][k], B, H, nb, bits, nb, d1, H, false);
       addBias<T>(B, H, d1, H, params + cd_[5][k]);
       tanhRows<T>(B, H, d1, H);
-      gemmNT<T>(B, 2 * H, H, d1, H, params + cd_[6][k], H, d2, 2 * H, false);
+      linear(params, tp, cd_[6][k], B, 2 * H, H, d1, H, d2, 2 * H, false);
       addBias<T>(B, 2 * H, d2, 2 * H, params + cd_[7][k]);
       for (int b = 0; b < B; ++b) {
         if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
@@ -378,7 +407,7 @@ void Network<T>::channelsForward(const T* params, const ForwardArgs<T>& args,
 }
 
 template <typename T>
-void Network<T>::commnetForward(const T* params, Workspace<T>& ws, int R) const {
+void Network<T>::commnetForward(const T* params, const T* tp, Workspace<T>& ws, int R) const {
   const int n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn(), Z = E + H;
   const int B = R / n;
   const T inv = n > 1 ? T(1) / T(n - 1) : T(0);
@@ -400,7 +429,7 @@ void Network<T>::commnetForward(const T* params, Workspace<T>& ws, int R) const 
       }
     }
     T* out = ws.cout_r_.data() + size_t(r) * R * H;
-    gemmNT<T>(R, H, Z, z, Z, params + cn_w_[r], Z, out, H, false);
+    linear(params, tp, cn_w_[r], R, H, Z, z, Z, out, H, false);
     addBias<T>(R, H, out, H, params + cn_b_[r]);
     tanhRows<T>(R, H, out, H);
   }

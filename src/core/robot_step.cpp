@@ -17,6 +17,8 @@ ActorModel::ActorModel(const ModelConfig& config, Parameters<float> params)
     throw std::invalid_argument("ActorModel: parameters have " + std::to_string(params_.size()) +
                                 " values, the actor of this config needs " +
                                 std::to_string(net_.layout().size()));
+  packed_.resize(params_.size());
+  net_.makePacked(params_.data(), packed_.data());
 }
 
 void packBits(const float* pm1, int n, uint8_t* out) {
@@ -80,23 +82,24 @@ void RobotStep::setMemory(const float* h, const float* c) {
 void RobotStep::begin(const float* obs, const StepKey& key, bool stochastic) {
   const NetworkSpec& s = model_.spec();
   const float* P = model_.params().data();
+  const float* TP = model_.packed();
   key_ = key;
   stochastic_ = stochastic;
-  gemmNT<float>(1, E_, s.in_dim, obs, s.in_dim, P + offsetOf(model_, "encoder.weight"), s.in_dim,
-                x_.data(), E_, false);
+  gemmSmallT<float>(1, E_, s.in_dim, obs, s.in_dim, TP + offsetOf(model_, "encoder.weight"),
+                    x_.data(), E_, false);
   addBias<float>(1, E_, x_.data(), E_, P + offsetOf(model_, "encoder.bias"));
   tanhRows<float>(1, E_, x_.data(), E_);
   const std::string first = s.variant == Variant::kFcmnet ? "channel0" : "memory";
   const float* bi = P + offsetOf(model_, first + ".bias_ih");
   const float* bh = P + offsetOf(model_, first + ".bias_hh");
-  gemmNT<float>(1, ldg_, E_, x_.data(), E_, P + offsetOf(model_, first + ".weight_ih"), E_,
-                gates_.data(), ldg_, false);
+  gemmSmallT<float>(1, ldg_, E_, x_.data(), E_, TP + offsetOf(model_, first + ".weight_ih"),
+                    gates_.data(), ldg_, false);
   for (int j = 0; j < ldg_; ++j) gates_[j] += bi[j] + bh[j];
   // self-memory cell
   const int mc = s.memCell();
-  const float* whh = P + offsetOf(model_, first + ".weight_hh") + size_t(mc) * G_ * H_;
+  const float* whh = TP + offsetOf(model_, first + ".weight_hh") + size_t(mc) * G_ * H_;
   float* a = gates_.data() + size_t(mc) * G_;
-  gemmNT<float>(1, G_, H_, mem_h_.data(), H_, whh, H_, a, G_, true);
+  gemmSmallT<float>(1, G_, H_, mem_h_.data(), H_, whh, a, G_, true);
   const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;
   lstmRow<float>(a, nullptr, mem_c_.data(), new_c_.data(), head_in_.data() + hoff, H_);
   // chains
@@ -135,6 +138,7 @@ bool RobotStep::incomingLost(int channel) const {
 WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   const NetworkSpec& s = model_.spec();
   const float* P = model_.params().data();
+  const float* TP = model_.packed();
   const int p = position(k);
   if (done_[k]) throw std::logic_error("RobotStep: channel " + std::to_string(k) + " already ran");
   if (p == 0 && in)
@@ -149,12 +153,13 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
         throw std::invalid_argument("RobotStep: binarized message on channel " + std::to_string(k) +
                                     " must carry " + std::to_string((nb + 7) / 8) + " bytes");
       unpackBits(in->bits.data(), nb, e2_.data());
-      gemmNT<float>(1, H_, nb, e2_.data(), nb, P + offsetOf(model_, ch + ".codec.dec1.weight"), nb,
-                    d1_.data(), H_, false);
+      gemmSmallT<float>(1, H_, nb, e2_.data(), nb, TP + offsetOf(model_, ch + ".codec.dec1.weight"),
+                        d1_.data(), H_, false);
       addBias<float>(1, H_, d1_.data(), H_, P + offsetOf(model_, ch + ".codec.dec1.bias"));
       tanhRows<float>(1, H_, d1_.data(), H_);
-      gemmNT<float>(1, 2 * H_, H_, d1_.data(), H_, P + offsetOf(model_, ch + ".codec.dec2.weight"),
-                    H_, d2_.data(), 2 * H_, false);
+      gemmSmallT<float>(1, 2 * H_, H_, d1_.data(), H_,
+                        TP + offsetOf(model_, ch + ".codec.dec2.weight"), d2_.data(), 2 * H_,
+                        false);
       addBias<float>(1, 2 * H_, d2_.data(), 2 * H_, P + offsetOf(model_, ch + ".codec.dec2.bias"));
       hin = d2_.data();
       cin = d2_.data() + H_;
@@ -173,8 +178,8 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   float* a = gates_.data() + size_t(k) * G_;
   float* hout = head_in_.data() + size_t(k) * H_;
   if (hin) {
-    const float* whh = P + offsetOf(model_, "channel0.weight_hh") + size_t(k) * G_ * H_;
-    gemmNT<float>(1, G_, H_, hin, H_, whh, H_, hh_.data(), G_, false);
+    const float* whh = TP + offsetOf(model_, "channel0.weight_hh") + size_t(k) * G_ * H_;
+    gemmSmallT<float>(1, G_, H_, hin, H_, whh, hh_.data(), G_, false);
     lstmRow<float>(a, hh_.data(), cin, cout_.data(), hout, H_);
   } else if (p > 0) {
     // lost message: the batched forward multiplies a zero state; the same as no state
@@ -194,12 +199,12 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   }
   std::memcpy(msg_.data(), hout, sizeof(float) * H_);
   std::memcpy(msg_.data() + H_, cout_.data(), sizeof(float) * H_);
-  gemmNT<float>(1, H_, 2 * H_, msg_.data(), 2 * H_, P + offsetOf(model_, ch + ".codec.enc1.weight"),
-                2 * H_, e1_.data(), H_, false);
+  gemmSmallT<float>(1, H_, 2 * H_, msg_.data(), 2 * H_,
+                    TP + offsetOf(model_, ch + ".codec.enc1.weight"), e1_.data(), H_, false);
   addBias<float>(1, H_, e1_.data(), H_, P + offsetOf(model_, ch + ".codec.enc1.bias"));
   tanhRows<float>(1, H_, e1_.data(), H_);
-  gemmNT<float>(1, nb, H_, e1_.data(), H_, P + offsetOf(model_, ch + ".codec.enc2.weight"), H_,
-                e2_.data(), nb, false);
+  gemmSmallT<float>(1, nb, H_, e1_.data(), H_, TP + offsetOf(model_, ch + ".codec.enc2.weight"),
+                    e2_.data(), nb, false);
   addBias<float>(1, nb, e2_.data(), nb, P + offsetOf(model_, ch + ".codec.enc2.bias"));
   tanhRows<float>(1, nb, e2_.data(), nb);
   for (int j = 0; j < nb; ++j) {
@@ -218,11 +223,12 @@ RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
     if (!done_[k])
       throw std::logic_error("RobotStep: channel " + std::to_string(k) + " has not run");
   const float* P = model_.params().data();
+  const float* TP = model_.packed();
   const int F = s.headIn();
   Result r;
   r.logits.resize(s.out);
-  gemmNT<float>(1, s.out, F, head_in_.data(), F, P + offsetOf(model_, "head.weight"), F,
-                r.logits.data(), s.out, false);
+  gemmSmallT<float>(1, s.out, F, head_in_.data(), F, TP + offsetOf(model_, "head.weight"),
+                    r.logits.data(), s.out, false);
   addBias<float>(1, s.out, r.logits.data(), s.out, P + offsetOf(model_, "head.bias"));
   r.action =
       greedy ? argmaxAction(r.logits.data(), s.out) : sampleAction(r.logits.data(), s.out, uniform);
@@ -251,6 +257,7 @@ void TeamForward::run(const float* obs, const float* mem_h, const float* mem_c, 
   a.head = logits;
   a.new_mem_h = new_mem_h;
   a.new_mem_c = new_mem_c;
+  a.packed = model_.packed();
   model_.network().forward(model_.params().data(), a, ws_);
 }
 

@@ -107,6 +107,22 @@ void compareRobotStep(const StepCase& sc) {
     std::vector<float> logits(n * A), nh(n * H), nc(n * H);
     team.run(obs.data(), mh.data(), mc.data(), key, sc.stochastic, sc.loss, logits.data(),
              nh.data(), nc.data());
+    {  // the Eigen-GEMM batched path (no transposed weights) agrees with the small kernel
+      Workspace<float> ws(model.spec(), 1);
+      std::vector<float> l2(n * A);
+      ForwardArgs<float> fa;
+      fa.batch = 1;
+      fa.input = obs.data();
+      fa.mem_h = mh.data();
+      fa.mem_c = mc.data();
+      fa.keys = &key;
+      fa.stochastic = sc.stochastic;
+      fa.apply_loss = sc.loss;
+      fa.head = l2.data();
+      model.network().forward(model.params().data(), fa, ws);
+      for (int q = 0; q < n * A; ++q)
+        EXPECT_NEAR(l2[q], logits[q], 1e-5f * std::max(1.f, std::abs(logits[q])));
+    }
     for (int i = 0; i < n; ++i) {
       const RobotStep::Result res = robots[i].finish(true);
       EXPECT_EQ(res.action, argmaxAction(logits.data() + i * A, A)) << "robot " << i;

@@ -11,6 +11,10 @@
 #pragma GCC diagnostic ignored "-Wstringop-overflow"
 #endif
 #include <Eigen/Core>
+#include <type_traits>
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 namespace fcmnet::kernels {
 
@@ -41,6 +45,165 @@ inline void gemmNT(int m, int n, int k, const T* A, int lda, const T* W, int ldw
     c.noalias() += a * w.transpose();
   else
     c.noalias() = a * w.transpose();
+}
+
+/// Width of the column panels of packWeights().
+constexpr int kPanel = 32;
+
+/// Packs a weight W [n][k] (row-major, the PyTorch layout) for gemmSmallT: its transpose cut into
+/// panels of kPanel columns, each panel [k][width] contiguous, so the small kernel streams the
+/// weights sequentially. Same size as W.
+template <typename T>
+inline void packWeights(const T* W, int n, int k, T* out) {
+  for (int j0 = 0; j0 < n; j0 += kPanel) {
+    const int w = n - j0 < kPanel ? n - j0 : kPanel;
+    T* dst = out + size_t(j0) * k;
+    for (int q = 0; q < k; ++q)
+      for (int j = 0; j < w; ++j) dst[size_t(q) * w + j] = W[size_t(j0 + j) * k + q];
+  }
+}
+
+template <typename T, int M, int W>
+inline void gemmSmallPanel(int k, const T* A, int lda, const T* P, T* C, int ldc, bool acc) {
+  T s[M][W];
+  for (int r = 0; r < M; ++r)
+    for (int j = 0; j < W; ++j) s[r][j] = acc ? C[size_t(r) * ldc + j] : T(0);
+  for (int q = 0; q < k; ++q) {
+    const T* w = P + size_t(q) * W;
+    for (int r = 0; r < M; ++r) {
+      const T a = A[size_t(r) * lda + q];
+      for (int j = 0; j < W; ++j) s[r][j] += a * w[j];
+    }
+  }
+  for (int r = 0; r < M; ++r)
+    for (int j = 0; j < W; ++j) C[size_t(r) * ldc + j] = s[r][j];
+}
+
+#if defined(__AVX512F__)
+/// float, AVX-512: a panel of 32 columns in two registers per row, M rows; for M < 4 the k loop is
+/// split into S interleaved partial sums so that the FMA latency is hidden.
+template <int M>
+inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int w, float* C,
+                            int ldc, bool acc) {
+  // w <= 32 columns, panel rows of w floats; masked loads/stores cover a narrow last panel
+  const __mmask16 m0 = w >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << w) - 1);
+  const __mmask16 m1 =
+      w >= 32 ? __mmask16(0xFFFF) : (w <= 16 ? __mmask16(0) : __mmask16((1u << (w - 16)) - 1));
+  constexpr int S = M == 1 ? 4 : (M < 4 ? 2 : 1);
+  __m512 s0[S][M], s1[S][M];
+  for (int u = 0; u < S; ++u)
+    for (int r = 0; r < M; ++r) {
+      s0[u][r] = _mm512_setzero_ps();
+      s1[u][r] = _mm512_setzero_ps();
+    }
+  int q = 0;
+  for (; q + S <= k; q += S) {
+    for (int u = 0; u < S; ++u) {
+      const __m512 w0 = _mm512_maskz_loadu_ps(m0, P + size_t(q + u) * w);
+      const __m512 w1 = _mm512_maskz_loadu_ps(m1, P + size_t(q + u) * w + 16);
+      for (int r = 0; r < M; ++r) {
+        const __m512 a = _mm512_set1_ps(A[size_t(r) * lda + q + u]);
+        s0[u][r] = _mm512_fmadd_ps(a, w0, s0[u][r]);
+        s1[u][r] = _mm512_fmadd_ps(a, w1, s1[u][r]);
+      }
+    }
+  }
+  for (; q < k; ++q) {
+    const __m512 w0 = _mm512_maskz_loadu_ps(m0, P + size_t(q) * w);
+    const __m512 w1 = _mm512_maskz_loadu_ps(m1, P + size_t(q) * w + 16);
+    for (int r = 0; r < M; ++r) {
+      const __m512 a = _mm512_set1_ps(A[size_t(r) * lda + q]);
+      s0[0][r] = _mm512_fmadd_ps(a, w0, s0[0][r]);
+      s1[0][r] = _mm512_fmadd_ps(a, w1, s1[0][r]);
+    }
+  }
+  for (int r = 0; r < M; ++r) {
+    __m512 t0 = s0[0][r], t1 = s1[0][r];
+    for (int u = 1; u < S; ++u) {
+      t0 = _mm512_add_ps(t0, s0[u][r]);
+      t1 = _mm512_add_ps(t1, s1[u][r]);
+    }
+    float* c = C + size_t(r) * ldc;
+    if (acc) {
+      t0 = _mm512_add_ps(t0, _mm512_maskz_loadu_ps(m0, c));
+      t1 = _mm512_add_ps(t1, _mm512_maskz_loadu_ps(m1, c + 16));
+    }
+    _mm512_mask_storeu_ps(c, m0, t0);
+    _mm512_mask_storeu_ps(c + 16, m1, t1);
+  }
+}
+static_assert(kPanel == 32, "gemmSmallPanelF assumes 32-column panels");
+#endif
+
+template <typename T, int M>
+inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc, bool acc) {
+  int j0 = 0;
+  for (; j0 + kPanel <= n; j0 += kPanel) {
+#if defined(__AVX512F__)
+    if constexpr (std::is_same_v<T, float>) {
+      gemmSmallPanelF<M>(k, A, lda, Wp + size_t(j0) * k, kPanel, C + j0, ldc, acc);
+      continue;
+    }
+#endif
+    gemmSmallPanel<T, M, kPanel>(k, A, lda, Wp + size_t(j0) * k, C + j0, ldc, acc);
+  }
+  const int w = n - j0;
+  if (w == 0) return;
+  const T* P = Wp + size_t(j0) * k;
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, float>) {
+    gemmSmallPanelF<M>(k, A, lda, P, w, C + j0, ldc, acc);
+    return;
+  }
+#endif
+  for (int r = 0; r < M; ++r) {
+    T* c = C + size_t(r) * ldc + j0;
+    for (int j = 0; j < w; ++j) {
+      T s = acc ? c[j] : T(0);
+      for (int q = 0; q < k; ++q) s += A[size_t(r) * lda + q] * P[size_t(q) * w + j];
+      c[j] = s;
+    }
+  }
+}
+
+/// Small-batch product C[m][n] (+)= A[m][k] · W^T with W packed by packWeights(): streams the
+/// weights once per 8 rows with register-blocked accumulators. For team steps and per-robot
+/// inference, where Eigen's GEMM would spend more time packing the weights than multiplying.
+template <typename T>
+inline void gemmSmallT(int m, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
+                       bool acc) {
+  while (m > 0) {
+    const int mm = m >= 8 ? 8 : m;
+    switch (mm) {
+      case 8:
+        gemmSmallRows<T, 8>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+      case 7:
+        gemmSmallRows<T, 7>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+      case 6:
+        gemmSmallRows<T, 6>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+      case 5:
+        gemmSmallRows<T, 5>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+      case 4:
+        gemmSmallRows<T, 4>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+      case 3:
+        gemmSmallRows<T, 3>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+      case 2:
+        gemmSmallRows<T, 2>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+      default:
+        gemmSmallRows<T, 1>(n, k, A, lda, Wp, C, ldc, acc);
+        break;
+    }
+    m -= mm;
+    A += size_t(mm) * lda;
+    C += size_t(mm) * ldc;
+  }
 }
 
 /// C[m][n] (+)= A[m][k] · W[k][n]  (input gradients: dX = dY · W).

@@ -79,6 +79,9 @@ struct ForwardArgs {
   bool stochastic = false;        ///< binarizer samples (training/acting) or takes sign (eval)
   bool apply_loss = false;        ///< draw message loss with spec.loss_prob from the keys
   bool reuse_noise = false;       ///< testing: b = x + ε with ε of the previous forward
+  /// Optional: Network::makePacked() of the same params. Small batches (at most
+  /// kSmallBatchRows rows) then use the weight-streaming small kernel (team steps, inference).
+  const T* packed = nullptr;
   /// Outputs (required: head; optional: new memory).
   T* head = nullptr;       ///< [B*n][out]
   T* new_mem_h = nullptr;  ///< [B*n][H]
@@ -155,6 +158,13 @@ class Network {
   const NetworkSpec& spec() const { return spec_; }
   const ParameterLayout& layout() const { return layout_; }
 
+  /// Largest row count for which a forward uses the small kernel (given transposed weights).
+  static constexpr int kSmallBatchRows = 64;
+  /// A copy of `params` with every weight matrix packed by kernels::packWeights() in place of its
+  /// region (the stacked W_ih of all cells as one matrix), for ForwardArgs::packed. `out` has
+  /// layout().size() elements.
+  void makePacked(const T* params, T* out) const;
+
   /// Batched forward; caches what backward needs in `ws`.
   /// @throw std::invalid_argument on a batch larger than the workspace or missing pointers.
   void forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const;
@@ -162,15 +172,19 @@ class Network {
   void backward(const T* params, const BackwardArgs<T>& args, Workspace<T>& ws) const;
 
  private:
-  void encoder(const T* params, Workspace<T>& ws, int R) const;
+  /// C[m][n] (+)= A[m][k] · W^T for the weight [n][k] at flat offset `off`.
+  void linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A, int lda,
+              T* C, int ldc, bool acc) const;
+  void encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const;
   /// Column of the memory output in the head input.
   int memOffset() const {
     return spec_.variant == Variant::kFcmnet
                ? spec_.n * spec_.hidden
                : (spec_.variant == Variant::kCommnet ? spec_.hidden : 0);
   }
-  void channelsForward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const;
-  void commnetForward(const T* params, Workspace<T>& ws, int R) const;
+  void channelsForward(const T* params, const T* tp, const ForwardArgs<T>& args,
+                       Workspace<T>& ws) const;
+  void commnetForward(const T* params, const T* tp, Workspace<T>& ws, int R) const;
   void channelsBackward(const T* params, Workspace<T>& ws, T* grad) const;
   void commnetBackward(const T* params, Workspace<T>& ws, T* grad, int R) const;
 

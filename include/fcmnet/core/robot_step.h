@@ -23,12 +23,15 @@ class ActorModel {
   const NetworkSpec& spec() const { return spec_; }
   const Parameters<float>& params() const { return params_; }
   const Network<float>& network() const { return net_; }
+  /// Network::makePacked() of the parameters (the small-batch kernels' weights).
+  const float* packed() const { return packed_.data(); }
 
  private:
   ModelConfig config_;
   NetworkSpec spec_;
   Parameters<float> params_;
   Network<float> net_;
+  std::vector<float> packed_;
 };
 
 /// One message between two cells of a channel: the (h, c) of the sender's cell, H floats each,

@@ -1,0 +1,206 @@
+// Model benchmark (a small harness printing ratios; no Google Benchmark needed):
+//   1. GEMM roofline: Eigen float GEMM at the model's shapes (20480x192x256, 20480x320x256),
+//      1 and 2 threads (rows split), the same kernel the model uses.
+//   2. Team forward latency (n = 5, actor only, one sample), median.
+//   3. Batched forward+backward of actor + critic at minibatch 4096 (x 5 robots), 1 and 2
+//      threads: time, achieved GFLOP/s (FLOPs actually executed) and the ratio to the roofline.
+// Usage: bench_model [--quick]
+#include <time.h>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/lstm_kernels.h"
+#include "fcmnet/core/random.h"
+#include "fcmnet/core/robot_step.h"
+
+using namespace fcmnet;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+/// CPU time of the calling thread [s]: excludes time the thread waits for a core (this machine's
+/// 2 cores are shared, so wall time alone over-states single-thread latency under load).
+double threadCpu() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+}
+
+double best(const std::vector<double>& v) {
+  return *std::min_element(v.begin(), v.end());
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+void fill(std::vector<float>& v, uint64_t seed) {
+  Rng r(seed);
+  for (float& x : v) x = static_cast<float>(r.uniform(-1, 1));
+}
+
+/// GFLOP/s of C[M][N] = A[M][K] · W[N][K]^T with rows split over `threads`.
+double gemmRoofline(int M, int K, int N, int threads, int reps) {
+  std::vector<float> a(size_t(M) * K), w(size_t(N) * K), c(size_t(M) * N);
+  fill(a, 1);
+  fill(w, 2);
+  auto part = [&](int t) {
+    const int r0 = int(int64_t(M) * t / threads), r1 = int(int64_t(M) * (t + 1) / threads);
+    kernels::gemmNT<float>(r1 - r0, N, K, a.data() + size_t(r0) * K, K, w.data(), K,
+                           c.data() + size_t(r0) * N, N, false);
+  };
+  std::vector<double> times;
+  for (int rep = 0; rep < reps + 1; ++rep) {
+    const auto t0 = Clock::now();
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(part, t);
+    part(0);
+    for (auto& th : pool) th.join();
+    if (rep > 0) times.push_back(seconds(t0, Clock::now()));  // first run warms up
+  }
+  return 2.0 * M * K * N / best(times) / 1e9;  // best: the least disturbed run
+}
+
+/// FLOPs of one forward and one backward (multiply-adds x 2) of a network over B samples.
+void countFlops(const NetworkSpec& s, int B, double& fwd, double& bwd) {
+  const double R = double(B) * s.n, H = s.hidden, E = s.embed, G = 4 * H, F = s.headIn();
+  const double cells = s.numCells();
+  const double enc = 2 * R * E * s.in_dim;
+  const double wih = 2 * R * cells * G * E;
+  const double mem = 2 * R * G * H;
+  const double chan = 2.0 * B * s.numChannels() * (s.n - 1) * G * H;  // first cell skipped
+  const double codec = s.bits > 0 ? 2.0 * B * s.numChannels() * (s.n - 1) *
+                                        (2 * H * H + H * s.bits + s.bits * H + H * 2 * H)
+                                  : 0.0;
+  const double comm = s.variant == Variant::kCommnet ? 2 * R * H * (E + H) * s.commnet_rounds : 0.0;
+  const double head = 2 * R * F * s.out;
+  fwd = enc + wih + mem + chan + codec + comm + head;
+  bwd = enc + 2 * (wih + mem + chan + codec + comm + head);  // no input gradient of the encoder
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const bool quick = argc > 1 && std::string(argv[1]) == "--quick";
+  const int reps = quick ? 2 : 4;
+  std::printf("== GEMM roofline (Eigen float, C = A·W^T) ==\n");
+  double roof[3] = {0, 0, 0};
+  for (int threads = 1; threads <= 2; ++threads) {
+    const double g1 = gemmRoofline(20480, 192, 256, threads, reps);
+    const double g2 = gemmRoofline(20480, 320, 256, threads, reps);
+    roof[threads] = 0.5 * (g1 + g2);
+    std::printf("threads=%d  20480x192x256: %6.1f GFLOP/s  20480x320x256: %6.1f GFLOP/s\n", threads,
+                g1, g2);
+  }
+
+  ModelConfig cfg;
+  std::printf("\n== Team forward, n=%d, actor only, one sample ==\n", cfg.num_agents);
+  {
+    const NetworkSpec as = actorSpec(cfg);
+    Parameters<float> p(as.layout());
+    initParameters(as, p, 1);
+    ActorModel model(cfg, std::move(p));
+    TeamForward team(model);
+    const int n = cfg.num_agents, H = cfg.hidden;
+    std::vector<float> obs(n * cfg.obsDim()), mh(n * H), mc(n * H), logits(n * 5), nh(n * H),
+        nc(n * H);
+    fill(obs, 3);
+    std::vector<double> t, tc;
+    for (int i = 0; i < (quick ? 2000 : 20000); ++i) {
+      const auto t0 = Clock::now();
+      const double c0 = threadCpu();
+      team.run(obs.data(), mh.data(), mc.data(), {1, 1, uint64_t(i)}, false, false, logits.data(),
+               nh.data(), nc.data());
+      tc.push_back(threadCpu() - c0);
+      t.push_back(seconds(t0, Clock::now()));
+      std::swap(mh, nh);
+      std::swap(mc, nc);
+    }
+    std::vector<double> s = t;
+    std::sort(s.begin(), s.end());
+    double fwd, bwd;
+    countFlops(as, 1, fwd, bwd);
+    std::printf(
+        "wall: median %.2f us  p10 %.2f us  p90 %.2f us;  thread CPU: median %.2f us  "
+        "(%.2f MFLOP; target <= 30 us)\n",
+        s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6, median(tc) * 1e6,
+        fwd / 1e6);
+  }
+
+  std::printf("\n== Batched forward+backward, minibatch 4096 x %d robots, actor + critic ==\n",
+              cfg.num_agents);
+  const int B = 4096;
+  const NetworkSpec as = actorSpec(cfg), cs = criticSpec(cfg);
+  Parameters<float> pa(as.layout()), pc(cs.layout());
+  initParameters(as, pa, 1);
+  initParameters(cs, pc, 2);
+  const int n = cfg.num_agents, R = B * n, H = cfg.hidden;
+  std::vector<float> obs(size_t(R) * cfg.obsDim()), st(size_t(R) * cfg.stateDim()),
+      mh(size_t(R) * H), mc(size_t(R) * H), logits(size_t(R) * 5), values(R), dl(size_t(R) * 5),
+      dv(R), ga(pa.size()), gc(pc.size());
+  fill(obs, 4);
+  fill(st, 5);
+  fill(mh, 6);
+  fill(mc, 7);
+  fill(dl, 8);
+  fill(dv, 9);
+  std::vector<StepKey> keys(B);
+  for (int b = 0; b < B; ++b) keys[b] = {1, uint64_t(b), uint64_t(b)};
+  double fa, ba, fc, bc;
+  countFlops(as, B, fa, ba);
+  countFlops(cs, B, fc, bc);
+  std::printf("FLOPs executed: actor fwd %.2f G, critic fwd %.2f G, fwd+bwd total %.2f G\n",
+              fa / 1e9, fc / 1e9, (fa + ba + fc + bc) / 1e9);
+  for (int threads = 1; threads <= 2; ++threads) {
+    BatchRunner<float> ra(as, B, threads), rc(cs, B, threads);
+    std::vector<double> tf, tb;
+    for (int rep = 0; rep < (quick ? 2 : 3) + 1; ++rep) {
+      const auto t0 = Clock::now();
+      ForwardArgs<float> a;
+      a.batch = B;
+      a.input = obs.data();
+      a.mem_h = mh.data();
+      a.mem_c = mc.data();
+      a.keys = keys.data();
+      a.head = logits.data();
+      ra.forward(pa.data(), a);
+      ForwardArgs<float> c = a;
+      c.input = st.data();
+      c.head = values.data();
+      rc.forward(pc.data(), c);
+      const auto t1 = Clock::now();
+      BackwardArgs<float> g;
+      g.d_head = dl.data();
+      g.grad = ga.data();
+      ra.backward(pa.data(), g);
+      BackwardArgs<float> gv;
+      gv.d_head = dv.data();
+      gv.grad = gc.data();
+      rc.backward(pc.data(), gv);
+      const auto t2 = Clock::now();
+      if (rep > 0) {
+        tf.push_back(seconds(t0, t1));
+        tb.push_back(seconds(t1, t2));
+      }
+    }
+    const double f = best(tf), b = best(tb);  // best of the runs, as for the roofline
+    const double gflops = (fa + ba + fc + bc) / (f + b) / 1e9;
+    std::printf(
+        "threads=%d  forward %.1f ms  backward %.1f ms  fwd+bwd %.1f ms  %.1f GFLOP/s  = %.0f%% of "
+        "roofline %.1f (target >= 90%%)\n",
+        threads, f * 1e3, b * 1e3, (f + b) * 1e3, gflops, 100 * gflops / roof[threads],
+        roof[threads]);
+  }
+  return 0;
+}
