@@ -6,6 +6,16 @@
   <arg name="controller" default="oracle"/>
   <arg name="preset" default="reference"/>
   <arg name="skip" default="-1" doc="index of a robot to leave out (tests: a robot that never answers)"/>
+  <arg name="weights" default=""/>
+  <arg name="init_seed" default="-1"/>
+  <arg name="variant" default="fcmnet"/>
+  <arg name="bits" default="0"/>
+  <arg name="order" default=""/>
+  <arg name="loss" default="-1"/>
+  <arg name="seed" default="0"/>
+  <arg name="message_deadline_s" default="0.02"/>
+  <arg name="greedy" default="true"/>
+  <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages"/>
 
   <group ns="robot_$(arg i)" if="$(eval i != skip)">
     <node if="$(eval controller == 'oracle')" pkg="fcmnet" type="oracle_robot_node" name="oracle"
@@ -13,6 +23,21 @@
       <param name="index" value="$(arg i)"/>
       <param name="robots" value="$(arg robots)"/>
       <param name="preset" value="$(arg preset)"/>
+    </node>
+    <node if="$(eval controller == 'policy')" pkg="fcmnet" type="policy_node" name="policy"
+          respawn="true" respawn_delay="1">
+      <param name="index" value="$(arg i)"/>
+      <param name="robots" value="$(arg robots)"/>
+      <param name="weights" value="$(arg weights)"/>
+      <param name="init_seed" value="$(arg init_seed)"/>
+      <param name="variant" value="$(arg variant)"/>
+      <param name="bits" value="$(arg bits)"/>
+      <param name="order" value="$(arg order)"/>
+      <param name="loss_prob" value="$(arg loss)"/>
+      <param name="seed" value="$(arg seed)"/>
+      <param name="message_deadline_s" value="$(arg message_deadline_s)"/>
+      <param name="greedy" value="$(arg greedy)"/>
+      <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
     </node>
   </group>
 
@@ -22,5 +47,15 @@
     <arg name="controller" value="$(arg controller)"/>
     <arg name="preset" value="$(arg preset)"/>
     <arg name="skip" value="$(arg skip)"/>
+    <arg name="weights" value="$(arg weights)"/>
+    <arg name="init_seed" value="$(arg init_seed)"/>
+    <arg name="variant" value="$(arg variant)"/>
+    <arg name="bits" value="$(arg bits)"/>
+    <arg name="order" value="$(arg order)"/>
+    <arg name="loss" value="$(arg loss)"/>
+    <arg name="seed" value="$(arg seed)"/>
+    <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
+    <arg name="greedy" value="$(arg greedy)"/>
+    <arg name="drop_robot" value="$(arg drop_robot)"/>
   </include>
 </launch>

@@ -4,7 +4,17 @@
   <arg name="robots" default="5" doc="team size n, 2..16"/>
   <arg name="seed" default="0" doc="arena seed"/>
   <arg name="rviz" default="false" doc="start rviz with rviz/team.rviz"/>
-  <arg name="controller" default="oracle" doc="oracle: scripted robots that know their own goal"/>
+  <arg name="controller" default="oracle" doc="oracle: scripted robots that know their own goal; policy: FCMNet policy nodes"/>
+  <arg name="weights" default="" doc="policy: weight file (safetensors)"/>
+  <arg name="init_seed" default="-1" doc="policy without weights: fresh weights from this seed (testing)"/>
+  <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm"/>
+  <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages)"/>
+  <arg name="order" default="" doc="policy: fixed | random (empty: as in the weights)"/>
+  <arg name="loss" default="-1" doc="policy: message loss probability (negative: as in the weights)"/>
+  <arg name="message_deadline_s" default="0.02" doc="policy: deadline per chain position [s]"/>
+  <arg name="greedy" default="true" doc="policy: argmax actions (false: sample)"/>
+  <arg name="drop_robot" default="-1" doc="policy: this robot drops all its outgoing messages (fault injection)"/>
+  <arg name="max_steps" default="1024" doc="episode time limit [steps]"/>
   <arg name="preset" default="reference" doc="reference | bullet_contacts"/>
   <arg name="episodes" default="0" doc="world stops (and the launch ends) after this many episodes; 0 = forever"/>
   <arg name="deadline_s" default="1.0" doc="how long the world waits for a step's actions [s]"/>
@@ -21,6 +31,7 @@
     <rosparam command="load" file="$(find fcmnet)/config/world.yaml"/>
     <param name="robots" value="$(arg robots)"/>
     <param name="seed" value="$(arg seed)"/>
+    <param name="max_steps" value="$(arg max_steps)"/>
     <param name="preset" value="$(arg preset)"/>
     <param name="max_episodes" value="$(arg episodes)"/>
     <param name="deadline_s" value="$(arg deadline_s)"/>
@@ -36,6 +47,16 @@
     <arg name="controller" value="$(arg controller)"/>
     <arg name="preset" value="$(arg preset)"/>
     <arg name="skip" value="$(arg skip)"/>
+    <arg name="weights" value="$(arg weights)"/>
+    <arg name="init_seed" value="$(arg init_seed)"/>
+    <arg name="variant" value="$(arg variant)"/>
+    <arg name="bits" value="$(arg bits)"/>
+    <arg name="order" value="$(arg order)"/>
+    <arg name="loss" value="$(arg loss)"/>
+    <arg name="seed" value="$(arg seed)"/>
+    <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
+    <arg name="greedy" value="$(arg greedy)"/>
+    <arg name="drop_robot" value="$(arg drop_robot)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/team.rviz"/>

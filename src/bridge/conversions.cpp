@@ -59,6 +59,48 @@ OwnState ownStateFromCriticState(const fcmnet::CriticState& msg) {
   return s;
 }
 
+void fillChannelPayload(const WireMessage& wire, fcmnet::ChannelMessage& msg) {
+  msg.h.assign(wire.h.begin(), wire.h.end());
+  msg.c.assign(wire.c.begin(), wire.c.end());
+  msg.bits.assign(wire.bits.begin(), wire.bits.end());
+}
+
+WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg) {
+  WireMessage w;
+  w.h.assign(msg.h.begin(), msg.h.end());
+  w.c.assign(msg.c.begin(), msg.c.end());
+  w.bits.assign(msg.bits.begin(), msg.bits.end());
+  return w;
+}
+
+std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,
+                                   int bits, int receiver) {
+  if (msg.channel >= robots)
+    return "unknown channel " + std::to_string(msg.channel) + " (team of " + std::to_string(robots) + ")";
+  if (msg.receiver != receiver)
+    return "receiver " + std::to_string(msg.receiver) + " is not this robot (" + std::to_string(receiver) + ")";
+  if (msg.sender >= robots || msg.sender == receiver)
+    return "invalid sender " + std::to_string(msg.sender);
+  if (msg.position < 1 || msg.position >= robots)
+    return "invalid chain position " + std::to_string(msg.position);
+  if (bits > 0) {
+    const size_t bytes = static_cast<size_t>((bits + 7) / 8);
+    if (msg.bits.size() != bytes || !msg.h.empty() || !msg.c.empty())
+      return "binarized message needs " + std::to_string(bytes) + " bytes of bits and no h/c (got " +
+             std::to_string(msg.bits.size()) + " bytes, " + std::to_string(msg.h.size()) + "+" +
+             std::to_string(msg.c.size()) + " floats)";
+    return "";
+  }
+  if (msg.h.size() != static_cast<size_t>(hidden) || msg.c.size() != static_cast<size_t>(hidden) ||
+      !msg.bits.empty())
+    return "h and c need " + std::to_string(hidden) + " floats each (got " + std::to_string(msg.h.size()) +
+           " and " + std::to_string(msg.c.size()) + ", " + std::to_string(msg.bits.size()) + " bytes of bits)";
+  for (size_t k = 0; k < msg.h.size(); ++k)
+    if (!std::isfinite(msg.h[k]) || !std::isfinite(msg.c[k]))
+      return "non-finite value at index " + std::to_string(k);
+  return "";
+}
+
 geometry_msgs::TransformStamped makeTransform(const std::string& parent, const std::string& child,
                                               const Eigen::Vector2d& xy, const ros::Time& stamp) {
   geometry_msgs::TransformStamped t;

@@ -22,14 +22,16 @@ OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
 }
 
 OracleRobot::OracleRobot(ros::NodeHandle nh, const OracleRobotOptions& options) : opt_(options) {
-  action_pub_ = nh.advertise<fcmnet::Action>("action", 10);
+  // Advertise the action last: the world starts stepping once it sees it (see WorldNode).
   state_sub_ = nh.subscribe("critic_state", 10, &OracleRobot::onState, this,
                             ros::TransportHints().tcpNoDelay());
+  action_pub_ = nh.advertise<fcmnet::Action>("action", 10);
   ROS_INFO("oracle robot %d of %d ready", opt_.index, opt_.robots);
 }
 
 void OracleRobot::onState(const fcmnet::CriticState::ConstPtr& msg) {
   try {
+    if (!action_pub_) return;  // not ready yet
     const std::string err = validateCriticState(*msg, opt_.robots, opt_.index);
     if (!err.empty()) {
       ++dropped_;

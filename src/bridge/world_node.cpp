@@ -1,10 +1,12 @@
 #include "fcmnet/bridge/world_node.h"
 
 #include <geometry_msgs/TransformStamped.h>
+#include <ros/master.h>
 #include <rosgraph_msgs/Clock.h>
 #include <visualization_msgs/MarkerArray.h>
 
 #include <cmath>
+#include <map>
 #include <sstream>
 
 #include "fcmnet/CriticState.h"
@@ -110,18 +112,42 @@ bool WorldNode::onPause(std_srvs::SetBool::Request& req, std_srvs::SetBool::Resp
   return true;
 }
 
+namespace {
+/// Subscribers registered at the master per topic (resolved names).
+std::map<std::string, size_t> registeredSubscribers() {
+  std::map<std::string, size_t> out;
+  XmlRpc::XmlRpcValue args, result, payload;
+  args[0] = ros::this_node::getName();
+  if (!ros::master::execute("getSystemState", args, result, payload, false)) return out;
+  if (payload.getType() != XmlRpc::XmlRpcValue::TypeArray || payload.size() < 2) return out;
+  XmlRpc::XmlRpcValue& subs = payload[1];
+  for (int t = 0; t < subs.size(); ++t)
+    out[static_cast<std::string>(subs[t][0])] = static_cast<size_t>(subs[t][1].size());
+  return out;
+}
+}  // namespace
+
 void WorldNode::waitForRobots() {
+  // A robot is ready when its action publisher is connected to us and every subscriber registered
+  // on its observation / critic state topics is connected (controllers subscribe before they
+  // advertise their action, so the first observation is not lost to connection set-up).
   const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(opt_.wait_for_robots_s);
   while (ros::ok() && ros::WallTime::now() < until) {
+    const auto registered = registeredSubscribers();
+    auto connected = [&](const ros::Publisher& p) {
+      auto it = registered.find(p.getTopic());
+      return it == registered.end() || p.getNumSubscribers() >= it->second;
+    };
     bool all = true;
     for (int i = 0; i < n_; ++i)
       all = all && action_sub_[i].getNumPublishers() > 0 &&
-            (obs_pub_[i].getNumSubscribers() > 0 || state_pub_[i].getNumSubscribers() > 0);
+            (obs_pub_[i].getNumSubscribers() > 0 || state_pub_[i].getNumSubscribers() > 0) &&
+            connected(obs_pub_[i]) && connected(state_pub_[i]);
     if (all) {
       ROS_INFO("world: all %d robots connected", n_);
       return;
     }
-    ros::WallDuration(0.01).sleep();
+    ros::WallDuration(0.02).sleep();
   }
   for (int i = 0; i < n_; ++i)
     if (action_sub_[i].getNumPublishers() == 0)

@@ -11,8 +11,10 @@
 #include <string>
 #include <vector>
 
+#include "fcmnet/ChannelMessage.h"
 #include "fcmnet/CriticState.h"
 #include "fcmnet/Observation.h"
+#include "fcmnet/core/robot_step.h"
 #include "fcmnet/sim/arena.h"
 
 namespace fcmnet::bridge {
@@ -34,6 +36,15 @@ struct OwnState {
   Eigen::Vector2d position, goal, velocity;
 };
 OwnState ownStateFromCriticState(const fcmnet::CriticState& msg);
+
+/// Payload of a channel message <-> the model's wire message (h and c, or packed bits).
+void fillChannelPayload(const WireMessage& wire, fcmnet::ChannelMessage& msg);
+WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg);
+/// Checks a channel message's shape for a team of `robots`, cells of `hidden` floats and `bits`
+/// encoded bits (0: real-valued), addressed to `receiver`: channel and position in range, the
+/// receiver, payload sizes, finite values. Empty when valid, else what is wrong.
+std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,
+                                   int bits, int receiver);
 
 /// A planar transform (z = 0, identity rotation) of `child` in `parent`, REP 105 / REP 103.
 geometry_msgs::TransformStamped makeTransform(const std::string& parent, const std::string& child,

@@ -1,0 +1,128 @@
+#pragma once
+/// @file policy_node.h
+/// One robot's FCMNet policy over ROS (DESIGN.md §5). Per step, on its observation, the node
+/// starts every channel where it is first in the chain; for the others it waits for its
+/// predecessor's message in its inbox `robot_<i>/fcmnet/inbox`; as each message arrives it runs
+/// that channel's LSTM cell (fcmnet::RobotStep, the same code the trainer's batched forward is
+/// tested against) and sends the cell's (h, c), or the 20 encoded bits, to its successor's inbox.
+/// All channels proceed concurrently, event-driven (no busy waiting). When every channel and the
+/// self-memory are done it publishes its action.
+///
+/// Deadlines: the message into chain position p must arrive within p · message_deadline_s of the
+/// observation (so a predecessor that gave up on its own input still reaches this robot in time);
+/// otherwise it is lost (zeros), exactly as a message dropped in training. Late messages are
+/// discarded and counted. Incoming messages are validated (sizes, NaN/Inf, channel, receiver,
+/// chain slot, step window) and their sender field is checked against the publishing node's
+/// caller id; bad ones are dropped and counted, never crash the node.
+
+#include <ros/ros.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <tuple>
+#include <vector>
+
+#include "fcmnet/ChannelMessage.h"
+#include "fcmnet/Observation.h"
+#include "fcmnet/PolicyStep.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/core/random.h"
+#include "fcmnet/core/robot_step.h"
+
+namespace fcmnet::bridge {
+
+struct PolicyNodeOptions {
+  int index = 0;                   ///< this robot, i in robot_<i>
+  int robots = 5;                  ///< team size n (must match the weights)
+  std::string weights;             ///< weight file; empty: fresh weights from init_seed (testing)
+  int64_t init_seed = -1;          ///< with no weights file: initialise from this seed
+  std::string variant = "fcmnet";  ///< init only: fcmnet | nocomm
+  int bits = 0;                    ///< init only: 0 or 20 (binarized messages)
+  std::string order;               ///< "" keeps the weights' order; fixed | random overrides it
+  double loss_prob = -1.0;         ///< < 0 keeps the weights' loss_prob; else overrides it
+  double drop_outgoing_prob = 0.0; ///< fault injection: this robot fails to send a message
+  uint64_t seed = 0;               ///< step-key seed (random order, loss, sampling); same on all robots
+  double message_deadline_s = 0.02;  ///< per chain position [s]
+  double wait_for_peers_s = 10.0;  ///< at start, wait for the peers' inboxes to connect [s]
+  bool greedy = true;              ///< argmax (true) or sample from the policy
+  std::string peer_node_name = "policy";  ///< peers are /robot_<j>/<this name> (spoof check)
+
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
+  static PolicyNodeOptions fromParams(ParamReader& params);
+};
+
+/// Loads (or, without a file, initialises) the weights named by the options and applies the
+/// options' order / loss overrides. @throw std::invalid_argument / fcmnet::WeightsError.
+ActorModel loadActorModel(const PolicyNodeOptions& options);
+
+class PolicyNode {
+ public:
+  PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options);
+  ~PolicyNode();
+  PolicyNode(const PolicyNode&) = delete;
+  PolicyNode& operator=(const PolicyNode&) = delete;
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  struct StepId {
+    uint64_t episode = 0;
+    uint64_t step = 0;
+    bool operator<(const StepId& o) const {
+      return episode != o.episode ? episode < o.episode : step < o.step;
+    }
+    bool operator==(const StepId& o) const { return episode == o.episode && step == o.step; }
+  };
+
+  void onObservation(const fcmnet::Observation::ConstPtr& msg);
+  void onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event);
+  void deadlineLoop();
+  void waitForPeers();
+
+  // All below: called with mutex_ held.
+  /// Empty when valid, else why it is malformed.
+  std::string malformed(const fcmnet::ChannelMessage& m) const;
+  void startStep(const fcmnet::Observation& obs);
+  void finishStep(bool publish_action);
+  void runChannel(int k, const fcmnet::ChannelMessage* in, uint8_t status);
+  void expireDeadlines(Clock::time_point now);
+  bool channelPending(int k) const;
+
+  ros::NodeHandle nh_;
+  PolicyNodeOptions opt_;
+  ActorModel model_;
+  RobotStep step_;
+  int n_, channels_, H_, bits_;
+  std::string ns_prefix_;
+
+  ros::Subscriber obs_sub_, inbox_sub_;
+  ros::Publisher action_pub_, step_pub_;
+  std::vector<ros::Publisher> inbox_pub_;  ///< [j]: robot_<j>/fcmnet/inbox (unused for j = i)
+  std::vector<std::string> peer_names_;    ///< expected caller id of robot j
+
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  bool stop_ = false;
+  std::thread deadline_thread_;
+
+  bool active_ = false;
+  bool have_episode_ = false;
+  uint64_t episode_ = 0;
+  StepId current_, finished_;
+  bool have_finished_ = false;
+  StepKey key_;
+  Clock::time_point t_obs_;
+  std::vector<Clock::time_point> deadline_;
+  std::vector<uint8_t> status_;
+  std::vector<int16_t> pred_;
+  int pending_ = 0;
+  std::map<std::tuple<uint64_t, uint64_t, int>, fcmnet::ChannelMessage::ConstPtr> early_;
+  Rng drop_rng_;
+  fcmnet::PolicyStep counters_;
+  std::vector<int> order_tmp_, chain_tmp_;
+};
+
+}  // namespace fcmnet::bridge

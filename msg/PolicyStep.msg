@@ -1,0 +1,30 @@
+# What a policy node did in one step, published on robot_<i>/fcmnet/step when it acts: which
+# messages flowed into its cells and which were lost (for rviz and for the rostests that replay the
+# team centrally), plus counters since start.
+std_msgs/Header header
+uint64 episode
+uint32 step
+uint16 robot
+uint8 action
+float32[] logits
+uint32 weights_version
+# Per channel k (n entries): the robot whose message came in, and what happened to it.
+uint8 FIRST=0          # this robot is first in the chain: nothing to receive
+uint8 RECEIVED=1
+uint8 LOST_DEADLINE=2  # not there by its deadline: zeros were used
+uint8 LOST_INJECTED=3  # dropped by loss injection (~loss_prob / the model's loss_prob): zeros
+int16[] predecessor    # -1 where FIRST
+uint8[] status
+float64 latency_s      # observation received -> action published [s]
+# Counters since the node started.
+uint64 steps
+uint64 messages_sent
+uint64 messages_received
+uint64 lost_deadline
+uint64 lost_injected
+uint64 dropped_malformed   # wrong sizes, NaN/Inf, unknown channel, not for me, wrong sender slot
+uint64 dropped_spoofed     # sender field does not match the publishing node
+uint64 dropped_stale       # for a step already finished (late) or from the past
+uint64 dropped_future      # for a step too far ahead
+uint64 steps_abandoned     # a newer observation came before this step finished
+uint64 bytes_sent          # payload bytes of channel messages (h, c or bits)

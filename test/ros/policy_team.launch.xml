@@ -1,0 +1,49 @@
+<launch>
+  <!-- Shared by the policy_*.test files: a team of policy nodes with freshly initialised weights
+       under world_node, and the test node that replays every step centrally. -->
+  <arg name="robots"/>
+  <arg name="order" default="fixed"/>
+  <arg name="loss" default="-1"/>
+  <arg name="bits" default="0"/>
+  <arg name="variant" default="fcmnet"/>
+  <arg name="drop_robot" default="-1"/>
+  <arg name="expect_lost" default="none"/>
+  <arg name="inject_bad" default="false"/>
+  <arg name="kill_robot" default="-1"/>
+  <arg name="deadline_s" default="1.0"/>
+  <!-- Generous per-hop deadline: ctest runs two rostests at once on two cores, and a test that
+       expects no lost message must not fail because the machine was busy. -->
+  <arg name="message_deadline_s" default="0.2"/>
+  <arg name="min_steps" default="150"/>
+  <arg name="test_name"/>
+  <include file="$(find fcmnet)/launch/team.launch">
+    <arg name="robots" value="$(arg robots)"/>
+    <arg name="controller" value="policy"/>
+    <arg name="init_seed" value="11"/>
+    <arg name="variant" value="$(arg variant)"/>
+    <arg name="bits" value="$(arg bits)"/>
+    <arg name="order" value="$(arg order)"/>
+    <arg name="loss" value="$(arg loss)"/>
+    <arg name="seed" value="5"/>
+    <arg name="drop_robot" value="$(arg drop_robot)"/>
+    <arg name="deadline_s" value="$(arg deadline_s)"/>
+    <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
+    <arg name="max_steps" value="120"/>
+    <arg name="required" value="false"/>
+  </include>
+  <test test-name="$(arg test_name)" pkg="fcmnet" type="test_policy_team" time-limit="150">
+    <param name="robots" value="$(arg robots)"/>
+    <param name="init_seed" value="11"/>
+    <param name="variant" value="$(arg variant)"/>
+    <param name="bits" value="$(arg bits)"/>
+    <param name="order" value="$(arg order)"/>
+    <param name="loss_prob" value="$(arg loss)"/>
+    <param name="seed" value="5"/>
+    <param name="min_steps" value="$(arg min_steps)"/>
+    <param name="expect_lost" value="$(arg expect_lost)"/>
+    <param name="drop_robot" value="$(arg drop_robot)"/>
+    <param name="inject_bad" value="$(arg inject_bad)"/>
+    <param name="kill_robot" value="$(arg kill_robot)"/>
+    <param name="timeout_s" value="60"/>
+  </test>
+</launch>

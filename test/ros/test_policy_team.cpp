@@ -1,0 +1,471 @@
+// rostest node for a team of policy nodes: distributed == centralized.
+//
+// It records every robot's observation and every robot's PolicyStep report (action, logits, and
+// which incoming messages were received or lost), replays each step through the centralized
+// one-sample team forward (fcmnet::TeamForward, the batched code path) with the same weights, the
+// same step key and the messages the robots actually lost zeroed, and compares actions (identical)
+// and logits (|a - b| <= 1e-5 max(1, |b|)).
+//
+// Private parameters (the model ones must match the policy nodes'):
+//   ~robots, ~init_seed, ~variant, ~bits, ~order, ~loss_prob, ~seed   the team's model and keys
+//   ~min_steps        steps that must be compared within ~timeout_s
+//   ~expect_lost      none | some | from_robot: which lost messages are allowed
+//   ~drop_robot       with from_robot: the robot whose outgoing messages are all dropped
+//   ~inject_bad       publish malformed and spoofed messages into robot_1's inbox; they must be
+//                     dropped and counted, and the comparison must still hold
+//   ~kill_robot       kill this robot's policy process (SIGKILL) mid-run; the world must keep
+//                     stepping and the respawned robot must act again
+//   ~timeout_s        bound on every wait (wall time)
+#include <gtest/gtest.h>
+#include <ros/ros.h>
+#include <signal.h>
+#include <ros/network.h>
+#include <xmlrpcpp/XmlRpcClient.h>
+
+#include <cmath>
+#include <map>
+#include <mutex>
+#include <set>
+
+#include "fcmnet/ChannelMessage.h"
+#include "fcmnet/Observation.h"
+#include "fcmnet/PolicyStep.h"
+#include "fcmnet/WorldStats.h"
+#include "fcmnet/bridge/policy_node.h"
+
+namespace {
+
+struct Params {
+  fcmnet::bridge::PolicyNodeOptions model;
+  int min_steps = 100;
+  std::string expect_lost = "none";
+  int drop_robot = -1;
+  bool inject_bad = false;
+  int kill_robot = -1;
+  double timeout_s = 60.0;
+};
+
+Params readParams() {
+  ros::NodeHandle p("~");
+  Params q;
+  int robots = 5, init_seed = 1, bits = 0, seed = 0;
+  p.param("robots", robots, robots);
+  p.param("init_seed", init_seed, init_seed);
+  p.param("bits", bits, bits);
+  p.param("seed", seed, seed);
+  q.model.robots = robots;
+  q.model.init_seed = init_seed;
+  q.model.bits = bits;
+  q.model.seed = static_cast<uint64_t>(seed);
+  p.param<std::string>("variant", q.model.variant, "fcmnet");
+  p.param<std::string>("order", q.model.order, "");
+  p.param("loss_prob", q.model.loss_prob, -1.0);
+  p.param("min_steps", q.min_steps, q.min_steps);
+  p.param<std::string>("expect_lost", q.expect_lost, "none");
+  p.param("drop_robot", q.drop_robot, q.drop_robot);
+  p.param("inject_bad", q.inject_bad, q.inject_bad);
+  p.param("kill_robot", q.kill_robot, q.kill_robot);
+  p.param("timeout_s", q.timeout_s, q.timeout_s);
+  return q;
+}
+
+template <typename Pred>
+bool waitFor(Pred pred, double timeout_s) {
+  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(timeout_s);
+  while (ros::ok() && ros::WallTime::now() < until) {
+    if (pred()) return true;
+    ros::WallDuration(0.01).sleep();
+  }
+  return pred();
+}
+
+using StepId = std::pair<uint64_t, uint32_t>;  // (episode, step)
+
+/// Records the team and replays it centrally, one step at a time in episode order.
+class Replayer {
+ public:
+  explicit Replayer(const Params& p)
+      : p_(p),
+        n_(p.model.robots),
+        model_(fcmnet::bridge::loadActorModel(p.model)),
+        team_(model_),
+        H_(model_.config().hidden),
+        A_(model_.config().num_actions) {
+    for (int i = 0; i < n_; ++i) {
+      const std::string ns = "robot_" + std::to_string(i);
+      boost::function<void(const fcmnet::Observation::ConstPtr&)> ocb =
+          [this](const fcmnet::Observation::ConstPtr& m) { onObs(m); };
+      boost::function<void(const fcmnet::PolicyStep::ConstPtr&)> scb =
+          [this](const fcmnet::PolicyStep::ConstPtr& m) { onStep(m); };
+      subs_.push_back(nh_.subscribe<fcmnet::Observation>(ns + "/observation", 2000, ocb));
+      subs_.push_back(nh_.subscribe<fcmnet::PolicyStep>(ns + "/fcmnet/step", 2000, scb));
+    }
+    subs_.push_back(nh_.subscribe("world_stats", 100, &Replayer::onStats, this));
+  }
+
+  void onObs(const fcmnet::Observation::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    obs_[{m->episode, m->step}][m->robot] = m;
+    replay();
+  }
+  void onStep(const fcmnet::PolicyStep::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    steps_[{m->episode, m->step}][m->robot] = m;
+    last_step_[m->robot] = m;
+    replay();
+  }
+  void onStats(const fcmnet::WorldStats::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_ = m;
+    if (!first_stats_) first_stats_ = m;
+  }
+
+  /// Replays every complete step that follows the last replayed one (caller holds mutex_).
+  void replay() {
+    while (true) {
+      StepId next;
+      if (!tracking_) {
+        // Start at the first step 0 of an episode with all reports in.
+        bool found = false;
+        for (const auto& kv : steps_)
+          if (kv.first.second == 0 && complete(kv.first)) {
+            next = kv.first;
+            found = true;
+            break;
+          }
+        if (!found) return;
+      } else {
+        next = {current_.first, current_.second + 1};
+        if (!complete(next)) {
+          // The episode may have ended: the next one starts at step 0.
+          bool moved = false;
+          for (const auto& kv : steps_)
+            if (kv.first.first > current_.first && kv.first.second == 0 && complete(kv.first)) {
+              next = kv.first;
+              moved = true;
+              break;
+            }
+          if (!moved) return;
+        }
+      }
+      if (!tracking_ || next.second == 0) {
+        mem_h_.assign(size_t(n_) * H_, 0.0f);
+        mem_c_.assign(size_t(n_) * H_, 0.0f);
+      }
+      tracking_ = true;
+      current_ = next;
+      compareStep(next);
+      obs_.erase(obs_.begin(), obs_.upper_bound(next));
+      steps_.erase(steps_.begin(), steps_.upper_bound(next));
+    }
+  }
+
+  bool complete(const StepId& id) const {
+    auto a = obs_.find(id);
+    auto b = steps_.find(id);
+    return a != obs_.end() && b != steps_.end() && static_cast<int>(a->second.size()) == n_ &&
+           static_cast<int>(b->second.size()) == n_;
+  }
+
+  void compareStep(const StepId& id) {
+    const int od = model_.config().obsDim();
+    std::vector<float> obs(size_t(n_) * od), logits(size_t(n_) * A_), nh(size_t(n_) * H_),
+        nc(size_t(n_) * H_);
+    std::vector<uint8_t> lost(size_t(n_) * n_, 0);
+    const fcmnet::StepKey key{p_.model.seed, id.first, id.second};
+    std::vector<int> order = fcmnet::robotOrder(key, n_, model_.config().randomOrder());
+    std::vector<int> chain(n_);
+    for (int i = 0; i < n_; ++i) {
+      const auto& o = obs_[id][i];
+      std::copy(o->data.begin(), o->data.end(), obs.begin() + size_t(i) * od);
+      const auto& s = steps_[id][i];
+      if (static_cast<int>(s->status.size()) != model_.spec().numChannels()) {
+        ++bad_reports_;
+        continue;
+      }
+      for (int k = 0; k < model_.spec().numChannels(); ++k) {
+        fcmnet::channelChain(k, order, chain.data());
+        const int pos = static_cast<int>(std::find(chain.begin(), chain.end(), i) - chain.begin());
+        const uint8_t st = s->status[k];
+        if (pos == 0) {
+          if (st != fcmnet::PolicyStep::FIRST) ++bad_reports_;
+          continue;
+        }
+        if (s->predecessor[k] != chain[pos - 1]) ++bad_reports_;
+        if (st == fcmnet::PolicyStep::LOST_DEADLINE || st == fcmnet::PolicyStep::LOST_INJECTED) {
+          lost[size_t(k) * n_ + pos] = 1;
+          ++lost_total_;
+          if (chain[pos - 1] == p_.drop_robot) ++lost_from_drop_robot_;
+          if (st == fcmnet::PolicyStep::LOST_DEADLINE) ++lost_deadline_;
+        } else if (st == fcmnet::PolicyStep::RECEIVED) {
+          ++received_total_;
+          if (chain[pos - 1] == p_.drop_robot) ++received_from_drop_robot_;
+        }
+      }
+    }
+    team_.run(obs.data(), mem_h_.data(), mem_c_.data(), key, false, false, logits.data(), nh.data(),
+              nc.data(), nullptr, lost.data());
+    for (int i = 0; i < n_; ++i) {
+      const auto& s = steps_[id][i];
+      if (static_cast<int>(s->logits.size()) != A_) {
+        ++bad_reports_;
+        continue;
+      }
+      for (int a = 0; a < A_; ++a) {
+        const double want = logits[size_t(i) * A_ + a];
+        const double err = std::fabs(s->logits[a] - want) / std::max(1.0, std::fabs(want));
+        max_rel_err_ = std::max(max_rel_err_, err);
+      }
+      int best = 0;
+      for (int a = 1; a < A_; ++a)
+        if (logits[size_t(i) * A_ + a] > logits[size_t(i) * A_ + best]) best = a;
+      if (best != s->action) ++action_mismatches_;
+    }
+    mem_h_ = nh;
+    mem_c_ = nc;
+    ++compared_;
+  }
+
+  Params p_;
+  int n_;
+  fcmnet::ActorModel model_;
+  fcmnet::TeamForward team_;
+  int H_, A_;
+  ros::NodeHandle nh_;
+  std::vector<ros::Subscriber> subs_;
+  std::mutex mutex_;
+  std::map<StepId, std::map<int, fcmnet::Observation::ConstPtr>> obs_;
+  std::map<StepId, std::map<int, fcmnet::PolicyStep::ConstPtr>> steps_;
+  std::map<int, fcmnet::PolicyStep::ConstPtr> last_step_;
+  fcmnet::WorldStats::ConstPtr stats_, first_stats_;
+  bool tracking_ = false;
+  StepId current_;
+  std::vector<float> mem_h_, mem_c_;
+  int compared_ = 0;
+  double max_rel_err_ = 0.0;
+  int action_mismatches_ = 0, bad_reports_ = 0;
+  int lost_total_ = 0, lost_deadline_ = 0, received_total_ = 0;
+  int lost_from_drop_robot_ = 0, received_from_drop_robot_ = 0;
+};
+
+Replayer* g_replayer = nullptr;
+
+TEST(PolicyTeam, DistributedEqualsCentralized) {
+  Replayer& r = *g_replayer;
+  const bool ok = waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        return r.compared_ >= r.p_.min_steps;
+      },
+      r.p_.timeout_s);
+  std::lock_guard<std::mutex> lock(r.mutex_);
+  ASSERT_TRUE(ok) << "only " << r.compared_ << " of " << r.p_.min_steps << " steps replayed in "
+                  << r.p_.timeout_s << " s";
+  EXPECT_EQ(r.action_mismatches_, 0) << "actions differ from the centralized model";
+  EXPECT_LE(r.max_rel_err_, 1e-5) << "logits differ from the centralized model";
+  EXPECT_EQ(r.bad_reports_, 0) << "reports with wrong predecessors, statuses or sizes";
+  RecordProperty("steps_compared", r.compared_);
+  RecordProperty("max_rel_err", std::to_string(r.max_rel_err_));
+  std::printf("compared %d steps, max relative logit error %.3g, %d messages received, %d lost\n",
+              r.compared_, r.max_rel_err_, r.received_total_, r.lost_total_);
+  if (r.p_.expect_lost == "none") {
+    EXPECT_EQ(r.lost_total_, 0) << "messages were lost in a team without loss";
+  } else if (r.p_.expect_lost == "some") {
+    EXPECT_GT(r.lost_total_, 0) << "loss injection lost nothing";
+    EXPECT_GT(r.received_total_, 0);
+  } else if (r.p_.expect_lost == "from_robot") {  // ("any": no check)
+    EXPECT_EQ(r.received_from_drop_robot_, 0) << "a message of the dropping robot arrived";
+    EXPECT_GT(r.lost_from_drop_robot_, 0);
+    EXPECT_EQ(r.lost_total_, r.lost_from_drop_robot_) << "other robots' messages were lost too";
+  }
+  // The team acted every step within the world's deadline.
+  ASSERT_TRUE(r.stats_ != nullptr);
+  for (size_t i = 0; i < r.stats_->missed_actions.size(); ++i)
+    EXPECT_EQ(r.stats_->missed_actions[i], 0u) << "robot " << i << " missed a step's deadline";
+}
+
+TEST(PolicyTeam, DropsMalformedAndSpoofedMessages) {
+  Replayer& r = *g_replayer;
+  if (!r.p_.inject_bad) GTEST_SKIP() << "~inject_bad is off in this launch";
+  ros::NodeHandle nh;
+  ros::Publisher pub = nh.advertise<fcmnet::ChannelMessage>("robot_1/fcmnet/inbox", 100);
+  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0; }, r.p_.timeout_s));
+  fcmnet::PolicyStep::ConstPtr before;
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        before = r.last_step_[1];
+        return before != nullptr;
+      },
+      r.p_.timeout_s));
+  const int H = r.H_;
+  const int compared_before = r.compared_;
+  // Robot 1 is second on channel 2 (fixed order, n >= 3): its predecessor there is robot 0.
+  auto base = [&] {
+    fcmnet::ChannelMessage m;
+    m.episode = before->episode;
+    m.step = before->step + 1;
+    m.channel = 2;
+    m.sender = 0;
+    m.receiver = 1;
+    m.position = 1;
+    m.h.assign(H, 0.5f);
+    m.c.assign(H, -0.5f);
+    return m;
+  };
+  std::vector<fcmnet::ChannelMessage> malformed;
+  auto m = base();
+  m.h.pop_back();  // wrong size
+  malformed.push_back(m);
+  m = base();
+  m.c[3] = std::nanf("");  // NaN
+  malformed.push_back(m);
+  m = base();
+  m.h[0] = INFINITY;  // Inf
+  malformed.push_back(m);
+  m = base();
+  m.channel = 40;  // unknown channel
+  malformed.push_back(m);
+  m = base();
+  m.receiver = 2;  // not for robot 1
+  malformed.push_back(m);
+  m = base();
+  m.sender = 3;  // not robot 1's predecessor on channel 2
+  malformed.push_back(m);
+  const int spoofed = 5;  // well-formed, claims to be robot 0, published by this test node
+  for (const auto& bad : malformed) pub.publish(bad);
+  for (int s = 0; s < spoofed; ++s) {
+    auto ok = base();
+    ok.step = before->step + 1 + (s % 2);
+    pub.publish(ok);
+  }
+  fcmnet::PolicyStep::ConstPtr after;
+  const bool counted = waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        after = r.last_step_[1];
+        return after->dropped_malformed >= before->dropped_malformed + malformed.size() &&
+               after->dropped_spoofed >= before->dropped_spoofed + spoofed;
+      },
+      r.p_.timeout_s);
+  ASSERT_TRUE(counted) << "malformed " << after->dropped_malformed - before->dropped_malformed
+                       << " of " << malformed.size() << ", spoofed "
+                       << after->dropped_spoofed - before->dropped_spoofed << " of " << spoofed;
+  EXPECT_EQ(after->dropped_malformed - before->dropped_malformed, malformed.size());
+  EXPECT_EQ(after->dropped_spoofed - before->dropped_spoofed, static_cast<uint64_t>(spoofed));
+  // The robot's decisions are unchanged: the team keeps matching the centralized model.
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        return r.compared_ >= compared_before + 50;
+      },
+      r.p_.timeout_s));
+  std::lock_guard<std::mutex> lock(r.mutex_);
+  EXPECT_EQ(r.action_mismatches_, 0);
+  EXPECT_LE(r.max_rel_err_, 1e-5);
+}
+
+/// The pid of a node, asked through its XML-RPC API (getPid).
+int nodePid(const std::string& name) {
+  XmlRpc::XmlRpcValue args, result, payload;
+  args[0] = ros::this_node::getName();
+  args[1] = name;
+  if (!ros::master::execute("lookupNode", args, result, payload, false)) return -1;
+  const std::string uri = static_cast<std::string>(payload);
+  std::string host;
+  uint32_t port = 0;
+  if (!ros::network::splitURI(uri, host, port)) return -1;
+  XmlRpc::XmlRpcClient client(host.c_str(), static_cast<int>(port), "/");
+  XmlRpc::XmlRpcValue a, res;
+  a[0] = ros::this_node::getName();
+  if (!client.execute("getPid", a, res) || res.getType() != XmlRpc::XmlRpcValue::TypeArray ||
+      res.size() < 3)
+    return -1;
+  return static_cast<int>(res[2]);
+}
+
+TEST(PolicyTeam, RobotDiesAndRejoins) {
+  Replayer& r = *g_replayer;
+  if (r.p_.kill_robot < 0) GTEST_SKIP() << "~kill_robot is off in this launch";
+  const int victim = r.p_.kill_robot;
+  const std::string name = "/robot_" + std::to_string(victim) + "/policy";
+  const int pid = nodePid(name);
+  ASSERT_GT(pid, 0) << "cannot find the pid of " << name;
+  uint64_t steps_at_kill = 0, missed_at_kill = 0;
+  {
+    std::lock_guard<std::mutex> lock(r.mutex_);
+    ASSERT_TRUE(r.stats_ != nullptr);
+    steps_at_kill = r.stats_->total_steps;
+    missed_at_kill = r.stats_->missed_actions[victim];
+  }
+  ASSERT_EQ(::kill(pid, SIGKILL), 0);
+  // The world keeps stepping while the robot is down: its actions are missed no-ops.
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        return r.stats_->missed_actions[victim] >= missed_at_kill + 3 &&
+               r.stats_->total_steps >= steps_at_kill + 3;
+      },
+      r.p_.timeout_s))
+      << "the world stalled or kept getting actions from the killed robot";
+  // After the respawn the robot acts again: a new process (fresh counters) reports steps, and its
+  // missed count stops growing while the world steps on.
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        const auto s = r.last_step_[victim];
+        return nodePid(name) > 0 && nodePid(name) != pid && s && s->steps >= 20 &&
+               s->header.stamp.toSec() > 0;
+      },
+      r.p_.timeout_s))
+      << "the killed robot did not come back";
+  // Let the world's subscription to the new process's action topic settle (ROS connects it
+  // asynchronously), then its missed count must stop growing.
+  uint64_t missed_back = 0, steps_back = 0;
+  {
+    std::lock_guard<std::mutex> lock(r.mutex_);
+    steps_back = r.stats_->total_steps;
+  }
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        return r.stats_->total_steps >= steps_back + 20;
+      },
+      r.p_.timeout_s));
+  {
+    std::lock_guard<std::mutex> lock(r.mutex_);
+    missed_back = r.stats_->missed_actions[victim];
+    steps_back = r.stats_->total_steps;
+  }
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        return r.stats_->total_steps >= steps_back + 50;
+      },
+      r.p_.timeout_s));
+  std::lock_guard<std::mutex> lock(r.mutex_);
+  EXPECT_EQ(r.stats_->missed_actions[victim], missed_back) << "the respawned robot misses steps";
+  for (size_t i = 0; i < r.stats_->missed_actions.size(); ++i)
+    if (static_cast<int>(i) != victim) {
+      EXPECT_EQ(r.stats_->missed_actions[i], 0u) << "robot " << i;
+    }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_policy_team");
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  int rc = 0;
+  {
+    Replayer replayer(readParams());
+    g_replayer = &replayer;
+    rc = RUN_ALL_TESTS();
+    spinner.stop();
+    g_replayer = nullptr;
+  }
+  ros::shutdown();
+  return rc;
+}
