@@ -195,10 +195,16 @@ bool plotLearningCurve(const std::string& csv_path, const std::string& png_path,
       std::ostringstream p;
       p << "plot ";
       for (size_t i = 0; i < names.size(); ++i)
-        p << "$d" << i << " using " << xcol << ":2 with linespoints pt 7 ps 0.4 title "
-          << gpQuote(names[i]) << ", ";
-      p << opts.oracle_length << " with lines dt 2 lc rgb 'black' title "
-        << gpQuote("oracle " + std::to_string(opts.oracle_length).substr(0, 4)) << "\n";
+        p << "$d" << i << " using " << (xcol == 1 ? "($1/1e6)" : "3")
+          << ":2 with linespoints pt 7 ps 0.4 title " << gpQuote(names[i]) << ", ";
+      if (opts.oracle_length > 0) {
+        char label[48];
+        std::snprintf(label, sizeof(label), "oracle %.1f", opts.oracle_length);
+        p << opts.oracle_length << " with lines dt 2 lc rgb 'black' title " << gpQuote(label);
+      } else {
+        p << "NaN notitle";
+      }
+      p << "\n";
       return p.str();
     };
     for (const char* term : {"pngcairo", "png"}) {
@@ -208,10 +214,9 @@ bool plotLearningCurve(const std::string& csv_path, const std::string& png_path,
          << "set output " << gpQuote(tmp_png) << "\n"
          << data.str() << "set multiplot layout 1,2 title " << gpQuote(opts.title) << "\n"
          << "set grid\nset logscale y\nset ylabel 'episode length [steps]'\n"
-         << "set key top right\nset xlabel 'env steps'\nset format x '%.1s%c'\n"
+         << "set key top right\nset xlabel 'env steps [millions]'\nset format x '%g'\n"
          << plotCmd(1);
-      if (ct >= 0)
-        gp << "set xlabel 'wall time [h]'\nset format x '%g'\nset xrange [0:*]\n" << plotCmd(3);
+      if (ct >= 0) gp << "set xlabel 'wall time [h]'\nset xrange [0:*]\n" << plotCmd(3);
       gp << "unset multiplot\nset output\n";
       writeFileAtomic(script_path, gp.str());
       const std::string cmd =
@@ -242,6 +247,21 @@ bool plotLearningCurve(const std::string& csv_path, const std::string& png_path,
     return fail("unreachable");
   } catch (const std::exception& e) {
     return fail(e.what());
+  }
+}
+
+double oracleEpisodeLength(int num_agents) {
+  switch (num_agents) {
+    case 2:
+      return 11.8;
+    case 3:
+      return 13.0;
+    case 5:
+      return 15.0;
+    case 8:
+      return 17.0;
+    default:
+      return 0.0;
   }
 }
 

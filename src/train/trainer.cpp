@@ -305,6 +305,14 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
 
 Trainer::~Trainer() = default;
 
+PlotOptions Trainer::plotOptions() const {
+  PlotOptions p;
+  p.oracle_length = oracleEpisodeLength(n_);
+  p.title = "fcmnet " + cfg_.variant + (cfg_.randomOrder() ? " (random order)" : "") +
+            ", n = " + std::to_string(n_) + ", " + run_dir_;
+  return p;
+}
+
 double Trainer::elapsed() const {
   return wall_offset_ + (now() - start_time_);
 }
@@ -659,7 +667,8 @@ bool Trainer::step() {
   if (update_ % opts_.run.checkpoint_every_updates == 0) saveCheckpoint();
   if (update_ % opts_.run.plot_every_updates == 0) {
     std::string w;
-    if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png", {}, &w) &&
+    if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png",
+                           plotOptions(), &w) &&
         log_)
       *log_ << "warning: " << w << "\n";
   }
@@ -675,7 +684,8 @@ void Trainer::run() {
   }
   saveCheckpoint();
   std::string w;
-  if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png", {}, &w) &&
+  if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png", plotOptions(),
+                         &w) &&
       log_)
     *log_ << "warning: " << w << "\n";
 }

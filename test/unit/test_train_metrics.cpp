@@ -94,6 +94,14 @@ TEST(LearningCurve, PlotsPngAtomically) {
     ++files;
   }
   EXPECT_EQ(files, 2);
+  // Without an oracle line (n without a measured floor) it still plots.
+  fcmnet::train::PlotOptions no_oracle;
+  no_oracle.oracle_length = fcmnet::train::oracleEpisodeLength(4);
+  EXPECT_EQ(no_oracle.oracle_length, 0.0);
+  EXPECT_EQ(fcmnet::train::oracleEpisodeLength(5), 15.0);
+  EXPECT_TRUE(fcmnet::train::plotLearningCurve(dir + "/metrics.csv", dir + "/curve.png", no_oracle,
+                                               &warning))
+      << warning;
   std::filesystem::remove_all(dir);
 }
 

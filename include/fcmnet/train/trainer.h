@@ -146,6 +146,7 @@ class Trainer {
   void restore(const Checkpoint& c);
   void maybeCurriculum();
   double elapsed() const;
+  PlotOptions plotOptions() const;
 
   TrainOptions opts_;
   std::string run_dir_;
