@@ -334,6 +334,52 @@ TEST(NnBatch, DeterministicAndThreaded) {
   for (float v : h1) ASSERT_TRUE(std::isfinite(v));
 }
 
+/// Explicit order / loss-mask overrides (as the CLI and a rollout store them) reproduce the
+/// key-derived ones bitwise; a different mask changes the output.
+TEST(NnBatch, ExplicitPlanEqualsKeyPlan) {
+  ModelConfig c;
+  c.order = "random";
+  c.loss_prob = 0.3;
+  const NetworkSpec spec = actorSpec(c);
+  Network<float> net(spec);
+  const int B = 6, n = 5, R = B * n;
+  Workspace<float> ws(spec, B);
+  Parameters<float> params(spec.layout());
+  initParameters(spec, params, 4);
+  std::vector<float> in(R * 12), h1(R * 5), h2(R * 5), h3(R * 5);
+  fillUniform(in.data(), in.size(), 8);
+  std::vector<StepKey> keys(B);
+  for (int b = 0; b < B; ++b) keys[b] = {3, uint64_t(b), 11};
+  ForwardArgs<float> fa;
+  fa.batch = B;
+  fa.input = in.data();
+  fa.keys = keys.data();
+  fa.apply_loss = true;
+  fa.head = h1.data();
+  net.forward(params.data(), fa, ws);
+  std::vector<int> order(R);
+  std::vector<uint8_t> lost(B * n * n);
+  int nlost = 0;
+  for (int b = 0; b < B; ++b) {
+    std::copy(ws.order(b), ws.order(b) + n, &order[b * n]);
+    std::copy(ws.lost(b), ws.lost(b) + n * n, &lost[b * n * n]);
+    for (int q = 0; q < n * n; ++q) nlost += ws.lost(b)[q];
+  }
+  EXPECT_GT(nlost, 0);
+  ForwardArgs<float> fb = fa;
+  fb.keys = nullptr;
+  fb.apply_loss = false;
+  fb.order = order.data();
+  fb.lost = lost.data();
+  fb.head = h2.data();
+  net.forward(params.data(), fb, ws);
+  EXPECT_EQ(h1, h2);
+  for (auto& l : lost) l = 0;
+  fb.head = h3.data();
+  net.forward(params.data(), fb, ws);
+  EXPECT_NE(h1, h3);
+}
+
 TEST(NnBatch, RejectsBadArguments) {
   ModelConfig c;
   c.order = "random";
