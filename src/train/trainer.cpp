@@ -327,6 +327,8 @@ void Trainer::buildArenas(uint64_t seed) {
 
 TrainOptions Trainer::resumeOptions(const std::string& run_dir,
                                     const std::vector<std::string>& overrides) {
+  if (!std::filesystem::is_directory(run_dir + "/checkpoints"))
+    throw CheckpointError("--resume: '" + run_dir + "' has no checkpoints directory");
   CheckpointDir dir(run_dir + "/checkpoints", 1000000);
   auto loaded = dir.loadLatest();
   if (!loaded)
