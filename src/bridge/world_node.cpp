@@ -51,6 +51,7 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
       actions_(n_, -1),
       missed_(n_, 0),
       rejected_(n_, 0),
+      policy_steps_(n_),
       returns_(n_, 0.0) {
   ros::NodeHandle pnh("~");
   clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", 1);
@@ -66,6 +67,10 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
         [this, i](const ros::MessageEvent<const fcmnet::Action>& ev) { onAction(i, ev); };
     action_sub_.push_back(rnh.subscribe<fcmnet::Action>("action", 10, cb, ros::VoidConstPtr(),
                                                          ros::TransportHints().tcpNoDelay()));
+    // Policy nodes report which messages flowed into their cells: drawn as links in rviz.
+    boost::function<void(const fcmnet::PolicyStep::ConstPtr&)> scb =
+        [this, i](const fcmnet::PolicyStep::ConstPtr& m) { onPolicyStep(i, m); };
+    policy_step_sub_.push_back(rnh.subscribe<fcmnet::PolicyStep>("fcmnet/step", 10, scb));
   }
   reset_srv_ = pnh.advertiseService("reset", &WorldNode::onReset, this);
   pause_srv_ = pnh.advertiseService("pause", &WorldNode::onPause, this);
@@ -94,6 +99,12 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
   } catch (const std::exception& e) {
     ROS_ERROR_THROTTLE(5.0, "world: error handling an action of robot %d: %s", robot, e.what());
   }
+}
+
+void WorldNode::onPolicyStep(int robot, const fcmnet::PolicyStep::ConstPtr& msg) {
+  if (msg->robot != robot || msg->status.size() != msg->predecessor.size()) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  policy_steps_[robot] = msg;
 }
 
 bool WorldNode::onReset(std_srvs::Empty::Request&, std_srvs::Empty::Response&) {
@@ -229,6 +240,52 @@ void WorldNode::publishMarkers(const ros::Time& stamp) {
     line.points = {a, b};
     arr.markers.push_back(line);
   }
+  // Messages of the last step the policy nodes reported: a line from sender to receiver per
+  // channel (offset a little per channel so the chains can be told apart), green when it flowed,
+  // red when it was lost.
+  visualization_msgs::Marker links;
+  links.header.frame_id = opt_.world_frame;
+  links.header.stamp = stamp;
+  links.ns = "messages";
+  links.id = 0;
+  links.type = visualization_msgs::Marker::LINE_LIST;
+  links.pose.orientation.w = 1.0;
+  links.scale.x = 0.006;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (int i = 0; i < n_; ++i) {
+      const auto& s = policy_steps_[i];
+      if (!s) continue;
+      for (size_t k = 0; k < s->status.size(); ++k) {
+        const int from = s->predecessor[k];
+        if (from < 0 || from >= n_ || s->status[k] == fcmnet::PolicyStep::FIRST) continue;
+        const Eigen::Vector2d a = arena_.position(from), b = arena_.position(i);
+        Eigen::Vector2d d = b - a;
+        const double len = d.norm();
+        if (len < 1e-9) continue;
+        const Eigen::Vector2d off =
+            Eigen::Vector2d(-d.y(), d.x()) / len * 0.008 * (static_cast<double>(k) - 0.5 * n_);
+        geometry_msgs::Point p, q;
+        p.x = a.x() + off.x();
+        p.y = a.y() + off.y();
+        q.x = b.x() + off.x();
+        q.y = b.y() + off.y();
+        std_msgs::ColorRGBA c;
+        const bool ok = s->status[k] == fcmnet::PolicyStep::RECEIVED;
+        c.r = ok ? 0.2f : 1.0f;
+        c.g = ok ? 0.9f : 0.15f;
+        c.b = 0.2f;
+        c.a = ok ? 0.45f : 0.9f;
+        links.points.push_back(p);
+        links.points.push_back(q);
+        links.colors.push_back(c);
+        links.colors.push_back(c);
+      }
+    }
+  }
+  if (links.points.empty()) links.action = visualization_msgs::Marker::DELETE;
+  arr.markers.push_back(links);
+
   visualization_msgs::Marker text;
   text.header.frame_id = opt_.world_frame;
   text.header.stamp = stamp;

@@ -20,6 +20,7 @@
 #include <std_srvs/SetBool.h>
 
 #include "fcmnet/Action.h"
+#include "fcmnet/PolicyStep.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/sim/arena.h"
 
@@ -53,6 +54,7 @@ class WorldNode {
 
  private:
   void onAction(int robot, const ros::MessageEvent<const fcmnet::Action>& event);
+  void onPolicyStep(int robot, const fcmnet::PolicyStep::ConstPtr& msg);
   bool onReset(std_srvs::Empty::Request&, std_srvs::Empty::Response&);
   bool onPause(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
   void waitForRobots();
@@ -67,7 +69,7 @@ class WorldNode {
 
   ros::Publisher clock_pub_, result_pub_, stats_pub_, marker_pub_;
   std::vector<ros::Publisher> obs_pub_, state_pub_;
-  std::vector<ros::Subscriber> action_sub_;
+  std::vector<ros::Subscriber> action_sub_, policy_step_sub_;
   ros::ServiceServer reset_srv_, pause_srv_;
   tf2_ros::TransformBroadcaster tf_;
 
@@ -81,6 +83,7 @@ class WorldNode {
   bool reset_requested_ = false;
   bool paused_ = false;
   std::vector<uint32_t> missed_, rejected_;
+  std::vector<fcmnet::PolicyStep::ConstPtr> policy_steps_;  ///< latest report of each robot
 
   // Owned by the loop thread.
   uint64_t total_steps_ = 0;
