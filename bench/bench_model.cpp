@@ -165,7 +165,11 @@ int main(int argc, char** argv) {
   for (int threads = 1; threads <= 2; ++threads) {
     BatchRunner<float> ra(as, B, threads), rc(cs, B, threads);
     std::vector<double> tf, tb;
+    double roof_here = 0;  // the roofline re-measured between the model runs (shared machine)
     for (int rep = 0; rep < (quick ? 2 : 3) + 1; ++rep) {
+      if (rep > 0)
+        roof_here = std::max(roof_here, 0.5 * (gemmRoofline(20480, 192, 256, threads, 1) +
+                                               gemmRoofline(20480, 320, 256, threads, 1)));
       const auto t0 = Clock::now();
       ForwardArgs<float> a;
       a.batch = B;
@@ -198,9 +202,10 @@ int main(int argc, char** argv) {
     const double gflops = (fa + ba + fc + bc) / (f + b) / 1e9;
     std::printf(
         "threads=%d  forward %.1f ms  backward %.1f ms  fwd+bwd %.1f ms  %.1f GFLOP/s  = %.0f%% of "
-        "roofline %.1f (target >= 90%%)\n",
-        threads, f * 1e3, b * 1e3, (f + b) * 1e3, gflops, 100 * gflops / roof[threads],
-        roof[threads]);
+        "the roofline %.1f GFLOP/s measured between these runs (%.0f%% of the one above; "
+        "target >= 90%%)\n",
+        threads, f * 1e3, b * 1e3, (f + b) * 1e3, gflops, 100 * gflops / roof_here, roof_here,
+        100 * gflops / roof[threads]);
   }
   return 0;
 }
