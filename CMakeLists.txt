@@ -27,10 +27,10 @@ endif()
 # ---------------------------------------------------------------------------------------------------
 set(FCMNET_CATKIN_DEPS
   roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
-  tf2 tf2_ros tf2_msgs message_runtime)
+  tf2 tf2_ros tf2_msgs rosbag message_runtime)
 find_package(catkin REQUIRED COMPONENTS
   roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
-  tf2 tf2_ros tf2_msgs message_generation)
+  tf2 tf2_ros tf2_msgs rosbag message_generation)
 find_package(Eigen3 REQUIRED)
 find_package(Bullet REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
@@ -165,6 +165,16 @@ foreach(src ${FCMNET_BENCH_SRC})
   if(bench_text MATCHES "benchmark/benchmark.h")
     target_link_libraries(${b} PRIVATE benchmark::benchmark)
   endif()
+  add_dependencies(benchmarks ${b})
+endforeach()
+# ROS benchmarks: bench/ros_<name>.cpp -> ros_<name>, linked with fcmnet_bridge (roscpp, messages);
+# used by scripts/bench_ros_latency.
+file(GLOB FCMNET_ROS_BENCH_SRC CONFIGURE_DEPENDS bench/ros_*.cpp)
+foreach(src ${FCMNET_ROS_BENCH_SRC})
+  get_filename_component(b ${src} NAME_WE)
+  add_executable(${b} EXCLUDE_FROM_ALL ${src})
+  target_compile_options(${b} PRIVATE ${FCMNET_WARNINGS})
+  target_link_libraries(${b} PRIVATE fcmnet_bridge)
   add_dependencies(benchmarks ${b})
 endforeach()
 

@@ -32,7 +32,7 @@
   <exec_depend>message_runtime</exec_depend>
   <exec_depend>roslaunch</exec_depend>
   <exec_depend>rosout</exec_depend>
-  <exec_depend>rosbag</exec_depend>
+  <depend>rosbag</depend>
   <exec_depend>rviz</exec_depend>
   <exec_depend>gnuplot</exec_depend>
 

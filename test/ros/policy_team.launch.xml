@@ -16,6 +16,7 @@
   <arg name="message_deadline_s" default="0.2"/>
   <arg name="min_steps" default="150"/>
   <arg name="test_name"/>
+  <arg name="record_bag" default=""/>
   <include file="$(find fcmnet)/launch/team.launch">
     <arg name="robots" value="$(arg robots)"/>
     <arg name="controller" value="policy"/>
@@ -45,5 +46,6 @@
     <param name="inject_bad" value="$(arg inject_bad)"/>
     <param name="kill_robot" value="$(arg kill_robot)"/>
     <param name="timeout_s" value="60"/>
+    <param name="record_bag" value="$(arg record_bag)"/>
   </test>
 </launch>

@@ -15,11 +15,15 @@
 //                     dropped and counted, and the comparison must still hold
 //   ~kill_robot       kill this robot's policy process (SIGKILL) mid-run; the world must keep
 //                     stepping and the respawned robot must act again
+//   ~record_bag       record observations, inboxes and step reports into this bag while replaying;
+//                     then the bag must replay offline (fcmnet::bridge::replayBag) to the same
+//                     decisions, bit for bit
 //   ~timeout_s        bound on every wait (wall time)
 #include <gtest/gtest.h>
 #include <ros/ros.h>
 #include <signal.h>
 #include <ros/network.h>
+#include <rosbag/bag.h>
 #include <xmlrpcpp/XmlRpcClient.h>
 
 #include <cmath>
@@ -31,6 +35,7 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/WorldStats.h"
+#include "fcmnet/bridge/bag_replay.h"
 #include "fcmnet/bridge/policy_node.h"
 
 namespace {
@@ -42,6 +47,7 @@ struct Params {
   int drop_robot = -1;
   bool inject_bad = false;
   int kill_robot = -1;
+  std::string record_bag;
   double timeout_s = 60.0;
 };
 
@@ -66,6 +72,7 @@ Params readParams() {
   p.param("inject_bad", q.inject_bad, q.inject_bad);
   p.param("kill_robot", q.kill_robot, q.kill_robot);
   p.param("timeout_s", q.timeout_s, q.timeout_s);
+  p.param<std::string>("record_bag", q.record_bag, "");
   return q;
 }
 
@@ -80,6 +87,9 @@ bool waitFor(Pred pred, double timeout_s) {
 }
 
 using StepId = std::pair<uint64_t, uint32_t>;  // (episode, step)
+
+/// Bag record time: wall clock (simulated time is 0 until the first /clock, which rosbag refuses).
+ros::Time bagTime() { return ros::Time(ros::WallTime::now().toSec()); }
 
 /// Records the team and replays it centrally, one step at a time in episode order.
 class Replayer {
@@ -99,17 +109,33 @@ class Replayer {
           [this](const fcmnet::PolicyStep::ConstPtr& m) { onStep(m); };
       subs_.push_back(nh_.subscribe<fcmnet::Observation>(ns + "/observation", 2000, ocb));
       subs_.push_back(nh_.subscribe<fcmnet::PolicyStep>(ns + "/fcmnet/step", 2000, scb));
+      if (!p.record_bag.empty()) {
+        boost::function<void(const ros::MessageEvent<const fcmnet::ChannelMessage>&)> icb =
+            [this, ns](const ros::MessageEvent<const fcmnet::ChannelMessage>& ev) {
+              std::lock_guard<std::mutex> lock(mutex_);
+              if (recording_)
+                bag_.write(ns + "/fcmnet/inbox", bagTime(), ev.getConstMessage(),
+                           ev.getConnectionHeaderPtr());
+            };
+        subs_.push_back(nh_.subscribe<fcmnet::ChannelMessage>(ns + "/fcmnet/inbox", 2000, icb));
+      }
+    }
+    if (!p.record_bag.empty()) {
+      bag_.open(p.record_bag, rosbag::bagmode::Write);
+      recording_ = true;
     }
     subs_.push_back(nh_.subscribe("world_stats", 100, &Replayer::onStats, this));
   }
 
   void onObs(const fcmnet::Observation::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (recording_) bag_.write("robot_" + std::to_string(m->robot) + "/observation", bagTime(), m);
     obs_[{m->episode, m->step}][m->robot] = m;
     replay();
   }
   void onStep(const fcmnet::PolicyStep::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (recording_) bag_.write("robot_" + std::to_string(m->robot) + "/fcmnet/step", bagTime(), m);
     steps_[{m->episode, m->step}][m->robot] = m;
     last_step_[m->robot] = m;
     replay();
@@ -227,6 +253,8 @@ class Replayer {
   }
 
   Params p_;
+  rosbag::Bag bag_;
+  bool recording_ = false;
   int n_;
   fcmnet::ActorModel model_;
   fcmnet::TeamForward team_;
@@ -363,6 +391,37 @@ TEST(PolicyTeam, DropsMalformedAndSpoofedMessages) {
   std::lock_guard<std::mutex> lock(r.mutex_);
   EXPECT_EQ(r.action_mismatches_, 0);
   EXPECT_LE(r.max_rel_err_, 1e-5);
+}
+
+TEST(PolicyTeam, RecordedBagReplaysOffline) {
+  Replayer& r = *g_replayer;
+  if (r.p_.record_bag.empty()) GTEST_SKIP() << "~record_bag is off in this launch";
+  int compared = 0;
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        return r.compared_ >= r.p_.min_steps;
+      },
+      r.p_.timeout_s));
+  {
+    std::lock_guard<std::mutex> lock(r.mutex_);
+    r.recording_ = false;
+    r.bag_.close();  // writes the index
+    compared = r.compared_;
+  }
+  for (int i = 0; i < r.n_; ++i) {
+    const auto rep = fcmnet::bridge::replayBag(r.p_.record_bag, r.p_.model, i);
+    std::printf("robot %d: replayed %d steps (%d incomplete), %d mismatches, max |dlogit| %g\n", i,
+                rep.steps, rep.incomplete, rep.action_mismatches, rep.max_abs_logit_error);
+    // The recording starts mid-episode: those steps (up to one episode of max_steps = 120) and
+    // any cut off at the end are incomplete; every step the centralized replay compared, bar
+    // those, replays from the bag.
+    EXPECT_GE(rep.steps, compared - 130) << "robot " << i;
+    EXPECT_GT(rep.steps, 0) << "robot " << i;
+    EXPECT_LE(rep.incomplete, 130) << "robot " << i;
+    EXPECT_EQ(rep.action_mismatches, 0) << "robot " << i;
+    EXPECT_EQ(rep.max_abs_logit_error, 0.0) << "robot " << i << ": replay is not bit-exact";
+  }
 }
 
 /// The pid of a node, asked through its XML-RPC API (getPid).
