@@ -184,9 +184,9 @@ Network<T>::Network(const NetworkSpec& spec) : spec_(spec), layout_(spec.layout(
 
 template <typename T>
 void Network<T>::linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A,
-                        int lda, T* C, int ldc, bool acc) const {
+                        int lda, T* C, int ldc, bool acc, bool reverse) const {
   if (tp)
-    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, acc);
+    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, acc, reverse);
   else
     gemmNT<T>(m, n, k, A, lda, params + off, k, C, ldc, acc);
 }
@@ -214,7 +214,7 @@ void Network<T>::makePacked(const T* params, T* out) const {
 template <typename T>
 void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const {
   const int E = spec_.embed, I = spec_.in_dim;
-  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, false);
+  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, false, ws.flip_);
   addBias<T>(R, E, ws.x_.data(), E, params + enc_b_);
   tanhRows<T>(R, E, ws.x_.data(), E);
 }
@@ -233,6 +233,9 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     throw std::invalid_argument("Network::forward: workspace built for another network");
   ws.batch_ = B;
   const T* tp = (args.packed && R <= kSmallBatchRows) ? args.packed : nullptr;
+  // small path: alternate the weight traversal order between calls (same results, better L2 reuse
+  // when the weights are a little larger than L2, as the actor's 1.2 MB are)
+  ws.flip_ = tp ? !ws.flip_ : false;
   ws.has_mem_h_ = args.mem_h != nullptr;
   ws.has_mem_c_ = args.mem_c != nullptr;
 
@@ -283,7 +286,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     const T* bh = params + bhh_;
     for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
   }
-  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, false);
+  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, false, ws.flip_);
   addBias<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
 
   // --- self-memory cell (all rows) ---
@@ -293,7 +296,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     if (args.mem_h) {
       std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
       linear(params, tp, whh_ + size_t(spec_.memCell()) * G * H, R, G, H, ws.mem_h0_.data(), H,
-             ws.gates_.data() + mo, ldg, true);
+             ws.gates_.data() + mo, ldg, true, ws.flip_);
     }
     if (args.mem_c) std::memcpy(ws.mem_c0_.data(), args.mem_c, sizeof(T) * size_t(R) * H);
     for (int r = 0; r < R; ++r)
@@ -306,7 +309,8 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
   if (spec_.variant == Variant::kCommnet) commnetForward(params, tp, ws, R);
 
   // --- head ---
-  linear(params, tp, head_w_, R, spec_.out, F, ws.head_in_.data(), F, args.head, spec_.out, false);
+  linear(params, tp, head_w_, R, spec_.out, F, ws.head_in_.data(), F, args.head, spec_.out, false,
+         ws.flip_);
   addBias<T>(R, spec_.out, args.head, spec_.out, params + head_b_);
   if (args.new_mem_h)
     for (int r = 0; r < R; ++r)
@@ -325,13 +329,15 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
     return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
   };
   (void)BH;
-  for (int k = 0; k < n; ++k) {
+  for (int kk = 0; kk < n; ++kk) {
+    const int k = ws.flip_ ? n - 1 - kk : kk;
     for (int p = 0; p < n; ++p) {
       T* hin = st(ws.hin_, k, p);
       T* cin = st(ws.cin_, k, p);
       T* cout = st(ws.cout_, k, p);
       if (p > 0)
-        linear(params, tp, whh_ + size_t(k) * G * H, B, G, H, hin, H, ws.hh_.data(), G, false);
+        linear(params, tp, whh_ + size_t(k) * G * H, B, G, H, hin, H, ws.hh_.data(), G, false,
+               ws.flip_);
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
         lstmRow<T>(ws.gates_.data() + size_t(row) * ldg + size_t(k) * G,
@@ -371,10 +377,10 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
                     sizeof(T) * H);
         std::memcpy(msg + size_t(b) * 2 * H + H, cout + size_t(b) * H, sizeof(T) * H);
       }
-      linear(params, tp, cd_[0][k], B, H, 2 * H, msg, 2 * H, e1, H, false);
+      linear(params, tp, cd_[0][k], B, H, 2 * H, msg, 2 * H, e1, H, false, ws.flip_);
       addBias<T>(B, H, e1, H, params + cd_[1][k]);
       tanhRows<T>(B, H, e1, H);
-      linear(params, tp, cd_[2][k], B, nb, H, e1, H, e2, nb, false);
+      linear(params, tp, cd_[2][k], B, nb, H, e1, H, e2, nb, false, ws.flip_);
       addBias<T>(B, nb, e2, nb, params + cd_[3][k]);
       tanhRows<T>(B, nb, e2, nb);
       for (int b = 0; b < B; ++b)
@@ -388,10 +394,10 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
             noise[q] = bits[q] - e2[q];
           }
         }
-      linear(params, tp, cd_[4][k], B, H, nb, bits, nb, d1, H, false);
+      linear(params, tp, cd_[4][k], B, H, nb, bits, nb, d1, H, false, ws.flip_);
       addBias<T>(B, H, d1, H, params + cd_[5][k]);
       tanhRows<T>(B, H, d1, H);
-      linear(params, tp, cd_[6][k], B, 2 * H, H, d1, H, d2, 2 * H, false);
+      linear(params, tp, cd_[6][k], B, 2 * H, H, d1, H, d2, 2 * H, false, ws.flip_);
       addBias<T>(B, 2 * H, d2, 2 * H, params + cd_[7][k]);
       for (int b = 0; b < B; ++b) {
         if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
@@ -429,7 +435,7 @@ void Network<T>::commnetForward(const T* params, const T* tp, Workspace<T>& ws, 
       }
     }
     T* out = ws.cout_r_.data() + size_t(r) * R * H;
-    linear(params, tp, cn_w_[r], R, H, Z, z, Z, out, H, false);
+    linear(params, tp, cn_w_[r], R, H, Z, z, Z, out, H, false, ws.flip_);
     addBias<T>(R, H, out, H, params + cn_b_[r]);
     tanhRows<T>(R, H, out, H);
   }

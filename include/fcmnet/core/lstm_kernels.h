@@ -136,33 +136,46 @@ static_assert(kPanel == 32, "gemmSmallPanelF assumes 32-column panels");
 #endif
 
 template <typename T, int M>
-inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc, bool acc) {
-  int j0 = 0;
-  for (; j0 + kPanel <= n; j0 += kPanel) {
+inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc, bool acc,
+                          bool reverse) {
+  const int np = n / kPanel, w = n - np * kPanel;
+  auto panel = [&](int i) {
+    const int j0 = i * kPanel;
 #if defined(__AVX512F__)
     if constexpr (std::is_same_v<T, float>) {
       gemmSmallPanelF<M>(k, A, lda, Wp + size_t(j0) * k, kPanel, C + j0, ldc, acc);
-      continue;
+      return;
     }
 #endif
     gemmSmallPanel<T, M, kPanel>(k, A, lda, Wp + size_t(j0) * k, C + j0, ldc, acc);
-  }
-  const int w = n - j0;
-  if (w == 0) return;
-  const T* P = Wp + size_t(j0) * k;
+  };
+  auto tail = [&]() {
+    if (w == 0) return;
+    const int j0 = np * kPanel;
+    const T* P = Wp + size_t(j0) * k;
 #if defined(__AVX512F__)
-  if constexpr (std::is_same_v<T, float>) {
-    gemmSmallPanelF<M>(k, A, lda, P, w, C + j0, ldc, acc);
-    return;
-  }
-#endif
-  for (int r = 0; r < M; ++r) {
-    T* c = C + size_t(r) * ldc + j0;
-    for (int j = 0; j < w; ++j) {
-      T s = acc ? c[j] : T(0);
-      for (int q = 0; q < k; ++q) s += A[size_t(r) * lda + q] * P[size_t(q) * w + j];
-      c[j] = s;
+    if constexpr (std::is_same_v<T, float>) {
+      gemmSmallPanelF<M>(k, A, lda, P, w, C + j0, ldc, acc);
+      return;
     }
+#endif
+    for (int r = 0; r < M; ++r) {
+      T* c = C + size_t(r) * ldc + j0;
+      for (int j = 0; j < w; ++j) {
+        T s = acc ? c[j] : T(0);
+        for (int q = 0; q < k; ++q) s += A[size_t(r) * lda + q] * P[size_t(q) * w + j];
+        c[j] = s;
+      }
+    }
+  };
+  // Every column is computed the same way in either order; `reverse` only changes which weights
+  // are streamed first (alternating it between calls keeps more of the weights in L2).
+  if (reverse) {
+    tail();
+    for (int i = np - 1; i >= 0; --i) panel(i);
+  } else {
+    for (int i = 0; i < np; ++i) panel(i);
+    tail();
   }
 }
 
@@ -171,33 +184,33 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
 /// inference, where Eigen's GEMM would spend more time packing the weights than multiplying.
 template <typename T>
 inline void gemmSmallT(int m, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
-                       bool acc) {
+                       bool acc, bool reverse = false) {
   while (m > 0) {
     const int mm = m >= 8 ? 8 : m;
     switch (mm) {
       case 8:
-        gemmSmallRows<T, 8>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 8>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
       case 7:
-        gemmSmallRows<T, 7>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 7>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
       case 6:
-        gemmSmallRows<T, 6>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 6>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
       case 5:
-        gemmSmallRows<T, 5>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 5>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
       case 4:
-        gemmSmallRows<T, 4>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 4>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
       case 3:
-        gemmSmallRows<T, 3>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 3>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
       case 2:
-        gemmSmallRows<T, 2>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 2>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
       default:
-        gemmSmallRows<T, 1>(n, k, A, lda, Wp, C, ldc, acc);
+        gemmSmallRows<T, 1>(n, k, A, lda, Wp, C, ldc, acc, reverse);
         break;
     }
     m -= mm;

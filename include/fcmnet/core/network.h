@@ -122,6 +122,7 @@ class Workspace {
   NetworkSpec spec_;
   int max_batch_ = 0;
   int batch_ = 0;
+  bool flip_ = false;  // small path: traverse the weights in reverse on alternate calls
   bool has_mem_h_ = false, has_mem_c_ = false;
   std::vector<int> order_, chain_;
   std::vector<uint8_t> lost_;
@@ -174,7 +175,7 @@ class Network {
  private:
   /// C[m][n] (+)= A[m][k] · W^T for the weight [n][k] at flat offset `off`.
   void linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A, int lda,
-              T* C, int ldc, bool acc) const;
+              T* C, int ldc, bool acc, bool reverse) const;
   void encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const;
   /// Column of the memory output in the head input.
   int memOffset() const {
