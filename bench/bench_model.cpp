@@ -138,6 +138,31 @@ int main(int argc, char** argv) {
         fwd / 1e6);
   }
 
+  std::printf("\n== Per-robot step (RobotStep: begin, 5 channels, finish), one robot ==\n");
+  {
+    const NetworkSpec as = actorSpec(cfg);
+    Parameters<float> p(as.layout());
+    initParameters(as, p, 1);
+    ActorModel model(cfg, std::move(p));
+    RobotStep robot(model, 2);
+    std::vector<float> obs(cfg.obsDim());
+    fill(obs, 3);
+    WireMessage in;
+    in.h.assign(cfg.hidden, 0.1f);
+    in.c.assign(cfg.hidden, -0.1f);
+    std::vector<double> tc;
+    for (int i = 0; i < (quick ? 2000 : 20000); ++i) {
+      const double c0 = threadCpu();
+      robot.begin(obs.data(), {1, 1, uint64_t(i)});
+      for (int k = 0; k < cfg.num_agents; ++k)
+        robot.runChannel(k, robot.position(k) == 0 ? nullptr : &in);
+      robot.finish(true);
+      tc.push_back(threadCpu() - c0);
+    }
+    std::printf("thread CPU: median %.2f us per robot step (compute only, no transport)\n",
+                median(tc) * 1e6);
+  }
+
   std::printf("\n== Batched forward+backward, minibatch 4096 x %d robots, actor + critic ==\n",
               cfg.num_agents);
   const int B = 4096;

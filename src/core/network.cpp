@@ -249,13 +249,13 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     for (int b = 0; b < B; ++b) {
       int* ord = ws.order_.data() + size_t(b) * n;
       if (args.order) {
-        std::vector<uint8_t> seen(n, 0);
+        uint64_t seen = 0;  // n <= 64 (ModelConfig::validate)
         for (int i = 0; i < n; ++i) {
           const int r = args.order[size_t(b) * n + i];
-          if (r < 0 || r >= n || seen[r])
+          if (r < 0 || r >= n || ((seen >> r) & 1u))
             throw std::invalid_argument("Network::forward: order of sample " + std::to_string(b) +
                                         " is not a permutation of 0.." + std::to_string(n - 1));
-          seen[r] = 1;
+          seen |= uint64_t(1) << r;
           ord[i] = r;
         }
       } else {

@@ -31,12 +31,6 @@ void unpackBits(const uint8_t* in, int n, float* pm1_out) {
   for (int j = 0; j < n; ++j) pm1_out[j] = (in[j / 8] >> (j % 8)) & 1u ? 1.f : -1.f;
 }
 
-namespace {
-size_t offsetOf(const ActorModel& m, const std::string& name) {
-  return m.network().layout().find(m.spec().prefix + "." + name).offset;
-}
-}  // namespace
-
 RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_(robot) {
   const NetworkSpec& s = model.spec();
   if (robot < 0 || robot >= s.n)
@@ -44,6 +38,24 @@ RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_
                                 std::to_string(s.n) + ")");
   if (s.variant == Variant::kCommnet)
     throw std::invalid_argument("RobotStep: variant commnet has no per-robot chain inference");
+  const std::string pre = s.prefix + ".";
+  const ParameterLayout& l = model.network().layout();
+  const std::string first = pre + (s.variant == Variant::kFcmnet ? "channel0" : "memory");
+  off_.enc_w = l.find(pre + "encoder.weight").offset;
+  off_.enc_b = l.find(pre + "encoder.bias").offset;
+  off_.wih = l.find(first + ".weight_ih").offset;
+  off_.bih = l.find(first + ".bias_ih").offset;
+  off_.bhh = l.find(first + ".bias_hh").offset;
+  off_.whh = l.find(first + ".weight_hh").offset;
+  off_.head_w = l.find(pre + "head.weight").offset;
+  off_.head_b = l.find(pre + "head.bias").offset;
+  static const char* codec[8] = {"enc1.weight", "enc1.bias", "enc2.weight", "enc2.bias",
+                                 "dec1.weight", "dec1.bias", "dec2.weight", "dec2.bias"};
+  if (s.bits > 0)
+    for (int k = 0; k < s.numChannels(); ++k)
+      for (int j = 0; j < 8; ++j)
+        off_.codec.push_back(
+            l.find(pre + "channel" + std::to_string(k) + ".codec." + codec[j]).offset);
   n_ = s.n;
   H_ = s.hidden;
   E_ = s.embed;
@@ -85,19 +97,16 @@ void RobotStep::begin(const float* obs, const StepKey& key, bool stochastic) {
   const float* TP = model_.packed();
   key_ = key;
   stochastic_ = stochastic;
-  gemmSmallT<float>(1, E_, s.in_dim, obs, s.in_dim, TP + offsetOf(model_, "encoder.weight"),
-                    x_.data(), E_, false);
-  addBias<float>(1, E_, x_.data(), E_, P + offsetOf(model_, "encoder.bias"));
+  gemmSmallT<float>(1, E_, s.in_dim, obs, s.in_dim, TP + off_.enc_w, x_.data(), E_, false);
+  addBias<float>(1, E_, x_.data(), E_, P + off_.enc_b);
   tanhRows<float>(1, E_, x_.data(), E_);
-  const std::string first = s.variant == Variant::kFcmnet ? "channel0" : "memory";
-  const float* bi = P + offsetOf(model_, first + ".bias_ih");
-  const float* bh = P + offsetOf(model_, first + ".bias_hh");
-  gemmSmallT<float>(1, ldg_, E_, x_.data(), E_, TP + offsetOf(model_, first + ".weight_ih"),
-                    gates_.data(), ldg_, false);
+  const float* bi = P + off_.bih;
+  const float* bh = P + off_.bhh;
+  gemmSmallT<float>(1, ldg_, E_, x_.data(), E_, TP + off_.wih, gates_.data(), ldg_, false);
   for (int j = 0; j < ldg_; ++j) gates_[j] += bi[j] + bh[j];
   // self-memory cell
   const int mc = s.memCell();
-  const float* whh = TP + offsetOf(model_, first + ".weight_hh") + size_t(mc) * G_ * H_;
+  const float* whh = TP + off_.whh + size_t(mc) * G_ * H_;
   float* a = gates_.data() + size_t(mc) * G_;
   gemmSmallT<float>(1, G_, H_, mem_h_.data(), H_, whh, a, G_, true);
   const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;
@@ -144,7 +153,6 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   if (p == 0 && in)
     throw std::invalid_argument("RobotStep: the first cell of a chain takes no message");
   const int nb = s.bits;
-  const std::string ch = "channel" + std::to_string(k);
   const float* hin = nullptr;
   const float* cin = nullptr;
   if (in) {
@@ -153,14 +161,13 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
         throw std::invalid_argument("RobotStep: binarized message on channel " + std::to_string(k) +
                                     " must carry " + std::to_string((nb + 7) / 8) + " bytes");
       unpackBits(in->bits.data(), nb, e2_.data());
-      gemmSmallT<float>(1, H_, nb, e2_.data(), nb, TP + offsetOf(model_, ch + ".codec.dec1.weight"),
-                        d1_.data(), H_, false);
-      addBias<float>(1, H_, d1_.data(), H_, P + offsetOf(model_, ch + ".codec.dec1.bias"));
+      gemmSmallT<float>(1, H_, nb, e2_.data(), nb, TP + off_.codec[size_t(k) * 8 + 4], d1_.data(),
+                        H_, false);
+      addBias<float>(1, H_, d1_.data(), H_, P + off_.codec[size_t(k) * 8 + 5]);
       tanhRows<float>(1, H_, d1_.data(), H_);
-      gemmSmallT<float>(1, 2 * H_, H_, d1_.data(), H_,
-                        TP + offsetOf(model_, ch + ".codec.dec2.weight"), d2_.data(), 2 * H_,
-                        false);
-      addBias<float>(1, 2 * H_, d2_.data(), 2 * H_, P + offsetOf(model_, ch + ".codec.dec2.bias"));
+      gemmSmallT<float>(1, 2 * H_, H_, d1_.data(), H_, TP + off_.codec[size_t(k) * 8 + 6],
+                        d2_.data(), 2 * H_, false);
+      addBias<float>(1, 2 * H_, d2_.data(), 2 * H_, P + off_.codec[size_t(k) * 8 + 7]);
       hin = d2_.data();
       cin = d2_.data() + H_;
     } else {
@@ -178,7 +185,7 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   float* a = gates_.data() + size_t(k) * G_;
   float* hout = head_in_.data() + size_t(k) * H_;
   if (hin) {
-    const float* whh = TP + offsetOf(model_, "channel0.weight_hh") + size_t(k) * G_ * H_;
+    const float* whh = TP + off_.whh + size_t(k) * G_ * H_;
     gemmSmallT<float>(1, G_, H_, hin, H_, whh, hh_.data(), G_, false);
     lstmRow<float>(a, hh_.data(), cin, cout_.data(), hout, H_);
   } else if (p > 0) {
@@ -199,13 +206,13 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   }
   std::memcpy(msg_.data(), hout, sizeof(float) * H_);
   std::memcpy(msg_.data() + H_, cout_.data(), sizeof(float) * H_);
-  gemmSmallT<float>(1, H_, 2 * H_, msg_.data(), 2 * H_,
-                    TP + offsetOf(model_, ch + ".codec.enc1.weight"), e1_.data(), H_, false);
-  addBias<float>(1, H_, e1_.data(), H_, P + offsetOf(model_, ch + ".codec.enc1.bias"));
+  gemmSmallT<float>(1, H_, 2 * H_, msg_.data(), 2 * H_, TP + off_.codec[size_t(k) * 8 + 0],
+                    e1_.data(), H_, false);
+  addBias<float>(1, H_, e1_.data(), H_, P + off_.codec[size_t(k) * 8 + 1]);
   tanhRows<float>(1, H_, e1_.data(), H_);
-  gemmSmallT<float>(1, nb, H_, e1_.data(), H_, TP + offsetOf(model_, ch + ".codec.enc2.weight"),
-                    e2_.data(), nb, false);
-  addBias<float>(1, nb, e2_.data(), nb, P + offsetOf(model_, ch + ".codec.enc2.bias"));
+  gemmSmallT<float>(1, nb, H_, e1_.data(), H_, TP + off_.codec[size_t(k) * 8 + 2], e2_.data(), nb,
+                    false);
+  addBias<float>(1, nb, e2_.data(), nb, P + off_.codec[size_t(k) * 8 + 3]);
   tanhRows<float>(1, nb, e2_.data(), nb);
   for (int j = 0; j < nb; ++j) {
     const double u = stochastic_ ? binarizeUniform(key_, k, p + 1, j) : 0.0;
@@ -227,9 +234,9 @@ RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
   const int F = s.headIn();
   Result r;
   r.logits.resize(s.out);
-  gemmSmallT<float>(1, s.out, F, head_in_.data(), F, TP + offsetOf(model_, "head.weight"),
-                    r.logits.data(), s.out, false);
-  addBias<float>(1, s.out, r.logits.data(), s.out, P + offsetOf(model_, "head.bias"));
+  gemmSmallT<float>(1, s.out, F, head_in_.data(), F, TP + off_.head_w, r.logits.data(), s.out,
+                    false);
+  addBias<float>(1, s.out, r.logits.data(), s.out, P + off_.head_b);
   r.action =
       greedy ? argmaxAction(r.logits.data(), s.out) : sampleAction(r.logits.data(), s.out, uniform);
   const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;

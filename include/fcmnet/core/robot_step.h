@@ -89,6 +89,10 @@ class RobotStep {
  private:
   const ActorModel& model_;
   int robot_;
+  struct Offsets {  // flat offsets of the tensors used (looked up once)
+    size_t enc_w, enc_b, wih, bih, bhh, whh, head_w, head_b;
+    std::vector<size_t> codec;  // [channel][8]: enc1.w enc1.b enc2.w enc2.b dec1.w ... dec2.b
+  } off_;
   int n_, H_, E_, G_, ldg_;
   StepKey key_;
   bool stochastic_ = false;
