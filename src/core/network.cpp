@@ -214,8 +214,9 @@ void Network<T>::makePacked(const T* params, T* out) const {
 template <typename T>
 void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const {
   const int E = spec_.embed, I = spec_.in_dim;
-  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, false, ws.flip_);
-  addBias<T>(R, E, ws.x_.data(), E, params + enc_b_);
+  // bias first, then accumulate: Eigen's `C = A·B` would zero C first (one more pass over C)
+  setRows<T>(R, E, ws.x_.data(), E, params + enc_b_);
+  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, true, ws.flip_);
   tanhRows<T>(R, E, ws.x_.data(), E);
 }
 
@@ -286,8 +287,8 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     const T* bh = params + bhh_;
     for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
   }
-  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, false, ws.flip_);
-  addBias<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
+  setRows<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
+  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, true, ws.flip_);
 
   // --- self-memory cell (all rows) ---
   {

@@ -11,6 +11,7 @@
 #pragma GCC diagnostic ignored "-Wstringop-overflow"
 #endif
 #include <Eigen/Core>
+#include <algorithm>
 #include <type_traits>
 #if defined(__AVX512F__)
 #include <immintrin.h>
@@ -252,6 +253,12 @@ template <typename T>
 inline void addColSum(int rows, int n, const T* D, int ldd, T* db) {
   ArrMap<T> acc(db, n);
   for (int r = 0; r < rows; ++r) acc += CArrMap<T>(D + size_t(r) * ldd, n);
+}
+
+/// Sets every row to `b`.
+template <typename T>
+inline void setRows(int rows, int n, T* C, int ldc, const T* b) {
+  for (int r = 0; r < rows; ++r) std::copy(b, b + n, C + size_t(r) * ldc);
 }
 
 /// Adds a bias to every row.
