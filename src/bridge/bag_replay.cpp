@@ -41,7 +41,8 @@ ReplayReport replayBag(const std::string& bag_path, const PolicyNodeOptions& opt
       auto c = m.instantiate<fcmnet::ChannelMessage>();
       if (!c || c->sender >= n) continue;
       // Only what the node accepted: well-formed, from the peer node it claims to be.
-      const std::string expected = "/robot_" + std::to_string(c->sender) + "/" + options.peer_node_name;
+      const std::string expected =
+          "/robot_" + std::to_string(c->sender) + "/" + options.peer_node_name;
       if (m.getCallerId() != expected) continue;
       if (!validateChannelMessage(*c, n, model.config().hidden, model.config().bits, robot).empty())
         continue;

@@ -1,6 +1,9 @@
 #include "fcmnet/bridge/conversions.h"
 
 #include <cmath>
+#include <cstdio>
+
+#include "fcmnet/core/io.h"
 
 namespace fcmnet::bridge {
 
@@ -20,9 +23,11 @@ template <typename Msg>
 std::string validate(const Msg& msg, int robots, int robot, size_t dim) {
   if (msg.robots != robots)
     return "team size " + std::to_string(msg.robots) + " != " + std::to_string(robots);
-  if (msg.robot != robot) return "robot index " + std::to_string(msg.robot) + " != " + std::to_string(robot);
+  if (msg.robot != robot)
+    return "robot index " + std::to_string(msg.robot) + " != " + std::to_string(robot);
   if (msg.data.size() != dim)
-    return "data has " + std::to_string(msg.data.size()) + " floats, expected " + std::to_string(dim);
+    return "data has " + std::to_string(msg.data.size()) + " floats, expected " +
+           std::to_string(dim);
   for (size_t k = 0; k < msg.data.size(); ++k)
     if (!std::isfinite(msg.data[k])) return "data[" + std::to_string(k) + "] is not finite";
   return "";
@@ -76,9 +81,11 @@ WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg) {
 std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,
                                    int bits, int receiver) {
   if (msg.channel >= robots)
-    return "unknown channel " + std::to_string(msg.channel) + " (team of " + std::to_string(robots) + ")";
+    return "unknown channel " + std::to_string(msg.channel) + " (team of " +
+           std::to_string(robots) + ")";
   if (msg.receiver != receiver)
-    return "receiver " + std::to_string(msg.receiver) + " is not this robot (" + std::to_string(receiver) + ")";
+    return "receiver " + std::to_string(msg.receiver) + " is not this robot (" +
+           std::to_string(receiver) + ")";
   if (msg.sender >= robots || msg.sender == receiver)
     return "invalid sender " + std::to_string(msg.sender);
   if (msg.position < 1 || msg.position >= robots)
@@ -86,15 +93,16 @@ std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots
   if (bits > 0) {
     const size_t bytes = static_cast<size_t>((bits + 7) / 8);
     if (msg.bits.size() != bytes || !msg.h.empty() || !msg.c.empty())
-      return "binarized message needs " + std::to_string(bytes) + " bytes of bits and no h/c (got " +
-             std::to_string(msg.bits.size()) + " bytes, " + std::to_string(msg.h.size()) + "+" +
-             std::to_string(msg.c.size()) + " floats)";
+      return "binarized message needs " + std::to_string(bytes) +
+             " bytes of bits and no h/c (got " + std::to_string(msg.bits.size()) + " bytes, " +
+             std::to_string(msg.h.size()) + "+" + std::to_string(msg.c.size()) + " floats)";
     return "";
   }
   if (msg.h.size() != static_cast<size_t>(hidden) || msg.c.size() != static_cast<size_t>(hidden) ||
       !msg.bits.empty())
-    return "h and c need " + std::to_string(hidden) + " floats each (got " + std::to_string(msg.h.size()) +
-           " and " + std::to_string(msg.c.size()) + ", " + std::to_string(msg.bits.size()) + " bytes of bits)";
+    return "h and c need " + std::to_string(hidden) + " floats each (got " +
+           std::to_string(msg.h.size()) + " and " + std::to_string(msg.c.size()) + ", " +
+           std::to_string(msg.bits.size()) + " bytes of bits)";
   for (size_t k = 0; k < msg.h.size(); ++k)
     if (!std::isfinite(msg.h[k]) || !std::isfinite(msg.c[k]))
       return "non-finite value at index " + std::to_string(k);
@@ -119,12 +127,24 @@ std_msgs::ColorRGBA robotColor(int i, int n) {
   const double x = 1.0 - std::fabs(std::fmod(h, 2.0) - 1.0);
   double r = 0, g = 0, b = 0;
   switch (static_cast<int>(h) % 6) {
-    case 0: r = 1, g = x; break;
-    case 1: r = x, g = 1; break;
-    case 2: g = 1, b = x; break;
-    case 3: g = x, b = 1; break;
-    case 4: r = x, b = 1; break;
-    default: r = 1, b = x; break;
+    case 0:
+      r = 1, g = x;
+      break;
+    case 1:
+      r = x, g = 1;
+      break;
+    case 2:
+      g = 1, b = x;
+      break;
+    case 3:
+      g = x, b = 1;
+      break;
+    case 4:
+      r = x, b = 1;
+      break;
+    default:
+      r = 1, b = x;
+      break;
   }
   std_msgs::ColorRGBA c;
   c.r = static_cast<float>(0.15 + 0.85 * r);
@@ -132,6 +152,27 @@ std_msgs::ColorRGBA robotColor(int i, int n) {
   c.b = static_cast<float>(0.15 + 0.85 * b);
   c.a = 1.0f;
   return c;
+}
+
+void fillWeightsMessage(uint32_t version, const std::string& bytes, fcmnet::Weights& msg) {
+  msg.version = version;
+  msg.data.assign(bytes.begin(), bytes.end());
+  msg.crc32 = crc32(msg.data.data(), msg.data.size());
+}
+
+WeightsFile weightsFromMessage(const fcmnet::Weights& msg, const ModelConfig* expected) {
+  const uint32_t crc = crc32(msg.data.data(), msg.data.size());
+  if (crc != msg.crc32) {
+    char buf[96];
+    std::snprintf(buf, sizeof(buf), "weights version %u: CRC-32 %08x of %zu bytes != %08x", msg.version,
+                  crc, msg.data.size(), msg.crc32);
+    throw WeightsError(buf);
+  }
+  try {
+    return loadWeightsFromBytes(msg.data.data(), msg.data.size(), expected);
+  } catch (const WeightsError& e) {
+    throw WeightsError("weights version " + std::to_string(msg.version) + ": " + e.what());
+  }
 }
 
 }  // namespace fcmnet::bridge

@@ -51,7 +51,8 @@ int64_t ParamReader::integer(const std::string& name, int64_t def, int64_t min, 
   used_.insert(name);
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
-  if (x.getType() != XmlRpc::XmlRpcValue::TypeInt) fail(name, valueText(name), "expected an integer");
+  if (x.getType() != XmlRpc::XmlRpcValue::TypeInt)
+    fail(name, valueText(name), "expected an integer");
   const int64_t v = static_cast<int>(x);
   if (v < min || v > max)
     fail(name, valueText(name),
@@ -93,7 +94,8 @@ std::string ParamReader::str(const std::string& name, const std::string& def,
   std::string v = def;
   if (has(name)) {
     XmlRpc::XmlRpcValue& x = params_[name];
-    if (x.getType() != XmlRpc::XmlRpcValue::TypeString) fail(name, valueText(name), "expected a string");
+    if (x.getType() != XmlRpc::XmlRpcValue::TypeString)
+      fail(name, valueText(name), "expected a string");
     v = static_cast<std::string>(x);
   }
   if (allowed.empty()) return v;
@@ -102,6 +104,37 @@ std::string ParamReader::str(const std::string& name, const std::string& def,
   std::string list;
   for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
   fail(name, "'" + v + "'", "allowed values: " + list);
+}
+
+std::vector<std::string> ParamReader::strList(const std::string& name,
+                                              const std::vector<std::string>& def) {
+  used_.insert(name);
+  if (!has(name)) return def;
+  XmlRpc::XmlRpcValue& x = params_[name];
+  std::vector<std::string> out;
+  if (x.getType() == XmlRpc::XmlRpcValue::TypeString) {
+    std::istringstream is(static_cast<std::string>(x));
+    for (std::string item; is >> item;) out.push_back(item);
+    return out;
+  }
+  if (x.getType() != XmlRpc::XmlRpcValue::TypeArray)
+    fail(name, valueText(name), "expected a list of strings or a string");
+  for (int k = 0; k < x.size(); ++k) {
+    if (x[k].getType() != XmlRpc::XmlRpcValue::TypeString)
+      fail(name, valueText(name),
+           "expected a list of strings (item " + std::to_string(k) + " is not a string)");
+    out.push_back(static_cast<std::string>(x[k]));
+  }
+  return out;
+}
+
+std::string ParamReader::topicOrFlag(const std::string& name, const std::string& on_value) {
+  used_.insert(name);
+  if (!has(name)) return "";
+  XmlRpc::XmlRpcValue& x = params_[name];
+  if (x.getType() == XmlRpc::XmlRpcValue::TypeBoolean) return static_cast<bool>(x) ? on_value : "";
+  if (x.getType() == XmlRpc::XmlRpcValue::TypeString) return static_cast<std::string>(x);
+  fail(name, valueText(name), "expected true, false or a topic name");
 }
 
 std::string ParamReader::requiredStr(const std::string& name) {

@@ -3,11 +3,12 @@
 #include "fcmnet/bridge/oracle_robot.h"
 
 int main(int argc, char** argv) {
-  return fcmnet::bridge::runNode(argc, argv, "oracle_robot", [](ros::NodeHandle& nh,
-                                                                  ros::NodeHandle& pnh) {
-    fcmnet::bridge::ParamReader params(pnh);
-    fcmnet::bridge::OracleRobot node(nh, fcmnet::bridge::OracleRobotOptions::fromParams(params));
-    ros::spin();
-    return 0;
-  });
+  return fcmnet::bridge::runNode(argc, argv, "oracle_robot",
+                                 [](ros::NodeHandle& nh, ros::NodeHandle& pnh) {
+                                   fcmnet::bridge::ParamReader params(pnh);
+                                   fcmnet::bridge::OracleRobot node(
+                                       nh, fcmnet::bridge::OracleRobotOptions::fromParams(params));
+                                   ros::spin();
+                                   return 0;
+                                 });
 }

@@ -1,13 +1,13 @@
 // policy_node: one robot's FCMNet policy over ROS (see fcmnet/bridge/policy_node.h).
-#include "fcmnet/bridge/node_main.h"
 #include "fcmnet/bridge/policy_node.h"
+#include "fcmnet/bridge/node_main.h"
 
 int main(int argc, char** argv) {
-  return fcmnet::bridge::runNode(argc, argv, "policy", [](ros::NodeHandle& nh,
-                                                            ros::NodeHandle& pnh) {
-    fcmnet::bridge::ParamReader params(pnh);
-    fcmnet::bridge::PolicyNode node(nh, fcmnet::bridge::PolicyNodeOptions::fromParams(params));
-    ros::spin();
-    return 0;
-  });
+  return fcmnet::bridge::runNode(
+      argc, argv, "policy", [](ros::NodeHandle& nh, ros::NodeHandle& pnh) {
+        fcmnet::bridge::ParamReader params(pnh);
+        fcmnet::bridge::PolicyNode node(nh, fcmnet::bridge::PolicyNodeOptions::fromParams(params));
+        ros::spin();
+        return 0;
+      });
 }

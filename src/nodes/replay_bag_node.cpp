@@ -46,7 +46,8 @@ int main(int argc, char** argv) {
     }
     fcmnet::bridge::ParamReader reader(params, "replay_bag");
     const auto opt = fcmnet::bridge::PolicyNodeOptions::fromParams(reader);
-    if (robot >= opt.robots) throw std::invalid_argument("robot:=" + std::to_string(robot) + " is not in the team");
+    if (robot >= opt.robots)
+      throw std::invalid_argument("robot:=" + std::to_string(robot) + " is not in the team");
     int failures = 0;
     for (int i = 0; i < opt.robots; ++i) {
       if (robot >= 0 && i != robot) continue;

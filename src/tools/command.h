@@ -64,6 +64,6 @@ const std::map<std::string, Command>& commands();
 #define FCMNET_CONCAT_INNER(a, b) a##b
 #define FCMNET_CONCAT(a, b) FCMNET_CONCAT_INNER(a, b)
 /// FCMNET_COMMAND({"name", "one-line summary", "usage text", &runFn, {"flag1", "flag2"}});
-#define FCMNET_COMMAND(...)                                                            \
+#define FCMNET_COMMAND(...)                                                                \
   static const bool FCMNET_CONCAT(fcmnet_command_registered_, __LINE__) [[maybe_unused]] = \
       ::fcmnet::tools::registerCommand(::fcmnet::tools::Command __VA_ARGS__)

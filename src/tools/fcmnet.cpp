@@ -20,7 +20,9 @@ bool registerCommand(const Command& cmd) {
   registry()[cmd.name] = cmd;
   return true;
 }
-const std::map<std::string, Command>& commands() { return registry(); }
+const std::map<std::string, Command>& commands() {
+  return registry();
+}
 
 Args::Args(int argc, char** argv, const std::set<std::string>& flags) : flags_(flags) {
   for (int i = 0; i < argc; ++i) {
@@ -43,7 +45,9 @@ Args::Args(int argc, char** argv, const std::set<std::string>& flags) : flags_(f
   }
 }
 
-bool Args::has(const std::string& name) const { return opts_.count(name) > 0; }
+bool Args::has(const std::string& name) const {
+  return opts_.count(name) > 0;
+}
 
 bool Args::flag(const std::string& name) {
   used_.insert(name);

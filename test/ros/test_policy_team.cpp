@@ -20,10 +20,10 @@
 //                     decisions, bit for bit
 //   ~timeout_s        bound on every wait (wall time)
 #include <gtest/gtest.h>
-#include <ros/ros.h>
-#include <signal.h>
 #include <ros/network.h>
+#include <ros/ros.h>
 #include <rosbag/bag.h>
+#include <signal.h>
 #include <xmlrpcpp/XmlRpcClient.h>
 
 #include <cmath>
@@ -89,7 +89,9 @@ bool waitFor(Pred pred, double timeout_s) {
 using StepId = std::pair<uint64_t, uint32_t>;  // (episode, step)
 
 /// Bag record time: wall clock (simulated time is 0 until the first /clock, which rosbag refuses).
-ros::Time bagTime() { return ros::Time(ros::WallTime::now().toSec()); }
+ros::Time bagTime() {
+  return ros::Time(ros::WallTime::now().toSec());
+}
 
 /// Records the team and replays it centrally, one step at a time in episode order.
 class Replayer {

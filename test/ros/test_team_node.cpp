@@ -49,9 +49,9 @@ bool waitFor(Pred pred, double timeout_s) {
   return pred();
 }
 
-/// Everything the tests observe, subscribed once for the whole process (per-test subscriptions would
-/// race with callbacks in flight on the spinner threads when a fixture is destroyed). tf is read
-/// from /tf directly (child frame -> stamp -> translation): the world publishes thousands of
+/// Everything the tests observe, subscribed once for the whole process (per-test subscriptions
+/// would race with callbacks in flight on the spinner threads when a fixture is destroyed). tf is
+/// read from /tf directly (child frame -> stamp -> translation): the world publishes thousands of
 /// transforms per second in lockstep, and the test must check every stamp, not an interpolation.
 class Monitor {
  public:
@@ -66,8 +66,8 @@ class Monitor {
             std::lock_guard<std::mutex> lock(mutex_);
             last_obs_[m->robot] = m;
           };
-      obs_subs_.push_back(
-          nh_.subscribe<fcmnet::Observation>("robot_" + std::to_string(i) + "/observation", 10, cb));
+      obs_subs_.push_back(nh_.subscribe<fcmnet::Observation>(
+          "robot_" + std::to_string(i) + "/observation", 10, cb));
     }
   }
   void onResult(const fcmnet::EpisodeResult::ConstPtr& m) {
@@ -224,7 +224,8 @@ TEST_F(Team, KeepsSteppingAndCountsMissedActions) {
       [&] {
         std::lock_guard<std::mutex> lock(mutex_);
         return stats_ && first_stats_ &&
-               stats_->total_steps >= first_stats_->total_steps + static_cast<uint64_t>(p_.min_steps);
+               stats_->total_steps >=
+                   first_stats_->total_steps + static_cast<uint64_t>(p_.min_steps);
       },
       p_.timeout_s);
   std::lock_guard<std::mutex> lock(mutex_);
@@ -240,7 +241,8 @@ TEST_F(Team, KeepsSteppingAndCountsMissedActions) {
           << "silent robot " << i;
       EXPECT_GT(stats_->missed_actions[i], 0u);
     } else {
-      EXPECT_EQ(stats_->missed_actions[i], 0u) << "robot " << i << " answered but was counted missed";
+      EXPECT_EQ(stats_->missed_actions[i], 0u)
+          << "robot " << i << " answered but was counted missed";
     }
   }
 }

@@ -134,7 +134,8 @@ TEST(Conversions, ObservationAndCriticStateMatchArena) {
 }
 
 TEST(Conversions, TransformAndColours) {
-  const auto t = fcmnet::bridge::makeTransform("world", "robot_1/base_link", {0.5, -0.25}, ros::Time(2));
+  const auto t =
+      fcmnet::bridge::makeTransform("world", "robot_1/base_link", {0.5, -0.25}, ros::Time(2));
   EXPECT_EQ(t.header.frame_id, "world");
   EXPECT_EQ(t.child_frame_id, "robot_1/base_link");
   EXPECT_DOUBLE_EQ(t.transform.translation.x, 0.5);

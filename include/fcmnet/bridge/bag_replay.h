@@ -18,8 +18,8 @@ namespace fcmnet::bridge {
 
 struct ReplayReport {
   int robot = 0;
-  int steps = 0;             ///< steps replayed (complete: observation, report, every used message)
-  int incomplete = 0;        ///< steps skipped because something was missing from the bag
+  int steps = 0;       ///< steps replayed (complete: observation, report, every used message)
+  int incomplete = 0;  ///< steps skipped because something was missing from the bag
   int action_mismatches = 0;
   double max_abs_logit_error = 0.0;
 };

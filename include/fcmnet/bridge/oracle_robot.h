@@ -13,8 +13,8 @@
 namespace fcmnet::bridge {
 
 struct OracleRobotOptions {
-  int index = 0;        ///< this robot's index i (namespace robot_<i>)
-  int robots = 5;       ///< team size n
+  int index = 0;            ///< this robot's index i (namespace robot_<i>)
+  int robots = 5;           ///< team size n
   sim::ArenaOptions arena;  ///< dynamics the oracle plans with
   static OracleRobotOptions fromParams(ParamReader& params);
 };

@@ -35,7 +35,9 @@ inline uint64_t counterHash(uint64_t seed, uint64_t a = 0, uint64_t b = 0, uint6
 }
 
 /// Uniform double in [0, 1) with 53 random bits.
-inline double toUnit(uint64_t x) { return static_cast<double>(x >> 11) * 0x1.0p-53; }
+inline double toUnit(uint64_t x) {
+  return static_cast<double>(x >> 11) * 0x1.0p-53;
+}
 
 /// Counter-based uniform draw in [0, 1): a pure function of the key.
 inline double counterUniform(uint64_t seed, uint64_t a = 0, uint64_t b = 0, uint64_t c = 0,
