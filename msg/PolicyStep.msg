@@ -7,7 +7,7 @@ uint32 step
 uint16 robot
 uint8 action
 float32[] logits
-uint32 weights_version
+uint32 weights_version  # of the weights that computed this step (0: a file or ~init_seed)
 # Per channel k (n entries): the robot whose message came in, and what happened to it.
 uint8 FIRST=0          # this robot is first in the chain: nothing to receive
 uint8 RECEIVED=1
@@ -28,3 +28,6 @@ uint64 dropped_stale       # for a step already finished (late) or from the past
 uint64 dropped_future      # for a step too far ahead
 uint64 steps_abandoned     # a newer observation came before this step finished
 uint64 bytes_sent          # payload bytes of channel messages (h, c or bits)
+uint64 weights_received    # fcmnet/Weights messages received (~weights_topic)
+uint64 weights_rejected    # of those: malformed (CRC, weight file) or for another model config
+uint64 weights_switches    # switches from one weights version to a newer one (at step boundaries)

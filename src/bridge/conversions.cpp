@@ -164,8 +164,8 @@ WeightsFile weightsFromMessage(const fcmnet::Weights& msg, const ModelConfig* ex
   const uint32_t crc = crc32(msg.data.data(), msg.data.size());
   if (crc != msg.crc32) {
     char buf[96];
-    std::snprintf(buf, sizeof(buf), "weights version %u: CRC-32 %08x of %zu bytes != %08x", msg.version,
-                  crc, msg.data.size(), msg.crc32);
+    std::snprintf(buf, sizeof(buf), "weights version %u: CRC-32 %08x of %zu bytes != %08x",
+                  msg.version, crc, msg.data.size(), msg.crc32);
     throw WeightsError(buf);
   }
   try {

@@ -1,5 +1,6 @@
 #include "fcmnet/bridge/policy_node.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "fcmnet/Action.h"
@@ -26,10 +27,12 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
                                 " is invalid: must be < ~robots = " + std::to_string(o.robots));
   o.weights = p.str("weights", "");
   o.init_seed = p.integer("init_seed", -1, -1, INT32_MAX);
-  if (o.weights.empty() && o.init_seed < 0)
+  o.weights_topic = p.topicOrFlag("weights_topic", "fcmnet/weights");
+  o.wait_for_weights_s = p.real("wait_for_weights_s", 60.0, 0.0, 3600.0);
+  if (o.weights.empty() && o.init_seed < 0 && o.weights_topic.empty())
     throw std::invalid_argument(
-        "parameter ~weights is not set: give a weight file (~weights), or ~init_seed >= 0 for "
-        "freshly initialised weights (testing)");
+        "parameter ~weights is not set: give a weight file (~weights), ~weights_topic to follow "
+        "the trainer, or ~init_seed >= 0 for freshly initialised weights (testing)");
   o.variant = p.str("variant", "fcmnet", {"fcmnet", "nocomm"});
   o.bits = static_cast<int>(p.integer("bits", 0, 0, 64));
   o.order = p.str("order", "", {"", "fixed", "random"});
@@ -42,6 +45,24 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
   o.peer_node_name = p.str("peer_node_name", "policy");
   p.finish();
   return o;
+}
+
+ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& o) {
+  if (config.num_agents != o.robots)
+    throw std::invalid_argument("parameter ~robots = " + std::to_string(o.robots) +
+                                " does not match the weights, which are for " +
+                                std::to_string(config.num_agents) + " robots");
+  if (config.variant == "commnet")
+    throw std::invalid_argument(
+        "the commnet variant's communication is not a chain of messages: run it centrally "
+        "(fcmnet eval), not as a ROS team");
+  if (!o.order.empty()) config.order = o.order;
+  if (o.loss_prob >= 0.0) {
+    if (o.loss_prob >= 1.0 && o.loss_prob != 1.0)
+      throw std::invalid_argument("parameter ~loss_prob must be in [0, 1]");
+    config.loss_prob = o.loss_prob;
+  }
+  return config;
 }
 
 ActorModel loadActorModel(const PolicyNodeOptions& o) {
@@ -60,32 +81,13 @@ ActorModel loadActorModel(const PolicyNodeOptions& o) {
     actor = Parameters<float>(spec.layout());
     initParameters(spec, actor, static_cast<uint64_t>(o.init_seed));
   }
-  if (config.num_agents != o.robots)
-    throw std::invalid_argument("parameter ~robots = " + std::to_string(o.robots) +
-                                " does not match the weights, which are for " +
-                                std::to_string(config.num_agents) + " robots");
-  if (config.variant == "commnet")
-    throw std::invalid_argument(
-        "the commnet variant's communication is not a chain of messages: run it centrally "
-        "(fcmnet eval), not as a ROS team");
-  if (!o.order.empty()) config.order = o.order;
-  if (o.loss_prob >= 0.0) {
-    if (o.loss_prob >= 1.0 && o.loss_prob != 1.0)
-      throw std::invalid_argument("parameter ~loss_prob must be in [0, 1]");
-    config.loss_prob = o.loss_prob;
-  }
-  return ActorModel(config, std::move(actor));
+  return ActorModel(effectivePolicyConfig(config, o), std::move(actor));
 }
 
 PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     : nh_(nh),
       opt_(options),
-      model_(loadActorModel(options)),
-      step_(model_, options.index),
       n_(options.robots),
-      channels_(model_.spec().numChannels()),
-      H_(model_.config().hidden),
-      bits_(model_.config().bits),
       deadline_(n_),
       status_(n_),
       pred_(n_),
@@ -100,6 +102,30 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   else
     ns_prefix_ = "/";
   if (ns_prefix_.empty() || ns_prefix_.back() != '/') ns_prefix_ += '/';
+  if (!opt_.weights_topic.empty()) {
+    ros::NodeHandle team(ns_prefix_);
+    team.setCallbackQueue(&weights_queue_);
+    weights_sub_ = team.subscribe(opt_.weights_topic, 2, &PolicyNode::onWeights, this);
+    weights_spinner_ = std::make_unique<ros::AsyncSpinner>(1, &weights_queue_);
+    weights_spinner_->start();
+  }
+  if (!opt_.weights.empty() || opt_.init_seed >= 0) {
+    ActorModel m = loadActorModel(opt_);
+    std::lock_guard<std::mutex> lock(mutex_);
+    installModel(std::make_unique<ActorModel>(m.config(), m.params()), 0);
+  } else {
+    std::unique_lock<std::mutex> lock(mutex_);
+    ROS_INFO("policy %d: waiting for weights on %s", opt_.index, weights_sub_.getTopic().c_str());
+    if (!cv_.wait_for(lock, std::chrono::duration<double>(opt_.wait_for_weights_s),
+                      [this] { return model_ != nullptr || !ros::ok(); }) ||
+        !model_)
+      throw std::runtime_error("no valid weights on " + weights_sub_.getTopic() + " within " +
+                               std::to_string(opt_.wait_for_weights_s) +
+                               " s (~wait_for_weights_s)");
+  }
+  channels_ = model_->spec().numChannels();
+  H_ = model_->config().hidden;
+  bits_ = model_->config().bits;
   ros::NodeHandle root("/");
   for (int j = 0; j < n_; ++j) {
     const std::string robot = ns_prefix_ + "robot_" + std::to_string(j);
@@ -111,8 +137,7 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     inbox_pub_.push_back(root.advertise<fcmnet::ChannelMessage>(robot + "/fcmnet/inbox", 4 * n_));
   }
   ros::TransportHints fast = ros::TransportHints().tcpNoDelay();
-  inbox_sub_ = nh_.subscribe("fcmnet/inbox", 8 * n_,
-                                                    &PolicyNode::onMessage, this, fast);
+  inbox_sub_ = nh_.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::onMessage, this, fast);
   step_pub_ = nh_.advertise<fcmnet::PolicyStep>("fcmnet/step", 10);
   waitForPeers();
   // The action topic is advertised last: the world starts stepping once it sees it, so by then
@@ -124,11 +149,13 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   }
   counters_.robot = static_cast<uint16_t>(opt_.index);
   deadline_thread_ = std::thread([this] { deadlineLoop(); });
-  ROS_INFO("policy %d/%d: %s, message deadline %.1f ms per hop", opt_.index, n_,
-           model_.config().describe().c_str(), 1e3 * opt_.message_deadline_s);
+  ROS_INFO("policy %d/%d: %s, message deadline %.1f ms per hop, weights version %u", opt_.index, n_,
+           model_->config().describe().c_str(), 1e3 * opt_.message_deadline_s, weights_version_);
 }
 
 PolicyNode::~PolicyNode() {
+  if (weights_spinner_) weights_spinner_->stop();
+  weights_sub_.shutdown();
   {
     std::lock_guard<std::mutex> lock(mutex_);
     stop_ = true;
@@ -149,9 +176,56 @@ void PolicyNode::waitForPeers() {
   }
   for (int j = 0; j < n_; ++j)
     if (j != opt_.index && inbox_pub_[j].getNumSubscribers() == 0)
-      ROS_WARN("policy %d: robot %d's inbox has no subscriber after %.1f s; its messages from this "
-               "robot will be lost until it comes up",
-               opt_.index, j, opt_.wait_for_peers_s);
+      ROS_WARN(
+          "policy %d: robot %d's inbox has no subscriber after %.1f s; its messages from this "
+          "robot will be lost until it comes up",
+          opt_.index, j, opt_.wait_for_peers_s);
+}
+
+void PolicyNode::onWeights(const fcmnet::Weights::ConstPtr& msg) {
+  // Own callback thread: validating and packing the weights does not delay the steps.
+  try {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++counters_.weights_received;
+      if (msg->version <= newest_version_) return;  // not newer (e.g. a latched repeat)
+    }
+    WeightsFile w = weightsFromMessage(*msg);
+    const ModelConfig config = effectivePolicyConfig(w.config, opt_);
+    auto model = std::make_unique<ActorModel>(config, std::move(w.actor));
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (model_ && !(model->config() == model_->config()))
+      throw WeightsError("weights version " + std::to_string(msg->version) + " are for " +
+                         model->config().describe() + ", this team runs " +
+                         model_->config().describe());
+    if (msg->version <= newest_version_) return;
+    newest_version_ = msg->version;
+    if (!model_ || !active_) {
+      next_model_.reset();
+      installModel(std::move(model), msg->version);
+      cv_.notify_all();
+    } else {
+      next_model_ = std::move(model);  // at the end of the current step
+      next_version_ = msg->version;
+    }
+  } catch (const std::exception& e) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++counters_.weights_rejected;
+    ROS_WARN_THROTTLE(5.0, "policy %d: rejected weights (keeping version %u): %s", opt_.index,
+                      weights_version_, e.what());
+  }
+}
+
+void PolicyNode::installModel(std::unique_ptr<ActorModel> model, uint32_t version) {
+  auto step = std::make_unique<RobotStep>(*model, opt_.index);
+  if (step_) {
+    step->setMemory(step_->memoryH().data(), step_->memoryC().data());
+    ++counters_.weights_switches;
+  }
+  step_ = std::move(step);  // the old step (which uses the old model) goes first
+  model_ = std::move(model);
+  weights_version_ = version;
+  newest_version_ = std::max(newest_version_, version);
 }
 
 std::string PolicyNode::malformed(const fcmnet::ChannelMessage& m) const {
@@ -161,7 +235,7 @@ std::string PolicyNode::malformed(const fcmnet::ChannelMessage& m) const {
   // The sender must be this robot's predecessor in that step's chain, at the stated position.
   const StepKey key{opt_.seed, m.episode, m.step};
   int order[16], chain[16];
-  robotOrder(key, n_, model_.config().randomOrder(), order);
+  robotOrder(key, n_, model_->config().randomOrder(), order);
   channelChain(m.channel, order, n_, chain);
   if (chain[m.position] != opt_.index || chain[m.position - 1] != m.sender)
     return "sender " + std::to_string(m.sender) + " at position " + std::to_string(m.position) +
@@ -203,7 +277,8 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
       ++counters_.dropped_stale;
       return;
     }
-    const bool near = !have_ref || (id.episode == ref.episode && id.step <= ref.step + kMaxStepsAhead) ||
+    const bool near = !have_ref ||
+                      (id.episode == ref.episode && id.step <= ref.step + kMaxStepsAhead) ||
                       (id.episode == ref.episode + 1 && id.step < kMaxStepsAhead);
     if (!near || early_.size() >= kMaxBuffered) {
       ++counters_.dropped_future;
@@ -243,16 +318,18 @@ void PolicyNode::onObservation(const fcmnet::Observation::ConstPtr& msg) {
   }
 }
 
-bool PolicyNode::channelPending(int k) const { return active_ && !step_.channelDone(k); }
+bool PolicyNode::channelPending(int k) const {
+  return active_ && !step_->channelDone(k);
+}
 
 void PolicyNode::startStep(const fcmnet::Observation& obs) {
-  if (!have_episode_ || obs.episode != episode_ || obs.step == 0) step_.resetMemory();
+  if (!have_episode_ || obs.episode != episode_ || obs.step == 0) step_->resetMemory();
   have_episode_ = true;
   episode_ = obs.episode;
   current_ = {obs.episode, obs.step};
   key_ = StepKey{opt_.seed, obs.episode, obs.step};
   t_obs_ = Clock::now();
-  step_.begin(obs.data.data(), key_, false);
+  step_->begin(obs.data.data(), key_, false);
   active_ = true;
   pending_ = channels_;
   // Forget buffered messages of steps before this one.
@@ -264,13 +341,13 @@ void PolicyNode::startStep(const fcmnet::Observation& obs) {
       ++it;
   }
   for (int k = 0; k < channels_; ++k) {
-    const int p = step_.position(k);
-    pred_[k] = static_cast<int16_t>(step_.predecessor(k));
+    const int p = step_->position(k);
+    pred_[k] = static_cast<int16_t>(step_->predecessor(k));
     deadline_[k] = t_obs_ + std::chrono::duration_cast<Clock::duration>(
                                 std::chrono::duration<double>(p * opt_.message_deadline_s));
     if (p == 0) {
       runChannel(k, nullptr, fcmnet::PolicyStep::FIRST);
-    } else if (step_.incomingLost(k)) {
+    } else if (step_->incomingLost(k)) {
       runChannel(k, nullptr, fcmnet::PolicyStep::LOST_INJECTED);
     } else {
       auto it = early_.find(std::make_tuple(current_.episode, current_.step, k));
@@ -291,15 +368,15 @@ void PolicyNode::runChannel(int k, const fcmnet::ChannelMessage* in, uint8_t sta
   WireMessage out;
   if (in) {
     const WireMessage wire = wireFromChannelMessage(*in);
-    out = step_.runChannel(k, &wire);
+    out = step_->runChannel(k, &wire);
   } else {
-    out = step_.runChannel(k, nullptr);
+    out = step_->runChannel(k, nullptr);
   }
   status_[k] = status;
   if (status == fcmnet::PolicyStep::LOST_DEADLINE) ++counters_.lost_deadline;
   if (status == fcmnet::PolicyStep::LOST_INJECTED) ++counters_.lost_injected;
   --pending_;
-  const int succ = step_.successor(k);
+  const int succ = step_->successor(k);
   if (succ < 0 || out.empty()) return;
   if (opt_.drop_outgoing_prob > 0 && drop_rng_.uniform() < opt_.drop_outgoing_prob) return;
   auto msg = boost::make_shared<fcmnet::ChannelMessage>();
@@ -309,7 +386,7 @@ void PolicyNode::runChannel(int k, const fcmnet::ChannelMessage* in, uint8_t sta
   msg->channel = static_cast<uint8_t>(k);
   msg->sender = static_cast<uint16_t>(opt_.index);
   msg->receiver = static_cast<uint16_t>(succ);
-  msg->position = static_cast<uint8_t>(step_.position(k) + 1);
+  msg->position = static_cast<uint8_t>(step_->position(k) + 1);
   fillChannelPayload(out, *msg);
   inbox_pub_[succ].publish(msg);
   ++counters_.messages_sent;
@@ -318,7 +395,7 @@ void PolicyNode::runChannel(int k, const fcmnet::ChannelMessage* in, uint8_t sta
 
 void PolicyNode::finishStep(bool publish_action) {
   const double u = actionUniform(key_, opt_.index);
-  const RobotStep::Result r = step_.finish(opt_.greedy, u);
+  const RobotStep::Result r = step_->finish(opt_.greedy, u);
   active_ = false;
   finished_ = current_;
   have_finished_ = true;
@@ -332,6 +409,7 @@ void PolicyNode::finishStep(bool publish_action) {
     a.robot = static_cast<uint16_t>(opt_.index);
     a.action = static_cast<uint8_t>(r.action);
     a.logits.assign(r.logits.begin(), r.logits.end());
+    a.weights_version = weights_version_;
     action_pub_.publish(a);
   }
   auto s = boost::make_shared<fcmnet::PolicyStep>(counters_);
@@ -343,7 +421,10 @@ void PolicyNode::finishStep(bool publish_action) {
   s->predecessor.assign(pred_.begin(), pred_.begin() + channels_);
   s->status.assign(status_.begin(), status_.begin() + channels_);
   s->latency_s = std::chrono::duration<double>(Clock::now() - t_obs_).count();
+  s->weights_version = weights_version_;
   step_pub_.publish(s);
+  // Step boundary: weights accepted during the step take over now.
+  if (next_model_) installModel(std::move(next_model_), next_version_);
 }
 
 void PolicyNode::expireDeadlines(Clock::time_point now) {

@@ -14,7 +14,9 @@
 #include "fcmnet/ChannelMessage.h"
 #include "fcmnet/CriticState.h"
 #include "fcmnet/Observation.h"
+#include "fcmnet/Weights.h"
 #include "fcmnet/core/robot_step.h"
+#include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
 
 namespace fcmnet::bridge {
@@ -45,6 +47,13 @@ WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg);
 /// receiver, payload sizes, finite values. Empty when valid, else what is wrong.
 std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,
                                    int bits, int receiver);
+
+/// A weights message: `version`, the weight-file bytes (saveWeightsToBytes) and their CRC-32.
+void fillWeightsMessage(uint32_t version, const std::string& bytes, fcmnet::Weights& msg);
+/// Checks a weights message (CRC-32 of the data, then the weight file inside: loadWeightsFromBytes,
+/// which also checks the config against `expected` when given) and returns its content.
+/// @throw fcmnet::WeightsError naming what is wrong.
+WeightsFile weightsFromMessage(const fcmnet::Weights& msg, const ModelConfig* expected = nullptr);
 
 /// A planar transform (z = 0, identity rotation) of `child` in `parent`, REP 105 / REP 103.
 geometry_msgs::TransformStamped makeTransform(const std::string& parent, const std::string& child,

@@ -32,6 +32,13 @@ class ParamReader {
   /// `allowed` empty: any string.
   std::string str(const std::string& name, const std::string& def,
                   const std::vector<std::string>& allowed = {});
+  /// A list of strings, or one string holding whitespace-separated items (convenient from a
+  /// roslaunch argument); missing: `def`.
+  std::vector<std::string> strList(const std::string& name,
+                                   const std::vector<std::string>& def = {});
+  /// A topic that can also be switched on or off: false -> "", true -> `on_value`, a string ->
+  /// itself (empty = off); missing: "".
+  std::string topicOrFlag(const std::string& name, const std::string& on_value);
   /// A value the user must choose: missing is an error.
   std::string requiredStr(const std::string& name);
   bool has(const std::string& name) const;

@@ -14,7 +14,17 @@
 /// discarded and counted. Incoming messages are validated (sizes, NaN/Inf, channel, receiver,
 /// chain slot, step window) and their sender field is checked against the publishing node's
 /// caller id; bad ones are dropped and counted, never crash the node.
+///
+/// Following the trainer (`weights_topic`): the node subscribes to the latched fcmnet/Weights
+/// topic (on a callback queue and thread of its own: checking 3 MB is kept off the step path),
+/// checks each newer version (CRC, the weight file, the model config equal to the one it runs:
+/// team size, variant, bits, sizes, order and loss after the overrides) and switches to it at a
+/// step boundary only: at once when no step is in progress, else when the current step ends. The
+/// self-memory is kept across a switch (as in training, where the memory runs on across updates).
+/// Malformed weights are rejected, counted and logged; the node keeps running its old weights.
+/// Every action and step report carries the version that computed it (0: a file or init_seed).
 
+#include <ros/callback_queue.h>
 #include <ros/ros.h>
 
 #include <chrono>
@@ -29,6 +39,7 @@
 #include "fcmnet/ChannelMessage.h"
 #include "fcmnet/Observation.h"
 #include "fcmnet/PolicyStep.h"
+#include "fcmnet/Weights.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/robot_step.h"
@@ -36,20 +47,24 @@
 namespace fcmnet::bridge {
 
 struct PolicyNodeOptions {
-  int index = 0;                   ///< this robot, i in robot_<i>
-  int robots = 5;                  ///< team size n (must match the weights)
-  std::string weights;             ///< weight file; empty: fresh weights from init_seed (testing)
-  int64_t init_seed = -1;          ///< with no weights file: initialise from this seed
-  std::string variant = "fcmnet";  ///< init only: fcmnet | nocomm
-  int bits = 0;                    ///< init only: 0 or 20 (binarized messages)
-  std::string order;               ///< "" keeps the weights' order; fixed | random overrides it
-  double loss_prob = -1.0;         ///< < 0 keeps the weights' loss_prob; else overrides it
-  double drop_outgoing_prob = 0.0; ///< fault injection: this robot fails to send a message
-  uint64_t seed = 0;               ///< step-key seed (random order, loss, sampling); same on all robots
-  double message_deadline_s = 0.02;  ///< per chain position [s]
-  double wait_for_peers_s = 10.0;  ///< at start, wait for the peers' inboxes to connect [s]
-  bool greedy = true;              ///< argmax (true) or sample from the policy
+  int index = 0;                    ///< this robot, i in robot_<i>
+  int robots = 5;                   ///< team size n (must match the weights)
+  std::string weights;              ///< weight file; empty: fresh weights from init_seed (testing)
+  int64_t init_seed = -1;           ///< with no weights file: initialise from this seed
+  std::string variant = "fcmnet";   ///< init only: fcmnet | nocomm
+  int bits = 0;                     ///< init only: 0 or 20 (binarized messages)
+  std::string order;                ///< "" keeps the weights' order; fixed | random overrides it
+  double loss_prob = -1.0;          ///< < 0 keeps the weights' loss_prob; else overrides it
+  double drop_outgoing_prob = 0.0;  ///< fault injection: this robot fails to send a message
+  uint64_t seed = 0;  ///< step-key seed (random order, loss, sampling); same on all robots
+  double message_deadline_s = 0.02;       ///< per chain position [s]
+  double wait_for_peers_s = 10.0;         ///< at start, wait for the peers' inboxes to connect [s]
+  bool greedy = true;                     ///< argmax (true) or sample from the policy
   std::string peer_node_name = "policy";  ///< peers are /robot_<j>/<this name> (spoof check)
+  /// fcmnet/Weights topic to follow ("" = off); relative names resolve in the team's namespace
+  /// (the parent of robot_<i>). Without weights / init_seed the node waits for its first message.
+  std::string weights_topic;
+  double wait_for_weights_s = 60.0;  ///< at start without weights / init_seed [s]
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static PolicyNodeOptions fromParams(ParamReader& params);
@@ -58,6 +73,9 @@ struct PolicyNodeOptions {
 /// Loads (or, without a file, initialises) the weights named by the options and applies the
 /// options' order / loss overrides. @throw std::invalid_argument / fcmnet::WeightsError.
 ActorModel loadActorModel(const PolicyNodeOptions& options);
+/// The config a robot runs for weights of `config`: checks the team size and variant against the
+/// options and applies their order / loss overrides. @throw std::invalid_argument.
+ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& options);
 
 class PolicyNode {
  public:
@@ -81,6 +99,9 @@ class PolicyNode {
   void onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event);
   void deadlineLoop();
   void waitForPeers();
+  void onWeights(const fcmnet::Weights::ConstPtr& msg);
+  /// Runs `model` from now on (mutex_ held, no step in progress); keeps the self-memory.
+  void installModel(std::unique_ptr<ActorModel> model, uint32_t version);
 
   // All below: called with mutex_ held.
   /// Empty when valid, else why it is malformed.
@@ -93,8 +114,8 @@ class PolicyNode {
 
   ros::NodeHandle nh_;
   PolicyNodeOptions opt_;
-  ActorModel model_;
-  RobotStep step_;
+  std::unique_ptr<ActorModel> model_;  // replaced only between steps, with mutex_ held
+  std::unique_ptr<RobotStep> step_;    // uses *model_
   int n_, channels_, H_, bits_;
   std::string ns_prefix_;
 
@@ -123,6 +144,15 @@ class PolicyNode {
   Rng drop_rng_;
   fcmnet::PolicyStep counters_;
   std::vector<int> order_tmp_, chain_tmp_;
+
+  // Following the weights topic.
+  uint32_t weights_version_ = 0;  ///< of model_
+  uint32_t newest_version_ = 0;   ///< newest accepted (== weights_version_ unless one is pending)
+  std::unique_ptr<ActorModel> next_model_;  ///< accepted during a step: installed at its end
+  uint32_t next_version_ = 0;
+  ros::CallbackQueue weights_queue_;
+  std::unique_ptr<ros::AsyncSpinner> weights_spinner_;
+  ros::Subscriber weights_sub_;
 };
 
 }  // namespace fcmnet::bridge

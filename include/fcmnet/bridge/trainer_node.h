@@ -1,0 +1,93 @@
+#pragma once
+/// @file trainer_node.h
+/// MAPPO training over ROS (DESIGN.md §5), embedded mode: the ROS-free fcmnet::train::Trainer runs
+/// its vectorized arenas in this process, in a worker thread (never in a callback), exactly as
+/// `fcmnet train` does for the same options (same run directory layout, checkpoints, resume,
+/// metrics, learning curve). After every update the node publishes the new weights, versioned, on
+/// the latched topic `fcmnet/weights` and its progress on the latched topic
+/// `fcmnet/trainer_status`. On shutdown it asks the trainer to stop after the current update,
+/// which then writes its final checkpoint.
+///
+/// Weights versions: 1 = the run's initial weights (published before the first update), k + 1
+/// after update k; a resumed run continues from its checkpoint's update count.
+
+#include <ros/ros.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "fcmnet/TrainerStatus.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/train/trainer.h"
+
+namespace fcmnet::bridge {
+
+struct TrainerNodeOptions {
+  std::string config;                  ///< training options YAML; "" only with resume
+  std::vector<std::string> overrides;  ///< `section.key=value`, applied in order after the file
+  std::string run_dir;                 ///< run directory (options, metrics, checkpoints, weights)
+  bool resume = false;                 ///< continue the run in run_dir from its newest checkpoint
+  /// Start updating once this many subscribers are connected to the weights topic (0: at once),
+  /// waiting at most wait_for_subscribers_s; the initial weights are published before.
+  int wait_for_subscribers = 0;
+  double wait_for_subscribers_s = 30.0;  ///< [s]
+  bool exit_when_done = false;  ///< exit (status 0) when total_steps is reached; else keep the
+                                ///< latched weights available until shutdown
+
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
+  static TrainerNodeOptions fromParams(ParamReader& params);
+};
+
+/// The training options the node runs with, loaded as `fcmnet train` loads them: the config file
+/// plus overrides, or with resume and no config the run's own (checkpointed) options plus
+/// overrides. @throw fcmnet::train::ConfigError / CheckpointError.
+train::TrainOptions trainOptionsFor(const TrainerNodeOptions& options);
+
+/// The weight-file bytes of a trainer's current weights (as in its weights.safetensors: with a
+/// critic time input, whose layout the weight format does not have, the critic is a fixed fresh
+/// one; robots run the actor only).
+std::string trainerWeightsBytes(const train::Trainer& trainer);
+
+class TrainerNode {
+ public:
+  /// Builds the trainer (a bad config or run directory throws here, before anything is
+  /// published), advertises the topics and publishes the initial weights.
+  TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options);
+  /// Stops the trainer after its current update (final checkpoint) and joins its thread.
+  ~TrainerNode();
+  TrainerNode(const TrainerNode&) = delete;
+  TrainerNode& operator=(const TrainerNode&) = delete;
+
+  /// Trains until shutdown (or, with exit_when_done, until total_steps). Returns the exit status:
+  /// 0, or 1 when training failed.
+  int spin();
+
+ private:
+  void trainLoop();
+  void onUpdate(const train::UpdateStats& st);
+  void publishWeights();
+  void publishStatus(uint8_t state, const std::string& message = "");
+
+  ros::NodeHandle nh_;
+  TrainerNodeOptions opt_;
+  std::unique_ptr<std::streambuf> log_buf_;
+  std::unique_ptr<std::ostream> log_;
+  std::unique_ptr<train::Trainer> trainer_;
+  ros::Publisher weights_pub_, status_pub_;
+
+  std::mutex mutex_;  // guards the fields below
+  std::condition_variable cv_;
+  bool done_ = false;
+  bool failed_ = false;
+  uint32_t version_ = 0;
+  uint32_t weights_bytes_ = 0;
+  double last_eval_length_ = 0, last_eval_success_ = 0;
+  std::thread thread_;
+};
+
+}  // namespace fcmnet::bridge

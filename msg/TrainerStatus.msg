@@ -1,0 +1,23 @@
+# Training progress of trainer_node, latched on fcmnet/trainer_status: at start, after every update
+# and when training ends.
+std_msgs/Header header
+uint8 STARTING=0
+uint8 RUNNING=1
+uint8 FINISHED=2   # run.total_steps reached (final checkpoint written)
+uint8 STOPPED=3    # stopped on shutdown after the current update (final checkpoint written)
+uint8 FAILED=4     # see `message`
+uint8 state
+string message
+uint32 weights_version        # newest version published on fcmnet/weights
+uint64 updates
+uint64 env_steps              # team steps so far
+uint64 total_steps            # run.total_steps
+uint64 episodes               # training episodes finished so far
+float64 steps_per_s           # of the last update (collection + learning) [1/s]
+float64 train_episode_length  # mean of the last 100 training episodes [steps] (NaN: none yet)
+float64 train_success_rate
+float64 eval_episode_length   # newest greedy evaluation [steps] (NaN: none yet)
+float64 eval_success_rate
+float64 wall_time_s           # of the run, including time before a resume [s]
+float64 eta_s                 # (total_steps - env_steps) / steps_per_s [s] (NaN: unknown)
+uint32 weights_bytes          # size of the newest weights message's data [bytes]

@@ -1,0 +1,8 @@
+# A versioned set of weights, published (latched) by trainer_node on fcmnet/weights and followed by
+# policy nodes (~weights_topic). `data` holds the bytes of a weight file (safetensors, see
+# include/fcmnet/core/weights_file.h: it carries the ModelConfig and its own CRC); `crc32` is the
+# CRC-32 (zlib) of `data`, checked before parsing.
+std_msgs/Header header
+uint32 version     # 1 = the run's initial weights, k + 1 after update k (resumed runs keep counting)
+uint32 crc32
+uint8[] data

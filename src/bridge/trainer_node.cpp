@@ -1,0 +1,215 @@
+#include "fcmnet/bridge/trainer_node.h"
+
+#include <cmath>
+#include <limits>
+#include <ostream>
+#include <streambuf>
+
+#include "fcmnet/Weights.h"
+#include "fcmnet/bridge/conversions.h"
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/weights_file.h"
+
+namespace fcmnet::bridge {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+/// The trainer's progress lines into rosout: one ROS_INFO per line ("warning: ..." as ROS_WARN).
+class RosLineBuf : public std::streambuf {
+ protected:
+  int overflow(int ch) override {
+    if (ch == traits_type::eof()) return traits_type::not_eof(ch);
+    if (ch == '\n')
+      flushLine();
+    else
+      line_ += static_cast<char>(ch);
+    return ch;
+  }
+  int sync() override {
+    if (!line_.empty()) flushLine();
+    return 0;
+  }
+
+ private:
+  void flushLine() {
+    if (line_.rfind("warning: ", 0) == 0)
+      ROS_WARN("trainer: %s", line_.c_str() + 9);
+    else
+      ROS_INFO("trainer: %s", line_.c_str());
+    line_.clear();
+  }
+  std::string line_;
+};
+
+}  // namespace
+
+TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
+  TrainerNodeOptions o;
+  o.config = p.str("config", "");
+  o.overrides = p.strList("set");
+  o.run_dir = p.requiredStr("run_dir");
+  if (o.run_dir.empty())
+    throw std::invalid_argument("parameter ~run_dir = '' is invalid: give a run directory");
+  o.resume = p.boolean("resume", false);
+  if (o.config.empty() && !o.resume)
+    throw std::invalid_argument(
+        "parameter ~config is not set: give a training options file (config/pathfinding.yaml, "
+        "config/reference.yaml), or ~resume: true to continue the run in ~run_dir");
+  o.wait_for_subscribers = static_cast<int>(p.integer("wait_for_subscribers", 0, 0, 1000));
+  o.wait_for_subscribers_s = p.real("wait_for_subscribers_s", 30.0, 0.0, 3600.0);
+  o.exit_when_done = p.boolean("exit_when_done", false);
+  p.finish();
+  return o;
+}
+
+train::TrainOptions trainOptionsFor(const TrainerNodeOptions& o) {
+  return (o.resume && o.config.empty()) ? train::Trainer::resumeOptions(o.run_dir, o.overrides)
+                                        : train::loadTrainOptions(o.config, o.overrides);
+}
+
+std::string trainerWeightsBytes(const train::Trainer& trainer) {
+  const ModelConfig& cfg = trainer.modelConfig();
+  const NetworkSpec cs = criticSpec(cfg);
+  if (trainer.criticParams().size() == cs.layout().size())
+    return saveWeightsToBytes(cfg, trainer.actorParams(), trainer.criticParams());
+  // Critic with a time input: same substitute as Trainer::saveCheckpoint's weights file.
+  Parameters<float> plain(cs.layout());
+  initParameters(cs, plain, 0);
+  return saveWeightsToBytes(cfg, trainer.actorParams(), plain);
+}
+
+TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
+    : nh_(nh), opt_(options) {
+  train::TrainOptions topts;
+  try {
+    topts = trainOptionsFor(opt_);
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(std::string("training options: ") + e.what());
+  }
+  log_buf_ = std::make_unique<RosLineBuf>();
+  log_ = std::make_unique<std::ostream>(log_buf_.get());
+  trainer_ = std::make_unique<train::Trainer>(topts, opt_.run_dir, opt_.resume, log_.get());
+  trainer_->on_update = [this](const train::UpdateStats& st) { onUpdate(st); };
+  weights_pub_ = nh_.advertise<fcmnet::Weights>("fcmnet/weights", 1, true);
+  status_pub_ = nh_.advertise<fcmnet::TrainerStatus>("fcmnet/trainer_status", 1, true);
+  publishWeights();
+  publishStatus(fcmnet::TrainerStatus::STARTING);
+  ROS_INFO("trainer: %s; run dir %s; %s update %ld, weights version %u (%u bytes)",
+           trainer_->modelConfig().describe().c_str(), opt_.run_dir.c_str(),
+           opt_.resume ? "resumed at" : "starting at", static_cast<long>(trainer_->updates()),
+           version_, weights_bytes_);
+  thread_ = std::thread([this] { trainLoop(); });
+}
+
+TrainerNode::~TrainerNode() {
+  if (trainer_) trainer_->requestStop();
+  if (thread_.joinable()) thread_.join();
+}
+
+void TrainerNode::trainLoop() {
+  uint8_t state = fcmnet::TrainerStatus::FINISHED;
+  std::string message;
+  try {
+    if (opt_.wait_for_subscribers > 0) {
+      const ros::WallTime until =
+          ros::WallTime::now() + ros::WallDuration(opt_.wait_for_subscribers_s);
+      while (ros::ok() && ros::WallTime::now() < until &&
+             static_cast<int>(weights_pub_.getNumSubscribers()) < opt_.wait_for_subscribers)
+        ros::WallDuration(0.01).sleep();
+      if (static_cast<int>(weights_pub_.getNumSubscribers()) < opt_.wait_for_subscribers)
+        ROS_WARN("trainer: %u of %d weights subscribers after %.1f s; training anyway",
+                 weights_pub_.getNumSubscribers(), opt_.wait_for_subscribers,
+                 opt_.wait_for_subscribers_s);
+    }
+    if (ros::ok()) publishStatus(fcmnet::TrainerStatus::RUNNING);
+    // run() returns after total_steps, or after the update during which requestStop() came; it
+    // writes the final checkpoint either way.
+    trainer_->run();
+    if (trainer_->envSteps() < trainer_->options().run.total_steps)
+      state = fcmnet::TrainerStatus::STOPPED;
+    ROS_INFO("trainer: %s after %ld updates, %ld steps; weights in %s/weights.safetensors",
+             state == fcmnet::TrainerStatus::FINISHED ? "done" : "stopped",
+             static_cast<long>(trainer_->updates()), static_cast<long>(trainer_->envSteps()),
+             opt_.run_dir.c_str());
+  } catch (const std::exception& e) {
+    state = fcmnet::TrainerStatus::FAILED;
+    message = e.what();
+    ROS_ERROR("trainer: training failed: %s", e.what());
+  }
+  publishStatus(state, message);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    done_ = true;
+    failed_ = state == fcmnet::TrainerStatus::FAILED;
+  }
+  cv_.notify_all();
+}
+
+void TrainerNode::onUpdate(const train::UpdateStats& st) {
+  // Trainer thread, between updates: the parameters are not changing.
+  if (std::isfinite(st.eval_episode_length)) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    last_eval_length_ = st.eval_episode_length;
+    last_eval_success_ = st.eval_success_rate;
+  }
+  publishWeights();
+  publishStatus(fcmnet::TrainerStatus::RUNNING);
+}
+
+void TrainerNode::publishWeights() {
+  auto msg = boost::make_shared<fcmnet::Weights>();
+  const uint32_t version = static_cast<uint32_t>(trainer_->updates() + 1);
+  fillWeightsMessage(version, trainerWeightsBytes(*trainer_), *msg);
+  msg->header.stamp = ros::Time::now();
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    version_ = version;
+    weights_bytes_ = static_cast<uint32_t>(msg->data.size());
+  }
+  weights_pub_.publish(msg);
+}
+
+void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
+  auto s = boost::make_shared<fcmnet::TrainerStatus>();
+  s->header.stamp = ros::Time::now();
+  s->state = state;
+  s->message = message;
+  const bool any = trainer_->updates() > 0;
+  const train::UpdateStats& st = trainer_->lastStats();
+  s->updates = static_cast<uint64_t>(trainer_->updates());
+  s->env_steps = static_cast<uint64_t>(trainer_->envSteps());
+  s->total_steps = static_cast<uint64_t>(trainer_->options().run.total_steps);
+  s->episodes = any ? static_cast<uint64_t>(st.episodes) : 0;
+  s->steps_per_s = any ? st.steps_per_s : kNaN;
+  s->train_episode_length = any ? st.train_episode_length : kNaN;
+  s->train_success_rate = any ? st.train_success_rate : kNaN;
+  s->wall_time_s = any ? st.wall_time_s : 0.0;
+  const double left = double(s->total_steps) - double(s->env_steps);
+  s->eta_s = left <= 0 ? 0.0 : (any && st.steps_per_s > 0 ? left / st.steps_per_s : kNaN);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    s->weights_version = version_;
+    s->weights_bytes = weights_bytes_;
+    const bool have_eval = last_eval_length_ > 0;
+    s->eval_episode_length = have_eval ? last_eval_length_ : kNaN;
+    s->eval_success_rate = have_eval ? last_eval_success_ : kNaN;
+  }
+  status_pub_.publish(s);
+}
+
+int TrainerNode::spin() {
+  ros::AsyncSpinner spinner(1);
+  spinner.start();
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (ros::ok() && !(done_ && (opt_.exit_when_done || failed_)))
+    cv_.wait_for(lock, std::chrono::milliseconds(100));
+  const bool failed = failed_;
+  lock.unlock();
+  trainer_->requestStop();
+  if (thread_.joinable()) thread_.join();
+  return failed ? 1 : 0;
+}
+
+}  // namespace fcmnet::bridge
