@@ -1,0 +1,206 @@
+// trainer_node and weights-topic pieces that need no master: parameter validation (trainer_node,
+// policy_node's ~weights_topic, list and topic-or-flag parameters), the weights message round trip
+// and its rejection of corrupted data, and the trainer's weight bytes.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/bridge/policy_node.h"
+#include "fcmnet/bridge/trainer_node.h"
+#include "fcmnet/core/init.h"
+
+using fcmnet::bridge::ParamReader;
+using fcmnet::bridge::TrainerNodeOptions;
+
+namespace {
+
+std::string errorOf(XmlRpc::XmlRpcValue v) {
+  try {
+    ParamReader p(v, "/trainer");
+    TrainerNodeOptions::fromParams(p);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool contains(const std::string& s, const std::string& what) {
+  return s.find(what) != std::string::npos;
+}
+
+}  // namespace
+
+TEST(TrainerNodeParams, ReadsConfigOverridesRunDirResume) {
+  XmlRpc::XmlRpcValue v;
+  v["config"] = std::string("config/reference.yaml");
+  v["run_dir"] = std::string("/tmp/x");
+  v["set"][0] = std::string("ppo.epochs=1");
+  v["set"][1] = std::string("run.seed=3");
+  ParamReader p(v, "/trainer");
+  const TrainerNodeOptions o = TrainerNodeOptions::fromParams(p);
+  EXPECT_EQ(o.config, "config/reference.yaml");
+  EXPECT_EQ(o.run_dir, "/tmp/x");
+  EXPECT_FALSE(o.resume);
+  ASSERT_EQ(o.overrides.size(), 2u);
+  EXPECT_EQ(o.overrides[1], "run.seed=3");
+  EXPECT_EQ(o.wait_for_subscribers, 0);
+  // One string of whitespace-separated overrides (a roslaunch argument) works too.
+  v["set"] = std::string(" ppo.epochs=1   run.seed=3 ");
+  ParamReader q(v, "/trainer");
+  EXPECT_EQ(TrainerNodeOptions::fromParams(q).overrides, o.overrides);
+}
+
+TEST(TrainerNodeParams, ErrorsNameTheParameter) {
+  XmlRpc::XmlRpcValue v;
+  v["config"] = std::string("c.yaml");
+  EXPECT_TRUE(contains(errorOf(v), "run_dir")) << errorOf(v);
+  v["run_dir"] = std::string("/tmp/x");
+  EXPECT_EQ(errorOf(v), "");
+  v["set"] = 3;
+  EXPECT_TRUE(contains(errorOf(v), "/trainer/set = 3")) << errorOf(v);
+  XmlRpc::XmlRpcValue arr;
+  arr[0] = 1;
+  v["set"] = arr;
+  EXPECT_TRUE(contains(errorOf(v), "item 0")) << errorOf(v);
+  v["set"] = std::string("");
+  v["wait_for_subscribers"] = -1;
+  EXPECT_TRUE(contains(errorOf(v), "wait_for_subscribers = -1")) << errorOf(v);
+  v["wait_for_subscribers"] = 2;
+  v["resum"] = true;
+  EXPECT_TRUE(contains(errorOf(v), "unknown parameter(s) under /trainer: resum")) << errorOf(v);
+  XmlRpc::XmlRpcValue w;
+  w["run_dir"] = std::string("/tmp/x");
+  EXPECT_TRUE(contains(errorOf(w), "~config is not set")) << errorOf(w);
+  w["resume"] = true;
+  EXPECT_EQ(errorOf(w), "");  // continue with the run's own options
+}
+
+TEST(TrainerNodeParams, BadTrainingOptionsFailAtStart) {
+  TrainerNodeOptions o;
+  o.config = "";
+  o.run_dir = ::testing::TempDir() + "fcmnet_tn_none_" + std::to_string(::getpid());
+  o.resume = true;
+  EXPECT_THROW(fcmnet::bridge::trainOptionsFor(o), fcmnet::train::CheckpointError);
+  o.resume = false;
+  o.overrides = {"ppo.epochz=1"};
+  try {
+    fcmnet::bridge::trainOptionsFor(o);
+    FAIL() << "unknown key accepted";
+  } catch (const fcmnet::train::ConfigError& e) {
+    EXPECT_TRUE(contains(e.what(), "epochz")) << e.what();
+  }
+}
+
+TEST(PolicyNodeParams, WeightsTopicIsAFlagOrATopic) {
+  XmlRpc::XmlRpcValue v;
+  v["index"] = 0;
+  v["robots"] = 2;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_THROW(fcmnet::bridge::PolicyNodeOptions::fromParams(p), std::invalid_argument)
+        << "no weights, no init_seed, no topic";
+  }
+  v["weights_topic"] = true;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).weights_topic, "fcmnet/weights");
+  }
+  v["weights_topic"] = std::string("/trainer_b/fcmnet/weights");
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).weights_topic,
+              "/trainer_b/fcmnet/weights");
+  }
+  v["weights_topic"] = false;
+  v["init_seed"] = 3;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).weights_topic, "");
+  }
+  v["weights_topic"] = 1.5;
+  ParamReader p(v, "/robot_0/policy");
+  EXPECT_THROW(fcmnet::bridge::PolicyNodeOptions::fromParams(p), std::invalid_argument);
+}
+
+TEST(PolicyNodeParams, EffectiveConfigChecksTeamAndAppliesOverrides) {
+  fcmnet::bridge::PolicyNodeOptions o;
+  o.robots = 3;
+  fcmnet::ModelConfig c;
+  c.num_agents = 3;
+  c.validate();
+  o.order = "random";
+  o.loss_prob = 0.1;
+  const fcmnet::ModelConfig e = fcmnet::bridge::effectivePolicyConfig(c, o);
+  EXPECT_EQ(e.order, "random");
+  EXPECT_DOUBLE_EQ(e.loss_prob, 0.1);
+  c.num_agents = 4;
+  EXPECT_THROW(fcmnet::bridge::effectivePolicyConfig(c, o), std::invalid_argument);
+}
+
+TEST(WeightsMessage, RoundTripAndCorruption) {
+  fcmnet::ModelConfig c;
+  c.num_agents = 2;
+  c.hidden = 8;
+  c.actor_embed = 16;
+  c.critic_embed = 16;
+  c.validate();
+  fcmnet::Parameters<float> a(fcmnet::actorSpec(c).layout()), cr(fcmnet::criticSpec(c).layout());
+  fcmnet::initParameters(fcmnet::actorSpec(c), a, 5);
+  fcmnet::initParameters(fcmnet::criticSpec(c), cr, 6);
+  const std::string bytes = fcmnet::saveWeightsToBytes(c, a, cr);
+  fcmnet::Weights m;
+  fcmnet::bridge::fillWeightsMessage(7, bytes, m);
+  EXPECT_EQ(m.version, 7u);
+  EXPECT_EQ(std::string(m.data.begin(), m.data.end()), bytes);
+  const fcmnet::WeightsFile w = fcmnet::bridge::weightsFromMessage(m, &c);
+  EXPECT_EQ(w.config, c);
+  ASSERT_EQ(w.actor.size(), a.size());
+  for (size_t k = 0; k < a.size(); ++k) ASSERT_EQ(w.actor.data()[k], a.data()[k]);
+
+  fcmnet::Weights bad = m;
+  bad.data[bad.data.size() / 2] ^= 0x40;  // a flipped bit: the message CRC catches it
+  try {
+    fcmnet::bridge::weightsFromMessage(bad);
+    FAIL() << "corrupted data accepted";
+  } catch (const fcmnet::WeightsError& e) {
+    EXPECT_TRUE(contains(e.what(), "version 7: CRC-32")) << e.what();
+  }
+  // With a matching message CRC the weight file's own checks still reject it.
+  fcmnet::bridge::fillWeightsMessage(8, std::string(bad.data.begin(), bad.data.end()), bad);
+  EXPECT_THROW(fcmnet::bridge::weightsFromMessage(bad), fcmnet::WeightsError);
+  fcmnet::bridge::fillWeightsMessage(9, bytes.substr(0, 100), bad);
+  EXPECT_THROW(fcmnet::bridge::weightsFromMessage(bad), fcmnet::WeightsError);
+  fcmnet::bridge::fillWeightsMessage(10, "", bad);
+  EXPECT_THROW(fcmnet::bridge::weightsFromMessage(bad), fcmnet::WeightsError);
+  fcmnet::ModelConfig other = c;
+  other.hidden = 16;
+  EXPECT_THROW(fcmnet::bridge::weightsFromMessage(m, &other), fcmnet::WeightsError);
+}
+
+TEST(TrainerWeights, BytesAreTheRunsWeightsFile) {
+  const std::string dir = ::testing::TempDir() + "fcmnet_tn_bytes_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  for (const bool time_input : {false, true}) {
+    std::filesystem::remove_all(dir);
+    std::vector<std::string> o = {
+        "model.num_agents=2", "model.hidden=8",     "model.actor_embed=16", "model.critic_embed=16",
+        "arena.max_steps=16", "ppo.num_arenas=2",   "ppo.rollout_steps=8",  "ppo.epochs=1",
+        "ppo.minibatches=2",  "run.total_steps=16", "run.eval_episodes=0",  "run.threads=1"};
+    if (time_input) o.push_back("ppo.critic_time_input=true");
+    fcmnet::train::Trainer tr(fcmnet::train::loadTrainOptions("", o), dir, false);
+    tr.run();
+    const std::string bytes = fcmnet::bridge::trainerWeightsBytes(tr);
+    const fcmnet::WeightsFile file = fcmnet::loadWeights(dir + "/weights.safetensors");
+    const fcmnet::WeightsFile mine = fcmnet::loadWeightsFromBytes(bytes);
+    EXPECT_EQ(mine.config, file.config);
+    ASSERT_EQ(mine.actor.size(), tr.actorParams().size());
+    for (size_t k = 0; k < mine.actor.size(); ++k)
+      ASSERT_EQ(mine.actor.data()[k], tr.actorParams().data()[k]);
+    for (size_t k = 0; k < mine.critic.size(); ++k)
+      ASSERT_EQ(mine.critic.data()[k], file.critic.data()[k]);
+  }
+  std::filesystem::remove_all(dir);
+}
