@@ -3,8 +3,11 @@
 //      1 and 2 threads (rows split), the same kernel the model uses.
 //   2. Team forward latency (n = 5, actor only, one sample), median.
 //   3. Batched forward+backward of actor + critic at minibatch 4096 (x 5 robots), 1 and 2
-//      threads: time, achieved GFLOP/s (FLOPs actually executed) and the ratio to the roofline.
+//      threads: time, achieved GFLOP/s (FLOPs actually executed) and the ratio to the roofline;
+//      then forward+backward+Adam (both networks' Adam steps, as one minibatch of an update).
+//   4. Small-GEMM roofline: one team step's W_ih product (n rows x embed -> (n+1)·4H), 1 thread.
 // Usage: bench_model [--quick]
+// Besides the human-readable lines it prints `RESULT <key> <value>` lines (read by bench/run).
 #include <time.h>
 #include <algorithm>
 #include <chrono>
@@ -18,6 +21,7 @@
 #include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/robot_step.h"
+#include "fcmnet/train/optim.h"
 
 using namespace fcmnet;
 using Clock = std::chrono::steady_clock;
@@ -72,6 +76,21 @@ double gemmRoofline(int M, int K, int N, int threads, int reps) {
   return 2.0 * M * K * N / best(times) / 1e9;  // best: the least disturbed run
 }
 
+/// GFLOP/s of one small product C[M][N] = A[M][K]·W[N][K]^T (a team step's shape), median of
+/// many calls on one thread (thread CPU time: waiting for a core does not count).
+double smallGemm(int M, int K, int N, int calls) {
+  std::vector<float> a(size_t(M) * K), w(size_t(N) * K), c(size_t(M) * N);
+  fill(a, 1);
+  fill(w, 2);
+  std::vector<double> t;
+  for (int i = 0; i < calls + 100; ++i) {
+    const double c0 = threadCpu();
+    kernels::gemmNT<float>(M, N, K, a.data(), K, w.data(), K, c.data(), N, false);
+    if (i >= 100) t.push_back(threadCpu() - c0);
+  }
+  return 2.0 * M * K * N / median(t) / 1e9;
+}
+
 /// FLOPs of one forward and one backward (multiply-adds x 2) of a network over B samples.
 void countFlops(const NetworkSpec& s, int B, double& fwd, double& bwd) {
   const double R = double(B) * s.n, H = s.hidden, E = s.embed, G = 4 * H, F = s.headIn();
@@ -102,6 +121,7 @@ int main(int argc, char** argv) {
     roof[threads] = 0.5 * (g1 + g2);
     std::printf("threads=%d  20480x192x256: %6.1f GFLOP/s  20480x320x256: %6.1f GFLOP/s\n", threads,
                 g1, g2);
+    std::printf("RESULT roofline_%dt_gflops %.2f\n", threads, roof[threads]);
   }
 
   ModelConfig cfg;
@@ -136,6 +156,15 @@ int main(int argc, char** argv) {
         "(%.2f MFLOP; target <= 30 us)\n",
         s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6, median(tc) * 1e6,
         fwd / 1e6);
+    const int cells = as.numCells() * 4 * as.hidden;
+    const double small = smallGemm(n, as.embed, cells, quick ? 2000 : 10000);
+    std::printf(
+        "small-GEMM roofline (%dx%d -> %d, 1 thread): %.1f GFLOP/s; the team step's %.2f MFLOP "
+        "at it: %.2f us\n",
+        n, as.embed, cells, small, fwd / 1e6, fwd / small / 1e3);
+    std::printf("RESULT team_cpu_us %.3f\nRESULT team_wall_us %.3f\nRESULT team_mflop %.4f\n",
+                median(tc) * 1e6, s[s.size() / 2] * 1e6, fwd / 1e6);
+    std::printf("RESULT small_roofline_gflops %.2f\n", small);
   }
 
   std::printf("\n== Per-robot step (RobotStep: begin, 5 channels, finish), one robot ==\n");
@@ -161,6 +190,7 @@ int main(int argc, char** argv) {
     }
     std::printf("thread CPU: median %.2f us per robot step (compute only, no transport)\n",
                 median(tc) * 1e6);
+    std::printf("RESULT robot_step_us %.3f\n", median(tc) * 1e6);
   }
 
   std::printf("\n== Batched forward+backward, minibatch 4096 x %d robots, actor + critic ==\n",
@@ -189,7 +219,9 @@ int main(int argc, char** argv) {
               fa / 1e9, fc / 1e9, (fa + ba + fc + bc) / 1e9);
   for (int threads = 1; threads <= 2; ++threads) {
     BatchRunner<float> ra(as, B, threads), rc(cs, B, threads);
-    std::vector<double> tf, tb;
+    std::vector<double> tf, tb, tad;
+    train::Adam adam_a(pa.size(), train::AdamOptions{}), adam_c(pc.size(), train::AdamOptions{});
+    std::vector<float> pa2(pa.data(), pa.data() + pa.size()), pc2(pc.data(), pc.data() + pc.size());
     double roof_here = 0;  // the roofline re-measured between the model runs (shared machine)
     for (int rep = 0; rep < (quick ? 2 : 3) + 1; ++rep) {
       if (rep > 0)
@@ -218,9 +250,14 @@ int main(int argc, char** argv) {
       gv.grad = gc.data();
       rc.backward(pc.data(), gv);
       const auto t2 = Clock::now();
+      // Adam on copies (the model runs keep the same weights); lr tiny, gradients as computed.
+      adam_a.step(pa2.data(), ga.data(), 1e-9);
+      adam_c.step(pc2.data(), gc.data(), 1e-9);
+      const auto t3 = Clock::now();
       if (rep > 0) {
         tf.push_back(seconds(t0, t1));
         tb.push_back(seconds(t1, t2));
+        tad.push_back(seconds(t2, t3));
       }
     }
     const double f = best(tf), b = best(tb);  // best of the runs, as for the roofline
@@ -231,6 +268,16 @@ int main(int argc, char** argv) {
         "target >= 90%%)\n",
         threads, f * 1e3, b * 1e3, (f + b) * 1e3, gflops, 100 * gflops / roof_here, roof_here,
         100 * gflops / roof[threads]);
+    const double ad = best(tad);
+    std::printf(
+        "threads=%d  Adam (actor + critic, %zu params, single thread) %.2f ms; "
+        "fwd+bwd+Adam %.1f ms\n",
+        threads, pa.size() + pc.size(), ad * 1e3, (f + b + ad) * 1e3);
+    std::printf("RESULT fwdbwd_%dt_s %.6f\nRESULT fwdbwd_%dt_gflops %.2f\n", threads, f + b,
+                threads, gflops);
+    std::printf("RESULT fwdbwd_%dt_roofline_here %.2f\n", threads, roof_here);
+    std::printf("RESULT adam_%dt_s %.6f\nRESULT update_%dt_s %.6f\n", threads, ad, threads,
+                f + b + ad);
   }
   return 0;
 }

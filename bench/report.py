@@ -1,0 +1,207 @@
+#!/usr/bin/python3
+"""Builds bench/run's table from its raw outputs (RESULT lines, the training run's metrics.csv).
+
+Every ratio is computed inside one round (ours and PyTorch's measured back to back) and the table
+shows the median over rounds with the range. Writes a Markdown table and a gnuplot PNG of the
+team-size scaling.
+"""
+import argparse
+import csv
+import glob
+import os
+import re
+import statistics
+import subprocess
+import sys
+
+
+def results(path):
+    out = {}
+    if not os.path.exists(path):
+        return out
+    for line in open(path):
+        m = re.match(r"RESULT (\S+) (\S+)", line)
+        if m:
+            out[m.group(1)] = float(m.group(2))
+    return out
+
+
+def rounds(raw, prefix):
+    files = sorted(glob.glob(os.path.join(raw, prefix + "_*.txt")),
+                   key=lambda p: int(re.search(r"_(\d+)\.txt$", p).group(1)))
+    return [results(f) for f in files]
+
+
+def med(vals, fmt="{:.2f}"):
+    vals = [v for v in vals if v is not None]
+    if not vals:
+        return "n/a"
+    m = statistics.median(vals)
+    if len(vals) == 1:
+        return fmt.format(m)
+    return f"{fmt.format(m)} [{fmt.format(min(vals))}-{fmt.format(max(vals))}]"
+
+
+def get(d, k):
+    return d.get(k) if d else None
+
+
+def ratio(a, b):
+    return a / b if a is not None and b not in (None, 0) else None
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--raw", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--plot", required=True)
+    ap.add_argument("--train-config", default="")
+    a = ap.parse_args()
+    raw = a.raw
+    model = rounds(raw, "model")
+    t1 = rounds(raw, "torch1")
+    t2 = rounds(raw, "torch2")
+    R = len(model)
+    pad = lambda l: l + [{}] * (R - len(l))
+    t1, t2 = pad(t1), pad(t2)
+    up0 = open(os.path.join(raw, "uptime_start.txt")).read().strip()
+    up1 = open(os.path.join(raw, "uptime_end.txt")).read().strip()
+    load = lambda s: s.split("load average:")[-1].strip()
+
+    rows = []  # (what, measured, ratio, target)
+
+    def col(f):
+        return [f(m, x, y) for m, x, y in zip(model, t1, t2)]
+
+    r1 = col(lambda m, x, y: get(m, "roofline_1t_gflops"))
+    r2 = col(lambda m, x, y: get(m, "roofline_2t_gflops"))
+    rows.append(("GEMM roofline, 1 thread (Eigen, 20480x192\\|320x256)", med(r1, "{:.1f}") + " GFLOP/s",
+                 "-", "ref ~108"))
+    rows.append(("GEMM roofline, 2 threads", med(r2, "{:.1f}") + " GFLOP/s",
+                 med(col(lambda m, x, y: ratio(get(m, "roofline_2t_gflops"),
+                                                get(m, "roofline_1t_gflops")))) + "x of 1 thread",
+                 "ref ~185"))
+    for t in (1, 2):
+        g = col(lambda m, x, y: get(m, f"fwdbwd_{t}t_gflops"))
+        e = col(lambda m, x, y: ratio(get(m, f"fwdbwd_{t}t_gflops"),
+                                      get(m, f"fwdbwd_{t}t_roofline_here")))
+        rows.append((f"batched fwd+bwd, minibatch 4096x5, {t} thread{'s' if t > 1 else ''}: "
+                     "GFLOP/s / roofline (re-measured between runs)",
+                     med(g, "{:.1f}") + " GFLOP/s", med(e), ">= 0.90" if t == 2 else "-"))
+    for t, tt in ((1, t1), (2, t2)):
+        ours = col(lambda m, x, y: get(m, f"update_{t}t_s"))
+        theirs = [get(d, "torch_update_s") for d in tt]
+        rr = [ratio(o, p) for o, p in zip(ours, theirs)]
+        rows.append((f"fwd+bwd+Adam of one minibatch, {t} thread{'s' if t > 1 else ''}: "
+                     "ours / PyTorch",
+                     f"ours {med([v * 1e3 if v else None for v in ours], '{:.0f}')} ms, "
+                     f"PyTorch {med([v * 1e3 if v else None for v in theirs], '{:.0f}')} ms",
+                     med(rr), "< 1"))
+    team = col(lambda m, x, y: get(m, "team_cpu_us"))
+    teamw = col(lambda m, x, y: get(m, "team_wall_us"))
+    tteam = [get(d, "torch_team_us") for d in t1]
+    rows.append(("team step n=5 (actor, batch 1): ours thread CPU (wall) / 30 us target",
+                 f"{med(team)} us ({med(teamw)} us wall)",
+                 med([ratio(v, 30.0) for v in team]), "<= 1"))
+    tteamw = [get(d, "torch_team_wall_us") for d in t1]
+    rows.append(("team step: PyTorch (1 thread, inference_mode) / ours, thread CPU (wall)",
+                 f"PyTorch {med(tteam, '{:.0f}')} us ({med(tteamw, '{:.0f}')} us wall)",
+                 med([ratio(p, o) for p, o in zip(tteam, team)], "{:.1f}") + "x (" +
+                 med([ratio(p, o) for p, o in zip(tteamw, teamw)], "{:.1f}") + "x wall)",
+                 ">= 8x"))
+    floor = col(lambda m, x, y: ratio(get(m, "team_mflop"), get(m, "small_roofline_gflops")))
+    floor = [f * 1e3 if f is not None else None for f in floor]
+    rows.append(("team step: FLOPs at the single-sample roofline (5x128->1536 GEMM) / ours",
+                 f"floor {med(floor)} us", med([ratio(f, o) for f, o in zip(floor, team)]), "-"))
+    rows.append(("per-robot step (RobotStep, one robot, thread CPU)",
+                 med(col(lambda m, x, y: get(m, "robot_step_us"))) + " us", "-", "-"))
+
+    # Training loop.
+    mpath = os.path.join(raw, "train_metrics.csv")
+    if os.path.exists(mpath):
+        recs = list(csv.DictReader(open(mpath)))
+        f = lambda k: sum(float(r[k]) for r in recs)
+        steps = float(recs[-1]["env_steps"])
+        tot, col_s, learn, arena = f("update_seconds"), f("collect_seconds"), f("learn_seconds"), \
+            f("arena_seconds")
+        infer = col_s - arena
+        other = tot - col_s - learn
+        T = steps / 16.0 / len(recs)  # rollout steps per update (16 arenas)
+        rows.append((f"training loop ({os.path.basename(a.train_config)}, {len(recs)} update(s), "
+                     f"{int(steps)} env steps): env steps/s",
+                     f"{steps / tot:.0f} steps/s",
+                     f"arena {arena / tot:.2f}, rollout inference {infer / tot:.2f}, "
+                     f"update {learn / tot:.2f}, other {other / tot:.2f} (of wall)", "-"))
+        rows.append(("  split in steps/s of each phase alone",
+                     f"arena {steps / arena:.0f}, rollout inference {steps / infer:.0f}, "
+                     f"update {steps / learn:.0f}", "-", "-"))
+        rows.append(("rollout inference per step, 16 arenas (actor + critic + sampling)",
+                     f"{infer / (T * len(recs)) * 1e3:.3f} ms", "-", "well under 1 ms"))
+        if "reference" in os.path.basename(a.train_config):
+            tt2 = [get(d, "torch_update_s") for d in t2]
+            tt2 = [v for v in tt2 if v]
+            if tt2:
+                p = 64 * statistics.median(tt2)
+                per = learn / len(recs)
+                rows.append(("reference-recipe update (8x8 minibatches of 4096): our learn phase / "
+                             "64 x PyTorch fwd+bwd+Adam (2 threads)",
+                             f"ours {per:.1f} s, PyTorch >= {p:.1f} s", f"{per / p:.2f}", "< 1"))
+
+    # Scaling.
+    sc = results(os.path.join(raw, "scaling.txt"))
+    ts = results(os.path.join(raw, "torch_scaling.txt"))
+    ns = sorted({int(m.group(1)) for k in sc for m in [re.match(r"scaling_(\d+)_team_us", k)] if m})
+    base = sc.get("scaling_5_team_us")
+    dat = os.path.join(raw, "scaling.dat")
+    with open(dat, "w") as fdat:
+        fdat.write("# n ours_team_us torch_team_us ours_rollout16_us\n")
+        for n in ns:
+            o = sc[f"scaling_{n}_team_us"]
+            p = ts.get(f"torch_scaling_{n}_team_us")
+            rows.append((f"scaling n={n}: team step (thread CPU), / n=5; rollout 16 arenas",
+                         f"{o:.1f} us ({o / n:.2f} us/robot, {o / n / n:.2f} us/cell-row); "
+                         f"rollout {sc.get(f'scaling_{n}_rollout_us', float('nan')):.0f} us",
+                         f"{o / base:.2f}" + (f"; PyTorch/ours {p / o:.1f}x" if p else ""),
+                         "-"))
+            fdat.write(f"{n} {o} {p if p else 'NaN'} {sc.get(f'scaling_{n}_rollout_us', 'NaN')}\n")
+    if ns:
+        gp = f"""set terminal pngcairo size 900,600
+set output '{a.plot}'
+set title 'fcmnet team step vs team size (actor, batch 1; load {load(up0)})'
+set xlabel 'robots n'
+set ylabel 'microseconds per team step'
+set logscale y
+set key bottom right
+set grid
+plot '{dat}' using 1:2 with linespoints lw 2 title 'fcmnet (thread CPU)', \\
+     '{dat}' using 1:3 with linespoints lw 2 title 'PyTorch 1 thread', \\
+     '{dat}' using 1:4 with linespoints lw 2 title 'fcmnet rollout, 16 arenas, actor+critic (wall)'
+"""
+        try:
+            subprocess.run(["gnuplot"], input=gp.encode(), check=True)
+        except (OSError, subprocess.CalledProcessError) as e:
+            print(f"report: gnuplot failed: {e}", file=sys.stderr)
+
+    lines = [f"# fcmnet bench/run ({R} round(s); ratios within a round, median [range])", "",
+             f"- start: {up0}", f"- end:   {up1}",
+             "- 2 shared cores: other processes ran alongside (the load above); compare within "
+             "this table only.", "",
+             "| what | measured | ratio | target |", "|---|---|---|---|"]
+    for w, m, r, t in rows:
+        lines.append(f"| {w} | {m} | {r} | {t} |")
+    ros = os.path.join(os.path.dirname(a.out), "ros_latency.md")
+    if os.path.exists(ros):
+        lines += ["", "## ROS (from scripts/bench_ros_latency, its own run: "
+                  f"{os.path.basename(ros)})", "", open(ros).read().strip()]
+    else:
+        lines += ["", "ROS control step vs hop floor: run scripts/bench_ros_latency "
+                  "(writes bench/results/ros_latency.md, included here when present)."]
+    text = "\n".join(lines) + "\n"
+    open(a.out, "w").write(text)
+    print(text)
+    if ns:
+        print(f"plot: {a.plot}")
+
+
+if __name__ == "__main__":
+    main()
