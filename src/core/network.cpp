@@ -1,7 +1,11 @@
 #include "fcmnet/core/network.h"
 
 #include <algorithm>
+#include <condition_variable>
 #include <cstring>
+#include <exception>
+#include <functional>
+#include <mutex>
 #include <stdexcept>
 #include <thread>
 
@@ -624,6 +628,97 @@ void Network<T>::commnetBackward(const T* params, Workspace<T>& ws, T* grad, int
 // BatchRunner
 // ------------------------------------------------------------------------------------------------
 
+namespace detail {
+
+/// `workers` threads started once; run(count, fn) calls fn(t) for t = 1..count-1 on worker t-1
+/// and fn(0) on the calling thread, waits for all of them and rethrows the first exception in
+/// chunk order. Chunk t always runs as fn(t), so results do not depend on which thread ran it.
+class WorkerPool {
+ public:
+  explicit WorkerPool(int workers) {
+    for (int w = 0; w < workers; ++w) threads_.emplace_back([this, w] { loop(w + 1); });
+  }
+  ~WorkerPool() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      stop_ = true;
+      ++generation_;
+    }
+    wake_.notify_all();
+    for (auto& th : threads_) th.join();
+  }
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
+
+  void run(int count, const std::function<void(int)>& fn) {
+    count = std::min(count, int(threads_.size()) + 1);
+    errors_.assign(size_t(std::max(count, 1)), nullptr);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      fn_ = &fn;
+      count_ = count;
+      pending_ = count - 1;
+      ++generation_;
+    }
+    if (count > 1) wake_.notify_all();
+    try {
+      fn(0);
+    } catch (...) {
+      errors_[0] = std::current_exception();
+    }
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      done_.wait(lock, [this] { return pending_ == 0; });
+      fn_ = nullptr;
+    }
+    for (auto& e : errors_)
+      if (e) std::rethrow_exception(e);
+  }
+
+ private:
+  void loop(int t) {
+    uint64_t seen = 0;
+    for (;;) {
+      const std::function<void(int)>* fn = nullptr;
+      {
+        std::unique_lock<std::mutex> lock(mu_);
+        wake_.wait(lock, [&] { return generation_ != seen; });
+        seen = generation_;
+        if (stop_) return;
+        if (t >= count_) continue;  // not needed this time (a smaller batch)
+        fn = fn_;
+      }
+      try {
+        (*fn)(t);
+      } catch (...) {
+        errors_[size_t(t)] = std::current_exception();
+      }
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (--pending_ == 0) done_.notify_one();
+      }
+    }
+  }
+
+  std::vector<std::thread> threads_;
+  std::mutex mu_;
+  std::condition_variable wake_, done_;
+  uint64_t generation_ = 0;
+  bool stop_ = false;
+  int count_ = 0, pending_ = 0;
+  const std::function<void(int)>* fn_ = nullptr;
+  std::vector<std::exception_ptr> errors_;
+};
+
+}  // namespace detail
+
+template <typename T>
+BatchRunner<T>::~BatchRunner() = default;
+template <typename T>
+BatchRunner<T>::BatchRunner(BatchRunner&&) = default;
+template <typename T>
+BatchRunner<T>& BatchRunner<T>::operator=(BatchRunner&&) = default;
+
 template <typename T>
 BatchRunner<T>::BatchRunner(const NetworkSpec& spec, int max_batch, int threads)
     : net_(spec), threads_(threads) {
@@ -636,6 +731,7 @@ BatchRunner<T>::BatchRunner(const NetworkSpec& spec, int max_batch, int threads)
     if (threads > 1) grads_.emplace_back(net_.layout().size(), T(0));
   }
   begin_.resize(threads + 1);
+  if (threads > 1) pool_ = std::make_unique<detail::WorkerPool>(threads - 1);
 }
 
 template <typename T>
@@ -666,24 +762,7 @@ void BatchRunner<T>::forward(const T* params, const ForwardArgs<T>& args) {
     chunk(0);
     return;
   }
-  std::vector<std::thread> pool;
-  std::exception_ptr err[64];
-  for (int t = 1; t < T_; ++t)
-    pool.emplace_back([&, t] {
-      try {
-        chunk(t);
-      } catch (...) {
-        err[t] = std::current_exception();
-      }
-    });
-  try {
-    chunk(0);
-  } catch (...) {
-    err[0] = std::current_exception();
-  }
-  for (auto& th : pool) th.join();
-  for (int t = 0; t < T_; ++t)
-    if (err[t]) std::rethrow_exception(err[t]);
+  pool_->run(T_, chunk);
 }
 
 template <typename T>
@@ -710,24 +789,7 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
     chunk(0);
     return;
   }
-  std::vector<std::thread> pool;
-  std::exception_ptr err[64];
-  for (int t = 1; t < T_; ++t)
-    pool.emplace_back([&, t] {
-      try {
-        chunk(t);
-      } catch (...) {
-        err[t] = std::current_exception();
-      }
-    });
-  try {
-    chunk(0);
-  } catch (...) {
-    err[0] = std::current_exception();
-  }
-  for (auto& th : pool) th.join();
-  for (int t = 0; t < T_; ++t)
-    if (err[t]) std::rethrow_exception(err[t]);
+  pool_->run(T_, chunk);
   const size_t P = net_.layout().size();
   for (int t = 0; t < T_; ++t) {
     const T* g = grads_[t].data();

@@ -197,13 +197,22 @@ class Network {
   std::vector<size_t> cd_[8];        // codec per channel: w1 b1 w2 b2 w3 b3 w4 b4
 };
 
+namespace detail {
+class WorkerPool;  // persistent worker threads of one BatchRunner (network.cpp)
+}
+
 /// A batched forward/backward split over a fixed number of threads: samples are cut into
 /// `threads` contiguous chunks; each chunk has its own workspace and gradient buffer; gradients are
-/// reduced in chunk order. Deterministic for a fixed thread count.
+/// reduced in chunk order. Deterministic for a fixed thread count. The `threads - 1` helper
+/// threads are started once, in the constructor, and wait for work between calls (starting
+/// threads on every call cost milliseconds per rollout step on a loaded machine).
 template <typename T>
 class BatchRunner {
  public:
   BatchRunner(const NetworkSpec& spec, int max_batch, int threads);
+  ~BatchRunner();
+  BatchRunner(BatchRunner&&);
+  BatchRunner& operator=(BatchRunner&&);
   int threads() const { return threads_; }
   const Network<T>& network() const { return net_; }
   void forward(const T* params, const ForwardArgs<T>& args);
@@ -216,6 +225,7 @@ class BatchRunner {
   std::vector<std::unique_ptr<Workspace<T>>> ws_;
   std::vector<std::vector<T>> grads_;
   std::vector<int> begin_;
+  std::unique_ptr<detail::WorkerPool> pool_;
 };
 
 extern template class Workspace<float>;
