@@ -8,6 +8,7 @@
   <arg name="skip" default="-1" doc="index of a robot to leave out (tests: a robot that never answers)"/>
   <arg name="weights" default=""/>
   <arg name="init_seed" default="-1"/>
+  <arg name="weights_topic" default=""/>
   <arg name="variant" default="fcmnet"/>
   <arg name="bits" default="0"/>
   <arg name="order" default=""/>
@@ -30,6 +31,7 @@
       <param name="robots" value="$(arg robots)"/>
       <param name="weights" value="$(arg weights)"/>
       <param name="init_seed" value="$(arg init_seed)"/>
+      <param name="weights_topic" value="$(arg weights_topic)"/>
       <param name="variant" value="$(arg variant)"/>
       <param name="bits" value="$(arg bits)"/>
       <param name="order" value="$(arg order)"/>
@@ -49,6 +51,7 @@
     <arg name="skip" value="$(arg skip)"/>
     <arg name="weights" value="$(arg weights)"/>
     <arg name="init_seed" value="$(arg init_seed)"/>
+    <arg name="weights_topic" value="$(arg weights_topic)"/>
     <arg name="variant" value="$(arg variant)"/>
     <arg name="bits" value="$(arg bits)"/>
     <arg name="order" value="$(arg order)"/>

@@ -9,6 +9,7 @@
   <arg name="init_seed" default="-1" doc="policy without weights: fresh weights from this seed (testing)"/>
   <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm"/>
   <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages)"/>
+  <arg name="weights_topic" default="" doc="policy: follow this fcmnet/Weights topic (true: fcmnet/weights, the trainer's); without weights and init_seed the robots wait for it"/>
   <arg name="order" default="" doc="policy: fixed | random (empty: as in the weights)"/>
   <arg name="loss" default="-1" doc="policy: message loss probability (negative: as in the weights)"/>
   <arg name="message_deadline_s" default="0.02" doc="policy: deadline per chain position [s]"/>
@@ -49,6 +50,7 @@
     <arg name="skip" value="$(arg skip)"/>
     <arg name="weights" value="$(arg weights)"/>
     <arg name="init_seed" value="$(arg init_seed)"/>
+    <arg name="weights_topic" value="$(arg weights_topic)"/>
     <arg name="variant" value="$(arg variant)"/>
     <arg name="bits" value="$(arg bits)"/>
     <arg name="order" value="$(arg order)"/>

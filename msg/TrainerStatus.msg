@@ -1,6 +1,6 @@
 # Training progress of trainer_node, latched on fcmnet/trainer_status: at start, after every update
 # and when training ends.
-std_msgs/Header header
+std_msgs/Header header   # stamp: wall-clock time of publication (also under /use_sim_time)
 uint8 STARTING=0
 uint8 RUNNING=1
 uint8 FINISHED=2   # run.total_steps reached (final checkpoint written)

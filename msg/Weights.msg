@@ -2,7 +2,7 @@
 # policy nodes (~weights_topic). `data` holds the bytes of a weight file (safetensors, see
 # include/fcmnet/core/weights_file.h: it carries the ModelConfig and its own CRC); `crc32` is the
 # CRC-32 (zlib) of `data`, checked before parsing.
-std_msgs/Header header
+std_msgs/Header header   # stamp: wall-clock time of publication (also under /use_sim_time)
 uint32 version     # 1 = the run's initial weights, k + 1 after update k (resumed runs keep counting)
 uint32 crc32
 uint8[] data

@@ -103,9 +103,12 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     ns_prefix_ = "/";
   if (ns_prefix_.empty() || ns_prefix_.back() != '/') ns_prefix_ += '/';
   if (!opt_.weights_topic.empty()) {
-    ros::NodeHandle team(ns_prefix_);
-    team.setCallbackQueue(&weights_queue_);
-    weights_sub_ = team.subscribe(opt_.weights_topic, 2, &PolicyNode::onWeights, this);
+    // Relative names resolve in the team's namespace (where the trainer's fcmnet/weights is).
+    const std::string topic =
+        opt_.weights_topic[0] == '/' ? opt_.weights_topic : ns_prefix_ + opt_.weights_topic;
+    ros::NodeHandle root("/");
+    root.setCallbackQueue(&weights_queue_);
+    weights_sub_ = root.subscribe(topic, 2, &PolicyNode::onWeights, this);
     weights_spinner_ = std::make_unique<ros::AsyncSpinner>(1, &weights_queue_);
     weights_spinner_->start();
   }

@@ -16,6 +16,11 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
+/// Stamps are wall-clock time: training runs on its own clock, also under /use_sim_time.
+ros::Time wallStamp() {
+  return ros::Time(ros::WallTime::now().toSec());
+}
+
 /// The trainer's progress lines into rosout: one ROS_INFO per line ("warning: ..." as ROS_WARN).
 class RosLineBuf : public std::streambuf {
  protected:
@@ -162,7 +167,7 @@ void TrainerNode::publishWeights() {
   auto msg = boost::make_shared<fcmnet::Weights>();
   const uint32_t version = static_cast<uint32_t>(trainer_->updates() + 1);
   fillWeightsMessage(version, trainerWeightsBytes(*trainer_), *msg);
-  msg->header.stamp = ros::Time::now();
+  msg->header.stamp = wallStamp();
   {
     std::lock_guard<std::mutex> lock(mutex_);
     version_ = version;
@@ -173,7 +178,7 @@ void TrainerNode::publishWeights() {
 
 void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
   auto s = boost::make_shared<fcmnet::TrainerStatus>();
-  s->header.stamp = ros::Time::now();
+  s->header.stamp = wallStamp();
   s->state = state;
   s->message = message;
   const bool any = trainer_->updates() > 0;

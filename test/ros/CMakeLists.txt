@@ -16,3 +16,8 @@ foreach(t policy_n2_fixed policy_n2_random policy_n3_fixed policy_n3_random poli
           policy_drop_robot policy_loss_injected policy_binarized policy_kill_robot)
   add_rostest(${t}.test DEPENDENCIES test_policy_team)
 endforeach()
+
+# trainer_node (embedded) and policy nodes following its weights topic.
+add_rostest_gtest(test_trainer_node trainer_team.test test_trainer_node.cpp)
+target_compile_options(test_trainer_node PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_trainer_node fcmnet_bridge ${catkin_LIBRARIES})

@@ -1,0 +1,326 @@
+// rostest node for trainer_node (embedded mode) with a team of policy nodes following its weights.
+//
+// - The trainer publishes weights versions 1, 2, ... (strictly increasing, CRC valid) and finishes
+//   with version updates + 1; its status reports the run.
+// - Every robot reports, step by step, a non-decreasing weights version, saw several versions, and
+//   ends on the newest; its actions carry the same version as its step reports.
+// - The node's final weights are byte-for-byte those of an in-process fcmnet::train::Trainer run
+//   with the same options (what `fcmnet train` runs), and its run directory holds them too.
+// - Malformed weights published on the same topic (bad CRC, truncated, another model) are rejected
+//   and counted by every robot, which keeps its version and keeps acting.
+//
+// Private parameters: ~config, ~set (the trainer's), ~run_dir (the trainer's), ~robots,
+// ~timeout_s (bound on every wait, wall time).
+#include <gtest/gtest.h>
+#include <ros/ros.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+#include <sstream>
+
+#include "fcmnet/Action.h"
+#include "fcmnet/PolicyStep.h"
+#include "fcmnet/TrainerStatus.h"
+#include "fcmnet/Weights.h"
+#include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/bridge/trainer_node.h"
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/weights_file.h"
+
+namespace {
+
+template <typename Pred>
+bool waitFor(Pred pred, double timeout_s) {
+  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(timeout_s);
+  while (ros::ok() && ros::WallTime::now() < until) {
+    if (pred()) return true;
+    ros::WallDuration(0.01).sleep();
+  }
+  return pred();
+}
+
+using StepId = std::pair<uint64_t, uint32_t>;
+
+struct Recorder {
+  explicit Recorder(ros::NodeHandle nh) {
+    ros::NodeHandle p("~");
+    fcmnet::bridge::ParamReader params(p);
+    config = params.requiredStr("config");
+    sets = params.strList("set");
+    run_dir = params.requiredStr("run_dir");
+    robots = static_cast<int>(params.integer("robots", 2, 2, 16));
+    timeout_s = params.real("timeout_s", 60.0, 1.0, 600.0);
+    params.finish();
+    subs.push_back(nh.subscribe("fcmnet/trainer_status", 10, &Recorder::onStatus, this));
+    last_step.resize(robots);
+    versions.resize(robots);
+    action_versions.resize(robots);
+    for (int i = 0; i < robots; ++i) {
+      const std::string ns = "robot_" + std::to_string(i);
+      boost::function<void(const fcmnet::PolicyStep::ConstPtr&)> scb =
+          [this, i](const fcmnet::PolicyStep::ConstPtr& m) { onStep(i, m); };
+      boost::function<void(const fcmnet::Action::ConstPtr&)> acb =
+          [this, i](const fcmnet::Action::ConstPtr& m) {
+            std::lock_guard<std::mutex> lock(mutex);
+            action_versions[i][{m->episode, m->step}] = m->weights_version;
+          };
+      subs.push_back(nh.subscribe<fcmnet::PolicyStep>(ns + "/fcmnet/step", 1000, scb));
+      subs.push_back(nh.subscribe<fcmnet::Action>(ns + "/action", 1000, acb));
+    }
+  }
+
+  /// The trainer starts updating once this test is its third weights subscriber (after the two
+  /// robots): subscribe once the team is stepping, so that the robots see the versions change.
+  void subscribeWeightsWhenTheTeamSteps(ros::NodeHandle nh) {
+    waitFor(
+        [&] {
+          std::lock_guard<std::mutex> lock(mutex);
+          for (const auto& s : last_step)
+            if (!s) return false;
+          return true;
+        },
+        timeout_s);
+    subs.push_back(nh.subscribe("fcmnet/weights", 10, &Recorder::onWeights, this));
+  }
+
+  void onWeights(const ros::MessageEvent<const fcmnet::Weights>& ev) {
+    std::lock_guard<std::mutex> lock(mutex);
+    if (ev.getPublisherName() != "/trainer") return;  // the bad ones this test publishes
+    weights.push_back(ev.getConstMessage());
+    latency_s.push_back(ros::WallTime::now().toSec() - ev.getConstMessage()->header.stamp.toSec());
+  }
+  void onStatus(const fcmnet::TrainerStatus::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex);
+    status = m;
+  }
+  void onStep(int i, const fcmnet::PolicyStep::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex);
+    last_step[i] = m;
+    versions[i].emplace_back(StepId{m->episode, m->step}, m->weights_version);
+  }
+
+  std::string config, run_dir;
+  std::vector<std::string> sets;
+  int robots = 2;
+  double timeout_s = 60;
+
+  std::mutex mutex;
+  std::vector<fcmnet::Weights::ConstPtr> weights;  // from the trainer, in arrival order
+  std::vector<double> latency_s;                   // publication -> arrival here [s]
+  fcmnet::TrainerStatus::ConstPtr status;
+  std::vector<fcmnet::PolicyStep::ConstPtr> last_step;
+  std::vector<std::vector<std::pair<StepId, uint32_t>>> versions;  // [robot]: per step, in order
+  std::vector<std::map<StepId, uint32_t>> action_versions;
+  std::vector<ros::Subscriber> subs;
+};
+
+Recorder* g_rec = nullptr;
+
+bool finished(Recorder& r) {
+  std::lock_guard<std::mutex> lock(r.mutex);
+  return r.status && r.status->state == fcmnet::TrainerStatus::FINISHED;
+}
+
+TEST(TrainerNode, VersionsIncreaseAndTheTeamFollows) {
+  Recorder& r = *g_rec;
+  ASSERT_TRUE(waitFor([&] { return finished(r); }, r.timeout_s)) << "the trainer did not finish";
+  fcmnet::TrainerStatus st;
+  {
+    std::lock_guard<std::mutex> lock(r.mutex);
+    st = *r.status;
+  }
+  EXPECT_EQ(st.env_steps, st.total_steps);
+  EXPECT_GT(st.updates, 2u);
+  const uint32_t final_version = static_cast<uint32_t>(st.updates + 1);
+  EXPECT_EQ(st.weights_version, final_version);
+  EXPECT_GT(st.steps_per_s, 0.0);
+  EXPECT_TRUE(std::isfinite(st.eval_episode_length));
+  EXPECT_EQ(st.eta_s, 0.0);
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex);
+        return !r.weights.empty() && r.weights.back()->version == final_version;
+      },
+      r.timeout_s));
+  {
+    std::lock_guard<std::mutex> lock(r.mutex);
+    EXPECT_EQ(r.weights.front()->version, 1u) << "the initial weights were not published first";
+    for (size_t k = 1; k < r.weights.size(); ++k)
+      EXPECT_GT(r.weights[k]->version, r.weights[k - 1]->version);
+    for (const auto& w : r.weights)
+      EXPECT_NO_THROW(fcmnet::bridge::weightsFromMessage(*w)) << "version " << w->version;
+    EXPECT_GE(r.weights.size(), 3u) << "the test saw too few versions";
+    EXPECT_EQ(r.weights.back()->data.size(), st.weights_bytes);
+    std::vector<double> l(r.latency_s.begin() + 1, r.latency_s.end());  // [0]: latched, old
+    std::sort(l.begin(), l.end());
+    if (!l.empty())
+      std::printf(
+          "weights: %zu versions of %u bytes, publish -> receive median %.1f ms, max %.1f ms\n",
+          r.weights.size(), st.weights_bytes, 1e3 * l[l.size() / 2], 1e3 * l.back());
+  }
+  // Every robot ends on the final version.
+  const bool all_final = waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex);
+        for (const auto& s : r.last_step)
+          if (!s || s->weights_version != final_version) return false;
+        return true;
+      },
+      r.timeout_s);
+  std::lock_guard<std::mutex> lock(r.mutex);
+  ASSERT_TRUE(all_final) << "not every robot switched to version " << final_version;
+  std::set<uint32_t> published;
+  for (const auto& w : r.weights) published.insert(w->version);
+  for (int i = 0; i < r.robots; ++i) {
+    const auto& v = r.versions[i];
+    std::set<uint32_t> seen;
+    for (size_t k = 0; k < v.size(); ++k) {
+      seen.insert(v[k].second);
+      if (k > 0) {
+        EXPECT_GE(v[k].second, v[k - 1].second) << "robot " << i << " went back";
+      }
+      EXPECT_TRUE(published.count(v[k].second))
+          << "robot " << i << " ran unknown version " << v[k].second;
+      const auto a = r.action_versions[i].find(v[k].first);
+      if (a != r.action_versions[i].end()) {
+        EXPECT_EQ(a->second, v[k].second) << "robot " << i << ": action and step report differ";
+      }
+    }
+    EXPECT_GE(seen.size(), 2u) << "robot " << i << " ran only one version";
+    EXPECT_EQ(r.last_step[i]->weights_rejected, 0u);
+    EXPECT_GE(r.last_step[i]->weights_switches, seen.size() - 1);
+    std::printf("robot %d: %zu steps, %zu versions (%u..%u), %lu switches\n", i, v.size(),
+                seen.size(), *seen.begin(), *seen.rbegin(),
+                static_cast<unsigned long>(r.last_step[i]->weights_switches));
+  }
+}
+
+TEST(TrainerNode, SameWeightsAsAnInProcessTrainer) {
+  Recorder& r = *g_rec;
+  ASSERT_TRUE(waitFor([&] { return finished(r); }, r.timeout_s));
+  std::string node_bytes;
+  {
+    std::lock_guard<std::mutex> lock(r.mutex);
+    ASSERT_FALSE(r.weights.empty());
+    node_bytes.assign(r.weights.back()->data.begin(), r.weights.back()->data.end());
+  }
+  const std::string dir =
+      ::testing::TempDir() + "fcmnet_trainer_node_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  fcmnet::train::Trainer tr(fcmnet::train::loadTrainOptions(r.config, r.sets), dir, false);
+  tr.run();
+  const std::string mine = fcmnet::bridge::trainerWeightsBytes(tr);
+  ASSERT_EQ(mine.size(), node_bytes.size());
+  if (mine != node_bytes) {
+    const auto a = fcmnet::loadWeightsFromBytes(mine), b = fcmnet::loadWeightsFromBytes(node_bytes);
+    size_t diff = 0;
+    double max_abs = 0;
+    for (size_t k = 0; k < a.actor.size(); ++k)
+      if (a.actor.data()[k] != b.actor.data()[k]) {
+        ++diff;
+        max_abs = std::max(max_abs, double(std::fabs(a.actor.data()[k] - b.actor.data()[k])));
+      }
+    ADD_FAILURE() << "the node's weights differ from the in-process trainer's: " << diff
+                  << " actor parameters, max |diff| " << max_abs;
+  }
+  // The node's run directory: its weights file holds the same weights, checkpoints exist.
+  std::ifstream f(r.run_dir + "/weights.safetensors", std::ios::binary);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  EXPECT_EQ(ss.str(), node_bytes) << r.run_dir << "/weights.safetensors";
+  EXPECT_TRUE(std::filesystem::exists(r.run_dir + "/metrics.csv"));
+  EXPECT_FALSE(std::filesystem::is_empty(r.run_dir + "/checkpoints"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST(TrainerNode, RobotsRejectMalformedWeights) {
+  Recorder& r = *g_rec;
+  ASSERT_TRUE(waitFor([&] { return finished(r); }, r.timeout_s));
+  fcmnet::Weights good;
+  uint32_t before_version = 0;
+  uint64_t before_steps = 0;
+  {
+    std::lock_guard<std::mutex> lock(r.mutex);
+    ASSERT_FALSE(r.weights.empty());
+    good = *r.weights.back();
+    ASSERT_TRUE(r.last_step[0] != nullptr);
+    before_version = r.last_step[0]->weights_version;
+    before_steps = r.last_step[0]->steps;
+  }
+  ros::NodeHandle nh;
+  ros::Publisher pub = nh.advertise<fcmnet::Weights>("fcmnet/weights", 10);
+  ASSERT_TRUE(waitFor([&] { return int(pub.getNumSubscribers()) >= r.robots; }, r.timeout_s));
+  ros::WallDuration(0.5).sleep();  // every robot connected
+
+  std::vector<fcmnet::Weights> bad;
+  fcmnet::Weights m = good;  // 1: the CRC does not match
+  m.version = good.version + 10;
+  m.crc32 ^= 1u;
+  bad.push_back(m);
+  m = good;  // 2: truncated (with a matching CRC)
+  m.version = good.version + 11;
+  m.data.resize(m.data.size() / 2);
+  fcmnet::bridge::fillWeightsMessage(m.version, std::string(m.data.begin(), m.data.end()), m);
+  bad.push_back(m);
+  {  // 3: a valid weight file for another model (hidden 32)
+    fcmnet::ModelConfig c =
+        fcmnet::loadWeightsFromBytes(std::string(good.data.begin(), good.data.end())).config;
+    c.hidden = 32;
+    fcmnet::Parameters<float> a(fcmnet::actorSpec(c).layout()), cr(fcmnet::criticSpec(c).layout());
+    fcmnet::initParameters(fcmnet::actorSpec(c), a, 1);
+    fcmnet::initParameters(fcmnet::criticSpec(c), cr, 2);
+    fcmnet::bridge::fillWeightsMessage(good.version + 12, fcmnet::saveWeightsToBytes(c, a, cr), m);
+    bad.push_back(m);
+    c.hidden = 64;  // 4: for 3 robots
+    c.num_agents = 3;
+    fcmnet::Parameters<float> a3(fcmnet::actorSpec(c).layout()), c3(fcmnet::criticSpec(c).layout());
+    fcmnet::bridge::fillWeightsMessage(good.version + 13, fcmnet::saveWeightsToBytes(c, a3, c3), m);
+    bad.push_back(m);
+  }
+  for (const auto& b : bad) {
+    pub.publish(b);
+    ros::WallDuration(0.05).sleep();
+  }
+  const bool rejected = waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex);
+        for (const auto& s : r.last_step)
+          if (!s || s->weights_rejected < bad.size() || s->steps < before_steps + 20) return false;
+        return true;
+      },
+      r.timeout_s);
+  std::lock_guard<std::mutex> lock(r.mutex);
+  for (int i = 0; i < r.robots; ++i) {
+    EXPECT_EQ(r.last_step[i]->weights_rejected, bad.size()) << "robot " << i;
+    EXPECT_EQ(r.last_step[i]->weights_version, before_version) << "robot " << i;
+  }
+  ASSERT_TRUE(rejected) << "the robots did not reject every malformed message, or stopped acting";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_trainer_node");
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  int rc = 0;
+  {
+    ros::NodeHandle nh;
+    Recorder rec(nh);
+    rec.subscribeWeightsWhenTheTeamSteps(nh);
+    g_rec = &rec;
+    rc = RUN_ALL_TESTS();
+    spinner.stop();
+    g_rec = nullptr;
+  }
+  ros::shutdown();
+  return rc;
+}
