@@ -90,10 +90,10 @@ def main():
                      med(g, "{:.1f}") + " GFLOP/s", med(e), ">= 0.90" if t == 2 else "-"))
     for t, tt in ((1, t1), (2, t2)):
         ours = col(lambda m, x, y: get(m, f"update_{t}t_s"))
-        theirs = [get(d, "torch_update_s") for d in tt]
+        theirs = [get(d, "torch_update_best_s") for d in tt]  # best of runs, as bench_model
         rr = [ratio(o, p) for o, p in zip(ours, theirs)]
         rows.append((f"fwd+bwd+Adam of one minibatch, {t} thread{'s' if t > 1 else ''}: "
-                     "ours / PyTorch",
+                     "ours / PyTorch (best of the runs in each round)",
                      f"ours {med([v * 1e3 if v else None for v in ours], '{:.0f}')} ms, "
                      f"PyTorch {med([v * 1e3 if v else None for v in theirs], '{:.0f}')} ms",
                      med(rr), "< 1"))
@@ -138,7 +138,7 @@ def main():
         rows.append(("rollout inference per step, 16 arenas (actor + critic + sampling)",
                      f"{infer / (T * len(recs)) * 1e3:.3f} ms", "-", "well under 1 ms"))
         if "reference" in os.path.basename(a.train_config):
-            tt2 = [get(d, "torch_update_s") for d in t2]
+            tt2 = [get(d, "torch_update_best_s") for d in t2]
             tt2 = [v for v in tt2 if v]
             if tt2:
                 p = 64 * statistics.median(tt2)
