@@ -119,9 +119,13 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   } else {
     std::unique_lock<std::mutex> lock(mutex_);
     ROS_INFO("policy %d: waiting for weights on %s", opt_.index, weights_sub_.getTopic().c_str());
-    if (!cv_.wait_for(lock, std::chrono::duration<double>(opt_.wait_for_weights_s),
-                      [this] { return model_ != nullptr || !ros::ok(); }) ||
-        !model_)
+    // In slices, so that a shutdown (Ctrl-C) while waiting ends the node at once.
+    const Clock::time_point until =
+        Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                           std::chrono::duration<double>(opt_.wait_for_weights_s));
+    while (!model_ && ros::ok() && Clock::now() < until)
+      cv_.wait_for(lock, std::chrono::milliseconds(100));
+    if (!model_)
       throw std::runtime_error("no valid weights on " + weights_sub_.getTopic() + " within " +
                                std::to_string(opt_.wait_for_weights_s) +
                                " s (~wait_for_weights_s)");
