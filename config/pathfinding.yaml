@@ -1,11 +1,22 @@
-# Our default recipe: a faster starting point than the reference (to be tuned by measurement):
-# shorter rollouts, fewer epochs, a higher decaying learning rate and value normalisation, as in
-# the PyTorch peer run of DESIGN §4. Keys: include/fcmnet/train/train_options.h.
+# Our default recipe (n = 5, fixed order), chosen by measurement: docs/training.md has the table.
+# Changes against the reference (config/reference.yaml), each measured in 10-12 minute runs on the
+# shared 2-core machine (1 thread each, load 4-12):
+#  - rollout 16 x 256 steps, 2 epochs x 4 minibatches, lr 1e-3 decaying, value normalisation:
+#    ~2x the env steps/s of 4 epochs (430 vs 230 steps/s in the same window) at about the same
+#    mean squared distance per wall-clock second (less per env step).
+#  - success-radius curriculum (0.5 m -> 0.1 m, x0.8 when half of 64 training episodes succeed):
+#    the only lever that produced finished episodes at all in these runs.
+#  - bootstrap_timeouts + critic_time_input: with the curriculum, the radius shrank about twice as
+#    fast per env step (0.163 m at 365k steps vs 0.204 m without).
+#  - train_order: random (chains permuted in training, evaluated and deployed fixed): lower mean
+#    squared distance per env step without the curriculum (0.186 vs 0.249 at 250k steps).
+# Keys: include/fcmnet/train/train_options.h.
 model:
   variant: fcmnet
   num_agents: 5
   hidden: 64
   order: fixed
+  train_order: random
   loss_prob: 0.0
   bits: 0
   commnet_rounds: 1
@@ -18,7 +29,7 @@ arena:
 ppo:
   num_arenas: 16
   rollout_steps: 256
-  epochs: 4
+  epochs: 2
   minibatches: 4
   actor_lr: 1.0e-3
   critic_lr: 1.0e-3
@@ -36,17 +47,21 @@ ppo:
   normalize_advantages: true
   value_normalization: true
   reward_scale: 1.0
-  bootstrap_timeouts: false
-  critic_time_input: false
+  bootstrap_timeouts: true
+  critic_time_input: true
 curriculum:
-  enabled: false
+  enabled: true
+  start_radius_m: 0.5
+  shrink_factor: 0.8
+  success_threshold: 0.5
+  window_episodes: 64
 run:
   seed: 1
   threads: 2
-  total_steps: 2e7
+  total_steps: 1e7
   eval_interval_steps: 100000
   eval_episodes: 16
-  checkpoint_every_updates: 20
+  checkpoint_every_updates: 10
   keep_checkpoints: 3
   plot_every_updates: 10
   max_nonfinite_updates: 5

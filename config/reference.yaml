@@ -6,6 +6,7 @@ model:
   num_agents: 5
   hidden: 64
   order: fixed
+  train_order: same
   loss_prob: 0.0
   bits: 0
   commnet_rounds: 1

@@ -101,6 +101,10 @@ const std::vector<Field>& fields() {
     f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 1024, "LSTM size H"));
     f.push_back(choiceField("model.order", FCMNET_GET(model, order), {"fixed", "random"},
                             "channel order: fixed (ref) or a random permutation per step"));
+    f.push_back(choiceField("model.train_order", FCMNET_GET(model, train_order),
+                            {"same", "random"},
+                            "channel order while training only: same (= model.order) or random; "
+                            "evaluation and weights keep model.order"));
     f.push_back(realField("model.loss_prob", FCMNET_GET(model, loss_prob), 0.0, 0.999,
                           "probability that an actor message is dropped"));
     f.push_back(intField("model.bits", FCMNET_GET(model, bits), 0, 64,
@@ -380,6 +384,9 @@ void validate(const TrainOptions& o) {
                       ": binarized messages need model.variant = fcmnet, not " + o.model.variant);
   if (o.model.order == "random" && o.model.variant != "fcmnet")
     throw ConfigError("model.order = random: needs model.variant = fcmnet, not " + o.model.variant);
+  if (o.model.train_order == "random" && o.model.variant != "fcmnet")
+    throw ConfigError("model.train_order = random: needs model.variant = fcmnet, not " +
+                      o.model.variant);
 }
 
 TrainOptions parseTrainOptions(const std::string& yaml_text, const std::string& source,

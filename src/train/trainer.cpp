@@ -168,7 +168,8 @@ std::vector<std::string> metricsColumns() {
           "update_seconds",
           "collect_seconds",
           "learn_seconds",
-          "eval_seconds"};
+          "eval_seconds",
+          "arena_seconds"};
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
@@ -198,7 +199,8 @@ std::vector<double> metricsRow(const UpdateStats& s) {
           s.update_seconds,
           s.collect_seconds,
           s.learn_seconds,
-          s.eval_seconds};
+          s.eval_seconds,
+          s.arena_seconds};
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -215,6 +217,11 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
   cfg_ = modelConfigFrom(opts_);
   actor_spec_ = actorSpec(cfg_);
   critic_spec_ = criticSpec(cfg_);
+  if (opts_.model.train_order == "random") {
+    // Training sees permuted chains (same layout); evaluate() and the weights keep cfg_.order.
+    actor_spec_.random_order = true;
+    critic_spec_.random_order = true;
+  }
   n_ = cfg_.num_agents;
   E_ = opts_.ppo.num_arenas;
   T_ = opts_.ppo.rollout_steps;
@@ -414,7 +421,9 @@ void Trainer::collect(UpdateStats& st) {
         lp[r] = logProb(z, A_, a);
       }
 
+    const double ta = now();
     vec_->step(actions_.data());
+    st.arena_seconds += now() - ta;
 
     const float* rw = vec_->rewards();
     float* rs = storage_.rewardsAt(t);

@@ -98,6 +98,7 @@ TEST(Trainer, FreshSamplesHaveRatioOne) {
   for (const auto& extra : std::vector<std::vector<std::string>>{
            {},
            {"model.order=random", "model.loss_prob=0.3", "model.bits=6"},
+           {"model.train_order=random"},
            {"model.variant=nocomm"},
            {"model.variant=commnet"}}) {
     const std::string dir = tempDir("ratio");
@@ -109,6 +110,25 @@ TEST(Trainer, FreshSamplesHaveRatioOne) {
     EXPECT_LT(tr.lastStats().first_ratio_deviation, 1e-4) << ::testing::PrintToString(extra);
     std::filesystem::remove_all(dir);
   }
+}
+
+TEST(Trainer, TrainOrderRandomTrainsPermutedButKeepsTheFixedModel) {
+  const std::string a = tempDir("tord_a"), b = tempDir("tord_b");
+  Trainer ta(tiny({"run.total_steps=128"}), a, false);
+  Trainer tb(tiny({"run.total_steps=128", "model.train_order=random"}), b, false);
+  ta.run();
+  tb.run();
+  // Same initial weights and seed; only the chains seen in training differ.
+  bool differ = false;
+  for (size_t i = 0; i < ta.actorParams().size(); ++i)
+    differ |= ta.actorParams().data()[i] != tb.actorParams().data()[i];
+  EXPECT_TRUE(differ);
+  const fcmnet::WeightsFile w = fcmnet::loadWeights(b + "/weights.safetensors");
+  EXPECT_EQ(w.config.order, "fixed");
+  EXPECT_FALSE(w.config.randomOrder());
+  EXPECT_THROW(tiny({"model.train_order=random", "model.variant=nocomm"}),
+               fcmnet::train::ConfigError);
+  for (const auto& d : {a, b}) std::filesystem::remove_all(d);
 }
 
 TEST(Trainer, DeterministicForASeed) {

@@ -31,6 +31,10 @@ struct ModelSection {
   int num_agents = 5;              ///< robots per team, n (2..16)
   int hidden = 64;                 ///< LSTM size H of every channel and self-memory cell
   std::string order = "fixed";     ///< channel order: fixed (ref, §2) | random (per step)
+  /// *(ours)* Channel order while training only (rollouts and updates): `same` (= order) or
+  /// `random` (a permutation per step, as order = random). Evaluation, the weight file and the
+  /// deployed robots keep `order`, so a fixed-order model can be trained on permuted chains.
+  std::string train_order = "same";
   double loss_prob = 0.0;          ///< probability that an actor message is dropped [0, 1)
   int bits = 0;                    ///< 0: real-valued messages; >0: binarized, that many bits (20)
   int commnet_rounds = 1;          ///< commnet only: communication rounds per step

@@ -89,6 +89,7 @@ struct UpdateStats {
   double collect_seconds = 0;  ///< rollout collection (acting + arenas)
   double learn_seconds = 0;    ///< GAE + PPO epochs
   double eval_seconds = 0;     ///< greedy evaluation (0 when none ran)
+  double arena_seconds = 0;    ///< part of collect_seconds spent stepping the arenas (physics)
 };
 
 /// The metrics.csv columns, in UpdateStats order.
