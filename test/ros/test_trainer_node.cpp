@@ -20,11 +20,13 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <set>
 #include <sstream>
 
 #include "fcmnet/Action.h"
+#include "fcmnet/Observation.h"
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/TrainerStatus.h"
 #include "fcmnet/Weights.h"
@@ -32,6 +34,7 @@
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/bridge/trainer_node.h"
 #include "fcmnet/core/init.h"
+#include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/weights_file.h"
 
 namespace {
@@ -56,6 +59,7 @@ struct Recorder {
     sets = params.strList("set");
     run_dir = params.requiredStr("run_dir");
     robots = static_cast<int>(params.integer("robots", 2, 2, 16));
+    seed = static_cast<uint64_t>(params.integer("seed", 0, 0, INT32_MAX));
     timeout_s = params.real("timeout_s", 60.0, 1.0, 600.0);
     params.finish();
     subs.push_back(nh.subscribe("fcmnet/trainer_status", 10, &Recorder::onStatus, this));
@@ -71,7 +75,16 @@ struct Recorder {
             std::lock_guard<std::mutex> lock(mutex);
             action_versions[i][{m->episode, m->step}] = m->weights_version;
           };
+      boost::function<void(const fcmnet::Observation::ConstPtr&)> ocb =
+          [this, i](const fcmnet::Observation::ConstPtr& m) {
+            std::lock_guard<std::mutex> lock(mutex);
+            if (m->step != 0) return;
+            auto& v = first_obs[{m->episode, m->step}];
+            v.resize(this->robots);
+            v[i] = m;
+          };
       subs.push_back(nh.subscribe<fcmnet::PolicyStep>(ns + "/fcmnet/step", 1000, scb));
+      subs.push_back(nh.subscribe<fcmnet::Observation>(ns + "/observation", 1000, ocb));
       subs.push_back(nh.subscribe<fcmnet::Action>(ns + "/action", 1000, acb));
     }
   }
@@ -104,11 +117,17 @@ struct Recorder {
     std::lock_guard<std::mutex> lock(mutex);
     last_step[i] = m;
     versions[i].emplace_back(StepId{m->episode, m->step}, m->weights_version);
+    if (m->step == 0) {
+      auto& v = first_steps[{m->episode, m->step}];
+      v.resize(robots);
+      v[i] = m;
+    }
   }
 
   std::string config, run_dir;
   std::vector<std::string> sets;
   int robots = 2;
+  uint64_t seed = 0;  // the team's step-key seed
   double timeout_s = 60;
 
   std::mutex mutex;
@@ -118,6 +137,9 @@ struct Recorder {
   std::vector<fcmnet::PolicyStep::ConstPtr> last_step;
   std::vector<std::vector<std::pair<StepId, uint32_t>>> versions;  // [robot]: per step, in order
   std::vector<std::map<StepId, uint32_t>> action_versions;
+  // Episode starts (zero self-memory): every robot's observation and step report.
+  std::map<StepId, std::vector<fcmnet::Observation::ConstPtr>> first_obs;
+  std::map<StepId, std::vector<fcmnet::PolicyStep::ConstPtr>> first_steps;
   std::vector<ros::Subscriber> subs;
 };
 
@@ -200,6 +222,55 @@ TEST(TrainerNode, VersionsIncreaseAndTheTeamFollows) {
                 seen.size(), *seen.begin(), *seen.rbegin(),
                 static_cast<unsigned long>(r.last_step[i]->weights_switches));
   }
+  // The version a robot reports is the one that computed its step: at episode starts (zero
+  // self-memory) where the whole team ran one version, the centralized forward of that version
+  // gives the reported logits.
+  std::map<uint32_t, std::unique_ptr<fcmnet::ActorModel>> models;
+  for (const auto& w : r.weights)
+    models[w->version] =
+        std::make_unique<fcmnet::ActorModel>(fcmnet::bridge::weightsFromMessage(*w).config,
+                                             fcmnet::bridge::weightsFromMessage(*w).actor);
+  int compared = 0;
+  double max_rel_err = 0;
+  std::set<uint32_t> versions_compared;
+  for (const auto& [id, steps] : r.first_steps) {
+    const auto o = r.first_obs.find(id);
+    if (o == r.first_obs.end()) continue;
+    bool complete = static_cast<int>(steps.size()) == r.robots;
+    for (int i = 0; complete && i < r.robots; ++i)
+      complete = steps[i] && o->second[i] && steps[i]->weights_version == steps[0]->weights_version;
+    if (!complete || !models.count(steps[0]->weights_version)) continue;
+    bool all_received = true;
+    for (const auto& st : steps)
+      for (uint8_t x : st->status)
+        all_received =
+            all_received && (x == fcmnet::PolicyStep::FIRST || x == fcmnet::PolicyStep::RECEIVED);
+    if (!all_received) continue;
+    const fcmnet::ActorModel& model = *models[steps[0]->weights_version];
+    const int od = model.config().obsDim(), A = model.config().num_actions;
+    std::vector<float> obs(size_t(r.robots) * od), logits(size_t(r.robots) * A);
+    for (int i = 0; i < r.robots; ++i)
+      std::copy(o->second[i]->data.begin(), o->second[i]->data.end(), obs.begin() + size_t(i) * od);
+    fcmnet::TeamForward team(model);
+    team.run(obs.data(), nullptr, nullptr, fcmnet::StepKey{r.seed, id.first, id.second}, false,
+             false, logits.data());
+    for (int i = 0; i < r.robots; ++i) {
+      ASSERT_EQ(steps[i]->logits.size(), size_t(A));
+      for (int a = 0; a < A; ++a) {
+        const double want = logits[size_t(i) * A + a];
+        max_rel_err = std::max(
+            max_rel_err, std::fabs(steps[i]->logits[a] - want) / std::max(1.0, std::fabs(want)));
+      }
+    }
+    ++compared;
+    versions_compared.insert(steps[0]->weights_version);
+  }
+  std::printf(
+      "episode starts compared with their version's centralized forward: %d (%zu versions), "
+      "max relative logit error %.3g\n",
+      compared, versions_compared.size(), max_rel_err);
+  EXPECT_GE(versions_compared.size(), 2u) << "too few episode starts to compare";
+  EXPECT_LE(max_rel_err, 1e-5) << "a robot's logits are not those of the version it reports";
 }
 
 TEST(TrainerNode, SameWeightsAsAnInProcessTrainer) {
