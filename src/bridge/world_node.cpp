@@ -31,7 +31,8 @@ WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
   o.wait_for_robots_s = p.real("wait_for_robots_s", 10.0, 0.0, 600.0);
   o.max_episodes = p.integer("max_episodes", 0, 0, INT32_MAX);
   o.world_frame = p.str("world_frame", "world");
-  if (o.world_frame.empty()) throw std::invalid_argument("parameter ~world_frame must not be empty");
+  if (o.world_frame.empty())
+    throw std::invalid_argument("parameter ~world_frame must not be empty");
   o.publish_markers = p.boolean("publish_markers", true);
   o.marker_rate_hz = p.real("marker_rate_hz", 30.0, 0.0, 10000.0);
   p.finish();
@@ -40,7 +41,9 @@ WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
 }
 
 namespace {
-std::string robotNs(int i) { return "robot_" + std::to_string(i); }
+std::string robotNs(int i) {
+  return "robot_" + std::to_string(i);
+}
 }  // namespace
 
 WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
@@ -66,7 +69,7 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
     boost::function<void(const ros::MessageEvent<const fcmnet::Action>&)> cb =
         [this, i](const ros::MessageEvent<const fcmnet::Action>& ev) { onAction(i, ev); };
     action_sub_.push_back(rnh.subscribe<fcmnet::Action>("action", 10, cb, ros::VoidConstPtr(),
-                                                         ros::TransportHints().tcpNoDelay()));
+                                                        ros::TransportHints().tcpNoDelay()));
     // Policy nodes report which messages flowed into their cells: drawn as links in rviz.
     boost::function<void(const fcmnet::PolicyStep::ConstPtr&)> scb =
         [this, i](const fcmnet::PolicyStep::ConstPtr& m) { onPolicyStep(i, m); };
@@ -86,11 +89,12 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
     std::lock_guard<std::mutex> lock(mutex_);
     if (a.robot != robot || a.action > 4 || a.episode != wait_episode_ || a.step != wait_step_) {
       ++rejected_[robot];
-      ROS_WARN_THROTTLE(5.0,
-                        "world: dropped action on robot_%d/action (robot %u, action %u, episode %lu "
-                        "step %u; waiting for episode %lu step %u)",
-                        robot, a.robot, a.action, static_cast<unsigned long>(a.episode), a.step,
-                        static_cast<unsigned long>(wait_episode_), wait_step_);
+      ROS_WARN_THROTTLE(
+          5.0,
+          "world: dropped action on robot_%d/action (robot %u, action %u, episode %lu "
+          "step %u; waiting for episode %lu step %u)",
+          robot, a.robot, a.action, static_cast<unsigned long>(a.episode), a.step,
+          static_cast<unsigned long>(wait_episode_), wait_step_);
       return;
     }
     if (actions_[robot] < 0) ++received_;
@@ -181,7 +185,8 @@ void WorldNode::publishStep() {
     fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
     obs_pub_[i].publish(obs);
     state_pub_[i].publish(st);
-    tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/base_link", arena_.position(i), stamp));
+    tfs.push_back(
+        makeTransform(opt_.world_frame, robotNs(i) + "/base_link", arena_.position(i), stamp));
     tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/goal", arena_.goal(i), stamp));
   }
   tf_.sendTransform(tfs);
@@ -421,8 +426,8 @@ std::string WorldNode::summaryJson() const {
   }
   os << "{\"robots\": " << n_ << ", \"episodes\": " << episodes_done_
      << ", \"mean_episode_length\": " << mean << ", \"ci95\": " << ci95
-     << ", \"success_rate\": " << (n > 0 ? successes_ / n : 0.0) << ", \"total_steps\": "
-     << total_steps_ << ", \"missed_actions\": " << missed << "}";
+     << ", \"success_rate\": " << (n > 0 ? successes_ / n : 0.0)
+     << ", \"total_steps\": " << total_steps_ << ", \"missed_actions\": " << missed << "}";
   return os.str();
 }
 

@@ -2,10 +2,10 @@
 /// @file world_node.h
 /// The world node: owns one arena (fcmnet::sim::Arena) and steps it in lockstep with the team.
 ///
-/// Per step: publish /clock, each robot's observation and critic state, tf for every robot and goal,
-/// markers; then wait for every robot's action for this (episode, step) until the deadline (wall
-/// time). A missing action is applied as a no-op and counted. See README "world_node" for topics,
-/// services and parameters.
+/// Per step: publish /clock, each robot's observation and critic state, tf for every robot and
+/// goal, markers; then wait for every robot's action for this (episode, step) until the deadline
+/// (wall time). A missing action is applied as a no-op and counted. See README "world_node" for
+/// topics, services and parameters.
 
 #include <ros/ros.h>
 #include <tf2_ros/transform_broadcaster.h>
@@ -30,10 +30,10 @@ namespace fcmnet::bridge {
 struct WorldNodeOptions {
   sim::ArenaOptions arena;
   uint64_t seed = 0;
-  double rate_hz = 0.0;          ///< 0: lockstep, step as soon as all actions are in [Hz]
-  double deadline_s = 1.0;       ///< wait for actions at most this long per step [s]
+  double rate_hz = 0.0;             ///< 0: lockstep, step as soon as all actions are in [Hz]
+  double deadline_s = 1.0;          ///< wait for actions at most this long per step [s]
   double wait_for_robots_s = 10.0;  ///< at start, wait this long for every robot to connect [s]
-  int64_t max_episodes = 0;      ///< stop (exit 0) after this many episodes; 0 = run forever
+  int64_t max_episodes = 0;         ///< stop (exit 0) after this many episodes; 0 = run forever
   std::string world_frame = "world";
   bool publish_markers = true;
   double marker_rate_hz = 30.0;  ///< markers at most this often (wall time) [Hz]; 0 = every step
@@ -78,7 +78,7 @@ class WorldNode {
   std::condition_variable cv_;
   uint64_t wait_episode_ = 0;
   uint32_t wait_step_ = 0;
-  std::vector<int> actions_;      ///< -1: not received for the current step
+  std::vector<int> actions_;  ///< -1: not received for the current step
   int received_ = 0;
   bool reset_requested_ = false;
   bool paused_ = false;
