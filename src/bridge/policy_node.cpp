@@ -41,6 +41,7 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
   o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
   o.message_deadline_s = p.real("message_deadline_s", 0.02, 1e-5, 10.0);
   o.wait_for_peers_s = p.real("wait_for_peers_s", 10.0, 0.0, 600.0);
+  o.inline_callbacks = p.boolean("inline_callbacks", true);
   o.greedy = p.boolean("greedy", true);
   o.peer_node_name = p.str("peer_node_name", "policy");
   p.finish();
@@ -144,12 +145,16 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     inbox_pub_.push_back(root.advertise<fcmnet::ChannelMessage>(robot + "/fcmnet/inbox", 4 * n_));
   }
   ros::TransportHints fast = ros::TransportHints().tcpNoDelay();
-  inbox_sub_ = nh_.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::onMessage, this, fast);
+  // Observations and channel messages are handled in roscpp's poll thread as they are read
+  // (~inline_callbacks), without a hand-off to a spinner thread: the hop is on the critical path.
+  ros::NodeHandle fast_nh(nh_);
+  if (opt_.inline_callbacks) fast_nh.setCallbackQueue(&inline_queue_);
+  inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::onMessage, this, fast);
   step_pub_ = nh_.advertise<fcmnet::PolicyStep>("fcmnet/step", 10);
   waitForPeers();
   // The action topic is advertised last: the world starts stepping once it sees it, so by then
   // this robot's links to its peers are up and its observation subscription is registered.
-  obs_sub_ = nh_.subscribe("observation", 10, &PolicyNode::onObservation, this, fast);
+  obs_sub_ = fast_nh.subscribe("observation", 10, &PolicyNode::onObservation, this, fast);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     action_pub_ = nh_.advertise<fcmnet::Action>("action", 10);
@@ -163,7 +168,11 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
 PolicyNode::~PolicyNode() {
   if (weights_spinner_) weights_spinner_->stop();
   weights_sub_.shutdown();
+  obs_sub_.shutdown();
+  inbox_sub_.shutdown();
   {
+    // A callback still running in the poll thread holds mutex_; once stop_ is set, later ones
+    // return at once.
     std::lock_guard<std::mutex> lock(mutex_);
     stop_ = true;
   }
@@ -254,6 +263,7 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
   try {
     const fcmnet::ChannelMessage::ConstPtr m = event.getConstMessage();
     std::lock_guard<std::mutex> lock(mutex_);
+    if (stop_) return;
     ++counters_.messages_received;
     const std::string why = malformed(*m);
     if (!why.empty()) {
@@ -301,7 +311,7 @@ void PolicyNode::onObservation(const fcmnet::Observation::ConstPtr& msg) {
   try {
     const std::string why = validateObservation(*msg, n_, opt_.index);
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!action_pub_) return;  // still starting up
+    if (stop_ || !action_pub_) return;  // shutting down, or still starting up
     if (!why.empty()) {
       ++counters_.dropped_malformed;
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped observation: %s", opt_.index, why.c_str());

@@ -40,6 +40,7 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/Weights.h"
+#include "fcmnet/bridge/inline_callback_queue.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/robot_step.h"
@@ -57,9 +58,10 @@ struct PolicyNodeOptions {
   double loss_prob = -1.0;          ///< < 0 keeps the weights' loss_prob; else overrides it
   double drop_outgoing_prob = 0.0;  ///< fault injection: this robot fails to send a message
   uint64_t seed = 0;  ///< step-key seed (random order, loss, sampling); same on all robots
-  double message_deadline_s = 0.02;       ///< per chain position [s]
-  double wait_for_peers_s = 10.0;         ///< at start, wait for the peers' inboxes to connect [s]
-  bool greedy = true;                     ///< argmax (true) or sample from the policy
+  double message_deadline_s = 0.02;  ///< per chain position [s]
+  double wait_for_peers_s = 10.0;    ///< at start, wait for the peers' inboxes to connect [s]
+  bool greedy = true;                ///< argmax (true) or sample from the policy
+  bool inline_callbacks = true;      ///< handle observations and messages in roscpp's poll thread
   std::string peer_node_name = "policy";  ///< peers are /robot_<j>/<this name> (spoof check)
   /// fcmnet/Weights topic to follow ("" = off); relative names resolve in the team's namespace
   /// (the parent of robot_<i>). Without weights / init_seed the node waits for its first message.
@@ -119,6 +121,7 @@ class PolicyNode {
   int n_, channels_, H_, bits_;
   std::string ns_prefix_;
 
+  InlineCallbackQueue inline_queue_;  ///< outlives the subscriptions that use it
   ros::Subscriber obs_sub_, inbox_sub_;
   ros::Publisher action_pub_, step_pub_;
   std::vector<ros::Publisher> inbox_pub_;  ///< [j]: robot_<j>/fcmnet/inbox (unused for j = i)
