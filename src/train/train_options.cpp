@@ -101,8 +101,7 @@ const std::vector<Field>& fields() {
     f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 1024, "LSTM size H"));
     f.push_back(choiceField("model.order", FCMNET_GET(model, order), {"fixed", "random"},
                             "channel order: fixed (ref) or a random permutation per step"));
-    f.push_back(choiceField("model.train_order", FCMNET_GET(model, train_order),
-                            {"same", "random"},
+    f.push_back(choiceField("model.train_order", FCMNET_GET(model, train_order), {"same", "random"},
                             "channel order while training only: same (= model.order) or random; "
                             "evaluation and weights keep model.order"));
     f.push_back(realField("model.loss_prob", FCMNET_GET(model, loss_prob), 0.0, 0.999,

@@ -35,11 +35,11 @@ struct ModelSection {
   /// `random` (a permutation per step, as order = random). Evaluation, the weight file and the
   /// deployed robots keep `order`, so a fixed-order model can be trained on permuted chains.
   std::string train_order = "same";
-  double loss_prob = 0.0;          ///< probability that an actor message is dropped [0, 1)
-  int bits = 0;                    ///< 0: real-valued messages; >0: binarized, that many bits (20)
-  int commnet_rounds = 1;          ///< commnet only: communication rounds per step
-  int actor_embed = 128;           ///< actor encoder width (ref 128)
-  int critic_embed = 256;          ///< critic encoder width (ref 256)
+  double loss_prob = 0.0;  ///< probability that an actor message is dropped [0, 1)
+  int bits = 0;            ///< 0: real-valued messages; >0: binarized, that many bits (20)
+  int commnet_rounds = 1;  ///< commnet only: communication rounds per step
+  int actor_embed = 128;   ///< actor encoder width (ref 128)
+  int critic_embed = 256;  ///< critic encoder width (ref 256)
 };
 
 /// The arena (DESIGN §3).
