@@ -6,17 +6,18 @@
 #    mean squared distance per wall-clock second (less per env step).
 #  - success-radius curriculum (0.5 m -> 0.1 m, x0.8 when half of 64 training episodes succeed):
 #    the only lever that produced finished episodes at all in these runs.
-#  - bootstrap_timeouts + critic_time_input: with the curriculum, the radius shrank about twice as
-#    fast per env step (0.163 m at 365k steps vs 0.204 m without).
-#  - train_order: random (chains permuted in training, evaluated and deployed fixed): lower mean
-#    squared distance per env step without the curriculum (0.186 vs 0.249 at 250k steps).
+#  - bootstrap_timeouts + critic_time_input: the curriculum's radius shrank faster per env step,
+#    and the greedy fixed-order team after 10 min solved 81 % of episodes at a 0.3 m radius
+#    (34 % without; run G vs C in docs/training.md).
+#  - train_order stays `same`: training on random chains (`random`) lowered the training msd
+#    per step, but its greedy eval in the fixed order was much worse (9 % solved at 0.3 m vs 81 %).
 # Keys: include/fcmnet/train/train_options.h.
 model:
   variant: fcmnet
   num_agents: 5
   hidden: 64
   order: fixed
-  train_order: random
+  train_order: same
   loss_prob: 0.0
   bits: 0
   commnet_rounds: 1
