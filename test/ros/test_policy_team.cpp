@@ -38,6 +38,8 @@
 #include "fcmnet/bridge/bag_replay.h"
 #include "fcmnet/bridge/policy_node.h"
 
+#include "ros_test_util.h"
+
 namespace {
 
 struct Params {
@@ -76,15 +78,7 @@ Params readParams() {
   return q;
 }
 
-template <typename Pred>
-bool waitFor(Pred pred, double timeout_s) {
-  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < until) {
-    if (pred()) return true;
-    ros::WallDuration(0.01).sleep();
-  }
-  return pred();
-}
+using fcmnet::test::waitFor;
 
 using StepId = std::pair<uint64_t, uint32_t>;  // (episode, step)
 

@@ -19,6 +19,8 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/WorldStats.h"
 
+#include "ros_test_util.h"
+
 namespace {
 
 struct Params {
@@ -38,16 +40,7 @@ Params readParams() {
   return q;
 }
 
-/// Polls `pred` (under the caller's own locking) until true or `timeout_s` of wall time passed.
-template <typename Pred>
-bool waitFor(Pred pred, double timeout_s) {
-  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < until) {
-    if (pred()) return true;
-    ros::WallDuration(0.01).sleep();
-  }
-  return pred();
-}
+using fcmnet::test::waitFor;
 
 /// Everything the tests observe, subscribed once for the whole process (per-test subscriptions
 /// would race with callbacks in flight on the spinner threads when a fixture is destroyed). tf is

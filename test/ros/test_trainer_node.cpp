@@ -37,17 +37,11 @@
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/weights_file.h"
 
+#include "ros_test_util.h"
+
 namespace {
 
-template <typename Pred>
-bool waitFor(Pred pred, double timeout_s) {
-  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < until) {
-    if (pred()) return true;
-    ros::WallDuration(0.01).sleep();
-  }
-  return pred();
-}
+using fcmnet::test::waitFor;
 
 using StepId = std::pair<uint64_t, uint32_t>;
 
