@@ -225,3 +225,27 @@ TEST(Evaluate, GreedyEpisodesAreRecorded) {
   fcmnet::Parameters<float> wrong;
   EXPECT_THROW(fcmnet::train::evaluateGreedy(cfg, wrong, arena, 2, 1, 1), std::invalid_argument);
 }
+
+// A tiny learning test (seconds): 2 robots, a small model, short episodes. After a few thousand
+// steps of our recipe the greedy team must collect clearly more return on fixed evaluation seeds
+// than the same network untrained (the improvement is asserted, not a number copied from a run).
+TEST(Trainer, TinyTeamLearns) {
+  const std::string dir = tempDir("learn");
+  const TrainOptions o =
+      tiny({"model.num_agents=2", "model.hidden=16", "model.actor_embed=32",
+            "model.critic_embed=32", "arena.max_steps=48", "ppo.num_arenas=8",
+            "ppo.rollout_steps=48", "ppo.epochs=4", "ppo.minibatches=4", "ppo.actor_lr=3e-3",
+            "ppo.critic_lr=3e-3", "ppo.value_normalization=true", "run.total_steps=15360",
+            "run.eval_interval_steps=1000000", "run.checkpoint_every_updates=1000"});
+  const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
+  const auto arena = fcmnet::train::arenaOptionsFrom(o, 0.1);
+  Trainer tr(o, dir, false);
+  const auto before = fcmnet::train::evaluateGreedy(cfg, tr.actorParams(), arena, 32, 99, 1);
+  tr.run();
+  const auto after = fcmnet::train::evaluateGreedy(cfg, tr.actorParams(), arena, 32, 99, 1);
+  std::printf("greedy mean return over 32 episodes: untrained %.3f, trained %.3f\n",
+              before.mean_return, after.mean_return);
+  // The reward is negative (a step penalty plus squared distances): learning raises it.
+  EXPECT_GT(after.mean_return, before.mean_return + 0.25 * std::fabs(before.mean_return));
+  std::filesystem::remove_all(dir);
+}
