@@ -9,32 +9,35 @@
 
 namespace fcmnet {
 
+/// m = max_j z_j and s = Σ_j exp(z_j - m) (the stable pieces of logsumexp(z) = m + log s).
+template <typename T>
+inline void maxAndSumExp(const T* z, int A, T& m, T& s) {
+  m = z[0];
+  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
+  s = 0;
+  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+}
+
 /// out[j] = log softmax(z)_j (stable: max subtracted first).
 template <typename T>
 inline void logSoftmax(const T* z, int A, T* out) {
-  T m = z[0];
-  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
-  T s = 0;
-  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  T m, s;
+  maxAndSumExp(z, A, m, s);
   const T lse = m + std::log(s);
   for (int j = 0; j < A; ++j) out[j] = z[j] - lse;
 }
 
 template <typename T>
 inline T logProb(const T* z, int A, int action) {
-  T m = z[0];
-  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
-  T s = 0;
-  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  T m, s;
+  maxAndSumExp(z, A, m, s);
   return z[action] - m - std::log(s);
 }
 
 template <typename T>
 inline T entropy(const T* z, int A) {
-  T m = z[0];
-  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
-  T s = 0;
-  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  T m, s;
+  maxAndSumExp(z, A, m, s);
   const T lse = m + std::log(s);
   T h = 0;
   for (int j = 0; j < A; ++j) {
@@ -47,10 +50,8 @@ inline T entropy(const T* z, int A) {
 /// d[j] += scale · ∂ log π(action)/∂z_j.
 template <typename T>
 inline void logProbGrad(const T* z, int A, int action, T scale, T* d) {
-  T m = z[0];
-  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
-  T s = 0;
-  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  T m, s;
+  maxAndSumExp(z, A, m, s);
   for (int j = 0; j < A; ++j)
     d[j] += scale * ((j == action ? T(1) : T(0)) - std::exp(z[j] - m) / s);
 }
@@ -58,16 +59,10 @@ inline void logProbGrad(const T* z, int A, int action, T scale, T* d) {
 /// d[j] += scale · ∂H/∂z_j.
 template <typename T>
 inline void entropyGrad(const T* z, int A, T scale, T* d) {
-  T m = z[0];
-  for (int j = 1; j < A; ++j) m = std::max(m, z[j]);
-  T s = 0;
-  for (int j = 0; j < A; ++j) s += std::exp(z[j] - m);
+  T m, s;
+  maxAndSumExp(z, A, m, s);
   const T lse = m + std::log(s);
-  T h = 0;
-  for (int j = 0; j < A; ++j) {
-    const T lp = z[j] - lse;
-    h -= std::exp(lp) * lp;
-  }
+  const T h = entropy(z, A);
   for (int j = 0; j < A; ++j) {
     const T lp = z[j] - lse;
     d[j] += scale * (-std::exp(lp) * (lp + h));
