@@ -50,6 +50,8 @@ ppo:
   reward_scale: 1.0
   bootstrap_timeouts: true
   critic_time_input: true
+  teacher_coef: 0.0
+  teacher_decay_steps: 0
 curriculum:
   enabled: true
   start_radius_m: 0.5

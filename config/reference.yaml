@@ -42,6 +42,8 @@ ppo:
   reward_scale: 1.0
   bootstrap_timeouts: false
   critic_time_input: false
+  teacher_coef: 0.0
+  teacher_decay_steps: 0
 curriculum:
   enabled: false
   start_radius_m: 0.5

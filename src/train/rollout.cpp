@@ -18,6 +18,7 @@ RolloutStorage::RolloutStorage(const RolloutShape& s) : shape_(s) {
   obs.assign(ten * s.obs_dim, 0.0f);
   states.assign(ten * s.state_dim, 0.0f);
   actions.assign(ten, 0);
+  teacher_actions.assign(ten, -1);
   logp.assign(ten, 0.0f);
   values.assign(ten, 0.0f);
   rewards.assign(ten, 0.0f);
@@ -89,6 +90,7 @@ void gatherMinibatch(const RolloutStorage& r, const int32_t* indices, int count,
   gatherRows(r.obs, n * s.obs_dim, indices, count, out->obs);
   gatherRows(r.states, n * s.state_dim, indices, count, out->states);
   gatherRows(r.actions, n, indices, count, out->actions);
+  gatherRows(r.teacher_actions, n, indices, count, out->teacher_actions);
   gatherRows(r.logp, n, indices, count, out->logp);
   gatherRows(r.values, n, indices, count, out->values);
   gatherRows(r.advantages, n, indices, count, out->advantages);

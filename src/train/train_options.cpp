@@ -169,6 +169,12 @@ const std::vector<Field>& fields() {
                           "(ours) bootstrap through time-limit ends"));
     f.push_back(boolField("ppo.critic_time_input", FCMNET_GET(ppo, critic_time_input),
                           "(ours) time remaining as a critic input"));
+    f.push_back(realField("ppo.teacher_coef", FCMNET_GET(ppo, teacher_coef), 0.0, 1e3,
+                          "(ours) weight of the oracle-imitation loss on the actor (0 = off)"));
+    f.push_back(intField("ppo.teacher_decay_steps", FCMNET_GET(ppo, teacher_decay_steps), 0,
+                         int64_t(1) << 50,
+                         "(ours) teacher_coef decays linearly to 0 at this many env steps "
+                         "(0 = constant)"));
     // curriculum
     f.push_back(boolField("curriculum.enabled", FCMNET_GET(curriculum, enabled),
                           "(ours) success-radius curriculum"));

@@ -15,6 +15,7 @@
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/step_key.h"
 #include "fcmnet/core/weights_file.h"
+#include "fcmnet/sim/oracle.h"
 #include "fcmnet/sim/vec_arena.h"
 #include "fcmnet/train/ppo_loss.h"
 
@@ -169,7 +170,10 @@ std::vector<std::string> metricsColumns() {
           "collect_seconds",
           "learn_seconds",
           "eval_seconds",
-          "arena_seconds"};
+          "arena_seconds",
+          "teacher_coef",
+          "teacher_loss",
+          "teacher_agreement"};
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
@@ -200,7 +204,10 @@ std::vector<double> metricsRow(const UpdateStats& s) {
           s.collect_seconds,
           s.learn_seconds,
           s.eval_seconds,
-          s.arena_seconds};
+          s.arena_seconds,
+          s.teacher_coef,
+          s.teacher_loss,
+          s.teacher_agreement};
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -370,6 +377,7 @@ void Trainer::collect(UpdateStats& st) {
   double dist_sum = 0;
   std::vector<float> next_h(mem), next_c(mem);
   std::vector<StepKey> next_keys(E_);
+  std::vector<int> oracle(n_);
   for (int t = 0; t < T_; ++t) {
     for (int e = 0; e < E_; ++e) {
       keys_[e] = {seed, vec_->episodeId(e), uint64_t(vec_->stepCount(e))};
@@ -420,6 +428,13 @@ void Trainer::collect(UpdateStats& st) {
         act[r] = a;
         lp[r] = logProb(z, A_, a);
       }
+
+    // The privileged teacher's labels for this state (cheap: a 3-step look-ahead per robot).
+    int32_t* ta_out = storage_.teacherActionsAt(t);
+    for (int e = 0; e < E_; ++e) {
+      sim::oracleActions(vec_->arena(e), oracle.data());
+      for (int i = 0; i < n_; ++i) ta_out[size_t(e) * n_ + i] = oracle[i];
+    }
 
     const double ta = now();
     vec_->step(actions_.data());
@@ -506,9 +521,17 @@ void Trainer::learn(UpdateStats& st) {
                          ? linearSchedule(opts_.ppo.entropy_coef, opts_.ppo.entropy_coef_final,
                                           done_steps, int64_t(total))
                          : opts_.ppo.entropy_coef;
+  const int64_t tdecay = opts_.ppo.teacher_decay_steps;
+  const double teach =
+      tdecay > 0
+          ? (done_steps >= tdecay ? 0.0
+                                  : linearSchedule(opts_.ppo.teacher_coef, 0.0, done_steps, tdecay))
+          : opts_.ppo.teacher_coef;
   st.actor_lr = lr_a;
   st.critic_lr = lr_c;
   st.entropy_coef = ent;
+  st.teacher_coef = teach;
+  double s_tl = 0, s_tagree = 0;
 
   double s_pl = 0, s_vl = 0, s_ent = 0, s_kl = 0, s_cf = 0, s_an = 0, s_cn = 0;
   int count_a = 0, count_c = 0;
@@ -535,6 +558,13 @@ void Trainer::learn(UpdateStats& st) {
       const auto ps = policyLoss<float>(R, A_, t_logits_.data(), mb_.actions.data(),
                                         mb_.logp.data(), t_adv_.data(), float(opts_.ppo.clip_ratio),
                                         float(ent), t_dlogits_.data(), t_newlogp_.data());
+      // The oracle-imitation term: measured always (cross-entropy, agreement), and its gradient
+      // teach·∂CE/∂z added to the policy gradient when the teacher is on.
+      const auto is =
+          imitationLoss<float>(R, A_, t_logits_.data(), mb_.teacher_actions.data(), 1.0f, nullptr);
+      if (teach > 0)
+        imitationLoss<float>(R, A_, t_logits_.data(), mb_.teacher_actions.data(), float(teach),
+                             t_dlogits_.data());
       if (first) {
         double dev = 0;
         for (int r = 0; r < R; ++r)
@@ -554,6 +584,8 @@ void Trainer::learn(UpdateStats& st) {
         s_ent += ps.entropy;
         s_kl += ps.approx_kl;
         s_cf += ps.clip_fraction;
+        s_tl += is.loss;
+        s_tagree += is.agreement;
         ++count_a;
       } else {
         ++st.skipped_minibatches;
@@ -598,6 +630,8 @@ void Trainer::learn(UpdateStats& st) {
   st.entropy = s_ent * ia;
   st.approx_kl = s_kl * ia;
   st.clip_fraction = s_cf * ia;
+  st.teacher_loss = s_tl * ia;
+  st.teacher_agreement = s_tagree * ia;
   st.actor_grad_norm = s_an * ia;
   st.value_loss = s_vl * ic;
   st.critic_grad_norm = s_cn * ic;

@@ -264,3 +264,53 @@ TEST(Advantages, NormalizedPerMinibatchWithPopulationStd) {
   normalizeAdvantages(one.data(), 1);
   EXPECT_EQ(one[0], 0.0f);
 }
+
+// Teacher imitation (cross-entropy against the oracle's action): hand-computed values, the
+// gradient against finite differences in double, unlabelled samples ignored, and accumulation.
+TEST(ImitationLoss, HandComputedAndAccumulates) {
+  // Two samples, two actions, logits 0 (p = 0.5): sample 0 labelled 1, sample 1 unlabelled.
+  const double z[4] = {0, 0, 3, -1};
+  const int32_t t[2] = {1, -1};
+  double g[4] = {10, 20, 30, 40};
+  const auto st = fcmnet::train::imitationLoss<double>(2, 2, z, t, 2.0, g);
+  EXPECT_EQ(st.labelled, 1);
+  EXPECT_NEAR(st.loss, 2.0 * std::log(2.0), 1e-12);
+  // argmax of a tie is action 0, not the target.
+  EXPECT_NEAR(st.agreement, 0.0, 1e-12);
+  EXPECT_NEAR(g[0], 10 + 2.0 * 0.5, 1e-12);
+  EXPECT_NEAR(g[1], 20 + 2.0 * (0.5 - 1), 1e-12);
+  EXPECT_EQ(g[2], 30);  // the unlabelled sample's gradient is untouched
+  EXPECT_EQ(g[3], 40);
+  const int32_t none[2] = {-1, -1};
+  EXPECT_EQ(fcmnet::train::imitationLoss<double>(2, 2, z, none, 1.0, nullptr).loss, 0.0);
+  const int32_t bad[2] = {2, 0};
+  EXPECT_THROW(fcmnet::train::imitationLoss<double>(2, 2, z, bad, 1.0, nullptr),
+               std::invalid_argument);
+}
+
+TEST(ImitationLoss, GradientMatchesFiniteDifferences) {
+  fcmnet::Rng rng(11);
+  const int N = 9, A = 5;
+  std::vector<double> z(N * A);
+  for (double& v : z) v = 2 * rng.normal();
+  std::vector<int32_t> t(N);
+  for (int j = 0; j < N; ++j) t[j] = j % 4 == 3 ? -1 : static_cast<int32_t>(rng.uniformInt(A));
+  std::vector<double> g(N * A, 0.0);
+  const auto st = fcmnet::train::imitationLoss<double>(N, A, z.data(), t.data(), 0.7, g.data());
+  EXPECT_EQ(st.labelled, 7);
+  double gmax = 0;
+  for (double x : g) gmax = std::max(gmax, std::fabs(x));
+  const double h = 1e-6;
+  for (int k = 0; k < N * A; ++k) {
+    std::vector<double> zp = z, zm = z;
+    zp[k] += h;
+    zm[k] -= h;
+    const double fd =
+        (fcmnet::train::imitationLoss<double>(N, A, zp.data(), t.data(), 0.7, nullptr).loss -
+         fcmnet::train::imitationLoss<double>(N, A, zm.data(), t.data(), 0.7, nullptr).loss) /
+        (2 * h);
+    // Round-off of the central difference is ~1e-10 absolute (loss ~1, h = 1e-6): compare
+    // relative to 1% of the largest component.
+    EXPECT_LT(relErr(g[k], fd, 1e-2 * gmax), 1e-6) << "k " << k << " " << g[k] << " vs " << fd;
+  }
+}

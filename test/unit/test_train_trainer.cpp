@@ -249,3 +249,53 @@ TEST(Trainer, TinyTeamLearns) {
   EXPECT_GT(after.mean_return, before.mean_return + 0.25 * std::fabs(before.mean_return));
   std::filesystem::remove_all(dir);
 }
+
+// The oracle-imitation term (ppo.teacher_coef): the same tiny team trained with the teacher must
+// agree with the oracle's actions clearly more often than without it, and the coefficient follows
+// its linear decay to 0 at ppo.teacher_decay_steps.
+TEST(Trainer, TeacherImitationRaisesAgreementWithTheOracle) {
+  auto train = [](const std::string& name, std::vector<std::string> extra,
+                  std::vector<fcmnet::train::UpdateStats>* log) {
+    const std::string dir = tempDir(name);
+    std::vector<std::string> o = {"model.num_agents=2",
+                                  "model.hidden=16",
+                                  "model.actor_embed=32",
+                                  "model.critic_embed=32",
+                                  "arena.max_steps=48",
+                                  "ppo.num_arenas=8",
+                                  "ppo.rollout_steps=48",
+                                  "ppo.epochs=4",
+                                  "ppo.minibatches=4",
+                                  "ppo.actor_lr=3e-3",
+                                  "ppo.critic_lr=3e-3",
+                                  "run.total_steps=15360",
+                                  "run.eval_interval_steps=1000000",
+                                  "run.checkpoint_every_updates=1000"};
+    o.insert(o.end(), extra.begin(), extra.end());
+    Trainer tr(tiny(o), dir, false);
+    tr.on_update = [log](const fcmnet::train::UpdateStats& s) { log->push_back(s); };
+    tr.run();
+    std::filesystem::remove_all(dir);
+  };
+  std::vector<fcmnet::train::UpdateStats> plain, taught;
+  train("noteacher", {}, &plain);
+  train("teacher", {"ppo.teacher_coef=5", "ppo.teacher_decay_steps=30720"}, &taught);
+  ASSERT_EQ(plain.size(), 40u);
+  ASSERT_EQ(taught.size(), 40u);
+  for (const auto& s : plain) EXPECT_EQ(s.teacher_coef, 0.0);
+  // Linear decay from 5 to 0 at 30720 steps, evaluated at the steps done before each update.
+  for (const auto& s : taught)
+    EXPECT_NEAR(s.teacher_coef, 5.0 * (1.0 - double(s.env_steps - 384) / 30720.0), 1e-9);
+  auto tail_agreement = [](const std::vector<fcmnet::train::UpdateStats>& v) {
+    double a = 0;
+    for (size_t i = v.size() - 5; i < v.size(); ++i) a += v[i].teacher_agreement;
+    return a / 5;
+  };
+  const double a_plain = tail_agreement(plain), a_taught = tail_agreement(taught);
+  std::printf("agreement with the oracle (last 5 updates): without teacher %.3f, with %.3f\n",
+              a_plain, a_taught);
+  // (The agreement is measured on the minibatches while they are being fitted, so even the
+  // first update of the taught run is already above chance; compare the two runs instead.)
+  EXPECT_GT(a_taught, a_plain + 0.1);
+  for (const auto& s : taught) EXPECT_TRUE(std::isfinite(s.teacher_loss));
+}

@@ -135,6 +135,53 @@ ValueLossStats<S> valueLoss(int N, const S* values, const S* old_values, const S
   return st;
 }
 
+template <typename S>
+struct ImitationLossStats {
+  S loss = 0;        ///< coef · (1/M) Σ_j -log π(t_j), over the M samples with a target
+  S agreement = 0;   ///< fraction of those samples whose argmax is the target
+  int labelled = 0;  ///< M
+};
+
+/// *(ours)* Teacher-imitation (cross-entropy) term:
+///   L_T = coef · (1/M) Σ_{j: t_j >= 0} -log softmax(z_j)[t_j],
+///   ∂L_T/∂z_jk = coef · (1/M) · (p_k - 1[k = t_j]),
+/// over the M samples whose target t_j is >= 0 (a negative target means "no label").
+/// The gradient is *added* to `dlogits` (which may be null: loss only), so it composes with
+/// policyLoss. @throw std::invalid_argument for N < 1, A out of [1, 64] or a target >= A.
+template <typename S>
+ImitationLossStats<S> imitationLoss(int N, int A, const S* logits, const int32_t* targets, S coef,
+                                    S* dlogits) {
+  if (N < 1 || A < 1 || A > 64)
+    throw std::invalid_argument("imitationLoss: need N >= 1 and 1 <= A <= 64 (N=" +
+                                std::to_string(N) + ", A=" + std::to_string(A) + ")");
+  ImitationLossStats<S> st;
+  for (int j = 0; j < N; ++j) {
+    if (targets[j] >= A)
+      throw std::invalid_argument("imitationLoss: target " + std::to_string(targets[j]) +
+                                  " of sample " + std::to_string(j) + " out of range [0, " +
+                                  std::to_string(A) + ")");
+    if (targets[j] >= 0) ++st.labelled;
+  }
+  if (st.labelled == 0) return st;
+  const S inv_m = S(1) / S(st.labelled);
+  S lp[64];
+  for (int j = 0; j < N; ++j) {
+    const int t = targets[j];
+    if (t < 0) continue;
+    const S* z = logits + size_t(j) * A;
+    logSoftmax(z, A, lp);
+    int best = 0;
+    for (int k = 1; k < A; ++k) best = z[k] > z[best] ? k : best;
+    st.loss -= coef * inv_m * lp[t];
+    if (best == t) st.agreement += inv_m;
+    if (dlogits) {
+      S* g = dlogits + size_t(j) * A;
+      for (int k = 0; k < A; ++k) g[k] += coef * inv_m * (std::exp(lp[k]) - (k == t ? S(1) : S(0)));
+    }
+  }
+  return st;
+}
+
 /// In-place (x - mean) / (std + eps) with the population std (NumPy's default, as the
 /// reference). N < 2 leaves a single value at 0.
 template <typename S>

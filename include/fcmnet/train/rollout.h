@@ -46,6 +46,7 @@ class RolloutStorage {
   std::vector<float> obs;                 ///< [T][E][n][obs_dim]
   std::vector<float> states;              ///< [T][E][n][state_dim]
   std::vector<int32_t> actions;           ///< [T][E][n]
+  std::vector<int32_t> teacher_actions;   ///< [T][E][n] the oracle's action (-1: no teacher)
   std::vector<float> logp;                ///< [T][E][n] log π_old(a)
   std::vector<float> values;              ///< [T][E][n] V_old(s) (normalised if value norm. is on)
   std::vector<float> rewards;             ///< [T][E][n]
@@ -62,6 +63,7 @@ class RolloutStorage {
   float* obsAt(int t) { return obs.data() + rowOffset(t) * shape_.obs_dim; }
   float* statesAt(int t) { return states.data() + rowOffset(t) * shape_.state_dim; }
   int32_t* actionsAt(int t) { return actions.data() + rowOffset(t); }
+  int32_t* teacherActionsAt(int t) { return teacher_actions.data() + rowOffset(t); }
   float* logpAt(int t) { return logp.data() + rowOffset(t); }
   float* valuesAt(int t) { return values.data() + rowOffset(t); }
   float* rewardsAt(int t) { return rewards.data() + rowOffset(t); }
@@ -98,6 +100,7 @@ struct Minibatch {
   std::vector<int32_t> arena;   ///< [B] e
   std::vector<float> obs, states;
   std::vector<int32_t> actions;
+  std::vector<int32_t> teacher_actions;
   std::vector<float> logp, values, advantages, returns;
   std::vector<float> actor_h, actor_c, critic_h, critic_c;
   std::vector<StepKey> keys;  ///< [B]

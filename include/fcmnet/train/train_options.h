@@ -80,6 +80,15 @@ struct PpoSection {
   bool bootstrap_timeouts = false;
   /// *(ours)* Append the fraction of the episode's time remaining to the critic's state.
   bool critic_time_input = false;
+  /// *(ours)* Privileged-teacher imitation: the scripted oracle (which knows every robot's goal,
+  /// sim/oracle.h) labels every state the team visits, and the actor loss gains
+  /// `teacher_coef · mean(-log π(a_oracle | o))` (DAgger-style: the states come from the team's
+  /// own sampled rollouts, so the PPO data stays on-policy). The robots still see only their
+  /// observations and messages: to imitate the oracle they must learn to tell each other their
+  /// goals. 0 = off (ref).
+  double teacher_coef = 0.0;
+  /// The coefficient decays linearly to 0 at this many env steps (0 = it never decays).
+  int64_t teacher_decay_steps = 0;
 };
 
 /// *(ours)* Success-radius curriculum: start wide, shrink towards arena.success_radius_m each time

@@ -90,6 +90,11 @@ struct UpdateStats {
   double learn_seconds = 0;    ///< GAE + PPO epochs
   double eval_seconds = 0;     ///< greedy evaluation (0 when none ran)
   double arena_seconds = 0;    ///< part of collect_seconds spent stepping the arenas (physics)
+  double teacher_coef = 0;     ///< weight of the oracle-imitation term this update (0 = off)
+  double teacher_loss = 0;     ///< mean cross-entropy -log π(a_oracle) (without the weight)
+  /// fraction of training samples whose greedy (argmax) action is the oracle's: a diagnostic of
+  /// how close the team is to the privileged controller, measured with or without the teacher
+  double teacher_agreement = 0;
 };
 
 /// The metrics.csv columns, in UpdateStats order.
