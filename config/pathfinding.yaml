@@ -50,10 +50,10 @@ ppo:
   reward_scale: 1.0
   bootstrap_timeouts: true
   critic_time_input: true
-  teacher_coef: 0.0
+  teacher_coef: 1.0
   teacher_decay_steps: 0
 curriculum:
-  enabled: true
+  enabled: false
   start_radius_m: 0.5
   shrink_factor: 0.8
   success_threshold: 0.5
@@ -61,7 +61,7 @@ curriculum:
 run:
   seed: 1
   threads: 2
-  total_steps: 1e7
+  total_steps: 1500000
   eval_interval_steps: 100000
   eval_episodes: 16
   checkpoint_every_updates: 10
