@@ -1,4 +1,7 @@
 // `fcmnet eval`: greedy evaluation of a weight file; prints a JSON summary.
+#include <cmath>
+#include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <limits>
 #include <string>
@@ -8,10 +11,64 @@
 #include "command.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
+#include "fcmnet/train/checkpoint.h"
+#include "fcmnet/train/train_options.h"
 #include "fcmnet/train/trainer.h"
 
 namespace fcmnet::tools {
 namespace {
+
+struct Loaded {
+  ModelConfig config;
+  Parameters<float> actor;
+  std::string source;  ///< the file the actor came from
+};
+
+// A weight file, or a run directory: its newest loadable checkpoint (the actor as trained).
+Loaded loadActor(const std::string& path) {
+  Loaded l;
+  if (!std::filesystem::is_directory(path)) {
+    WeightsFile w = loadWeights(path);
+    l.config = w.config;
+    l.actor = std::move(w.actor);
+    l.source = path;
+    return l;
+  }
+  const std::string dir = path + "/checkpoints";
+  if (!std::filesystem::is_directory(dir))
+    throw std::runtime_error("--weights: '" + path +
+                             "' is a directory without checkpoints/ (expected a weight file or a "
+                             "run directory of fcmnet train)");
+  train::CheckpointDir cd(dir, 1000000);
+  std::vector<std::string> warnings;
+  auto c = cd.loadLatest(&warnings);
+  for (const auto& w : warnings) std::cerr << "warning: " << w << "\n";
+  if (!c) throw std::runtime_error("--weights: no loadable checkpoint in '" + dir + "'");
+  const train::TrainOptions o =
+      train::parseTrainOptions(c->ckpt.get("options.yaml"), c->path + ":options.yaml");
+  l.config = train::modelConfigFrom(o);
+  l.actor = Parameters<float>(actorSpec(l.config).layout());
+  const std::string& blob = c->ckpt.get("actor_params");
+  if (blob.size() != l.actor.size() * sizeof(float))
+    throw std::runtime_error("--weights: checkpoint '" + c->path + "' holds " +
+                             std::to_string(blob.size() / sizeof(float)) +
+                             " actor parameters, its options describe " +
+                             std::to_string(l.actor.size()));
+  std::memcpy(l.actor.data(), blob.data(), blob.size());
+  l.source = c->path;
+  return l;
+}
+
+// Normal-approximation 95% half-width of a mean (sample standard deviation).
+double ci95(const std::vector<double>& x) {
+  if (x.size() < 2) return std::numeric_limits<double>::quiet_NaN();
+  double m = 0;
+  for (double v : x) m += v;
+  m /= double(x.size());
+  double s = 0;
+  for (double v : x) s += (v - m) * (v - m);
+  return 1.96 * std::sqrt(s / double(x.size() - 1) / double(x.size()));
+}
 
 int runEval(Args& args) {
   const std::string path = args.requiredStr("weights");
@@ -22,24 +79,45 @@ int runEval(Args& args) {
   arena.max_steps = int(args.integer("max-steps", arena.max_steps, 1, 100000000));
   arena.success_radius_m = args.real("success-radius", arena.success_radius_m, 1e-6, 10.0);
   const int threads = int(args.integer("threads", 2, 1, 256));
+  const bool has_loss = args.has("loss-prob");
+  const double loss_prob = args.real("loss-prob", 0.0, 0.0, 0.999);
+  const bool has_order = args.has("order");
+  const std::string order = args.choice("order", "fixed", {"fixed", "random"});
+  const bool brief = args.flag("brief");
   args.finish();
 
-  const WeightsFile w = loadWeights(path);
+  Loaded w = loadActor(path);
+  const ModelConfig trained = w.config;
+  // Evaluation-time overrides: the layout does not depend on them, only the execution does.
+  if (has_loss) w.config.loss_prob = loss_prob;
+  if (has_order) w.config.order = order;
+  w.config.validate();
   arena.num_agents = w.config.num_agents;
   arena.validate();
   const train::EvalResult r =
       train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads);
+  std::vector<double> lengths(r.lengths.begin(), r.lengths.end()), succ;
+  for (bool ok : r.success) succ.push_back(ok ? 1.0 : 0.0);
   nlohmann::ordered_json j;
   j["weights"] = path;
-  j["model"] = w.config.describe();
+  j["source"] = w.source;
+  j["model"] = trained.describe();
+  j["loss_prob"] = w.config.loss_prob;
+  j["order"] = w.config.order;
   j["episodes"] = episodes;
   j["seed"] = seed;
   j["preset"] = arena.preset;
   j["max_steps"] = arena.max_steps;
   j["success_radius_m"] = arena.success_radius_m;
   j["mean_episode_length"] = r.mean_length;
+  j["episode_length_ci95"] = ci95(lengths);
   j["success_rate"] = r.success_rate;
+  j["success_rate_ci95"] = ci95(succ);
   j["mean_return"] = r.mean_return;
+  if (brief) {
+    std::cout << j.dump(2) << "\n";
+    return std::cout ? 0 : 1;
+  }
   nlohmann::ordered_json per = nlohmann::ordered_json::array();
   for (size_t e = 0; e < r.lengths.size(); ++e)
     per.push_back(
@@ -54,10 +132,13 @@ int runEval(Args& args) {
 
 FCMNET_COMMAND({"eval",
                 "greedy evaluation of a weight file (JSON summary)",
-                "--weights FILE [--episodes 16] [--seed 0] [--preset reference|bullet_contacts]\n"
-                "  [--max-steps 1024] [--success-radius 0.1] [--threads 2]\n"
-                "  Runs N greedy episodes (argmax actions; binarized messages take sign(x);\n"
-                "  the model's message loss applies) and prints mean episode length, success\n"
-                "  rate, mean return and every episode.",
+                "--weights FILE|RUN_DIR [--episodes 16] [--seed 0]\n"
+                "  [--loss-prob P] [--order fixed|random] [--preset reference|bullet_contacts]\n"
+                "  [--max-steps 1024] [--success-radius 0.1] [--threads 2] [--brief]\n"
+                "  Runs N greedy episodes (argmax actions; binarized messages take sign(x))\n"
+                "  and prints mean episode length (with a 95% confidence half-width), success\n"
+                "  rate, mean return and every episode (not with --brief). RUN_DIR: the newest\n"
+                "  checkpoint of an `fcmnet train` run. Message loss is the model's own unless\n"
+                "  --loss-prob P replaces it; --order runs the channels in that order.",
                 &fcmnet::tools::runEval,
-                {}});
+                {"brief"}});
