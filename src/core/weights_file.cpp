@@ -8,6 +8,7 @@
 #include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <vector>
 
 #include "fcmnet/core/io.h"
 #include "fcmnet/core/network.h"
@@ -113,24 +114,37 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
 }  // namespace
 
 std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor,
-                               const Parameters<float>& critic) {
+                               const Parameters<float>* critic) {
   config.validate();
   const ParameterLayout la = actorSpec(config).layout(), lc = criticSpec(config).layout();
-  if (actor.size() != la.size() || critic.size() != lc.size())
-    throw std::invalid_argument("saveWeights: parameters do not match the config (actor " +
-                                std::to_string(actor.size()) + " vs " + std::to_string(la.size()) +
-                                ", critic " + std::to_string(critic.size()) + " vs " +
-                                std::to_string(lc.size()) + ")");
-  for (const Parameters<float>* p : {&actor, &critic})
+  if (actor.size() != la.size() || (critic && critic->size() != lc.size()))
+    throw std::invalid_argument(
+        "saveWeights: parameters do not match the config (actor " + std::to_string(actor.size()) +
+        " vs " + std::to_string(la.size()) +
+        (critic ? ", critic " + std::to_string(critic->size()) + " vs " + std::to_string(lc.size())
+                : std::string()) +
+        ")");
+  std::vector<const Parameters<float>*> parts = {&actor};
+  std::vector<const ParameterLayout*> layouts = {&la};
+  if (critic) {
+    parts.push_back(critic);
+    layouts.push_back(&lc);
+  }
+  size_t floats = 0;
+  for (const Parameters<float>* p : parts) {
     for (size_t i = 0; i < p->size(); ++i)
       if (!std::isfinite(p->data()[i]))
-        throw std::invalid_argument("saveWeights: non-finite parameter at flat index " +
-                                    std::to_string(i));
-  const size_t data_bytes = (actor.size() + critic.size()) * sizeof(float);
-  std::string data(data_bytes, '\0');
-  std::memcpy(&data[0], actor.data(), actor.size() * sizeof(float));
-  std::memcpy(&data[0] + actor.size() * sizeof(float), critic.data(),
-              critic.size() * sizeof(float));
+        throw std::invalid_argument(std::string("saveWeights: non-finite ") +
+                                    (p == &actor ? "actor" : "critic") +
+                                    " parameter at flat index " + std::to_string(i));
+    floats += p->size();
+  }
+  std::string data(floats * sizeof(float), '\0');
+  size_t at = 0;
+  for (const Parameters<float>* p : parts) {
+    std::memcpy(&data[0] + at, p->data(), p->size() * sizeof(float));
+    at += p->size() * sizeof(float);
+  }
 
   json header = json::object();
   json meta = json::object();
@@ -148,10 +162,11 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   meta["order"] = config.order;
   meta["loss_prob"] = numStr(config.loss_prob);
   meta["commnet_rounds"] = std::to_string(config.commnet_rounds);
+  meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
   header["__metadata__"] = meta;
   size_t base = 0;
-  for (const ParameterLayout* l : {&la, &lc}) {
+  for (const ParameterLayout* l : layouts) {
     for (const TensorInfo& t : l->tensors()) {
       json e = json::object();
       e["dtype"] = "F32";
@@ -173,7 +188,7 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
 }
 
 void saveWeights(const std::string& path, const ModelConfig& config, const Parameters<float>& actor,
-                 const Parameters<float>& critic) {
+                 const Parameters<float>* critic) {
   writeFileAtomic(path, saveWeightsToBytes(config, actor, critic));
 }
 
@@ -229,10 +244,18 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   const uint32_t crc_file = static_cast<uint32_t>(std::strtoul(crc_s.c_str(), nullptr, 16));
   for (auto it = meta.begin(); it != meta.end(); ++it)
     if (!it->is_string()) fail("metadata '" + it.key() + "' must be a string");
+  // No `critic` key: a file written before actor-only files existed, which always holds a critic.
+  if (meta.contains(kWeightsCriticKey)) {
+    const std::string& v = metaStr(meta, kWeightsCriticKey);
+    if (v != kWeightsCriticIncluded && v != kWeightsCriticNone)
+      fail(std::string("metadata '") + kWeightsCriticKey + "' = '" + v + "', expected '" +
+           kWeightsCriticIncluded + "' or '" + kWeightsCriticNone + "'");
+    wf.has_critic = v == kWeightsCriticIncluded;
+  }
 
   const ParameterLayout la = actorSpec(c).layout(), lc = criticSpec(c).layout();
   wf.actor = Parameters<float>(la);
-  wf.critic = Parameters<float>(lc);
+  if (wf.has_critic) wf.critic = Parameters<float>(lc);
   const size_t data_size = size - 8 - n;
   const char* data = hp + n;
   struct Range {
@@ -245,6 +268,9 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
     if (it.key() == "__metadata__") continue;
     const TensorInfo* t = la.tryFind(it.key());
     Parameters<float>* dst = &wf.actor;
+    if (!t && !wf.has_critic && it.key().compare(0, 7, "critic.") == 0)
+      fail("tensor '" + it.key() + "' in an actor-only file (metadata " + kWeightsCriticKey +
+           " = " + kWeightsCriticNone + ")");
     if (!t) {
       t = lc.tryFind(it.key());
       dst = &wf.critic;
@@ -280,9 +306,16 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
            std::to_string(t->size * sizeof(float)));
     ranges.push_back({b, en, t, dst->data() + t->offset});
   }
-  for (const ParameterLayout* l : {&la, &lc})
-    for (const TensorInfo& t : l->tensors())
-      if (!header.contains(t.name)) fail("missing tensor '" + t.name + "'");
+  for (const TensorInfo& t : la.tensors())
+    if (!header.contains(t.name)) fail("missing tensor '" + t.name + "'");
+  if (wf.has_critic)
+    for (const TensorInfo& t : lc.tensors())
+      if (!header.contains(t.name))
+        fail("missing tensor '" + t.name + "' (the file claims a critic: " +
+             (meta.contains(kWeightsCriticKey)
+                  ? std::string("metadata ") + kWeightsCriticKey + " = " + kWeightsCriticIncluded
+                  : std::string("no '") + kWeightsCriticKey + "' key, a file with actor + critic") +
+             ")");
   std::sort(ranges.begin(), ranges.end(),
             [](const Range& a, const Range& b) { return a.begin < b.begin; });
   uint64_t pos = 0;

@@ -1,5 +1,6 @@
-// Weight files: round trip, every rejection, a bounded random-mutation fuzz loop; the LSTM cell
-// against independently computed reference values.
+// Weight files: round trip (full and actor-only), every rejection, files written before
+// actor-only files existed, a bounded random-mutation fuzz loop; the LSTM cell against
+// independently computed reference values.
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -21,15 +22,20 @@ namespace {
 struct Fixture {
   ModelConfig config;
   Parameters<float> actor, critic;
-  std::string bytes;
+  std::string bytes;       ///< actor + critic
+  std::string actor_only;  ///< the same actor, no critic
 };
 
 Fixture make(const ModelConfig& c) {
-  Fixture f{
-      c, Parameters<float>(actorSpec(c).layout()), Parameters<float>(criticSpec(c).layout()), {}};
+  Fixture f{c,
+            Parameters<float>(actorSpec(c).layout()),
+            Parameters<float>(criticSpec(c).layout()),
+            {},
+            {}};
   initParameters(actorSpec(c), f.actor, 1);
   initParameters(criticSpec(c), f.critic, 2);
   f.bytes = saveWeightsToBytes(c, f.actor, f.critic);
+  f.actor_only = saveWeightsToBytes(c, f.actor);
   return f;
 }
 
@@ -74,6 +80,169 @@ TEST(NnWeights, RoundTripEveryVariant) {
     EXPECT_EQ(0, std::memcmp(w.critic.data(), f.critic.data(), f.critic.size() * 4));
     EXPECT_EQ(loadWeightsFromBytes(f.bytes).config, c);  // no expected config
   }
+}
+
+TEST(NnWeights, ActorOnlyRoundTripEveryVariant) {
+  for (const char* v : {"fcmnet", "nocomm", "commnet"}) {
+    ModelConfig c;
+    c.variant = v;
+    if (c.variant == "fcmnet") {
+      c.bits = 20;
+      c.order = "random";
+      c.loss_prob = 0.03;
+    }
+    if (c.variant == "commnet") c.commnet_rounds = 2;
+    const Fixture f = make(c);
+    const WeightsFile w = loadWeightsFromBytes(f.actor_only, &c);
+    EXPECT_EQ(w.config, c);
+    EXPECT_FALSE(w.has_critic);
+    EXPECT_EQ(w.critic.size(), 0u);
+    EXPECT_TRUE(w.critic.tensors().empty());
+    ASSERT_EQ(w.actor.size(), f.actor.size());
+    EXPECT_EQ(0, std::memcmp(w.actor.data(), f.actor.data(), f.actor.size() * 4));
+    // Saving what was loaded gives the same bytes (actor-only stays actor-only).
+    EXPECT_EQ(saveWeightsToBytes(w), f.actor_only);
+    // The full file says it holds a critic.
+    const WeightsFile full = loadWeightsFromBytes(f.bytes, &c);
+    EXPECT_TRUE(full.has_critic);
+    EXPECT_EQ(saveWeightsToBytes(full), f.bytes);
+    // The actor-only data section is the full file's actor part, and nothing else.
+    const auto [ha, da] = split(f.actor_only);
+    const auto [hf, df] = split(f.bytes);
+    EXPECT_EQ(da.size(), f.actor.size() * 4);
+    EXPECT_EQ(da, df.substr(0, da.size()));
+    EXPECT_EQ(ha["__metadata__"]["critic"], "none");
+    EXPECT_EQ(hf["__metadata__"]["critic"], "included");
+    for (auto it = ha.begin(); it != ha.end(); ++it)
+      EXPECT_NE(it.key().rfind("critic.", 0), 0u) << it.key();
+  }
+}
+
+TEST(NnWeights, ActorOnlyIsMuchSmallerForTheDefaultModel) {
+  const Fixture f = make(ModelConfig{});
+  // n = 5: actor about 1.2 MB, actor + critic about 3.2 MB.
+  EXPECT_LT(f.actor_only.size(), size_t(1300000));
+  EXPECT_GT(f.bytes.size(), size_t(3000000));
+}
+
+TEST(NnWeights, SaveActorOnlyToDisk) {
+  const Fixture f = make(ModelConfig{});
+  const std::string path = ::testing::TempDir() + "/fcmnet_weights_actor_only.safetensors";
+  saveWeights(path, f.config, f.actor);
+  EXPECT_EQ(readFile(path), f.actor_only);
+  const WeightsFile w = loadWeights(path, &f.config);
+  EXPECT_FALSE(w.has_critic);
+  EXPECT_EQ(0, std::memcmp(w.actor.data(), f.actor.data(), f.actor.size() * 4));
+  std::remove(path.c_str());
+}
+
+TEST(NnWeights, SaveRejectsMismatchedParameters) {
+  const Fixture f = make(test::smallConfig());
+  Parameters<float> wrong(criticSpec(f.config).layout());
+  EXPECT_THROW(saveWeightsToBytes(f.config, wrong), std::invalid_argument);
+  const Parameters<float> empty;
+  EXPECT_THROW(saveWeightsToBytes(f.config, f.actor, empty), std::invalid_argument);
+  Parameters<float> nan_actor = f.actor;
+  nan_actor.data()[3] = NAN;
+  EXPECT_THROW(saveWeightsToBytes(f.config, nan_actor), std::invalid_argument);
+}
+
+/// Files written before actor-only files existed have no `critic` metadata key and hold a critic.
+TEST(NnWeights, FilesWithoutTheCriticKeyLoadAsBefore) {
+  const ModelConfig c = test::smallConfig();
+  const Fixture f = make(c);
+  auto [h, data] = split(f.bytes);
+  h["__metadata__"].erase("critic");
+  const std::string old = join(h, data);
+  const WeightsFile w = loadWeightsFromBytes(old, &c);
+  EXPECT_TRUE(w.has_critic);
+  ASSERT_EQ(w.critic.size(), f.critic.size());
+  EXPECT_EQ(0, std::memcmp(w.actor.data(), f.actor.data(), f.actor.size() * 4));
+  EXPECT_EQ(0, std::memcmp(w.critic.data(), f.critic.data(), f.critic.size() * 4));
+  // Such a file without its critic tensors is still rejected: it claims a critic.
+  nlohmann::json h2 = h;
+  h2.erase("critic.head.bias");
+  const std::string e = errorOf(join(h2, data));
+  EXPECT_NE(e.find("missing tensor 'critic.head.bias'"), std::string::npos) << e;
+  // ... and an actor-only file stripped of its key is a full file missing the critic.
+  auto [ha, da] = split(f.actor_only);
+  ha["__metadata__"].erase("critic");
+  EXPECT_NE(errorOf(join(ha, da)).find("missing tensor 'critic."), std::string::npos);
+}
+
+/// A byte-exact file as written before the `critic` key existed (the old saver's layout: JSON
+/// header padded with spaces to 8 bytes), rebuilt here from the old format's rules.
+TEST(NnWeights, OldFormatBytesLoad) {
+  const ModelConfig c = test::smallConfig("nocomm", 2);
+  const Fixture f = make(c);
+  auto [h, data] = split(f.bytes);
+  h["__metadata__"].erase("critic");
+  std::string s = h.dump();
+  while ((8 + s.size()) % 8 != 0) s.push_back(' ');
+  std::string old(8, '\0');
+  const uint64_t n = s.size();
+  std::memcpy(&old[0], &n, 8);
+  old += s + data;
+  const WeightsFile w = loadWeightsFromBytes(old, &c);
+  EXPECT_TRUE(w.has_critic);
+  EXPECT_EQ(0, std::memcmp(w.critic.data(), f.critic.data(), f.critic.size() * 4));
+}
+
+TEST(NnWeights, ActorOnlyRejections) {
+  const ModelConfig c = test::smallConfig();
+  const Fixture f = make(c);
+  const auto [hf, df] = split(f.bytes);
+  const auto [ha, da] = split(f.actor_only);
+  auto errorWith = [](nlohmann::json h, std::string d,
+                      const std::function<void(nlohmann::json&, std::string&)>& edit) {
+    edit(h, d);
+    return errorOf(join(h, d));
+  };
+  // The full file relabelled actor-only: its critic tensors are named.
+  std::string e = errorWith(hf, df, [](auto& j, auto&) { j["__metadata__"]["critic"] = "none"; });
+  EXPECT_NE(e.find("tensor 'critic."), std::string::npos) << e;
+  EXPECT_NE(e.find("in an actor-only file"), std::string::npos) << e;
+  // One critic tensor (with its data, a matching CRC) added to an actor-only file.
+  e = errorWith(ha, da, [&](nlohmann::json& j, std::string& d) {
+    const size_t at = d.size();
+    d.append(8 * 4, '\0');
+    j["critic.head.bias"] = {{"dtype", "F32"}, {"shape", {1}}, {"data_offsets", {at, at + 4}}};
+    char buf[9];
+    std::snprintf(buf, sizeof buf, "%08x", crc32(d.data(), d.size()));
+    j["__metadata__"]["crc32"] = buf;
+  });
+  EXPECT_NE(e.find("tensor 'critic.head.bias' in an actor-only file"), std::string::npos) << e;
+  // A critic-like name that is not in the layout is still named as a critic tensor.
+  e = errorWith(ha, da, [](auto& j, auto&) { j["critic.extra"] = j["actor.head.bias"]; });
+  EXPECT_NE(e.find("tensor 'critic.extra' in an actor-only file"), std::string::npos) << e;
+  // An actor-only file claiming a critic.
+  e = errorWith(ha, da, [](auto& j, auto&) { j["__metadata__"]["critic"] = "included"; });
+  EXPECT_NE(e.find("missing tensor 'critic."), std::string::npos) << e;
+  EXPECT_NE(e.find("claims a critic"), std::string::npos) << e;
+  // A full file missing one critic tensor.
+  e = errorWith(hf, df, [](auto& j, auto&) { j.erase("critic.memory.bias_hh"); });
+  EXPECT_NE(e.find("missing tensor 'critic.memory.bias_hh'"), std::string::npos) << e;
+  // An actor-only file missing an actor tensor.
+  e = errorWith(ha, da, [](auto& j, auto&) { j.erase("actor.head.weight"); });
+  EXPECT_NE(e.find("missing tensor 'actor.head.weight'"), std::string::npos) << e;
+  // Bad values of the key.
+  e = errorWith(ha, da, [](auto& j, auto&) { j["__metadata__"]["critic"] = "no"; });
+  EXPECT_NE(e.find("metadata 'critic' = 'no', expected 'included' or 'none'"), std::string::npos)
+      << e;
+  e = errorWith(ha, da, [](auto& j, auto&) { j["__metadata__"]["critic"] = false; });
+  EXPECT_NE(e.find("'critic' must be a string"), std::string::npos) << e;
+  // The usual checks apply to actor-only files too: CRC, truncation, trailing data.
+  std::string flipped = f.actor_only;
+  flipped[flipped.size() - 10] ^= 0x01;
+  EXPECT_NE(errorOf(flipped).find("CRC-32 mismatch"), std::string::npos);
+  EXPECT_NE(errorOf(f.actor_only.substr(0, f.actor_only.size() - 4)).find("outside the data"),
+            std::string::npos);
+  e = errorWith(ha, da, [](auto&, std::string& d) { d += "xxxx"; });
+  EXPECT_NE(e.find("tensors cover"), std::string::npos) << e;
+  // The expected config is checked for actor-only files as well.
+  ModelConfig other = c;
+  other.hidden = c.hidden + 1;
+  EXPECT_NE(errorOf(f.actor_only, &other).find("hidden"), std::string::npos);
 }
 
 TEST(NnWeights, FileNamesAndMetadataFollowTheDesign) {
@@ -217,40 +386,61 @@ TEST(NnWeights, Rejections) {
 }
 
 /// Random mutations of a valid file (byte flips, truncation, byte runs in the header) for a
-/// bounded time: every load either succeeds or throws WeightsError; nothing else escapes.
+/// bounded time, full and actor-only files alike: every load either succeeds or throws
+/// WeightsError; nothing else escapes. A load that succeeds returns a consistent file.
 TEST(NnWeights, MutationFuzz) {
   ModelConfig c = test::smallConfig();
   c.bits = 3;
   const Fixture f = make(c);
-  uint64_t hn = 0;
-  std::memcpy(&hn, f.bytes.data(), 8);
-  Rng rng(2024);
-  const auto t0 = std::chrono::steady_clock::now();
-  int runs = 0, ok = 0;
-  while (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(2500)) {
-    std::string m = f.bytes;
-    const int kind = int(rng.uniformInt(4));
-    const int edits = 1 + int(rng.uniformInt(4));
-    for (int e = 0; e < edits; ++e) {
-      const size_t limit = kind == 0 ? m.size() : std::min<size_t>(m.size(), 8 + hn);
-      const size_t pos = rng.uniformInt(limit);
-      if (kind == 3)
-        m.resize(rng.uniformInt(m.size() + 1));
-      else if (kind == 2)
-        m[pos] = "{}[]\",:0123456789-e. \\"[rng.uniformInt(22)];
-      else
-        m[pos] = static_cast<char>(m[pos] ^ (1u << rng.uniformInt(8)));
-      if (m.empty()) break;
+  for (const std::string* base : {&f.bytes, &f.actor_only}) {
+    SCOPED_TRACE(base == &f.bytes ? "full file" : "actor-only file");
+    uint64_t hn = 0;
+    std::memcpy(&hn, base->data(), 8);
+    Rng rng(2024);
+    const auto t0 = std::chrono::steady_clock::now();
+    int runs = 0, ok = 0;
+    while (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(1500)) {
+      std::string m = *base;
+      const int kind = int(rng.uniformInt(5));
+      if (kind == 4) {
+        // Relabel the file: metadata critic "none" <-> "included" (header length fixed up), so
+        // the structure is valid and only the critic check can reject it.
+        const std::string none = "\"critic\":\"none\"", incl = "\"critic\":\"included\"";
+        std::string h = m.substr(8, hn);
+        size_t k = h.find(none);
+        if (k != std::string::npos)
+          h.replace(k, none.size(), incl);
+        else if ((k = h.find(incl)) != std::string::npos)
+          h.replace(k, incl.size(), none);
+        const uint64_t n2 = h.size();
+        std::memcpy(&m[0], &n2, 8);
+        m = m.substr(0, 8) + h + m.substr(8 + hn);
+      }
+      const int edits = kind == 4 ? int(rng.uniformInt(2)) : 1 + int(rng.uniformInt(4));
+      for (int e = 0; e < edits; ++e) {
+        const size_t limit = kind == 0 ? m.size() : std::min<size_t>(m.size(), 8 + hn);
+        const size_t pos = rng.uniformInt(limit);
+        if (kind == 3)
+          m.resize(rng.uniformInt(m.size() + 1));
+        else if (kind == 2)
+          m[pos] = "{}[]\",:0123456789-e. \\"[rng.uniformInt(22)];
+        else
+          m[pos] = static_cast<char>(m[pos] ^ (1u << rng.uniformInt(8)));
+        if (m.empty()) break;
+      }
+      try {
+        const WeightsFile w = loadWeightsFromBytes(m);
+        EXPECT_FALSE(kind == 4 && edits == 0) << "a relabelled file was accepted";
+        EXPECT_EQ(w.actor.size(), actorSpec(w.config).layout().size());
+        EXPECT_EQ(w.critic.size(), w.has_critic ? criticSpec(w.config).layout().size() : 0u);
+        ++ok;
+      } catch (const WeightsError&) {
+      }
+      ++runs;
     }
-    try {
-      loadWeightsFromBytes(m);
-      ++ok;
-    } catch (const WeightsError&) {
-    }
-    ++runs;
+    EXPECT_GT(runs, 300);
+    EXPECT_LT(ok, runs);
   }
-  EXPECT_GT(runs, 500);
-  EXPECT_LT(ok, runs);
 }
 
 // Reference values from test/unit/lstm_reference.py (plain Python, math module only):

@@ -3,6 +3,11 @@
 /// Weight files (DESIGN.md §2): safetensors (8-byte little-endian header length, JSON header,
 /// raw little-endian float32 data). Tensor names `actor.encoder.weight`, ..., `critic.head.bias`;
 /// `__metadata__` holds format, version, the ModelConfig and the CRC-32 of the data section.
+///
+/// Actor-only files (what robots need: they run only the actor) omit every `critic.*` tensor and
+/// say so in the metadata: `critic` = `none`; a full file says `critic` = `included`. Files
+/// written before this key existed have no `critic` key and hold a critic: they load as full
+/// files.
 
 #include <cstddef>
 #include <stdexcept>
@@ -22,26 +27,55 @@ struct WeightsError : std::runtime_error {
 struct WeightsFile {
   ModelConfig config;
   Parameters<float> actor;
-  Parameters<float> critic;
+  Parameters<float> critic;  ///< empty (no layout, size 0) when `has_critic` is false
+  bool has_critic = true;    ///< false for an actor-only file (metadata `critic` = `none`)
 };
 
 constexpr const char* kWeightsFormat = "fcmnet-weights";
 constexpr int kWeightsVersion = 1;
 /// Largest accepted JSON header [bytes].
 constexpr size_t kMaxHeaderBytes = size_t(16) << 20;
+/// Metadata key and values telling whether the file holds the critic.
+constexpr const char* kWeightsCriticKey = "critic";
+constexpr const char* kWeightsCriticIncluded = "included";
+constexpr const char* kWeightsCriticNone = "none";
 
-/// Serializes to the bytes of a weight file. @throw std::invalid_argument when the parameters do
-/// not match the config's layouts.
+/// Serializes to the bytes of a weight file: actor and critic, or the actor alone when `critic`
+/// is null (an actor-only file). @throw std::invalid_argument when the parameters do not match the
+/// config's layouts or hold a non-finite value.
 std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor,
-                               const Parameters<float>& critic);
-/// Writes atomically (temporary file, fsync, rename). @throw std::runtime_error.
+                               const Parameters<float>* critic);
+inline std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor,
+                                      const Parameters<float>& critic) {
+  return saveWeightsToBytes(config, actor, &critic);
+}
+/// An actor-only file.
+inline std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor) {
+  return saveWeightsToBytes(config, actor, nullptr);
+}
+/// The bytes of `w` (actor-only when `w.has_critic` is false).
+inline std::string saveWeightsToBytes(const WeightsFile& w) {
+  return saveWeightsToBytes(w.config, w.actor, w.has_critic ? &w.critic : nullptr);
+}
+/// Writes atomically (temporary file, fsync, rename); actor-only when `critic` is null.
+/// @throw std::invalid_argument (see saveWeightsToBytes), std::runtime_error (I/O).
 void saveWeights(const std::string& path, const ModelConfig& config, const Parameters<float>& actor,
-                 const Parameters<float>& critic);
+                 const Parameters<float>* critic);
+inline void saveWeights(const std::string& path, const ModelConfig& config,
+                        const Parameters<float>& actor, const Parameters<float>& critic) {
+  saveWeights(path, config, actor, &critic);
+}
+/// An actor-only file.
+inline void saveWeights(const std::string& path, const ModelConfig& config,
+                        const Parameters<float>& actor) {
+  saveWeights(path, config, actor, nullptr);
+}
 
 /// Parses and validates the bytes of a weight file: magic/header length bounds, JSON, metadata
 /// (and, when `expected` is given, that it matches), every tensor's name, dtype, shape and byte
-/// range, that the tensors tile the data section, the CRC-32, finite values. Never reads out of
-/// bounds. @throw WeightsError naming what is wrong.
+/// range, that the tensors tile the data section, the CRC-32, finite values; a full file must hold
+/// every actor and critic tensor, an actor-only file every actor tensor and no `critic.*` tensor.
+/// Never reads out of bounds. @throw WeightsError naming what is wrong.
 WeightsFile loadWeightsFromBytes(const void* data, size_t size,
                                  const ModelConfig* expected = nullptr);
 inline WeightsFile loadWeightsFromBytes(const std::string& bytes,
