@@ -762,11 +762,9 @@ std::string Trainer::saveCheckpoint() {
   if (state_dim_ == raw_state_dim_) {
     saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_, critic_);
   } else {
-    // The weight-file format has no critic with a time input: export the actor only, with a
-    // fresh critic of the standard layout (robots run the actor alone).
-    Parameters<float> plain(criticSpec(cfg_).layout());
-    initParameters(criticSpec(cfg_), plain, 0);
-    saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_, plain);
+    // The weight-file format has no critic with a time input: an actor-only file (robots run the
+    // actor alone; the checkpoint above keeps the critic for --resume).
+    saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_);
   }
   return path;
 }

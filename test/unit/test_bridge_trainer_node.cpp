@@ -180,6 +180,35 @@ TEST(WeightsMessage, RoundTripAndCorruption) {
   EXPECT_THROW(fcmnet::bridge::weightsFromMessage(m, &other), fcmnet::WeightsError);
 }
 
+TEST(WeightsMessage, ActorOnlyFilesAreAccepted) {
+  fcmnet::ModelConfig c;
+  c.num_agents = 2;
+  c.hidden = 8;
+  c.actor_embed = 16;
+  c.critic_embed = 16;
+  c.validate();
+  fcmnet::Parameters<float> a(fcmnet::actorSpec(c).layout());
+  fcmnet::initParameters(fcmnet::actorSpec(c), a, 5);
+  fcmnet::Weights m;
+  fcmnet::bridge::fillWeightsMessage(3, fcmnet::saveWeightsToBytes(c, a), m);
+  const fcmnet::WeightsFile w = fcmnet::bridge::weightsFromMessage(m, &c);
+  EXPECT_FALSE(w.has_critic);
+  ASSERT_EQ(w.actor.size(), a.size());
+  for (size_t k = 0; k < a.size(); ++k) ASSERT_EQ(w.actor.data()[k], a.data()[k]);
+  // policy_node's ~weights: an actor-only file gives the same actor model as the full file.
+  const std::string dir = ::testing::TempDir() + "fcmnet_actor_only_" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  fcmnet::bridge::PolicyNodeOptions o;
+  o.robots = 2;
+  o.weights = dir + "/actor.safetensors";
+  fcmnet::saveWeights(o.weights, c, a);
+  const fcmnet::ActorModel model = fcmnet::bridge::loadActorModel(o);
+  EXPECT_EQ(model.config(), c);
+  ASSERT_EQ(model.params().size(), a.size());
+  for (size_t k = 0; k < a.size(); ++k) ASSERT_EQ(model.params().data()[k], a.data()[k]);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(TrainerWeights, BytesAreTheRunsWeightsFile) {
   const std::string dir = ::testing::TempDir() + "fcmnet_tn_bytes_" + std::to_string(::getpid());
   std::filesystem::remove_all(dir);
@@ -199,8 +228,15 @@ TEST(TrainerWeights, BytesAreTheRunsWeightsFile) {
     ASSERT_EQ(mine.actor.size(), tr.actorParams().size());
     for (size_t k = 0; k < mine.actor.size(); ++k)
       ASSERT_EQ(mine.actor.data()[k], tr.actorParams().data()[k]);
-    for (size_t k = 0; k < mine.critic.size(); ++k)
-      ASSERT_EQ(mine.critic.data()[k], file.critic.data()[k]);
+    // With the time input the run's file is actor-only (Trainer::saveCheckpoint). The message
+    // (trainerWeightsBytes) still carries a substitute critic until trainer_node.cpp sends an
+    // actor-only file too; then this should be EXPECT_EQ(mine.has_critic, file.has_critic).
+    EXPECT_EQ(file.has_critic, !time_input);
+    if (mine.has_critic && file.has_critic) {
+      ASSERT_EQ(mine.critic.size(), file.critic.size());
+      for (size_t k = 0; k < mine.critic.size(); ++k)
+        ASSERT_EQ(mine.critic.data()[k], file.critic.data()[k]);
+    }
   }
   std::filesystem::remove_all(dir);
 }

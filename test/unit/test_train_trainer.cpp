@@ -89,6 +89,11 @@ TEST(Trainer, RunsAndWritesItsRunDirectory) {
   ASSERT_EQ(w.actor.size(), tr.actorParams().size());
   for (size_t i = 0; i < w.actor.size(); ++i)
     ASSERT_EQ(w.actor.data()[i], tr.actorParams().data()[i]);
+  // The standard critic layout: the file holds the trained critic.
+  EXPECT_TRUE(w.has_critic);
+  ASSERT_EQ(w.critic.size(), tr.criticParams().size());
+  for (size_t i = 0; i < w.critic.size(); ++i)
+    ASSERT_EQ(w.critic.data()[i], tr.criticParams().data()[i]);
   // A second fresh run into the same directory is refused.
   EXPECT_THROW(Trainer(tiny(), dir, false), std::runtime_error);
   std::filesystem::remove_all(dir);
@@ -201,6 +206,15 @@ TEST(Trainer, TimeInputAndTimeoutBootstrappingRun) {
   // With a 3 m radius every episode succeeds at once: the curriculum shrinks the radius.
   EXPECT_LT(tr.successRadius(), 3.0);
   EXPECT_GE(tr.successRadius(), 0.1);
+  // The critic takes state + time, a layout weight files do not have: the weights file is
+  // actor-only (not a substitute critic), with the trained actor.
+  const fcmnet::WeightsFile w = fcmnet::loadWeights(dir + "/weights.safetensors");
+  EXPECT_FALSE(w.has_critic);
+  EXPECT_EQ(w.critic.size(), 0u);
+  EXPECT_EQ(w.config, tr.modelConfig());
+  ASSERT_EQ(w.actor.size(), tr.actorParams().size());
+  for (size_t i = 0; i < w.actor.size(); ++i)
+    ASSERT_EQ(w.actor.data()[i], tr.actorParams().data()[i]);
   std::filesystem::remove_all(dir);
 }
 
