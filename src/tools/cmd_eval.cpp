@@ -58,6 +58,7 @@ FCMNET_COMMAND({"eval",
                 "  [--max-steps 1024] [--success-radius 0.1] [--threads 2]\n"
                 "  Runs N greedy episodes (argmax actions; binarized messages take sign(x);\n"
                 "  the model's message loss applies) and prints mean episode length, success\n"
-                "  rate, mean return and every episode.",
+                "  rate, mean return and every episode. Only the actor is used: an actor-only\n"
+                "  file works.",
                 &fcmnet::tools::runEval,
                 {}});

@@ -7,6 +7,8 @@
 //       "seed": 0, "episode": 0, "step": 0}
 // Out: {"logits": [n][A], "actions": [n], "actor_memory": {...}, "order": [n],
 //       "values": [n], "critic_memory": {...}}
+// An actor-only file has no critic: "values" and "critic_memory" are left out even when "states"
+// are given, and a note says so on stderr.
 #include <cmath>
 #include <iostream>
 #include <iterator>
@@ -143,7 +145,11 @@ int runForward(Args& args) {
   out["actions"] = actions;
   out["actor_memory"] = {{"h", toJson(nh.data(), n, H)}, {"c", toJson(nc.data(), n, H)}};
   out["order"] = std::vector<int>(team.workspace().order(0), team.workspace().order(0) + n);
-  if (in.contains("states")) {
+  if (in.contains("states") && !w.has_critic) {
+    matrix(in["states"], "states", n, cfg.stateDim());  // still checked
+    std::cerr << "note: " << path
+              << " is an actor-only file (no critic): values and critic_memory are omitted\n";
+  } else if (in.contains("states")) {
     const std::vector<float> st = matrix(in["states"], "states", n, cfg.stateDim());
     const NetworkSpec cs = criticSpec(cfg);
     Network<float> critic(cs);
@@ -175,7 +181,9 @@ FCMNET_COMMAND(
      "          \"actor_memory\": {\"h\": [n][H], \"c\": [n][H]}, \"critic_memory\": {...},\n"
      "          \"greedy\": true, \"stochastic\": false, \"apply_loss\": false,\n"
      "          \"loss_mask\": [n][n] (channel, receiving position), \"order\": [n],\n"
-     "          \"seed\": 0, \"episode\": 0, \"step\": 0}",
+     "          \"seed\": 0, \"episode\": 0, \"step\": 0}\n"
+     "  output: logits, actions, actor_memory, order; values and critic_memory when states are\n"
+     "  given and the file holds a critic (an actor-only file: omitted, with a note on stderr)",
      &runForward,
      {}});
 

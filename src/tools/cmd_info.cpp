@@ -1,4 +1,5 @@
-// `fcmnet info W`: describes a weight file (config, parameter counts per network and tensor).
+// `fcmnet info W`: describes a weight file (config, whether it holds a critic, parameter counts
+// per network and tensor).
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -37,8 +38,9 @@ int runInfo(Args& args) {
                    {"loss_prob", c.loss_prob},
                    {"bits", c.bits},
                    {"commnet_rounds", c.commnet_rounds}};
+    j["critic"] = w.has_critic ? kWeightsCriticIncluded : kWeightsCriticNone;
     j["actor_parameters"] = w.actor.size();
-    j["critic_parameters"] = w.critic.size();
+    j["critic_parameters"] = w.critic.size();  // 0 in an actor-only file
     if (tensors) {
       for (const Parameters<float>* p : {&w.actor, &w.critic})
         for (const TensorInfo& t : p->tensors()) j["tensors"][t.name] = t.shape;
@@ -47,8 +49,11 @@ int runInfo(Args& args) {
     return 0;
   }
   std::cout << path << "\n  " << c.describe() << "\n  actor:  " << w.actor.size() << " parameters ("
-            << w.actor.tensors().size() << " tensors)\n  critic: " << w.critic.size()
-            << " parameters (" << w.critic.tensors().size() << " tensors)\n";
+            << w.actor.tensors().size() << " tensors)\n  critic: ";
+  if (w.has_critic)
+    std::cout << w.critic.size() << " parameters (" << w.critic.tensors().size() << " tensors)\n";
+  else
+    std::cout << "none (actor-only file)\n";
   if (tensors)
     for (const Parameters<float>* p : {&w.actor, &w.critic})
       for (const TensorInfo& t : p->tensors()) {

@@ -21,6 +21,7 @@ int runInit(Args& args) {
   c.loss_prob = args.real("loss-prob", 0.0, 0.0, 0.999999);
   c.bits = static_cast<int>(args.integer("bits", 0, 0, 64));
   c.commnet_rounds = static_cast<int>(args.integer("commnet-rounds", 1, 1, 16));
+  const bool actor_only = args.flag("actor-only");
   args.finish();
   try {
     c.validate();
@@ -31,9 +32,15 @@ int runInit(Args& args) {
   Parameters<float> actor(as.layout()), critic(cs.layout());
   initParameters(as, actor, seed);
   initParameters(cs, critic, seed ^ 0x5bd1e995ULL);
-  saveWeights(out, c, actor, critic);
-  std::cout << "wrote " << out << ": " << c.describe() << ", " << actor.size() << " actor + "
-            << critic.size() << " critic parameters\n";
+  if (actor_only) {
+    saveWeights(out, c, actor);
+    std::cout << "wrote " << out << ": " << c.describe() << ", " << actor.size()
+              << " actor parameters (actor-only file)\n";
+  } else {
+    saveWeights(out, c, actor, critic);
+    std::cout << "wrote " << out << ": " << c.describe() << ", " << actor.size() << " actor + "
+              << critic.size() << " critic parameters\n";
+  }
   return 0;
 }
 
@@ -41,9 +48,11 @@ FCMNET_COMMAND({"init",
                 "write freshly initialised weights",
                 "--out W [--variant fcmnet|nocomm|commnet] [--seed S] [--agents N] [--hidden H]\n"
                 "  [--actor-embed E] [--critic-embed E] [--order fixed|random] [--loss-prob P]\n"
-                "  [--bits 0|B] [--commnet-rounds R]",
+                "  [--bits 0|B] [--commnet-rounds R] [--actor-only]\n"
+                "  --actor-only: no critic in the file (what robots need; the actor is the same\n"
+                "  as without the flag for the same seed)",
                 &runInit,
-                {}});
+                {"actor-only"}});
 
 }  // namespace
 }  // namespace fcmnet::tools

@@ -1,0 +1,163 @@
+// The `fcmnet` command-line tool with actor-only weight files, run as a subprocess: `init
+// --actor-only`, `info` (text and JSON say whether there is a critic), `export --actor-only`,
+// `forward` (no values without a critic), `eval` (needs only the actor).
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "fcmnet/core/io.h"
+#include "fcmnet/core/weights_file.h"
+
+namespace fcmnet {
+namespace {
+
+struct Result {
+  int status = -1;
+  std::string out, err;
+};
+
+class ToolsCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "fcmnet_tools_cli_" + std::to_string(::getpid());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  /// Runs `fcmnet ARGS` (stdin from `input`, when given).
+  Result run(const std::string& args, const std::string& input = "") {
+    std::string cmd = std::string(FCMNET_TOOL) + " " + args + " >" + dir_ + "/out 2>" + dir_ + "/err";
+    if (!input.empty()) {
+      writeFileAtomic(dir_ + "/in", input);
+      cmd += " <" + dir_ + "/in";
+    } else {
+      cmd += " </dev/null";
+    }
+    Result r;
+    const int s = std::system(cmd.c_str());
+    r.status = WIFEXITED(s) ? WEXITSTATUS(s) : -1;
+    r.out = readFile(dir_ + "/out");
+    r.err = readFile(dir_ + "/err");
+    return r;
+  }
+  std::string path(const std::string& name) const { return dir_ + "/" + name; }
+
+  std::string dir_;
+};
+
+const char* kSmall = "--agents 2 --hidden 8 --actor-embed 16 --critic-embed 16 --seed 4";
+
+TEST_F(ToolsCli, InitActorOnlyHasTheSameActor) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
+  const Result r = run(std::string("init ") + kSmall + " --actor-only --out " + path("a.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("actor-only"), std::string::npos) << r.out;
+  const WeightsFile full = loadWeights(path("full.st")), a = loadWeights(path("a.st"));
+  EXPECT_TRUE(full.has_critic);
+  EXPECT_FALSE(a.has_critic);
+  EXPECT_EQ(a.config, full.config);
+  ASSERT_EQ(a.actor.size(), full.actor.size());
+  EXPECT_EQ(0, std::memcmp(a.actor.data(), full.actor.data(), a.actor.size() * 4));
+  EXPECT_LT(std::filesystem::file_size(path("a.st")), std::filesystem::file_size(path("full.st")));
+}
+
+TEST_F(ToolsCli, InfoSaysWhetherThereIsACritic) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --actor-only --out " + path("a.st")).status, 0);
+  Result r = run("info " + path("a.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("critic: none (actor-only file)"), std::string::npos) << r.out;
+  r = run("info " + path("full.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out.find("actor-only"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("critic: "), std::string::npos) << r.out;
+  r = run("info --json --tensors " + path("a.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["critic"], "none");
+  EXPECT_EQ(j["critic_parameters"], 0);
+  for (auto it = j["tensors"].begin(); it != j["tensors"].end(); ++it)
+    EXPECT_NE(it.key().rfind("critic.", 0), 0u) << it.key();
+  r = run("info --json " + path("full.st"));
+  EXPECT_EQ(nlohmann::json::parse(r.out)["critic"], "included");
+}
+
+TEST_F(ToolsCli, ExportStripsTheCritic) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
+  Result r = run("export --weights " + path("full.st") + " --out " + path("a.st") + " --actor-only");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const WeightsFile full = loadWeights(path("full.st"));
+  EXPECT_EQ(readFile(path("a.st")), saveWeightsToBytes(full.config, full.actor));
+  // Without --actor-only: a validated copy, which keeps what it had.
+  r = run("export --weights " + path("full.st") + " --out " + path("copy.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(readFile(path("copy.st")), readFile(path("full.st")));
+  r = run("export --weights " + path("a.st") + " --out " + path("a2.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(readFile(path("a2.st")), readFile(path("a.st")));
+  // In place.
+  r = run("export --weights " + path("copy.st") + " --out " + path("copy.st") + " --actor-only");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(readFile(path("copy.st")), readFile(path("a.st")));
+  // A corrupted input is refused and nothing is written.
+  std::string bad = readFile(path("full.st"));
+  bad[bad.size() - 3] ^= 0x01;
+  writeFileAtomic(path("bad.st"), bad);
+  r = run("export --weights " + path("bad.st") + " --out " + path("never.st") + " --actor-only");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("CRC-32 mismatch"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(path("never.st")));
+}
+
+TEST_F(ToolsCli, ForwardOmitsValuesWithoutACritic) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --actor-only --out " + path("a.st")).status, 0);
+  const WeightsFile w = loadWeights(path("full.st"));
+  const int n = w.config.num_agents;
+  nlohmann::json in;
+  in["observations"] = nlohmann::json::array();
+  in["states"] = nlohmann::json::array();
+  for (int i = 0; i < n; ++i) {
+    in["observations"].push_back(std::vector<float>(size_t(w.config.obsDim()), 0.1f * float(i)));
+    in["states"].push_back(std::vector<float>(size_t(w.config.stateDim()), -0.2f * float(i)));
+  }
+  const Result full = run("forward --weights " + path("full.st"), in.dump());
+  ASSERT_EQ(full.status, 0) << full.err;
+  const nlohmann::json jf = nlohmann::json::parse(full.out);
+  EXPECT_EQ(jf["values"].size(), size_t(n));
+  const Result a = run("forward --weights " + path("a.st"), in.dump());
+  ASSERT_EQ(a.status, 0) << a.err;
+  const nlohmann::json ja = nlohmann::json::parse(a.out);
+  EXPECT_FALSE(ja.contains("values"));
+  EXPECT_FALSE(ja.contains("critic_memory"));
+  EXPECT_NE(a.err.find("actor-only"), std::string::npos) << a.err;
+  // Same actor: the same logits, actions and memory.
+  EXPECT_EQ(ja["logits"], jf["logits"]);
+  EXPECT_EQ(ja["actions"], jf["actions"]);
+  EXPECT_EQ(ja["actor_memory"], jf["actor_memory"]);
+  // Malformed states are still rejected.
+  in["states"][0].push_back(1.0);
+  EXPECT_EQ(run("forward --weights " + path("a.st"), in.dump()).status, 1);
+}
+
+TEST_F(ToolsCli, EvalRunsOnAnActorOnlyFile) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --actor-only --out " + path("a.st")).status, 0);
+  const std::string opts = " --episodes 2 --max-steps 16 --threads 1 --seed 5";
+  const Result a = run("eval --weights " + path("a.st") + opts);
+  ASSERT_EQ(a.status, 0) << a.err;
+  const Result full = run("eval --weights " + path("full.st") + opts);
+  ASSERT_EQ(full.status, 0) << full.err;
+  nlohmann::json ja = nlohmann::json::parse(a.out), jf = nlohmann::json::parse(full.out);
+  EXPECT_EQ(ja["per_episode"], jf["per_episode"]);
+  EXPECT_EQ(ja["per_episode"].size(), 2u);
+}
+
+}  // namespace
+}  // namespace fcmnet
