@@ -51,7 +51,8 @@ std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots
 /// A weights message: `version`, the weight-file bytes (saveWeightsToBytes) and their CRC-32.
 void fillWeightsMessage(uint32_t version, const std::string& bytes, fcmnet::Weights& msg);
 /// Checks a weights message (CRC-32 of the data, then the weight file inside: loadWeightsFromBytes,
-/// which also checks the config against `expected` when given) and returns its content.
+/// which also checks the config against `expected` when given) and returns its content. Full and
+/// actor-only weight files are both accepted (`has_critic` says which); robots use only the actor.
 /// @throw fcmnet::WeightsError naming what is wrong.
 WeightsFile weightsFromMessage(const fcmnet::Weights& msg, const ModelConfig* expected = nullptr);
 

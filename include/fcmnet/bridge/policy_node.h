@@ -50,7 +50,7 @@ namespace fcmnet::bridge {
 struct PolicyNodeOptions {
   int index = 0;                    ///< this robot, i in robot_<i>
   int robots = 5;                   ///< team size n (must match the weights)
-  std::string weights;              ///< weight file; empty: fresh weights from init_seed (testing)
+  std::string weights;              ///< weight file, full or actor-only; empty: init_seed (testing)
   int64_t init_seed = -1;           ///< with no weights file: initialise from this seed
   std::string variant = "fcmnet";   ///< init only: fcmnet | nocomm
   int bits = 0;                     ///< init only: 0 or 20 (binarized messages)
