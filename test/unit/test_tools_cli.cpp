@@ -32,7 +32,8 @@ class ToolsCli : public ::testing::Test {
 
   /// Runs `fcmnet ARGS` (stdin from `input`, when given).
   Result run(const std::string& args, const std::string& input = "") {
-    std::string cmd = std::string(FCMNET_TOOL) + " " + args + " >" + dir_ + "/out 2>" + dir_ + "/err";
+    std::string cmd =
+        std::string(FCMNET_TOOL) + " " + args + " >" + dir_ + "/out 2>" + dir_ + "/err";
     if (!input.empty()) {
       writeFileAtomic(dir_ + "/in", input);
       cmd += " <" + dir_ + "/in";
@@ -90,7 +91,8 @@ TEST_F(ToolsCli, InfoSaysWhetherThereIsACritic) {
 
 TEST_F(ToolsCli, ExportStripsTheCritic) {
   ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
-  Result r = run("export --weights " + path("full.st") + " --out " + path("a.st") + " --actor-only");
+  Result r =
+      run("export --weights " + path("full.st") + " --out " + path("a.st") + " --actor-only");
   ASSERT_EQ(r.status, 0) << r.err;
   const WeightsFile full = loadWeights(path("full.st"));
   EXPECT_EQ(readFile(path("a.st")), saveWeightsToBytes(full.config, full.actor));
