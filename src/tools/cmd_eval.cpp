@@ -139,6 +139,7 @@ FCMNET_COMMAND({"eval",
                 "  and prints mean episode length (with a 95% confidence half-width), success\n"
                 "  rate, mean return and every episode (not with --brief). RUN_DIR: the newest\n"
                 "  checkpoint of an `fcmnet train` run. Message loss is the model's own unless\n"
-                "  --loss-prob P replaces it; --order runs the channels in that order.",
+                "  --loss-prob P replaces it; --order runs the channels in that order.\n"
+                "  Only the actor is used: actor-only files work.",
                 &fcmnet::tools::runEval,
                 {"brief"}});
