@@ -4,8 +4,8 @@
   <arg name="robots" default="5" doc="team size n, 2..16"/>
   <arg name="seed" default="0" doc="arena seed"/>
   <arg name="rviz" default="false" doc="start rviz with rviz/team.rviz"/>
-  <arg name="controller" default="oracle" doc="oracle: scripted robots that know their own goal; policy: FCMNet policy nodes"/>
-  <arg name="weights" default="" doc="policy: weight file (safetensors)"/>
+  <arg name="controller" default="policy" doc="policy: FCMNet policy nodes; oracle: scripted robots that know their own goal"/>
+  <arg name="weights" default="" doc="policy: weight file (safetensors); empty with robots:=5, no init_seed and no weights_topic: the shipped models/fcmnet_fixed.safetensors"/>
   <arg name="init_seed" default="-1" doc="policy without weights: fresh weights from this seed (testing)"/>
   <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm"/>
   <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages)"/>
@@ -25,6 +25,10 @@
   <arg name="wait_for_robots_s" default="10.0" doc="at start, wait this long for the robots to connect [s]"/>
   <arg name="required" default="true" doc="end the whole launch when the world node exits"/>
   <arg name="skip" default="-1" doc="leave robot i's controller out (a robot that never answers)"/>
+
+  <!-- The shipped n = 5 fixed-order team is the default policy; other team sizes need weights
+       (or init_seed / weights_topic), or controller:=oracle. -->
+  <arg name="default_weights" value="$(eval find('fcmnet') + '/models/fcmnet_fixed.safetensors' if (controller == 'policy' and weights == '' and int(init_seed) &lt; 0 and weights_topic == '' and int(robots) == 5) else weights)"/>
 
   <param name="/use_sim_time" value="true"/>
 
@@ -48,7 +52,7 @@
     <arg name="controller" value="$(arg controller)"/>
     <arg name="preset" value="$(arg preset)"/>
     <arg name="skip" value="$(arg skip)"/>
-    <arg name="weights" value="$(arg weights)"/>
+    <arg name="weights" value="$(arg default_weights)"/>
     <arg name="init_seed" value="$(arg init_seed)"/>
     <arg name="weights_topic" value="$(arg weights_topic)"/>
     <arg name="variant" value="$(arg variant)"/>
