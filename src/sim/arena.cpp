@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <sstream>
 #include <stdexcept>
 
@@ -354,6 +355,94 @@ void Arena::setRobotState(int i, const Vec2& p, const Vec2& v) {
   if (opt_.contacts()) bt_->world.updateSingleAabb(b);
   readBack();
   updateDistances();
+}
+
+namespace {
+constexpr uint32_t kStateMagic = 0x314E5241;  // "ARN1"
+
+template <typename T>
+void put(std::string& out, const T& v) {
+  out.append(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+template <typename T>
+T take(const std::string& in, size_t& at) {
+  T v;
+  std::memcpy(&v, in.data() + at, sizeof(T));
+  at += sizeof(T);
+  return v;
+}
+size_t stateBytes(int n) {
+  return 2 * sizeof(uint32_t) + sizeof(uint64_t) * 6 + 2 * sizeof(int32_t) + sizeof(double) +
+         size_t(n) * 8 * sizeof(double);
+}
+}  // namespace
+
+std::string Arena::saveState() const {
+  std::string out;
+  out.reserve(stateBytes(n_));
+  put(out, kStateMagic);
+  put(out, uint32_t(n_));
+  put(out, seed_);
+  put(out, episode_);
+  for (int k = 0; k < 4; ++k) put(out, rng_.state()[k]);
+  put(out, int32_t(steps_));
+  put(out, int32_t(teleports_));
+  put(out, episode_return_);
+  for (int i = 0; i < n_; ++i) {
+    for (double v : {pos_[i].x(), pos_[i].y(), vel_[i].x(), vel_[i].y(), goal_[i].x(), goal_[i].y(),
+                     dist_[i], rewards_[i]})
+      put(out, v);
+  }
+  return out;
+}
+
+void Arena::restoreState(const std::string& bytes) {
+  if (bytes.size() != stateBytes(n_))
+    throw std::invalid_argument("Arena::restoreState: " + std::to_string(bytes.size()) +
+                                " bytes, a state of " + std::to_string(n_) + " robots has " +
+                                std::to_string(stateBytes(n_)));
+  size_t at = 0;
+  if (take<uint32_t>(bytes, at) != kStateMagic)
+    throw std::invalid_argument("Arena::restoreState: not an arena state (bad magic)");
+  const uint32_t n = take<uint32_t>(bytes, at);
+  if (int(n) != n_)
+    throw std::invalid_argument("Arena::restoreState: state of " + std::to_string(n) +
+                                " robots, this arena has " + std::to_string(n_));
+  seed_ = take<uint64_t>(bytes, at);
+  episode_ = take<uint64_t>(bytes, at);
+  uint64_t rs[4];
+  for (auto& v : rs) v = take<uint64_t>(bytes, at);
+  rng_.setState(rs);
+  steps_ = take<int32_t>(bytes, at);
+  teleports_ = take<int32_t>(bytes, at);
+  episode_return_ = take<double>(bytes, at);
+  const bool contacts = opt_.contacts();
+  for (int i = 0; i < n_; ++i) {
+    double v[8];
+    for (auto& x : v) x = take<double>(bytes, at);
+    // Positions and velocities were read back from Bullet (btScalar): they convert back exactly.
+    btRigidBody* b = bt_->robots[i].get();
+    btTransform t;
+    t.setIdentity();
+    t.setOrigin(btVector3(btScalar(v[0]), btScalar(v[1]), 0));
+    b->setWorldTransform(t);
+    b->setInterpolationWorldTransform(t);
+    b->setLinearVelocity(btVector3(btScalar(v[2]), btScalar(v[3]), 0));
+    b->setAngularVelocity(btVector3(0, 0, 0));
+    b->setInterpolationLinearVelocity(btVector3(btScalar(v[2]), btScalar(v[3]), 0));
+    b->setInterpolationAngularVelocity(btVector3(0, 0, 0));
+    b->clearForces();
+    if (contacts) {
+      bt_->broadphase.getOverlappingPairCache()->cleanProxyFromPairs(b->getBroadphaseHandle(),
+                                                                     &bt_->dispatcher);
+      bt_->world.updateSingleAabb(b);
+    }
+    goal_[i] = Vec2(v[4], v[5]);
+    dist_[i] = v[6];
+    rewards_[i] = v[7];
+  }
+  if (contacts) bt_->solver.reset();
+  readBack();
 }
 
 void Arena::setGoal(int i, const Vec2& g) {

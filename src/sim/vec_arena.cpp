@@ -116,6 +116,60 @@ void VecArena::resetAll() {
   finished_.clear();
 }
 
+std::string VecArena::saveState() const {
+  std::string out;
+  const uint32_t head[2] = {uint32_t(size()), uint32_t(n_)};
+  out.append(reinterpret_cast<const char*>(head), sizeof(head));
+  for (const auto& a : arenas_) {
+    const std::string s = a->saveState();
+    const uint32_t len = uint32_t(s.size());
+    out.append(reinterpret_cast<const char*>(&len), sizeof(len));
+    out += s;
+  }
+  return out;
+}
+
+void VecArena::restoreState(const std::string& bytes) {
+  uint32_t head[2];
+  if (bytes.size() < sizeof(head))
+    throw std::invalid_argument("VecArena::restoreState: " + std::to_string(bytes.size()) +
+                                " bytes is too short for a state");
+  std::memcpy(head, bytes.data(), sizeof(head));
+  if (int(head[0]) != size() || int(head[1]) != n_)
+    throw std::invalid_argument("VecArena::restoreState: state of " + std::to_string(head[0]) +
+                                " arenas x " + std::to_string(head[1]) + " robots, this has " +
+                                std::to_string(size()) + " x " + std::to_string(n_));
+  size_t at = sizeof(head);
+  std::vector<std::string> parts;
+  for (int r = 0; r < size(); ++r) {
+    uint32_t len = 0;
+    if (bytes.size() - at < sizeof(len))
+      throw std::invalid_argument("VecArena::restoreState: truncated at arena " +
+                                  std::to_string(r));
+    std::memcpy(&len, bytes.data() + at, sizeof(len));
+    at += sizeof(len);
+    if (bytes.size() - at < len)
+      throw std::invalid_argument("VecArena::restoreState: truncated at arena " +
+                                  std::to_string(r));
+    parts.emplace_back(bytes.substr(at, len));
+    at += len;
+  }
+  if (at != bytes.size())
+    throw std::invalid_argument("VecArena::restoreState: " + std::to_string(bytes.size() - at) +
+                                " trailing bytes");
+  // Validate all before changing any (restoreState throws before touching an arena on bad size
+  // or team size; the magic is checked there too).
+  for (int r = 0; r < size(); ++r) arenas_[r]->restoreState(parts[r]);
+  for (int r = 0; r < size(); ++r)
+    writeObs(r, &obs_[size_t(r) * n_ * obs_dim_], &states_[size_t(r) * n_ * state_dim_]);
+  term_obs_ = obs_;
+  term_states_ = states_;
+  std::fill(rewards_.begin(), rewards_.end(), 0.f);
+  std::fill(dones_.begin(), dones_.end(), 0);
+  std::fill(timeouts_.begin(), timeouts_.end(), 0);
+  finished_.clear();
+}
+
 void VecArena::stepRange(const int* actions, int begin, int end) {
   const size_t ob = size_t(n_) * obs_dim_, sb = size_t(n_) * state_dim_;
   for (int r = begin; r < end; ++r) {

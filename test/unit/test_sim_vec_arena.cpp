@@ -184,6 +184,55 @@ TEST(VecArena, Validation) {
 }
 
 }  // namespace
+
+// saveState / restoreState: a VecArena restored from another's state mid-run (episodes ending,
+// goals teleporting) continues bit-exactly, into a VecArena built with another seed; bad bytes are
+// rejected without a crash.
+TEST(VecArena, RestoredStateContinuesBitExactly) {
+  ArenaOptions o;
+  o.max_steps = 30;
+  o.goal_teleport_prob = 0.05;
+  const int E = 3, n = o.num_agents, od = obsDim(n), sd = stateDim(n);
+  VecArena a(o, E, 11);
+  Rng rng(5);
+  for (int t = 0; t < 47; ++t) a.step(randomActions(rng, E * n).data());
+  const std::string state = a.saveState();
+  VecArena b(o, E, 999);  // another seed: everything comes from the state
+  b.restoreState(state);
+  EXPECT_EQ(0, std::memcmp(a.observations(), b.observations(), sizeof(float) * E * n * od));
+  EXPECT_EQ(0, std::memcmp(a.states(), b.states(), sizeof(float) * E * n * sd));
+  int dones = 0;
+  for (int t = 0; t < 80; ++t) {
+    const auto act = randomActions(rng, E * n);
+    a.step(act.data());
+    b.step(act.data());
+    ASSERT_EQ(0, std::memcmp(a.observations(), b.observations(), sizeof(float) * E * n * od))
+        << "step " << t;
+    ASSERT_EQ(0, std::memcmp(a.states(), b.states(), sizeof(float) * E * n * sd));
+    ASSERT_EQ(0, std::memcmp(a.rewards(), b.rewards(), sizeof(float) * E * n));
+    ASSERT_EQ(0, std::memcmp(a.dones(), b.dones(), E));
+    for (int r = 0; r < E; ++r) {
+      ASSERT_EQ(a.episodeId(r), b.episodeId(r));
+      ASSERT_EQ(a.stepCount(r), b.stepCount(r));
+      dones += a.dones()[r];
+    }
+  }
+  EXPECT_GT(dones, 0) << "the run should cross episode ends";
+  EXPECT_EQ(a.saveState(), b.saveState());
+  // Rejections: truncated, wrong arena count, wrong team size, corrupted magic.
+  EXPECT_THROW(b.restoreState(state.substr(0, state.size() - 1)), std::invalid_argument);
+  EXPECT_THROW(b.restoreState(""), std::invalid_argument);
+  VecArena two(o, 2, 1);
+  EXPECT_THROW(two.restoreState(state), std::invalid_argument);
+  ArenaOptions o3 = o;
+  o3.num_agents = 3;
+  VecArena small(o3, E, 1);
+  EXPECT_THROW(small.restoreState(state), std::invalid_argument);
+  std::string bad = state;
+  bad[12] ^= 0x5a;  // inside arena 0's magic (after the 8-byte header and its 4-byte length)
+  EXPECT_THROW(b.restoreState(bad), std::invalid_argument);
+}
+
 }  // namespace fcmnet::sim
 
 int main(int argc, char** argv) {

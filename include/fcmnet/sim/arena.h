@@ -150,6 +150,16 @@ class Arena {
   /// Moves goal i to `g` (distances are updated).
   void setGoal(int i, const Vec2& g);
 
+  /// The arena's complete dynamic state as bytes: episode index, the episode's RNG, every
+  /// robot's position and velocity (Bullet's own values), goals, distances, last rewards and the
+  /// episode's counters. restoreState() of these bytes into an arena with the same options (any
+  /// seed: the seed is part of the state) continues bit-exactly, which makes a resumed training
+  /// run equal to the uninterrupted one. Contact caches of the bullet_contacts preset (manifolds,
+  /// warm-start impulses) are not part of it: they are cleared on restore, as at an episode start.
+  std::string saveState() const;
+  /// @throw std::invalid_argument when the bytes are not a state of an arena with n robots.
+  void restoreState(const std::string& bytes);
+
   /// When on, step() accumulates the wall time spent inside btDiscreteDynamicsWorld::
   /// stepSimulation (benchmarks).
   void setProfiling(bool on) { profiling_ = on; }

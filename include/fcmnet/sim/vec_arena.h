@@ -8,6 +8,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "fcmnet/sim/arena.h"
@@ -56,6 +57,13 @@ class VecArena {
   };
   /// Episodes that ended in the last step, in arena order.
   const std::vector<EpisodeRecord>& finished() const { return finished_; }
+
+  /// Every arena's state (Arena::saveState), concatenated with a small header. restoreState()
+  /// into a VecArena of the same size and options continues bit-exactly; observations and states
+  /// are refreshed from the restored arenas, the done flags and finished records cleared.
+  std::string saveState() const;
+  /// @throw std::invalid_argument for bytes of another size, team size or arena count.
+  void restoreState(const std::string& bytes);
 
   /// Globally unique id of arena r's current episode: (uint64(r) << 32) | episode.
   uint64_t episodeId(int r) const { return (uint64_t(r) << 32) | arenas_[r]->episode(); }
