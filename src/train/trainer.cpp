@@ -215,13 +215,10 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
       guard_(opts.run.max_nonfinite_updates) {
   validate(opts_);
   cfg_ = modelConfigFrom(opts_);
-  actor_spec_ = actorSpec(cfg_);
-  critic_spec_ = criticSpec(cfg_);
-  if (opts_.model.train_order == "random") {
-    // Training sees permuted chains (same layout); evaluate() and the weights keep cfg_.order.
-    actor_spec_.random_order = true;
-    critic_spec_.random_order = true;
-  }
+  // With train_order = random, training sees permuted chains (same layout); evaluate() and the
+  // weights keep cfg_.order.
+  actor_spec_ = trainingActorSpec(opts_);
+  critic_spec_ = trainingCriticSpec(opts_);
   n_ = cfg_.num_agents;
   E_ = opts_.ppo.num_arenas;
   T_ = opts_.ppo.rollout_steps;
@@ -229,8 +226,7 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
   H_ = cfg_.hidden;
   obs_dim_ = cfg_.obsDim();
   raw_state_dim_ = cfg_.stateDim();
-  state_dim_ = raw_state_dim_ + (opts_.ppo.critic_time_input ? 1 : 0);
-  critic_spec_.in_dim = state_dim_;
+  state_dim_ = critic_spec_.in_dim;
   const int samples = E_ * T_;
   mb_max_ = (samples + opts_.ppo.minibatches - 1) / opts_.ppo.minibatches;
 
@@ -244,33 +240,13 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
   adam_actor_ = Adam(actor_.size(), ao);
   adam_critic_ = Adam(critic_.size(), ao);
   const int th = opts_.run.threads;
-  act_actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, E_, std::min(th, E_));
-  act_critic_ = std::make_unique<BatchRunner<float>>(critic_spec_, E_, std::min(th, E_));
+  collector_ = std::make_unique<RolloutCollector>(opts_, E_, th);
   train_actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, mb_max_, std::min(th, mb_max_));
   train_critic_ =
       std::make_unique<BatchRunner<float>>(critic_spec_, mb_max_, std::min(th, mb_max_));
 
-  RolloutShape shape;
-  shape.steps = T_;
-  shape.arenas = E_;
-  shape.agents = n_;
-  shape.obs_dim = obs_dim_;
-  shape.state_dim = state_dim_;
-  shape.actor_hidden = H_;
-  shape.critic_hidden = H_;
-  storage_ = RolloutStorage(shape);
+  storage_ = RolloutStorage(rolloutShapeFor(opts_, E_));
 
-  const size_t rows = size_t(E_) * n_;
-  actor_h_.assign(rows * H_, 0.0f);
-  actor_c_.assign(rows * H_, 0.0f);
-  critic_h_.assign(rows * H_, 0.0f);
-  critic_c_.assign(rows * H_, 0.0f);
-  logits_.assign(rows * A_, 0.0f);
-  values_.assign(rows, 0.0f);
-  term_states_.assign(rows * state_dim_, 0.0f);
-  term_values_.assign(rows, 0.0f);
-  actions_.assign(rows, 0);
-  keys_.assign(E_, StepKey{});
   const size_t mrows = size_t(mb_max_) * n_;
   t_logits_.assign(mrows * A_, 0.0f);
   t_dlogits_.assign(mrows * A_, 0.0f);
@@ -325,11 +301,7 @@ double Trainer::elapsed() const {
 }
 
 void Trainer::buildArenas(uint64_t seed) {
-  vec_ = std::make_unique<sim::VecArena>(arenaOptionsFrom(opts_, radius_), E_, seed, 1);
-  std::fill(actor_h_.begin(), actor_h_.end(), 0.0f);
-  std::fill(actor_c_.begin(), actor_c_.end(), 0.0f);
-  std::fill(critic_h_.begin(), critic_h_.end(), 0.0f);
-  std::fill(critic_c_.begin(), critic_c_.end(), 0.0f);
+  collector_->reset(radius_, seed, uint64_t(opts_.run.seed));
 }
 
 TrainOptions Trainer::resumeOptions(const std::string& run_dir,
@@ -342,147 +314,6 @@ TrainOptions Trainer::resumeOptions(const std::string& run_dir,
     throw CheckpointError("--resume: no loadable checkpoint in '" + run_dir + "/checkpoints'");
   return parseTrainOptions(loaded->ckpt.get("options.yaml"), loaded->path + ":options.yaml",
                            overrides);
-}
-
-void Trainer::fillStates(const float* src, float* dst, bool terminal) const {
-  if (state_dim_ == raw_state_dim_) {
-    std::memcpy(dst, src, sizeof(float) * size_t(E_) * n_ * raw_state_dim_);
-    return;
-  }
-  const double T = opts_.arena.max_steps;
-  for (int e = 0; e < E_; ++e) {
-    const float remaining =
-        terminal ? 0.0f : static_cast<float>(1.0 - double(vec_->stepCount(e)) / T);
-    for (int i = 0; i < n_; ++i) {
-      const size_t r = size_t(e) * n_ + i;
-      std::memcpy(dst + r * state_dim_, src + r * raw_state_dim_, sizeof(float) * raw_state_dim_);
-      dst[r * state_dim_ + raw_state_dim_] = remaining;
-    }
-  }
-}
-
-void Trainer::collect(UpdateStats& st) {
-  const size_t rows = size_t(E_) * n_;
-  const size_t mem = rows * H_;
-  const bool vn = opts_.ppo.value_normalization;
-  const bool boot = opts_.ppo.bootstrap_timeouts;
-  const uint64_t seed = uint64_t(opts_.run.seed);
-  double dist_sum = 0;
-  std::vector<float> next_h(mem), next_c(mem);
-  std::vector<StepKey> next_keys(E_);
-  for (int t = 0; t < T_; ++t) {
-    for (int e = 0; e < E_; ++e) {
-      keys_[e] = {seed, vec_->episodeId(e), uint64_t(vec_->stepCount(e))};
-      next_keys[e] = {seed, keys_[e].episode, keys_[e].step + 1};
-    }
-    std::copy(keys_.begin(), keys_.end(), storage_.keysAt(t));
-    std::memcpy(storage_.obsAt(t), vec_->observations(), sizeof(float) * rows * obs_dim_);
-    fillStates(vec_->states(), storage_.statesAt(t), false);
-    std::memcpy(storage_.actorHAt(t), actor_h_.data(), sizeof(float) * mem);
-    std::memcpy(storage_.actorCAt(t), actor_c_.data(), sizeof(float) * mem);
-    std::memcpy(storage_.criticHAt(t), critic_h_.data(), sizeof(float) * mem);
-    std::memcpy(storage_.criticCAt(t), critic_c_.data(), sizeof(float) * mem);
-
-    ForwardArgs<float> fa;
-    fa.batch = E_;
-    fa.input = storage_.obsAt(t);
-    fa.mem_h = storage_.actorHAt(t);
-    fa.mem_c = storage_.actorCAt(t);
-    fa.keys = storage_.keysAt(t);
-    fa.stochastic = true;
-    fa.apply_loss = cfg_.loss_prob > 0;
-    fa.head = logits_.data();
-    fa.new_mem_h = actor_h_.data();
-    fa.new_mem_c = actor_c_.data();
-    act_actor_->forward(actor_.data(), fa);
-
-    ForwardArgs<float> fc;
-    fc.batch = E_;
-    fc.input = storage_.statesAt(t);
-    fc.mem_h = storage_.criticHAt(t);
-    fc.mem_c = storage_.criticCAt(t);
-    fc.keys = storage_.keysAt(t);
-    fc.head = values_.data();
-    fc.new_mem_h = critic_h_.data();
-    fc.new_mem_c = critic_c_.data();
-    act_critic_->forward(critic_.data(), fc);
-    if (vn) vnorm_.denormalize(values_.data(), rows);
-    std::memcpy(storage_.valuesAt(t), values_.data(), sizeof(float) * rows);
-
-    int32_t* act = storage_.actionsAt(t);
-    float* lp = storage_.logpAt(t);
-    for (int e = 0; e < E_; ++e)
-      for (int i = 0; i < n_; ++i) {
-        const size_t r = size_t(e) * n_ + i;
-        const float* z = logits_.data() + r * A_;
-        const int a = sampleAction(z, A_, actionUniform(keys_[e], i));
-        actions_[r] = a;
-        act[r] = a;
-        lp[r] = logProb(z, A_, a);
-      }
-
-    const double ta = now();
-    vec_->step(actions_.data());
-    st.arena_seconds += now() - ta;
-
-    const float* rw = vec_->rewards();
-    float* rs = storage_.rewardsAt(t);
-    const float scale = static_cast<float>(opts_.ppo.reward_scale);
-    for (size_t r = 0; r < rows; ++r) rs[r] = rw[r] * scale;
-    std::memcpy(storage_.donesAt(t), vec_->dones(), E_);
-    std::memcpy(storage_.timeoutsAt(t), vec_->timeouts(), E_);
-    bool any_timeout = false;
-    for (int e = 0; e < E_; ++e) any_timeout |= vec_->timeouts()[e] != 0;
-    if (boot && any_timeout) {
-      // V of the state the time limit cut off, with the critic memory it would have had.
-      fillStates(vec_->terminalStates(), term_states_.data(), true);
-      ForwardArgs<float> ft;
-      ft.batch = E_;
-      ft.input = term_states_.data();
-      ft.mem_h = critic_h_.data();
-      ft.mem_c = critic_c_.data();
-      ft.keys = next_keys.data();
-      ft.head = term_values_.data();
-      act_critic_->forward(critic_.data(), ft);
-      if (vn) vnorm_.denormalize(term_values_.data(), rows);
-      float* tv = storage_.terminalValuesAt(t);
-      for (int e = 0; e < E_; ++e)
-        if (vec_->timeouts()[e])
-          for (int i = 0; i < n_; ++i) tv[size_t(e) * n_ + i] = term_values_[size_t(e) * n_ + i];
-    }
-    for (int e = 0; e < E_; ++e) {
-      if (!vec_->dones()[e]) continue;
-      const size_t off = size_t(e) * n_ * H_;
-      std::fill_n(actor_h_.begin() + off, size_t(n_) * H_, 0.0f);
-      std::fill_n(actor_c_.begin() + off, size_t(n_) * H_, 0.0f);
-      std::fill_n(critic_h_.begin() + off, size_t(n_) * H_, 0.0f);
-      std::fill_n(critic_c_.begin() + off, size_t(n_) * H_, 0.0f);
-    }
-    for (const auto& rec : vec_->finished()) {
-      recent_.emplace_back(rec.length, rec.success);
-      if (recent_.size() > kRecentEpisodes) recent_.pop_front();
-      curriculum_window_.push_back(rec.success);
-      if (int(curriculum_window_.size()) > opts_.curriculum.window_episodes)
-        curriculum_window_.pop_front();
-      ++episodes_;
-    }
-    for (int e = 0; e < E_; ++e)
-      for (int i = 0; i < n_; ++i) dist_sum += vec_->arena(e).squaredDistance(i);
-  }
-  st.mean_sq_dist = dist_sum / (double(T_) * E_ * n_);
-
-  // V(s_T) for the last step's successors.
-  for (int e = 0; e < E_; ++e) keys_[e] = {seed, vec_->episodeId(e), uint64_t(vec_->stepCount(e))};
-  fillStates(vec_->states(), term_states_.data(), false);
-  ForwardArgs<float> fl;
-  fl.batch = E_;
-  fl.input = term_states_.data();
-  fl.mem_h = critic_h_.data();
-  fl.mem_c = critic_c_.data();
-  fl.keys = keys_.data();
-  fl.head = storage_.last_values.data();
-  act_critic_->forward(critic_.data(), fl);
-  if (vn) vnorm_.denormalize(storage_.last_values.data(), rows);
 }
 
 void Trainer::learn(UpdateStats& st) {
@@ -625,14 +456,46 @@ EvalResult Trainer::evaluate(int episodes) {
 bool Trainer::step() {
   if (env_steps_ >= opts_.run.total_steps) return false;
   const double t0 = now();
+  CollectInfo info;
+  collector_->collect(actor_, critic_, vnorm_, &storage_, &info);
+  return update(info, t0, now() - t0);
+}
+
+bool Trainer::stepWith(const RolloutStorage& experience, const CollectInfo& info) {
+  const RolloutShape& a = experience.shape();
+  const RolloutShape& b = storage_.shape();
+  if (a.steps != b.steps || a.arenas != b.arenas || a.agents != b.agents ||
+      a.obs_dim != b.obs_dim || a.state_dim != b.state_dim || a.actor_hidden != b.actor_hidden ||
+      a.critic_hidden != b.critic_hidden)
+    throw std::invalid_argument(
+        "Trainer::stepWith: experience of shape T=" + std::to_string(a.steps) +
+        ", E=" + std::to_string(a.arenas) + ", n=" + std::to_string(a.agents) +
+        "; this run's updates are T=" + std::to_string(b.steps) +
+        ", E=" + std::to_string(b.arenas) + ", n=" + std::to_string(b.agents));
+  if (env_steps_ >= opts_.run.total_steps) return false;
+  const double t0 = now();
+  storage_ = experience;  // member-wise: the buffers keep their capacity
+  return update(info, t0 - info.seconds, info.seconds);
+}
+
+bool Trainer::update(const CollectInfo& info, double t0, double collect_seconds) {
   UpdateStats st;
   st.eval_episode_length = kNaN;
   st.eval_success_rate = kNaN;
-  collect(st);
+  st.arena_seconds = info.arena_seconds;
+  st.mean_sq_dist = info.sq_dist_sum / (double(T_) * E_ * n_);
+  for (const auto& rec : info.finished) {
+    recent_.emplace_back(rec.length, rec.success);
+    if (recent_.size() > kRecentEpisodes) recent_.pop_front();
+    curriculum_window_.push_back(rec.success);
+    if (int(curriculum_window_.size()) > opts_.curriculum.window_episodes)
+      curriculum_window_.pop_front();
+    ++episodes_;
+  }
   const double t1 = now();
   learn(st);
   const double t2 = now();
-  st.collect_seconds = t1 - t0;
+  st.collect_seconds = collect_seconds;
   st.learn_seconds = t2 - t1;
   ++update_;
   env_steps_ += int64_t(E_) * T_;
@@ -693,6 +556,10 @@ bool Trainer::step() {
 void Trainer::run() {
   while (!stop_ && step()) {
   }
+  finish();
+}
+
+void Trainer::finish() {
   saveCheckpoint();
   std::string w;
   if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png", plotOptions(),

@@ -35,12 +35,9 @@
 #include "fcmnet/train/numeric_guard.h"
 #include "fcmnet/train/optim.h"
 #include "fcmnet/train/rollout.h"
+#include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/train_options.h"
 #include "fcmnet/train/value_norm.h"
-
-namespace fcmnet::sim {
-class VecArena;
-}
 
 namespace fcmnet::train {
 
@@ -119,6 +116,18 @@ class Trainer {
   /// One update (collect, learn, evaluate when due, log, checkpoint when due).
   /// Returns false when total_steps is reached.
   bool step();
+  /// One update like step(), from experience collected elsewhere (rollout workers, aggregate
+  /// mode) instead of the trainer's own arenas: `experience` must have rolloutShape(); its
+  /// values, terminal and last values are the behaviour critic's raw values and its log-probs
+  /// the behaviour policy's (the PPO ratio is taken against them). `info` carries the finished
+  /// episodes, distances and collection time (info.seconds counts as collection time). Given
+  /// the experience step() would collect, the update is bitwise the same as step()'s.
+  /// Returns false when total_steps is reached (then nothing is learnt).
+  /// @throw std::invalid_argument for experience of another shape.
+  bool stepWith(const RolloutStorage& experience, const CollectInfo& info);
+  /// What run() does when it ends: the final checkpoint, weights and learning-curve plot (for a
+  /// caller that drives step() / stepWith() itself).
+  void finish();
   /// Thread-safe; run() returns after the current update.
   void requestStop() { stop_ = true; }
   /// Writes a checkpoint (and weights.safetensors) now. Returns the checkpoint's path.
@@ -138,12 +147,17 @@ class Trainer {
   int64_t updates() const { return update_; }
   int64_t envSteps() const { return env_steps_; }
   double successRadius() const { return radius_; }
+  /// The value normaliser (used only with ppo.value_normalization).
+  const ValueNormalizer& valueNormalizer() const { return vnorm_; }
+  /// The shape of one update's experience (T = ppo.rollout_steps, E = ppo.num_arenas).
+  const RolloutShape& rolloutShape() const { return storage_.shape(); }
+  /// The experience of the last update (its advantages and returns as computed by it).
+  const RolloutStorage& lastRollout() const { return storage_; }
 
  private:
   void buildArenas(uint64_t seed);
-  void collect(UpdateStats& st);
+  bool update(const CollectInfo& info, double t0, double collect_seconds);
   void learn(UpdateStats& st);
-  void fillStates(const float* src, float* dst, bool terminal) const;
   void restore(const Checkpoint& c);
   void maybeCurriculum();
   double elapsed() const;
@@ -160,15 +174,10 @@ class Trainer {
   Parameters<float> actor_, critic_;
   std::vector<float> actor_grad_, critic_grad_;
   Adam adam_actor_, adam_critic_;
-  std::unique_ptr<BatchRunner<float>> act_actor_, act_critic_, train_actor_, train_critic_;
-  std::unique_ptr<sim::VecArena> vec_;
+  std::unique_ptr<BatchRunner<float>> train_actor_, train_critic_;
+  std::unique_ptr<RolloutCollector> collector_;  // the embedded mode's arenas
   RolloutStorage storage_;
   Minibatch mb_;
-  // Acting state [E][n][H] and scratch.
-  std::vector<float> actor_h_, actor_c_, critic_h_, critic_c_;
-  std::vector<float> logits_, values_, term_states_, term_values_;
-  std::vector<int> actions_;
-  std::vector<StepKey> keys_;
   // Learning scratch [B·n]...
   std::vector<float> t_logits_, t_dlogits_, t_values_, t_dvalues_, t_adv_, t_ret_, t_old_,
       t_newlogp_;

@@ -1,0 +1,106 @@
+#pragma once
+/// @file rollout_collector.h
+/// Rollout collection (DESIGN §4): E vectorized arenas stepped T times with the batched actor and
+/// critic, into a RolloutStorage. The one implementation behind both the embedded Trainer
+/// (Trainer::step) and the rollout_worker node (aggregate mode), so the experience a worker sends
+/// is what the embedded trainer would have collected with the same arenas, keys and weights.
+///
+/// Per step t: the StepKey of arena e is (key_seed, episode id, step) with episode id
+/// `VecArena::episodeId(e) + (key_arena_offset << 32)`; actions are sampled with the key's uniform;
+/// observations, critic states (with ppo.critic_time_input the time remaining appended), the
+/// self-memory (h, c) fed in, log-probs, raw (denormalised) values, scaled rewards, dones and
+/// time-outs are stored; at time-outs with ppo.bootstrap_timeouts V(cut-off state) is stored; after
+/// the last step V(s_T). Self-memory is zeroed when an arena's episode ends. The arenas and the
+/// memory carry over from one collect() to the next.
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "fcmnet/core/model_config.h"
+#include "fcmnet/core/network.h"
+#include "fcmnet/core/parameters.h"
+#include "fcmnet/train/rollout.h"
+#include "fcmnet/train/train_options.h"
+#include "fcmnet/train/value_norm.h"
+
+namespace fcmnet::sim {
+class VecArena;
+}
+
+namespace fcmnet::train {
+
+/// The actor / critic network specs a run trains (model.train_order = random permutes the chains;
+/// the critic's input gains the time input with ppo.critic_time_input).
+NetworkSpec trainingActorSpec(const TrainOptions& o);
+NetworkSpec trainingCriticSpec(const TrainOptions& o);
+/// The rollout shape of a run with `arenas` arenas (T = ppo.rollout_steps).
+RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas);
+
+/// What a collection measured besides the stored experience.
+struct CollectInfo {
+  struct Episode {
+    int length = 0;  ///< [steps]
+    bool success = false;
+  };
+  std::vector<Episode> finished;  ///< episodes that ended, in step then arena order
+  double sq_dist_sum = 0;         ///< Σ over steps, arenas and robots of |p_i - g_i|² [m²]
+  double arena_seconds = 0;       ///< time spent stepping the arenas (physics) [s]
+  int steps = 0;                  ///< team steps per arena collected (T when complete)
+  double seconds = 0;             ///< wall time of the collection [s]
+
+  /// Appends `other` (another chunk of the same update).
+  void append(const CollectInfo& other);
+};
+
+class RolloutCollector {
+ public:
+  /// `arenas` arenas; `threads` threads for the batched forwards (at most `arenas` are used).
+  /// Call reset() before the first collect(). @throw ConfigError / std::invalid_argument.
+  RolloutCollector(const TrainOptions& opts, int arenas, int threads);
+  ~RolloutCollector();
+  RolloutCollector(const RolloutCollector&) = delete;
+  RolloutCollector& operator=(const RolloutCollector&) = delete;
+
+  /// (Re)builds the arenas with success radius `success_radius_m` [m], seeded `arena_seed` (arena
+  /// r: arena_seed + 100·r, VecArena), keys seeded `key_seed` with episode ids offset by
+  /// `key_arena_offset` arenas; zeroes the self-memory.
+  void reset(double success_radius_m, uint64_t arena_seed, uint64_t key_seed,
+             int key_arena_offset = 0);
+
+  /// Collects out->shape().steps steps of every arena with `actor` and `critic` (their layouts must
+  /// be trainingActorSpec / trainingCriticSpec's); with ppo.value_normalization `vnorm` turns the
+  /// critic's output into raw values. `out` must have rolloutShapeFor(opts, arenas())'s shape
+  /// (any T). `abort`, when given, is asked before every step: true stops the collection there
+  /// (returns false; `out` is then incomplete, the arenas and memory keep where they are).
+  /// @throw std::invalid_argument for a storage of another shape or parameters of another layout.
+  bool collect(const Parameters<float>& actor, const Parameters<float>& critic,
+               const ValueNormalizer& vnorm, RolloutStorage* out, CollectInfo* info,
+               const std::function<bool()>& abort = {});
+
+  int arenas() const { return E_; }
+  double successRadius() const { return radius_; }
+  const sim::VecArena& vecArena() const { return *vec_; }
+
+ private:
+  void fillStates(const float* src, float* dst, bool terminal) const;
+  StepKey keyOf(int e) const;
+
+  TrainOptions opts_;
+  ModelConfig cfg_;
+  NetworkSpec actor_spec_, critic_spec_;
+  int n_ = 0, E_ = 0, A_ = 0, H_ = 0, obs_dim_ = 0, state_dim_ = 0, raw_state_dim_ = 0;
+  uint64_t key_seed_ = 0;
+  uint64_t key_offset_ = 0;
+  double radius_ = 0;
+  std::unique_ptr<BatchRunner<float>> actor_, critic_;
+  std::unique_ptr<sim::VecArena> vec_;
+  // Acting state [E][n][H] and scratch.
+  std::vector<float> actor_h_, actor_c_, critic_h_, critic_c_;
+  std::vector<float> logits_, values_, term_states_, term_values_;
+  std::vector<int> actions_;
+  std::vector<StepKey> keys_, next_keys_;
+};
+
+}  // namespace fcmnet::train

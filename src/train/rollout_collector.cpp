@@ -1,0 +1,266 @@
+#include "fcmnet/train/rollout_collector.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+#include "fcmnet/core/policy.h"
+#include "fcmnet/sim/vec_arena.h"
+#include "fcmnet/train/trainer.h"
+
+namespace fcmnet::train {
+
+namespace {
+
+double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace
+
+NetworkSpec trainingActorSpec(const TrainOptions& o) {
+  NetworkSpec s = actorSpec(modelConfigFrom(o));
+  // Training sees permuted chains (same layout); evaluation and the weights keep model.order.
+  if (o.model.train_order == "random") s.random_order = true;
+  return s;
+}
+
+NetworkSpec trainingCriticSpec(const TrainOptions& o) {
+  const ModelConfig cfg = modelConfigFrom(o);
+  NetworkSpec s = criticSpec(cfg);
+  if (o.model.train_order == "random") s.random_order = true;
+  s.in_dim = cfg.stateDim() + (o.ppo.critic_time_input ? 1 : 0);
+  return s;
+}
+
+RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas) {
+  const ModelConfig cfg = modelConfigFrom(o);
+  RolloutShape shape;
+  shape.steps = o.ppo.rollout_steps;
+  shape.arenas = arenas;
+  shape.agents = cfg.num_agents;
+  shape.obs_dim = cfg.obsDim();
+  shape.state_dim = cfg.stateDim() + (o.ppo.critic_time_input ? 1 : 0);
+  shape.actor_hidden = cfg.hidden;
+  shape.critic_hidden = cfg.hidden;
+  return shape;
+}
+
+void CollectInfo::append(const CollectInfo& other) {
+  finished.insert(finished.end(), other.finished.begin(), other.finished.end());
+  sq_dist_sum += other.sq_dist_sum;
+  arena_seconds += other.arena_seconds;
+  steps = std::max(steps, other.steps);
+  seconds = std::max(seconds, other.seconds);
+}
+
+RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int threads)
+    : opts_(opts) {
+  validate(opts_);
+  if (arenas < 1)
+    throw std::invalid_argument("RolloutCollector: arenas = " + std::to_string(arenas) +
+                                ", need >= 1");
+  if (threads < 1)
+    throw std::invalid_argument("RolloutCollector: threads = " + std::to_string(threads) +
+                                ", need >= 1");
+  cfg_ = modelConfigFrom(opts_);
+  actor_spec_ = trainingActorSpec(opts_);
+  critic_spec_ = trainingCriticSpec(opts_);
+  n_ = cfg_.num_agents;
+  E_ = arenas;
+  A_ = cfg_.num_actions;
+  H_ = cfg_.hidden;
+  obs_dim_ = cfg_.obsDim();
+  raw_state_dim_ = cfg_.stateDim();
+  state_dim_ = critic_spec_.in_dim;
+  actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, E_, std::min(threads, E_));
+  critic_ = std::make_unique<BatchRunner<float>>(critic_spec_, E_, std::min(threads, E_));
+  const size_t rows = size_t(E_) * n_;
+  actor_h_.assign(rows * H_, 0.0f);
+  actor_c_.assign(rows * H_, 0.0f);
+  critic_h_.assign(rows * H_, 0.0f);
+  critic_c_.assign(rows * H_, 0.0f);
+  logits_.assign(rows * A_, 0.0f);
+  values_.assign(rows, 0.0f);
+  term_states_.assign(rows * state_dim_, 0.0f);
+  term_values_.assign(rows, 0.0f);
+  actions_.assign(rows, 0);
+  keys_.assign(E_, StepKey{});
+  next_keys_.assign(E_, StepKey{});
+}
+
+RolloutCollector::~RolloutCollector() = default;
+
+void RolloutCollector::reset(double success_radius_m, uint64_t arena_seed, uint64_t key_seed,
+                             int key_arena_offset) {
+  radius_ = success_radius_m;
+  key_seed_ = key_seed;
+  key_offset_ = uint64_t(uint32_t(key_arena_offset)) << 32;
+  vec_ = std::make_unique<sim::VecArena>(arenaOptionsFrom(opts_, radius_), E_, arena_seed, 1);
+  std::fill(actor_h_.begin(), actor_h_.end(), 0.0f);
+  std::fill(actor_c_.begin(), actor_c_.end(), 0.0f);
+  std::fill(critic_h_.begin(), critic_h_.end(), 0.0f);
+  std::fill(critic_c_.begin(), critic_c_.end(), 0.0f);
+}
+
+StepKey RolloutCollector::keyOf(int e) const {
+  return {key_seed_, vec_->episodeId(e) + key_offset_, uint64_t(vec_->stepCount(e))};
+}
+
+void RolloutCollector::fillStates(const float* src, float* dst, bool terminal) const {
+  if (state_dim_ == raw_state_dim_) {
+    std::memcpy(dst, src, sizeof(float) * size_t(E_) * n_ * raw_state_dim_);
+    return;
+  }
+  const double T = opts_.arena.max_steps;
+  for (int e = 0; e < E_; ++e) {
+    const float remaining =
+        terminal ? 0.0f : static_cast<float>(1.0 - double(vec_->stepCount(e)) / T);
+    for (int i = 0; i < n_; ++i) {
+      const size_t r = size_t(e) * n_ + i;
+      std::memcpy(dst + r * state_dim_, src + r * raw_state_dim_, sizeof(float) * raw_state_dim_);
+      dst[r * state_dim_ + raw_state_dim_] = remaining;
+    }
+  }
+}
+
+bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<float>& critic,
+                               const ValueNormalizer& vnorm, RolloutStorage* out, CollectInfo* info,
+                               const std::function<bool()>& abort) {
+  if (!vec_) throw std::logic_error("RolloutCollector::collect before reset()");
+  const RolloutShape& s = out->shape();
+  if (s.arenas != E_ || s.agents != n_ || s.obs_dim != obs_dim_ || s.state_dim != state_dim_ ||
+      s.actor_hidden != H_ || s.critic_hidden != H_)
+    throw std::invalid_argument(
+        "RolloutCollector::collect: storage of another shape (E=" + std::to_string(s.arenas) +
+        ", n=" + std::to_string(s.agents) + "; this collector has E=" + std::to_string(E_) +
+        ", n=" + std::to_string(n_) + ")");
+  if (actor.size() != actor_spec_.layout().size() || critic.size() != critic_spec_.layout().size())
+    throw std::invalid_argument("RolloutCollector::collect: actor/critic of another layout (" +
+                                std::to_string(actor.size()) + "/" + std::to_string(critic.size()) +
+                                " parameters, this model has " +
+                                std::to_string(actor_spec_.layout().size()) + "/" +
+                                std::to_string(critic_spec_.layout().size()) + ")");
+  RolloutStorage& st = *out;
+  const int T = s.steps;
+  const size_t rows = size_t(E_) * n_;
+  const size_t mem = rows * H_;
+  const bool vn = opts_.ppo.value_normalization;
+  const bool boot = opts_.ppo.bootstrap_timeouts;
+  const float scale = static_cast<float>(opts_.ppo.reward_scale);
+  *info = CollectInfo{};
+  const double t0 = now();
+  for (int t = 0; t < T; ++t) {
+    if (abort && abort()) return false;
+    for (int e = 0; e < E_; ++e) {
+      keys_[e] = keyOf(e);
+      next_keys_[e] = {keys_[e].seed, keys_[e].episode, keys_[e].step + 1};
+    }
+    std::copy(keys_.begin(), keys_.end(), st.keysAt(t));
+    std::memcpy(st.obsAt(t), vec_->observations(), sizeof(float) * rows * obs_dim_);
+    fillStates(vec_->states(), st.statesAt(t), false);
+    std::memcpy(st.actorHAt(t), actor_h_.data(), sizeof(float) * mem);
+    std::memcpy(st.actorCAt(t), actor_c_.data(), sizeof(float) * mem);
+    std::memcpy(st.criticHAt(t), critic_h_.data(), sizeof(float) * mem);
+    std::memcpy(st.criticCAt(t), critic_c_.data(), sizeof(float) * mem);
+
+    ForwardArgs<float> fa;
+    fa.batch = E_;
+    fa.input = st.obsAt(t);
+    fa.mem_h = st.actorHAt(t);
+    fa.mem_c = st.actorCAt(t);
+    fa.keys = st.keysAt(t);
+    fa.stochastic = true;
+    fa.apply_loss = cfg_.loss_prob > 0;
+    fa.head = logits_.data();
+    fa.new_mem_h = actor_h_.data();
+    fa.new_mem_c = actor_c_.data();
+    actor_->forward(actor.data(), fa);
+
+    ForwardArgs<float> fc;
+    fc.batch = E_;
+    fc.input = st.statesAt(t);
+    fc.mem_h = st.criticHAt(t);
+    fc.mem_c = st.criticCAt(t);
+    fc.keys = st.keysAt(t);
+    fc.head = values_.data();
+    fc.new_mem_h = critic_h_.data();
+    fc.new_mem_c = critic_c_.data();
+    critic_->forward(critic.data(), fc);
+    if (vn) vnorm.denormalize(values_.data(), rows);
+    std::memcpy(st.valuesAt(t), values_.data(), sizeof(float) * rows);
+
+    int32_t* act = st.actionsAt(t);
+    float* lp = st.logpAt(t);
+    for (int e = 0; e < E_; ++e)
+      for (int i = 0; i < n_; ++i) {
+        const size_t r = size_t(e) * n_ + i;
+        const float* z = logits_.data() + r * A_;
+        const int a = sampleAction(z, A_, actionUniform(keys_[e], i));
+        actions_[r] = a;
+        act[r] = a;
+        lp[r] = logProb(z, A_, a);
+      }
+
+    const double ta = now();
+    vec_->step(actions_.data());
+    info->arena_seconds += now() - ta;
+
+    const float* rw = vec_->rewards();
+    float* rs = st.rewardsAt(t);
+    for (size_t r = 0; r < rows; ++r) rs[r] = rw[r] * scale;
+    std::memcpy(st.donesAt(t), vec_->dones(), E_);
+    std::memcpy(st.timeoutsAt(t), vec_->timeouts(), E_);
+    std::fill_n(st.terminalValuesAt(t), rows, 0.0f);  // read only at time-outs
+    bool any_timeout = false;
+    for (int e = 0; e < E_; ++e) any_timeout |= vec_->timeouts()[e] != 0;
+    if (boot && any_timeout) {
+      // V of the state the time limit cut off, with the critic memory it would have had.
+      fillStates(vec_->terminalStates(), term_states_.data(), true);
+      ForwardArgs<float> ft;
+      ft.batch = E_;
+      ft.input = term_states_.data();
+      ft.mem_h = critic_h_.data();
+      ft.mem_c = critic_c_.data();
+      ft.keys = next_keys_.data();
+      ft.head = term_values_.data();
+      critic_->forward(critic.data(), ft);
+      if (vn) vnorm.denormalize(term_values_.data(), rows);
+      float* tv = st.terminalValuesAt(t);
+      for (int e = 0; e < E_; ++e)
+        if (vec_->timeouts()[e])
+          for (int i = 0; i < n_; ++i) tv[size_t(e) * n_ + i] = term_values_[size_t(e) * n_ + i];
+    }
+    for (int e = 0; e < E_; ++e) {
+      if (!vec_->dones()[e]) continue;
+      const size_t off = size_t(e) * n_ * H_;
+      std::fill_n(actor_h_.begin() + off, size_t(n_) * H_, 0.0f);
+      std::fill_n(actor_c_.begin() + off, size_t(n_) * H_, 0.0f);
+      std::fill_n(critic_h_.begin() + off, size_t(n_) * H_, 0.0f);
+      std::fill_n(critic_c_.begin() + off, size_t(n_) * H_, 0.0f);
+    }
+    for (const auto& rec : vec_->finished()) info->finished.push_back({rec.length, rec.success});
+    for (int e = 0; e < E_; ++e)
+      for (int i = 0; i < n_; ++i) info->sq_dist_sum += vec_->arena(e).squaredDistance(i);
+    info->steps = t + 1;
+  }
+
+  // V(s_T) for the last step's successors.
+  for (int e = 0; e < E_; ++e) keys_[e] = keyOf(e);
+  fillStates(vec_->states(), term_states_.data(), false);
+  ForwardArgs<float> fl;
+  fl.batch = E_;
+  fl.input = term_states_.data();
+  fl.mem_h = critic_h_.data();
+  fl.mem_c = critic_c_.data();
+  fl.keys = keys_.data();
+  fl.head = st.last_values.data();
+  critic_->forward(critic.data(), fl);
+  if (vn) vnorm.denormalize(st.last_values.data(), rows);
+  info->seconds = now() - t0;
+  return true;
+}
+
+}  // namespace fcmnet::train
