@@ -4,7 +4,11 @@
        the latched topic fcmnet/weights and its progress on fcmnet/trainer_status.
        Example: roslaunch fcmnet train.launch run_dir:=runs/ros1 set:="run.total_steps=2e6"
        With team:=true a simulated team of policy nodes follows the weights as they are trained
-       (robots must equal the config's model.num_agents). -->
+       (robots must equal the config's model.num_agents).
+       With workers:=W (W > 0) the trainer runs in aggregate mode: W rollout_worker nodes of
+       envs_per_worker arenas each collect the experience (launch/workers.launch; more workers can
+       join from other machines), e.g.
+       roslaunch fcmnet train.launch run_dir:=$PWD/runs/w2 workers:=2 envs_per_worker:=8 -->
   <arg name="config" default="$(find fcmnet)/config/pathfinding.yaml" doc="training options (YAML); empty with resume: the run's own"/>
   <arg name="run_dir" doc="run directory: options, metrics.csv, checkpoints/, weights.safetensors"/>
   <arg name="resume" default="false" doc="continue the run in run_dir from its newest checkpoint"/>
@@ -13,6 +17,12 @@
   <arg name="team" default="false" doc="also run world + policy nodes following fcmnet/weights"/>
   <arg name="robots" default="5" doc="team: team size (= model.num_agents)"/>
   <arg name="message_deadline_s" default="0.02" doc="team: deadline per chain position [s]"/>
+  <arg name="workers" default="0" doc="rollout workers on this machine; > 0: aggregate mode"/>
+  <arg name="envs_per_worker" default="4" doc="workers: arenas each (divides ppo.num_arenas)"/>
+  <arg name="worker_threads" default="1" doc="workers: threads each"/>
+  <arg name="mode" default="$(eval 'aggregate' if int(arg('workers')) > 0 else 'embedded')"
+       doc="embedded | aggregate (aggregate with workers:=0: only workers from elsewhere)"/>
+  <arg name="max_policy_lag" default="0" doc="aggregate: oldest usable chunk version = current - this"/>
 
   <node pkg="fcmnet" type="trainer_node" name="trainer" output="screen" required="true">
     <param name="config" value="$(arg config)"/>
@@ -20,7 +30,15 @@
     <param name="resume" value="$(arg resume)"/>
     <param name="set" value="$(arg set)"/>
     <param name="exit_when_done" value="$(arg exit_when_done)"/>
+    <param name="mode" value="$(arg mode)"/>
+    <param name="max_policy_lag" value="$(arg max_policy_lag)"/>
   </node>
+
+  <include if="$(eval int(arg('workers')) > 0)" file="$(find fcmnet)/launch/workers.launch">
+    <arg name="workers" value="$(arg workers)"/>
+    <arg name="envs_per_worker" value="$(arg envs_per_worker)"/>
+    <arg name="threads" value="$(arg worker_threads)"/>
+  </include>
 
   <include if="$(arg team)" file="$(find fcmnet)/launch/team.launch">
     <arg name="robots" value="$(arg robots)"/>

@@ -21,3 +21,17 @@ float64 eval_success_rate
 float64 wall_time_s           # of the run, including time before a resume [s]
 float64 eta_s                 # (total_steps - env_steps) / steps_per_s [s] (NaN: unknown)
 uint32 weights_bytes          # size of the newest weights message's data [bytes]
+string mode                   # embedded | aggregate
+# Aggregate mode: experience chunks from rollout workers (counts since the start of the node).
+uint64 chunks_received
+uint64 chunks_used            # went into an update
+uint64 chunks_stale           # policy version older than ~max_policy_lag versions: discarded
+uint64 chunks_duplicate       # sequence number already seen from that worker session
+uint64 chunks_out_of_order    # sequence number lower than one seen: discarded
+uint64 chunks_missing         # gaps in the sequence numbers (lost in transport)
+uint64 chunks_malformed       # wrong shape, NaN/Inf, bad action, unknown version
+uint32 workers                # worker sessions that sent a chunk in the last ~worker_timeout_s
+uint32 worker_sessions        # worker sessions seen so far (a restarted worker is a new one)
+uint32 update_min_version     # policy versions of the chunks the last update used (0: none)
+uint32 update_max_version
+string[] update_workers       # the workers whose chunks the last update used

@@ -6,3 +6,9 @@ std_msgs/Header header   # stamp: wall-clock time of publication (also under /us
 uint32 version     # 1 = the run's initial weights, k + 1 after update k (resumed runs keep counting)
 uint32 crc32
 uint8[] data
+# For rollout workers (robots need none of these):
+string train_options       # the trainer's effective options (YAML) the workers collect with
+float64 success_radius_m   # the training arenas' success radius now (curriculum) [m]
+float32[] critic           # the trainer's exact critic parameters (with ppo.critic_time_input the
+                           # weight file's critic is a stand-in)
+uint8[] value_norm         # the value normaliser's state (ValueNormalizer::saveState); empty: off

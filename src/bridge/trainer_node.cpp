@@ -65,6 +65,11 @@ TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
   o.wait_for_subscribers = static_cast<int>(p.integer("wait_for_subscribers", 0, 0, 1000));
   o.wait_for_subscribers_s = p.real("wait_for_subscribers_s", 30.0, 0.0, 3600.0);
   o.exit_when_done = p.boolean("exit_when_done", false);
+  o.mode = p.str("mode", "embedded", {"embedded", "aggregate"});
+  o.max_policy_lag = static_cast<int>(p.integer("max_policy_lag", 0, 0, 1000));
+  o.worker_timeout_s = p.real("worker_timeout_s", 10.0, 0.1, 3600.0);
+  o.warn_period_s = p.real("warn_period_s", 10.0, 0.0, 3600.0);
+  o.experience_queue_size = static_cast<int>(p.integer("experience_queue_size", 16, 1, 10000));
   p.finish();
   return o;
 }
@@ -99,7 +104,16 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
   trainer_->on_update = [this](const train::UpdateStats& st) { onUpdate(st); };
   weights_pub_ = nh_.advertise<fcmnet::Weights>("fcmnet/weights", 1, true);
   status_pub_ = nh_.advertise<fcmnet::TrainerStatus>("fcmnet/trainer_status", 1, true);
+  aggregate_ = opt_.mode == "aggregate";
   publishWeights();
+  if (aggregate_) {
+    chunk_shape_ = ChunkShape::of(trainer_->rolloutShape(), trainer_->modelConfig().num_actions);
+    // The callback moves each chunk to pending_ at once: the queue only fills while the spinner
+    // thread is starved (then the oldest are dropped; counted as missing sequence numbers).
+    experience_sub_ =
+        nh_.subscribe("fcmnet/experience", uint32_t(opt_.experience_queue_size),
+                      &TrainerNode::onChunk, this, ros::TransportHints().tcpNoDelay());
+  }
   publishStatus(fcmnet::TrainerStatus::STARTING);
   ROS_INFO("trainer: %s; run dir %s; %s update %ld, weights version %u (%u bytes)",
            trainer_->modelConfig().describe().c_str(), opt_.run_dir.c_str(),
@@ -109,8 +123,14 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
 }
 
 TrainerNode::~TrainerNode() {
-  if (trainer_) trainer_->requestStop();
+  requestStop();
   if (thread_.joinable()) thread_.join();
+}
+
+void TrainerNode::requestStop() {
+  stop_ = true;
+  if (trainer_) trainer_->requestStop();
+  cv_.notify_all();
 }
 
 void TrainerNode::trainLoop() {
@@ -131,7 +151,12 @@ void TrainerNode::trainLoop() {
     if (ros::ok()) publishStatus(fcmnet::TrainerStatus::RUNNING);
     // run() returns after total_steps, or after the update during which requestStop() came; it
     // writes the final checkpoint either way.
-    trainer_->run();
+    if (aggregate_) {
+      aggregateLoop();
+      trainer_->finish();
+    } else {
+      trainer_->run();
+    }
     if (trainer_->envSteps() < trainer_->options().run.total_steps)
       state = fcmnet::TrainerStatus::STOPPED;
     ROS_INFO("trainer: %s after %ld updates, %ld steps; weights in %s/weights.safetensors",
@@ -152,6 +177,103 @@ void TrainerNode::trainLoop() {
   cv_.notify_all();
 }
 
+void TrainerNode::onChunk(const fcmnet::ExperienceChunk::ConstPtr& msg) {
+  // Spinner thread: checks only (a few ms for a MB-sized chunk); never throws.
+  uint32_t newest = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++chunks_received_;
+    newest = version_;
+  }
+  const std::string err = validateExperienceChunk(*msg, chunk_shape_, newest);
+  const char* why = nullptr;
+  std::string detail;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!err.empty()) {
+      ++chunks_malformed_;
+      why = "malformed";
+      detail = err;
+    } else {
+      const ChunkId id{msg->worker, msg->session, msg->sequence, msg->policy_version};
+      const auto verdict = ledger_.record(id, ros::WallTime::now().toSec());
+      if (verdict == ChunkLedger::Verdict::kDuplicate) {
+        ++chunks_duplicate_;
+        why = "duplicate";
+      } else if (verdict == ChunkLedger::Verdict::kOutOfOrder) {
+        ++chunks_out_of_order_;
+        why = "out of order";
+      } else if (!withinLag(msg->policy_version, version_, opt_.max_policy_lag)) {
+        ++chunks_stale_;  // expected at lag 0: chunks finished while the trainer was learning
+      } else {
+        pending_.push_back(msg);
+        // Drop what has gone stale meanwhile (a worker faster than the updates).
+        while (!pending_.empty() &&
+               !withinLag(pending_.front()->policy_version, version_, opt_.max_policy_lag)) {
+          pending_.pop_front();
+          ++chunks_stale_;
+        }
+      }
+    }
+  }
+  if (why)
+    ROS_WARN_THROTTLE(opt_.warn_period_s,
+                      "trainer: rejected a %s chunk from %s (sequence %llu, version %u)%s%s", why,
+                      msg->worker.c_str(), static_cast<unsigned long long>(msg->sequence),
+                      msg->policy_version, detail.empty() ? "" : ": ", detail.c_str());
+  cv_.notify_all();
+}
+
+void TrainerNode::aggregateLoop() {
+  ExperienceAssembler assembler(trainer_->rolloutShape());
+  std::deque<fcmnet::ExperienceChunk::ConstPtr> carry;  // did not fit the last update
+  const int lag = opt_.max_policy_lag;
+  while (!stop_ && ros::ok() && trainer_->envSteps() < trainer_->options().run.total_steps) {
+    assembler.clear();
+    const double t0 = ros::WallTime::now().toSec();
+    const uint32_t current = static_cast<uint32_t>(trainer_->updates() + 1);
+    std::deque<fcmnet::ExperienceChunk::ConstPtr> candidates;
+    candidates.swap(carry);
+    uint64_t stale = 0;
+    while (!assembler.full() && !stop_ && ros::ok()) {
+      fcmnet::ExperienceChunk::ConstPtr c;
+      if (!candidates.empty()) {
+        c = candidates.front();
+        candidates.pop_front();
+      } else {
+        std::unique_lock<std::mutex> lock(mutex_);
+        if (pending_.empty()) {
+          cv_.wait_for(lock, std::chrono::milliseconds(100));
+          continue;
+        }
+        c = pending_.front();
+        pending_.pop_front();
+      }
+      if (!withinLag(c->policy_version, current, lag)) {
+        ++stale;
+        continue;
+      }
+      if (int(c->arenas) > assembler.freeArenas()) {
+        carry.push_back(c);  // workers of different ~envs: it may fit the next update
+        continue;
+      }
+      assembler.add(*c);
+    }
+    if (!assembler.full()) break;  // stopping
+    train::CollectInfo info = assembler.info();
+    info.seconds = ros::WallTime::now().toSec() - t0;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      chunks_stale_ += stale;
+      chunks_used_ += uint64_t(assembler.chunks());
+      update_min_version_ = assembler.minVersion();
+      update_max_version_ = assembler.maxVersion();
+      update_workers_ = assembler.workers();
+    }
+    if (!trainer_->stepWith(assembler.storage(), info)) break;
+  }
+}
+
 void TrainerNode::onUpdate(const train::UpdateStats& st) {
   // Trainer thread, between updates: the parameters are not changing.
   if (std::isfinite(st.eval_episode_length)) {
@@ -167,6 +289,17 @@ void TrainerNode::publishWeights() {
   auto msg = boost::make_shared<fcmnet::Weights>();
   const uint32_t version = static_cast<uint32_t>(trainer_->updates() + 1);
   fillWeightsMessage(version, trainerWeightsBytes(*trainer_), *msg);
+  if (aggregate_) {
+    // What the workers need to collect exactly as the embedded trainer would.
+    msg->train_options = train::toYaml(trainer_->options());
+    msg->success_radius_m = trainer_->successRadius();
+    const auto& critic = trainer_->criticParams();
+    msg->critic.assign(critic.data(), critic.data() + critic.size());
+    if (trainer_->options().ppo.value_normalization) {
+      const std::string vn = trainer_->valueNormalizer().saveState();
+      msg->value_norm.assign(vn.begin(), vn.end());
+    }
+  }
   msg->header.stamp = wallStamp();
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -200,6 +333,20 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     const bool have_eval = last_eval_length_ > 0;
     s->eval_episode_length = have_eval ? last_eval_length_ : kNaN;
     s->eval_success_rate = have_eval ? last_eval_success_ : kNaN;
+    s->mode = opt_.mode;
+    s->chunks_received = chunks_received_;
+    s->chunks_used = chunks_used_;
+    s->chunks_stale = chunks_stale_;
+    s->chunks_duplicate = chunks_duplicate_;
+    s->chunks_out_of_order = chunks_out_of_order_;
+    s->chunks_missing = ledger_.missing();
+    s->chunks_malformed = chunks_malformed_;
+    s->workers = static_cast<uint32_t>(
+        ledger_.activeSessions(ros::WallTime::now().toSec(), opt_.worker_timeout_s));
+    s->worker_sessions = static_cast<uint32_t>(ledger_.sessions());
+    s->update_min_version = update_min_version_;
+    s->update_max_version = update_max_version_;
+    s->update_workers = update_workers_;
   }
   status_pub_.publish(s);
 }
@@ -212,7 +359,7 @@ int TrainerNode::spin() {
     cv_.wait_for(lock, std::chrono::milliseconds(100));
   const bool failed = failed_;
   lock.unlock();
-  trainer_->requestStop();
+  requestStop();
   if (thread_.joinable()) thread_.join();
   return failed ? 1 : 0;
 }

@@ -21,3 +21,8 @@ endforeach()
 add_rostest_gtest(test_trainer_node trainer_team.test test_trainer_node.cpp)
 target_compile_options(test_trainer_node PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_trainer_node fcmnet_bridge ${catkin_LIBRARIES})
+
+# trainer_node in aggregate mode with rollout workers (one killed and respawned mid-run).
+add_rostest_gtest(test_trainer_workers trainer_workers.test test_trainer_workers.cpp)
+target_compile_options(test_trainer_workers PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_trainer_workers fcmnet_bridge ${catkin_LIBRARIES})

@@ -78,6 +78,7 @@ Params readParams() {
   return q;
 }
 
+using fcmnet::test::nodePid;
 using fcmnet::test::waitFor;
 
 using StepId = std::pair<uint64_t, uint32_t>;  // (episode, step)
@@ -418,25 +419,6 @@ TEST(PolicyTeam, RecordedBagReplaysOffline) {
     EXPECT_EQ(rep.action_mismatches, 0) << "robot " << i;
     EXPECT_EQ(rep.max_abs_logit_error, 0.0) << "robot " << i << ": replay is not bit-exact";
   }
-}
-
-/// The pid of a node, asked through its XML-RPC API (getPid).
-int nodePid(const std::string& name) {
-  XmlRpc::XmlRpcValue args, result, payload;
-  args[0] = ros::this_node::getName();
-  args[1] = name;
-  if (!ros::master::execute("lookupNode", args, result, payload, false)) return -1;
-  const std::string uri = static_cast<std::string>(payload);
-  std::string host;
-  uint32_t port = 0;
-  if (!ros::network::splitURI(uri, host, port)) return -1;
-  XmlRpc::XmlRpcClient client(host.c_str(), static_cast<int>(port), "/");
-  XmlRpc::XmlRpcValue a, res;
-  a[0] = ros::this_node::getName();
-  if (!client.execute("getPid", a, res) || res.getType() != XmlRpc::XmlRpcValue::TypeArray ||
-      res.size() < 3)
-    return -1;
-  return static_cast<int>(res[2]);
 }
 
 TEST(PolicyTeam, RobotDiesAndRejoins) {

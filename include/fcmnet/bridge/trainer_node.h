@@ -10,18 +10,31 @@
 ///
 /// Weights versions: 1 = the run's initial weights (published before the first update), k + 1
 /// after update k; a resumed run continues from its checkpoint's update count.
+///
+/// Aggregate mode (~mode: aggregate): the experience comes from rollout_worker nodes instead, as
+/// fcmnet/ExperienceChunk messages on `fcmnet/experience`; the weights message then also carries
+/// what the workers need to collect exactly as the embedded trainer would (options, curriculum
+/// radius, exact critic, value normaliser). A chunk is checked in the subscriber callback
+/// (validateExperienceChunk, per-worker sequence numbers, version lag) and queued; the training
+/// thread fills an update of ppo.num_arenas arenas from chunks whose version is within
+/// ~max_policy_lag of the weights being trained (0: only the current one), then runs
+/// Trainer::stepWith. Rejected chunks are counted in the status and warned about (throttled).
+/// Workers may come and go at any time: that changes how fast updates fill, not what they hold.
 
 #include <ros/ros.h>
 
 #include <atomic>
 #include <condition_variable>
+#include <deque>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "fcmnet/ExperienceChunk.h"
 #include "fcmnet/TrainerStatus.h"
+#include "fcmnet/bridge/experience.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/train/trainer.h"
 
@@ -36,8 +49,13 @@ struct TrainerNodeOptions {
   /// waiting at most wait_for_subscribers_s; the initial weights are published before.
   int wait_for_subscribers = 0;
   double wait_for_subscribers_s = 30.0;  ///< [s]
-  bool exit_when_done = false;  ///< exit (status 0) when total_steps is reached; else keep the
-                                ///< latched weights available until shutdown
+  bool exit_when_done = false;     ///< exit (status 0) when total_steps is reached; else keep the
+                                   ///< latched weights available until shutdown
+  std::string mode = "embedded";   ///< embedded (own arenas) | aggregate (rollout workers)
+  int max_policy_lag = 0;          ///< aggregate: oldest usable chunk = current version - this
+  double worker_timeout_s = 10.0;  ///< aggregate: a worker silent this long is not counted [s]
+  double warn_period_s = 10.0;     ///< aggregate: at most one rejected-chunk warning per period
+  int experience_queue_size = 16;  ///< aggregate: subscriber queue of fcmnet/experience [chunks]
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static TrainerNodeOptions fromParams(ParamReader& params);
@@ -69,6 +87,9 @@ class TrainerNode {
 
  private:
   void trainLoop();
+  void aggregateLoop();
+  void onChunk(const fcmnet::ExperienceChunk::ConstPtr& msg);
+  void requestStop();
   void onUpdate(const train::UpdateStats& st);
   void publishWeights();
   void publishStatus(uint8_t state, const std::string& message = "");
@@ -79,6 +100,10 @@ class TrainerNode {
   std::unique_ptr<std::ostream> log_;
   std::unique_ptr<train::Trainer> trainer_;
   ros::Publisher weights_pub_, status_pub_;
+  ros::Subscriber experience_sub_;
+  bool aggregate_ = false;
+  ChunkShape chunk_shape_;
+  std::atomic<bool> stop_{false};
 
   std::mutex mutex_;  // guards the fields below
   std::condition_variable cv_;
@@ -87,6 +112,13 @@ class TrainerNode {
   uint32_t version_ = 0;
   uint32_t weights_bytes_ = 0;
   double last_eval_length_ = 0, last_eval_success_ = 0;
+  // Aggregate mode: chunks waiting for the training thread, and the counts of the status.
+  std::deque<fcmnet::ExperienceChunk::ConstPtr> pending_;
+  ChunkLedger ledger_;
+  uint64_t chunks_received_ = 0, chunks_used_ = 0, chunks_stale_ = 0, chunks_duplicate_ = 0,
+           chunks_out_of_order_ = 0, chunks_malformed_ = 0;
+  uint32_t update_min_version_ = 0, update_max_version_ = 0;
+  std::vector<std::string> update_workers_;
   std::thread thread_;
 };
 

@@ -1,0 +1,105 @@
+#pragma once
+/// @file rollout_worker.h
+/// rollout_worker node (DESIGN.md §5, aggregate mode): K vectorized arenas stepped with the newest
+/// weights from the trainer's latched `fcmnet/weights`, sending fixed-size experience chunks
+/// (T = the trainer's ppo.rollout_steps steps of the K arenas, fcmnet/ExperienceChunk) on
+/// `fcmnet/experience` and its state on `fcmnet/worker_status`.
+///
+/// The collection is fcmnet::train::RolloutCollector, the embedded Trainer's own, with the
+/// trainer's effective options, curriculum radius, exact critic and value normaliser (all carried
+/// by the weights message of a trainer in aggregate mode): the workers run actor and critic, so a
+/// chunk is exactly what the embedded trainer would have collected with those arenas and keys.
+/// Every step of a chunk is acted by one weights version; new weights are installed between
+/// chunks, or, with ~abandon_stale (default), at once, dropping the chunk in progress (which the
+/// trainer would discard as stale anyway). Collection runs in a thread of its own; the weights
+/// callback only stores the newest message.
+
+#include <ros/ros.h>
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "fcmnet/ExperienceChunk.h"
+#include "fcmnet/Weights.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/core/parameters.h"
+#include "fcmnet/train/rollout_collector.h"
+#include "fcmnet/train/train_options.h"
+#include "fcmnet/train/value_norm.h"
+
+namespace fcmnet::bridge {
+
+struct RolloutWorkerOptions {
+  std::string worker_id;      ///< "" = the node's name
+  int envs = 4;               ///< K arenas (must divide the trainer's ppo.num_arenas)
+  int threads = 1;            ///< threads of the batched forwards
+  int64_t seed = -1;          ///< arena / key seed; -1 = drawn from (run seed, worker id, session)
+  bool abandon_stale = true;  ///< drop the chunk in progress when newer weights arrive
+  int64_t max_chunks = 0;     ///< stop sending after this many chunks (0 = never; benchmarks)
+
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
+  static RolloutWorkerOptions fromParams(ParamReader& params);
+};
+
+/// What a worker installs from a weights message of a trainer in aggregate mode.
+struct WorkerWeights {
+  uint32_t version = 0;
+  std::string options_yaml;
+  train::TrainOptions options;
+  double success_radius_m = 0;
+  Parameters<float> actor, critic;
+  train::ValueNormalizer vnorm;
+};
+/// Checks and unpacks a weights message for a worker: CRC and weight file (weightsFromMessage),
+/// the training options it carries, the exact critic's layout, the value normaliser's state.
+/// @throw std::runtime_error (WeightsError, ConfigError) naming what is wrong.
+WorkerWeights workerWeightsFromMessage(const fcmnet::Weights& msg);
+
+class RolloutWorker {
+ public:
+  RolloutWorker(ros::NodeHandle nh, const RolloutWorkerOptions& options);
+  /// Stops the collection thread.
+  ~RolloutWorker();
+  RolloutWorker(const RolloutWorker&) = delete;
+  RolloutWorker& operator=(const RolloutWorker&) = delete;
+  /// Runs until shutdown (or ~max_chunks). Returns the exit status.
+  int spin();
+
+ private:
+  void onWeights(const fcmnet::Weights::ConstPtr& msg);
+  void loop();
+  bool installNewest();
+  void publishStatus();
+
+  ros::NodeHandle nh_;
+  RolloutWorkerOptions opt_;
+  std::string id_;
+  uint64_t session_ = 0;
+  ros::Subscriber weights_sub_;
+  ros::Publisher chunk_pub_, status_pub_;
+
+  std::mutex mutex_;                  // guards newest_
+  fcmnet::Weights::ConstPtr newest_;  // not yet installed
+  std::atomic<uint32_t> newest_version_{0};
+
+  // Collection thread only.
+  std::unique_ptr<WorkerWeights> weights_;
+  std::unique_ptr<train::RolloutCollector> collector_;
+  std::unique_ptr<train::RolloutStorage> storage_;
+  uint64_t resets_ = 0;
+
+  // Counters and state of the status (written by both threads).
+  std::atomic<uint32_t> installed_version_{0}, received_version_{0};
+  std::atomic<uint32_t> versions_received_{0}, versions_installed_{0}, weights_rejected_{0};
+  std::atomic<uint64_t> chunks_sent_{0}, chunks_abandoned_{0}, env_steps_{0};
+  std::atomic<double> steps_per_s_{0}, radius_m_{0};
+
+  std::atomic<bool> stop_{false}, done_{false};
+  std::thread thread_;
+};
+
+}  // namespace fcmnet::bridge

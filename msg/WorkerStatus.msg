@@ -1,0 +1,15 @@
+# State of one rollout_worker, on fcmnet/worker_status: after every weights message it received or
+# installed and every chunk it sent.
+std_msgs/Header header     # stamp: wall-clock time of publication
+string worker
+uint64 session
+uint32 policy_version      # the weights version it acts with now (0: none yet)
+uint32 received_version    # the newest weights version received (installed at the next step)
+uint32 versions_received   # weights messages received
+uint32 versions_installed  # weights messages installed (only the newest of those received is)
+uint32 weights_rejected    # weights messages rejected (CRC, model, options)
+uint64 chunks_sent
+uint64 chunks_abandoned    # chunks dropped half-way because newer weights arrived
+uint64 env_steps           # team steps stepped (arenas x steps), abandoned ones included
+float64 steps_per_s        # env steps per second of the last chunk (collection only) [1/s]
+float64 success_radius_m   # the arenas' success radius [m]

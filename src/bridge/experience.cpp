@@ -1,0 +1,247 @@
+#include "fcmnet/bridge/experience.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <vector>
+
+namespace fcmnet::bridge {
+
+namespace {
+
+constexpr size_t kSeen = 1024;  // sequence numbers remembered per session
+
+template <typename T>
+bool allFinite(const std::vector<T>& v) {
+  for (const T x : v)
+    if (!std::isfinite(x)) return false;
+  return true;
+}
+
+std::string sizeError(const char* field, size_t got, size_t want) {
+  return std::string(field) + " has " + std::to_string(got) + " elements, expected " +
+         std::to_string(want);
+}
+
+/// Copies the [T][Ec][row] blocks of `src` into arenas [at, at + Ec) of the [T][E][row] `dst`.
+template <typename T>
+void copyBlocks(const std::vector<T>& src, int steps, int chunk_arenas, int update_arenas, int at,
+                size_t row, std::vector<T>& dst) {
+  if (row == 0) return;
+  const size_t block = size_t(chunk_arenas) * row;
+  for (int t = 0; t < steps; ++t)
+    std::memcpy(dst.data() + (size_t(t) * update_arenas + at) * row, src.data() + size_t(t) * block,
+                block * sizeof(T));
+}
+
+}  // namespace
+
+void fillExperienceChunk(const train::RolloutStorage& r, const train::CollectInfo& info,
+                         const ChunkId& id, fcmnet::ExperienceChunk& msg) {
+  const train::RolloutShape& s = r.shape();
+  msg.worker = id.worker;
+  msg.session = id.session;
+  msg.sequence = id.sequence;
+  msg.policy_version = id.policy_version;
+  msg.steps = uint32_t(s.steps);
+  msg.arenas = uint32_t(s.arenas);
+  msg.agents = uint32_t(s.agents);
+  msg.obs_dim = uint32_t(s.obs_dim);
+  msg.state_dim = uint32_t(s.state_dim);
+  msg.hidden = uint32_t(s.actor_hidden);
+  msg.observations = r.obs;
+  msg.states = r.states;
+  msg.actions = r.actions;
+  msg.log_probs = r.logp;
+  msg.values = r.values;
+  msg.rewards = r.rewards;
+  msg.dones = r.dones;
+  msg.timeouts = r.timeouts;
+  msg.terminal_values = r.terminal_values;
+  msg.actor_h = r.actor_h;
+  msg.actor_c = r.actor_c;
+  msg.critic_h = r.critic_h;
+  msg.critic_c = r.critic_c;
+  msg.keys.resize(r.keys.size() * 3);
+  for (size_t k = 0; k < r.keys.size(); ++k) {
+    msg.keys[3 * k] = r.keys[k].seed;
+    msg.keys[3 * k + 1] = r.keys[k].episode;
+    msg.keys[3 * k + 2] = r.keys[k].step;
+  }
+  msg.last_values = r.last_values;
+  msg.episode_lengths.resize(info.finished.size());
+  msg.episode_success.resize(info.finished.size());
+  for (size_t k = 0; k < info.finished.size(); ++k) {
+    msg.episode_lengths[k] = uint32_t(info.finished[k].length);
+    msg.episode_success[k] = info.finished[k].success ? 1 : 0;
+  }
+  msg.sq_dist_sum = info.sq_dist_sum;
+  msg.arena_seconds = info.arena_seconds;
+  msg.collect_seconds = info.seconds;
+}
+
+ChunkShape ChunkShape::of(const train::RolloutShape& u, int num_actions) {
+  ChunkShape c;
+  c.steps = u.steps;
+  c.update_arenas = u.arenas;
+  c.agents = u.agents;
+  c.obs_dim = u.obs_dim;
+  c.state_dim = u.state_dim;
+  c.hidden = u.actor_hidden;
+  c.num_actions = num_actions;
+  return c;
+}
+
+std::string validateExperienceChunk(const fcmnet::ExperienceChunk& m, const ChunkShape& s,
+                                    uint32_t newest_version) {
+  if (m.policy_version < 1 || m.policy_version > newest_version)
+    return "unknown policy version " + std::to_string(m.policy_version) +
+           " (newest published: " + std::to_string(newest_version) + ")";
+  if (int64_t(m.steps) != s.steps)
+    return "steps = " + std::to_string(m.steps) + ", the trainer's ppo.rollout_steps is " +
+           std::to_string(s.steps);
+  if (m.arenas < 1 || int64_t(m.arenas) > s.update_arenas || s.update_arenas % m.arenas != 0)
+    return "arenas = " + std::to_string(m.arenas) +
+           " does not divide the trainer's ppo.num_arenas " + std::to_string(s.update_arenas);
+  if (int64_t(m.agents) != s.agents || int64_t(m.obs_dim) != s.obs_dim ||
+      int64_t(m.state_dim) != s.state_dim || int64_t(m.hidden) != s.hidden)
+    return "model dimensions n=" + std::to_string(m.agents) + ", obs " + std::to_string(m.obs_dim) +
+           ", state " + std::to_string(m.state_dim) + ", H " + std::to_string(m.hidden) +
+           " differ from the trainer's (n=" + std::to_string(s.agents) + ", obs " +
+           std::to_string(s.obs_dim) + ", state " + std::to_string(s.state_dim) + ", H " +
+           std::to_string(s.hidden) + ")";
+  const size_t te = size_t(m.steps) * m.arenas, ten = te * m.agents;
+  const struct {
+    const char* name;
+    size_t got, want;
+  } sizes[] = {
+      {"observations", m.observations.size(), ten * m.obs_dim},
+      {"states", m.states.size(), ten * m.state_dim},
+      {"actions", m.actions.size(), ten},
+      {"log_probs", m.log_probs.size(), ten},
+      {"values", m.values.size(), ten},
+      {"rewards", m.rewards.size(), ten},
+      {"dones", m.dones.size(), te},
+      {"timeouts", m.timeouts.size(), te},
+      {"terminal_values", m.terminal_values.size(), ten},
+      {"actor_h", m.actor_h.size(), ten * m.hidden},
+      {"actor_c", m.actor_c.size(), ten * m.hidden},
+      {"critic_h", m.critic_h.size(), ten * m.hidden},
+      {"critic_c", m.critic_c.size(), ten * m.hidden},
+      {"keys", m.keys.size(), te * 3},
+      {"last_values", m.last_values.size(), size_t(m.arenas) * m.agents},
+      {"episode_success", m.episode_success.size(), m.episode_lengths.size()},
+  };
+  for (const auto& z : sizes)
+    if (z.got != z.want) return sizeError(z.name, z.got, z.want);
+  const struct {
+    const char* name;
+    const std::vector<float>* v;
+  } floats[] = {{"observations", &m.observations}, {"states", &m.states},
+                {"log_probs", &m.log_probs},       {"values", &m.values},
+                {"rewards", &m.rewards},           {"terminal_values", &m.terminal_values},
+                {"actor_h", &m.actor_h},           {"actor_c", &m.actor_c},
+                {"critic_h", &m.critic_h},         {"critic_c", &m.critic_c},
+                {"last_values", &m.last_values}};
+  for (const auto& f : floats)
+    if (!allFinite(*f.v)) return std::string(f.name) + " holds NaN or Inf";
+  if (!std::isfinite(m.sq_dist_sum) || m.sq_dist_sum < 0) return "sq_dist_sum is not finite >= 0";
+  for (const float lp : m.log_probs)
+    if (lp > 0.0f) return "a log-probability is > 0";
+  for (size_t k = 0; k < m.actions.size(); ++k)
+    if (m.actions[k] < 0 || m.actions[k] >= s.num_actions)
+      return "action " + std::to_string(m.actions[k]) + " at " + std::to_string(k) +
+             " outside [0, " + std::to_string(s.num_actions) + ")";
+  for (size_t k = 0; k < te; ++k) {
+    if (m.dones[k] > 1 || m.timeouts[k] > 1) return "dones / timeouts must be 0 or 1";
+    if (m.timeouts[k] && !m.dones[k]) return "a time-out that is not a done";
+  }
+  return "";
+}
+
+ChunkLedger::Verdict ChunkLedger::record(const ChunkId& id, double now_s) {
+  auto it = workers_.find(id.worker);
+  if (it == workers_.end() || it->second.session != id.session) {
+    // A new worker, or a restarted one (new session): its numbering starts afresh.
+    Session s;
+    s.session = id.session;
+    s.last = id.sequence;
+    s.last_seen_s = now_s;
+    s.seen.insert(id.sequence);
+    workers_[id.worker] = s;
+    ++sessions_;
+    return Verdict::kFresh;
+  }
+  Session& s = it->second;
+  s.last_seen_s = now_s;
+  if (s.seen.count(id.sequence)) return Verdict::kDuplicate;
+  if (id.sequence < s.last) return Verdict::kOutOfOrder;
+  missing_ += id.sequence - s.last - 1;
+  s.last = id.sequence;
+  s.seen.insert(id.sequence);
+  while (s.seen.size() > kSeen) s.seen.erase(s.seen.begin());
+  return Verdict::kFresh;
+}
+
+int ChunkLedger::activeSessions(double now_s, double window_s) const {
+  int k = 0;
+  for (const auto& [name, s] : workers_) k += now_s - s.last_seen_s <= window_s ? 1 : 0;
+  return k;
+}
+
+ExperienceAssembler::ExperienceAssembler(const train::RolloutShape& shape)
+    : shape_(shape), storage_(shape) {}
+
+void ExperienceAssembler::clear() {
+  filled_ = 0;
+  chunks_ = 0;
+  min_version_ = max_version_ = 0;
+  info_ = train::CollectInfo{};
+  workers_.clear();
+}
+
+void ExperienceAssembler::add(const fcmnet::ExperienceChunk& m) {
+  const int ec = int(m.arenas);
+  if (ec < 1 || ec > freeArenas())
+    throw std::invalid_argument("ExperienceAssembler::add: a chunk of " + std::to_string(ec) +
+                                " arenas into " + std::to_string(freeArenas()) + " free ones");
+  const int T = shape_.steps, E = shape_.arenas, at = filled_;
+  const size_t n = shape_.agents;
+  copyBlocks(m.observations, T, ec, E, at, n * shape_.obs_dim, storage_.obs);
+  copyBlocks(m.states, T, ec, E, at, n * shape_.state_dim, storage_.states);
+  copyBlocks(m.actions, T, ec, E, at, n, storage_.actions);
+  copyBlocks(m.log_probs, T, ec, E, at, n, storage_.logp);
+  copyBlocks(m.values, T, ec, E, at, n, storage_.values);
+  copyBlocks(m.rewards, T, ec, E, at, n, storage_.rewards);
+  copyBlocks(m.dones, T, ec, E, at, 1, storage_.dones);
+  copyBlocks(m.timeouts, T, ec, E, at, 1, storage_.timeouts);
+  copyBlocks(m.terminal_values, T, ec, E, at, n, storage_.terminal_values);
+  copyBlocks(m.actor_h, T, ec, E, at, n * shape_.actor_hidden, storage_.actor_h);
+  copyBlocks(m.actor_c, T, ec, E, at, n * shape_.actor_hidden, storage_.actor_c);
+  copyBlocks(m.critic_h, T, ec, E, at, n * shape_.critic_hidden, storage_.critic_h);
+  copyBlocks(m.critic_c, T, ec, E, at, n * shape_.critic_hidden, storage_.critic_c);
+  for (int t = 0; t < T; ++t)
+    for (int e = 0; e < ec; ++e) {
+      const size_t k = size_t(t) * ec + e;
+      storage_.keys[size_t(t) * E + at + e] = {m.keys[3 * k], m.keys[3 * k + 1], m.keys[3 * k + 2]};
+    }
+  std::memcpy(storage_.last_values.data() + size_t(at) * n, m.last_values.data(),
+              sizeof(float) * size_t(ec) * n);
+  train::CollectInfo ci;
+  for (size_t k = 0; k < m.episode_lengths.size(); ++k)
+    ci.finished.push_back({int(m.episode_lengths[k]), m.episode_success[k] != 0});
+  ci.sq_dist_sum = m.sq_dist_sum;
+  ci.arena_seconds = m.arena_seconds;
+  ci.steps = int(m.steps);
+  ci.seconds = m.collect_seconds;
+  info_.append(ci);
+  filled_ += ec;
+  min_version_ = chunks_ == 0 ? m.policy_version : std::min(min_version_, m.policy_version);
+  max_version_ = std::max(max_version_, m.policy_version);
+  if (std::find(workers_.begin(), workers_.end(), m.worker) == workers_.end())
+    workers_.push_back(m.worker);
+  ++chunks_;
+}
+
+}  // namespace fcmnet::bridge

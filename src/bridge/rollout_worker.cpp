@@ -1,0 +1,232 @@
+#include "fcmnet/bridge/rollout_worker.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <random>
+#include <stdexcept>
+
+#include "fcmnet/WorkerStatus.h"
+#include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/experience.h"
+#include "fcmnet/core/random.h"
+#include "fcmnet/core/weights_file.h"
+#include "fcmnet/train/trainer.h"
+
+namespace fcmnet::bridge {
+
+namespace {
+
+ros::Time wallStamp() {
+  return ros::Time(ros::WallTime::now().toSec());
+}
+
+/// Differs between processes (and restarts of one): pid, time and the OS's entropy.
+uint64_t drawSession() {
+  std::random_device rd;
+  const uint64_t t = uint64_t(std::chrono::steady_clock::now().time_since_epoch().count());
+  return counterHash((uint64_t(rd()) << 32) ^ rd(), uint64_t(::getpid()), t) | 1;
+}
+
+}  // namespace
+
+RolloutWorkerOptions RolloutWorkerOptions::fromParams(ParamReader& p) {
+  RolloutWorkerOptions o;
+  o.worker_id = p.str("worker_id", "");
+  o.envs = static_cast<int>(p.integer("envs", 4, 1, 1024));
+  o.threads = static_cast<int>(p.integer("threads", 1, 1, 64));
+  o.seed = p.integer("seed", -1, -1, INT32_MAX);
+  o.abandon_stale = p.boolean("abandon_stale", true);
+  o.max_chunks = p.integer("max_chunks", 0, 0, INT32_MAX);
+  p.finish();
+  return o;
+}
+
+WorkerWeights workerWeightsFromMessage(const fcmnet::Weights& msg) {
+  WeightsFile w = weightsFromMessage(msg);
+  if (msg.train_options.empty())
+    throw std::runtime_error(
+        "weights message without training options: the trainer is not in aggregate mode "
+        "(trainer_node ~mode: aggregate)");
+  WorkerWeights ww;
+  ww.version = msg.version;
+  ww.options_yaml = msg.train_options;
+  ww.options = train::parseTrainOptions(msg.train_options, "the weights message's train_options");
+  if (train::modelConfigFrom(ww.options) != w.config)
+    throw std::runtime_error(
+        "the weights message's options describe another model than its weights");
+  if (!std::isfinite(msg.success_radius_m) || msg.success_radius_m <= 0)
+    throw std::runtime_error("the weights message's success_radius_m " +
+                             std::to_string(msg.success_radius_m) + " is not > 0");
+  ww.success_radius_m = msg.success_radius_m;
+  ww.actor = std::move(w.actor);
+  if (ww.actor.size() != train::trainingActorSpec(ww.options).layout().size())
+    throw std::runtime_error("the weights message's actor has another layout");
+  ww.critic = Parameters<float>(train::trainingCriticSpec(ww.options).layout());
+  if (msg.critic.size() != ww.critic.size())
+    throw std::runtime_error(
+        "the weights message's critic has " + std::to_string(msg.critic.size()) +
+        " parameters, the trainer's layout " + std::to_string(ww.critic.size()));
+  for (float x : msg.critic)
+    if (!std::isfinite(x)) throw std::runtime_error("the weights message's critic holds NaN/Inf");
+  std::copy(msg.critic.begin(), msg.critic.end(), ww.critic.data());
+  if (ww.options.ppo.value_normalization) {
+    if (msg.value_norm.empty())
+      throw std::runtime_error("the weights message has no value normaliser state");
+    ww.vnorm.loadState(std::string(msg.value_norm.begin(), msg.value_norm.end()));
+  }
+  return ww;
+}
+
+RolloutWorker::RolloutWorker(ros::NodeHandle nh, const RolloutWorkerOptions& options)
+    : nh_(nh), opt_(options) {
+  id_ = opt_.worker_id.empty() ? ros::this_node::getName() : opt_.worker_id;
+  session_ = drawSession();
+  chunk_pub_ = nh_.advertise<fcmnet::ExperienceChunk>("fcmnet/experience", 4);
+  status_pub_ = nh_.advertise<fcmnet::WorkerStatus>("fcmnet/worker_status", 10, true);
+  // Two in the queue: an install may lag one message; only the newest is kept anyway.
+  weights_sub_ = nh_.subscribe("fcmnet/weights", 2, &RolloutWorker::onWeights, this,
+                               ros::TransportHints().tcpNoDelay());
+  ROS_INFO("rollout worker %s: %d arenas, %d thread(s), session %016llx; waiting for weights on %s",
+           id_.c_str(), opt_.envs, opt_.threads, static_cast<unsigned long long>(session_),
+           weights_sub_.getTopic().c_str());
+  publishStatus();
+  thread_ = std::thread([this] { loop(); });
+}
+
+RolloutWorker::~RolloutWorker() {
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+}
+
+void RolloutWorker::onWeights(const fcmnet::Weights::ConstPtr& msg) {
+  // Spinner thread: store only; checking and unpacking happen in the collection thread.
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    newest_ = msg;
+    newest_version_ = msg->version;
+  }
+  received_version_ = msg->version;
+  ++versions_received_;
+  publishStatus();
+}
+
+bool RolloutWorker::installNewest() {
+  fcmnet::Weights::ConstPtr msg;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    msg.swap(newest_);
+  }
+  if (!msg) return false;
+  try {
+    auto w = std::make_unique<WorkerWeights>(workerWeightsFromMessage(*msg));
+    const int E = w->options.ppo.num_arenas;
+    if (E % opt_.envs != 0)
+      throw std::runtime_error(
+          "~envs = " + std::to_string(opt_.envs) +
+          " does not divide the trainer's ppo.num_arenas = " + std::to_string(E));
+    const bool new_options = !weights_ || weights_->options_yaml != w->options_yaml;
+    if (new_options) {
+      collector_ = std::make_unique<train::RolloutCollector>(w->options, opt_.envs, opt_.threads);
+      storage_ =
+          std::make_unique<train::RolloutStorage>(train::rolloutShapeFor(w->options, opt_.envs));
+    }
+    if (new_options || collector_->successRadius() != w->success_radius_m) {
+      // New arenas (a new run, or the curriculum moved): fresh seeds for every rebuild.
+      uint64_t arena_seed, key_seed;
+      if (opt_.seed >= 0) {
+        arena_seed = resets_ == 0 ? uint64_t(opt_.seed) : counterHash(uint64_t(opt_.seed), resets_);
+        key_seed = uint64_t(opt_.seed);
+      } else {
+        arena_seed = key_seed = counterHash(uint64_t(w->options.run.seed),
+                                            std::hash<std::string>()(id_), session_, resets_);
+      }
+      collector_->reset(w->success_radius_m, arena_seed, key_seed);
+      ++resets_;
+    }
+    weights_ = std::move(w);
+    installed_version_ = weights_->version;
+    radius_m_ = collector_->successRadius();
+    ++versions_installed_;
+    publishStatus();
+    return true;
+  } catch (const std::exception& e) {
+    ++weights_rejected_;
+    ROS_WARN_THROTTLE(10.0, "rollout worker %s: weights version %u rejected: %s", id_.c_str(),
+                      msg->version, e.what());
+    publishStatus();
+    return false;
+  }
+}
+
+void RolloutWorker::loop() {
+  uint64_t sequence = 0;
+  while (!stop_ && ros::ok()) {
+    if (newest_version_.load() > (weights_ ? weights_->version : 0)) installNewest();
+    if (!weights_) {
+      ros::WallDuration(0.01).sleep();
+      continue;
+    }
+    const uint32_t version = weights_->version;
+    train::CollectInfo info;
+    const auto abort = [&] {
+      return stop_.load() || !ros::ok() || (opt_.abandon_stale && newest_version_.load() > version);
+    };
+    bool complete = false;
+    try {
+      complete = collector_->collect(weights_->actor, weights_->critic, weights_->vnorm,
+                                     storage_.get(), &info, abort);
+    } catch (const std::exception& e) {
+      ROS_ERROR("rollout worker %s: collection failed: %s", id_.c_str(), e.what());
+      break;
+    }
+    env_steps_ += uint64_t(info.steps) * opt_.envs;
+    if (!complete) {
+      if (!stop_ && ros::ok()) ++chunks_abandoned_;
+      continue;
+    }
+    steps_per_s_ = double(info.steps) * opt_.envs / std::max(info.seconds, 1e-9);
+    auto msg = boost::make_shared<fcmnet::ExperienceChunk>();
+    fillExperienceChunk(*storage_, info, ChunkId{id_, session_, sequence, version}, *msg);
+    msg->header.stamp = wallStamp();
+    chunk_pub_.publish(msg);
+    ++sequence;
+    ++chunks_sent_;
+    publishStatus();
+    if (opt_.max_chunks > 0 && int64_t(chunks_sent_.load()) >= opt_.max_chunks) break;
+  }
+  done_ = true;
+}
+
+void RolloutWorker::publishStatus() {
+  auto s = boost::make_shared<fcmnet::WorkerStatus>();
+  s->header.stamp = wallStamp();
+  s->worker = id_;
+  s->session = session_;
+  s->policy_version = installed_version_;
+  s->received_version = received_version_;
+  s->versions_received = versions_received_;
+  s->versions_installed = versions_installed_;
+  s->weights_rejected = weights_rejected_;
+  s->chunks_sent = chunks_sent_;
+  s->chunks_abandoned = chunks_abandoned_;
+  s->env_steps = env_steps_;
+  s->steps_per_s = steps_per_s_;
+  s->success_radius_m = radius_m_;
+  status_pub_.publish(s);
+}
+
+int RolloutWorker::spin() {
+  ros::AsyncSpinner spinner(1);
+  spinner.start();
+  while (ros::ok() && !done_) ros::WallDuration(0.05).sleep();
+  stop_ = true;
+  if (thread_.joinable()) thread_.join();
+  // Let the last chunk's connection drain before the process goes.
+  ros::WallDuration(0.2).sleep();
+  return 0;
+}
+
+}  // namespace fcmnet::bridge
