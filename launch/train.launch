@@ -20,7 +20,7 @@
   <arg name="workers" default="0" doc="rollout workers on this machine; > 0: aggregate mode"/>
   <arg name="envs_per_worker" default="4" doc="workers: arenas each (divides ppo.num_arenas)"/>
   <arg name="worker_threads" default="1" doc="workers: threads each"/>
-  <arg name="mode" default="$(eval 'aggregate' if int(arg('workers')) > 0 else 'embedded')"
+  <arg name="mode" default="$(eval 'aggregate' if workers > 0 else 'embedded')"
        doc="embedded | aggregate (aggregate with workers:=0: only workers from elsewhere)"/>
   <arg name="max_policy_lag" default="0" doc="aggregate: oldest usable chunk version = current - this"/>
 
@@ -34,7 +34,7 @@
     <param name="max_policy_lag" value="$(arg max_policy_lag)"/>
   </node>
 
-  <include if="$(eval int(arg('workers')) > 0)" file="$(find fcmnet)/launch/workers.launch">
+  <include if="$(eval workers > 0)" file="$(find fcmnet)/launch/workers.launch">
     <arg name="workers" value="$(arg workers)"/>
     <arg name="envs_per_worker" value="$(arg envs_per_worker)"/>
     <arg name="threads" value="$(arg worker_threads)"/>

@@ -1,14 +1,14 @@
 <launch>
   <!-- rollout_worker nodes for trainer_node in aggregate mode (train.launch workers:=W, or on
        another machine of the same ROS master: see the README, "Rollout workers on other machines").
-       Worker i is the node /worker_<i>; it includes itself for i + 1 until first + workers - 1
+       Worker i is the node /worker_i; it includes itself for i + 1 until first + workers - 1
        (roslaunch has no loops). Two nodes of one name make ROS 1 shut the older one down: give
        every machine its own range with `first`.
        Example: roslaunch fcmnet workers.launch workers:=2 envs_per_worker:=4 first:=2 -->
   <arg name="workers" default="2" doc="how many workers this launch starts"/>
   <arg name="envs_per_worker" default="4" doc="arenas per worker (must divide the trainer's ppo.num_arenas)"/>
   <arg name="threads" default="1" doc="threads per worker for the batched forwards"/>
-  <arg name="first" default="0" doc="index of the first worker (node /worker_<first>)"/>
+  <arg name="first" default="0" doc="index of the first worker (node /worker_FIRST)"/>
   <arg name="abandon_stale" default="true" doc="drop the chunk in progress when newer weights arrive"/>
   <arg name="respawn" default="true" doc="restart a worker that dies (it rejoins as a new session)"/>
   <arg name="launch_prefix" default="" doc="e.g. 'nice -n 10'"/>

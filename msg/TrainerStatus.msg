@@ -35,3 +35,7 @@ uint32 worker_sessions        # worker sessions seen so far (a restarted worker 
 uint32 update_min_version     # policy versions of the chunks the last update used (0: none)
 uint32 update_max_version
 string[] update_workers       # the workers whose chunks the last update used
+uint32 chunk_bytes            # serialized size of the newest chunk received [bytes]
+float64 chunk_delay_s         # mean over the chunks received since the last update of (arrival -
+                              # header.stamp) [s]: publication, transport and deserialisation;
+                              # needs the machines' wall clocks synchronised (NaN: none)

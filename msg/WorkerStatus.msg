@@ -5,11 +5,15 @@ string worker
 uint64 session
 uint32 policy_version      # the weights version it acts with now (0: none yet)
 uint32 received_version    # the newest weights version received (installed at the next step)
-uint32 versions_received   # weights messages received
+uint32 first_received_version  # the first weights version this session received
+uint32 versions_received   # weights messages received (= received_version -
+                           # first_received_version + 1 when none was missed)
 uint32 versions_installed  # weights messages installed (only the newest of those received is)
 uint32 weights_rejected    # weights messages rejected (CRC, model, options)
 uint64 chunks_sent
 uint64 chunks_abandoned    # chunks dropped half-way because newer weights arrived
 uint64 env_steps           # team steps stepped (arenas x steps), abandoned ones included
 float64 steps_per_s        # env steps per second of the last chunk (collection only) [1/s]
+float64 publish_seconds    # time publish() took for the last chunk (serialisation) [s]
+uint32 chunk_bytes         # serialized size of the last chunk [bytes]
 float64 success_radius_m   # the arenas' success radius [m]

@@ -85,9 +85,10 @@ RolloutWorker::RolloutWorker(ros::NodeHandle nh, const RolloutWorkerOptions& opt
   id_ = opt_.worker_id.empty() ? ros::this_node::getName() : opt_.worker_id;
   session_ = drawSession();
   chunk_pub_ = nh_.advertise<fcmnet::ExperienceChunk>("fcmnet/experience", 4);
-  status_pub_ = nh_.advertise<fcmnet::WorkerStatus>("fcmnet/worker_status", 10, true);
-  // Two in the queue: an install may lag one message; only the newest is kept anyway.
-  weights_sub_ = nh_.subscribe("fcmnet/weights", 2, &RolloutWorker::onWeights, this,
+  // Statuses come at every weights message and chunk (hundreds per second with a tiny model).
+  status_pub_ = nh_.advertise<fcmnet::WorkerStatus>("fcmnet/worker_status", 100, true);
+  // The callback only stores the newest message; a few in the queue cover a busy spinner.
+  weights_sub_ = nh_.subscribe("fcmnet/weights", 8, &RolloutWorker::onWeights, this,
                                ros::TransportHints().tcpNoDelay());
   ROS_INFO("rollout worker %s: %d arenas, %d thread(s), session %016llx; waiting for weights on %s",
            id_.c_str(), opt_.envs, opt_.threads, static_cast<unsigned long long>(session_),
@@ -108,6 +109,7 @@ void RolloutWorker::onWeights(const fcmnet::Weights::ConstPtr& msg) {
     newest_ = msg;
     newest_version_ = msg->version;
   }
+  if (versions_received_ == 0) first_received_ = msg->version;
   received_version_ = msg->version;
   ++versions_received_;
   publishStatus();
@@ -191,12 +193,26 @@ void RolloutWorker::loop() {
     auto msg = boost::make_shared<fcmnet::ExperienceChunk>();
     fillExperienceChunk(*storage_, info, ChunkId{id_, session_, sequence, version}, *msg);
     msg->header.stamp = wallStamp();
+    chunk_bytes_ = ros::serialization::serializationLength(*msg);
+    const double tp = ros::WallTime::now().toSec();
     chunk_pub_.publish(msg);
+    publish_s_ = ros::WallTime::now().toSec() - tp;
+    publish_total_s_ += publish_s_;
+    collect_total_s_ += info.seconds;
+    collected_steps_ += uint64_t(info.steps) * opt_.envs;
     ++sequence;
     ++chunks_sent_;
     publishStatus();
     if (opt_.max_chunks > 0 && int64_t(chunks_sent_.load()) >= opt_.max_chunks) break;
   }
+  const uint64_t sent = chunks_sent_;
+  ROS_INFO(
+      "rollout worker %s: %llu chunks sent (%llu abandoned), %u bytes each, publish %.3f ms mean; "
+      "collection %.0f env steps/s (sent chunks)",
+      id_.c_str(), static_cast<unsigned long long>(sent),
+      static_cast<unsigned long long>(chunks_abandoned_.load()), chunk_bytes_.load(),
+      sent ? 1e3 * publish_total_s_ / double(sent) : 0.0,
+      collect_total_s_ > 0 ? double(collected_steps_) / collect_total_s_ : 0.0);
   done_ = true;
 }
 
@@ -207,6 +223,7 @@ void RolloutWorker::publishStatus() {
   s->session = session_;
   s->policy_version = installed_version_;
   s->received_version = received_version_;
+  s->first_received_version = first_received_;
   s->versions_received = versions_received_;
   s->versions_installed = versions_installed_;
   s->weights_rejected = weights_rejected_;
@@ -215,6 +232,8 @@ void RolloutWorker::publishStatus() {
   s->env_steps = env_steps_;
   s->steps_per_s = steps_per_s_;
   s->success_radius_m = radius_m_;
+  s->publish_seconds = publish_s_;
+  s->chunk_bytes = chunk_bytes_;
   status_pub_.publish(s);
 }
 

@@ -179,11 +179,18 @@ void TrainerNode::trainLoop() {
 
 void TrainerNode::onChunk(const fcmnet::ExperienceChunk::ConstPtr& msg) {
   // Spinner thread: checks only (a few ms for a MB-sized chunk); never throws.
+  const double delay = ros::WallTime::now().toSec() - msg->header.stamp.toSec();
+  const uint32_t bytes = ros::serialization::serializationLength(*msg);
   uint32_t newest = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     ++chunks_received_;
     newest = version_;
+    chunk_bytes_ = bytes;
+    delay_sum_s_ += delay;
+    ++delay_count_;
+    delay_total_s_ += delay;
+    ++delay_total_n_;
   }
   const std::string err = validateExperienceChunk(*msg, chunk_shape_, newest);
   const char* why = nullptr;
@@ -269,9 +276,24 @@ void TrainerNode::aggregateLoop() {
       update_min_version_ = assembler.minVersion();
       update_max_version_ = assembler.maxVersion();
       update_workers_ = assembler.workers();
+      chunk_delay_s_ = delay_count_ > 0 ? delay_sum_s_ / delay_count_ : kNaN;
+      delay_sum_s_ = 0;
+      delay_count_ = 0;
     }
     if (!trainer_->stepWith(assembler.storage(), info)) break;
   }
+  std::lock_guard<std::mutex> lock(mutex_);
+  ROS_INFO(
+      "trainer: aggregate: %llu chunks received, %llu used, %llu stale, %llu duplicate, %llu out "
+      "of order, %llu missing, %llu malformed; %d worker sessions; %u bytes per chunk; mean "
+      "delay (stamp -> arrival) %.2f ms",
+      static_cast<unsigned long long>(chunks_received_),
+      static_cast<unsigned long long>(chunks_used_), static_cast<unsigned long long>(chunks_stale_),
+      static_cast<unsigned long long>(chunks_duplicate_),
+      static_cast<unsigned long long>(chunks_out_of_order_),
+      static_cast<unsigned long long>(ledger_.missing()),
+      static_cast<unsigned long long>(chunks_malformed_), ledger_.sessions(), chunk_bytes_,
+      delay_total_n_ ? 1e3 * delay_total_s_ / double(delay_total_n_) : kNaN);
 }
 
 void TrainerNode::onUpdate(const train::UpdateStats& st) {
@@ -347,6 +369,8 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     s->update_min_version = update_min_version_;
     s->update_max_version = update_max_version_;
     s->update_workers = update_workers_;
+    s->chunk_bytes = chunk_bytes_;
+    s->chunk_delay_s = chunks_used_ > 0 ? chunk_delay_s_ : kNaN;
   }
   status_pub_.publish(s);
 }

@@ -220,27 +220,31 @@ TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) 
   EXPECT_GE(last->chunks_received, last->chunks_used + last->chunks_stale + last->chunks_duplicate +
                                        last->chunks_out_of_order + last->chunks_malformed);
 
-  // Each worker received every version published while it ran (allowing 0.5 s for delivery).
+  // Each worker received every version published while it ran: its own count of weights
+  // messages equals the span of versions it saw (this test may miss some of the hundreds of
+  // statuses per second; the worker's counters do not), and it followed them to within 0.5 s.
   bool saw_b2 = false;
   for (const auto& [key, s] : r.sessions) {
-    double from = 0, to = t_snap - 0.5;
+    if (key.first != "/worker_a" && key.first != "/worker_b") continue;
+    const auto& w = *s.last;
+    EXPECT_GT(w.first_received_version, 0u) << key.first;
+    EXPECT_EQ(w.versions_received, w.received_version - w.first_received_version + 1)
+        << key.first << " (session " << key.second << ") missed versions between "
+        << w.first_received_version << " and " << w.received_version;
+    double until = t_snap - 0.5;
     if (key.first == "/worker_b" && key.second == b_session) {
-      to = t_kill - 0.5;
+      until = t_kill - 0.5;
+      EXPECT_EQ(w.first_received_version, 1u);
     } else if (key.first == "/worker_b") {
       saw_b2 = true;
-      ASSERT_FALSE(s.received.empty());
-      from = r.version_time.at(*s.received.begin());
-    } else if (key.first != "/worker_a") {
-      continue;
+      EXPECT_GE(w.first_received_version, v_kill);
+    } else {
+      EXPECT_EQ(w.first_received_version, 1u);
     }
-    int expected = 0;
-    for (const auto& [v, t] : r.version_time) {
-      if (t < from || t > to) continue;
-      ++expected;
-      EXPECT_TRUE(s.received.count(v))
-          << key.first << " (session " << key.second << ") did not receive version " << v;
-    }
-    EXPECT_GT(expected, 0) << key.first << ": no version to check";
+    uint32_t due = 0;  // the newest version that arrived here before `until`
+    for (const auto& [v, t] : r.version_time)
+      if (t <= until) due = std::max(due, v);
+    EXPECT_GE(w.received_version, due) << key.first << " did not follow the versions";
   }
   EXPECT_TRUE(saw_b2) << "no status from the respawned worker_b";
 }

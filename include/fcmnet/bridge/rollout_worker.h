@@ -93,10 +93,13 @@ class RolloutWorker {
   uint64_t resets_ = 0;
 
   // Counters and state of the status (written by both threads).
-  std::atomic<uint32_t> installed_version_{0}, received_version_{0};
+  std::atomic<uint32_t> installed_version_{0}, received_version_{0}, first_received_{0};
   std::atomic<uint32_t> versions_received_{0}, versions_installed_{0}, weights_rejected_{0};
   std::atomic<uint64_t> chunks_sent_{0}, chunks_abandoned_{0}, env_steps_{0};
-  std::atomic<double> steps_per_s_{0}, radius_m_{0};
+  std::atomic<double> steps_per_s_{0}, radius_m_{0}, publish_s_{0};
+  std::atomic<uint32_t> chunk_bytes_{0};
+  double publish_total_s_ = 0, collect_total_s_ = 0;  // collection thread: the summary line
+  uint64_t collected_steps_ = 0;
 
   std::atomic<bool> stop_{false}, done_{false};
   std::thread thread_;

@@ -119,6 +119,12 @@ class TrainerNode {
            chunks_out_of_order_ = 0, chunks_malformed_ = 0;
   uint32_t update_min_version_ = 0, update_max_version_ = 0;
   std::vector<std::string> update_workers_;
+  uint32_t chunk_bytes_ = 0;
+  double delay_sum_s_ = 0;  // since the last update
+  int delay_count_ = 0;
+  double chunk_delay_s_ = 0;  // of the last update (NaN: none)
+  double delay_total_s_ = 0;  // whole run, for the summary line
+  uint64_t delay_total_n_ = 0;
   std::thread thread_;
 };
 
