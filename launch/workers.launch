@@ -10,6 +10,7 @@
   <arg name="threads" default="1" doc="threads per worker for the batched forwards"/>
   <arg name="first" default="0" doc="index of the first worker (node /worker_FIRST)"/>
   <arg name="abandon_stale" default="true" doc="drop the chunk in progress when newer weights arrive"/>
+  <arg name="pause_while_learning" default="true" doc="wait while a lag-0 trainer learns from the worker's version"/>
   <arg name="respawn" default="true" doc="restart a worker that dies (it rejoins as a new session)"/>
   <arg name="launch_prefix" default="" doc="e.g. 'nice -n 10'"/>
   <arg name="i" default="$(arg first)"/>
@@ -19,6 +20,7 @@
     <param name="envs" value="$(arg envs_per_worker)"/>
     <param name="threads" value="$(arg threads)"/>
     <param name="abandon_stale" value="$(arg abandon_stale)"/>
+    <param name="pause_while_learning" value="$(arg pause_while_learning)"/>
   </node>
 
   <include if="$(eval i + 1 &lt; first + workers)" file="$(find fcmnet)/launch/workers.launch">
@@ -27,6 +29,7 @@
     <arg name="threads" value="$(arg threads)"/>
     <arg name="first" value="$(arg first)"/>
     <arg name="abandon_stale" value="$(arg abandon_stale)"/>
+    <arg name="pause_while_learning" value="$(arg pause_while_learning)"/>
     <arg name="respawn" value="$(arg respawn)"/>
     <arg name="launch_prefix" value="$(arg launch_prefix)"/>
     <arg name="i" value="$(eval i + 1)"/>

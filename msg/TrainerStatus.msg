@@ -22,6 +22,10 @@ float64 wall_time_s           # of the run, including time before a resume [s]
 float64 eta_s                 # (total_steps - env_steps) / steps_per_s [s] (NaN: unknown)
 uint32 weights_bytes          # size of the newest weights message's data [bytes]
 string mode                   # embedded | aggregate
+uint32 max_policy_lag         # aggregate: its ~max_policy_lag
+uint32 learning_version       # aggregate: the update in progress has all its chunks and learns
+                              # from this version (0: it is collecting); published at that moment
+                              # too, so that at lag 0 workers stop collecting chunks that would be stale
 # Aggregate mode: experience chunks from rollout workers (counts since the start of the node).
 uint64 chunks_received
 uint64 chunks_used            # went into an update

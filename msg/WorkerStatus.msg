@@ -11,7 +11,8 @@ uint32 versions_received   # weights messages received (= received_version -
 uint32 versions_installed  # weights messages installed (only the newest of those received is)
 uint32 weights_rejected    # weights messages rejected (CRC, model, options)
 uint64 chunks_sent
-uint64 chunks_abandoned    # chunks dropped half-way because newer weights arrived
+uint64 chunks_abandoned    # chunks dropped half-way (newer weights, or the trainer began learning)
+uint64 pauses              # times it waited while a lag-0 trainer learnt from its version
 uint64 env_steps           # team steps stepped (arenas x steps), abandoned ones included
 float64 steps_per_s        # env steps per second of the last chunk (collection only) [1/s]
 float64 publish_seconds    # time publish() took for the last chunk (serialisation) [s]

@@ -39,6 +39,7 @@ RolloutWorkerOptions RolloutWorkerOptions::fromParams(ParamReader& p) {
   o.threads = static_cast<int>(p.integer("threads", 1, 1, 64));
   o.seed = p.integer("seed", -1, -1, INT32_MAX);
   o.abandon_stale = p.boolean("abandon_stale", true);
+  o.pause_while_learning = p.boolean("pause_while_learning", true);
   o.max_chunks = p.integer("max_chunks", 0, 0, INT32_MAX);
   p.finish();
   return o;
@@ -90,6 +91,9 @@ RolloutWorker::RolloutWorker(ros::NodeHandle nh, const RolloutWorkerOptions& opt
   // The callback only stores the newest message; a few in the queue cover a busy spinner.
   weights_sub_ = nh_.subscribe("fcmnet/weights", 8, &RolloutWorker::onWeights, this,
                                ros::TransportHints().tcpNoDelay());
+  if (opt_.pause_while_learning)
+    status_sub_ = nh_.subscribe("fcmnet/trainer_status", 4, &RolloutWorker::onTrainerStatus, this,
+                                ros::TransportHints().tcpNoDelay());
   ROS_INFO("rollout worker %s: %d arenas, %d thread(s), session %016llx; waiting for weights on %s",
            id_.c_str(), opt_.envs, opt_.threads, static_cast<unsigned long long>(session_),
            weights_sub_.getTopic().c_str());
@@ -107,7 +111,7 @@ void RolloutWorker::onWeights(const fcmnet::Weights::ConstPtr& msg) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     newest_ = msg;
-    newest_version_ = msg->version;
+    has_new_ = true;
   }
   if (versions_received_ == 0) first_received_ = msg->version;
   received_version_ = msg->version;
@@ -115,11 +119,20 @@ void RolloutWorker::onWeights(const fcmnet::Weights::ConstPtr& msg) {
   publishStatus();
 }
 
+void RolloutWorker::onTrainerStatus(const fcmnet::TrainerStatus::ConstPtr& msg) {
+  trainer_learning_ = msg->max_policy_lag == 0 ? msg->learning_version : 0;
+}
+
+bool RolloutWorker::learningFrom(uint32_t version) const {
+  return opt_.pause_while_learning && trainer_learning_.load() == version;
+}
+
 bool RolloutWorker::installNewest() {
   fcmnet::Weights::ConstPtr msg;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     msg.swap(newest_);
+    has_new_ = false;
   }
   if (!msg) return false;
   try {
@@ -166,15 +179,24 @@ bool RolloutWorker::installNewest() {
 void RolloutWorker::loop() {
   uint64_t sequence = 0;
   while (!stop_ && ros::ok()) {
-    if (newest_version_.load() > (weights_ ? weights_->version : 0)) installNewest();
+    // Any new message, also a lower version (a trainer restarted afresh), replaces the weights.
+    if (has_new_) installNewest();
     if (!weights_) {
       ros::WallDuration(0.01).sleep();
       continue;
     }
     const uint32_t version = weights_->version;
+    if (learningFrom(version)) {
+      // Everything collected with this version now would be stale: wait for the next one.
+      ++pauses_;
+      while (!stop_ && ros::ok() && !has_new_ && learningFrom(version))
+        ros::WallDuration(0.002).sleep();
+      continue;
+    }
     train::CollectInfo info;
     const auto abort = [&] {
-      return stop_.load() || !ros::ok() || (opt_.abandon_stale && newest_version_.load() > version);
+      return stop_.load() || !ros::ok() || (opt_.abandon_stale && has_new_.load()) ||
+             learningFrom(version);
     };
     bool complete = false;
     try {
@@ -229,6 +251,7 @@ void RolloutWorker::publishStatus() {
   s->weights_rejected = weights_rejected_;
   s->chunks_sent = chunks_sent_;
   s->chunks_abandoned = chunks_abandoned_;
+  s->pauses = pauses_;
   s->env_steps = env_steps_;
   s->steps_per_s = steps_per_s_;
   s->success_radius_m = radius_m_;

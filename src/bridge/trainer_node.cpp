@@ -279,7 +279,9 @@ void TrainerNode::aggregateLoop() {
       chunk_delay_s_ = delay_count_ > 0 ? delay_sum_s_ / delay_count_ : kNaN;
       delay_sum_s_ = 0;
       delay_count_ = 0;
+      learning_version_ = current;
     }
+    publishStatus(fcmnet::TrainerStatus::RUNNING);  // workers: chunks of `current` suffice
     if (!trainer_->stepWith(assembler.storage(), info)) break;
   }
   std::lock_guard<std::mutex> lock(mutex_);
@@ -298,10 +300,13 @@ void TrainerNode::aggregateLoop() {
 
 void TrainerNode::onUpdate(const train::UpdateStats& st) {
   // Trainer thread, between updates: the parameters are not changing.
-  if (std::isfinite(st.eval_episode_length)) {
+  {
     std::lock_guard<std::mutex> lock(mutex_);
-    last_eval_length_ = st.eval_episode_length;
-    last_eval_success_ = st.eval_success_rate;
+    learning_version_ = 0;
+    if (std::isfinite(st.eval_episode_length)) {
+      last_eval_length_ = st.eval_episode_length;
+      last_eval_success_ = st.eval_success_rate;
+    }
   }
   publishWeights();
   publishStatus(fcmnet::TrainerStatus::RUNNING);
@@ -356,6 +361,8 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     s->eval_episode_length = have_eval ? last_eval_length_ : kNaN;
     s->eval_success_rate = have_eval ? last_eval_success_ : kNaN;
     s->mode = opt_.mode;
+    s->max_policy_lag = uint32_t(opt_.max_policy_lag);
+    s->learning_version = learning_version_;
     s->chunks_received = chunks_received_;
     s->chunks_used = chunks_used_;
     s->chunks_stale = chunks_stale_;

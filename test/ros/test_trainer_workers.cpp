@@ -197,6 +197,14 @@ TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) 
   // Every update: two chunks (2 + 2 arenas) of exactly the version it trained from.
   int checked = 0, a_alone = 0;
   for (const auto& st : r.statuses) {
+    if (st->learning_version != 0) {
+      // Published when an update's chunks are complete, before it learns (workers pause).
+      EXPECT_EQ(st->learning_version, st->weights_version) << "update " << st->updates + 1;
+      EXPECT_EQ(st->update_min_version, st->weights_version) << "update " << st->updates + 1;
+      EXPECT_EQ(st->update_max_version, st->weights_version) << "update " << st->updates + 1;
+      EXPECT_EQ(st->chunks_used, 2 * (st->updates + 1)) << "update " << st->updates + 1;
+      continue;
+    }
     if (st->updates == 0) continue;
     EXPECT_EQ(st->update_min_version, st->weights_version - 1) << "update " << st->updates;
     EXPECT_EQ(st->update_max_version, st->weights_version - 1) << "update " << st->updates;
@@ -210,6 +218,12 @@ TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) 
   EXPECT_GE(a_alone, 1) << "no update from worker_a alone while worker_b was down";
 
   // The injected chunks, each in its counter.
+  SCOPED_TRACE("counters: received " + std::to_string(last->chunks_received) + ", used " +
+               std::to_string(last->chunks_used) + ", stale " + std::to_string(last->chunks_stale) +
+               ", duplicate " + std::to_string(last->chunks_duplicate) + ", out of order " +
+               std::to_string(last->chunks_out_of_order) + ", missing " +
+               std::to_string(last->chunks_missing) + ", malformed " +
+               std::to_string(last->chunks_malformed));
   EXPECT_GE(last->chunks_duplicate, 1u);
   EXPECT_GE(last->chunks_out_of_order, 1u);
   EXPECT_EQ(last->chunks_duplicate + last->chunks_out_of_order, 3u);

@@ -24,6 +24,7 @@
 #include <thread>
 
 #include "fcmnet/ExperienceChunk.h"
+#include "fcmnet/TrainerStatus.h"
 #include "fcmnet/Weights.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/parameters.h"
@@ -39,7 +40,10 @@ struct RolloutWorkerOptions {
   int threads = 1;            ///< threads of the batched forwards
   int64_t seed = -1;          ///< arena / key seed; -1 = drawn from (run seed, worker id, session)
   bool abandon_stale = true;  ///< drop the chunk in progress when newer weights arrive
-  int64_t max_chunks = 0;     ///< stop sending after this many chunks (0 = never; benchmarks)
+  /// Pause while a trainer at ~max_policy_lag 0 learns from the version this worker acts with
+  /// (its chunks would all be stale), dropping the chunk in progress.
+  bool pause_while_learning = true;
+  int64_t max_chunks = 0;  ///< stop sending after this many chunks (0 = never; benchmarks)
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static RolloutWorkerOptions fromParams(ParamReader& params);
@@ -71,6 +75,8 @@ class RolloutWorker {
 
  private:
   void onWeights(const fcmnet::Weights::ConstPtr& msg);
+  void onTrainerStatus(const fcmnet::TrainerStatus::ConstPtr& msg);
+  bool learningFrom(uint32_t version) const;
   void loop();
   bool installNewest();
   void publishStatus();
@@ -79,12 +85,13 @@ class RolloutWorker {
   RolloutWorkerOptions opt_;
   std::string id_;
   uint64_t session_ = 0;
-  ros::Subscriber weights_sub_;
+  ros::Subscriber weights_sub_, status_sub_;
   ros::Publisher chunk_pub_, status_pub_;
 
   std::mutex mutex_;                  // guards newest_
   fcmnet::Weights::ConstPtr newest_;  // not yet installed
-  std::atomic<uint32_t> newest_version_{0};
+  std::atomic<bool> has_new_{false};
+  std::atomic<uint32_t> trainer_learning_{0};  // the trainer's learning_version at lag 0, else 0
 
   // Collection thread only.
   std::unique_ptr<WorkerWeights> weights_;
@@ -95,7 +102,7 @@ class RolloutWorker {
   // Counters and state of the status (written by both threads).
   std::atomic<uint32_t> installed_version_{0}, received_version_{0}, first_received_{0};
   std::atomic<uint32_t> versions_received_{0}, versions_installed_{0}, weights_rejected_{0};
-  std::atomic<uint64_t> chunks_sent_{0}, chunks_abandoned_{0}, env_steps_{0};
+  std::atomic<uint64_t> chunks_sent_{0}, chunks_abandoned_{0}, env_steps_{0}, pauses_{0};
   std::atomic<double> steps_per_s_{0}, radius_m_{0}, publish_s_{0};
   std::atomic<uint32_t> chunk_bytes_{0};
   double publish_total_s_ = 0, collect_total_s_ = 0;  // collection thread: the summary line

@@ -118,6 +118,7 @@ class TrainerNode {
   uint64_t chunks_received_ = 0, chunks_used_ = 0, chunks_stale_ = 0, chunks_duplicate_ = 0,
            chunks_out_of_order_ = 0, chunks_malformed_ = 0;
   uint32_t update_min_version_ = 0, update_max_version_ = 0;
+  uint32_t learning_version_ = 0;
   std::vector<std::string> update_workers_;
   uint32_t chunk_bytes_ = 0;
   double delay_sum_s_ = 0;  // since the last update
