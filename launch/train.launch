@@ -23,6 +23,7 @@
   <arg name="mode" default="$(eval 'aggregate' if workers > 0 else 'embedded')"
        doc="embedded | aggregate (aggregate with workers:=0: only workers from elsewhere)"/>
   <arg name="max_policy_lag" default="0" doc="aggregate: oldest usable chunk version = current - this"/>
+  <arg name="local_envs" default="0" doc="aggregate: the trainer also collects with this many arenas itself"/>
 
   <node pkg="fcmnet" type="trainer_node" name="trainer" output="screen" required="true">
     <param name="config" value="$(arg config)"/>
@@ -32,6 +33,7 @@
     <param name="exit_when_done" value="$(arg exit_when_done)"/>
     <param name="mode" value="$(arg mode)"/>
     <param name="max_policy_lag" value="$(arg max_policy_lag)"/>
+    <param name="local_envs" value="$(arg local_envs)"/>
   </node>
 
   <include if="$(eval workers > 0)" file="$(find fcmnet)/launch/workers.launch">

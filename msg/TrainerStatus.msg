@@ -28,7 +28,8 @@ uint32 learning_version       # aggregate: the update in progress has all its ch
                               # too, so that at lag 0 workers stop collecting chunks that would be stale
 # Aggregate mode: experience chunks from rollout workers (counts since the start of the node).
 uint64 chunks_received
-uint64 chunks_used            # went into an update
+uint64 chunks_used            # went into an update (the trainer's own, ~local_envs, included)
+uint64 chunks_local           # collected by the trainer itself (~local_envs), all used
 uint64 chunks_stale           # policy version older than ~max_policy_lag versions: discarded
 uint64 chunks_duplicate       # sequence number already seen from that worker session
 uint64 chunks_out_of_order    # sequence number lower than one seen: discarded

@@ -121,6 +121,7 @@ void RolloutWorker::onWeights(const fcmnet::Weights::ConstPtr& msg) {
 
 void RolloutWorker::onTrainerStatus(const fcmnet::TrainerStatus::ConstPtr& msg) {
   trainer_learning_ = msg->max_policy_lag == 0 ? msg->learning_version : 0;
+  trainer_lag_ = msg->max_policy_lag;
 }
 
 bool RolloutWorker::learningFrom(uint32_t version) const {
@@ -178,6 +179,8 @@ bool RolloutWorker::installNewest() {
 
 void RolloutWorker::loop() {
   uint64_t sequence = 0;
+  uint32_t counted_version = 0;
+  uint64_t sent_of_version = 0;  // chunks sent of counted_version
   while (!stop_ && ros::ok()) {
     // Any new message, also a lower version (a trainer restarted afresh), replaces the weights.
     if (has_new_) installNewest();
@@ -186,6 +189,18 @@ void RolloutWorker::loop() {
       continue;
     }
     const uint32_t version = weights_->version;
+    if (version != counted_version) {
+      counted_version = version;
+      sent_of_version = 0;
+    }
+    const uint64_t usable =
+        uint64_t(trainer_lag_.load() + 1) * uint64_t(weights_->options.ppo.num_arenas / opt_.envs);
+    if (opt_.pause_while_learning && sent_of_version >= usable) {
+      // The trainer can use no more chunks of this version: wait for the next one.
+      ++pauses_;
+      while (!stop_ && ros::ok() && !has_new_) ros::WallDuration(0.002).sleep();
+      continue;
+    }
     if (learningFrom(version)) {
       // Everything collected with this version now would be stale: wait for the next one.
       ++pauses_;
@@ -223,6 +238,7 @@ void RolloutWorker::loop() {
     collect_total_s_ += info.seconds;
     collected_steps_ += uint64_t(info.steps) * opt_.envs;
     ++sequence;
+    ++sent_of_version;
     ++chunks_sent_;
     publishStatus();
     if (opt_.max_chunks > 0 && int64_t(chunks_sent_.load()) >= opt_.max_chunks) break;

@@ -8,6 +8,7 @@
 #include "fcmnet/Weights.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/core/init.h"
+#include "fcmnet/core/random.h"
 #include "fcmnet/core/weights_file.h"
 
 namespace fcmnet::bridge {
@@ -70,6 +71,7 @@ TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
   o.worker_timeout_s = p.real("worker_timeout_s", 10.0, 0.1, 3600.0);
   o.warn_period_s = p.real("warn_period_s", 10.0, 0.0, 3600.0);
   o.experience_queue_size = static_cast<int>(p.integer("experience_queue_size", 16, 1, 10000));
+  o.local_envs = static_cast<int>(p.integer("local_envs", 0, 0, 1024));
   p.finish();
   return o;
 }
@@ -102,10 +104,22 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
   log_ = std::make_unique<std::ostream>(log_buf_.get());
   trainer_ = std::make_unique<train::Trainer>(topts, opt_.run_dir, opt_.resume, log_.get());
   trainer_->on_update = [this](const train::UpdateStats& st) { onUpdate(st); };
-  weights_pub_ = nh_.advertise<fcmnet::Weights>("fcmnet/weights", 1, true);
+  // A few per subscriber: a subscriber that falls behind (a starved worker or robot) skips
+  // versions only when it is 4 behind; the newest is what counts.
+  weights_pub_ = nh_.advertise<fcmnet::Weights>("fcmnet/weights", 4, true);
   status_pub_ = nh_.advertise<fcmnet::TrainerStatus>("fcmnet/trainer_status", 1, true);
   aggregate_ = opt_.mode == "aggregate";
   publishWeights();
+  if (aggregate_ && opt_.local_envs > 0) {
+    const int E = trainer_->rolloutShape().arenas;
+    if (E % opt_.local_envs != 0)
+      throw std::invalid_argument("parameter ~local_envs = " + std::to_string(opt_.local_envs) +
+                                  " does not divide ppo.num_arenas = " + std::to_string(E));
+    local_ = std::make_unique<train::RolloutCollector>(trainer_->options(), opt_.local_envs,
+                                                       trainer_->options().run.threads);
+    local_storage_ = std::make_unique<train::RolloutStorage>(
+        train::rolloutShapeFor(trainer_->options(), opt_.local_envs));
+  }
   if (aggregate_) {
     chunk_shape_ = ChunkShape::of(trainer_->rolloutShape(), trainer_->modelConfig().num_actions);
     // The callback moves each chunk to pending_ at once: the queue only fills while the spinner
@@ -231,6 +245,25 @@ void TrainerNode::onChunk(const fcmnet::ExperienceChunk::ConstPtr& msg) {
   cv_.notify_all();
 }
 
+fcmnet::ExperienceChunk::ConstPtr TrainerNode::collectLocal() {
+  // Training thread, between updates: the parameters are not changing.
+  if (local_resets_ == 0 || local_->successRadius() != trainer_->successRadius()) {
+    const uint64_t seed = counterHash(uint64_t(trainer_->options().run.seed), 0x10CA1ULL,
+                                      uint64_t(trainer_->updates()), local_resets_);
+    local_->reset(trainer_->successRadius(), seed, seed);
+    ++local_resets_;
+  }
+  train::CollectInfo info;
+  local_->collect(trainer_->actorParams(), trainer_->criticParams(), trainer_->valueNormalizer(),
+                  local_storage_.get(), &info);
+  auto msg = boost::make_shared<fcmnet::ExperienceChunk>();
+  const ChunkId id{ros::this_node::getName() + "/local", 0, local_sequence_++,
+                   static_cast<uint32_t>(trainer_->updates() + 1)};
+  fillExperienceChunk(*local_storage_, info, id, *msg);
+  msg->header.stamp = wallStamp();
+  return msg;
+}
+
 void TrainerNode::aggregateLoop() {
   ExperienceAssembler assembler(trainer_->rolloutShape());
   std::deque<fcmnet::ExperienceChunk::ConstPtr> carry;  // did not fit the last update
@@ -250,6 +283,14 @@ void TrainerNode::aggregateLoop() {
       } else {
         std::unique_lock<std::mutex> lock(mutex_);
         if (pending_.empty()) {
+          if (local_ && assembler.freeArenas() >= opt_.local_envs) {
+            // No worker chunk waiting: collect one here (the workers' chunks go first).
+            lock.unlock();
+            assembler.add(*collectLocal());
+            std::lock_guard<std::mutex> relock(mutex_);
+            ++chunks_local_;
+            continue;
+          }
           cv_.wait_for(lock, std::chrono::milliseconds(100));
           continue;
         }
@@ -287,14 +328,15 @@ void TrainerNode::aggregateLoop() {
   std::lock_guard<std::mutex> lock(mutex_);
   ROS_INFO(
       "trainer: aggregate: %llu chunks received, %llu used, %llu stale, %llu duplicate, %llu out "
-      "of order, %llu missing, %llu malformed; %d worker sessions; %u bytes per chunk; mean "
-      "delay (stamp -> arrival) %.2f ms",
+      "of order, %llu missing, %llu malformed, %llu local; %d worker sessions; %u bytes per chunk; "
+      "mean delay (stamp -> arrival) %.2f ms",
       static_cast<unsigned long long>(chunks_received_),
       static_cast<unsigned long long>(chunks_used_), static_cast<unsigned long long>(chunks_stale_),
       static_cast<unsigned long long>(chunks_duplicate_),
       static_cast<unsigned long long>(chunks_out_of_order_),
       static_cast<unsigned long long>(ledger_.missing()),
-      static_cast<unsigned long long>(chunks_malformed_), ledger_.sessions(), chunk_bytes_,
+      static_cast<unsigned long long>(chunks_malformed_),
+      static_cast<unsigned long long>(chunks_local_), ledger_.sessions(), chunk_bytes_,
       delay_total_n_ ? 1e3 * delay_total_s_ / double(delay_total_n_) : kNaN);
 }
 
@@ -365,6 +407,7 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     s->learning_version = learning_version_;
     s->chunks_received = chunks_received_;
     s->chunks_used = chunks_used_;
+    s->chunks_local = chunks_local_;
     s->chunks_stale = chunks_stale_;
     s->chunks_duplicate = chunks_duplicate_;
     s->chunks_out_of_order = chunks_out_of_order_;

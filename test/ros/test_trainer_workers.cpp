@@ -4,7 +4,7 @@
 // - The trainer publishes weights versions 1, 2, ... in order; every update used exactly two
 //   chunks (4 arenas) and only chunks of the version it trained from (status update_min_version
 //   = update_max_version = weights_version - 1).
-// - Each worker receives the versions published while it runs (worker_status: >= 98 % of them,
+// - Each worker receives the versions published while it runs (worker_status: >= 90 % of them,
 //   the rest superseded in its subscriber queue under overload) and follows them.
 // - worker_b is killed (SIGKILL) mid-run: training goes on with worker_a alone (updates made of
 //   worker_a's chunks only); roslaunch respawns it, and the new process (a new session) receives
@@ -47,6 +47,7 @@ struct Recorder {
     fcmnet::bridge::ParamReader params(p);
     timeout_s = params.real("timeout_s", 60.0, 1.0, 600.0);
     kill_at_version = static_cast<uint32_t>(params.integer("kill_at_version", 6, 4, 1000));
+    scenario = params.str("scenario", "kill", {"kill", "local"});
     params.finish();
     subs.push_back(nh.subscribe("fcmnet/trainer_status", 1000, &Recorder::onStatus, this));
     subs.push_back(nh.subscribe("fcmnet/worker_status", 1000, &Recorder::onWorker, this));
@@ -94,6 +95,7 @@ struct Recorder {
 
   double timeout_s = 60;
   uint32_t kill_at_version = 6;
+  std::string scenario = "kill";
   std::mutex mutex;
   std::vector<uint32_t> versions;
   std::map<uint32_t, double> version_time;  // arrival here [s, wall]
@@ -108,12 +110,14 @@ Recorder* g_rec = nullptr;
 
 TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) {
   Recorder& r = *g_rec;
+  if (r.scenario != "kill") GTEST_SKIP() << "scenario " << r.scenario;
   // Phase 1: both workers contribute; inject the bad chunks once a real one is at hand and the
   // run is past version 3 (so that the forged version-1 chunks are stale, never used).
   ASSERT_TRUE(waitFor(
       [&] {
         std::lock_guard<std::mutex> lock(r.mutex);
-        return r.sample_a != nullptr && r.inject.getNumSubscribers() > 0 && !r.versions.empty() &&
+        // Two subscribers: this test's own (intraprocess) and the trainer.
+        return r.sample_a != nullptr && r.inject.getNumSubscribers() >= 2 && !r.versions.empty() &&
                r.versions.back() >= 3;
       },
       r.timeout_s))
@@ -200,9 +204,17 @@ TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) 
 
   // Versions: 1, 2, 3, ... in order, each once.
   ASSERT_FALSE(r.versions.empty());
-  EXPECT_EQ(r.versions.front(), 1u);
-  for (size_t k = 1; k < r.versions.size(); ++k)
-    EXPECT_EQ(r.versions[k], r.versions[k - 1] + 1) << "weights versions out of order at " << k;
+  // (The trainer starts once this test subscribes; version 2 can then race with the delivery of
+  // the latched version 1.)
+  EXPECT_LE(r.versions.front(), 2u);
+  // In order, each once; consecutive unless this test was starved for 4 versions (the trainer's
+  // publisher then drops the oldest for this subscriber: the newest is what counts).
+  int gaps = 0;
+  for (size_t k = 1; k < r.versions.size(); ++k) {
+    EXPECT_GT(r.versions[k], r.versions[k - 1]) << "weights versions out of order at " << k;
+    gaps += r.versions[k] != r.versions[k - 1] + 1;
+  }
+  EXPECT_LE(gaps, int(r.versions.size()) / 10) << "this test missed many versions";
 
   // Every update: two chunks (2 + 2 arenas) of exactly the version it trained from.
   int checked = 0, a_alone = 0;
@@ -252,11 +264,13 @@ TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) 
     if (key.first != "/worker_a" && key.first != "/worker_b") continue;
     const auto& w = *s.last;
     EXPECT_GT(w.first_received_version, 0u) << key.first;
-    // Versions come every few ms here; a worker starved for longer (niced, loaded machine) may
-    // find two in its subscriber queue and a newer one supersedes an older one there: allow 2 %.
+    // Versions come every few ms here; a worker starved for longer (niced, with other rostests
+    // and training runs on the 2 cores) falls 4 versions behind the trainer's publisher queue,
+    // and newer versions supersede older ones: allow 10 % (measured: 100 %, 99.5 %, and 80 %
+    // once at nice 15 before the publisher queue was raised from 1 to 4).
     const uint32_t span = w.received_version - w.first_received_version + 1;
     EXPECT_LE(w.versions_received, span);
-    EXPECT_GE(double(w.versions_received), 0.98 * span)
+    EXPECT_GE(double(w.versions_received), 0.9 * span)
         << key.first << " (session " << key.second << ") received " << w.versions_received
         << " of the versions " << w.first_received_version << " .. " << w.received_version;
     double until = t_snap - 0.5;
@@ -275,6 +289,38 @@ TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) 
     EXPECT_GE(w.received_version, due) << key.first << " did not follow the versions";
   }
   EXPECT_TRUE(saw_b2) << "no status from the respawned worker_b";
+}
+
+// trainer_local_worker.test: the trainer collects 2 of its 4 arenas itself (~local_envs) and one
+// worker the others; updates mix both, each only of the version it trains from.
+TEST(TrainerWorkers, TrainerArenasAndAWorkerTogether) {
+  Recorder& r = *g_rec;
+  if (r.scenario != "local") GTEST_SKIP() << "scenario " << r.scenario;
+  const auto mixed = [&] {
+    std::lock_guard<std::mutex> lock(r.mutex);
+    for (const auto& st : r.statuses)
+      if (st->learning_version == 0 &&
+          std::count(st->update_workers.begin(), st->update_workers.end(), "/trainer/local") &&
+          std::count(st->update_workers.begin(), st->update_workers.end(), "/worker_a"))
+        return true;
+    return false;
+  };
+  ASSERT_TRUE(waitFor([&] { return r.newestVersion() >= 20 && mixed(); }, r.timeout_s))
+      << "no update of the trainer's and the worker's chunks together by version "
+      << r.newestVersion();
+  std::lock_guard<std::mutex> lock(r.mutex);
+  const auto& last = r.statuses.back();
+  EXPECT_GT(last->chunks_local, 0u);
+  EXPECT_GT(last->chunks_used, last->chunks_local) << "no worker chunk used";
+  EXPECT_EQ(last->chunks_malformed + last->chunks_duplicate + last->chunks_out_of_order, 0u);
+  for (size_t k = 1; k < r.versions.size(); ++k)
+    EXPECT_GT(r.versions[k], r.versions[k - 1]) << "weights versions out of order at " << k;
+  for (const auto& st : r.statuses) {
+    if (st->updates == 0 || st->learning_version != 0) continue;
+    EXPECT_EQ(st->update_min_version, st->weights_version - 1) << "update " << st->updates;
+    EXPECT_EQ(st->update_max_version, st->weights_version - 1) << "update " << st->updates;
+    EXPECT_EQ(st->chunks_used, 2 * st->updates) << "update " << st->updates;
+  }
 }
 
 }  // namespace

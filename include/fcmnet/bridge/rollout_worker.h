@@ -40,8 +40,10 @@ struct RolloutWorkerOptions {
   int threads = 1;            ///< threads of the batched forwards
   int64_t seed = -1;          ///< arena / key seed; -1 = drawn from (run seed, worker id, session)
   bool abandon_stale = true;  ///< drop the chunk in progress when newer weights arrive
-  /// Pause while a trainer at ~max_policy_lag 0 learns from the version this worker acts with
-  /// (its chunks would all be stale), dropping the chunk in progress.
+  /// Collect nothing the trainer cannot use: pause while a trainer at ~max_policy_lag 0 learns
+  /// from the version this worker acts with (dropping the chunk in progress), and after
+  /// (lag + 1) · ppo.num_arenas / envs chunks of one version (no more can ever be used), until
+  /// new weights arrive.
   bool pause_while_learning = true;
   int64_t max_chunks = 0;  ///< stop sending after this many chunks (0 = never; benchmarks)
 
@@ -92,6 +94,7 @@ class RolloutWorker {
   fcmnet::Weights::ConstPtr newest_;  // not yet installed
   std::atomic<bool> has_new_{false};
   std::atomic<uint32_t> trainer_learning_{0};  // the trainer's learning_version at lag 0, else 0
+  std::atomic<uint32_t> trainer_lag_{0};       // the trainer's ~max_policy_lag (status)
 
   // Collection thread only.
   std::unique_ptr<WorkerWeights> weights_;

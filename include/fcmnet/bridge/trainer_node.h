@@ -56,6 +56,9 @@ struct TrainerNodeOptions {
   double worker_timeout_s = 10.0;  ///< aggregate: a worker silent this long is not counted [s]
   double warn_period_s = 10.0;     ///< aggregate: at most one rejected-chunk warning per period
   int experience_queue_size = 16;  ///< aggregate: subscriber queue of fcmnet/experience [chunks]
+  /// aggregate: the trainer also collects chunks of this many arenas itself, in its training
+  /// thread, whenever no worker chunk is waiting (0: workers only). Must divide ppo.num_arenas.
+  int local_envs = 0;
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static TrainerNodeOptions fromParams(ParamReader& params);
@@ -101,6 +104,11 @@ class TrainerNode {
   std::unique_ptr<train::Trainer> trainer_;
   ros::Publisher weights_pub_, status_pub_;
   ros::Subscriber experience_sub_;
+  // Aggregate with ~local_envs: the trainer's own collection (training thread only).
+  std::unique_ptr<train::RolloutCollector> local_;
+  std::unique_ptr<train::RolloutStorage> local_storage_;
+  uint64_t local_sequence_ = 0, local_resets_ = 0;
+  fcmnet::ExperienceChunk::ConstPtr collectLocal();
   bool aggregate_ = false;
   ChunkShape chunk_shape_;
   std::atomic<bool> stop_{false};
@@ -116,7 +124,7 @@ class TrainerNode {
   std::deque<fcmnet::ExperienceChunk::ConstPtr> pending_;
   ChunkLedger ledger_;
   uint64_t chunks_received_ = 0, chunks_used_ = 0, chunks_stale_ = 0, chunks_duplicate_ = 0,
-           chunks_out_of_order_ = 0, chunks_malformed_ = 0;
+           chunks_out_of_order_ = 0, chunks_malformed_ = 0, chunks_local_ = 0;
   uint32_t update_min_version_ = 0, update_max_version_ = 0;
   uint32_t learning_version_ = 0;
   std::vector<std::string> update_workers_;
