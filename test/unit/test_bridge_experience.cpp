@@ -346,14 +346,17 @@ TEST(AggregateParams, TrainerModeLagAndWorkerParameters) {
     const auto o = fcmnet::bridge::TrainerNodeOptions::fromParams(p);
     EXPECT_EQ(o.mode, "embedded");
     EXPECT_EQ(o.max_policy_lag, 0);
+    EXPECT_EQ(o.local_envs, 0);
   }
   v["mode"] = std::string("aggregate");
   v["max_policy_lag"] = 2;
+  v["local_envs"] = 4;
   {
     ParamReader p(v, "/trainer");
     const auto o = fcmnet::bridge::TrainerNodeOptions::fromParams(p);
     EXPECT_EQ(o.mode, "aggregate");
     EXPECT_EQ(o.max_policy_lag, 2);
+    EXPECT_EQ(o.local_envs, 4);
   }
   const auto trainerError = [](XmlRpc::XmlRpcValue x) -> std::string {
     try {
@@ -370,6 +373,9 @@ TEST(AggregateParams, TrainerModeLagAndWorkerParameters) {
   bad = v;
   bad["max_policy_lag"] = -1;
   EXPECT_NE(trainerError(bad).find("max_policy_lag"), std::string::npos) << trainerError(bad);
+  bad = v;
+  bad["local_envs"] = -2;
+  EXPECT_NE(trainerError(bad).find("local_envs"), std::string::npos) << trainerError(bad);
 
   const auto workerError = [](XmlRpc::XmlRpcValue x) -> std::string {
     try {
@@ -388,6 +394,7 @@ TEST(AggregateParams, TrainerModeLagAndWorkerParameters) {
     EXPECT_EQ(o.envs, 2);
     EXPECT_EQ(o.seed, -1);
     EXPECT_TRUE(o.abandon_stale);
+    EXPECT_TRUE(o.pause_while_learning);
   }
   w["envs"] = 0;
   EXPECT_NE(workerError(w).find("envs"), std::string::npos) << workerError(w);
