@@ -228,10 +228,10 @@ TEST(TrainerWeights, BytesAreTheRunsWeightsFile) {
     ASSERT_EQ(mine.actor.size(), tr.actorParams().size());
     for (size_t k = 0; k < mine.actor.size(); ++k)
       ASSERT_EQ(mine.actor.data()[k], tr.actorParams().data()[k]);
-    // With the time input the run's file is actor-only (Trainer::saveCheckpoint). The message
-    // (trainerWeightsBytes) still carries a substitute critic until trainer_node.cpp sends an
-    // actor-only file too; then this should be EXPECT_EQ(mine.has_critic, file.has_critic).
+    // With the time input the run's file and the message are both actor-only (no stand-in
+    // critic); without it both carry the trained critic.
     EXPECT_EQ(file.has_critic, !time_input);
+    EXPECT_EQ(mine.has_critic, file.has_critic);
     if (mine.has_critic && file.has_critic) {
       ASSERT_EQ(mine.critic.size(), file.critic.size());
       for (size_t k = 0; k < mine.critic.size(); ++k)
