@@ -157,8 +157,8 @@ std::string validateExperienceChunk(const fcmnet::ExperienceChunk& m, const Chun
              " outside [0, " + std::to_string(s.num_actions) + ")";
   for (size_t k = 0; k < m.teacher_actions.size(); ++k)
     if (m.teacher_actions[k] < -1 || m.teacher_actions[k] >= s.num_actions)
-      return "teacher action " + std::to_string(m.teacher_actions[k]) + " at " +
-             std::to_string(k) + " outside [-1, " + std::to_string(s.num_actions) + ")";
+      return "teacher action " + std::to_string(m.teacher_actions[k]) + " at " + std::to_string(k) +
+             " outside [-1, " + std::to_string(s.num_actions) + ")";
   for (size_t k = 0; k < te; ++k) {
     if (m.dones[k] > 1 || m.timeouts[k] > 1) return "dones / timeouts must be 0 or 1";
     if (m.timeouts[k] && !m.dones[k]) return "a time-out that is not a done";

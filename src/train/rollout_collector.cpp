@@ -107,6 +107,57 @@ void RolloutCollector::reset(double success_radius_m, uint64_t arena_seed, uint6
   std::fill(critic_c_.begin(), critic_c_.end(), 0.0f);
 }
 
+namespace {
+constexpr uint32_t kCollectorMagic = 0x314C4F43;  // "COL1"
+}  // namespace
+
+std::string RolloutCollector::saveState() const {
+  if (!vec_) throw std::logic_error("RolloutCollector::saveState before reset()");
+  std::string out;
+  auto put = [&out](const void* p, size_t n) { out.append(static_cast<const char*>(p), n); };
+  const uint32_t head[4] = {kCollectorMagic, uint32_t(E_), uint32_t(n_), uint32_t(H_)};
+  put(head, sizeof(head));
+  put(&radius_, sizeof(radius_));
+  put(&key_seed_, sizeof(key_seed_));
+  put(&key_offset_, sizeof(key_offset_));
+  for (const auto* v : {&actor_h_, &actor_c_, &critic_h_, &critic_c_})
+    put(v->data(), v->size() * sizeof(float));
+  out += vec_->saveState();
+  return out;
+}
+
+void RolloutCollector::restoreState(const std::string& bytes) {
+  const size_t mem = actor_h_.size() * sizeof(float);
+  const size_t fixed = 4 * sizeof(uint32_t) + sizeof(double) + 2 * sizeof(uint64_t) + 4 * mem;
+  if (bytes.size() <= fixed)
+    throw std::invalid_argument("RolloutCollector::restoreState: " + std::to_string(bytes.size()) +
+                                " bytes is too short for a collector of " + std::to_string(E_) +
+                                " arenas");
+  uint32_t head[4];
+  std::memcpy(head, bytes.data(), sizeof(head));
+  if (head[0] != kCollectorMagic || int(head[1]) != E_ || int(head[2]) != n_ || int(head[3]) != H_)
+    throw std::invalid_argument(
+        "RolloutCollector::restoreState: the state is not one of this collector's shape (" +
+        std::to_string(E_) + " arenas, " + std::to_string(n_) +
+        " robots, H = " + std::to_string(H_) + ")");
+  size_t at = sizeof(head);
+  double radius;
+  uint64_t key_seed, key_offset;
+  std::memcpy(&radius, bytes.data() + at, sizeof(radius));
+  at += sizeof(radius);
+  std::memcpy(&key_seed, bytes.data() + at, sizeof(key_seed));
+  at += sizeof(key_seed);
+  std::memcpy(&key_offset, bytes.data() + at, sizeof(key_offset));
+  at += sizeof(key_offset);
+  // Arenas with the saved radius, then their saved state (validated before the memory is set).
+  reset(radius, 0, key_seed, int(key_offset >> 32));
+  vec_->restoreState(bytes.substr(fixed));
+  for (auto* v : {&actor_h_, &actor_c_, &critic_h_, &critic_c_}) {
+    std::memcpy(v->data(), bytes.data() + at, mem);
+    at += mem;
+  }
+}
+
 StepKey RolloutCollector::keyOf(int e) const {
   return {key_seed_, vec_->episodeId(e) + key_offset_, uint64_t(vec_->stepCount(e))};
 }

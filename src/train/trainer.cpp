@@ -289,6 +289,12 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
                                       double(update_));
   buildArenas(update_ == 0 ? uint64_t(opts_.run.seed)
                            : counterHash(uint64_t(opts_.run.seed), 0xA7E4A, uint64_t(update_)));
+  if (!resume_collector_state_.empty()) {
+    // The arenas and the acting memory where the checkpoint left them: the resumed run continues
+    // exactly as the uninterrupted one. (Checkpoints without it restart the arenas fresh.)
+    collector_->restoreState(resume_collector_state_);
+    resume_collector_state_.clear();
+  }
   start_time_ = now();
 }
 
@@ -616,6 +622,10 @@ std::string Trainer::saveCheckpoint() {
     recent.append(reinterpret_cast<const char*>(v), sizeof(v));
   }
   c.put("recent_episodes", recent);
+  c.put("collector_state", collector_->saveState());
+  std::string window;
+  for (bool ok : curriculum_window_) window.push_back(ok ? '\1' : '\0');
+  c.put("curriculum_window", window);
   const std::string path = ckpt_dir_->save(c, update_);
   if (state_dim_ == raw_state_dim_) {
     saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_, critic_);
@@ -658,6 +668,10 @@ void Trainer::restore(const Checkpoint& c) {
     std::memcpy(v, rec.data() + off, sizeof(v));
     recent_.emplace_back(v[0], v[1] != 0);
   }
+  if (c.has("collector_state")) resume_collector_state_ = c.get("collector_state");
+  curriculum_window_.clear();
+  if (c.has("curriculum_window"))
+    for (char ok : c.get("curriculum_window")) curriculum_window_.push_back(ok != 0);
 }
 
 }  // namespace fcmnet::train

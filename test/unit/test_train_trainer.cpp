@@ -192,6 +192,48 @@ TEST(Trainer, ResumeRestoresTheLearner) {
   std::filesystem::remove_all(dir);
 }
 
+// Interrupt and resume == uninterrupted, bitwise (single thread): the checkpoint carries the
+// arenas and the acting memory too. Short episodes (arena.max_steps 24 < 64 steps per update), a
+// curriculum, teleporting goals and the teacher make every piece of state matter.
+TEST(Trainer, ResumedRunEqualsTheUninterruptedOne) {
+  const std::vector<std::string> extra = {
+      "ppo.value_normalization=true", "ppo.teacher_coef=0.5",    "ppo.critic_time_input=true",
+      "ppo.bootstrap_timeouts=true",  "curriculum.enabled=true", "curriculum.window_episodes=2",
+      "run.total_steps=384"};
+  const std::string a = tempDir("exact_a"), b = tempDir("exact_b");
+  Trainer whole(tiny(extra), a, false);
+  whole.run();
+  {
+    Trainer part(tiny(extra), b, false);
+    part.step();
+    part.step();  // checkpoint of update 2 (checkpoint_every_updates = 2)
+  }
+  Trainer rest(Trainer::resumeOptions(b, {}), b, true);
+  ASSERT_EQ(rest.updates(), 2);
+  rest.run();
+  ASSERT_EQ(rest.updates(), whole.updates());
+  ASSERT_EQ(rest.actorParams().size(), whole.actorParams().size());
+  for (size_t i = 0; i < whole.actorParams().size(); ++i)
+    ASSERT_EQ(rest.actorParams().data()[i], whole.actorParams().data()[i]) << "actor " << i;
+  for (size_t i = 0; i < whole.criticParams().size(); ++i)
+    ASSERT_EQ(rest.criticParams().data()[i], whole.criticParams().data()[i]) << "critic " << i;
+  // The metrics of the resumed updates equal the uninterrupted run's (wall times aside).
+  const auto ca = fcmnet::train::readCsv(a + "/metrics.csv");
+  const auto cb = fcmnet::train::readCsv(b + "/metrics.csv");
+  ASSERT_EQ(ca.rows.size(), cb.rows.size());
+  const auto cols = fcmnet::train::metricsColumns();
+  for (size_t c = 0; c < cols.size(); ++c) {
+    if (cols[c] != "policy_loss" && cols[c] != "mean_sq_dist" && cols[c] != "success_radius_m" &&
+        cols[c] != "train_episode_length" && cols[c] != "teacher_agreement")
+      continue;
+    for (size_t r = 0; r < ca.rows.size(); ++r) {
+      const double x = ca.rows[r][c], y = cb.rows[r][c];
+      EXPECT_TRUE(x == y || (std::isnan(x) && std::isnan(y))) << cols[c] << " row " << r;
+    }
+  }
+  for (const auto& d : {a, b}) std::filesystem::remove_all(d);
+}
+
 TEST(Trainer, TimeInputAndTimeoutBootstrappingRun) {
   const std::string dir = tempDir("ours");
   Trainer tr(tiny({"ppo.critic_time_input=true", "ppo.bootstrap_timeouts=true",

@@ -9,9 +9,10 @@
 /// `VecArena::episodeId(e) + (key_arena_offset << 32)`; actions are sampled with the key's uniform;
 /// observations, critic states (with ppo.critic_time_input the time remaining appended), the
 /// self-memory (h, c) fed in, log-probs, raw (denormalised) values, scaled rewards, dones and
-/// time-outs and the scripted oracle's action for every robot (the teacher's label) are stored; at time-outs with ppo.bootstrap_timeouts V(cut-off state) is stored; after
-/// the last step V(s_T). Self-memory is zeroed when an arena's episode ends. The arenas and the
-/// memory carry over from one collect() to the next.
+/// time-outs and the scripted oracle's action for every robot (the teacher's label) are stored; at
+/// time-outs with ppo.bootstrap_timeouts V(cut-off state) is stored; after the last step V(s_T).
+/// Self-memory is zeroed when an arena's episode ends. The arenas and the memory carry over from
+/// one collect() to the next.
 
 #include <cstdint>
 #include <functional>
@@ -78,6 +79,13 @@ class RolloutCollector {
   bool collect(const Parameters<float>& actor, const Parameters<float>& critic,
                const ValueNormalizer& vnorm, RolloutStorage* out, CollectInfo* info,
                const std::function<bool()>& abort = {});
+
+  /// The collection's complete state: the arenas (VecArena::saveState), the actor's and critic's
+  /// self-memory, the success radius and the key seeding. restoreState() into a collector of the
+  /// same options and arena count continues bit-exactly (a resumed training run then equals the
+  /// uninterrupted one). @throw std::invalid_argument for bytes of another shape.
+  std::string saveState() const;
+  void restoreState(const std::string& bytes);
 
   int arenas() const { return E_; }
   double successRadius() const { return radius_; }

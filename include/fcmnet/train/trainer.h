@@ -192,6 +192,7 @@ class Trainer {
   NonFiniteGuard guard_;
   std::deque<std::pair<int, bool>> recent_;  // last finished training episodes (length, success)
   std::deque<bool> curriculum_window_;
+  std::string resume_collector_state_;  // from the checkpoint, restored after the arenas are built
   int64_t update_ = 0, env_steps_ = 0, episodes_ = 0, last_eval_steps_ = -1;
   double wall_offset_ = 0, radius_ = 0, last_eval_length_ = 0;
   double start_time_ = 0;
