@@ -80,9 +80,10 @@ TEST(ShippedModels, FcmnetBeatsNoCommunication) {
   const Stats sa = lengthStats(a), sb = lengthStats(b);
   const double se = std::sqrt(sa.var / sa.n + sb.var / sb.n);
   const double t = (sb.mean - sa.mean) / std::max(se, 1e-9);
-  std::printf("greedy mean episode length over 48 seeded episodes: fcmnet %.2f (sd %.2f), "
-              "nocomm %.2f (sd %.2f); Welch t = %.1f\n",
-              sa.mean, std::sqrt(sa.var), sb.mean, std::sqrt(sb.var), t);
+  std::printf(
+      "greedy mean episode length over 48 seeded episodes: fcmnet %.2f (sd %.2f), "
+      "nocomm %.2f (sd %.2f); Welch t = %.1f\n",
+      sa.mean, std::sqrt(sa.var), sb.mean, std::sqrt(sb.var), t);
   // Shorter by at least 4 standard errors of the difference (two-sided p < 1e-4) ...
   EXPECT_GT(t, 4.0);
   // ... and by a real margin: at most half the length, with more episodes solved.
