@@ -212,25 +212,7 @@ void Arena::startEpisode() {
     const double y = rng_.uniform(-h, h);
     goal_[i] = Vec2(x, y);
   }
-  for (int i = 0; i < n_; ++i) {
-    btRigidBody* b = bt_->robots[i].get();
-    btTransform t;
-    t.setIdentity();
-    t.setOrigin(btVector3(btScalar(pos_[i].x()), btScalar(pos_[i].y()), 0));
-    b->setWorldTransform(t);
-    b->setInterpolationWorldTransform(t);
-    b->setLinearVelocity(btVector3(0, 0, 0));
-    b->setAngularVelocity(btVector3(0, 0, 0));
-    b->setInterpolationLinearVelocity(btVector3(0, 0, 0));
-    b->setInterpolationAngularVelocity(btVector3(0, 0, 0));
-    b->clearForces();
-    if (contacts) {
-      // Forget contact manifolds (and their warm-start impulses) of the last episode.
-      bt_->broadphase.getOverlappingPairCache()->cleanProxyFromPairs(b->getBroadphaseHandle(),
-                                                                     &bt_->dispatcher);
-      bt_->world.updateSingleAabb(b);
-    }
-  }
+  for (int i = 0; i < n_; ++i) placeRobot(i, pos_[i], Vec2(0, 0));
   if (contacts) bt_->solver.reset();
   readBack();  // what we report is what Bullet has (float)
   steps_ = 0;
@@ -238,6 +220,27 @@ void Arena::startEpisode() {
   episode_return_ = 0.0;
   std::fill(rewards_.begin(), rewards_.end(), 0.0);
   updateDistances();
+}
+
+void Arena::placeRobot(int i, const Vec2& p, const Vec2& v) {
+  btRigidBody* b = bt_->robots[i].get();
+  btTransform t;
+  t.setIdentity();
+  t.setOrigin(btVector3(btScalar(p.x()), btScalar(p.y()), 0));
+  b->setWorldTransform(t);
+  b->setInterpolationWorldTransform(t);
+  const btVector3 vel(btScalar(v.x()), btScalar(v.y()), 0);
+  b->setLinearVelocity(vel);
+  b->setAngularVelocity(btVector3(0, 0, 0));
+  b->setInterpolationLinearVelocity(vel);
+  b->setInterpolationAngularVelocity(btVector3(0, 0, 0));
+  b->clearForces();
+  if (opt_.contacts()) {
+    // Forget contact manifolds (and their warm-start impulses) of the robot's past.
+    bt_->broadphase.getOverlappingPairCache()->cleanProxyFromPairs(b->getBroadphaseHandle(),
+                                                                   &bt_->dispatcher);
+    bt_->world.updateSingleAabb(b);
+  }
 }
 
 void Arena::updateDistances() {
@@ -421,22 +424,7 @@ void Arena::restoreState(const std::string& bytes) {
     double v[8];
     for (auto& x : v) x = take<double>(bytes, at);
     // Positions and velocities were read back from Bullet (btScalar): they convert back exactly.
-    btRigidBody* b = bt_->robots[i].get();
-    btTransform t;
-    t.setIdentity();
-    t.setOrigin(btVector3(btScalar(v[0]), btScalar(v[1]), 0));
-    b->setWorldTransform(t);
-    b->setInterpolationWorldTransform(t);
-    b->setLinearVelocity(btVector3(btScalar(v[2]), btScalar(v[3]), 0));
-    b->setAngularVelocity(btVector3(0, 0, 0));
-    b->setInterpolationLinearVelocity(btVector3(btScalar(v[2]), btScalar(v[3]), 0));
-    b->setInterpolationAngularVelocity(btVector3(0, 0, 0));
-    b->clearForces();
-    if (contacts) {
-      bt_->broadphase.getOverlappingPairCache()->cleanProxyFromPairs(b->getBroadphaseHandle(),
-                                                                     &bt_->dispatcher);
-      bt_->world.updateSingleAabb(b);
-    }
+    placeRobot(i, Vec2(v[0], v[1]), Vec2(v[2], v[3]));
     goal_[i] = Vec2(v[4], v[5]);
     dist_[i] = v[6];
     rewards_[i] = v[7];

@@ -104,10 +104,13 @@ void VecArena::writeObs(int r, float* obs, float* states) const {
 }
 
 void VecArena::resetAll() {
-  for (int r = 0; r < size(); ++r) {
-    arenas_[r]->reset();
+  for (auto& a : arenas_) a->reset();
+  refreshAll();
+}
+
+void VecArena::refreshAll() {
+  for (int r = 0; r < size(); ++r)
     writeObs(r, &obs_[size_t(r) * n_ * obs_dim_], &states_[size_t(r) * n_ * state_dim_]);
-  }
   term_obs_ = obs_;
   term_states_ = states_;
   std::fill(rewards_.begin(), rewards_.end(), 0.f);
@@ -160,14 +163,7 @@ void VecArena::restoreState(const std::string& bytes) {
   // Validate all before changing any (restoreState throws before touching an arena on bad size
   // or team size; the magic is checked there too).
   for (int r = 0; r < size(); ++r) arenas_[r]->restoreState(parts[r]);
-  for (int r = 0; r < size(); ++r)
-    writeObs(r, &obs_[size_t(r) * n_ * obs_dim_], &states_[size_t(r) * n_ * state_dim_]);
-  term_obs_ = obs_;
-  term_states_ = states_;
-  std::fill(rewards_.begin(), rewards_.end(), 0.f);
-  std::fill(dones_.begin(), dones_.end(), 0);
-  std::fill(timeouts_.begin(), timeouts_.end(), 0);
-  finished_.clear();
+  refreshAll();
 }
 
 void VecArena::stepRange(const int* actions, int begin, int end) {

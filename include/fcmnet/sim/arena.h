@@ -167,6 +167,9 @@ class Arena {
 
  private:
   void readBack();
+  /// Puts robot i's body at p with velocity v, at rest otherwise, no pending force; with contacts
+  /// its manifolds are forgotten.
+  void placeRobot(int i, const Vec2& p, const Vec2& v);
   void updateDistances();
   void startEpisode();
 

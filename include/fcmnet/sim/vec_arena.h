@@ -80,6 +80,8 @@ class VecArena {
  private:
   void stepRange(const int* actions, int begin, int end);
   void writeObs(int r, float* obs, float* states) const;
+  /// Observations and states from the arenas as they are; rewards, flags and records cleared.
+  void refreshAll();
 
   int n_, obs_dim_, state_dim_, num_threads_;
   std::vector<std::unique_ptr<Arena>> arenas_;
