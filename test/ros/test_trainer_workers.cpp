@@ -269,7 +269,9 @@ TEST(TrainerWorkers, TrainsFromWorkersSurvivesAKilledWorkerAndRejectsBadChunks) 
     // and newer versions supersede older ones: allow 10 % (measured: 100 %, 99.5 %, and 80 %
     // once at nice 15 before the publisher queue was raised from 1 to 4).
     const uint32_t span = w.received_version - w.first_received_version + 1;
-    EXPECT_LE(w.versions_received, span);
+    // (+1: a status can be sent between counting a weights message and recording its version,
+    // and the latched message can arrive again on a reconnect; seen once in CI: 120 vs 119.)
+    EXPECT_LE(w.versions_received, span + 1);
     EXPECT_GE(double(w.versions_received), 0.9 * span)
         << key.first << " (session " << key.second << ") received " << w.versions_received
         << " of the versions " << w.first_received_version << " .. " << w.received_version;
