@@ -158,6 +158,19 @@ void RolloutCollector::restoreState(const std::string& bytes) {
   }
 }
 
+void RolloutCollector::valuesOf(const Parameters<float>& critic, const ValueNormalizer& vnorm,
+                                const StepKey* keys, float* out) {
+  ForwardArgs<float> f;
+  f.batch = E_;
+  f.input = term_states_.data();
+  f.mem_h = critic_h_.data();
+  f.mem_c = critic_c_.data();
+  f.keys = keys;
+  f.head = out;
+  critic_->forward(critic.data(), f);
+  if (opts_.ppo.value_normalization) vnorm.denormalize(out, size_t(E_) * n_);
+}
+
 StepKey RolloutCollector::keyOf(int e) const {
   return {key_seed_, vec_->episodeId(e) + key_offset_, uint64_t(vec_->stepCount(e))};
 }
@@ -280,15 +293,7 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     if (boot && any_timeout) {
       // V of the state the time limit cut off, with the critic memory it would have had.
       fillStates(vec_->terminalStates(), term_states_.data(), true);
-      ForwardArgs<float> ft;
-      ft.batch = E_;
-      ft.input = term_states_.data();
-      ft.mem_h = critic_h_.data();
-      ft.mem_c = critic_c_.data();
-      ft.keys = next_keys_.data();
-      ft.head = term_values_.data();
-      critic_->forward(critic.data(), ft);
-      if (vn) vnorm.denormalize(term_values_.data(), rows);
+      valuesOf(critic, vnorm, next_keys_.data(), term_values_.data());
       float* tv = st.terminalValuesAt(t);
       for (int e = 0; e < E_; ++e)
         if (vec_->timeouts()[e])
@@ -311,15 +316,7 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
   // V(s_T) for the last step's successors.
   for (int e = 0; e < E_; ++e) keys_[e] = keyOf(e);
   fillStates(vec_->states(), term_states_.data(), false);
-  ForwardArgs<float> fl;
-  fl.batch = E_;
-  fl.input = term_states_.data();
-  fl.mem_h = critic_h_.data();
-  fl.mem_c = critic_c_.data();
-  fl.keys = keys_.data();
-  fl.head = st.last_values.data();
-  critic_->forward(critic.data(), fl);
-  if (vn) vnorm.denormalize(st.last_values.data(), rows);
+  valuesOf(critic, vnorm, keys_.data(), st.last_values.data());
   info->seconds = now() - t0;
   return true;
 }

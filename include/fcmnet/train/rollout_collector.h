@@ -94,6 +94,9 @@ class RolloutCollector {
  private:
   void fillStates(const float* src, float* dst, bool terminal) const;
   StepKey keyOf(int e) const;
+  /// Raw values V(term_states_) with the current critic memory (not advanced), into out [E][n].
+  void valuesOf(const Parameters<float>& critic, const ValueNormalizer& vnorm, const StepKey* keys,
+                float* out);
 
   TrainOptions opts_;
   ModelConfig cfg_;
