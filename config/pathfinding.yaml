@@ -20,6 +20,7 @@ model:
   train_order: same
   loss_prob: 0.0
   bits: 0
+  train_binarizer: stochastic
   commnet_rounds: 1
   actor_embed: 128
   critic_embed: 256

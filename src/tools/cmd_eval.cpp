@@ -84,6 +84,7 @@ int runEval(Args& args) {
   const bool has_order = args.has("order");
   const std::string order = args.choice("order", "fixed", {"fixed", "random"});
   const bool brief = args.flag("brief");
+  const bool stochastic_bits = args.flag("stochastic-bits");
   args.finish();
 
   Loaded w = loadActor(path);
@@ -95,7 +96,7 @@ int runEval(Args& args) {
   arena.num_agents = w.config.num_agents;
   arena.validate();
   const train::EvalResult r =
-      train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads);
+      train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads, stochastic_bits);
   std::vector<double> lengths(r.lengths.begin(), r.lengths.end()), succ;
   for (bool ok : r.success) succ.push_back(ok ? 1.0 : 0.0);
   nlohmann::ordered_json j;
@@ -104,6 +105,7 @@ int runEval(Args& args) {
   j["model"] = trained.describe();
   j["loss_prob"] = w.config.loss_prob;
   j["order"] = w.config.order;
+  j["binarizer"] = w.config.bits > 0 ? (stochastic_bits ? "stochastic" : "sign") : "none";
   j["episodes"] = episodes;
   j["seed"] = seed;
   j["preset"] = arena.preset;
@@ -135,11 +137,13 @@ FCMNET_COMMAND({"eval",
                 "--weights FILE|RUN_DIR [--episodes 16] [--seed 0]\n"
                 "  [--loss-prob P] [--order fixed|random] [--preset reference|bullet_contacts]\n"
                 "  [--max-steps 1024] [--success-radius 0.1] [--threads 2] [--brief]\n"
-                "  Runs N greedy episodes (argmax actions; binarized messages take sign(x))\n"
+                "  [--stochastic-bits]\n"
+                "  Runs N greedy episodes (argmax actions; binarized messages take sign(x),\n"
+                "  or sample their bits as in training with --stochastic-bits)\n"
                 "  and prints mean episode length (with a 95% confidence half-width), success\n"
                 "  rate, mean return and every episode (not with --brief). RUN_DIR: the newest\n"
                 "  checkpoint of an `fcmnet train` run. Message loss is the model's own unless\n"
                 "  --loss-prob P replaces it; --order runs the channels in that order.\n"
                 "  Only the actor is used: actor-only files work.",
                 &fcmnet::tools::runEval,
-                {"brief"}});
+                {"brief", "stochastic-bits"}});

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "command.h"
+#include "fcmnet/core/weights_file.h"
 #include "fcmnet/train/trainer.h"
 
 namespace fcmnet::tools {
@@ -21,7 +22,12 @@ int runTrain(Args& args) {
   const std::vector<std::string> sets = args.all("set");
   const std::string run_dir = args.requiredStr("run-dir");
   const bool resume = args.flag("resume");
+  const std::string init_weights = args.str("init-weights", "");
   args.finish();
+  if (!init_weights.empty() && resume)
+    throw UsageError(
+        "--init-weights starts a fresh run from a weight file; --resume continues "
+        "a run from its own checkpoint: pass one of them");
   if (config.empty() && !resume) throw UsageError("missing required option --config");
 
   train::TrainOptions opts;
@@ -33,6 +39,9 @@ int runTrain(Args& args) {
     throw UsageError(e.what());
   }
   train::Trainer trainer(opts, run_dir, resume, &std::cerr);
+  if (!init_weights.empty())
+    std::cerr << "fcmnet train: " << trainer.initFrom(loadWeights(init_weights)) << " ("
+              << init_weights << ")\n";
   std::cerr << "fcmnet train: " << trainer.modelConfig().describe() << "; run dir " << run_dir
             << "\n";
   g_trainer = &trainer;
@@ -59,11 +68,15 @@ FCMNET_COMMAND(
     {"train",
      "train FCMNet with MAPPO (checkpoints, metrics, learning curve)",
      "--config FILE [--set section.key=value]... --run-dir DIR [--resume]\n"
+     "  [--init-weights W]\n"
      "  FILE: training options (config/reference.yaml, config/pathfinding.yaml; keys in\n"
      "  include/fcmnet/train/train_options.h); --set overrides one key, e.g.\n"
      "  --set ppo.clip_ratio=0.1 (repeatable). DIR receives options.yaml, metrics.csv,\n"
      "  learning_curve.png, checkpoints/ and weights.safetensors. --resume continues the\n"
      "  run in DIR from its newest valid checkpoint (with its own options unless\n"
-     "  --config is given). Ctrl-C stops after the current update and checkpoints.",
+     "  --config is given). Ctrl-C stops after the current update and checkpoints.\n"
+     "  --init-weights W (fresh runs): warm start, copying every tensor of weight file W\n"
+     "  with the same name and shape (e.g. a real-valued model into a binarized one,\n"
+     "  whose codecs stay freshly initialised).",
      &fcmnet::tools::runTrain,
      {"resume"}});

@@ -238,7 +238,7 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     fa.mem_h = st.actorHAt(t);
     fa.mem_c = st.actorCAt(t);
     fa.keys = st.keysAt(t);
-    fa.stochastic = true;
+    fa.stochastic = opts_.model.train_binarizer == "stochastic";
     fa.apply_loss = cfg_.loss_prob > 0;
     fa.head = logits_.data();
     fa.new_mem_h = actor_h_.data();

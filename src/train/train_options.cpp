@@ -108,6 +108,10 @@ const std::vector<Field>& fields() {
                           "probability that an actor message is dropped"));
     f.push_back(intField("model.bits", FCMNET_GET(model, bits), 0, 64,
                          "0: real messages; >0: binarized messages with this many bits"));
+    f.push_back(choiceField("model.train_binarizer", FCMNET_GET(model, train_binarizer),
+                            {"stochastic", "sign"},
+                            "binarizer while training: stochastic (DESIGN 2) or sign "
+                            "(straight-through); evaluation always takes the sign"));
     f.push_back(intField("model.commnet_rounds", FCMNET_GET(model, commnet_rounds), 1, 16,
                          "commnet only: communication rounds per step"));
     f.push_back(intField("model.actor_embed", FCMNET_GET(model, actor_embed), 1, 4096,

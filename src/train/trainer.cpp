@@ -73,8 +73,8 @@ sim::ArenaOptions arenaOptionsFrom(const TrainOptions& o, double success_radius_
 }
 
 EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
-                          const sim::ArenaOptions& arena, int episodes, uint64_t seed,
-                          int threads) {
+                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads,
+                          bool stochastic_bits) {
   EvalResult res;
   if (episodes <= 0) return res;
   const NetworkSpec spec = actorSpec(config);
@@ -104,7 +104,7 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
     fa.mem_h = h.data();
     fa.mem_c = c.data();
     fa.keys = keys.data();
-    fa.stochastic = false;
+    fa.stochastic = stochastic_bits;
     fa.apply_loss = config.loss_prob > 0;
     fa.head = logits.data();
     fa.new_mem_h = h2.data();
@@ -316,6 +316,58 @@ void Trainer::buildArenas(uint64_t seed) {
   collector_->reset(radius_, seed, uint64_t(opts_.run.seed));
 }
 
+std::string Trainer::initFrom(const WeightsFile& w) {
+  if (update_ != 0 || env_steps_ != 0)
+    throw std::logic_error(
+        "Trainer::initFrom: only before the first update (this run is at update " +
+        std::to_string(update_) + ")");
+  auto shape = [](const std::vector<int>& v) {
+    std::string s = "[";
+    for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + std::to_string(v[i]);
+    return s + "]";
+  };
+  // A tensor of the file whose name the run has with another shape: another model, refused.
+  auto copy = [&](const Parameters<float>& from, Parameters<float>& to, int* copied,
+                  std::vector<std::string>* kept) {
+    for (const TensorInfo& f : from.tensors()) {
+      const TensorInfo* t = to.layout().tryFind(f.name);
+      if (t && t->shape != f.shape)
+        throw std::invalid_argument("--init-weights: tensor '" + f.name + "' is " + shape(f.shape) +
+                                    " in the file and " + shape(t->shape) + " in this run (" +
+                                    w.config.describe() + " vs " + cfg_.describe() + ")");
+    }
+    for (const TensorInfo& t : to.tensors()) {
+      const TensorInfo* f = from.layout().tryFind(t.name);
+      if (!f) {
+        kept->push_back(t.name);
+        continue;
+      }
+      std::copy_n(from.data() + f->offset, t.size, to.data() + t.offset);
+      ++*copied;
+    }
+  };
+  int actor_copied = 0, critic_copied = 0;
+  std::vector<std::string> actor_kept, critic_kept;
+  copy(w.actor, actor_, &actor_copied, &actor_kept);
+  if (actor_copied == 0)
+    throw std::invalid_argument("--init-weights: no actor tensor of the file is in this run (" +
+                                w.config.describe() + " vs " + cfg_.describe() + ")");
+  if (w.has_critic) copy(w.critic, critic_, &critic_copied, &critic_kept);
+  auto list = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (size_t i = 0; i < v.size() && i < 4; ++i) s += (i ? ", " : "") + v[i];
+    if (v.size() > 4) s += ", ... (" + std::to_string(v.size()) + ")";
+    return s.empty() ? std::string("none") : s;
+  };
+  return "init from weights: actor " + std::to_string(actor_copied) + "/" +
+         std::to_string(actor_.tensors().size()) +
+         " tensors copied (kept fresh: " + list(actor_kept) + "); critic " +
+         (w.has_critic
+              ? std::to_string(critic_copied) + "/" + std::to_string(critic_.tensors().size()) +
+                    " copied (kept fresh: " + list(critic_kept) + ")"
+              : std::string("not in the file (fresh)"));
+}
+
 TrainOptions Trainer::resumeOptions(const std::string& run_dir,
                                     const std::vector<std::string>& overrides) {
   if (!std::filesystem::is_directory(run_dir + "/checkpoints"))
@@ -377,7 +429,7 @@ void Trainer::learn(UpdateStats& st) {
       fa.mem_h = mb_.actor_h.data();
       fa.mem_c = mb_.actor_c.data();
       fa.keys = mb_.keys.data();
-      fa.stochastic = true;
+      fa.stochastic = opts_.model.train_binarizer == "stochastic";
       fa.apply_loss = cfg_.loss_prob > 0;
       fa.head = t_logits_.data();
       train_actor_->forward(actor_.data(), fa);

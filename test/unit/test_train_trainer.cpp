@@ -103,6 +103,7 @@ TEST(Trainer, FreshSamplesHaveRatioOne) {
   for (const auto& extra : std::vector<std::vector<std::string>>{
            {},
            {"model.order=random", "model.loss_prob=0.3", "model.bits=6"},
+           {"model.bits=6", "model.train_binarizer=sign"},
            {"model.train_order=random"},
            {"model.variant=nocomm"},
            {"model.variant=commnet"}}) {
@@ -280,6 +281,71 @@ TEST(Evaluate, GreedyEpisodesAreRecorded) {
   EXPECT_EQ(r.lengths, r2.lengths);
   fcmnet::Parameters<float> wrong;
   EXPECT_THROW(fcmnet::train::evaluateGreedy(cfg, wrong, arena, 2, 1, 1), std::invalid_argument);
+}
+
+// Warm start: a real-valued run's tensors land in a binarized run by name; the codecs keep their
+// fresh values; the critic is copied; nothing matches a model of another width; only before the
+// first update.
+TEST(Trainer, InitFromCopiesTheTensorsWithTheSameNameAndShape) {
+  const std::string da = tempDir("init_a"), db = tempDir("init_b"), dc = tempDir("init_c");
+  Trainer a(tiny({"run.seed=8"}), da, false);
+  fcmnet::WeightsFile w{a.modelConfig(), a.actorParams(), a.criticParams(), true};
+  Trainer b(tiny({"model.bits=6"}), db, false);
+  const fcmnet::Parameters<float> fresh = b.actorParams();
+  const std::string said = b.initFrom(w);
+  EXPECT_NE(said.find("codec"), std::string::npos) << said;
+  int copied = 0, kept = 0;
+  for (const auto& t : b.actorParams().tensors()) {
+    const fcmnet::TensorInfo* f = w.actor.layout().tryFind(t.name);
+    const float* got = b.actorParams().data() + t.offset;
+    const float* want = f ? w.actor.data() + f->offset : fresh.data() + t.offset;
+    bool same = true, same_as_fresh = true;
+    for (size_t i = 0; i < t.size; ++i) {
+      same = same && got[i] == want[i];
+      same_as_fresh = same_as_fresh && got[i] == fresh.data()[t.offset + i];
+    }
+    EXPECT_TRUE(same) << t.name;
+    if (f) {
+      ++copied;
+      if (t.name.find("weight") != std::string::npos) {  // biases start at zero in both
+        EXPECT_FALSE(same_as_fresh) << t.name << ": seeds differ, so a copy must change it";
+      }
+    } else {
+      ++kept;
+      EXPECT_NE(t.name.find("codec"), std::string::npos) << t.name;
+    }
+  }
+  EXPECT_EQ(copied, int(w.actor.tensors().size()));
+  EXPECT_GT(kept, 0);
+  ASSERT_EQ(b.criticParams().size(), a.criticParams().size());
+  for (size_t i = 0; i < a.criticParams().size(); ++i)
+    ASSERT_EQ(b.criticParams().data()[i], a.criticParams().data()[i]);
+  Trainer c(tiny({"model.hidden=4", "model.actor_embed=4", "model.critic_embed=4"}), dc, false);
+  EXPECT_THROW(c.initFrom(w), std::invalid_argument);
+  b.step();
+  EXPECT_THROW(b.initFrom(w), std::logic_error);
+  for (const auto& d : {da, db, dc}) std::filesystem::remove_all(d);
+}
+
+// --stochastic-bits: the binarizer samples its bits (from the StepKeys, so still reproducible),
+// which changes the messages and therefore the episodes of a binarized model, and of no other.
+TEST(Evaluate, StochasticBitsSampleTheBinarizer) {
+  for (const bool binarized : {true, false}) {
+    const TrainOptions o = binarized ? tiny({"model.bits=6"}) : tiny();
+    const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
+    fcmnet::Parameters<float> actor(fcmnet::actorSpec(cfg).layout());
+    fcmnet::initParameters(fcmnet::actorSpec(cfg), actor, 3);
+    const auto arena = fcmnet::train::arenaOptionsFrom(o, 0.1);
+    using fcmnet::train::evaluateGreedy;
+    const auto sign = evaluateGreedy(cfg, actor, arena, 8, 11, 1, false);
+    const auto sto = evaluateGreedy(cfg, actor, arena, 8, 11, 1, true);
+    const auto sto2 = evaluateGreedy(cfg, actor, arena, 8, 11, 1, true);
+    EXPECT_EQ(sto.returns, sto2.returns);
+    if (binarized)
+      EXPECT_NE(sign.returns, sto.returns);
+    else
+      EXPECT_EQ(sign.returns, sto.returns);
+  }
 }
 
 // A tiny learning test (seconds): 2 robots, a small model, short episodes. After a few thousand

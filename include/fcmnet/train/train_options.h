@@ -37,6 +37,10 @@ struct ModelSection {
   std::string train_order = "same";
   double loss_prob = 0.0;  ///< probability that an actor message is dropped [0, 1)
   int bits = 0;            ///< 0: real-valued messages; >0: binarized, that many bits (20)
+  /// *(ours)* The binarizer while training (rollouts and updates): `stochastic` (DESIGN §2,
+  /// b(x) = ±1 with probability (1±x)/2) or `sign` (sign(x), the evaluation binarizer, with the
+  /// same straight-through gradient). Evaluation, the weight file and the robots always use sign.
+  std::string train_binarizer = "stochastic";
   int commnet_rounds = 1;  ///< commnet only: communication rounds per step
   int actor_embed = 128;   ///< actor encoder width (ref 128)
   int critic_embed = 256;  ///< critic encoder width (ref 256)

@@ -39,6 +39,10 @@
 #include "fcmnet/train/train_options.h"
 #include "fcmnet/train/value_norm.h"
 
+namespace fcmnet {
+struct WeightsFile;
+}
+
 namespace fcmnet::train {
 
 /// The model configuration of a run.
@@ -57,10 +61,13 @@ struct EvalResult {
 
 /// Greedy evaluation: `episodes` episodes, one per arena of a VecArena seeded `seed`; actions are
 /// the argmax of the logits, binarized messages take sign(x), message loss (config.loss_prob) is
-/// applied as in execution, drawn from the StepKeys (seed, episode id, step).
+/// applied as in execution, drawn from the StepKeys (seed, episode id, step). With
+/// `stochastic_bits` the binarizer samples its bits as in training (from the same StepKeys), so a
+/// binarized model can be evaluated under the message noise it was trained with.
 /// @throw std::invalid_argument when `actor` does not match the config's actor layout.
 EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
-                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads);
+                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads,
+                          bool stochastic_bits = false);
 
 /// What one update measured (one metrics.csv row).
 struct UpdateStats {
@@ -114,6 +121,14 @@ class Trainer {
   /// @throw CheckpointError when there is none.
   static TrainOptions resumeOptions(const std::string& run_dir,
                                     const std::vector<std::string>& overrides);
+
+  /// Warm start *(ours)*: copies every tensor of `w` whose name and shape this run's actor (and,
+  /// when the file holds one, critic) also has over the fresh initialisation; the others (e.g. a
+  /// binarized model's codecs when `w` is real-valued) keep their initial values. Only before the
+  /// first update. Returns one line saying what was copied and what was not.
+  /// @throw std::logic_error after the first update; std::invalid_argument when no actor tensor
+  /// matches.
+  std::string initFrom(const WeightsFile& w);
 
   /// Updates until run.total_steps or requestStop(); then a final checkpoint, weights and plot.
   /// @throw std::runtime_error after run.max_nonfinite_updates bad updates in a row.
