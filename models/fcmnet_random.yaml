@@ -7,6 +7,7 @@ model:
   train_order: same                       # channel order while training only: same (= model.order) or random; evaluation and weights keep model.order
   loss_prob: 0.0                          # probability that an actor message is dropped
   bits: 0                                 # 0: real messages; >0: binarized messages with this many bits
+  train_binarizer: stochastic             # binarizer while training: stochastic (DESIGN 2) or sign (straight-through); evaluation always takes the sign
   commnet_rounds: 1                       # commnet only: communication rounds per step
   actor_embed: 128                        # actor encoder width
   critic_embed: 256                       # critic encoder width
@@ -51,7 +52,7 @@ curriculum:
 run:
   seed: 1                                 # master seed
   threads: 1                              # worker threads
-  total_steps: 1500000                    # arena steps of the run
+  total_steps: 2500000                    # arena steps of the run
   eval_interval_steps: 100000             # evaluate every this many arena steps
   eval_episodes: 16                       # greedy episodes per evaluation (0 = no evaluation)
   checkpoint_every_updates: 10            # checkpoint every this many updates
