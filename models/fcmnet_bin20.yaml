@@ -7,6 +7,7 @@ model:
   train_order: same                       # channel order while training only: same (= model.order) or random; evaluation and weights keep model.order
   loss_prob: 0.0                          # probability that an actor message is dropped
   bits: 20                                # 0: real messages; >0: binarized messages with this many bits
+  train_binarizer: sign                   # binarizer while training: stochastic (DESIGN 2) or sign (straight-through); evaluation always takes the sign
   commnet_rounds: 1                       # commnet only: communication rounds per step
   actor_embed: 128                        # actor encoder width
   critic_embed: 256                       # critic encoder width
