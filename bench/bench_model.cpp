@@ -136,26 +136,32 @@ int main(int argc, char** argv) {
     std::vector<float> obs(n * cfg.obsDim()), mh(n * H), mc(n * H), logits(n * 5), nh(n * H),
         nc(n * H);
     fill(obs, 3);
+    // Timed in blocks of kBlock steps (per-step time = block / kBlock): reading the thread-CPU
+    // clock is a system call here (~4-5 us on this VM), so timing every step would add ~9 us.
+    constexpr int kBlock = 50;
     std::vector<double> t, tc;
-    for (int i = 0; i < (quick ? 2000 : 20000); ++i) {
+    for (int blk = 0; blk < (quick ? 2000 : 20000) / kBlock; ++blk) {
       const auto t0 = Clock::now();
       const double c0 = threadCpu();
-      team.run(obs.data(), mh.data(), mc.data(), {1, 1, uint64_t(i)}, false, false, logits.data(),
-               nh.data(), nc.data());
-      tc.push_back(threadCpu() - c0);
-      t.push_back(seconds(t0, Clock::now()));
-      std::swap(mh, nh);
-      std::swap(mc, nc);
+      for (int j = 0; j < kBlock; ++j) {
+        const int i = blk * kBlock + j;
+        team.run(obs.data(), mh.data(), mc.data(), {1, 1, uint64_t(i)}, false, false, logits.data(),
+                 nh.data(), nc.data());
+        std::swap(mh, nh);
+        std::swap(mc, nc);
+      }
+      tc.push_back((threadCpu() - c0) / kBlock);
+      t.push_back(seconds(t0, Clock::now()) / kBlock);
     }
     std::vector<double> s = t;
     std::sort(s.begin(), s.end());
     double fwd, bwd;
     countFlops(as, 1, fwd, bwd);
     std::printf(
-        "wall: median %.2f us  p10 %.2f us  p90 %.2f us;  thread CPU: median %.2f us  "
-        "(%.2f MFLOP; target <= 30 us)\n",
-        s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6, median(tc) * 1e6,
-        fwd / 1e6);
+        "wall: median %.2f us  p10 %.2f us  p90 %.2f us (over blocks of %d steps);  thread CPU: "
+        "median %.2f us  (%.2f MFLOP; target <= 30 us)\n",
+        s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6, kBlock,
+        median(tc) * 1e6, fwd / 1e6);
     const int cells = as.numCells() * 4 * as.hidden;
     const double small = smallGemm(n, as.embed, cells, quick ? 2000 : 10000);
     std::printf(
@@ -179,14 +185,17 @@ int main(int argc, char** argv) {
     WireMessage in;
     in.h.assign(cfg.hidden, 0.1f);
     in.c.assign(cfg.hidden, -0.1f);
+    constexpr int kBlock = 50;  // blocks of steps, as the team step above
     std::vector<double> tc;
-    for (int i = 0; i < (quick ? 2000 : 20000); ++i) {
+    for (int blk = 0; blk < (quick ? 2000 : 20000) / kBlock; ++blk) {
       const double c0 = threadCpu();
-      robot.begin(obs.data(), {1, 1, uint64_t(i)});
-      for (int k = 0; k < cfg.num_agents; ++k)
-        robot.runChannel(k, robot.position(k) == 0 ? nullptr : &in);
-      robot.finish(true);
-      tc.push_back(threadCpu() - c0);
+      for (int j = 0; j < kBlock; ++j) {
+        robot.begin(obs.data(), {1, 1, uint64_t(blk * kBlock + j)});
+        for (int k = 0; k < cfg.num_agents; ++k)
+          robot.runChannel(k, robot.position(k) == 0 ? nullptr : &in);
+        robot.finish(true);
+      }
+      tc.push_back((threadCpu() - c0) / kBlock);
     }
     std::printf("thread CPU: median %.2f us per robot step (compute only, no transport)\n",
                 median(tc) * 1e6);

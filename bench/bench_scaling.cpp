@@ -102,21 +102,26 @@ int main(int argc, char** argv) {
     std::vector<float> obs(size_t(n) * cfg.obsDim()), mh(size_t(n) * H), mc(size_t(n) * H),
         logits(size_t(n) * A), nh(size_t(n) * H), nc(size_t(n) * H);
     fill(obs, 3);
+    // Blocks of kBlock steps, as bench_model (a thread-CPU clock read costs ~4-5 us here).
+    constexpr int kBlock = 50;
     std::vector<double> tc, tw;
     const int steps = (quick ? 1000 : 5000) * 5 / std::max(5, n);
-    for (int i = 0; i < steps + 50; ++i) {
+    for (int blk = 0; blk < (steps + 50) / kBlock; ++blk) {
       const auto t0 = Clock::now();
       const double c0 = threadCpu();
-      team.run(obs.data(), mh.data(), mc.data(), {1, 1, uint64_t(i)}, false, false, logits.data(),
-               nh.data(), nc.data());
+      for (int j = 0; j < kBlock; ++j) {
+        const int i = blk * kBlock + j;
+        team.run(obs.data(), mh.data(), mc.data(), {1, 1, uint64_t(i)}, false, false, logits.data(),
+                 nh.data(), nc.data());
+        std::swap(mh, nh);
+        std::swap(mc, nc);
+      }
       const double c1 = threadCpu();
       const auto t1 = Clock::now();
-      if (i >= 50) {
-        tc.push_back(c1 - c0);
-        tw.push_back(std::chrono::duration<double>(t1 - t0).count());
+      if (blk > 0) {  // the first block warms up
+        tc.push_back((c1 - c0) / kBlock);
+        tw.push_back(std::chrono::duration<double>(t1 - t0).count() / kBlock);
       }
-      std::swap(mh, nh);
-      std::swap(mc, nc);
     }
     const double team_us = median(tc) * 1e6, team_wall = median(tw) * 1e6;
     const double mflop = forwardFlops(as, 1) / 1e6;

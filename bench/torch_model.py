@@ -153,15 +153,17 @@ def main():
         o = torch.rand(1, n, obs_dim) * 2 - 1
         h, c = torch.zeros(1, n, H), torch.zeros(1, n, H)
         ts, tc = [], []
+        block = 50  # steps per timed block, as bench_model (clock reads are system calls here)
         with torch.inference_mode():
-            for i in range(a.team_reps + 100):
+            for i in range((a.team_reps + 100) // block):
                 t0, c0 = time.perf_counter(), time.thread_time()
-                logits, h, c = actor(o, h, c)
-                _ = logits.argmax(-1)
+                for _ in range(block):
+                    logits, h, c = actor(o, h, c)
+                    _ = logits.argmax(-1)
                 c1, t1 = time.thread_time(), time.perf_counter()
-                if i >= 100:
-                    ts.append(t1 - t0)
-                    tc.append(c1 - c0)
+                if i > 0:  # the first block warms up
+                    ts.append((t1 - t0) / block)
+                    tc.append((c1 - c0) / block)
         # thread CPU (as bench_model's team row: time spent waiting for a core does not count)
         print(f"RESULT torch_team_us {statistics.median(tc) * 1e6:.2f}")
         print(f"RESULT torch_team_wall_us {statistics.median(ts) * 1e6:.2f}")
