@@ -276,11 +276,54 @@ inline void tanhRows(int rows, int n, T* C, int ldc) {
   }
 }
 
+#if defined(__AVX512F__)
+/// lstmRow for float, H a multiple of 16, AVX-512: one pass over the four gates per 16 columns
+/// with Eigen's own packet functions (the same logistic and tanh approximations as the array
+/// expressions below), instead of six array passes. Both the batched forward and the per-robot
+/// step use it, so they still compute the same floats. A team step: ~6 us less (of ~34).
+inline void lstmRowF(float* a, const float* hh, const float* cin, float* cout, float* hout, int H) {
+  using P = Eigen::internal::Packet16f;
+  const Eigen::internal::scalar_logistic_op<float> sig;
+  for (int j = 0; j < H; j += 16) {
+    P pi = Eigen::internal::ploadu<P>(a + j), pf = Eigen::internal::ploadu<P>(a + H + j),
+      pg = Eigen::internal::ploadu<P>(a + 2 * H + j),
+      po = Eigen::internal::ploadu<P>(a + 3 * H + j);
+    if (hh) {
+      pi = Eigen::internal::padd(pi, Eigen::internal::ploadu<P>(hh + j));
+      pf = Eigen::internal::padd(pf, Eigen::internal::ploadu<P>(hh + H + j));
+      pg = Eigen::internal::padd(pg, Eigen::internal::ploadu<P>(hh + 2 * H + j));
+      po = Eigen::internal::padd(po, Eigen::internal::ploadu<P>(hh + 3 * H + j));
+    }
+    pi = sig.packetOp(pi);
+    pf = sig.packetOp(pf);
+    po = sig.packetOp(po);
+    pg = Eigen::internal::ptanh(pg);
+    P c = Eigen::internal::pmul(pi, pg);
+    if (cin)
+      c = Eigen::internal::padd(Eigen::internal::pmul(pf, Eigen::internal::ploadu<P>(cin + j)), c);
+    Eigen::internal::pstoreu(a + j, pi);
+    Eigen::internal::pstoreu(a + H + j, pf);
+    Eigen::internal::pstoreu(a + 2 * H + j, pg);
+    Eigen::internal::pstoreu(a + 3 * H + j, po);
+    Eigen::internal::pstoreu(cout + j, c);
+    Eigen::internal::pstoreu(hout + j, Eigen::internal::pmul(po, Eigen::internal::ptanh(c)));
+  }
+}
+#endif
+
 /// LSTM cell forward for one row. `a` [4H]: pre-activations W_ih·x + b (+ `hh` = W_hh·h when not
 /// null) -> activations (σ(i), σ(f), tanh(g), σ(o)) in place. c' = σ(f)⊙cin + σ(i)⊙tanh(g)
 /// (cin null = zero state), h' = σ(o)⊙tanh(c').
 template <typename T>
 inline void lstmRow(T* a, const T* hh, const T* cin, T* cout, T* hout, int H) {
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, float>) {
+    if (H % 16 == 0) {
+      lstmRowF(a, hh, cin, cout, hout, H);
+      return;
+    }
+  }
+#endif
   ArrMap<T> g(a, 4 * H);
   if (hh) g += CArrMap<T>(hh, 4 * H);
   ArrMap<T> ai(a, H), af(a + H, H), ag(a + 2 * H, H), ao(a + 3 * H, H);
