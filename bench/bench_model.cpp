@@ -17,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench_util.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/random.h"
@@ -24,7 +25,10 @@
 #include "fcmnet/train/optim.h"
 
 using namespace fcmnet;
-using Clock = std::chrono::steady_clock;
+using bench::Clock;
+using bench::fill;
+using bench::median;
+using bench::threadCpu;
 
 namespace {
 
@@ -32,26 +36,8 @@ double seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-/// CPU time of the calling thread [s]: excludes time the thread waits for a core (this machine's
-/// 2 cores are shared, so wall time alone over-states single-thread latency under load).
-double threadCpu() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
-}
-
 double best(const std::vector<double>& v) {
   return *std::min_element(v.begin(), v.end());
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-void fill(std::vector<float>& v, uint64_t seed) {
-  Rng r(seed);
-  for (float& x : v) x = static_cast<float>(r.uniform(-1, 1));
 }
 
 /// GFLOP/s of C[M][N] = A[M][K] · W[N][K]^T with rows split over `threads`.
@@ -132,36 +118,21 @@ int main(int argc, char** argv) {
     initParameters(as, p, 1);
     ActorModel model(cfg, std::move(p));
     TeamForward team(model);
-    const int n = cfg.num_agents, H = cfg.hidden;
-    std::vector<float> obs(n * cfg.obsDim()), mh(n * H), mc(n * H), logits(n * 5), nh(n * H),
-        nc(n * H);
+    const int n = cfg.num_agents;
+    std::vector<float> obs(n * cfg.obsDim());
     fill(obs, 3);
-    // Timed in blocks of kBlock steps (per-step time = block / kBlock): reading the thread-CPU
-    // clock is a system call here (~4-5 us on this VM), so timing every step would add ~9 us.
-    constexpr int kBlock = 50;
-    std::vector<double> t, tc;
-    for (int blk = 0; blk < (quick ? 2000 : 20000) / kBlock; ++blk) {
-      const auto t0 = Clock::now();
-      const double c0 = threadCpu();
-      for (int j = 0; j < kBlock; ++j) {
-        const int i = blk * kBlock + j;
-        team.run(obs.data(), mh.data(), mc.data(), {1, 1, uint64_t(i)}, false, false, logits.data(),
-                 nh.data(), nc.data());
-        std::swap(mh, nh);
-        std::swap(mc, nc);
-      }
-      tc.push_back((threadCpu() - c0) / kBlock);
-      t.push_back(seconds(t0, Clock::now()) / kBlock);
-    }
-    std::vector<double> s = t;
+    const bench::StepTimes times =
+        bench::timeTeamSteps(team, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 0);
+    const std::vector<double>& tc = times.cpu;
+    std::vector<double> s = times.wall;
     std::sort(s.begin(), s.end());
     double fwd, bwd;
     countFlops(as, 1, fwd, bwd);
     std::printf(
         "wall: median %.2f us  p10 %.2f us  p90 %.2f us (over blocks of %d steps);  thread CPU: "
         "median %.2f us  (%.2f MFLOP; target <= 30 us)\n",
-        s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6, kBlock,
-        median(tc) * 1e6, fwd / 1e6);
+        s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6,
+        bench::kTeamBlock, median(tc) * 1e6, fwd / 1e6);
     const int cells = as.numCells() * 4 * as.hidden;
     const double small = smallGemm(n, as.embed, cells, quick ? 2000 : 10000);
     std::printf(
@@ -185,7 +156,7 @@ int main(int argc, char** argv) {
     WireMessage in;
     in.h.assign(cfg.hidden, 0.1f);
     in.c.assign(cfg.hidden, -0.1f);
-    constexpr int kBlock = 50;  // blocks of steps, as the team step above
+    constexpr int kBlock = bench::kTeamBlock;  // blocks of steps, as the team step above
     std::vector<double> tc;
     for (int blk = 0; blk < (quick ? 2000 : 20000) / kBlock; ++blk) {
       const double c0 = threadCpu();

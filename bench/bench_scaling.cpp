@@ -16,31 +16,19 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/robot_step.h"
 
 using namespace fcmnet;
-using Clock = std::chrono::steady_clock;
+using bench::Clock;
+using bench::fill;
+using bench::median;
+using bench::threadCpu;
 
 namespace {
-
-double threadCpu() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-void fill(std::vector<float>& v, uint64_t seed) {
-  Rng r(seed);
-  for (float& x : v) x = static_cast<float>(r.uniform(-1, 1));
-}
 
 /// Forward FLOPs over B samples (multiply-adds x 2; first cells of the chains skipped), as
 /// bench_model counts them.
@@ -99,30 +87,13 @@ int main(int argc, char** argv) {
     initParameters(as, p, 1);
     ActorModel model(cfg, std::move(p));
     TeamForward team(model);
-    std::vector<float> obs(size_t(n) * cfg.obsDim()), mh(size_t(n) * H), mc(size_t(n) * H),
-        logits(size_t(n) * A), nh(size_t(n) * H), nc(size_t(n) * H);
+    std::vector<float> obs(size_t(n) * cfg.obsDim());
     fill(obs, 3);
-    // Blocks of kBlock steps, as bench_model (a thread-CPU clock read costs ~4-5 us here).
-    constexpr int kBlock = 50;
-    std::vector<double> tc, tw;
     const int steps = (quick ? 1000 : 5000) * 5 / std::max(5, n);
-    for (int blk = 0; blk < (steps + 50) / kBlock; ++blk) {
-      const auto t0 = Clock::now();
-      const double c0 = threadCpu();
-      for (int j = 0; j < kBlock; ++j) {
-        const int i = blk * kBlock + j;
-        team.run(obs.data(), mh.data(), mc.data(), {1, 1, uint64_t(i)}, false, false, logits.data(),
-                 nh.data(), nc.data());
-        std::swap(mh, nh);
-        std::swap(mc, nc);
-      }
-      const double c1 = threadCpu();
-      const auto t1 = Clock::now();
-      if (blk > 0) {  // the first block warms up
-        tc.push_back((c1 - c0) / kBlock);
-        tw.push_back(std::chrono::duration<double>(t1 - t0).count() / kBlock);
-      }
-    }
+    // the first block warms up
+    const bench::StepTimes times =
+        bench::timeTeamSteps(team, cfg, obs, (steps + 50) / bench::kTeamBlock - 1, 1);
+    const std::vector<double>&tc = times.cpu, &tw = times.wall;
     const double team_us = median(tc) * 1e6, team_wall = median(tw) * 1e6;
     const double mflop = forwardFlops(as, 1) / 1e6;
 
