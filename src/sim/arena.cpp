@@ -222,15 +222,22 @@ void Arena::startEpisode() {
   updateDistances();
 }
 
-void Arena::placeRobot(int i, const Vec2& p, const Vec2& v) {
-  btRigidBody* b = bt_->robots[i].get();
+namespace {
+// A body at (p, 0) with linear velocity `vel`: its transform, interpolation transform and velocity.
+void setBodyPose(btRigidBody* b, const Vec2& p, const btVector3& vel) {
   btTransform t;
   t.setIdentity();
   t.setOrigin(btVector3(btScalar(p.x()), btScalar(p.y()), 0));
   b->setWorldTransform(t);
   b->setInterpolationWorldTransform(t);
-  const btVector3 vel(btScalar(v.x()), btScalar(v.y()), 0);
   b->setLinearVelocity(vel);
+}
+}  // namespace
+
+void Arena::placeRobot(int i, const Vec2& p, const Vec2& v) {
+  btRigidBody* b = bt_->robots[i].get();
+  const btVector3 vel(btScalar(v.x()), btScalar(v.y()), 0);
+  setBodyPose(b, p, vel);
   b->setAngularVelocity(btVector3(0, 0, 0));
   b->setInterpolationLinearVelocity(vel);
   b->setInterpolationAngularVelocity(btVector3(0, 0, 0));
@@ -349,12 +356,9 @@ void Arena::setRobotState(int i, const Vec2& p, const Vec2& v) {
     throw std::invalid_argument("Arena::setRobotState: robot " + std::to_string(i) +
                                 " out of range");
   btRigidBody* b = bt_->robots[i].get();
-  btTransform t;
-  t.setIdentity();
-  t.setOrigin(btVector3(btScalar(p.x()), btScalar(p.y()), 0));
-  b->setWorldTransform(t);
-  b->setInterpolationWorldTransform(t);
-  b->setLinearVelocity(btVector3(btScalar(v.x()), btScalar(v.y()), 0));
+  // Only the pose and linear velocity: unlike placeRobot, the angular and interpolation
+  // velocities, forces and contact manifolds are left as they are.
+  setBodyPose(b, p, btVector3(btScalar(v.x()), btScalar(v.y()), 0));
   if (opt_.contacts()) bt_->world.updateSingleAabb(b);
   readBack();
   updateDistances();
