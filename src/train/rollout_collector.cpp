@@ -36,6 +36,10 @@ NetworkSpec trainingCriticSpec(const TrainOptions& o) {
   return s;
 }
 
+bool trainingSamplesBits(const TrainOptions& o) {
+  return o.model.train_binarizer == "stochastic";
+}
+
 RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas) {
   const ModelConfig cfg = modelConfigFrom(o);
   RolloutShape shape;
@@ -238,7 +242,7 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     fa.mem_h = st.actorHAt(t);
     fa.mem_c = st.actorCAt(t);
     fa.keys = st.keysAt(t);
-    fa.stochastic = opts_.model.train_binarizer == "stochastic";
+    fa.stochastic = trainingSamplesBits(opts_);
     fa.apply_loss = cfg_.loss_prob > 0;
     fa.head = logits_.data();
     fa.new_mem_h = actor_h_.data();

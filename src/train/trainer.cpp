@@ -429,7 +429,7 @@ void Trainer::learn(UpdateStats& st) {
       fa.mem_h = mb_.actor_h.data();
       fa.mem_c = mb_.actor_c.data();
       fa.keys = mb_.keys.data();
-      fa.stochastic = opts_.model.train_binarizer == "stochastic";
+      fa.stochastic = trainingSamplesBits(opts_);
       fa.apply_loss = cfg_.loss_prob > 0;
       fa.head = t_logits_.data();
       train_actor_->forward(actor_.data(), fa);

@@ -36,6 +36,9 @@ namespace fcmnet::train {
 /// the critic's input gains the time input with ppo.critic_time_input).
 NetworkSpec trainingActorSpec(const TrainOptions& o);
 NetworkSpec trainingCriticSpec(const TrainOptions& o);
+/// Whether a run's rollouts and its PPO updates sample the binarizer (model.train_binarizer =
+/// stochastic) instead of taking the sign: both sides ask here, so a fresh sample's ratio is 1.
+bool trainingSamplesBits(const TrainOptions& o);
 /// The rollout shape of a run with `arenas` arenas (T = ppo.rollout_steps).
 RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas);
 
