@@ -9,11 +9,14 @@
 // on-CPU time of both processes (all threads) per one-way message.
 //
 //   ros_pingpong [--n N] [--warmup W] [--hidden H] [--only real_nd|real_d|tiny_nd|tiny_d]
-//                [--inline]
+//                [--inline | --in-process]
 //
 // --inline: both sides run their subscription callbacks directly in roscpp's poll thread (a
 // callback queue that calls at once) instead of a spinner thread: one thread hand-off less per
 // message.
+// --in-process: ping and pong in this one process, both on the team queue (team_queue.h), as the
+// robots of team_node: roscpp's intra-process link (a shared pointer, no serialization, no socket)
+// and one thread; the hop of the single-process team. CPU per message is this process's.
 //
 // Needs a running master (ROS_MASTER_URI). Output: one human-readable line and one `JSON {...}`
 // line per configuration.
@@ -37,6 +40,7 @@
 #include <vector>
 
 #include "fcmnet/ChannelMessage.h"
+#include "fcmnet/bridge/team_queue.h"
 
 namespace {
 
@@ -107,22 +111,34 @@ class InlineCallbackQueue : public ros::CallbackQueueInterface {
 };
 InlineCallbackQueue g_inline_queue;
 bool g_inline = false;
+bool g_in_process = false;
+
+ros::CallbackQueueInterface* callbackQueue() {
+  if (g_in_process) return fcmnet::bridge::teamCallbackQueue();
+  return g_inline ? &g_inline_queue : nullptr;
+}
 
 template <class M>
 ros::Subscriber subscribe(ros::NodeHandle& nh, const std::string& topic,
                           const boost::function<void(const boost::shared_ptr<M const>&)>& cb,
                           bool nodelay) {
-  ros::SubscribeOptions ops = ros::SubscribeOptions::create<M>(
-      topic, 10, cb, ros::VoidPtr(), g_inline ? &g_inline_queue : nullptr);
+  ros::SubscribeOptions ops =
+      ros::SubscribeOptions::create<M>(topic, 10, cb, ros::VoidPtr(), callbackQueue());
   ops.transport_hints = hints(nodelay);
   return nh.subscribe(ops);
 }
 
 // ---- pong: echo every ping on the matching pong topic, stamped with its send time. ----
-int runPong() {
-  ros::NodeHandle nh("pingpong");
+struct Pong {
   std::vector<ros::Publisher> pubs;
   std::vector<ros::Subscriber> subs;
+};
+
+void startPong(Pong& pong) {
+  ros::NodeHandle nh("pingpong");
+  std::vector<ros::Publisher>& pubs = pong.pubs;
+  std::vector<ros::Subscriber>& subs = pong.subs;
+  pubs.reserve(kConfigs.size());
   for (size_t i = 0; i < kConfigs.size(); ++i)
     pubs.push_back(nh.advertise<fcmnet::ChannelMessage>("pong_" + kConfigs[i].name, 10));
   for (size_t i = 0; i < kConfigs.size(); ++i) {
@@ -136,6 +152,11 @@ int runPong() {
     subs.push_back(
         subscribe<fcmnet::ChannelMessage>(nh, "ping_" + kConfigs[i].name, cb, kConfigs[i].nodelay));
   }
+}
+
+int runPong() {
+  Pong pong;
+  startPong(pong);
   ros::spin();
   return 0;
 }
@@ -275,6 +296,20 @@ int main(int argc, char** argv) {
       only = next();
     else if (s == "--inline")
       g_inline = true;
+    else if (s == "--in-process")
+      g_in_process = true;
+  }
+  if (g_in_process) {
+    ros::init(argc, argv, "ros_pingpong_ping");
+    if (!ros::master::check()) {
+      std::fprintf(stderr, "ros_pingpong: no master at %s\n", ros::master::getURI().c_str());
+      return 1;
+    }
+    Pong pong;  // g_pong_pid stays 0: the CPU per message is this process's alone
+    startPong(pong);
+    const int rc = runPing(n, warmup, hidden, only);
+    ros::shutdown();
+    return rc;
   }
   if (pong) {
     ros::init(argc, argv, "ros_pingpong_pong");  // SIGINT: ros's handler shuts the node down

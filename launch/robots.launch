@@ -17,6 +17,7 @@
   <arg name="message_deadline_s" default="0.02"/>
   <arg name="greedy" default="true"/>
   <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages"/>
+  <arg name="single_process" default="false" doc="policy: only the parameters; team_node runs the robots"/>
 
   <group ns="robot_$(arg i)" if="$(eval i != skip)">
     <node if="$(eval controller == 'oracle')" pkg="fcmnet" type="oracle_robot_node" name="oracle"
@@ -25,8 +26,9 @@
       <param name="robots" value="$(arg robots)"/>
       <param name="preset" value="$(arg preset)"/>
     </node>
-    <node if="$(eval controller == 'policy')" pkg="fcmnet" type="policy_node" name="policy"
-          respawn="true" respawn_delay="1">
+    <!-- The policy's parameters are set in its namespace, where policy_node reads them as ~ and
+         team_node (single_process) reads them for robot i. -->
+    <group if="$(eval controller == 'policy')" ns="policy">
       <param name="index" value="$(arg i)"/>
       <param name="robots" value="$(arg robots)"/>
       <param name="weights" value="$(arg weights)"/>
@@ -40,7 +42,9 @@
       <param name="message_deadline_s" value="$(arg message_deadline_s)"/>
       <param name="greedy" value="$(arg greedy)"/>
       <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
-    </node>
+    </group>
+    <node if="$(eval controller == 'policy' and not single_process)" pkg="fcmnet" type="policy_node"
+          name="policy" respawn="true" respawn_delay="1"/>
   </group>
 
   <include if="$(eval i + 1 &lt; robots)" file="$(find fcmnet)/launch/robots.launch">
@@ -60,5 +64,6 @@
     <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
     <arg name="greedy" value="$(arg greedy)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
+    <arg name="single_process" value="$(arg single_process)"/>
   </include>
 </launch>

@@ -25,6 +25,7 @@
   <arg name="wait_for_robots_s" default="10.0" doc="at start, wait this long for the robots to connect [s]"/>
   <arg name="required" default="true" doc="end the whole launch when the world node exits"/>
   <arg name="skip" default="-1" doc="leave robot i's controller out (a robot that never answers)"/>
+  <arg name="single_process" default="false" doc="policy: the world and all robots in one process (team_node): in-process hops, no TCPROS between them; no per-robot respawn"/>
 
   <!-- The shipped n = 5 fixed-order team is the default policy; other team sizes need weights
        (or init_seed / weights_topic), or controller:=oracle. -->
@@ -32,7 +33,8 @@
 
   <param name="/use_sim_time" value="true"/>
 
-  <node pkg="fcmnet" type="world_node" name="world" output="screen" required="$(arg required)">
+  <arg name="world_type" value="$(eval 'team_node' if (single_process and controller == 'policy') else 'world_node')"/>
+  <node pkg="fcmnet" type="$(arg world_type)" name="world" output="screen" required="$(arg required)">
     <rosparam command="load" file="$(find fcmnet)/config/world.yaml"/>
     <param name="robots" value="$(arg robots)"/>
     <param name="seed" value="$(arg seed)"/>
@@ -63,6 +65,7 @@
     <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
     <arg name="greedy" value="$(arg greedy)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
+    <arg name="single_process" value="$(eval single_process and controller == 'policy')"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/team.rviz"/>

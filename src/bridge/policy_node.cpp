@@ -5,6 +5,7 @@
 
 #include "fcmnet/Action.h"
 #include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/team_queue.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/weights_file.h"
 
@@ -41,7 +42,7 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
   o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
   o.message_deadline_s = p.real("message_deadline_s", 0.02, 1e-5, 10.0);
   o.wait_for_peers_s = p.real("wait_for_peers_s", 10.0, 0.0, 600.0);
-  o.inline_callbacks = p.boolean("inline_callbacks", true);
+  o.callbacks = p.str("callbacks", o.callbacks, {"inline", "spinner", "team"});
   o.greedy = p.boolean("greedy", true);
   o.peer_node_name = p.str("peer_node_name", "policy");
   p.finish();
@@ -96,7 +97,7 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
       order_tmp_(n_),
       chain_tmp_(n_) {
   // Peers live beside this robot's namespace: /robot_<i>/policy -> /robot_<j>/policy.
-  std::string ns = ros::this_node::getNamespace();  // e.g. "/robot_2"
+  std::string ns = nh_.getNamespace();  // e.g. "/robot_2" (also in team_node)
   const std::string mine = "robot_" + std::to_string(opt_.index);
   if (ns.size() >= mine.size() && ns.compare(ns.size() - mine.size(), mine.size(), mine) == 0)
     ns_prefix_ = ns.substr(0, ns.size() - mine.size());
@@ -137,7 +138,8 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   ros::NodeHandle root("/");
   for (int j = 0; j < n_; ++j) {
     const std::string robot = ns_prefix_ + "robot_" + std::to_string(j);
-    peer_names_.push_back(robot + "/" + opt_.peer_node_name);
+    peer_names_.push_back(opt_.peers_in_process ? ros::this_node::getName()
+                                                : robot + "/" + opt_.peer_node_name);
     if (j == opt_.index) {
       inbox_pub_.emplace_back();
       continue;
@@ -145,12 +147,13 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     inbox_pub_.push_back(root.advertise<fcmnet::ChannelMessage>(robot + "/fcmnet/inbox", 4 * n_));
   }
   ros::TransportHints fast = ros::TransportHints().tcpNoDelay();
-  // Observations and channel messages are handled in roscpp's poll thread as they are read
-  // (~inline_callbacks), without a hand-off to a spinner thread: the hop is on the critical path.
+  // Observations and channel messages are on the critical path: by default they are handled in
+  // roscpp's poll thread as they are read, without a hand-off to a spinner thread (~callbacks).
   ros::NodeHandle fast_nh(nh_);
-  if (opt_.inline_callbacks) fast_nh.setCallbackQueue(&inline_queue_);
+  if (opt_.callbacks == "inline") fast_nh.setCallbackQueue(&inline_queue_);
+  if (opt_.callbacks == "team") fast_nh.setCallbackQueue(teamCallbackQueue());
   inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::onMessage, this, fast);
-  step_pub_ = nh_.advertise<fcmnet::PolicyStep>("fcmnet/step", 10);
+  step_pub_ = nh_.advertise<fcmnet::PolicyStep>("fcmnet/step", 1000);  // lockstep bursts
   waitForPeers();
   // The action topic is advertised last: the world starts stepping once it sees it, so by then
   // this robot's links to its peers are up and its observation subscription is registered.
@@ -375,10 +378,17 @@ void PolicyNode::startStep(const fcmnet::Observation& obs) {
       }
     }
   }
-  if (pending_ == 0)
+  if (pending_ == 0) {
     finishStep(true);
-  else
-    cv_.notify_all();  // new deadlines
+    return;
+  }
+  // The deadline thread sleeps until the earliest deadline it knew of, which is earlier than this
+  // step's unless it had none (then it sleeps long): wake it only then, not on every step (a
+  // thread wake per robot and step costs more than the step's cells on this machine).
+  Clock::time_point earliest = Clock::time_point::max();
+  for (int k = 0; k < channels_; ++k)
+    if (channelPending(k)) earliest = std::min(earliest, deadline_[k]);
+  if (earliest < armed_until_) cv_.notify_all();
 }
 
 void PolicyNode::runChannel(int k, const fcmnet::ChannelMessage* in, uint8_t status) {
@@ -419,14 +429,15 @@ void PolicyNode::finishStep(bool publish_action) {
   ++counters_.steps;
   const ros::Time stamp = ros::Time::now();
   if (publish_action) {
-    fcmnet::Action a;
-    a.header.stamp = stamp;
-    a.episode = current_.episode;
-    a.step = static_cast<uint32_t>(current_.step);
-    a.robot = static_cast<uint16_t>(opt_.index);
-    a.action = static_cast<uint8_t>(r.action);
-    a.logits.assign(r.logits.begin(), r.logits.end());
-    a.weights_version = weights_version_;
+    // Shared pointers throughout: a subscriber in this process (team_node) gets it without a copy.
+    auto a = boost::make_shared<fcmnet::Action>();
+    a->header.stamp = stamp;
+    a->episode = current_.episode;
+    a->step = static_cast<uint32_t>(current_.step);
+    a->robot = static_cast<uint16_t>(opt_.index);
+    a->action = static_cast<uint8_t>(r.action);
+    a->logits.assign(r.logits.begin(), r.logits.end());
+    a->weights_version = weights_version_;
     action_pub_.publish(a);
   }
   auto s = boost::make_shared<fcmnet::PolicyStep>(counters_);
@@ -461,10 +472,10 @@ void PolicyNode::deadlineLoop() {
     if (active_)
       for (int k = 0; k < channels_; ++k)
         if (channelPending(k)) next = std::min(next, deadline_[k]);
-    if (next == Clock::time_point::max())
-      cv_.wait_for(lock, std::chrono::milliseconds(200));
-    else
-      cv_.wait_until(lock, next);
+    if (next == Clock::time_point::max()) next = Clock::now() + std::chrono::milliseconds(200);
+    armed_until_ = next;
+    cv_.wait_until(lock, next);
+    armed_until_ = Clock::time_point::min();  // awake: it looks at the deadlines before sleeping
     if (stop_) break;
     try {
       expireDeadlines(Clock::now());

@@ -14,6 +14,7 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/WorldStats.h"
 #include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/team_queue.h"
 
 namespace fcmnet::bridge {
 
@@ -46,7 +47,7 @@ std::string robotNs(int i) {
 }
 }  // namespace
 
-WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
+WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options, ros::NodeHandle pnh)
     : nh_(nh),
       opt_(options),
       n_(options.arena.num_agents),
@@ -56,13 +57,13 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
       rejected_(n_, 0),
       policy_steps_(n_),
       returns_(n_, 0.0) {
-  ros::NodeHandle pnh("~");
   clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", 1);
   result_pub_ = nh_.advertise<fcmnet::EpisodeResult>("episode_result", 100);
-  stats_pub_ = nh_.advertise<fcmnet::WorldStats>("world_stats", 10);
+  stats_pub_ = nh_.advertise<fcmnet::WorldStats>("world_stats", 1000);
   marker_pub_ = nh_.advertise<visualization_msgs::MarkerArray>("markers", 10);
   for (int i = 0; i < n_; ++i) {
     ros::NodeHandle rnh(nh_, robotNs(i));
+    if (opt_.team_queue) rnh.setCallbackQueue(teamCallbackQueue());
     obs_pub_.push_back(rnh.advertise<fcmnet::Observation>("observation", 10));
     state_pub_.push_back(rnh.advertise<fcmnet::CriticState>("critic_state", 10));
     // One handler for every robot, bound to its index (no copy-pasted callbacks).
@@ -147,7 +148,7 @@ void WorldNode::waitForRobots() {
   // on its observation / critic state topics is connected (controllers subscribe before they
   // advertise their action, so the first observation is not lost to connection set-up).
   const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(opt_.wait_for_robots_s);
-  while (ros::ok() && ros::WallTime::now() < until) {
+  while (running() && ros::WallTime::now() < until) {
     const auto registered = registeredSubscribers();
     auto connected = [&](const ros::Publisher& p) {
       auto it = registered.find(p.getTopic());
@@ -158,6 +159,9 @@ void WorldNode::waitForRobots() {
       all = all && action_sub_[i].getNumPublishers() > 0 &&
             (obs_pub_[i].getNumSubscribers() > 0 || state_pub_[i].getNumSubscribers() > 0) &&
             connected(obs_pub_[i]) && connected(state_pub_[i]);
+    // A recorder of world_stats that registered before us gets every step, too (lockstep runs
+    // thousands of steps a second: it would miss the first ones while its link comes up).
+    all = all && connected(stats_pub_);
     if (all) {
       ROS_INFO("world: all %d robots connected", n_);
       return;
@@ -172,19 +176,32 @@ void WorldNode::waitForRobots() {
 
 void WorldNode::publishStep() {
   const ros::Time stamp(static_cast<double>(total_steps_) * opt_.arena.dt_s);
+  // In team_node the robots stamp their messages in this process: give them this step's time now,
+  // not when roscpp's own /clock subscription gets round to it.
+  if (opt_.team_queue && ros::Time::isSimTime()) ros::Time::setNow(stamp);
+  // Observations and critic states start the step (the policies act on the former, the oracle
+  // robots on the latter); what only observers read (clock, tf, markers) follows in
+  // publishForObservers(), once the actions are in: it is off the step's critical path.
+  for (int i = 0; i < n_; ++i) {
+    auto obs = boost::make_shared<fcmnet::Observation>();
+    fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
+    obs_pub_[i].publish(obs);
+  }
+  for (int i = 0; i < n_; ++i) {
+    auto st = boost::make_shared<fcmnet::CriticState>();
+    fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
+    state_pub_[i].publish(st);
+  }
+}
+
+void WorldNode::publishForObservers() {
+  const ros::Time stamp(static_cast<double>(total_steps_) * opt_.arena.dt_s);
   rosgraph_msgs::Clock clock;
   clock.clock = stamp;
   clock_pub_.publish(clock);
-
   std::vector<geometry_msgs::TransformStamped> tfs;
   tfs.reserve(2 * n_);
   for (int i = 0; i < n_; ++i) {
-    auto obs = boost::make_shared<fcmnet::Observation>();
-    auto st = boost::make_shared<fcmnet::CriticState>();
-    fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
-    fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
-    obs_pub_[i].publish(obs);
-    state_pub_[i].publish(st);
     tfs.push_back(
         makeTransform(opt_.world_frame, robotNs(i) + "/base_link", arena_.position(i), stamp));
     tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/goal", arena_.goal(i), stamp));
@@ -340,10 +357,12 @@ void WorldNode::run() {
   ros::WallTime next_tick = ros::WallTime::now();
   const double period = opt_.rate_hz > 0 ? 1.0 / opt_.rate_hz : 0.0;
   const double deadline = period > 0 ? std::min(opt_.deadline_s, period) : opt_.deadline_s;
-  while (ros::ok()) {
+  std::unique_ptr<TeamQueueDriver> driver;
+  if (opt_.team_queue) driver = std::make_unique<TeamQueueDriver>();
+  while (running()) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return !paused_ || !ros::ok(); });
+      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return !paused_ || !running(); });
       if (paused_) continue;
       if (reset_requested_) {
         reset_requested_ = false;
@@ -360,10 +379,19 @@ void WorldNode::run() {
     const ros::WallTime t0 = ros::WallTime::now();
     publishStep();
     std::vector<int> acts(n_, 0);
+    if (driver) {
+      // team_node: this thread runs the robots' callbacks itself until the actions are in.
+      driver->run(
+          [&] {
+            std::lock_guard<std::mutex> lock(mutex_);
+            return received_ == n_ || !running();
+          },
+          ros::WallDuration(deadline));
+    }
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait_for(lock, std::chrono::duration<double>(deadline),
-                   [&] { return received_ == n_ || !ros::ok(); });
+      cv_.wait_for(lock, std::chrono::duration<double>(driver ? 0.0 : deadline),
+                   [&] { return received_ == n_ || !running(); });
       for (int i = 0; i < n_; ++i) {
         if (actions_[i] < 0) {
           ++missed_[i];
@@ -376,7 +404,8 @@ void WorldNode::run() {
       wait_step_ = UINT32_MAX;
     }
     last_wait_s_ = (ros::WallTime::now() - t0).toSec();
-    if (!ros::ok()) break;
+    if (!running()) break;
+    publishForObservers();  // this step's state, before the arena moves on
 
     const sim::StepResult res = arena_.step(acts.data());
     ++total_steps_;
@@ -411,6 +440,12 @@ void WorldNode::run() {
         next_tick = now;
     }
   }
+}
+
+void WorldNode::stop() {
+  stop_ = true;
+  std::lock_guard<std::mutex> lock(mutex_);
+  cv_.notify_all();
 }
 
 std::string WorldNode::summaryJson() const {

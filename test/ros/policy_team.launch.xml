@@ -17,6 +17,7 @@
   <arg name="min_steps" default="150"/>
   <arg name="test_name"/>
   <arg name="record_bag" default=""/>
+  <arg name="single_process" default="false" doc="the team in one team_node process"/>
   <include file="$(find fcmnet)/launch/team.launch">
     <arg name="robots" value="$(arg robots)"/>
     <arg name="controller" value="policy"/>
@@ -31,6 +32,7 @@
     <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
     <arg name="max_steps" value="120"/>
     <arg name="required" value="false"/>
+    <arg name="single_process" value="$(arg single_process)"/>
   </include>
   <test test-name="$(arg test_name)" pkg="fcmnet" type="test_policy_team" time-limit="150">
     <param name="robots" value="$(arg robots)"/>

@@ -61,8 +61,14 @@ struct PolicyNodeOptions {
   double message_deadline_s = 0.02;  ///< per chain position [s]
   double wait_for_peers_s = 10.0;    ///< at start, wait for the peers' inboxes to connect [s]
   bool greedy = true;                ///< argmax (true) or sample from the policy
-  bool inline_callbacks = true;      ///< handle observations and messages in roscpp's poll thread
+  /// Where observations and channel messages are handled: inline (roscpp's poll thread, as they
+  /// are read: no thread hand-off), spinner (the node's own callback queue), team (the process's
+  /// team queue: team_queue.h; the default in team_node).
+  std::string callbacks = "inline";
   std::string peer_node_name = "policy";  ///< peers are /robot_<j>/<this name> (spoof check)
+  /// The peers are node objects in this node's process (team_node): their messages come from
+  /// this process's caller id, which the spoof check then expects.
+  bool peers_in_process = false;
   /// fcmnet/Weights topic to follow ("" = off); relative names resolve in the team's namespace
   /// (the parent of robot_<i>). Without weights / init_seed the node waits for its first message.
   std::string weights_topic;
@@ -131,6 +137,8 @@ class PolicyNode {
   std::condition_variable cv_;
   bool stop_ = false;
   std::thread deadline_thread_;
+  /// When the deadline thread wakes up next (min() while it is awake).
+  Clock::time_point armed_until_ = Clock::time_point::min();
 
   bool active_ = false;
   bool have_episode_ = false;

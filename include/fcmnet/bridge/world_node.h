@@ -10,6 +10,7 @@
 #include <ros/ros.h>
 #include <tf2_ros/transform_broadcaster.h>
 
+#include <atomic>
 #include <condition_variable>
 #include <memory>
 #include <mutex>
@@ -37,6 +38,8 @@ struct WorldNodeOptions {
   std::string world_frame = "world";
   bool publish_markers = true;
   double marker_rate_hz = 30.0;  ///< markers at most this often (wall time) [Hz]; 0 = every step
+  /// Actions and policy steps on the process's team queue (team_queue.h): set by team_node.
+  bool team_queue = false;
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static WorldNodeOptions fromParams(ParamReader& params);
@@ -44,10 +47,14 @@ struct WorldNodeOptions {
 
 class WorldNode {
  public:
-  WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options);
-  /// Runs the simulation loop until ROS shuts down or max_episodes episodes are done.
+  /// `pnh`: where the reset / pause services go.
+  WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options,
+            ros::NodeHandle pnh = ros::NodeHandle("~"));
+  /// Runs the simulation loop until ROS shuts down, stop() or max_episodes episodes are done.
   /// Needs a spinner running (main() starts an AsyncSpinner).
   void run();
+  /// Ends run() (from another thread) after the current step.
+  void stop();
 
   /// Summary of the episodes so far, as one JSON line.
   std::string summaryJson() const;
@@ -58,7 +65,8 @@ class WorldNode {
   bool onReset(std_srvs::Empty::Request&, std_srvs::Empty::Response&);
   bool onPause(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
   void waitForRobots();
-  void publishStep();
+  void publishStep();          ///< observations and critic states: starts a step
+  void publishForObservers();  ///< clock, tf, markers of the current step
   void publishMarkers(const ros::Time& stamp);
   void finishEpisode(bool success);
 
@@ -82,6 +90,8 @@ class WorldNode {
   int received_ = 0;
   bool reset_requested_ = false;
   bool paused_ = false;
+  std::atomic<bool> stop_{false};
+  bool running() const { return ros::ok() && !stop_; }
   std::vector<uint32_t> missed_, rejected_;
   std::vector<fcmnet::PolicyStep::ConstPtr> policy_steps_;  ///< latest report of each robot
 
