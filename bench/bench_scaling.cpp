@@ -73,8 +73,8 @@ int main(int argc, char** argv) {
       "== Scaling: team step (n robots, actor only, one sample; thread CPU) and rollout "
       "inference (%d arenas, actor + critic, %d threads; wall) ==\n",
       arenas, threads);
-  std::printf("%4s %12s %12s %10s %12s %14s %12s\n", "n", "team_us", "team_wall_us", "MFLOP",
-              "GFLOP/s", "rollout_us", "us/robot");
+  std::printf("%4s %12s %12s %10s %12s %14s %16s %12s\n", "n", "team_us", "team_wall_us", "MFLOP",
+              "GFLOP/s", "rollout_us", "rollout_eigen_us", "us/robot");
   for (int n : robots) {
     ModelConfig cfg;
     cfg.num_agents = n;
@@ -109,10 +109,17 @@ int main(int argc, char** argv) {
     fill(o, 4);
     fill(st, 5);
     std::vector<StepKey> keys(arenas);
-    std::vector<double> tr;
+    std::vector<float> pka(pa.size()), pkc(pc.size());
+    ra.network().makePacked(pa.data(), pka.data());
+    rc.network().makePacked(pc.data(), pkc.data());
+    // Two ways, interleaved step by step (the load drifts): as the collector runs it (weights
+    // packed once per rollout for the small-batch kernel, batch-invariant) and with Eigen's GEMM
+    // (which packs every weight matrix on every call; what the collector did before).
+    std::vector<double> tr, tr_eigen;
     const int rsteps = (quick ? 200 : 1000) * 5 / std::max(5, n);
-    for (int i = 0; i < rsteps + 20; ++i) {
-      for (int e = 0; e < arenas; ++e) keys[e] = {1, uint64_t(e), uint64_t(i)};
+    for (int i = 0; i < 2 * (rsteps + 20); ++i) {
+      const bool packed = i % 2 == 0;
+      for (int e = 0; e < arenas; ++e) keys[e] = {1, uint64_t(e), uint64_t(i / 2)};
       const auto t0 = Clock::now();
       ForwardArgs<float> fa;
       fa.batch = arenas;
@@ -124,6 +131,8 @@ int main(int argc, char** argv) {
       fa.head = lg.data();
       fa.new_mem_h = nah.data();
       fa.new_mem_c = nac.data();
+      fa.packed = packed ? pka.data() : nullptr;
+      fa.packed_batch_invariant = true;
       ra.forward(pa.data(), fa);
       ForwardArgs<float> fc = fa;
       fc.input = st.data();
@@ -133,21 +142,24 @@ int main(int argc, char** argv) {
       fc.head = val.data();
       fc.new_mem_h = nch.data();
       fc.new_mem_c = ncc.data();
+      fc.packed = packed ? pkc.data() : nullptr;
       rc.forward(pc.data(), fc);
       const auto t1 = Clock::now();
-      if (i >= 20) tr.push_back(std::chrono::duration<double>(t1 - t0).count());
+      if (i >= 40)
+        (packed ? tr : tr_eigen).push_back(std::chrono::duration<double>(t1 - t0).count());
       std::swap(ah, nah);
       std::swap(ac, nac);
       std::swap(ch, nch);
       std::swap(cc, ncc);
     }
-    const double roll_us = median(tr) * 1e6;
-    std::printf("%4d %12.2f %12.2f %10.2f %12.1f %14.1f %12.2f\n", n, team_us, team_wall, mflop,
-                mflop / team_us * 1e3, roll_us, team_us / n);
+    const double roll_us = median(tr) * 1e6, roll_eigen_us = median(tr_eigen) * 1e6;
+    std::printf("%4d %12.2f %12.2f %10.2f %12.1f %14.1f %16.1f %12.2f\n", n, team_us, team_wall,
+                mflop, mflop / team_us * 1e3, roll_us, roll_eigen_us, team_us / n);
     std::printf("RESULT scaling_%d_team_us %.3f\n", n, team_us);
     std::printf("RESULT scaling_%d_team_wall_us %.3f\n", n, team_wall);
     std::printf("RESULT scaling_%d_mflop %.4f\n", n, mflop);
     std::printf("RESULT scaling_%d_rollout_us %.3f\n", n, roll_us);
+    std::printf("RESULT scaling_%d_rollout_eigen_us %.3f\n", n, roll_eigen_us);
     std::fflush(stdout);
   }
   return 0;

@@ -158,10 +158,14 @@ def main():
         for n in ns:
             o = sc[f"scaling_{n}_team_us"]
             p = ts.get(f"torch_scaling_{n}_team_us")
-            rows.append((f"scaling n={n}: team step (thread CPU), / n=5; rollout 16 arenas",
+            ro = sc.get(f"scaling_{n}_rollout_us", float("nan"))
+            re_ = sc.get(f"scaling_{n}_rollout_eigen_us", float("nan"))
+            rows.append((f"scaling n={n}: team step (thread CPU), / n=5; rollout 16 arenas "
+                         "(packed weights; Eigen GEMM path)",
                          f"{o:.1f} us ({o / n:.2f} us/robot, {o / n / n:.2f} us/cell-row); "
-                         f"rollout {sc.get(f'scaling_{n}_rollout_us', float('nan')):.0f} us",
-                         f"{o / base:.2f}" + (f"; PyTorch/ours {p / o:.1f}x" if p else ""),
+                         f"rollout {ro:.0f} us (Eigen {re_:.0f} us)",
+                         f"{o / base:.2f}" + (f"; PyTorch/ours {p / o:.1f}x" if p else "") +
+                         f"; rollout packed/Eigen {ro / re_:.2f}",
                          "-"))
             fdat.write(f"{n} {o} {p if p else 'NaN'} {sc.get(f'scaling_{n}_rollout_us', 'NaN')}\n")
     if ns:

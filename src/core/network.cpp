@@ -188,9 +188,9 @@ Network<T>::Network(const NetworkSpec& spec) : spec_(spec), layout_(spec.layout(
 
 template <typename T>
 void Network<T>::linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A,
-                        int lda, T* C, int ldc, bool acc, bool reverse) const {
+                        int lda, T* C, int ldc, bool acc, bool reverse, bool invariant) const {
   if (tp)
-    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, acc, reverse);
+    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, acc, reverse, invariant);
   else
     gemmNT<T>(m, n, k, A, lda, params + off, k, C, ldc, acc);
 }
@@ -220,7 +220,8 @@ void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) 
   const int E = spec_.embed, I = spec_.in_dim;
   // bias first, then accumulate: Eigen's `C = A·B` would zero C first (one more pass over C)
   setRows<T>(R, E, ws.x_.data(), E, params + enc_b_);
-  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, true, ws.flip_);
+  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, true, ws.flip_,
+         ws.invariant_);
   tanhRows<T>(R, E, ws.x_.data(), E);
 }
 
@@ -241,6 +242,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
   // small path: alternate the weight traversal order between calls (same results, better L2 reuse
   // when the weights are a little larger than L2, as the actor's 1.2 MB are)
   ws.flip_ = tp ? !ws.flip_ : false;
+  ws.invariant_ = args.packed_batch_invariant;
   ws.has_mem_h_ = args.mem_h != nullptr;
   ws.has_mem_c_ = args.mem_c != nullptr;
 
@@ -292,7 +294,8 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
   }
   setRows<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
-  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, true, ws.flip_);
+  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, true, ws.flip_,
+         ws.invariant_);
 
   // --- self-memory cell (all rows) ---
   {
@@ -301,7 +304,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     if (args.mem_h) {
       std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
       linear(params, tp, whh_ + size_t(spec_.memCell()) * G * H, R, G, H, ws.mem_h0_.data(), H,
-             ws.gates_.data() + mo, ldg, true, ws.flip_);
+             ws.gates_.data() + mo, ldg, true, ws.flip_, ws.invariant_);
     }
     if (args.mem_c) std::memcpy(ws.mem_c0_.data(), args.mem_c, sizeof(T) * size_t(R) * H);
     for (int r = 0; r < R; ++r)
@@ -315,7 +318,7 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
 
   // --- head ---
   linear(params, tp, head_w_, R, spec_.out, F, ws.head_in_.data(), F, args.head, spec_.out, false,
-         ws.flip_);
+         ws.flip_, ws.invariant_);
   addBias<T>(R, spec_.out, args.head, spec_.out, params + head_b_);
   if (args.new_mem_h)
     for (int r = 0; r < R; ++r)
@@ -342,7 +345,7 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
       T* cout = st(ws.cout_, k, p);
       if (p > 0)
         linear(params, tp, whh_ + size_t(k) * G * H, B, G, H, hin, H, ws.hh_.data(), G, false,
-               ws.flip_);
+               ws.flip_, ws.invariant_);
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
         lstmRow<T>(ws.gates_.data() + size_t(row) * ldg + size_t(k) * G,
@@ -382,10 +385,10 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
                     sizeof(T) * H);
         std::memcpy(msg + size_t(b) * 2 * H + H, cout + size_t(b) * H, sizeof(T) * H);
       }
-      linear(params, tp, cd_[0][k], B, H, 2 * H, msg, 2 * H, e1, H, false, ws.flip_);
+      linear(params, tp, cd_[0][k], B, H, 2 * H, msg, 2 * H, e1, H, false, ws.flip_, ws.invariant_);
       addBias<T>(B, H, e1, H, params + cd_[1][k]);
       tanhRows<T>(B, H, e1, H);
-      linear(params, tp, cd_[2][k], B, nb, H, e1, H, e2, nb, false, ws.flip_);
+      linear(params, tp, cd_[2][k], B, nb, H, e1, H, e2, nb, false, ws.flip_, ws.invariant_);
       addBias<T>(B, nb, e2, nb, params + cd_[3][k]);
       tanhRows<T>(B, nb, e2, nb);
       for (int b = 0; b < B; ++b)
@@ -399,10 +402,10 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
             noise[q] = bits[q] - e2[q];
           }
         }
-      linear(params, tp, cd_[4][k], B, H, nb, bits, nb, d1, H, false, ws.flip_);
+      linear(params, tp, cd_[4][k], B, H, nb, bits, nb, d1, H, false, ws.flip_, ws.invariant_);
       addBias<T>(B, H, d1, H, params + cd_[5][k]);
       tanhRows<T>(B, H, d1, H);
-      linear(params, tp, cd_[6][k], B, 2 * H, H, d1, H, d2, 2 * H, false, ws.flip_);
+      linear(params, tp, cd_[6][k], B, 2 * H, H, d1, H, d2, 2 * H, false, ws.flip_, ws.invariant_);
       addBias<T>(B, 2 * H, d2, 2 * H, params + cd_[7][k]);
       for (int b = 0; b < B; ++b) {
         if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
@@ -440,7 +443,7 @@ void Network<T>::commnetForward(const T* params, const T* tp, Workspace<T>& ws, 
       }
     }
     T* out = ws.cout_r_.data() + size_t(r) * R * H;
-    linear(params, tp, cn_w_[r], R, H, Z, z, Z, out, H, false, ws.flip_);
+    linear(params, tp, cn_w_[r], R, H, Z, z, Z, out, H, false, ws.flip_, ws.invariant_);
     addBias<T>(R, H, out, H, params + cn_b_[r]);
     tanhRows<T>(R, H, out, H);
   }

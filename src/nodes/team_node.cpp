@@ -33,8 +33,8 @@ int main(int argc, char** argv) {
       po.back().peers_in_process = true;
       if (po.back().robots != n)
         throw std::invalid_argument("parameter " + rpnh.resolveName("robots") + " = " +
-                                    std::to_string(po.back().robots) + " does not match ~robots = " +
-                                    std::to_string(n));
+                                    std::to_string(po.back().robots) +
+                                    " does not match ~robots = " + std::to_string(n));
     }
     ros::AsyncSpinner spinner(2);  // services, weights and the world's other callbacks
     spinner.start();
@@ -45,15 +45,16 @@ int main(int argc, char** argv) {
     for (int i = 0; i < n; ++i)
       starts.emplace_back([&, i] {
         try {
-          robots[i] = std::make_unique<PolicyNode>(ros::NodeHandle(nh, "robot_" + std::to_string(i)),
-                                                   po[i]);
+          robots[i] = std::make_unique<PolicyNode>(
+              ros::NodeHandle(nh, "robot_" + std::to_string(i)), po[i]);
         } catch (const std::exception& e) {
           errors[i] = e.what();
         }
       });
     for (auto& t : starts) t.join();
     for (int i = 0; i < n; ++i)
-      if (!errors[i].empty()) throw std::runtime_error("robot " + std::to_string(i) + ": " + errors[i]);
+      if (!errors[i].empty())
+        throw std::runtime_error("robot " + std::to_string(i) + ": " + errors[i]);
     WorldNode world(nh, wo, pnh);
     world.run();
     std::cout << "fcmnet world summary: " << world.summaryJson() << std::endl;

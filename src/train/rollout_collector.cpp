@@ -171,6 +171,8 @@ void RolloutCollector::valuesOf(const Parameters<float>& critic, const ValueNorm
   f.mem_c = critic_c_.data();
   f.keys = keys;
   f.head = out;
+  f.packed = critic_packed_.data();
+  f.packed_batch_invariant = true;
   critic_->forward(critic.data(), f);
   if (opts_.ppo.value_normalization) vnorm.denormalize(out, size_t(E_) * n_);
 }
@@ -214,6 +216,10 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
                                 std::to_string(actor_spec_.layout().size()) + "/" +
                                 std::to_string(critic_spec_.layout().size()) + ")");
   RolloutStorage& st = *out;
+  actor_packed_.resize(actor.size());
+  critic_packed_.resize(critic.size());
+  actor_->network().makePacked(actor.data(), actor_packed_.data());
+  critic_->network().makePacked(critic.data(), critic_packed_.data());
   const int T = s.steps;
   const size_t rows = size_t(E_) * n_;
   const size_t mem = rows * H_;
@@ -247,6 +253,8 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     fa.head = logits_.data();
     fa.new_mem_h = actor_h_.data();
     fa.new_mem_c = actor_c_.data();
+    fa.packed = actor_packed_.data();
+    fa.packed_batch_invariant = true;
     actor_->forward(actor.data(), fa);
 
     ForwardArgs<float> fc;
@@ -258,6 +266,8 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     fc.head = values_.data();
     fc.new_mem_h = critic_h_.data();
     fc.new_mem_c = critic_c_.data();
+    fc.packed = critic_packed_.data();
+    fc.packed_batch_invariant = true;
     critic_->forward(critic.data(), fc);
     if (vn) vnorm.denormalize(values_.data(), rows);
     std::memcpy(st.valuesAt(t), values_.data(), sizeof(float) * rows);

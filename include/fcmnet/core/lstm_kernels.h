@@ -81,16 +81,19 @@ inline void gemmSmallPanel(int k, const T* A, int lda, const T* P, T* C, int ldc
 }
 
 #if defined(__AVX512F__)
-/// float, AVX-512: a panel of 32 columns in two registers per row, M rows; for M < 4 the k loop is
-/// split into S interleaved partial sums so that the FMA latency is hidden.
-template <int M>
+/// float, AVX-512: a panel of 32 columns in two registers per row, M rows; for M < 4 (unless
+/// Invariant) the k loop is split into S interleaved partial sums so that the FMA latency is
+/// hidden.
+template <int M, bool Invariant>
 inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int w, float* C,
                             int ldc, bool acc) {
   // w <= 32 columns, panel rows of w floats; masked loads/stores cover a narrow last panel
   const __mmask16 m0 = w >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << w) - 1);
   const __mmask16 m1 =
       w >= 32 ? __mmask16(0xFFFF) : (w <= 16 ? __mmask16(0) : __mmask16((1u << (w - 16)) - 1));
-  constexpr int S = M == 1 ? 4 : (M < 4 ? 2 : 1);
+  // Invariant: one sum per column whatever M is, so a row's result does not depend on how many
+  // rows share the call (as with Eigen's GEMM); else small M trade that for latency hiding.
+  constexpr int S = Invariant ? 1 : (M == 1 ? 4 : (M < 4 ? 2 : 1));
   __m512 s0[S][M], s1[S][M];
   for (int u = 0; u < S; ++u)
     for (int r = 0; r < M; ++r) {
@@ -136,7 +139,7 @@ inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int 
 static_assert(kPanel == 32, "gemmSmallPanelF assumes 32-column panels");
 #endif
 
-template <typename T, int M>
+template <typename T, int M, bool Invariant>
 inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc, bool acc,
                           bool reverse) {
   const int np = n / kPanel, w = n - np * kPanel;
@@ -144,7 +147,7 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
     const int j0 = i * kPanel;
 #if defined(__AVX512F__)
     if constexpr (std::is_same_v<T, float>) {
-      gemmSmallPanelF<M>(k, A, lda, Wp + size_t(j0) * k, kPanel, C + j0, ldc, acc);
+      gemmSmallPanelF<M, Invariant>(k, A, lda, Wp + size_t(j0) * k, kPanel, C + j0, ldc, acc);
       return;
     }
 #endif
@@ -156,7 +159,7 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
     const T* P = Wp + size_t(j0) * k;
 #if defined(__AVX512F__)
     if constexpr (std::is_same_v<T, float>) {
-      gemmSmallPanelF<M>(k, A, lda, P, w, C + j0, ldc, acc);
+      gemmSmallPanelF<M, Invariant>(k, A, lda, P, w, C + j0, ldc, acc);
       return;
     }
 #endif
@@ -183,37 +186,40 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
 /// Small-batch product C[m][n] (+)= A[m][k] · W^T with W packed by packWeights(): streams the
 /// weights once per 8 rows with register-blocked accumulators. For team steps and per-robot
 /// inference, where Eigen's GEMM would spend more time packing the weights than multiplying.
+template <typename T, bool Invariant>
+inline void gemmSmallRowsAny(int mm, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
+                             bool acc, bool reverse) {
+  switch (mm) {
+    case 8:
+      return gemmSmallRows<T, 8, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+    case 7:
+      return gemmSmallRows<T, 7, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+    case 6:
+      return gemmSmallRows<T, 6, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+    case 5:
+      return gemmSmallRows<T, 5, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+    case 4:
+      return gemmSmallRows<T, 4, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+    case 3:
+      return gemmSmallRows<T, 3, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+    case 2:
+      return gemmSmallRows<T, 2, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+    default:
+      return gemmSmallRows<T, 1, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+  }
+}
+
+/// `invariant`: every row's result independent of m (one partial sum per column; slower for m < 4):
+/// then splitting a batch into calls of any sizes gives the same bits.
 template <typename T>
 inline void gemmSmallT(int m, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
-                       bool acc, bool reverse = false) {
+                       bool acc, bool reverse = false, bool invariant = false) {
   while (m > 0) {
     const int mm = m >= 8 ? 8 : m;
-    switch (mm) {
-      case 8:
-        gemmSmallRows<T, 8>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-      case 7:
-        gemmSmallRows<T, 7>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-      case 6:
-        gemmSmallRows<T, 6>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-      case 5:
-        gemmSmallRows<T, 5>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-      case 4:
-        gemmSmallRows<T, 4>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-      case 3:
-        gemmSmallRows<T, 3>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-      case 2:
-        gemmSmallRows<T, 2>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-      default:
-        gemmSmallRows<T, 1>(n, k, A, lda, Wp, C, ldc, acc, reverse);
-        break;
-    }
+    if (invariant)
+      gemmSmallRowsAny<T, true>(mm, n, k, A, lda, Wp, C, ldc, acc, reverse);
+    else
+      gemmSmallRowsAny<T, false>(mm, n, k, A, lda, Wp, C, ldc, acc, reverse);
     m -= mm;
     A += size_t(mm) * lda;
     C += size_t(mm) * ldc;

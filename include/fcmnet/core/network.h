@@ -80,8 +80,13 @@ struct ForwardArgs {
   bool apply_loss = false;        ///< draw message loss with spec.loss_prob from the keys
   bool reuse_noise = false;       ///< testing: b = x + ε with ε of the previous forward
   /// Optional: Network::makePacked() of the same params. Small batches (at most
-  /// kSmallBatchRows rows) then use the weight-streaming small kernel (team steps, inference).
+  /// kSmallBatchRows rows per thread) then use the weight-streaming small kernel (team steps,
+  /// per-robot inference, rollout steps of 16 arenas).
   const T* packed = nullptr;
+  /// With `packed`: the small kernel's result for a sample independent of the batch size (as
+  /// Eigen's GEMM; a little slower for batches of 1-3): results then do not depend on how samples
+  /// are split into calls or threads (rollout collection: embedded == aggregated workers, bitwise).
+  bool packed_batch_invariant = false;
   /// Outputs (required: head; optional: new memory).
   T* head = nullptr;       ///< [B*n][out]
   T* new_mem_h = nullptr;  ///< [B*n][H]
@@ -122,7 +127,8 @@ class Workspace {
   NetworkSpec spec_;
   int max_batch_ = 0;
   int batch_ = 0;
-  bool flip_ = false;  // small path: traverse the weights in reverse on alternate calls
+  bool flip_ = false;       // small path: traverse the weights in reverse on alternate calls
+  bool invariant_ = false;  // small path: ForwardArgs::packed_batch_invariant
   bool has_mem_h_ = false, has_mem_c_ = false;
   std::vector<int> order_, chain_;
   std::vector<uint8_t> lost_;
@@ -160,7 +166,7 @@ class Network {
   const ParameterLayout& layout() const { return layout_; }
 
   /// Largest row count for which a forward uses the small kernel (given transposed weights).
-  static constexpr int kSmallBatchRows = 64;
+  static constexpr int kSmallBatchRows = 128;
   /// A copy of `params` with every weight matrix packed by kernels::packWeights() in place of its
   /// region (the stacked W_ih of all cells as one matrix), for ForwardArgs::packed. `out` has
   /// layout().size() elements.
@@ -175,7 +181,7 @@ class Network {
  private:
   /// C[m][n] (+)= A[m][k] · W^T for the weight [n][k] at flat offset `off`.
   void linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A, int lda,
-              T* C, int ldc, bool acc, bool reverse) const;
+              T* C, int ldc, bool acc, bool reverse, bool invariant) const;
   void encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const;
   /// Column of the memory output in the head input.
   int memOffset() const {

@@ -109,6 +109,10 @@ class RolloutCollector {
   uint64_t key_offset_ = 0;
   double radius_ = 0;
   std::unique_ptr<BatchRunner<float>> actor_, critic_;
+  /// The weights of the current collect() packed for the small-batch kernel (Network::makePacked):
+  /// a rollout step's forward is only E x n rows, where Eigen's GEMM would re-pack every weight
+  /// matrix on every call (~20 % of the rollout inference).
+  std::vector<float> actor_packed_, critic_packed_;
   std::unique_ptr<sim::VecArena> vec_;
   // Acting state [E][n][H] and scratch.
   std::vector<float> actor_h_, actor_c_, critic_h_, critic_c_;
