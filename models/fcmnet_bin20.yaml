@@ -31,8 +31,8 @@ ppo:
   clip_value: 0.2                         # value clip (0 = off)
   max_grad_norm: 15.0                     # global gradient-norm clip per network (0 = off)
   entropy_coef: 0.01                      # entropy bonus coefficient
-  entropy_schedule: constant              # entropy coefficient schedule
-  entropy_coef_final: 0.01                # entropy coefficient at the end (linear schedule)
+  entropy_schedule: linear                # entropy coefficient schedule
+  entropy_coef_final: 0.0001              # entropy coefficient at the end (linear schedule)
   gamma: 0.99                             # discount
   gae_lambda: 0.95                        # GAE lambda
   normalize_advantages: true              # normalise advantages per minibatch
@@ -52,7 +52,7 @@ curriculum:
 run:
   seed: 1                                 # master seed
   threads: 1                              # worker threads
-  total_steps: 3000000                    # arena steps of the run
+  total_steps: 7000000                    # arena steps of the run
   eval_interval_steps: 100000             # evaluate every this many arena steps
   eval_episodes: 16                       # greedy episodes per evaluation (0 = no evaluation)
   checkpoint_every_updates: 10            # checkpoint every this many updates
