@@ -183,9 +183,7 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
   }
 }
 
-/// Small-batch product C[m][n] (+)= A[m][k] · W^T with W packed by packWeights(): streams the
-/// weights once per 8 rows with register-blocked accumulators. For team steps and per-robot
-/// inference, where Eigen's GEMM would spend more time packing the weights than multiplying.
+/// gemmSmallRows for a run-time row count mm in 1..8 (a switch over the template argument).
 template <typename T, bool Invariant>
 inline void gemmSmallRowsAny(int mm, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
                              bool acc, bool reverse) {
@@ -209,8 +207,11 @@ inline void gemmSmallRowsAny(int mm, int n, int k, const T* A, int lda, const T*
   }
 }
 
-/// `invariant`: every row's result independent of m (one partial sum per column; slower for m < 4):
-/// then splitting a batch into calls of any sizes gives the same bits.
+/// Small-batch product C[m][n] (+)= A[m][k] · W^T with W packed by packWeights(): streams the
+/// weights once per 8 rows with register-blocked accumulators. For team steps, per-robot inference
+/// and rollout steps, where Eigen's GEMM would spend more time packing the weights than
+/// multiplying. `invariant`: every row's result independent of m (one partial sum per column;
+/// slower for m < 4): then splitting a batch into calls of any sizes gives the same bits.
 template <typename T>
 inline void gemmSmallT(int m, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
                        bool acc, bool reverse = false, bool invariant = false) {
