@@ -27,6 +27,11 @@ int main(int argc, char** argv) {
     std::vector<PolicyNodeOptions> po;
     for (int i = 0; i < n; ++i) {
       ros::NodeHandle rpnh(nh, "robot_" + std::to_string(i) + "/policy");
+      if (!rpnh.hasParam("index"))
+        throw std::invalid_argument(
+            "no parameters for robot " + std::to_string(i) + " under " + rpnh.getNamespace() +
+            " (team_node runs all ~robots robots: set each one's policy parameters there, as "
+            "robots.launch does; a skipped robot is not supported in one process)");
       if (!rpnh.hasParam("callbacks")) rpnh.setParam("callbacks", "team");
       ParamReader params(rpnh);
       po.push_back(PolicyNodeOptions::fromParams(params));
