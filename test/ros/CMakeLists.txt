@@ -28,3 +28,11 @@ add_rostest_gtest(test_trainer_workers trainer_workers.test test_trainer_workers
 target_compile_options(test_trainer_workers PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_trainer_workers fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(trainer_local_worker.test DEPENDENCIES test_trainer_workers)
+
+# The two aggregate-mode tests each run a trainer flat out and rollout workers at a lower
+# priority: on 2 cores, run side by side, one starved the other's worker past its 60 s bound
+# (seen once in a CI run). ctest runs them one after the other.
+set_tests_properties(
+  _ctest_fcmnet_rostest_test_ros_trainer_workers.test
+  _ctest_fcmnet_rostest_test_ros_trainer_local_worker.test
+  PROPERTIES RESOURCE_LOCK fcmnet_aggregate_trainer)
