@@ -47,7 +47,7 @@ std::string robotNs(int i) {
 }
 }  // namespace
 
-WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options, ros::NodeHandle pnh)
+WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
     : nh_(nh),
       opt_(options),
       n_(options.arena.num_agents),
@@ -57,6 +57,7 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options, ros::N
       rejected_(n_, 0),
       policy_steps_(n_),
       returns_(n_, 0.0) {
+  ros::NodeHandle pnh("~");
   clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", 1);
   result_pub_ = nh_.advertise<fcmnet::EpisodeResult>("episode_result", 100);
   stats_pub_ = nh_.advertise<fcmnet::WorldStats>("world_stats", 1000);
@@ -148,7 +149,7 @@ void WorldNode::waitForRobots() {
   // on its observation / critic state topics is connected (controllers subscribe before they
   // advertise their action, so the first observation is not lost to connection set-up).
   const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(opt_.wait_for_robots_s);
-  while (running() && ros::WallTime::now() < until) {
+  while (ros::ok() && ros::WallTime::now() < until) {
     const auto registered = registeredSubscribers();
     auto connected = [&](const ros::Publisher& p) {
       auto it = registered.find(p.getTopic());
@@ -359,10 +360,10 @@ void WorldNode::run() {
   const double deadline = period > 0 ? std::min(opt_.deadline_s, period) : opt_.deadline_s;
   std::unique_ptr<TeamQueueDriver> driver;
   if (opt_.team_queue) driver = std::make_unique<TeamQueueDriver>();
-  while (running()) {
+  while (ros::ok()) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return !paused_ || !running(); });
+      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return !paused_ || !ros::ok(); });
       if (paused_) continue;
       if (reset_requested_) {
         reset_requested_ = false;
@@ -384,14 +385,15 @@ void WorldNode::run() {
       driver->run(
           [&] {
             std::lock_guard<std::mutex> lock(mutex_);
-            return received_ == n_ || !running();
+            return received_ == n_ || !ros::ok();
           },
           ros::WallDuration(deadline));
     }
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait_for(lock, std::chrono::duration<double>(driver ? 0.0 : deadline),
-                   [&] { return received_ == n_ || !running(); });
+      if (!driver)
+        cv_.wait_for(lock, std::chrono::duration<double>(deadline),
+                     [&] { return received_ == n_ || !ros::ok(); });
       for (int i = 0; i < n_; ++i) {
         if (actions_[i] < 0) {
           ++missed_[i];
@@ -404,7 +406,7 @@ void WorldNode::run() {
       wait_step_ = UINT32_MAX;
     }
     last_wait_s_ = (ros::WallTime::now() - t0).toSec();
-    if (!running()) break;
+    if (!ros::ok()) break;
     publishForObservers();  // this step's state, before the arena moves on
 
     const sim::StepResult res = arena_.step(acts.data());
@@ -440,12 +442,6 @@ void WorldNode::run() {
         next_tick = now;
     }
   }
-}
-
-void WorldNode::stop() {
-  stop_ = true;
-  std::lock_guard<std::mutex> lock(mutex_);
-  cv_.notify_all();
 }
 
 std::string WorldNode::summaryJson() const {

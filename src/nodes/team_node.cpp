@@ -8,7 +8,6 @@
 // see every topic over TCPROS.
 #include <iostream>
 #include <memory>
-#include <mutex>
 #include <thread>
 #include <vector>
 
@@ -60,7 +59,7 @@ int main(int argc, char** argv) {
     for (int i = 0; i < n; ++i)
       if (!errors[i].empty())
         throw std::runtime_error("robot " + std::to_string(i) + ": " + errors[i]);
-    WorldNode world(nh, wo, pnh);
+    WorldNode world(nh, wo);
     world.run();
     std::cout << "fcmnet world summary: " << world.summaryJson() << std::endl;
     ROS_INFO("world: summary %s", world.summaryJson().c_str());

@@ -10,7 +10,6 @@
 #include <ros/ros.h>
 #include <tf2_ros/transform_broadcaster.h>
 
-#include <atomic>
 #include <condition_variable>
 #include <memory>
 #include <mutex>
@@ -47,14 +46,10 @@ struct WorldNodeOptions {
 
 class WorldNode {
  public:
-  /// `pnh`: where the reset / pause services go.
-  WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options,
-            ros::NodeHandle pnh = ros::NodeHandle("~"));
-  /// Runs the simulation loop until ROS shuts down, stop() or max_episodes episodes are done.
+  WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options);
+  /// Runs the simulation loop until ROS shuts down or max_episodes episodes are done.
   /// Needs a spinner running (main() starts an AsyncSpinner).
   void run();
-  /// Ends run() (from another thread) after the current step.
-  void stop();
 
   /// Summary of the episodes so far, as one JSON line.
   std::string summaryJson() const;
@@ -90,8 +85,6 @@ class WorldNode {
   int received_ = 0;
   bool reset_requested_ = false;
   bool paused_ = false;
-  std::atomic<bool> stop_{false};
-  bool running() const { return ros::ok() && !stop_; }
   std::vector<uint32_t> missed_, rejected_;
   std::vector<fcmnet::PolicyStep::ConstPtr> policy_steps_;  ///< latest report of each robot
 
