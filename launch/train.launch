@@ -24,6 +24,7 @@
        doc="embedded | aggregate (aggregate with workers:=0: only workers from elsewhere)"/>
   <arg name="max_policy_lag" default="0" doc="aggregate: oldest usable chunk version = current - this"/>
   <arg name="local_envs" default="0" doc="aggregate: the trainer also collects with this many arenas itself"/>
+  <arg name="local_wait_s" default="1.0" doc="aggregate with local_envs: wait this long for workers before collecting more of an update itself"/>
 
   <node pkg="fcmnet" type="trainer_node" name="trainer" output="screen" required="true">
     <param name="config" value="$(arg config)"/>
@@ -34,6 +35,7 @@
     <param name="mode" value="$(arg mode)"/>
     <param name="max_policy_lag" value="$(arg max_policy_lag)"/>
     <param name="local_envs" value="$(arg local_envs)"/>
+    <param name="local_wait_s" value="$(arg local_wait_s)"/>
   </node>
 
   <include if="$(eval workers > 0)" file="$(find fcmnet)/launch/workers.launch">

@@ -1,5 +1,6 @@
 #include "fcmnet/bridge/trainer_node.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <ostream>
@@ -71,6 +72,7 @@ TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
   o.warn_period_s = p.real("warn_period_s", 10.0, 0.0, 3600.0);
   o.experience_queue_size = static_cast<int>(p.integer("experience_queue_size", 16, 1, 10000));
   o.local_envs = static_cast<int>(p.integer("local_envs", 0, 0, 1024));
+  o.local_wait_s = p.real("local_wait_s", 1.0, 0.0, 3600.0);
   p.finish();
   return o;
 }
@@ -274,6 +276,8 @@ void TrainerNode::aggregateLoop() {
     std::deque<fcmnet::ExperienceChunk::ConstPtr> candidates;
     candidates.swap(carry);
     uint64_t stale = 0;
+    int local_arenas = 0;    // collected here for this update
+    double last_added = t0;  // when this update last got a chunk (or began)
     while (!assembler.full() && !stop_ && ros::ok()) {
       fcmnet::ExperienceChunk::ConstPtr c;
       if (!candidates.empty()) {
@@ -282,15 +286,24 @@ void TrainerNode::aggregateLoop() {
       } else {
         std::unique_lock<std::mutex> lock(mutex_);
         if (pending_.empty()) {
-          if (local_ && assembler.freeArenas() >= opt_.local_envs) {
-            // No worker chunk waiting: collect one here (the workers' chunks go first).
+          const double now = ros::WallTime::now().toSec();
+          // No worker chunk waiting: the trainer collects its own share (one chunk of
+          // ~local_envs arenas) at once, and more only when the workers have sent nothing for
+          // ~local_wait_s (a worker's chunk of this version would otherwise come too late).
+          if (local_ && assembler.freeArenas() >= opt_.local_envs &&
+              (local_arenas < opt_.local_envs || now - last_added >= opt_.local_wait_s)) {
             lock.unlock();
             assembler.add(*collectLocal());
+            local_arenas += opt_.local_envs;
+            last_added = ros::WallTime::now().toSec();
             std::lock_guard<std::mutex> relock(mutex_);
             ++chunks_local_;
             continue;
           }
-          cv_.wait_for(lock, std::chrono::milliseconds(100));
+          double wait_s = 0.1;
+          if (local_ && assembler.freeArenas() >= opt_.local_envs)
+            wait_s = std::clamp(last_added + opt_.local_wait_s - now, 1e-3, 0.1);
+          cv_.wait_for(lock, std::chrono::duration<double>(wait_s));
           continue;
         }
         c = pending_.front();
@@ -305,6 +318,7 @@ void TrainerNode::aggregateLoop() {
         continue;
       }
       assembler.add(*c);
+      last_added = ros::WallTime::now().toSec();
     }
     if (!assembler.full()) break;  // stopping
     train::CollectInfo info = assembler.info();

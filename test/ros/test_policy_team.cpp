@@ -114,13 +114,12 @@ class Replayer {
                 bag_.write(ns + "/fcmnet/inbox", bagTime(), ev.getConstMessage(),
                            ev.getConnectionHeaderPtr());
             };
-        subs_.push_back(nh_.subscribe<fcmnet::ChannelMessage>(ns + "/fcmnet/inbox", 2000, icb));
+        inbox_subs_.push_back(
+            nh_.subscribe<fcmnet::ChannelMessage>(ns + "/fcmnet/inbox", 2000, icb));
       }
     }
-    if (!p.record_bag.empty()) {
-      bag_.open(p.record_bag, rosbag::bagmode::Write);
-      recording_ = true;
-    }
+    // Recording starts in RecordedBagReplaysOffline, once every link of the recorder is up.
+    if (!p.record_bag.empty()) bag_.open(p.record_bag, rosbag::bagmode::Write);
     subs_.push_back(nh_.subscribe("world_stats", 100, &Replayer::onStats, this));
   }
 
@@ -258,6 +257,7 @@ class Replayer {
   int H_, A_;
   ros::NodeHandle nh_;
   std::vector<ros::Subscriber> subs_;
+  std::vector<ros::Subscriber> inbox_subs_;  // with ~record_bag: robot i's, from every peer
   std::mutex mutex_;
   std::map<StepId, std::map<int, fcmnet::Observation::ConstPtr>> obs_;
   std::map<StepId, std::map<int, fcmnet::PolicyStep::ConstPtr>> steps_;
@@ -393,18 +393,35 @@ TEST(PolicyTeam, DropsMalformedAndSpoofedMessages) {
 TEST(PolicyTeam, RecordedBagReplaysOffline) {
   Replayer& r = *g_replayer;
   if (r.p_.record_bag.empty()) GTEST_SKIP() << "~record_bag is off in this launch";
+  // The team is stepping (the centralized replay compares steps, so observations and reports
+  // arrive) and every robot's inbox is linked to all its peers: only then does the recording
+  // start. A link that came up late (a loaded machine, a world stepping within milliseconds)
+  // would leave steps without their messages beyond the first episode.
+  ASSERT_TRUE(waitFor(
+      [&] {
+        for (const auto& sub : r.inbox_subs_)
+          if (int(sub.getNumPublishers()) < r.n_ - 1) return false;
+        std::lock_guard<std::mutex> lock(r.mutex_);
+        return r.compared_ >= r.p_.min_steps;
+      },
+      r.p_.timeout_s));
   int compared = 0;
+  {
+    std::lock_guard<std::mutex> lock(r.mutex_);
+    r.recording_ = true;
+    compared = -r.compared_;
+  }
   ASSERT_TRUE(waitFor(
       [&] {
         std::lock_guard<std::mutex> lock(r.mutex_);
-        return r.compared_ >= r.p_.min_steps;
+        return r.compared_ + compared >= r.p_.min_steps;
       },
       r.p_.timeout_s));
   {
     std::lock_guard<std::mutex> lock(r.mutex_);
     r.recording_ = false;
-    r.bag_.close();  // writes the index
-    compared = r.compared_;
+    r.bag_.close();           // writes the index
+    compared += r.compared_;  // steps compared centrally while recording
   }
   for (int i = 0; i < r.n_; ++i) {
     const auto rep = fcmnet::bridge::replayBag(r.p_.record_bag, r.p_.model, i);

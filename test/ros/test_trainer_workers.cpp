@@ -317,6 +317,15 @@ TEST(TrainerWorkers, TrainerArenasAndAWorkerTogether) {
   EXPECT_EQ(last->chunks_malformed + last->chunks_duplicate + last->chunks_out_of_order, 0u);
   for (size_t k = 1; k < r.versions.size(); ++k)
     EXPECT_GT(r.versions[k], r.versions[k - 1]) << "weights versions out of order at " << k;
+  // The trainer puts one chunk of its own into each update and waits (~local_wait_s) for the
+  // worker's: most updates mix both (the first may come before the worker is connected).
+  int reports = 0, mixed_updates = 0;
+  for (const auto& st : r.statuses) {
+    if (st->updates < 2 || st->learning_version != 0) continue;
+    ++reports;
+    mixed_updates += std::count(st->update_workers.begin(), st->update_workers.end(), "/worker_a");
+  }
+  EXPECT_GE(2 * mixed_updates, reports) << mixed_updates << " of " << reports << " updates mixed";
   for (const auto& st : r.statuses) {
     if (st->updates == 0 || st->learning_version != 0) continue;
     EXPECT_EQ(st->update_min_version, st->weights_version - 1) << "update " << st->updates;

@@ -57,8 +57,11 @@ struct TrainerNodeOptions {
   double warn_period_s = 10.0;     ///< aggregate: at most one rejected-chunk warning per period
   int experience_queue_size = 16;  ///< aggregate: subscriber queue of fcmnet/experience [chunks]
   /// aggregate: the trainer also collects chunks of this many arenas itself, in its training
-  /// thread, whenever no worker chunk is waiting (0: workers only). Must divide ppo.num_arenas.
+  /// thread (0: workers only). Must divide ppo.num_arenas. One such chunk goes into every update
+  /// (when no worker chunk is waiting); more only after the workers sent nothing usable for
+  /// local_wait_s.
   int local_envs = 0;
+  double local_wait_s = 1.0;  ///< aggregate with local_envs: see local_envs [s]
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static TrainerNodeOptions fromParams(ParamReader& params);
