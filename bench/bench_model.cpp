@@ -28,6 +28,7 @@ using namespace fcmnet;
 using bench::Clock;
 using bench::fill;
 using bench::median;
+using bench::quantile;
 using bench::threadCpu;
 
 namespace {
@@ -142,6 +143,18 @@ int main(int argc, char** argv) {
     std::printf("RESULT team_cpu_us %.3f\nRESULT team_wall_us %.3f\nRESULT team_mflop %.4f\n",
                 median(tc) * 1e6, s[s.size() / 2] * 1e6, fwd / 1e6);
     std::printf("RESULT small_roofline_gflops %.2f\n", small);
+
+    // The same steps with the cells split over two threads (TeamForward threads = 2): wall time
+    // (the calling thread spins while the helper finishes, so its CPU time is about its wall).
+    TeamForward team2(model, 2);
+    const bench::StepTimes t2 =
+        bench::timeTeamSteps(team2, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 2);
+    std::printf(
+        "2 threads (cells split): wall median %.2f us  p90 %.2f us;  calling thread CPU median "
+        "%.2f us (target <= 30 us)\n",
+        median(t2.wall) * 1e6, quantile(t2.wall, 0.9) * 1e6, median(t2.cpu) * 1e6);
+    std::printf("RESULT team2_wall_us %.3f\nRESULT team2_cpu_us %.3f\n", median(t2.wall) * 1e6,
+                median(t2.cpu) * 1e6);
   }
 
   std::printf("\n== Per-robot step (RobotStep: begin, 5 channels, finish), one robot ==\n");

@@ -29,6 +29,12 @@ inline double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+/// The q-quantile (0..1) of v, nearest rank.
+inline double quantile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
+}
+
 inline void fill(std::vector<float>& v, uint64_t seed) {
   Rng r(seed);
   for (float& x : v) x = static_cast<float>(r.uniform(-1, 1));

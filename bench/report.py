@@ -109,6 +109,13 @@ def main():
                  med([ratio(p, o) for p, o in zip(tteam, team)], "{:.1f}") + "x (" +
                  med([ratio(p, o) for p, o in zip(tteamw, teamw)], "{:.1f}") + "x wall)",
                  ">= 8x"))
+    team2 = col(lambda m, x, y: get(m, "team2_wall_us"))
+    tteam2w = [get(d, "torch_team_wall_us") for d in t2]
+    rows.append(("team step n=5, 2 threads (cells split over two cores): ours wall / 30 us target",
+                 f"{med(team2)} us wall", med([ratio(v, 30.0) for v in team2]), "<= 1"))
+    rows.append(("team step, 2 threads: PyTorch (2 threads) / ours, wall",
+                 f"PyTorch {med(tteam2w, '{:.0f}')} us wall",
+                 med([ratio(p, o) for p, o in zip(tteam2w, team2)], "{:.1f}") + "x", ">= 8x"))
     floor = col(lambda m, x, y: ratio(get(m, "team_mflop"), get(m, "small_roofline_gflops")))
     floor = [f * 1e3 if f is not None else None for f in floor]
     rows.append(("team step: FLOPs at the single-sample roofline (5x128->1536 GEMM) / ours",

@@ -227,6 +227,18 @@ void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) 
 
 template <typename T>
 void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const {
+  forwardImpl(params, args, ws, nullptr);
+}
+
+template <typename T>
+void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws,
+                         const PairRunner& pair) const {
+  forwardImpl(params, args, ws, &pair);
+}
+
+template <typename T>
+void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws,
+                             const PairRunner* pair) const {
   const int B = args.batch, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
   const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
   if (B < 1 || B > ws.max_batch_)
@@ -294,26 +306,20 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
     for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
   }
   setRows<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
-  linear(params, tp, wih_, R, ldg, E, ws.x_.data(), E, ws.gates_.data(), ldg, true, ws.flip_,
-         ws.invariant_);
-
-  // --- self-memory cell (all rows) ---
-  {
-    const int mo = spec_.memCell() * G;
-    const int hoff = memOffset();
-    if (args.mem_h) {
-      std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
-      linear(params, tp, whh_ + size_t(spec_.memCell()) * G * H, R, G, H, ws.mem_h0_.data(), H,
-             ws.gates_.data() + mo, ldg, true, ws.flip_, ws.invariant_);
-    }
-    if (args.mem_c) std::memcpy(ws.mem_c0_.data(), args.mem_c, sizeof(T) * size_t(R) * H);
-    for (int r = 0; r < R; ++r)
-      lstmRow<T>(ws.gates_.data() + size_t(r) * ldg + mo, nullptr,
-                 args.mem_c ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
-                 ws.mem_c1_.data() + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + hoff, H);
+  if (pair && tp && spec_.variant == Variant::kFcmnet) {
+    const size_t scratch = size_t(B) * G;
+    if (ws.hh2_.size() < scratch) ws.hh2_.resize(scratch);
+    if (ws.cs_a2_.size() < scratch / 2) ws.cs_a2_.resize(scratch / 2);
+    const int mid = (cells + 1) / 2;
+    (*pair)([&](int part) {
+      if (part == 0)
+        cellsForward(params, tp, args, ws, 0, mid, ws.hh_.data(), ws.cs_a_.data());
+      else
+        cellsForward(params, tp, args, ws, mid, cells, ws.hh2_.data(), ws.cs_a2_.data());
+    });
+  } else {
+    cellsForward(params, tp, args, ws, 0, cells, ws.hh_.data(), ws.cs_a_.data());
   }
-
-  if (spec_.variant == Variant::kFcmnet) channelsForward(params, tp, args, ws);
   if (spec_.variant == Variant::kCommnet) commnetForward(params, tp, ws, R);
 
   // --- head ---
@@ -328,30 +334,59 @@ void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<
 }
 
 template <typename T>
+void Network<T>::cellsForward(const T* params, const T* tp, const ForwardArgs<T>& args,
+                              Workspace<T>& ws, int c0, int c1, T* hh, T* d2) const {
+  const int B = ws.batch_, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
+  const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
+  // W_ih·x of these cells: their rows of the stacked W_ih (whole 32-column panels when packed:
+  // G is a multiple of 32)
+  linear(params, tp, wih_ + size_t(c0) * G * E, R, (c1 - c0) * G, E, ws.x_.data(), E,
+         ws.gates_.data() + size_t(c0) * G, ldg, true, ws.flip_, ws.invariant_);
+
+  // --- self-memory cell (all rows) ---
+  if (c1 == cells) {
+    const int mo = spec_.memCell() * G;
+    const int hoff = memOffset();
+    if (args.mem_h) {
+      std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
+      linear(params, tp, whh_ + size_t(spec_.memCell()) * G * H, R, G, H, ws.mem_h0_.data(), H,
+             ws.gates_.data() + mo, ldg, true, ws.flip_, ws.invariant_);
+    }
+    if (args.mem_c) std::memcpy(ws.mem_c0_.data(), args.mem_c, sizeof(T) * size_t(R) * H);
+    for (int r = 0; r < R; ++r)
+      lstmRow<T>(ws.gates_.data() + size_t(r) * ldg + mo, nullptr,
+                 args.mem_c ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
+                 ws.mem_c1_.data() + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + hoff, H);
+  }
+
+  if (spec_.variant == Variant::kFcmnet)
+    channelsForward(params, tp, args, ws, c0, std::min(c1, n), hh, d2);
+}
+
+template <typename T>
 void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs<T>& args,
-                                 Workspace<T>& ws) const {
+                                 Workspace<T>& ws, int k0, int k1, T* hh, T* d2) const {
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
   const size_t BH = size_t(B) * H;
-  auto st = [&](std::vector<T>& v, int k, int p) {  // per (k, p) compact [B][H] block
+  auto st = [&](auto& v, int k, int p) {  // per (k, p) compact [B][H] block
     return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
   };
   (void)BH;
-  for (int kk = 0; kk < n; ++kk) {
-    const int k = ws.flip_ ? n - 1 - kk : kk;
+  for (int kk = k0; kk < k1; ++kk) {
+    const int k = ws.flip_ ? k1 - 1 - (kk - k0) : kk;
     for (int p = 0; p < n; ++p) {
       T* hin = st(ws.hin_, k, p);
       T* cin = st(ws.cin_, k, p);
       T* cout = st(ws.cout_, k, p);
       if (p > 0)
-        linear(params, tp, whh_ + size_t(k) * G * H, B, G, H, hin, H, ws.hh_.data(), G, false,
-               ws.flip_, ws.invariant_);
+        linear(params, tp, whh_ + size_t(k) * G * H, B, G, H, hin, H, hh, G, false, ws.flip_,
+               ws.invariant_);
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
         lstmRow<T>(ws.gates_.data() + size_t(row) * ldg + size_t(k) * G,
-                   p > 0 ? ws.hh_.data() + size_t(b) * G : nullptr,
-                   p > 0 ? cin + size_t(b) * H : nullptr, cout + size_t(b) * H,
-                   ws.head_in_.data() + size_t(row) * F + size_t(k) * H, H);
+                   p > 0 ? hh + size_t(b) * G : nullptr, p > 0 ? cin + size_t(b) * H : nullptr,
+                   cout + size_t(b) * H, ws.head_in_.data() + size_t(row) * F + size_t(k) * H, H);
       }
       if (p == n - 1) break;
       T* hnext = st(ws.hin_, k, p + 1);
@@ -378,7 +413,6 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
       T* bits = ws.bits_.data() + blk * nb;
       T* noise = ws.noise_.data() + blk * nb;
       T* d1 = ws.d1_.data() + blk * H;
-      T* d2 = ws.cs_a_.data();
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
         std::memcpy(msg + size_t(b) * 2 * H, ws.head_in_.data() + size_t(row) * F + size_t(k) * H,
@@ -519,7 +553,7 @@ template <typename T>
 void Network<T>::channelsBackward(const T* params, Workspace<T>& ws, T* grad) const {
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
-  auto st = [&](std::vector<T>& v, int k, int p) {
+  auto st = [&](auto& v, int k, int p) {
     return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
   };
   T* scratch = ws.row_scratch_.data();

@@ -181,6 +181,53 @@ TEST(NnRobotStep, Nocomm) {
   compareRobotStep({test::smallConfig("nocomm", 4)});
 }
 
+/// TeamForward with the cells split over two threads against one thread: bitwise the same.
+void compareTwoThreads(const StepCase& sc, double spin_us) {
+  const ActorModel model = makeActor(sc.config, 9);
+  const int n = sc.config.num_agents, H = sc.config.hidden, A = sc.config.num_actions;
+  TeamForward one(model), two(model, 2, spin_us);
+  EXPECT_EQ(two.threads(), 2);
+  std::vector<float> mh(n * H, 0.f), mc(n * H, 0.f);
+  for (uint64_t step = 0; step < 8; ++step) {
+    const StepKey key{3, 1, step};
+    std::vector<float> obs(n * sc.config.obsDim());
+    fillUniform(obs.data(), obs.size(), 200 + step);
+    std::vector<float> l1(n * A), h1(n * H), c1(n * H), l2(n * A, NAN), h2(n * H), c2(n * H);
+    one.run(obs.data(), mh.data(), mc.data(), key, sc.stochastic, sc.loss, l1.data(), h1.data(),
+            c1.data());
+    two.run(obs.data(), mh.data(), mc.data(), key, sc.stochastic, sc.loss, l2.data(), h2.data(),
+            c2.data());
+    ASSERT_EQ(l1, l2) << "logits, step " << step;
+    ASSERT_EQ(h1, h2) << "memory h, step " << step;
+    ASSERT_EQ(c1, c2) << "memory c, step " << step;
+    mh = h1;
+    mc = c1;
+  }
+}
+
+TEST(NnTeamForward, TwoThreadsBitwiseOneThread) {
+  compareTwoThreads({stepConfig()}, 200);
+  StepCase sc{stepConfig()};
+  sc.config.order = "random";
+  sc.config.loss_prob = 0.3;
+  sc.loss = true;
+  compareTwoThreads(sc, 200);
+  sc.config.bits = 20;
+  sc.stochastic = true;
+  compareTwoThreads(sc, 200);
+  for (int n : {2, 3, 8}) {
+    StepCase m{stepConfig()};
+    m.config.num_agents = n;
+    compareTwoThreads(m, 200);
+  }
+  compareTwoThreads({test::smallConfig("nocomm", 4)}, 200);  // not split: runs as one thread
+  compareTwoThreads({stepConfig()}, 0);  // the helper sleeps between steps: woken every step
+  const ActorModel model = makeActor(stepConfig(), 1);
+  EXPECT_THROW(TeamForward(model, 3), std::invalid_argument);
+  EXPECT_THROW(TeamForward(model, 0), std::invalid_argument);
+  EXPECT_THROW(TeamForward(model, 2, -1.0), std::invalid_argument);
+}
+
 TEST(NnRobotStep, RejectsMisuse) {
   const ActorModel model = makeActor(stepConfig(), 1);
   EXPECT_THROW(RobotStep(model, 5), std::invalid_argument);

@@ -24,7 +24,9 @@
 /// buffers aside, which malloc recycles).
 
 #include <cstdint>
+#include <functional>
 #include <memory>
+#include <new>
 #include <string>
 #include <vector>
 
@@ -104,6 +106,28 @@ struct BackwardArgs {
   T* d_mem_c = nullptr;
 };
 
+/// An allocator of cache-line (64-byte) aligned arrays: the workspace's buffers, so that the two
+/// parts of a split forward (Network::forward with a PairRunner), which write disjoint slices at
+/// multiples of 64 bytes, never write the same cache line.
+template <typename T>
+struct CacheAligned {
+  using value_type = T;
+  static constexpr std::align_val_t kAlign{64};
+  CacheAligned() = default;
+  template <typename U>
+  CacheAligned(const CacheAligned<U>&) {}
+  T* allocate(size_t count) { return static_cast<T*>(::operator new(count * sizeof(T), kAlign)); }
+  void deallocate(T* ptr, size_t) { ::operator delete(ptr, kAlign); }
+  template <typename U>
+  bool operator==(const CacheAligned<U>&) const {
+    return true;
+  }
+  template <typename U>
+  bool operator!=(const CacheAligned<U>&) const {
+    return false;
+  }
+};
+
 /// Caches and scratch of one network for up to `max_batch` samples (allocated once).
 template <typename T>
 class Workspace {
@@ -124,6 +148,8 @@ class Workspace {
  private:
   template <typename U>
   friend class Network;
+  template <typename U>
+  using AlignedVector = std::vector<U, CacheAligned<U>>;
   NetworkSpec spec_;
   int max_batch_ = 0;
   int batch_ = 0;
@@ -132,29 +158,30 @@ class Workspace {
   bool has_mem_h_ = false, has_mem_c_ = false;
   std::vector<int> order_, chain_;
   std::vector<uint8_t> lost_;
-  std::vector<T> in_, x_;           // input copy [R][in], encoder output [R][E]
-  std::vector<T> gates_;            // [R][cells*4H] pre-act -> activations -> d(pre-act)
-  std::vector<T> mem_h0_, mem_c0_;  // initial memory [R][H]
-  std::vector<T> mem_c1_;           // new memory c [R][H]
-  std::vector<T> head_in_;          // [R][F]
-  std::vector<T> d_head_in_;        // [R][F]
-  std::vector<T> dx_;               // [R][E]
+  AlignedVector<T> in_, x_;           // input copy [R][in], encoder output [R][E]
+  AlignedVector<T> gates_;            // [R][cells*4H] pre-act -> activations -> d(pre-act)
+  AlignedVector<T> mem_h0_, mem_c0_;  // initial memory [R][H]
+  AlignedVector<T> mem_c1_;           // new memory c [R][H]
+  AlignedVector<T> head_in_;          // [R][F]
+  AlignedVector<T> d_head_in_;        // [R][F]
+  AlignedVector<T> dx_;               // [R][E]
   // channels, per (k, p): compact over the batch
-  std::vector<T> hin_, cin_;  // [k][p][B][H] input state of the cell at p
-  std::vector<T> cout_;       // [k][p][B][H] c' of the cell
-  std::vector<T> hh_;         // [B][4H] scratch: W_hh·h
-  std::vector<T> dgate_;      // [B][4H] scratch: compact d(gates)
-  std::vector<T> dh_, dc_;    // [B][H] message gradients
-  std::vector<T> mem_tmp_;    // [R][H] scratch
+  AlignedVector<T> hin_, cin_;  // [k][p][B][H] input state of the cell at p
+  AlignedVector<T> cout_;       // [k][p][B][H] c' of the cell
+  AlignedVector<T> hh_;         // [B][4H] scratch: W_hh·h
+  AlignedVector<T> dgate_;      // [B][4H] scratch: compact d(gates)
+  AlignedVector<T> dh_, dc_;    // [B][H] message gradients
+  AlignedVector<T> mem_tmp_;    // [R][H] scratch
   // codec, per (k, p) for p = 0..n-2 (message from p to p+1)
-  std::vector<T> msg_, e1_, e2_, bits_, d1_;  // [k][p][B][2H|H|bits|bits|H]
-  std::vector<T> noise_;                      // [k][p][B][bits] ε = b - x
-  std::vector<T> cs_a_, cs_b_, cs_c_;         // codec scratch [B][2H]
+  AlignedVector<T> msg_, e1_, e2_, bits_, d1_;  // [k][p][B][2H|H|bits|bits|H]
+  AlignedVector<T> noise_;                      // [k][p][B][bits] ε = b - x
+  AlignedVector<T> cs_a_, cs_b_, cs_c_;         // codec scratch [B][2H]
+  AlignedVector<T> hh2_, cs_a2_;  // the second part's hh_ and cs_a_ (forward split in two)
   // commnet, per round r: input z [R][E+H], output [R][H]
-  std::vector<T> cz_, cout_r_;
-  std::vector<T> cdz_, cdz2_, cdzin_;  // commnet backward scratch
-  std::vector<T> bias_;                // b_ih + b_hh of every cell [cells*4H]
-  std::vector<T> row_scratch_;         // [6H] per-row kernel scratch
+  AlignedVector<T> cz_, cout_r_;
+  AlignedVector<T> cdz_, cdz2_, cdzin_;  // commnet backward scratch
+  AlignedVector<T> bias_;                // b_ih + b_hh of every cell [cells*4H]
+  AlignedVector<T> row_scratch_;         // [6H] per-row kernel scratch
 };
 
 /// The forward and backward of one network (stateless; parameters passed in as a flat array).
@@ -175,6 +202,18 @@ class Network {
   /// Batched forward; caches what backward needs in `ws`.
   /// @throw std::invalid_argument on a batch larger than the workspace or missing pointers.
   void forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const;
+
+  /// Runs fn(0) and fn(1) concurrently and returns once both have returned.
+  using PairRunner = std::function<void(const std::function<void(int)>&)>;
+  /// forward() with the LSTM cells split over the two parts of `pair`: part 0 runs the first
+  /// ceil((n+1)/2) channels, part 1 the other channels and the self-memory cell, each with its
+  /// own slice of W_ih·x, its own scratch and only its own cells' weights (for one sample, each
+  /// part's weights then fit one core's L2). Only the fcmnet variant on the small-batch path
+  /// (ForwardArgs::packed, at most kSmallBatchRows rows) is split; anything else runs as
+  /// forward(). Every value is computed by the same operations as in forward(): the results are
+  /// bitwise the same.
+  void forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws,
+               const PairRunner& pair) const;
   /// Backward of the last forward on `ws`; accumulates parameter gradients into args.grad.
   void backward(const T* params, const BackwardArgs<T>& args, Workspace<T>& ws) const;
 
@@ -189,8 +228,14 @@ class Network {
                ? spec_.n * spec_.hidden
                : (spec_.variant == Variant::kCommnet ? spec_.hidden : 0);
   }
-  void channelsForward(const T* params, const T* tp, const ForwardArgs<T>& args,
-                       Workspace<T>& ws) const;
+  /// W_ih·x, the self-memory cell and the channels of the cells [c0, c1) (see forward's split).
+  void cellsForward(const T* params, const T* tp, const ForwardArgs<T>& args, Workspace<T>& ws,
+                    int c0, int c1, T* hh, T* d2) const;
+  /// Channels [k0, k1); hh [B][4H] and d2 [B][2H] scratch.
+  void channelsForward(const T* params, const T* tp, const ForwardArgs<T>& args, Workspace<T>& ws,
+                       int k0, int k1, T* hh, T* d2) const;
+  void forwardImpl(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws,
+                   const PairRunner* pair) const;
   void commnetForward(const T* params, const T* tp, Workspace<T>& ws, int R) const;
   void channelsBackward(const T* params, Workspace<T>& ws, T* grad) const;
   void commnetBackward(const T* params, Workspace<T>& ws, T* grad, int R) const;

@@ -103,10 +103,23 @@ class RobotStep {
   std::vector<float> x_, gates_, head_in_, hh_, cout_, hin_, cin_, msg_, e1_, e2_, d1_, d2_;
 };
 
+namespace detail {
+class SpinPair;  // robot_step.cpp
+}
+
 /// The centralized one-sample team forward (all n robots, actor only), reusing one workspace.
 class TeamForward {
  public:
-  explicit TeamForward(const ActorModel& model);
+  /// `threads` 1 or 2. With 2, a helper thread runs half of the LSTM cells of every step
+  /// (Network::forward with a PairRunner: bitwise the same results as 1 thread); between steps
+  /// it spins for `spin_us` [us] waiting for the next one, then sleeps (a step after a sleep
+  /// pays a thread wake-up, tens of microseconds).
+  /// @throw std::invalid_argument for threads outside [1, 2] or spin_us < 0.
+  explicit TeamForward(const ActorModel& model, int threads = 1, double spin_us = 200);
+  ~TeamForward();
+  TeamForward(const TeamForward&) = delete;
+  TeamForward& operator=(const TeamForward&) = delete;
+  int threads() const { return pair_ ? 2 : 1; }
   /// obs [n][obs_dim], mem_h/mem_c [n][H] (null = zero), logits [n][A], new memory [n][H]
   /// (optional). Order and loss come from the key (or the optional overrides order [n], lost
   /// [n][n] as in ForwardArgs).
@@ -118,6 +131,8 @@ class TeamForward {
  private:
   const ActorModel& model_;
   Workspace<float> ws_;
+  std::unique_ptr<detail::SpinPair> pair_;
+  Network<float>::PairRunner runner_;
 };
 
 }  // namespace fcmnet
