@@ -53,6 +53,7 @@ ppo:
   critic_time_input: true
   teacher_coef: 1.0
   teacher_decay_steps: 0
+  codec_recon_coef: 0.0
 curriculum:
   enabled: false
   start_radius_m: 0.5

@@ -45,6 +45,7 @@ ppo:
   critic_time_input: false
   teacher_coef: 0.0
   teacher_decay_steps: 0
+  codec_recon_coef: 0.0
 curriculum:
   enabled: false
   start_radius_m: 0.5

@@ -505,7 +505,7 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
   addColSum<T>(R, O, args.d_head, O, grad + head_b_);
 
   if (spec_.variant == Variant::kCommnet) commnetBackward(params, ws, grad, R);
-  if (spec_.variant == Variant::kFcmnet) channelsBackward(params, ws, grad);
+  if (spec_.variant == Variant::kFcmnet) channelsBackward(params, args, ws, grad);
 
   // --- self-memory cell ---
   {
@@ -550,9 +550,18 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
 }
 
 template <typename T>
-void Network<T>::channelsBackward(const T* params, Workspace<T>& ws, T* grad) const {
+void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args,
+                                  Workspace<T>& ws, T* grad) const {
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
+  // codec reconstruction term: per message mean over 2H values, per sample mean over its n(n-1)
+  // messages, mean over the batch
+  const bool recon = nb > 0 && (args.codec_recon_coef != T(0) || args.codec_recon_sum);
+  const T per_msg = T(1) / (T(2 * H) * T(n) * T(n - 1));
+  const T recon_scale = T(2) * args.codec_recon_coef * per_msg /
+                        T(args.codec_recon_batch > 0 ? args.codec_recon_batch : B);
+  if (recon && ws.recon_.size() < size_t(B) * 2 * H) ws.recon_.resize(size_t(B) * 2 * H);
+  T recon_sum = 0;
   auto st = [&](auto& v, int k, int p) {
     return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
   };
@@ -598,6 +607,16 @@ void Network<T>::channelsBackward(const T* params, Workspace<T>& ws, T* grad) co
         std::memcpy(dd2 + size_t(b) * 2 * H, dh + size_t(b) * H, sizeof(T) * H);
         std::memcpy(dd2 + size_t(b) * 2 * H + H, dc + size_t(b) * H, sizeof(T) * H);
       }
+      T* diff = ws.recon_.data();  // [B][2H] dec(b(enc(m))) - m
+      if (recon) {
+        gemmNT<T>(B, 2 * H, H, d1, H, params + cd_[6][k], H, diff, 2 * H, false);
+        addBias<T>(B, 2 * H, diff, 2 * H, params + cd_[7][k]);
+        for (size_t q = 0; q < size_t(B) * 2 * H; ++q) {
+          diff[q] -= msg[q];
+          recon_sum += diff[q] * diff[q] * per_msg;
+          dd2[q] += recon_scale * diff[q];
+        }
+      }
       gemmTN<T>(2 * H, H, B, dd2, 2 * H, d1, H, grad + cd_[6][k], H);
       addColSum<T>(B, 2 * H, dd2, 2 * H, grad + cd_[7][k]);
       gemmNN<T>(B, H, 2 * H, dd2, 2 * H, params + cd_[6][k], H, dd1, H, false);
@@ -614,12 +633,15 @@ void Network<T>::channelsBackward(const T* params, Workspace<T>& ws, T* grad) co
       gemmTN<T>(H, 2 * H, B, dd1, H, msg, 2 * H, grad + cd_[0][k], 2 * H);
       addColSum<T>(B, H, dd1, H, grad + cd_[1][k]);
       gemmNN<T>(B, 2 * H, H, dd1, H, params + cd_[0][k], 2 * H, dd2, 2 * H, false);
+      if (recon)  // the target m itself: d/dm of (dec - m)²
+        for (size_t q = 0; q < size_t(B) * 2 * H; ++q) dd2[q] -= recon_scale * diff[q];
       for (int b = 0; b < B; ++b) {
         std::memcpy(dh + size_t(b) * H, dd2 + size_t(b) * 2 * H, sizeof(T) * H);
         std::memcpy(dc + size_t(b) * H, dd2 + size_t(b) * 2 * H + H, sizeof(T) * H);
       }
     }
   }
+  if (recon && args.codec_recon_sum) *args.codec_recon_sum += recon_sum;
 }
 
 template <typename T>
@@ -816,17 +838,24 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
     if (args.d_new_mem_c) a.d_new_mem_c = args.d_new_mem_c + r0 * H;
     if (args.d_mem_h) a.d_mem_h = args.d_mem_h + r0 * H;
     if (args.d_mem_c) a.d_mem_c = args.d_mem_c + r0 * H;
+    if (a.codec_recon_batch == 0) a.codec_recon_batch = batch_;
+    recon_sums_[t] = 0;
+    if (args.codec_recon_sum) a.codec_recon_sum = &recon_sums_[t];
     if (T_ > 1) {
       std::fill(grads_[t].begin(), grads_[t].end(), T(0));
       a.grad = grads_[t].data();
     }
     net_.backward(params, a, *ws_[t]);
   };
+  recon_sums_.assign(size_t(T_), T(0));
   if (T_ == 1) {
     chunk(0);
+    if (args.codec_recon_sum) *args.codec_recon_sum += recon_sums_[0];
     return;
   }
   pool_->run(T_, chunk);
+  if (args.codec_recon_sum)
+    for (int t = 0; t < T_; ++t) *args.codec_recon_sum += recon_sums_[t];
   const size_t P = net_.layout().size();
   for (int t = 0; t < T_; ++t) {
     const T* g = grads_[t].data();

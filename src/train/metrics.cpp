@@ -79,11 +79,24 @@ MetricsCsv::MetricsCsv(const std::string& path, std::vector<std::string> columns
   const std::string header = join(columns_);
   bool need_header = true;
   if (resume && std::filesystem::exists(path_)) {
-    const std::vector<std::string> lines = splitLines(readFile(path_));
-    if (!lines.empty()) {
-      if (lines[0] != header)
+    std::vector<std::string> lines = splitLines(readFile(path_));
+    bool extended = false;
+    if (!lines.empty() && lines[0] != header) {
+      // A file of an earlier version whose columns are the first ones of this run's (columns
+      // are only ever appended): its rows get empty cells for the new columns.
+      const auto old_cols = splitCells(lines[0]);
+      const bool prefix = old_cols.size() < columns_.size() &&
+                          std::equal(old_cols.begin(), old_cols.end(), columns_.begin());
+      if (!prefix)
         throw std::runtime_error("metrics file '" + path_ + "' has columns '" + lines[0] +
                                  "', this run writes '" + header + "'");
+      lines[0] = header;
+      for (size_t i = 1; i < lines.size(); ++i)
+        if (splitCells(lines[i]).size() == old_cols.size())
+          lines[i] += std::string(columns_.size() - old_cols.size(), ',');
+      extended = true;
+    }
+    if (!lines.empty()) {
       need_header = false;
       int col = -1;
       for (size_t i = 0; i < columns_.size(); ++i)
@@ -93,7 +106,7 @@ MetricsCsv::MetricsCsv(const std::string& path, std::vector<std::string> columns
                                     "' is not a column");
       // Keep complete rows up to the resumed point; rewrite when anything is dropped.
       std::string kept = lines[0] + "\n";
-      bool dropped = false;
+      bool dropped = extended;
       for (size_t i = 1; i < lines.size(); ++i) {
         const auto cells = splitCells(lines[i]);
         bool keep = cells.size() == columns_.size();

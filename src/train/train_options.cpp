@@ -179,6 +179,9 @@ const std::vector<Field>& fields() {
                          int64_t(1) << 50,
                          "(ours) teacher_coef decays linearly to 0 at this many env steps "
                          "(0 = constant)"));
+    f.push_back(realField("ppo.codec_recon_coef", FCMNET_GET(ppo, codec_recon_coef), 0.0, 1e3,
+                          "(ours) binarized messages: weight of the codec reconstruction loss "
+                          "(0 = off)"));
     // curriculum
     f.push_back(boolField("curriculum.enabled", FCMNET_GET(curriculum, enabled),
                           "(ours) success-radius curriculum"));

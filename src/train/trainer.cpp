@@ -172,7 +172,8 @@ std::vector<std::string> metricsColumns() {
           "arena_seconds",
           "teacher_coef",
           "teacher_loss",
-          "teacher_agreement"};
+          "teacher_agreement",
+          "codec_mse"};
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
@@ -206,7 +207,8 @@ std::vector<double> metricsRow(const UpdateStats& s) {
           s.arena_seconds,
           s.teacher_coef,
           s.teacher_loss,
-          s.teacher_agreement};
+          s.teacher_agreement,
+          s.codec_mse};
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -411,7 +413,7 @@ void Trainer::learn(UpdateStats& st) {
   st.critic_lr = lr_c;
   st.entropy_coef = ent;
   st.teacher_coef = teach;
-  double s_tl = 0, s_tagree = 0;
+  double s_tl = 0, s_tagree = 0, s_codec = 0;
 
   double s_pl = 0, s_vl = 0, s_ent = 0, s_kl = 0, s_cf = 0, s_an = 0, s_cn = 0;
   int count_a = 0, count_c = 0;
@@ -455,6 +457,11 @@ void Trainer::learn(UpdateStats& st) {
       BackwardArgs<float> ba;
       ba.d_head = t_dlogits_.data();
       ba.grad = actor_grad_.data();
+      float codec_sum = 0;
+      if (cfg_.bits > 0) {
+        ba.codec_recon_coef = float(opts_.ppo.codec_recon_coef);
+        ba.codec_recon_sum = &codec_sum;
+      }
       train_actor_->backward(actor_.data(), ba);
       const bool ok_a = std::isfinite(ps.loss) && allFinite(actor_grad_.data(), actor_grad_.size());
       if (ok_a) {
@@ -466,6 +473,7 @@ void Trainer::learn(UpdateStats& st) {
         s_cf += ps.clip_fraction;
         s_tl += is.loss;
         s_tagree += is.agreement;
+        s_codec += double(codec_sum) / B;
         ++count_a;
       } else {
         ++st.skipped_minibatches;
@@ -512,6 +520,7 @@ void Trainer::learn(UpdateStats& st) {
   st.clip_fraction = s_cf * ia;
   st.teacher_loss = s_tl * ia;
   st.teacher_agreement = s_tagree * ia;
+  st.codec_mse = cfg_.bits > 0 ? s_codec * ia : kNaN;
   st.actor_grad_norm = s_an * ia;
   st.value_loss = s_vl * ic;
   st.critic_grad_norm = s_cn * ic;

@@ -35,6 +35,7 @@ struct Case {
   bool apply_loss = false;
   bool stochastic = false;
   bool with_memory = true;
+  double codec_recon = 0;  ///< BackwardArgs::codec_recon_coef: L gains coef · reconstruction loss
 };
 
 /// Checks d L/d params and d L/d (initial memory) for L = <wy, head> + <wh, h'> + <wc, c'>.
@@ -68,11 +69,22 @@ void checkNetwork(const Case& cs, int batch = 2) {
   fa.head = head.data();
   fa.new_mem_h = nh.data();
   fa.new_mem_c = nc.data();
+  std::vector<double> scratch_grad(params.size());
   auto loss = [&]() {
     net.forward(params.data(), fa, ws);
     double l = 0;
     for (size_t i = 0; i < head.size(); ++i) l += wy[i] * head[i];
     for (size_t i = 0; i < nh.size(); ++i) l += wh[i] * nh[i] + wc[i] * nc[i];
+    if (cs.codec_recon != 0) {  // the reconstruction loss's value, as backward reports it
+      double sum = 0;
+      BackwardArgs<double> vb;
+      vb.d_head = wy.data();
+      vb.grad = scratch_grad.data();
+      vb.codec_recon_sum = &sum;
+      net.backward(params.data(), vb, ws);
+      EXPECT_GT(sum, 0.0);
+      l += cs.codec_recon * sum / batch;
+    }
     return l;
   };
   loss();  // the reference forward: records the binarization noise
@@ -90,6 +102,10 @@ void checkNetwork(const Case& cs, int batch = 2) {
   ba.grad = grad.data();
   ba.d_mem_h = dmh.data();
   ba.d_mem_c = dmc.data();
+  ba.codec_recon_coef = cs.codec_recon;
+  // (loss() above ran a backward of its own for the reconstruction value: forward again, with
+  // the same keys and so the same noise, for this backward)
+  if (cs.codec_recon != 0) net.forward(params.data(), fa, ws);
   net.backward(params.data(), ba, ws);
   fa.reuse_noise = true;  // b(x) = x + fixed ε: the straight-through gradient is exact
 
@@ -230,6 +246,16 @@ TEST(NnGradients, FcmnetBinarizedStraightThrough) {
   c.stochastic = true;
   c.config.loss_prob = 0.2;
   c.apply_loss = true;
+  checkNetwork(c, 3);
+}
+
+TEST(NnGradients, FcmnetBinarizedCodecReconstruction) {
+  Case c{test::smallConfig()};
+  c.config.bits = 3;
+  c.stochastic = true;
+  c.config.loss_prob = 0.2;
+  c.apply_loss = true;
+  c.codec_recon = 2.5;
   checkNetwork(c, 3);
 }
 

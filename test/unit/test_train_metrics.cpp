@@ -48,6 +48,14 @@ TEST(MetricsCsv, HeaderOnceRowsFlushedAndResumeAppends) {
   EXPECT_EQ(fcmnet::readFile(path), "update,env_steps,eval_episode_length\n1,32768,\n2,65536,10\n");
   // Other columns: refused rather than mixed.
   EXPECT_THROW(MetricsCsv(path, {"update", "loss"}, true), std::runtime_error);
+  EXPECT_THROW(MetricsCsv(path, {"update", "env_steps"}, true), std::runtime_error);  // fewer
+  {  // a newer version with one more column: the old rows get an empty cell for it
+    MetricsCsv m(path, {"update", "env_steps", "eval_episode_length", "codec_mse"}, true);
+    m.write({3, 300, 8, 0.25});
+  }
+  EXPECT_EQ(fcmnet::readFile(path),
+            "update,env_steps,eval_episode_length,codec_mse\n1,32768,,\n2,65536,10,\n"
+            "3,300,8,0.25\n");
   // Without resume the file starts over.
   { MetricsCsv m(path, {"a"}, false); }
   EXPECT_EQ(fcmnet::readFile(path), "a\n");

@@ -104,6 +104,17 @@ struct BackwardArgs {
   T* grad = nullptr;               ///< flat gradient, ACCUMULATED into (required)
   T* d_mem_h = nullptr;            ///< optional d(initial memory) [B*n][H] (overwritten)
   T* d_mem_c = nullptr;
+  /// *(ours)* Binarized messages: adds the gradient of the codec's reconstruction loss
+  /// `codec_recon_coef · (1/B) Σ_samples mean_messages mean_j (dec(b(enc(m)))_j - m_j)²` (m the
+  /// (h, c) a cell sends, 2H values; every message of the sample, n(n-1), lost ones too), with
+  /// respect to everything it depends on: the codec and, through m, the cells that send. B is
+  /// `codec_recon_batch` (0: this call's batch; a batch split over calls gives its whole size).
+  T codec_recon_coef = 0;
+  int codec_recon_batch = 0;
+  /// Optional, ACCUMULATED into: Σ over this call's samples of the sample's mean squared error
+  /// above (without the coefficient): divide by B for the loss. Computed when not null or when
+  /// codec_recon_coef != 0; only for bits > 0.
+  T* codec_recon_sum = nullptr;
 };
 
 /// An allocator of cache-line (64-byte) aligned arrays: the workspace's buffers, so that the two
@@ -177,6 +188,7 @@ class Workspace {
   AlignedVector<T> noise_;                      // [k][p][B][bits] ε = b - x
   AlignedVector<T> cs_a_, cs_b_, cs_c_;         // codec scratch [B][2H]
   AlignedVector<T> hh2_, cs_a2_;  // the second part's hh_ and cs_a_ (forward split in two)
+  AlignedVector<T> recon_;        // [B][2H] backward scratch: the decoder output, recomputed
   // commnet, per round r: input z [R][E+H], output [R][H]
   AlignedVector<T> cz_, cout_r_;
   AlignedVector<T> cdz_, cdz2_, cdzin_;  // commnet backward scratch
@@ -237,7 +249,8 @@ class Network {
   void forwardImpl(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws,
                    const PairRunner* pair) const;
   void commnetForward(const T* params, const T* tp, Workspace<T>& ws, int R) const;
-  void channelsBackward(const T* params, Workspace<T>& ws, T* grad) const;
+  void channelsBackward(const T* params, const BackwardArgs<T>& args, Workspace<T>& ws,
+                        T* grad) const;
   void commnetBackward(const T* params, Workspace<T>& ws, T* grad, int R) const;
 
   NetworkSpec spec_;
@@ -276,6 +289,7 @@ class BatchRunner {
   std::vector<std::unique_ptr<Workspace<T>>> ws_;
   std::vector<std::vector<T>> grads_;
   std::vector<int> begin_;
+  std::vector<T> recon_sums_;  // per chunk: BackwardArgs::codec_recon_sum
   std::unique_ptr<detail::WorkerPool> pool_;
 };
 

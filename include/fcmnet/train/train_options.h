@@ -93,6 +93,11 @@ struct PpoSection {
   double teacher_coef = 0.0;
   /// The coefficient decays linearly to 0 at this many env steps (0 = it never decays).
   int64_t teacher_decay_steps = 0;
+  /// *(ours)* Binarized messages (model.bits > 0): weight of the codec's reconstruction loss on
+  /// the actor, the mean squared error between each message (h, c) and what the receiver decodes
+  /// from its bits (BackwardArgs::codec_recon_coef); pushes the codec, and the senders, towards
+  /// bits that keep what the message carries. 0 = off.
+  double codec_recon_coef = 0.0;
 };
 
 /// *(ours)* Success-radius curriculum: start wide, shrink towards arena.success_radius_m each time

@@ -99,6 +99,7 @@ struct UpdateStats {
   /// fraction of training samples whose greedy (argmax) action is the oracle's: a diagnostic of
   /// how close the team is to the privileged controller, measured with or without the teacher
   double teacher_agreement = 0;
+  double codec_mse = 0;  ///< binarized: the codec reconstruction loss (without the weight)
 };
 
 /// The metrics.csv columns, in UpdateStats order.
