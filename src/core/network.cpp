@@ -550,8 +550,8 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
 }
 
 template <typename T>
-void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args,
-                                  Workspace<T>& ws, T* grad) const {
+void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, Workspace<T>& ws,
+                                  T* grad) const {
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
   // codec reconstruction term: per message mean over 2H values, per sample mean over its n(n-1)
