@@ -1,6 +1,6 @@
 #pragma once
 /// @file bench_util.h
-/// Timing helpers shared by bench_model and bench_scaling (header-only; the benchmarks are
+/// Timing helpers shared by the benchmarks (header-only; the benchmarks are
 /// single files).
 #include <time.h>
 
@@ -29,10 +29,11 @@ inline double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-/// The q-quantile (0..1) of v, nearest rank.
+/// The q-quantile (0..1) of v, nearest rank (0 for an empty v).
 inline double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
 }
 
 inline void fill(std::vector<float>& v, uint64_t seed) {

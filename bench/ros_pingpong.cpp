@@ -39,12 +39,14 @@
 #include <thread>
 #include <vector>
 
+#include "bench_util.h"
 #include "fcmnet/ChannelMessage.h"
 #include "fcmnet/bridge/team_queue.h"
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
+using fcmnet::bench::quantile;
 
 struct Config {
   std::string name;
@@ -69,13 +71,6 @@ double secondsSinceStamp(const ros::Time& stamp) {
   const auto ns =
       std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
   return (static_cast<double>(ns) - static_cast<double>(stamp.toNSec())) * 1e-9;
-}
-
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
-  return v[i];
 }
 
 /// On-CPU time of every thread of a process [s] (/proc/<pid>/task/*/schedstat).

@@ -14,18 +14,13 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/policy_node.h"
 
 namespace {
 using Clock = std::chrono::steady_clock;
-
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
-  return v[i];
-}
+using fcmnet::bench::quantile;
 }  // namespace
 
 int main(int argc, char** argv) {

@@ -839,7 +839,6 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
     if (args.d_mem_h) a.d_mem_h = args.d_mem_h + r0 * H;
     if (args.d_mem_c) a.d_mem_c = args.d_mem_c + r0 * H;
     if (a.codec_recon_batch == 0) a.codec_recon_batch = batch_;
-    recon_sums_[t] = 0;
     if (args.codec_recon_sum) a.codec_recon_sum = &recon_sums_[t];
     if (T_ > 1) {
       std::fill(grads_[t].begin(), grads_[t].end(), T(0));
@@ -848,14 +847,13 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
     net_.backward(params, a, *ws_[t]);
   };
   recon_sums_.assign(size_t(T_), T(0));
-  if (T_ == 1) {
+  if (T_ == 1)
     chunk(0);
-    if (args.codec_recon_sum) *args.codec_recon_sum += recon_sums_[0];
-    return;
-  }
-  pool_->run(T_, chunk);
+  else
+    pool_->run(T_, chunk);
   if (args.codec_recon_sum)
     for (int t = 0; t < T_; ++t) *args.codec_recon_sum += recon_sums_[t];
+  if (T_ == 1) return;  // chunk 0 accumulated into args.grad itself
   const size_t P = net_.layout().size();
   for (int t = 0; t < T_; ++t) {
     const T* g = grads_[t].data();

@@ -104,9 +104,9 @@ MetricsCsv::MetricsCsv(const std::string& path, std::vector<std::string> columns
       if (!resume_column.empty() && col < 0)
         throw std::invalid_argument("MetricsCsv: resume column '" + resume_column +
                                     "' is not a column");
-      // Keep complete rows up to the resumed point; rewrite when anything is dropped.
+      // Keep complete rows up to the resumed point; rewrite when anything is dropped or extended.
       std::string kept = lines[0] + "\n";
-      bool dropped = extended;
+      bool rewrite = extended;
       for (size_t i = 1; i < lines.size(); ++i) {
         const auto cells = splitCells(lines[i]);
         bool keep = cells.size() == columns_.size();
@@ -117,9 +117,9 @@ MetricsCsv::MetricsCsv(const std::string& path, std::vector<std::string> columns
         if (keep)
           kept += lines[i] + "\n";
         else
-          dropped = true;
+          rewrite = true;
       }
-      if (dropped) writeFileAtomic(path_, kept);
+      if (rewrite) writeFileAtomic(path_, kept);
     }
   }
   f_ = std::fopen(path_.c_str(), need_header ? "w" : "a");

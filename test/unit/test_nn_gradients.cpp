@@ -240,21 +240,22 @@ TEST(NnGradients, FcmnetMessageLoss) {
   checkNetwork(c, 3);
 }
 
-TEST(NnGradients, FcmnetBinarizedStraightThrough) {
+/// Binarized messages (3 bits), sampled, with message loss.
+Case binarizedCase() {
   Case c{test::smallConfig()};
   c.config.bits = 3;
   c.stochastic = true;
   c.config.loss_prob = 0.2;
   c.apply_loss = true;
-  checkNetwork(c, 3);
+  return c;
+}
+
+TEST(NnGradients, FcmnetBinarizedStraightThrough) {
+  checkNetwork(binarizedCase(), 3);
 }
 
 TEST(NnGradients, FcmnetBinarizedCodecReconstruction) {
-  Case c{test::smallConfig()};
-  c.config.bits = 3;
-  c.stochastic = true;
-  c.config.loss_prob = 0.2;
-  c.apply_loss = true;
+  Case c = binarizedCase();
   c.codec_recon = 2.5;
   checkNetwork(c, 3);
 }
