@@ -6,7 +6,8 @@
 //      threads: time, achieved GFLOP/s (FLOPs actually executed) and the ratio to the roofline;
 //      then forward+backward+Adam (both networks' Adam steps, as one minibatch of an update).
 //   4. Small-GEMM roofline: one team step's W_ih product (n rows x embed -> (n+1)·4H), 1 thread.
-// Usage: bench_model [--quick]
+// Usage: bench_model [--quick] [--fwdbwd-only]
+//   --fwdbwd-only: only the roofline and section 3 (for profiling the training kernels).
 // Besides the human-readable lines it prints `RESULT <key> <value>` lines (read by bench/run).
 #include <time.h>
 #include <algorithm>
@@ -98,7 +99,19 @@ void countFlops(const NetworkSpec& s, int B, double& fwd, double& bwd) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const bool quick = argc > 1 && std::string(argv[1]) == "--quick";
+  bool quick = false, fwdbwd_only = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--quick") {
+      quick = true;
+    } else if (a == "--fwdbwd-only") {
+      fwdbwd_only = true;
+    } else {
+      std::fprintf(stderr, "bench_model: unknown argument '%s' (known: --quick, --fwdbwd-only)\n",
+                   a.c_str());
+      return 2;
+    }
+  }
   const int reps = quick ? 2 : 4;
   std::printf("== GEMM roofline (Eigen float, C = A·W^T) ==\n");
   double roof[3] = {0, 0, 0};
@@ -112,80 +125,82 @@ int main(int argc, char** argv) {
   }
 
   ModelConfig cfg;
-  std::printf("\n== Team forward, n=%d, actor only, one sample ==\n", cfg.num_agents);
-  {
-    const NetworkSpec as = actorSpec(cfg);
-    Parameters<float> p(as.layout());
-    initParameters(as, p, 1);
-    ActorModel model(cfg, std::move(p));
-    TeamForward team(model);
-    const int n = cfg.num_agents;
-    std::vector<float> obs(n * cfg.obsDim());
-    fill(obs, 3);
-    const bench::StepTimes times =
-        bench::timeTeamSteps(team, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 0);
-    const std::vector<double>& tc = times.cpu;
-    std::vector<double> s = times.wall;
-    std::sort(s.begin(), s.end());
-    double fwd, bwd;
-    countFlops(as, 1, fwd, bwd);
-    std::printf(
-        "wall: median %.2f us  p10 %.2f us  p90 %.2f us (over blocks of %d steps);  thread CPU: "
-        "median %.2f us  (%.2f MFLOP; target <= 30 us)\n",
-        s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6,
-        bench::kTeamBlock, median(tc) * 1e6, fwd / 1e6);
-    const int cells = as.numCells() * 4 * as.hidden;
-    const double small = smallGemm(n, as.embed, cells, quick ? 2000 : 10000);
-    std::printf(
-        "small-GEMM roofline (%dx%d -> %d, 1 thread): %.1f GFLOP/s; the team step's %.2f MFLOP "
-        "at it: %.2f us\n",
-        n, as.embed, cells, small, fwd / 1e6, fwd / small / 1e3);
-    std::printf("RESULT team_cpu_us %.3f\nRESULT team_wall_us %.3f\nRESULT team_mflop %.4f\n",
-                median(tc) * 1e6, s[s.size() / 2] * 1e6, fwd / 1e6);
-    std::printf("RESULT small_roofline_gflops %.2f\n", small);
+  if (!fwdbwd_only) {
+    std::printf("\n== Team forward, n=%d, actor only, one sample ==\n", cfg.num_agents);
+    {
+      const NetworkSpec as = actorSpec(cfg);
+      Parameters<float> p(as.layout());
+      initParameters(as, p, 1);
+      ActorModel model(cfg, std::move(p));
+      TeamForward team(model);
+      const int n = cfg.num_agents;
+      std::vector<float> obs(n * cfg.obsDim());
+      fill(obs, 3);
+      const bench::StepTimes times =
+          bench::timeTeamSteps(team, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 0);
+      const std::vector<double>& tc = times.cpu;
+      std::vector<double> s = times.wall;
+      std::sort(s.begin(), s.end());
+      double fwd, bwd;
+      countFlops(as, 1, fwd, bwd);
+      std::printf(
+          "wall: median %.2f us  p10 %.2f us  p90 %.2f us (over blocks of %d steps);  thread CPU: "
+          "median %.2f us  (%.2f MFLOP; target <= 30 us)\n",
+          s[s.size() / 2] * 1e6, s[s.size() / 10] * 1e6, s[s.size() * 9 / 10] * 1e6,
+          bench::kTeamBlock, median(tc) * 1e6, fwd / 1e6);
+      const int cells = as.numCells() * 4 * as.hidden;
+      const double small = smallGemm(n, as.embed, cells, quick ? 2000 : 10000);
+      std::printf(
+          "small-GEMM roofline (%dx%d -> %d, 1 thread): %.1f GFLOP/s; the team step's %.2f MFLOP "
+          "at it: %.2f us\n",
+          n, as.embed, cells, small, fwd / 1e6, fwd / small / 1e3);
+      std::printf("RESULT team_cpu_us %.3f\nRESULT team_wall_us %.3f\nRESULT team_mflop %.4f\n",
+                  median(tc) * 1e6, s[s.size() / 2] * 1e6, fwd / 1e6);
+      std::printf("RESULT small_roofline_gflops %.2f\n", small);
 
-    // The same steps with the cells split over two threads (TeamForward threads = 2): wall time
-    // (the calling thread spins while the helper finishes, so its CPU time is about its wall).
-    TeamForward team2(model, 2);
-    const bench::StepTimes t2 =
-        bench::timeTeamSteps(team2, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 2);
-    std::printf(
-        "2 threads (cells split): wall median %.2f us  p90 %.2f us;  calling thread CPU median "
-        "%.2f us (target <= 30 us)\n",
-        median(t2.wall) * 1e6, quantile(t2.wall, 0.9) * 1e6, median(t2.cpu) * 1e6);
-    std::printf("RESULT team2_wall_us %.3f\nRESULT team2_cpu_us %.3f\n", median(t2.wall) * 1e6,
-                median(t2.cpu) * 1e6);
-  }
-
-  std::printf("\n== Per-robot step (RobotStep: begin, 5 channels, finish), one robot ==\n");
-  {
-    const NetworkSpec as = actorSpec(cfg);
-    Parameters<float> p(as.layout());
-    initParameters(as, p, 1);
-    ActorModel model(cfg, std::move(p));
-    RobotStep robot(model, 2);
-    std::vector<float> obs(cfg.obsDim());
-    fill(obs, 3);
-    WireMessage in;
-    in.h.assign(cfg.hidden, 0.1f);
-    in.c.assign(cfg.hidden, -0.1f);
-    constexpr int kBlock = bench::kTeamBlock;  // blocks of steps, as the team step above
-    std::vector<double> tc;
-    for (int blk = 0; blk < (quick ? 2000 : 20000) / kBlock; ++blk) {
-      const double c0 = threadCpu();
-      for (int j = 0; j < kBlock; ++j) {
-        robot.begin(obs.data(), {1, 1, uint64_t(blk * kBlock + j)});
-        for (int k = 0; k < cfg.num_agents; ++k)
-          robot.runChannel(k, robot.position(k) == 0 ? nullptr : &in);
-        robot.finish(true);
-      }
-      tc.push_back((threadCpu() - c0) / kBlock);
+      // The same steps with the cells split over two threads (TeamForward threads = 2): wall time
+      // (the calling thread spins while the helper finishes, so its CPU time is about its wall).
+      TeamForward team2(model, 2);
+      const bench::StepTimes t2 =
+          bench::timeTeamSteps(team2, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 2);
+      std::printf(
+          "2 threads (cells split): wall median %.2f us  p90 %.2f us;  calling thread CPU median "
+          "%.2f us (target <= 30 us)\n",
+          median(t2.wall) * 1e6, quantile(t2.wall, 0.9) * 1e6, median(t2.cpu) * 1e6);
+      std::printf("RESULT team2_wall_us %.3f\nRESULT team2_cpu_us %.3f\n", median(t2.wall) * 1e6,
+                  median(t2.cpu) * 1e6);
     }
-    std::printf("thread CPU: median %.2f us per robot step (compute only, no transport)\n",
-                median(tc) * 1e6);
-    std::printf("RESULT robot_step_us %.3f\n", median(tc) * 1e6);
-  }
 
+    std::printf("\n== Per-robot step (RobotStep: begin, 5 channels, finish), one robot ==\n");
+    {
+      const NetworkSpec as = actorSpec(cfg);
+      Parameters<float> p(as.layout());
+      initParameters(as, p, 1);
+      ActorModel model(cfg, std::move(p));
+      RobotStep robot(model, 2);
+      std::vector<float> obs(cfg.obsDim());
+      fill(obs, 3);
+      WireMessage in;
+      in.h.assign(cfg.hidden, 0.1f);
+      in.c.assign(cfg.hidden, -0.1f);
+      constexpr int kBlock = bench::kTeamBlock;  // blocks of steps, as the team step above
+      std::vector<double> tc;
+      for (int blk = 0; blk < (quick ? 2000 : 20000) / kBlock; ++blk) {
+        const double c0 = threadCpu();
+        for (int j = 0; j < kBlock; ++j) {
+          robot.begin(obs.data(), {1, 1, uint64_t(blk * kBlock + j)});
+          for (int k = 0; k < cfg.num_agents; ++k)
+            robot.runChannel(k, robot.position(k) == 0 ? nullptr : &in);
+          robot.finish(true);
+        }
+        tc.push_back((threadCpu() - c0) / kBlock);
+      }
+      std::printf("thread CPU: median %.2f us per robot step (compute only, no transport)\n",
+                  median(tc) * 1e6);
+      std::printf("RESULT robot_step_us %.3f\n", median(tc) * 1e6);
+    }
+
+  }  // !fwdbwd_only
   std::printf("\n== Batched forward+backward, minibatch 4096 x %d robots, actor + critic ==\n",
               cfg.num_agents);
   const int B = 4096;

@@ -150,6 +150,7 @@ Workspace<T>::Workspace(const NetworkSpec& spec, int max_batch)
     cdzin_.resize(R * (E + H));
   }
   bias_.resize(cells * 4 * H);
+  colsum_.resize(cells * 4 * H);
   row_scratch_.resize(8 * H);
 }
 
@@ -499,6 +500,9 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
     throw std::invalid_argument("Network::backward: d_head and grad must be given");
   T* grad = args.grad;
 
+  // column sums of the gate gradients (the bias gradients), accumulated by the row kernels
+  std::fill(ws.colsum_.begin(), ws.colsum_.end(), T(0));
+
   // --- head ---
   gemmNN<T>(R, F, O, args.d_head, O, params + head_w_, F, ws.d_head_in_.data(), F, false);
   gemmTN<T>(O, F, R, args.d_head, O, ws.head_in_.data(), F, grad + head_w_, F);
@@ -514,12 +518,13 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
     T* dg = scratch + 2 * H;  // [4H]
     for (int r = 0; r < R; ++r) {
       T* a = ws.gates_.data() + size_t(r) * ldg + mo;
-      lstmBackRow<T>(a, ws.has_mem_c_ ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
-                     ws.mem_c1_.data() + size_t(r) * H, ws.d_head_in_.data() + size_t(r) * F + hoff,
-                     args.d_new_mem_h ? args.d_new_mem_h + size_t(r) * H : nullptr,
-                     args.d_new_mem_c ? args.d_new_mem_c + size_t(r) * H : nullptr, dg,
-                     args.d_mem_c ? args.d_mem_c + size_t(r) * H : nullptr, scratch, H);
-      std::memcpy(a, dg, sizeof(T) * G);
+      lstmBackRow2<T>(a, ws.has_mem_c_ ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
+                      ws.mem_c1_.data() + size_t(r) * H,
+                      ws.d_head_in_.data() + size_t(r) * F + hoff,
+                      args.d_new_mem_h ? args.d_new_mem_h + size_t(r) * H : nullptr,
+                      args.d_new_mem_c ? args.d_new_mem_c + size_t(r) * H : nullptr, dg, a,
+                      ws.colsum_.data() + mo, args.d_mem_c ? args.d_mem_c + size_t(r) * H : nullptr,
+                      scratch, H);
     }
     const T* whh = params + whh_ + size_t(spec_.memCell()) * G * H;
     if (ws.has_mem_h_)
@@ -531,10 +536,12 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
 
   // --- W_ih of every cell, biases, encoder ---
   gemmTN<T>(ldg, E, R, ws.gates_.data(), ldg, ws.x_.data(), E, grad + wih_, E);
-  addColSum<T>(R, ldg, ws.gates_.data(), ldg, grad + bih_);
   {
-    // d b_hh == d b_ih: accumulate the same column sums
-    addColSum<T>(R, ldg, ws.gates_.data(), ldg, grad + bhh_);
+    // d b_hh == d b_ih: the row kernels' column sums, added to both
+    for (int j = 0; j < ldg; ++j) {
+      grad[bih_ + j] += ws.colsum_[j];
+      grad[bhh_ + j] += ws.colsum_[j];
+    }
   }
   gemmNN<T>(R, E, ldg, ws.gates_.data(), ldg, params + wih_, E, ws.dx_.data(), E,
             spec_.variant == Variant::kCommnet);
@@ -570,18 +577,18 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
   T* dc = ws.dc_.data();
   for (int k = 0; k < n; ++k) {
     const T* whh = params + whh_ + size_t(k) * G * H;
+    T* colsum = ws.colsum_.data() + size_t(k) * G;
     for (int p = n - 1; p >= 0; --p) {
       const bool last = p == n - 1;
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
         T* a = ws.gates_.data() + size_t(row) * ldg + size_t(k) * G;
         T* dg = ws.dgate_.data() + size_t(b) * G;
-        lstmBackRow<T>(a, p > 0 ? st(ws.cin_, k, p) + size_t(b) * H : nullptr,
-                       st(ws.cout_, k, p) + size_t(b) * H,
-                       ws.d_head_in_.data() + size_t(row) * F + size_t(k) * H,
-                       last ? nullptr : dh + size_t(b) * H, last ? nullptr : dc + size_t(b) * H, dg,
-                       p > 0 ? dc + size_t(b) * H : nullptr, scratch, H);
-        std::memcpy(a, dg, sizeof(T) * G);
+        lstmBackRow2<T>(a, p > 0 ? st(ws.cin_, k, p) + size_t(b) * H : nullptr,
+                        st(ws.cout_, k, p) + size_t(b) * H,
+                        ws.d_head_in_.data() + size_t(row) * F + size_t(k) * H,
+                        last ? nullptr : dh + size_t(b) * H, last ? nullptr : dc + size_t(b) * H,
+                        dg, a, colsum, p > 0 ? dc + size_t(b) * H : nullptr, scratch, H);
       }
       if (p == 0) break;
       gemmTN<T>(G, H, B, ws.dgate_.data(), G, st(ws.hin_, k, p), H, grad + whh_ + size_t(k) * G * H,

@@ -276,6 +276,98 @@ TEST(NnGradients, SingleRobot) {
   checkNetwork({test::smallConfig("fcmnet", 1)});
 }
 
+/// The float training path has kernels of its own (AVX-512 row kernels for H a multiple of 16,
+/// a column-major long-depth weight-gradient product): the float backward must match the
+/// (finite-difference checked) double backward of the same parameters and inputs.
+void checkFloatMatchesDouble(const ModelConfig& config, bool critic) {
+  const NetworkSpec spec = critic ? criticSpec(config) : actorSpec(config);
+  const int batch = 420;  // R = batch·n >= 1024 rows: the long-depth product path
+  Network<double> nd(spec);
+  Network<float> nf(spec);
+  Workspace<double> wd(spec, batch);
+  Workspace<float> wf(spec, batch);
+  Parameters<double> pd(nd.layout());
+  fillUniform(pd.data(), pd.size(), 21, -0.3, 0.3);
+  const int n = spec.n, R = batch * n, H = spec.hidden, O = spec.out;
+  std::vector<double> in(size_t(R) * spec.in_dim), mh(size_t(R) * H), mc(size_t(R) * H),
+      dy(size_t(R) * O), dh(size_t(R) * H), dc(size_t(R) * H);
+  fillUniform(in.data(), in.size(), 22);
+  fillUniform(mh.data(), mh.size(), 23, -0.5, 0.5);
+  fillUniform(mc.data(), mc.size(), 24, -0.5, 0.5);
+  fillUniform(dy.data(), dy.size(), 25);
+  fillUniform(dh.data(), dh.size(), 26);
+  fillUniform(dc.data(), dc.size(), 27);
+  auto toF = [](const std::vector<double>& v) { return std::vector<float>(v.begin(), v.end()); };
+  std::vector<float> pf(pd.data(), pd.data() + pd.size()),
+      inf = toF(in), mhf = toF(mh), mcf = toF(mc), dyf = toF(dy), dhf = toF(dh), dcf = toF(dc);
+  std::vector<StepKey> keys(batch);
+  for (int b = 0; b < batch; ++b) keys[b] = {5, uint64_t(b), uint64_t(2 * b)};
+  std::vector<double> gd(pd.size(), 0.0), dmh(mh.size()), dmc(mc.size()), yd(dy.size());
+  std::vector<float> gf(pd.size(), 0.0f), dmhf(mh.size()), dmcf(mc.size()), yf(dy.size());
+  ForwardArgs<double> fd;
+  fd.batch = batch;
+  fd.input = in.data();
+  fd.mem_h = mh.data();
+  fd.mem_c = mc.data();
+  fd.keys = keys.data();
+  fd.head = yd.data();
+  nd.forward(pd.data(), fd, wd);
+  ForwardArgs<float> ff;
+  ff.batch = batch;
+  ff.input = inf.data();
+  ff.mem_h = mhf.data();
+  ff.mem_c = mcf.data();
+  ff.keys = keys.data();
+  ff.head = yf.data();
+  nf.forward(pf.data(), ff, wf);
+  BackwardArgs<double> bd;
+  bd.d_head = dy.data();
+  bd.d_new_mem_h = dh.data();
+  bd.d_new_mem_c = dc.data();
+  bd.grad = gd.data();
+  bd.d_mem_h = dmh.data();
+  bd.d_mem_c = dmc.data();
+  nd.backward(pd.data(), bd, wd);
+  BackwardArgs<float> bf;
+  bf.d_head = dyf.data();
+  bf.d_new_mem_h = dhf.data();
+  bf.d_new_mem_c = dcf.data();
+  bf.grad = gf.data();
+  bf.d_mem_h = dmhf.data();
+  bf.d_mem_c = dmcf.data();
+  nf.backward(pf.data(), bf, wf);
+  // per tensor: the largest difference relative to the tensor's largest gradient
+  for (const TensorInfo& t : pd.tensors()) {
+    double scale = 0, diff = 0;
+    for (size_t i = 0; i < t.size; ++i) {
+      scale = std::max(scale, std::abs(gd[t.offset + i]));
+      diff = std::max(diff, std::abs(gd[t.offset + i] - double(gf[t.offset + i])));
+    }
+    EXPECT_GT(scale, 0.0) << t.name;
+    EXPECT_LT(diff, 2e-4 * scale) << t.name << ": float and double gradients differ";
+  }
+  double scale = 0, diff = 0;
+  for (size_t i = 0; i < dmh.size(); ++i) {
+    scale = std::max({scale, std::abs(dmh[i]), std::abs(dmc[i])});
+    diff = std::max({diff, std::abs(dmh[i] - dmhf[i]), std::abs(dmc[i] - dmcf[i])});
+  }
+  EXPECT_LT(diff, 2e-4 * scale) << "self-memory input gradient";
+}
+
+TEST(NnGradients, FloatBackwardMatchesDouble) {
+  ModelConfig c = test::smallConfig("fcmnet", 3);
+  c.hidden = 16;  // a multiple of 16: the AVX-512 row kernels
+  c.actor_embed = 24;
+  c.critic_embed = 20;
+  checkFloatMatchesDouble(c, false);
+  checkFloatMatchesDouble(c, true);
+  c.hidden = 12;  // the generic float path
+  checkFloatMatchesDouble(c, false);
+  c.variant = "nocomm";
+  c.hidden = 16;
+  checkFloatMatchesDouble(c, false);
+}
+
 }  // namespace
 }  // namespace fcmnet
 FCMNET_GTEST_MAIN

@@ -252,6 +252,19 @@ inline void gemmTN(int m, int n, int k, const T* D, int ldd, const T* X, int ldx
   MapS<T> g(G, m, n, Eigen::OuterStride<>(ldg));
   CMapS<T> d(D, k, m, Eigen::OuterStride<>(ldd));
   CMapS<T> x(X, k, n, Eigen::OuterStride<>(ldx));
+  // Long depth (weight gradients over a whole minibatch, D the big gate matrix): Eigen would
+  // evaluate G^T = X^T·D, packing D as its right-hand side in 4-column panels (slow, and the
+  // biggest operand); into a column-major temporary it packs D as the left-hand side instead
+  // (contiguous 48-row panels). ~4 % of the batched backward. float only: the double path
+  // (the finite-difference checked one) stays as is, and the test
+  // NnGradients.FloatBackwardMatchesDouble compares the two.
+  if (std::is_same_v<T, float> && m > n && k >= 1024) {
+    thread_local Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic> tmp;
+    tmp.resize(m, n);
+    tmp.noalias() = d.transpose() * x;
+    g += tmp;
+    return;
+  }
   g.noalias() += d.transpose() * x;
 }
 
@@ -349,6 +362,50 @@ inline void lstmRow(T* a, const T* hh, const T* cin, T* cout, T* hout, int H) {
 /// LSTM cell backward for one row. `a`: the activations of lstmRow; `cin` (null = 0), `c`: c'.
 /// dh = dh1 (+ dh2), dc (null = 0) the gradients w.r.t. h', c'. Writes d(pre-activations) to
 /// `dgate` [4H] and, when not null, d(cin) to `dcin` (may alias dc). `scratch` [2H].
+#if defined(__AVX512F__)
+/// lstmBackRow for float, H a multiple of 16, AVX-512: one pass per 16 columns over the four
+/// gates, writing d(pre-activations) to `dgate` and, when not null, to `dgate2` as well (the
+/// batched backward keeps one copy in its compact per-position buffer and one in the gate row),
+/// and adding them to `colsum` [4H] when not null (the bias gradient, without another pass
+/// over all gate rows). Same arithmetic, in the same order, as the array expressions below.
+inline void lstmBackRowF(const float* a, const float* cin, const float* c, const float* dh1,
+                         const float* dh2, const float* dc, float* dgate, float* dgate2,
+                         float* colsum, float* dcin, int H) {
+  using P = Eigen::internal::Packet16f;
+  namespace ei = Eigen::internal;
+  const P one = ei::pset1<P>(1.0f);
+  for (int j = 0; j < H; j += 16) {
+    const P ai = ei::ploadu<P>(a + j), af = ei::ploadu<P>(a + H + j),
+            ag = ei::ploadu<P>(a + 2 * H + j), ao = ei::ploadu<P>(a + 3 * H + j);
+    const P tc = ei::ptanh(ei::ploadu<P>(c + j));
+    P dh = ei::ploadu<P>(dh1 + j);
+    if (dh2) dh = ei::padd(dh, ei::ploadu<P>(dh2 + j));
+    P dct = ei::pmul(ei::pmul(dh, ao), ei::psub(one, ei::pmul(tc, tc)));
+    if (dc) dct = ei::padd(ei::ploadu<P>(dc + j), dct);
+    const P dgo = ei::pmul(ei::pmul(ei::pmul(dh, tc), ao), ei::psub(one, ao));
+    const P dgi = ei::pmul(ei::pmul(ei::pmul(dct, ag), ai), ei::psub(one, ai));
+    const P dgf =
+        cin ? ei::pmul(ei::pmul(ei::pmul(dct, ei::ploadu<P>(cin + j)), af), ei::psub(one, af))
+            : ei::pset1<P>(0.0f);
+    const P dgg = ei::pmul(ei::pmul(dct, ai), ei::psub(one, ei::pmul(ag, ag)));
+    const P d[4] = {dgi, dgf, dgg, dgo};
+    for (int q = 0; q < 4; ++q) {
+      ei::pstoreu(dgate + q * H + j, d[q]);
+      if (dgate2) ei::pstoreu(dgate2 + q * H + j, d[q]);
+      if (colsum)
+        ei::pstoreu(colsum + q * H + j, ei::padd(ei::ploadu<P>(colsum + q * H + j), d[q]));
+    }
+    if (dcin) ei::pstoreu(dcin + j, ei::pmul(dct, af));
+  }
+}
+#endif
+
+/// As lstmBackRow below, plus: `dgate2` (null: none) receives a second copy of d(pre-activations)
+/// and `colsum` (null: none) accumulates them. The float AVX-512 path fuses all of it in one pass.
+template <typename T>
+inline void lstmBackRow2(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
+                         const T* dc, T* dgate, T* dgate2, T* colsum, T* dcin, T* scratch, int H);
+
 template <typename T>
 inline void lstmBackRow(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
                         const T* dc, T* dgate, T* dcin, T* scratch, int H) {
@@ -374,6 +431,22 @@ inline void lstmBackRow(const T* a, const T* cin, const T* c, const T* dh1, cons
     ArrMap<T>(dgate + H, H).setZero();
   ArrMap<T>(dgate + 2 * H, H) = dct * ai * (T(1) - ag * ag);
   if (dcin) ArrMap<T>(dcin, H) = dct * af;
+}
+
+template <typename T>
+inline void lstmBackRow2(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
+                         const T* dc, T* dgate, T* dgate2, T* colsum, T* dcin, T* scratch, int H) {
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, float>) {
+    if (H % 16 == 0) {
+      lstmBackRowF(a, cin, c, dh1, dh2, dc, dgate, dgate2, colsum, dcin, H);
+      return;
+    }
+  }
+#endif
+  lstmBackRow<T>(a, cin, c, dh1, dh2, dc, dgate, dcin, scratch, H);
+  if (dgate2) std::copy(dgate, dgate + 4 * H, dgate2);
+  if (colsum) ArrMap<T>(colsum, 4 * H) += CArrMap<T>(dgate, 4 * H);
 }
 
 }  // namespace fcmnet::kernels

@@ -193,6 +193,7 @@ class Workspace {
   AlignedVector<T> cz_, cout_r_;
   AlignedVector<T> cdz_, cdz2_, cdzin_;  // commnet backward scratch
   AlignedVector<T> bias_;                // b_ih + b_hh of every cell [cells*4H]
+  AlignedVector<T> colsum_;              // backward: column sums of the gate gradients [cells*4H]
   AlignedVector<T> row_scratch_;         // [6H] per-row kernel scratch
 };
 
