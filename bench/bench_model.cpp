@@ -42,15 +42,22 @@ double best(const std::vector<double>& v) {
   return *std::min_element(v.begin(), v.end());
 }
 
-/// GFLOP/s of C[M][N] = A[M][K] · W[N][K]^T with rows split over `threads`.
-double gemmRoofline(int M, int K, int N, int threads, int reps) {
-  std::vector<float> a(size_t(M) * K), w(size_t(N) * K), c(size_t(M) * N);
+/// GFLOP/s of C[M][N] = A[M][K] · W[N][K]^T with rows split over `threads`: Eigen's GEMM, or
+/// (`ours`) our small kernel on weights packed once (kernels::gemmSmallT, which the batched
+/// forward and the input-gradient products now use: faster than Eigen's at these shapes).
+double gemmRoofline(int M, int K, int N, int threads, int reps, bool ours = false) {
+  std::vector<float> a(size_t(M) * K), w(size_t(N) * K), c(size_t(M) * N), wp(w.size());
   fill(a, 1);
   fill(w, 2);
+  kernels::packWeights<float>(w.data(), N, K, wp.data());
   auto part = [&](int t) {
     const int r0 = int(int64_t(M) * t / threads), r1 = int(int64_t(M) * (t + 1) / threads);
-    kernels::gemmNT<float>(r1 - r0, N, K, a.data() + size_t(r0) * K, K, w.data(), K,
-                           c.data() + size_t(r0) * N, N, false);
+    if (ours)
+      kernels::gemmSmallT<float>(r1 - r0, N, K, a.data() + size_t(r0) * K, K, wp.data(),
+                                 c.data() + size_t(r0) * N, N, false);
+    else
+      kernels::gemmNT<float>(r1 - r0, N, K, a.data() + size_t(r0) * K, K, w.data(), K,
+                             c.data() + size_t(r0) * N, N, false);
   };
   std::vector<double> times;
   for (int rep = 0; rep < reps + 1; ++rep) {
@@ -122,6 +129,11 @@ int main(int argc, char** argv) {
     std::printf("threads=%d  20480x192x256: %6.1f GFLOP/s  20480x320x256: %6.1f GFLOP/s\n", threads,
                 g1, g2);
     std::printf("RESULT roofline_%dt_gflops %.2f\n", threads, roof[threads]);
+    const double o1 = gemmRoofline(20480, 192, 256, threads, reps, true);
+    const double o2 = gemmRoofline(20480, 320, 256, threads, reps, true);
+    std::printf("threads=%d  our kernel (gemmSmallT): %6.1f / %6.1f GFLOP/s (%.2fx Eigen)\n",
+                threads, o1, o2, 0.5 * (o1 + o2) / roof[threads]);
+    std::printf("RESULT ours_roofline_%dt_gflops %.2f\n", threads, 0.5 * (o1 + o2));
   }
 
   ModelConfig cfg;
@@ -231,10 +243,14 @@ int main(int argc, char** argv) {
     train::Adam adam_a(pa.size(), train::AdamOptions{}), adam_c(pc.size(), train::AdamOptions{});
     std::vector<float> pa2(pa.data(), pa.data() + pa.size()), pc2(pc.data(), pc.data() + pc.size());
     double roof_here = 0;  // the roofline re-measured between the model runs (shared machine)
+    double ours_here = 0;  // the same with our kernel
     for (int rep = 0; rep < (quick ? 2 : 3) + 1; ++rep) {
-      if (rep > 0)
+      if (rep > 0) {
         roof_here = std::max(roof_here, 0.5 * (gemmRoofline(20480, 192, 256, threads, 1) +
                                                gemmRoofline(20480, 320, 256, threads, 1)));
+        ours_here = std::max(ours_here, 0.5 * (gemmRoofline(20480, 192, 256, threads, 1, true) +
+                                               gemmRoofline(20480, 320, 256, threads, 1, true)));
+      }
       const auto t0 = Clock::now();
       ForwardArgs<float> a;
       a.batch = B;
@@ -283,7 +299,13 @@ int main(int argc, char** argv) {
         threads, pa.size() + pc.size(), ad * 1e3, (f + b + ad) * 1e3);
     std::printf("RESULT fwdbwd_%dt_s %.6f\nRESULT fwdbwd_%dt_gflops %.2f\n", threads, f + b,
                 threads, gflops);
+    std::printf(
+        "threads=%d  against the faster of Eigen's GEMM and our kernel (%.1f GFLOP/s between "
+        "the runs): %.0f%%\n",
+        threads, std::max(roof_here, ours_here), 100 * gflops / std::max(roof_here, ours_here));
     std::printf("RESULT fwdbwd_%dt_roofline_here %.2f\n", threads, roof_here);
+    std::printf("RESULT fwdbwd_%dt_best_roofline_here %.2f\n", threads,
+                std::max(roof_here, ours_here));
     std::printf("RESULT adam_%dt_s %.6f\nRESULT update_%dt_s %.6f\n", threads, ad, threads,
                 f + b + ad);
   }

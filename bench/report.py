@@ -88,6 +88,12 @@ def main():
         rows.append((f"batched fwd+bwd, minibatch 4096x5, {t} thread{'s' if t > 1 else ''}: "
                      "GFLOP/s / roofline (re-measured between runs)",
                      med(g, "{:.1f}") + " GFLOP/s", med(e), ">= 0.90" if t == 2 else "-"))
+        o = col(lambda m, x, y: get(m, f"ours_roofline_{t}t_gflops"))
+        eb = col(lambda m, x, y: ratio(get(m, f"fwdbwd_{t}t_gflops"),
+                                       get(m, f"fwdbwd_{t}t_best_roofline_here")))
+        rows.append((f"  the same against the faster of Eigen's GEMM and our own kernel "
+                     f"(gemmSmallT, {t} thread{'s' if t > 1 else ''}) at those shapes",
+                     "our kernel " + med(o, "{:.1f}") + " GFLOP/s", med(eb), "-"))
     for t, tt in ((1, t1), (2, t2)):
         ours = col(lambda m, x, y: get(m, f"update_{t}t_s"))
         theirs = [get(d, "torch_update_best_s") for d in tt]  # best of runs, as bench_model

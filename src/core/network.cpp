@@ -219,10 +219,15 @@ void Network<T>::makePacked(const T* params, T* out) const {
 template <typename T>
 void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const {
   const int E = spec_.embed, I = spec_.in_dim;
-  // bias first, then accumulate: Eigen's `C = A·B` would zero C first (one more pass over C)
-  setRows<T>(R, E, ws.x_.data(), E, params + enc_b_);
-  linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, true, ws.flip_,
-         ws.invariant_);
+  if (ws.bias_init_) {
+    gemmSmallT<T>(R, E, I, ws.in_.data(), I, tp + enc_w_, ws.x_.data(), E, false, ws.flip_,
+                  ws.invariant_, params + enc_b_);
+  } else {
+    // bias first, then accumulate: Eigen's `C = A·B` would zero C first (one more pass over C)
+    setRows<T>(R, E, ws.x_.data(), E, params + enc_b_);
+    linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, true, ws.flip_,
+           ws.invariant_);
+  }
   tanhRows<T>(R, E, ws.x_.data(), E);
 }
 
@@ -251,11 +256,27 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
       ws.spec_.bits != spec_.bits || ws.spec_.in_dim != spec_.in_dim || ws.spec_.embed != E)
     throw std::invalid_argument("Network::forward: workspace built for another network");
   ws.batch_ = B;
-  const T* tp = (args.packed && R <= kSmallBatchRows) ? args.packed : nullptr;
+  // Large batches in float with AVX-512 run the small kernel as well: it writes its result once
+  // and never reads it, which beats Eigen's GEMM (~1.6x at 20480 x 128 -> 1536); the weights are
+  // packed into the workspace (~1 ms) unless the caller packed them.
+#if defined(__AVX512F__)
+  const bool large_packed = std::is_same_v<T, float> && R > kSmallBatchRows;
+#else
+  const bool large_packed = false;
+#endif
+  const T* tp = (args.packed && (R <= kSmallBatchRows || large_packed)) ? args.packed : nullptr;
+  if (!tp && large_packed) {
+    if (ws.packed_.size() != layout_.size()) ws.packed_.resize(layout_.size());
+    makePacked(params, ws.packed_.data());
+    tp = ws.packed_.data();
+  }
   // small path: alternate the weight traversal order between calls (same results, better L2 reuse
   // when the weights are a little larger than L2, as the actor's 1.2 MB are)
   ws.flip_ = tp ? !ws.flip_ : false;
   ws.invariant_ = args.packed_batch_invariant;
+  // Products that start from the bias instead of adding to bias-filled rows (one pass less over
+  // the gates); not with packed_batch_invariant, whose results must equal the small path's.
+  ws.bias_init_ = large_packed && !args.packed_batch_invariant;
   ws.has_mem_h_ = args.mem_h != nullptr;
   ws.has_mem_c_ = args.mem_c != nullptr;
 
@@ -306,7 +327,7 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
     const T* bh = params + bhh_;
     for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
   }
-  setRows<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
+  if (!ws.bias_init_) setRows<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
   if (pair && tp && spec_.variant == Variant::kFcmnet) {
     const size_t scratch = size_t(B) * G;
     if (ws.hh2_.size() < scratch) ws.hh2_.resize(scratch);
@@ -341,8 +362,13 @@ void Network<T>::cellsForward(const T* params, const T* tp, const ForwardArgs<T>
   const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
   // W_ih·x of these cells: their rows of the stacked W_ih (whole 32-column panels when packed:
   // G is a multiple of 32)
-  linear(params, tp, wih_ + size_t(c0) * G * E, R, (c1 - c0) * G, E, ws.x_.data(), E,
-         ws.gates_.data() + size_t(c0) * G, ldg, true, ws.flip_, ws.invariant_);
+  if (ws.bias_init_)
+    gemmSmallT<T>(R, (c1 - c0) * G, E, ws.x_.data(), E, tp + wih_ + size_t(c0) * G * E,
+                  ws.gates_.data() + size_t(c0) * G, ldg, false, ws.flip_, ws.invariant_,
+                  ws.bias_.data() + size_t(c0) * G);
+  else
+    linear(params, tp, wih_ + size_t(c0) * G * E, R, (c1 - c0) * G, E, ws.x_.data(), E,
+           ws.gates_.data() + size_t(c0) * G, ldg, true, ws.flip_, ws.invariant_);
 
   // --- self-memory cell (all rows) ---
   if (c1 == cells) {

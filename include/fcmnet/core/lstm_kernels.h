@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <type_traits>
+#include <vector>
 #if defined(__AVX512F__)
 #include <immintrin.h>
 #endif
@@ -65,10 +66,11 @@ inline void packWeights(const T* W, int n, int k, T* out) {
 }
 
 template <typename T, int M, int W>
-inline void gemmSmallPanel(int k, const T* A, int lda, const T* P, T* C, int ldc, bool acc) {
+inline void gemmSmallPanel(int k, const T* A, int lda, const T* P, T* C, int ldc, bool acc,
+                           const T* bias) {
   T s[M][W];
   for (int r = 0; r < M; ++r)
-    for (int j = 0; j < W; ++j) s[r][j] = acc ? C[size_t(r) * ldc + j] : T(0);
+    for (int j = 0; j < W; ++j) s[r][j] = acc ? C[size_t(r) * ldc + j] : (bias ? bias[j] : T(0));
   for (int q = 0; q < k; ++q) {
     const T* w = P + size_t(q) * W;
     for (int r = 0; r < M; ++r) {
@@ -83,10 +85,10 @@ inline void gemmSmallPanel(int k, const T* A, int lda, const T* P, T* C, int ldc
 #if defined(__AVX512F__)
 /// float, AVX-512: a panel of 32 columns in two registers per row, M rows; for M < 4 (unless
 /// Invariant) the k loop is split into S interleaved partial sums so that the FMA latency is
-/// hidden.
+/// hidden. `bias` (not with acc; null: none) starts the first partial sums of every row.
 template <int M, bool Invariant>
 inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int w, float* C,
-                            int ldc, bool acc) {
+                            int ldc, bool acc, const float* bias) {
   // w <= 32 columns, panel rows of w floats; masked loads/stores cover a narrow last panel
   const __mmask16 m0 = w >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << w) - 1);
   const __mmask16 m1 =
@@ -100,6 +102,13 @@ inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int 
       s0[u][r] = _mm512_setzero_ps();
       s1[u][r] = _mm512_setzero_ps();
     }
+  if (bias && !acc) {
+    const __m512 b0 = _mm512_maskz_loadu_ps(m0, bias), b1 = _mm512_maskz_loadu_ps(m1, bias + 16);
+    for (int r = 0; r < M; ++r) {
+      s0[0][r] = b0;
+      s1[0][r] = b1;
+    }
+  }
   int q = 0;
   for (; q + S <= k; q += S) {
     for (int u = 0; u < S; ++u) {
@@ -141,17 +150,19 @@ static_assert(kPanel == 32, "gemmSmallPanelF assumes 32-column panels");
 
 template <typename T, int M, bool Invariant>
 inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc, bool acc,
-                          bool reverse) {
+                          bool reverse, const T* bias) {
   const int np = n / kPanel, w = n - np * kPanel;
   auto panel = [&](int i) {
     const int j0 = i * kPanel;
 #if defined(__AVX512F__)
     if constexpr (std::is_same_v<T, float>) {
-      gemmSmallPanelF<M, Invariant>(k, A, lda, Wp + size_t(j0) * k, kPanel, C + j0, ldc, acc);
+      gemmSmallPanelF<M, Invariant>(k, A, lda, Wp + size_t(j0) * k, kPanel, C + j0, ldc, acc,
+                                    bias ? bias + j0 : nullptr);
       return;
     }
 #endif
-    gemmSmallPanel<T, M, kPanel>(k, A, lda, Wp + size_t(j0) * k, C + j0, ldc, acc);
+    gemmSmallPanel<T, M, kPanel>(k, A, lda, Wp + size_t(j0) * k, C + j0, ldc, acc,
+                                 bias ? bias + j0 : nullptr);
   };
   auto tail = [&]() {
     if (w == 0) return;
@@ -159,14 +170,14 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
     const T* P = Wp + size_t(j0) * k;
 #if defined(__AVX512F__)
     if constexpr (std::is_same_v<T, float>) {
-      gemmSmallPanelF<M, Invariant>(k, A, lda, P, w, C + j0, ldc, acc);
+      gemmSmallPanelF<M, Invariant>(k, A, lda, P, w, C + j0, ldc, acc, bias ? bias + j0 : nullptr);
       return;
     }
 #endif
     for (int r = 0; r < M; ++r) {
       T* c = C + size_t(r) * ldc + j0;
       for (int j = 0; j < w; ++j) {
-        T s = acc ? c[j] : T(0);
+        T s = acc ? c[j] : (bias ? bias[j0 + j] : T(0));
         for (int q = 0; q < k; ++q) s += A[size_t(r) * lda + q] * P[size_t(q) * w + j];
         c[j] = s;
       }
@@ -186,24 +197,24 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
 /// gemmSmallRows for a run-time row count mm in 1..8 (a switch over the template argument).
 template <typename T, bool Invariant>
 inline void gemmSmallRowsAny(int mm, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
-                             bool acc, bool reverse) {
+                             bool acc, bool reverse, const T* bias) {
   switch (mm) {
     case 8:
-      return gemmSmallRows<T, 8, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 8, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     case 7:
-      return gemmSmallRows<T, 7, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 7, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     case 6:
-      return gemmSmallRows<T, 6, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 6, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     case 5:
-      return gemmSmallRows<T, 5, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 5, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     case 4:
-      return gemmSmallRows<T, 4, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 4, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     case 3:
-      return gemmSmallRows<T, 3, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 3, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     case 2:
-      return gemmSmallRows<T, 2, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 2, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     default:
-      return gemmSmallRows<T, 1, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse);
+      return gemmSmallRows<T, 1, Invariant>(n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
   }
 }
 
@@ -212,26 +223,56 @@ inline void gemmSmallRowsAny(int mm, int n, int k, const T* A, int lda, const T*
 /// and rollout steps, where Eigen's GEMM would spend more time packing the weights than
 /// multiplying. `invariant`: every row's result independent of m (one partial sum per column;
 /// slower for m < 4): then splitting a batch into calls of any sizes gives the same bits.
+/// `bias` [n] (only without acc; null: none): C = bias + A·W^T, the bias starting the sums (no
+/// separate pass over C). It is also the faster kernel for large m in float with AVX-512
+/// (~1.6x Eigen's GEMM at 20480 x 128 -> 1536: it writes C once and never reads it), which the
+/// batched forward uses.
 template <typename T>
 inline void gemmSmallT(int m, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
-                       bool acc, bool reverse = false, bool invariant = false) {
+                       bool acc, bool reverse = false, bool invariant = false,
+                       const T* bias = nullptr) {
   while (m > 0) {
     const int mm = m >= 8 ? 8 : m;
     if (invariant)
-      gemmSmallRowsAny<T, true>(mm, n, k, A, lda, Wp, C, ldc, acc, reverse);
+      gemmSmallRowsAny<T, true>(mm, n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     else
-      gemmSmallRowsAny<T, false>(mm, n, k, A, lda, Wp, C, ldc, acc, reverse);
+      gemmSmallRowsAny<T, false>(mm, n, k, A, lda, Wp, C, ldc, acc, reverse, bias);
     m -= mm;
     A += size_t(mm) * lda;
     C += size_t(mm) * ldc;
   }
 }
 
-/// C[m][n] (+)= A[m][k] · W[k][n]  (input gradients: dX = dY · W).
+/// Packs W [k][n] (row-major, ld ldw) as gemmSmallT's panels of W^T's transpose: panel j0 holds
+/// columns j0.. of W as [k][width], the layout packWeights() makes of a [n][k] matrix.
+template <typename T>
+inline void packColumns(const T* W, int k, int n, int ldw, T* out) {
+  for (int j0 = 0; j0 < n; j0 += kPanel) {
+    const int w = n - j0 < kPanel ? n - j0 : kPanel;
+    T* dst = out + size_t(j0) * k;
+    for (int q = 0; q < k; ++q)
+      for (int j = 0; j < w; ++j) dst[size_t(q) * w + j] = W[size_t(q) * ldw + j0 + j];
+  }
+}
+
+/// C[m][n] (+)= A[m][k] · W[k][n]  (input gradients: dX = dY · W). float with AVX-512 and more
+/// than 128 rows: W packed into a per-thread buffer and the small kernel (faster than Eigen's
+/// GEMM there, as for the forward; NnGradients.FloatBackwardMatchesDouble checks it).
 template <typename T>
 inline void gemmNN(int m, int n, int k, const T* A, int lda, const T* W, int ldw, T* C, int ldc,
                    bool acc) {
   if (m == 0 || n == 0) return;
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, float>) {
+    if (m > 128 && k > 0) {
+      thread_local std::vector<float> packed;
+      if (packed.size() < size_t(k) * n) packed.resize(size_t(k) * n);
+      packColumns<float>(W, k, n, ldw, packed.data());
+      gemmSmallT<float>(m, n, k, A, lda, packed.data(), C, ldc, acc);
+      return;
+    }
+  }
+#endif
   MapS<T> c(C, m, n, Eigen::OuterStride<>(ldc));
   if (k == 0) {
     if (!acc) c.setZero();

@@ -83,7 +83,9 @@ struct ForwardArgs {
   bool reuse_noise = false;       ///< testing: b = x + ε with ε of the previous forward
   /// Optional: Network::makePacked() of the same params. Small batches (at most
   /// kSmallBatchRows rows per thread) then use the weight-streaming small kernel (team steps,
-  /// per-robot inference, rollout steps of 16 arenas).
+  /// per-robot inference, rollout steps of 16 arenas). Larger float batches on AVX-512 use that
+  /// kernel in any case (faster than Eigen's GEMM there too), packing the weights into the
+  /// workspace when `packed` is not given.
   const T* packed = nullptr;
   /// With `packed`: the small kernel's result for a sample independent of the batch size (as
   /// Eigen's GEMM; a little slower for batches of 1-3): results then do not depend on how samples
@@ -166,6 +168,7 @@ class Workspace {
   int batch_ = 0;
   bool flip_ = false;       // small path: traverse the weights in reverse on alternate calls
   bool invariant_ = false;  // small path: ForwardArgs::packed_batch_invariant
+  bool bias_init_ = false;  // packed large batch: the products start from the bias (no setRows)
   bool has_mem_h_ = false, has_mem_c_ = false;
   std::vector<int> order_, chain_;
   std::vector<uint8_t> lost_;
@@ -195,6 +198,7 @@ class Workspace {
   AlignedVector<T> bias_;                // b_ih + b_hh of every cell [cells*4H]
   AlignedVector<T> colsum_;              // backward: column sums of the gate gradients [cells*4H]
   AlignedVector<T> row_scratch_;         // [6H] per-row kernel scratch
+  AlignedVector<T> packed_;              // makePacked() of the params (large float batches)
 };
 
 /// The forward and backward of one network (stateless; parameters passed in as a flat array).
