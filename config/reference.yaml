@@ -46,6 +46,8 @@ ppo:
   teacher_coef: 0.0
   teacher_decay_steps: 0
   codec_recon_coef: 0.0
+  bit_dropout_keep: 0                     # (ours) binarized: bits from this index on dropped with a rising probability (0 = off)
+  bit_dropout_steps: 0                    # (ours) env steps over which that probability rises 0 -> 1
 curriculum:
   enabled: false
   start_radius_m: 0.5

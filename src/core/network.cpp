@@ -72,6 +72,30 @@ ParameterLayout NetworkSpec::layout() const {
   return l;
 }
 
+Parameters<float> keepMessageBits(const ModelConfig& config, const Parameters<float>& actor,
+                                  int keep) {
+  if (config.bits <= 0 || keep < 1 || keep > config.bits)
+    throw std::invalid_argument("keepMessageBits: keep " + std::to_string(keep) +
+                                " outside [1, bits = " + std::to_string(config.bits) + "]");
+  ModelConfig c = config;
+  c.bits = keep;
+  Parameters<float> out(actorSpec(c).layout());
+  const int H = config.hidden, B = config.bits;
+  const std::string dec1 = ".codec.dec1.weight";
+  for (const TensorInfo& t : out.tensors()) {
+    const float* src = actor.tensor(t.name);
+    float* dst = out.tensor(t.name);
+    if (t.name.size() > dec1.size() &&
+        t.name.compare(t.name.size() - dec1.size(), dec1.size(), dec1) == 0) {
+      for (int r = 0; r < H; ++r)  // [H][bits]: the first `keep` columns of every row
+        std::copy(src + size_t(r) * B, src + size_t(r) * B + keep, dst + size_t(r) * keep);
+    } else {  // everything else, enc2 ([bits][H], [bits]) included: its first t.size values
+      std::copy(src, src + t.size, dst);
+    }
+  }
+  return out;
+}
+
 NetworkSpec actorSpec(const ModelConfig& config) {
   config.validate();
   NetworkSpec s;
@@ -137,6 +161,7 @@ Workspace<T>::Workspace(const NetworkSpec& spec, int max_batch)
     e2_.resize(P * spec.bits);
     bits_.resize(P * spec.bits);
     noise_.resize(P * spec.bits);
+    dropped_.resize(P * spec.bits);
     d1_.resize(P * H);
     cs_a_.resize(B * 2 * H);
     cs_b_.resize(B * 2 * H);
@@ -284,7 +309,8 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
   if (spec_.variant == Variant::kFcmnet) {
     const bool need_keys = (spec_.random_order && !args.order) ||
                            (args.apply_loss && spec_.loss_prob > 0 && !args.lost) ||
-                           (spec_.bits > 0 && args.stochastic && !args.reuse_noise);
+                           (spec_.bits > 0 && args.stochastic && !args.reuse_noise) ||
+                           (spec_.bits > 0 && args.bit_drop_prob > 0 && !args.reuse_noise);
     if (need_keys && !args.keys)
       throw std::invalid_argument("Network::forward: keys needed (random order, loss or bits)");
     for (int b = 0; b < B; ++b) {
@@ -439,6 +465,7 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
       T* e2 = ws.e2_.data() + blk * nb;
       T* bits = ws.bits_.data() + blk * nb;
       T* noise = ws.noise_.data() + blk * nb;
+      uint8_t* dropped = ws.dropped_.data() + blk * nb;
       T* d1 = ws.d1_.data() + blk * H;
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
@@ -456,10 +483,14 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
         for (int j = 0; j < nb; ++j) {
           const size_t q = size_t(b) * nb + j;
           if (args.reuse_noise) {
-            bits[q] = e2[q] + noise[q];
+            bits[q] = dropped[q] ? T(0) : e2[q] + noise[q];
           } else {
             const double u = args.stochastic ? binarizeUniform(args.keys[b], k, p + 1, j) : 0.0;
             bits[q] = binarize<T>(e2[q], u, args.stochastic);
+            if (j >= args.bit_drop_from && args.bit_drop_prob > 0 &&
+                bitDropUniform(args.keys[b], k, p + 1, j) < args.bit_drop_prob)
+              bits[q] = T(0);  // dropped (a kept bit is ±1, never 0)
+            dropped[q] = bits[q] == T(0);
             noise[q] = bits[q] - e2[q];
           }
         }
@@ -657,8 +688,9 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
       gemmTN<T>(H, nb, B, dd1, H, bits, nb, grad + cd_[4][k], nb);
       addColSum<T>(B, H, dd1, H, grad + cd_[5][k]);
       gemmNN<T>(B, nb, H, dd1, H, params + cd_[4][k], nb, dbits, nb, false);
-      // straight-through: d b / d x = 1
-      for (size_t q = 0; q < size_t(B) * nb; ++q) dbits[q] *= T(1) - e2[q] * e2[q];
+      // straight-through: d b / d x = 1; a dropped bit (0) passes nothing
+      for (size_t q = 0; q < size_t(B) * nb; ++q)
+        dbits[q] = bits[q] == T(0) ? T(0) : dbits[q] * (T(1) - e2[q] * e2[q]);
       gemmTN<T>(nb, H, B, dbits, nb, e1, H, grad + cd_[2][k], H);
       addColSum<T>(B, nb, dbits, nb, grad + cd_[3][k]);
       gemmNN<T>(B, H, nb, dbits, nb, params + cd_[2][k], H, dd1, H, false);

@@ -55,6 +55,12 @@ double binarizeUniform(const StepKey& key, int channel, int position, int bit) {
                         (static_cast<uint64_t>(position) << 32) | static_cast<uint32_t>(bit));
 }
 
+double bitDropUniform(const StepKey& key, int channel, int position, int bit) {
+  return counterUniform(key.seed ^ key_tags::kBitDrop, key.episode, key.step,
+                        static_cast<uint64_t>(channel),
+                        (static_cast<uint64_t>(position) << 32) | static_cast<uint32_t>(bit));
+}
+
 double actionUniform(const StepKey& key, int robot) {
   return counterUniform(key.seed ^ key_tags::kAction, key.episode, key.step,
                         static_cast<uint64_t>(robot));

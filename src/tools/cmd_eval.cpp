@@ -14,50 +14,10 @@
 #include "fcmnet/train/checkpoint.h"
 #include "fcmnet/train/train_options.h"
 #include "fcmnet/train/trainer.h"
+#include "run_weights.h"
 
 namespace fcmnet::tools {
 namespace {
-
-struct Loaded {
-  ModelConfig config;
-  Parameters<float> actor;
-  std::string source;  ///< the file the actor came from
-};
-
-// A weight file, or a run directory: its newest loadable checkpoint (the actor as trained).
-Loaded loadActor(const std::string& path) {
-  Loaded l;
-  if (!std::filesystem::is_directory(path)) {
-    WeightsFile w = loadWeights(path);
-    l.config = w.config;
-    l.actor = std::move(w.actor);
-    l.source = path;
-    return l;
-  }
-  const std::string dir = path + "/checkpoints";
-  if (!std::filesystem::is_directory(dir))
-    throw std::runtime_error("--weights: '" + path +
-                             "' is a directory without checkpoints/ (expected a weight file or a "
-                             "run directory of fcmnet train)");
-  train::CheckpointDir cd(dir, 1000000);
-  std::vector<std::string> warnings;
-  auto c = cd.loadLatest(&warnings);
-  for (const auto& w : warnings) std::cerr << "warning: " << w << "\n";
-  if (!c) throw std::runtime_error("--weights: no loadable checkpoint in '" + dir + "'");
-  const train::TrainOptions o =
-      train::parseTrainOptions(c->ckpt.get("options.yaml"), c->path + ":options.yaml");
-  l.config = train::modelConfigFrom(o);
-  l.actor = Parameters<float>(actorSpec(l.config).layout());
-  const std::string& blob = c->ckpt.get("actor_params");
-  if (blob.size() != l.actor.size() * sizeof(float))
-    throw std::runtime_error("--weights: checkpoint '" + c->path + "' holds " +
-                             std::to_string(blob.size() / sizeof(float)) +
-                             " actor parameters, its options describe " +
-                             std::to_string(l.actor.size()));
-  std::memcpy(l.actor.data(), blob.data(), blob.size());
-  l.source = c->path;
-  return l;
-}
 
 // Normal-approximation 95% half-width of a mean (sample standard deviation).
 double ci95(const std::vector<double>& x) {
@@ -87,7 +47,12 @@ int runEval(Args& args) {
   const bool stochastic_bits = args.flag("stochastic-bits");
   args.finish();
 
-  Loaded w = loadActor(path);
+  RunWeights rw = loadWeightsOrRun(path);
+  struct {
+    ModelConfig config;
+    Parameters<float> actor;
+    std::string source;
+  } w{rw.weights.config, std::move(rw.weights.actor), rw.source};
   const ModelConfig trained = w.config;
   // Evaluation-time overrides: the layout does not depend on them, only the execution does.
   if (has_loss) w.config.loss_prob = loss_prob;

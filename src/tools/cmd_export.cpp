@@ -1,10 +1,15 @@
-// `fcmnet export --weights IN --out OUT [--actor-only]`: rewrites a weight file after full
-// validation, optionally without its critic (an actor-only file, what robots need).
+// `fcmnet export --weights IN --out OUT [--actor-only] [--keep-bits K]`: rewrites a weight file
+// after full validation, optionally without its critic (an actor-only file, what robots need) or
+// with its binarized messages cut to their first K bits.
+#include <algorithm>
 #include <iostream>
+#include <string>
 
 #include "command.h"
 #include "fcmnet/core/io.h"
+#include "fcmnet/core/network.h"
 #include "fcmnet/core/weights_file.h"
+#include "run_weights.h"
 
 namespace fcmnet::tools {
 namespace {
@@ -13,10 +18,21 @@ int runExport(Args& args) {
   const std::string in = args.requiredStr("weights");
   const std::string out = args.requiredStr("out");
   const bool actor_only = args.flag("actor-only");
+  const int keep = int(args.integer("keep-bits", 0, 0, 64));
   args.finish();
   if (!args.positional().empty())
     throw UsageError("unexpected argument '" + args.positional()[0] + "'");
-  WeightsFile w = loadWeights(in);
+  WeightsFile w = loadWeightsOrRun(in).weights;
+  if (keep != 0) {
+    if (w.config.bits == 0)
+      throw UsageError("--keep-bits " + std::to_string(keep) + ": " + in +
+                       " has real-valued messages (bits 0); it applies to binarized models");
+    if (keep < 1 || keep > w.config.bits)
+      throw UsageError("--keep-bits " + std::to_string(keep) + " outside [1, " +
+                       std::to_string(w.config.bits) + "] (the bits of " + in + ")");
+    w.actor = keepMessageBits(w.config, w.actor, keep);
+    w.config.bits = keep;
+  }
   const bool had_critic = w.has_critic;
   if (actor_only) {
     w.has_critic = false;
@@ -36,9 +52,13 @@ int runExport(Args& args) {
 
 FCMNET_COMMAND({"export",
                 "validate and rewrite a weight file, optionally actor-only",
-                "--weights IN --out OUT [--actor-only]\n"
+                "--weights IN|RUN_DIR --out OUT [--actor-only] [--keep-bits K]\n"
                 "  Loads IN with every check, writes OUT atomically (OUT may be IN).\n"
-                "  --actor-only: leave the critic out (robots run only the actor).",
+                "  RUN_DIR: the newest checkpoint of an `fcmnet train` run (actor and critic).\n"
+                "  --actor-only: leave the critic out (robots run only the actor).\n"
+                "  --keep-bits K: a binarized model's messages cut to their first K bits\n"
+                "  (the codecs' last encoder and first decoder layers sliced): the model\n"
+                "  with bits K.. of every message at 0, as a K-bit model.",
                 &runExport,
                 {"actor-only"}});
 

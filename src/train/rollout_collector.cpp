@@ -250,6 +250,8 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     fa.keys = st.keysAt(t);
     fa.stochastic = trainingSamplesBits(opts_);
     fa.apply_loss = cfg_.loss_prob > 0;
+    fa.bit_drop_from = bit_drop_from_;
+    fa.bit_drop_prob = bit_drop_prob_;
     fa.head = logits_.data();
     fa.new_mem_h = actor_h_.data();
     fa.new_mem_c = actor_c_.data();

@@ -182,6 +182,13 @@ const std::vector<Field>& fields() {
     f.push_back(realField("ppo.codec_recon_coef", FCMNET_GET(ppo, codec_recon_coef), 0.0, 1e3,
                           "(ours) binarized messages: weight of the codec reconstruction loss "
                           "(0 = off)"));
+    f.push_back(intField("ppo.bit_dropout_keep", FCMNET_GET(ppo, bit_dropout_keep), 0, 64,
+                         "(ours) binarized messages: bits from this index on are dropped with a "
+                         "rising probability (0 = off)"));
+    f.push_back(intField("ppo.bit_dropout_steps", FCMNET_GET(ppo, bit_dropout_steps), 0,
+                         int64_t(1) << 50,
+                         "(ours) env steps over which the bit-dropout probability rises 0 -> 1 "
+                         "(0 = 1 at once)"));
     // curriculum
     f.push_back(boolField("curriculum.enabled", FCMNET_GET(curriculum, enabled),
                           "(ours) success-radius curriculum"));
@@ -394,6 +401,11 @@ void validate(const TrainOptions& o) {
   if (o.model.bits > 0 && o.model.variant != "fcmnet")
     throw ConfigError("model.bits = " + std::to_string(o.model.bits) +
                       ": binarized messages need model.variant = fcmnet, not " + o.model.variant);
+  if (o.ppo.bit_dropout_keep > 0 && o.ppo.bit_dropout_keep >= o.model.bits)
+    throw ConfigError(
+        "ppo.bit_dropout_keep = " + std::to_string(o.ppo.bit_dropout_keep) +
+        ": needs binarized messages with more bits (model.bits = " + std::to_string(o.model.bits) +
+        "); allowed: 0 (off) or 1.." + std::to_string(o.model.bits - 1));
   if (o.model.order == "random" && o.model.variant != "fcmnet")
     throw ConfigError("model.order = random: needs model.variant = fcmnet, not " + o.model.variant);
   if (o.model.train_order == "random" && o.model.variant != "fcmnet")

@@ -173,7 +173,8 @@ std::vector<std::string> metricsColumns() {
           "teacher_coef",
           "teacher_loss",
           "teacher_agreement",
-          "codec_mse"};
+          "codec_mse",
+          "bit_drop_prob"};
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
@@ -208,7 +209,8 @@ std::vector<double> metricsRow(const UpdateStats& s) {
           s.teacher_coef,
           s.teacher_loss,
           s.teacher_agreement,
-          s.codec_mse};
+          s.codec_mse,
+          s.bit_drop_prob};
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -413,6 +415,7 @@ void Trainer::learn(UpdateStats& st) {
   st.critic_lr = lr_c;
   st.entropy_coef = ent;
   st.teacher_coef = teach;
+  st.bit_drop_prob = bitDropProb();
   double s_tl = 0, s_tagree = 0, s_codec = 0;
 
   double s_pl = 0, s_vl = 0, s_ent = 0, s_kl = 0, s_cf = 0, s_an = 0, s_cn = 0;
@@ -433,6 +436,8 @@ void Trainer::learn(UpdateStats& st) {
       fa.keys = mb_.keys.data();
       fa.stochastic = trainingSamplesBits(opts_);
       fa.apply_loss = cfg_.loss_prob > 0;
+      fa.bit_drop_from = opts_.ppo.bit_dropout_keep;
+      fa.bit_drop_prob = st.bit_drop_prob;
       fa.head = t_logits_.data();
       train_actor_->forward(actor_.data(), fa);
       std::copy(mb_.advantages.begin(), mb_.advantages.end(), t_adv_.begin());
@@ -541,13 +546,27 @@ void Trainer::maybeCurriculum() {
 }
 
 EvalResult Trainer::evaluate(int episodes) {
-  return evaluateGreedy(cfg_, actor_, arenaOptionsFrom(opts_, opts_.arena.success_radius_m),
-                        episodes, evalSeed(opts_), opts_.run.threads);
+  const auto arena = arenaOptionsFrom(opts_, opts_.arena.success_radius_m);
+  if (const int keep = opts_.ppo.bit_dropout_keep; keep > 0) {
+    // bit dropout: evaluate the model it trains towards, the first `keep` bits alone
+    ModelConfig c = cfg_;
+    c.bits = keep;
+    return evaluateGreedy(c, keepMessageBits(cfg_, actor_, keep), arena, episodes, evalSeed(opts_),
+                          opts_.run.threads);
+  }
+  return evaluateGreedy(cfg_, actor_, arena, episodes, evalSeed(opts_), opts_.run.threads);
+}
+
+double Trainer::bitDropProb() const {
+  if (opts_.ppo.bit_dropout_keep <= 0) return 0.0;
+  const int64_t s = opts_.ppo.bit_dropout_steps;
+  return s <= 0 ? 1.0 : std::min(1.0, double(env_steps_) / double(s));
 }
 
 bool Trainer::step() {
   if (env_steps_ >= opts_.run.total_steps) return false;
   const double t0 = now();
+  collector_->setBitDrop(opts_.ppo.bit_dropout_keep, bitDropProb());
   CollectInfo info;
   collector_->collect(actor_, critic_, vnorm_, &storage_, &info);
   return update(info, t0, now() - t0);
@@ -564,6 +583,11 @@ bool Trainer::stepWith(const RolloutStorage& experience, const CollectInfo& info
         ", E=" + std::to_string(a.arenas) + ", n=" + std::to_string(a.agents) +
         "; this run's updates are T=" + std::to_string(b.steps) +
         ", E=" + std::to_string(b.arenas) + ", n=" + std::to_string(b.agents));
+  if (opts_.ppo.bit_dropout_keep > 0)
+    throw std::invalid_argument(
+        "Trainer::stepWith: ppo.bit_dropout_keep = " + std::to_string(opts_.ppo.bit_dropout_keep) +
+        " is not supported with rollout workers (they act without bit dropout); train with the "
+        "in-process arenas or set it to 0");
   if (env_steps_ >= opts_.run.total_steps) return false;
   const double t0 = now();
   storage_ = experience;  // member-wise: the buffers keep their capacity

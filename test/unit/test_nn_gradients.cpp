@@ -36,6 +36,8 @@ struct Case {
   bool stochastic = false;
   bool with_memory = true;
   double codec_recon = 0;  ///< BackwardArgs::codec_recon_coef: L gains coef · reconstruction loss
+  int bit_drop_from = 0;   ///< ForwardArgs::bit_drop_from
+  double bit_drop_prob = 0;  ///< ForwardArgs::bit_drop_prob
 };
 
 /// Checks d L/d params and d L/d (initial memory) for L = <wy, head> + <wh, h'> + <wc, c'>.
@@ -66,6 +68,8 @@ void checkNetwork(const Case& cs, int batch = 2) {
   fa.keys = keys.data();
   fa.apply_loss = cs.apply_loss;
   fa.stochastic = cs.stochastic;
+  fa.bit_drop_from = cs.bit_drop_from;
+  fa.bit_drop_prob = cs.bit_drop_prob;
   fa.head = head.data();
   fa.new_mem_h = nh.data();
   fa.new_mem_c = nc.data();
@@ -87,7 +91,21 @@ void checkNetwork(const Case& cs, int batch = 2) {
     }
     return l;
   };
-  loss();  // the reference forward: records the binarization noise
+  loss();                      // the reference forward: records the binarization noise
+  if (cs.bit_drop_prob > 0) {  // some bits dropped, none below bit_drop_from
+    const int nb = spec.bits;
+    int dropped = 0, low = 0;
+    for (int b = 0; b < batch; ++b)
+      for (int k = 0; k < n; ++k)
+        for (int p = 1; p < n; ++p)
+          for (int j = 0; j < nb; ++j) {
+            const bool d = bitDropUniform(keys[b], k, p, j) < cs.bit_drop_prob;
+            dropped += j >= cs.bit_drop_from && d;
+            low += j < cs.bit_drop_from && d;
+          }
+    EXPECT_GT(dropped, 0) << "the bit-dropout case should drop some bits";
+    EXPECT_GT(low, 0) << "bits below bit_drop_from would have been dropped too: kept";
+  }
   if (cs.apply_loss) {
     int lost = 0;
     for (int b = 0; b < batch; ++b)
@@ -252,6 +270,14 @@ Case binarizedCase() {
 
 TEST(NnGradients, FcmnetBinarizedStraightThrough) {
   checkNetwork(binarizedCase(), 3);
+}
+
+TEST(NnGradients, FcmnetBinarizedBitDropout) {
+  Case c = binarizedCase();
+  c.config.bits = 5;
+  c.bit_drop_from = 2;
+  c.bit_drop_prob = 0.5;
+  checkNetwork(c, 3);
 }
 
 TEST(NnGradients, FcmnetBinarizedCodecReconstruction) {

@@ -324,6 +324,61 @@ TEST(NnInformationFlow, RandomOrder) {
 
 /// Same inputs -> bitwise same outputs and gradients; a fixed thread count is deterministic and
 /// splitting over threads matches one thread closely.
+/// Bit dropout at probability 1 from bit K computes what the model cut to its first K bits
+/// computes (keepMessageBits, `fcmnet export --keep-bits`); at 0.5 it differs from both.
+TEST(NnBitDropout, ProbabilityOneIsTheCutModel) {
+  ModelConfig c;
+  c.bits = 12;
+  const int keep = 5, n = c.num_agents, H = c.hidden, A = c.num_actions;
+  const ActorModel full = makeActor(c, 31);
+  ModelConfig ck = c;
+  ck.bits = keep;
+  const Parameters<float> cut = keepMessageBits(c, full.params(), keep);
+  EXPECT_EQ(cut.size(), Parameters<float>(actorSpec(ck).layout()).size());
+  EXPECT_THROW(keepMessageBits(c, full.params(), 13), std::invalid_argument);
+  EXPECT_THROW(keepMessageBits(c, full.params(), 0), std::invalid_argument);
+  for (const int B : {6, 40}) {  // 30 rows: Eigen's products; 200 rows: the large-batch kernel
+    const int R = B * n;
+    std::vector<float> in(size_t(R) * c.obsDim()), mh(size_t(R) * H), mc(size_t(R) * H);
+    fillUniform(in.data(), in.size(), 41);
+    fillUniform(mh.data(), mh.size(), 42, -0.3, 0.3);
+    fillUniform(mc.data(), mc.size(), 43, -0.3, 0.3);
+    std::vector<StepKey> keys(B);
+    for (int b = 0; b < B; ++b) keys[b] = {4, uint64_t(b), uint64_t(3 * b)};
+    auto run = [&](const ModelConfig& cfg, const Parameters<float>& p, double prob) {
+      const NetworkSpec spec = actorSpec(cfg);
+      Network<float> net(spec);
+      Workspace<float> ws(spec, B);
+      std::vector<float> head(size_t(R) * A), nh(size_t(R) * H);
+      ForwardArgs<float> fa;
+      fa.batch = B;
+      fa.input = in.data();
+      fa.mem_h = mh.data();
+      fa.mem_c = mc.data();
+      fa.keys = keys.data();
+      fa.bit_drop_from = keep;
+      fa.bit_drop_prob = prob;
+      fa.head = head.data();
+      fa.new_mem_h = nh.data();
+      net.forward(p.data(), fa, ws);
+      head.insert(head.end(), nh.begin(), nh.end());
+      return head;
+    };
+    const std::vector<float> cut_out = run(ck, cut, 0.0), drop1 = run(c, full.params(), 1.0),
+                             drop_half = run(c, full.params(), 0.5),
+                             none = run(c, full.params(), 0);
+    double worst = 0, d_half = 0, d_none = 0;
+    for (size_t i = 0; i < cut_out.size(); ++i) {
+      worst = std::max(worst, test::relErr(cut_out[i], drop1[i], 1e-3));
+      d_half = std::max(d_half, double(std::abs(drop_half[i] - drop1[i])));
+      d_none = std::max(d_none, double(std::abs(none[i] - drop1[i])));
+    }
+    EXPECT_LT(worst, 1e-5) << "B=" << B << ": dropout 1 vs the cut model";
+    EXPECT_GT(d_half, 1e-3) << "B=" << B << ": dropout 0.5 should differ from 1";
+    EXPECT_GT(d_none, 1e-3) << "B=" << B << ": no dropout should differ from dropout 1";
+  }
+}
+
 TEST(NnBatch, DeterministicAndThreaded) {
   ModelConfig c;
   c.order = "random";

@@ -138,6 +138,14 @@ TEST(TrainOptions, OutOfRangeIsAnError) {
               {"model.num_agents", "'1'", "[2, 16]"});
   expectError([] { loadTrainOptions("", {"ppo.epochs=0"}); }, {"ppo.epochs", "[1, 1000]"});
   // Cross-field constraints.
+  expectError([] { loadTrainOptions("", {"ppo.bit_dropout_keep=20"}); },
+              {"ppo.bit_dropout_keep", "20", "model.bits = 0"});
+  expectError(
+      [] {
+        loadTrainOptions("", {"model.bits=20", "ppo.bit_dropout_keep=20"});
+      },
+      {"ppo.bit_dropout_keep", "1..19"});
+  EXPECT_NO_THROW(loadTrainOptions("", {"model.bits=64", "ppo.bit_dropout_keep=20"}));
   expectError(
       [] {
         loadTrainOptions("", {"ppo.num_arenas=2", "ppo.rollout_steps=3", "ppo.minibatches=7"});

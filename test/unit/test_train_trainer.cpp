@@ -14,6 +14,7 @@
 #include "fcmnet/core/io.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/train/metrics.h"
+#include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/trainer.h"
 
 using fcmnet::train::Trainer;
@@ -104,6 +105,9 @@ TEST(Trainer, FreshSamplesHaveRatioOne) {
            {},
            {"model.order=random", "model.loss_prob=0.3", "model.bits=6"},
            {"model.bits=6", "model.train_binarizer=sign"},
+           // bit dropout at probability 1 from the start: acting and training drop the same bits
+           {"model.bits=6", "model.train_binarizer=sign", "ppo.bit_dropout_keep=2"},
+           {"model.bits=6", "ppo.bit_dropout_keep=3"},
            {"model.train_order=random"},
            {"model.variant=nocomm"},
            {"model.variant=commnet"}}) {
@@ -116,6 +120,36 @@ TEST(Trainer, FreshSamplesHaveRatioOne) {
     EXPECT_LT(tr.lastStats().first_ratio_deviation, 1e-4) << ::testing::PrintToString(extra);
     std::filesystem::remove_all(dir);
   }
+}
+
+TEST(Trainer, BitDropoutRampsAndRefusesWorkerExperience) {
+  const std::string dir = tempDir("bitdrop");
+  const TrainOptions o =
+      tiny({"model.bits=6", "model.train_binarizer=sign", "ppo.bit_dropout_keep=2",
+            "ppo.bit_dropout_steps=128", "run.total_steps=192"});
+  Trainer tr(o, dir, false);
+  std::vector<double> probs;
+  for (int u = 0; u < 3; ++u) {
+    tr.step();
+    probs.push_back(tr.lastStats().bit_drop_prob);
+  }
+  EXPECT_FALSE(tr.step()) << "192 steps are 3 updates";
+  // 64 env steps per update: 0, 0.5, 1 (the probability of the steps done before the update)
+  ASSERT_EQ(probs.size(), 3u);
+  EXPECT_DOUBLE_EQ(probs[0], 0.0);
+  EXPECT_DOUBLE_EQ(probs[1], 0.5);
+  EXPECT_DOUBLE_EQ(probs[2], 1.0);
+  // the in-training evaluation runs the cut model (2 bits): it must have run and be finite
+  EXPECT_TRUE(std::isfinite(tr.lastStats().eval_episode_length));
+  Trainer tw(tiny({"model.bits=6", "ppo.bit_dropout_keep=2"}), tempDir("bitdrop_w"), false);
+  fcmnet::train::RolloutStorage exp(fcmnet::train::rolloutShapeFor(o, o.ppo.num_arenas));
+  try {
+    tw.stepWith(exp, fcmnet::train::CollectInfo{});
+    ADD_FAILURE() << "stepWith accepted worker experience with bit dropout";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("ppo.bit_dropout_keep"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST(Trainer, TrainOrderRandomTrainsPermutedButKeepsTheFixedModel) {

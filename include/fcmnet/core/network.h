@@ -67,6 +67,14 @@ struct NetworkSpec {
 NetworkSpec actorSpec(const ModelConfig& config);
 NetworkSpec criticSpec(const ModelConfig& config);
 
+/// A binarized actor's parameters with messages cut to their first `keep` bits: every tensor
+/// copied, each codec's last encoder layer cut to its first `keep` outputs and its first decoder
+/// layer to its first `keep` inputs. The result, an actor of `config` with bits = keep, computes
+/// what `actor` computes with bits keep.. of every message at 0 (ForwardArgs::bit_drop_prob 1).
+/// @throw std::invalid_argument unless 1 <= keep <= config.bits.
+Parameters<float> keepMessageBits(const ModelConfig& config, const Parameters<float>& actor,
+                                  int keep);
+
 /// Inputs of one batched forward.
 template <typename T>
 struct ForwardArgs {
@@ -81,6 +89,13 @@ struct ForwardArgs {
   bool stochastic = false;        ///< binarizer samples (training/acting) or takes sign (eval)
   bool apply_loss = false;        ///< draw message loss with spec.loss_prob from the keys
   bool reuse_noise = false;       ///< testing: b = x + ε with ε of the previous forward
+  /// *(ours)* Bit dropout, a training curriculum towards fewer bits: bits bit_drop_from.. of every
+  /// binarized message are replaced by 0 (a decoder input that carries nothing; no gradient)
+  /// independently with probability bit_drop_prob, drawn from the keys (so acting and training
+  /// forward drop the same bits). At probability 1 the network computes what the model cut to
+  /// its first bit_drop_from bits computes (keepMessageBits).
+  int bit_drop_from = 0;
+  double bit_drop_prob = 0.0;
   /// Optional: Network::makePacked() of the same params. Small batches (at most
   /// kSmallBatchRows rows per thread) then use the weight-streaming small kernel (team steps,
   /// per-robot inference, rollout steps of 16 arenas). Larger float batches on AVX-512 use that
@@ -189,6 +204,7 @@ class Workspace {
   // codec, per (k, p) for p = 0..n-2 (message from p to p+1)
   AlignedVector<T> msg_, e1_, e2_, bits_, d1_;  // [k][p][B][2H|H|bits|bits|H]
   AlignedVector<T> noise_;                      // [k][p][B][bits] ε = b - x
+  std::vector<uint8_t> dropped_;                // [k][p][B][bits] bit dropout: 1 = dropped
   AlignedVector<T> cs_a_, cs_b_, cs_c_;         // codec scratch [B][2H]
   AlignedVector<T> hh2_, cs_a2_;  // the second part's hh_ and cs_a_ (forward split in two)
   AlignedVector<T> recon_;        // [B][2H] backward scratch: the decoder output, recomputed

@@ -22,6 +22,7 @@ constexpr uint64_t kOrder = 0x6f72646572000001ULL;
 constexpr uint64_t kLoss = 0x6c6f737300000002ULL;
 constexpr uint64_t kBinarize = 0x62696e6172000003ULL;
 constexpr uint64_t kAction = 0x616374696f6e0004ULL;
+constexpr uint64_t kBitDrop = 0x6269746472000005ULL;
 }  // namespace key_tags
 
 /// The robot order of a step: identity when `random` is false, else a permutation of 0..n-1
@@ -42,6 +43,10 @@ bool messageLost(const StepKey& key, int channel, int position, double p);
 /// The uniform in [0, 1) of the stochastic binarizer for bit `bit` of the message into the cell at
 /// `position` of `channel`.
 double binarizeUniform(const StepKey& key, int channel, int position, int bit);
+
+/// The uniform in [0, 1) that decides whether bit `bit` of that message is dropped
+/// (ForwardArgs::bit_drop_prob; independent of the binarizer's).
+double bitDropUniform(const StepKey& key, int channel, int position, int bit);
 
 /// The stochastic binarizer of DESIGN.md §2: +1 with probability (1+x)/2, else -1 (given the
 /// uniform u). At evaluation (`stochastic` false): sign(x), with sign(0) = +1.

@@ -67,6 +67,12 @@ class RolloutCollector {
   RolloutCollector(const RolloutCollector&) = delete;
   RolloutCollector& operator=(const RolloutCollector&) = delete;
 
+  /// Bit dropout of the actor's messages while acting (ForwardArgs::bit_drop_from / _prob;
+  /// ppo.bit_dropout_keep): bits `from`.. dropped with probability `prob`. Off (prob 0) unless set.
+  void setBitDrop(int from, double prob) {
+    bit_drop_from_ = from;
+    bit_drop_prob_ = prob;
+  }
   /// (Re)builds the arenas with success radius `success_radius_m` [m], seeded `arena_seed` (arena
   /// r: arena_seed + 100·r, VecArena), keys seeded `key_seed` with episode ids offset by
   /// `key_arena_offset` arenas; zeroes the self-memory.
@@ -95,6 +101,8 @@ class RolloutCollector {
   const sim::VecArena& vecArena() const { return *vec_; }
 
  private:
+  int bit_drop_from_ = 0;
+  double bit_drop_prob_ = 0.0;
   void fillStates(const float* src, float* dst, bool terminal) const;
   StepKey keyOf(int e) const;
   /// Raw values V(term_states_) with the current critic memory (not advanced), into out [E][n].

@@ -98,6 +98,14 @@ struct PpoSection {
   /// from its bits (BackwardArgs::codec_recon_coef); pushes the codec, and the senders, towards
   /// bits that keep what the message carries. 0 = off.
   double codec_recon_coef = 0.0;
+  /// *(ours)* Bit dropout (model.bits > 0), a curriculum towards fewer bits: bits
+  /// bit_dropout_keep.. of every actor message are dropped (ForwardArgs::bit_drop_prob) with a
+  /// probability rising linearly from 0 at env step 0 to 1 at bit_dropout_steps (0: 1 from the
+  /// start), in acting and in training alike. Once it is 1 the model is its first
+  /// bit_dropout_keep bits: `fcmnet export --keep-bits K` writes it as a K-bit model. Meant for a
+  /// warm start (--init-weights) from a model with more bits. 0 = off.
+  int bit_dropout_keep = 0;
+  int64_t bit_dropout_steps = 0;
 };
 
 /// *(ours)* Success-radius curriculum: start wide, shrink towards arena.success_radius_m each time

@@ -99,7 +99,8 @@ struct UpdateStats {
   /// fraction of training samples whose greedy (argmax) action is the oracle's: a diagnostic of
   /// how close the team is to the privileged controller, measured with or without the teacher
   double teacher_agreement = 0;
-  double codec_mse = 0;  ///< binarized: the codec reconstruction loss (without the weight)
+  double codec_mse = 0;      ///< binarized: the codec reconstruction loss (without the weight)
+  double bit_drop_prob = 0;  ///< ppo.bit_dropout_keep: this update's bit-dropout probability
 };
 
 /// The metrics.csv columns, in UpdateStats order.
@@ -176,6 +177,8 @@ class Trainer {
   const RolloutStorage& lastRollout() const { return storage_; }
 
  private:
+  /// This update's bit-dropout probability (ppo.bit_dropout_keep / _steps; 0 when off).
+  double bitDropProb() const;
   void buildArenas(uint64_t seed);
   bool update(const CollectInfo& info, double t0, double collect_seconds);
   void learn(UpdateStats& st);

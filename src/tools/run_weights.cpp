@@ -1,0 +1,67 @@
+#include "run_weights.h"
+
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <stdexcept>
+#include <vector>
+
+#include "fcmnet/core/network.h"
+#include "fcmnet/train/checkpoint.h"
+#include "fcmnet/train/train_options.h"
+#include "fcmnet/train/trainer.h"
+
+namespace fcmnet::tools {
+namespace {
+
+// The checkpoint blob `key` into `p`, or an error naming both sizes.
+void copyBlob(const train::CheckpointDir::Loaded& c, const std::string& key, Parameters<float>& p) {
+  const std::string& blob = c.ckpt.get(key);
+  if (blob.size() != p.size() * sizeof(float))
+    throw std::runtime_error("--weights: checkpoint '" + c.path + "' holds " +
+                             std::to_string(blob.size() / sizeof(float)) + " " + key +
+                             " values, its options describe " + std::to_string(p.size()));
+  std::memcpy(p.data(), blob.data(), blob.size());
+}
+
+}  // namespace
+
+RunWeights loadWeightsOrRun(const std::string& path) {
+  RunWeights r;
+  if (!std::filesystem::is_directory(path)) {
+    r.weights = loadWeights(path);
+    r.source = path;
+    return r;
+  }
+  const std::string dir = path + "/checkpoints";
+  if (!std::filesystem::is_directory(dir))
+    throw std::runtime_error("--weights: '" + path +
+                             "' is a directory without checkpoints/ (expected a weight file or a "
+                             "run directory of fcmnet train)");
+  train::CheckpointDir cd(dir, 1000000);
+  std::vector<std::string> warnings;
+  auto c = cd.loadLatest(&warnings);
+  for (const auto& w : warnings) std::cerr << "warning: " << w << "\n";
+  if (!c) throw std::runtime_error("--weights: no loadable checkpoint in '" + dir + "'");
+  const train::TrainOptions o =
+      train::parseTrainOptions(c->ckpt.get("options.yaml"), c->path + ":options.yaml");
+  WeightsFile& w = r.weights;
+  w.config = train::modelConfigFrom(o);
+  w.actor = Parameters<float>(actorSpec(w.config).layout());
+  copyBlob(*c, "actor_params", w.actor);
+  if (o.ppo.critic_time_input) {
+    // that critic reads one more input than a weight file's critic (DESIGN §2 layout)
+    std::cerr << "note: " << c->path
+              << ": critic left out (trained with ppo.critic_time_input: not the weight file's "
+                 "critic layout)\n";
+    w.has_critic = false;
+  } else {
+    w.critic = Parameters<float>(criticSpec(w.config).layout());
+    copyBlob(*c, "critic_params", w.critic);
+    w.has_critic = true;
+  }
+  r.source = c->path;
+  return r;
+}
+
+}  // namespace fcmnet::tools

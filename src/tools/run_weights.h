@@ -1,0 +1,24 @@
+#pragma once
+/// @file run_weights.h
+/// A weight file, or the newest loadable checkpoint of an `fcmnet train` run directory, as a
+/// WeightsFile (shared by `fcmnet eval` and `fcmnet export`).
+#include <string>
+
+#include "fcmnet/core/weights_file.h"
+
+namespace fcmnet::tools {
+
+struct RunWeights {
+  WeightsFile weights;
+  std::string source;  ///< the file the parameters came from
+};
+
+/// `path`: a weight file (loaded with every check) or a run directory (its checkpoints/: the
+/// newest loadable one, actor and critic as trained, the model config from its options; the
+/// critic is left out, with a note, when trained with ppo.critic_time_input, whose layout a
+/// weight file cannot hold).
+/// Warnings about skipped checkpoints go to std::cerr. @throw std::runtime_error naming what
+/// is wrong.
+RunWeights loadWeightsOrRun(const std::string& path);
+
+}  // namespace fcmnet::tools
