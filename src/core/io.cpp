@@ -7,6 +7,7 @@
 #include <array>
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <stdexcept>
 
@@ -73,6 +74,9 @@ void writeFileAtomic(const std::string& path, const void* data, size_t size) {
 }
 
 std::string readFile(const std::string& path, size_t max_bytes) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw std::runtime_error("'" + path + "' is a directory, not a file");
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) fail("cannot open", path);
   const std::streamoff len = in.tellg();

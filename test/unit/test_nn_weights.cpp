@@ -284,6 +284,16 @@ TEST(NnWeights, SaveIsAtomicAndLoadsFromDisk) {
     return std::string();
   }();
   EXPECT_NE(err.find(path), std::string::npos);
+  // a directory where a file is expected: said so (not an absurd size)
+  const std::string dir_err = [&] {
+    try {
+      loadWeights(::testing::TempDir());
+    } catch (const std::exception& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  }();
+  EXPECT_NE(dir_err.find("is a directory"), std::string::npos) << dir_err;
 }
 
 TEST(NnWeights, Rejections) {
