@@ -11,6 +11,7 @@
 #include <string>
 
 #include "fcmnet/core/io.h"
+#include "fcmnet/core/network.h"
 #include "fcmnet/core/weights_file.h"
 
 namespace fcmnet {
@@ -114,6 +115,31 @@ TEST_F(ToolsCli, ExportStripsTheCritic) {
   r = run("export --weights " + path("bad.st") + " --out " + path("never.st") + " --actor-only");
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("CRC-32 mismatch"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(path("never.st")));
+}
+
+TEST_F(ToolsCli, ExportKeepBitsCutsTheMessages) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --bits 8 --out " + path("b8.st")).status, 0);
+  Result r =
+      run("export --weights " + path("b8.st") + " --out " + path("b3.st") + " --keep-bits 3");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const WeightsFile b8 = loadWeights(path("b8.st")), b3 = loadWeights(path("b3.st"));
+  EXPECT_EQ(b3.config.bits, 3);
+  ModelConfig c = b8.config;
+  c.bits = 3;
+  EXPECT_EQ(b3.config, c);
+  const Parameters<float> cut = keepMessageBits(b8.config, b8.actor, 3);
+  ASSERT_EQ(b3.actor.size(), cut.size());
+  EXPECT_EQ(0, std::memcmp(b3.actor.data(), cut.data(), cut.size() * 4));
+  EXPECT_TRUE(b3.has_critic);  // the critic has no codec: copied as it is
+  // out of range, and on a real-valued model: refused, nothing written
+  r = run("export --weights " + path("b8.st") + " --out " + path("never.st") + " --keep-bits 9");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("--keep-bits 9"), std::string::npos) << r.err;
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("real.st")).status, 0);
+  r = run("export --weights " + path("real.st") + " --out " + path("never.st") + " --keep-bits 2");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("real-valued"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(path("never.st")));
 }
 
