@@ -302,82 +302,81 @@ TEST(NnGradients, SingleRobot) {
   checkNetwork({test::smallConfig("fcmnet", 1)});
 }
 
+/// Inputs and output gradients of one forward+backward, in double (converted for float runs).
+struct FwdBwdInputs {
+  std::vector<double> params, in, mh, mc, dy, dh, dc;
+  std::vector<StepKey> keys;
+};
+
+/// Parameter and initial-memory gradients of one forward+backward of `spec` in precision T.
+template <typename T>
+std::vector<T> gradientsIn(const NetworkSpec& spec, int batch, const FwdBwdInputs& x) {
+  auto cv = [](const std::vector<double>& v) { return std::vector<T>(v.begin(), v.end()); };
+  const std::vector<T> p = cv(x.params), in = cv(x.in), mh = cv(x.mh), mc = cv(x.mc), dy = cv(x.dy),
+                       dh = cv(x.dh), dc = cv(x.dc);
+  Network<T> net(spec);
+  Workspace<T> ws(spec, batch);
+  std::vector<T> y(dy.size()), out(p.size() + 2 * mh.size(), T(0));
+  ForwardArgs<T> fa;
+  fa.batch = batch;
+  fa.input = in.data();
+  fa.mem_h = mh.data();
+  fa.mem_c = mc.data();
+  fa.keys = x.keys.data();
+  fa.head = y.data();
+  net.forward(p.data(), fa, ws);
+  BackwardArgs<T> ba;
+  ba.d_head = dy.data();
+  ba.d_new_mem_h = dh.data();
+  ba.d_new_mem_c = dc.data();
+  ba.grad = out.data();
+  ba.d_mem_h = out.data() + p.size();
+  ba.d_mem_c = out.data() + p.size() + mh.size();
+  net.backward(p.data(), ba, ws);
+  return out;  // [params | d mem_h | d mem_c]
+}
+
 /// The float training path has kernels of its own (AVX-512 row kernels for H a multiple of 16,
-/// a column-major long-depth weight-gradient product): the float backward must match the
-/// (finite-difference checked) double backward of the same parameters and inputs.
+/// the small kernel for large batches, a column-major long-depth weight-gradient product): the
+/// float backward must match the (finite-difference checked) double backward of the same
+/// parameters and inputs.
 void checkFloatMatchesDouble(const ModelConfig& config, bool critic) {
   const NetworkSpec spec = critic ? criticSpec(config) : actorSpec(config);
-  const int batch = 420;  // R = batch·n >= 1024 rows: the long-depth product path
-  Network<double> nd(spec);
-  Network<float> nf(spec);
-  Workspace<double> wd(spec, batch);
-  Workspace<float> wf(spec, batch);
-  Parameters<double> pd(nd.layout());
+  const int batch = 420;  // R = batch·n >= 1024 rows: the large-batch paths
+  const int R = batch * spec.n, H = spec.hidden;
+  FwdBwdInputs x;
+  Parameters<double> pd(spec.layout());
   fillUniform(pd.data(), pd.size(), 21, -0.3, 0.3);
-  const int n = spec.n, R = batch * n, H = spec.hidden, O = spec.out;
-  std::vector<double> in(size_t(R) * spec.in_dim), mh(size_t(R) * H), mc(size_t(R) * H),
-      dy(size_t(R) * O), dh(size_t(R) * H), dc(size_t(R) * H);
-  fillUniform(in.data(), in.size(), 22);
-  fillUniform(mh.data(), mh.size(), 23, -0.5, 0.5);
-  fillUniform(mc.data(), mc.size(), 24, -0.5, 0.5);
-  fillUniform(dy.data(), dy.size(), 25);
-  fillUniform(dh.data(), dh.size(), 26);
-  fillUniform(dc.data(), dc.size(), 27);
-  auto toF = [](const std::vector<double>& v) { return std::vector<float>(v.begin(), v.end()); };
-  std::vector<float> pf(pd.data(), pd.data() + pd.size()),
-      inf = toF(in), mhf = toF(mh), mcf = toF(mc), dyf = toF(dy), dhf = toF(dh), dcf = toF(dc);
-  std::vector<StepKey> keys(batch);
-  for (int b = 0; b < batch; ++b) keys[b] = {5, uint64_t(b), uint64_t(2 * b)};
-  std::vector<double> gd(pd.size(), 0.0), dmh(mh.size()), dmc(mc.size()), yd(dy.size());
-  std::vector<float> gf(pd.size(), 0.0f), dmhf(mh.size()), dmcf(mc.size()), yf(dy.size());
-  ForwardArgs<double> fd;
-  fd.batch = batch;
-  fd.input = in.data();
-  fd.mem_h = mh.data();
-  fd.mem_c = mc.data();
-  fd.keys = keys.data();
-  fd.head = yd.data();
-  nd.forward(pd.data(), fd, wd);
-  ForwardArgs<float> ff;
-  ff.batch = batch;
-  ff.input = inf.data();
-  ff.mem_h = mhf.data();
-  ff.mem_c = mcf.data();
-  ff.keys = keys.data();
-  ff.head = yf.data();
-  nf.forward(pf.data(), ff, wf);
-  BackwardArgs<double> bd;
-  bd.d_head = dy.data();
-  bd.d_new_mem_h = dh.data();
-  bd.d_new_mem_c = dc.data();
-  bd.grad = gd.data();
-  bd.d_mem_h = dmh.data();
-  bd.d_mem_c = dmc.data();
-  nd.backward(pd.data(), bd, wd);
-  BackwardArgs<float> bf;
-  bf.d_head = dyf.data();
-  bf.d_new_mem_h = dhf.data();
-  bf.d_new_mem_c = dcf.data();
-  bf.grad = gf.data();
-  bf.d_mem_h = dmhf.data();
-  bf.d_mem_c = dmcf.data();
-  nf.backward(pf.data(), bf, wf);
-  // per tensor: the largest difference relative to the tensor's largest gradient
-  for (const TensorInfo& t : pd.tensors()) {
+  x.params.assign(pd.data(), pd.data() + pd.size());
+  auto filled = [](size_t size, uint64_t seed, double lo, double hi) {
+    std::vector<double> v(size);
+    fillUniform(v.data(), size, seed, lo, hi);
+    return v;
+  };
+  x.in = filled(size_t(R) * spec.in_dim, 22, -1, 1);
+  x.mh = filled(size_t(R) * H, 23, -0.5, 0.5);
+  x.mc = filled(size_t(R) * H, 24, -0.5, 0.5);
+  x.dy = filled(size_t(R) * spec.out, 25, -1, 1);
+  x.dh = filled(size_t(R) * H, 26, -1, 1);
+  x.dc = filled(size_t(R) * H, 27, -1, 1);
+  x.keys.resize(batch);
+  for (int b = 0; b < batch; ++b) x.keys[b] = {5, uint64_t(b), uint64_t(2 * b)};
+  const std::vector<double> gd = gradientsIn<double>(spec, batch, x);
+  const std::vector<float> gf = gradientsIn<float>(spec, batch, x);
+  // per tensor (and the memory gradients as one): the largest difference relative to the largest
+  // gradient
+  std::vector<std::pair<std::string, std::pair<size_t, size_t>>> parts;
+  for (const TensorInfo& t : pd.tensors()) parts.push_back({t.name, {t.offset, t.size}});
+  parts.push_back({"self-memory input gradient", {pd.size(), 2 * x.mh.size()}});
+  for (const auto& [name, range] : parts) {
     double scale = 0, diff = 0;
-    for (size_t i = 0; i < t.size; ++i) {
-      scale = std::max(scale, std::abs(gd[t.offset + i]));
-      diff = std::max(diff, std::abs(gd[t.offset + i] - double(gf[t.offset + i])));
+    for (size_t i = range.first; i < range.first + range.second; ++i) {
+      scale = std::max(scale, std::abs(gd[i]));
+      diff = std::max(diff, std::abs(gd[i] - double(gf[i])));
     }
-    EXPECT_GT(scale, 0.0) << t.name;
-    EXPECT_LT(diff, 2e-4 * scale) << t.name << ": float and double gradients differ";
+    EXPECT_GT(scale, 0.0) << name;
+    EXPECT_LT(diff, 2e-4 * scale) << name << ": float and double gradients differ";
   }
-  double scale = 0, diff = 0;
-  for (size_t i = 0; i < dmh.size(); ++i) {
-    scale = std::max({scale, std::abs(dmh[i]), std::abs(dmc[i])});
-    diff = std::max({diff, std::abs(dmh[i] - dmhf[i]), std::abs(dmc[i] - dmcf[i])});
-  }
-  EXPECT_LT(diff, 2e-4 * scale) << "self-memory input gradient";
 }
 
 TEST(NnGradients, FloatBackwardMatchesDouble) {
