@@ -52,17 +52,23 @@ inline void gemmNT(int m, int n, int k, const T* A, int lda, const T* W, int ldw
 /// Width of the column panels of packWeights().
 constexpr int kPanel = 32;
 
-/// Packs a weight W [n][k] (row-major, the PyTorch layout) for gemmSmallT: its transpose cut into
-/// panels of kPanel columns, each panel [k][width] contiguous, so the small kernel streams the
-/// weights sequentially. Same size as W.
+/// gemmSmallT's weight layout for an n x k operand whose element (j, q) is at
+/// W[j·stride_j + q·stride_q]: panels of kPanel of the n columns, each panel [k][width]
+/// contiguous, so the small kernel streams the weights sequentially. Same size as W.
 template <typename T>
-inline void packWeights(const T* W, int n, int k, T* out) {
+inline void packPanels(const T* W, int n, int k, size_t stride_j, size_t stride_q, T* out) {
   for (int j0 = 0; j0 < n; j0 += kPanel) {
     const int w = n - j0 < kPanel ? n - j0 : kPanel;
     T* dst = out + size_t(j0) * k;
     for (int q = 0; q < k; ++q)
-      for (int j = 0; j < w; ++j) dst[size_t(q) * w + j] = W[size_t(j0 + j) * k + q];
+      for (int j = 0; j < w; ++j)
+        dst[size_t(q) * w + j] = W[size_t(j0 + j) * stride_j + size_t(q) * stride_q];
   }
+}
+/// Packs a weight W [n][k] (row-major, the PyTorch layout) for gemmSmallT (C = A·W^T).
+template <typename T>
+inline void packWeights(const T* W, int n, int k, T* out) {
+  packPanels(W, n, k, size_t(k), 1, out);
 }
 
 template <typename T, int M, int W>
@@ -243,16 +249,11 @@ inline void gemmSmallT(int m, int n, int k, const T* A, int lda, const T* Wp, T*
   }
 }
 
-/// Packs W [k][n] (row-major, ld ldw) as gemmSmallT's panels of W^T's transpose: panel j0 holds
-/// columns j0.. of W as [k][width], the layout packWeights() makes of a [n][k] matrix.
+/// Packs W [k][n] (row-major, ld ldw) for gemmSmallT as C = A·W (the layout packWeights() makes
+/// of W^T).
 template <typename T>
 inline void packColumns(const T* W, int k, int n, int ldw, T* out) {
-  for (int j0 = 0; j0 < n; j0 += kPanel) {
-    const int w = n - j0 < kPanel ? n - j0 : kPanel;
-    T* dst = out + size_t(j0) * k;
-    for (int q = 0; q < k; ++q)
-      for (int j = 0; j < w; ++j) dst[size_t(q) * w + j] = W[size_t(q) * ldw + j0 + j];
-  }
+  packPanels(W, n, k, 1, size_t(ldw), out);
 }
 
 /// C[m][n] (+)= A[m][k] · W[k][n]  (input gradients: dX = dY · W). float with AVX-512 and more
@@ -403,12 +404,39 @@ inline void lstmRow(T* a, const T* hh, const T* cin, T* cout, T* hout, int H) {
 /// LSTM cell backward for one row. `a`: the activations of lstmRow; `cin` (null = 0), `c`: c'.
 /// dh = dh1 (+ dh2), dc (null = 0) the gradients w.r.t. h', c'. Writes d(pre-activations) to
 /// `dgate` [4H] and, when not null, d(cin) to `dcin` (may alias dc). `scratch` [2H].
+template <typename T>
+inline void lstmBackRow(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
+                        const T* dc, T* dgate, T* dcin, T* scratch, int H) {
+  CArrMap<T> ai(a, H), af(a + H, H), ag(a + 2 * H, H), ao(a + 3 * H, H);
+  ArrMap<T> tc(scratch, H), dct(scratch + H, H);
+  tc = CArrMap<T>(c, H).tanh();
+  ArrMap<T> dgo(dgate + 3 * H, H);
+  if (dh2) {
+    // dh = dh1 + dh2, stored in dgo's slot temporarily
+    dgo = CArrMap<T>(dh1, H) + CArrMap<T>(dh2, H);
+  } else {
+    dgo = CArrMap<T>(dh1, H);
+  }
+  if (dc)
+    dct = CArrMap<T>(dc, H) + dgo * ao * (T(1) - tc * tc);
+  else
+    dct = dgo * ao * (T(1) - tc * tc);
+  dgo = dgo * tc * ao * (T(1) - ao);
+  ArrMap<T>(dgate, H) = dct * ag * ai * (T(1) - ai);
+  if (cin)
+    ArrMap<T>(dgate + H, H) = dct * CArrMap<T>(cin, H) * af * (T(1) - af);
+  else
+    ArrMap<T>(dgate + H, H).setZero();
+  ArrMap<T>(dgate + 2 * H, H) = dct * ai * (T(1) - ag * ag);
+  if (dcin) ArrMap<T>(dcin, H) = dct * af;
+}
+
 #if defined(__AVX512F__)
 /// lstmBackRow for float, H a multiple of 16, AVX-512: one pass per 16 columns over the four
 /// gates, writing d(pre-activations) to `dgate` and, when not null, to `dgate2` as well (the
 /// batched backward keeps one copy in its compact per-position buffer and one in the gate row),
 /// and adding them to `colsum` [4H] when not null (the bias gradient, without another pass
-/// over all gate rows). Same arithmetic, in the same order, as the array expressions below.
+/// over all gate rows). Same arithmetic, in the same order, as lstmBackRow's array expressions.
 inline void lstmBackRowF(const float* a, const float* cin, const float* c, const float* dh1,
                          const float* dh2, const float* dc, float* dgate, float* dgate2,
                          float* colsum, float* dcin, int H) {
@@ -441,39 +469,8 @@ inline void lstmBackRowF(const float* a, const float* cin, const float* c, const
 }
 #endif
 
-/// As lstmBackRow below, plus: `dgate2` (null: none) receives a second copy of d(pre-activations)
-/// and `colsum` (null: none) accumulates them. The float AVX-512 path fuses all of it in one pass.
-template <typename T>
-inline void lstmBackRow2(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
-                         const T* dc, T* dgate, T* dgate2, T* colsum, T* dcin, T* scratch, int H);
-
-template <typename T>
-inline void lstmBackRow(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
-                        const T* dc, T* dgate, T* dcin, T* scratch, int H) {
-  CArrMap<T> ai(a, H), af(a + H, H), ag(a + 2 * H, H), ao(a + 3 * H, H);
-  ArrMap<T> tc(scratch, H), dct(scratch + H, H);
-  tc = CArrMap<T>(c, H).tanh();
-  ArrMap<T> dgo(dgate + 3 * H, H);
-  if (dh2) {
-    // dh = dh1 + dh2, stored in dgo's slot temporarily
-    dgo = CArrMap<T>(dh1, H) + CArrMap<T>(dh2, H);
-  } else {
-    dgo = CArrMap<T>(dh1, H);
-  }
-  if (dc)
-    dct = CArrMap<T>(dc, H) + dgo * ao * (T(1) - tc * tc);
-  else
-    dct = dgo * ao * (T(1) - tc * tc);
-  dgo = dgo * tc * ao * (T(1) - ao);
-  ArrMap<T>(dgate, H) = dct * ag * ai * (T(1) - ai);
-  if (cin)
-    ArrMap<T>(dgate + H, H) = dct * CArrMap<T>(cin, H) * af * (T(1) - af);
-  else
-    ArrMap<T>(dgate + H, H).setZero();
-  ArrMap<T>(dgate + 2 * H, H) = dct * ai * (T(1) - ag * ag);
-  if (dcin) ArrMap<T>(dcin, H) = dct * af;
-}
-
+/// lstmBackRow, plus: `dgate2` (null: none) receives a second copy of d(pre-activations) and
+/// `colsum` (null: none) accumulates them. The float AVX-512 path fuses all of it in one pass.
 template <typename T>
 inline void lstmBackRow2(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
                          const T* dc, T* dgate, T* dgate2, T* colsum, T* dcin, T* scratch, int H) {
