@@ -222,6 +222,18 @@ void Network<T>::linear(const T* params, const T* tp, size_t off, int m, int n, 
 }
 
 template <typename T>
+void Network<T>::biasLinear(const T* params, const T* tp, const Workspace<T>& ws, size_t off, int m,
+                            int n, int k, const T* A, int lda, T* C, int ldc, const T* bias) const {
+  if (ws.bias_init_) {
+    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, false, ws.flip_, ws.invariant_, bias);
+    return;
+  }
+  // bias first, then accumulate: Eigen's `C = A·B` would zero C first (one more pass over C)
+  setRows<T>(m, n, C, ldc, bias);
+  linear(params, tp, off, m, n, k, A, lda, C, ldc, true, ws.flip_, ws.invariant_);
+}
+
+template <typename T>
 void Network<T>::makePacked(const T* params, T* out) const {
   std::memcpy(out, params, sizeof(T) * layout_.size());
   auto pk = [&](size_t off, int rows, int cols) {
@@ -244,15 +256,7 @@ void Network<T>::makePacked(const T* params, T* out) const {
 template <typename T>
 void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const {
   const int E = spec_.embed, I = spec_.in_dim;
-  if (ws.bias_init_) {
-    gemmSmallT<T>(R, E, I, ws.in_.data(), I, tp + enc_w_, ws.x_.data(), E, false, ws.flip_,
-                  ws.invariant_, params + enc_b_);
-  } else {
-    // bias first, then accumulate: Eigen's `C = A·B` would zero C first (one more pass over C)
-    setRows<T>(R, E, ws.x_.data(), E, params + enc_b_);
-    linear(params, tp, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, true, ws.flip_,
-           ws.invariant_);
-  }
+  biasLinear(params, tp, ws, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, params + enc_b_);
   tanhRows<T>(R, E, ws.x_.data(), E);
 }
 
@@ -353,7 +357,6 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
     const T* bh = params + bhh_;
     for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
   }
-  if (!ws.bias_init_) setRows<T>(R, ldg, ws.gates_.data(), ldg, ws.bias_.data());
   if (pair && tp && spec_.variant == Variant::kFcmnet) {
     const size_t scratch = size_t(B) * G;
     if (ws.hh2_.size() < scratch) ws.hh2_.resize(scratch);
@@ -386,15 +389,10 @@ void Network<T>::cellsForward(const T* params, const T* tp, const ForwardArgs<T>
                               Workspace<T>& ws, int c0, int c1, T* hh, T* d2) const {
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
   const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
-  // W_ih·x of these cells: their rows of the stacked W_ih (whole 32-column panels when packed:
-  // G is a multiple of 32)
-  if (ws.bias_init_)
-    gemmSmallT<T>(R, (c1 - c0) * G, E, ws.x_.data(), E, tp + wih_ + size_t(c0) * G * E,
-                  ws.gates_.data() + size_t(c0) * G, ldg, false, ws.flip_, ws.invariant_,
-                  ws.bias_.data() + size_t(c0) * G);
-  else
-    linear(params, tp, wih_ + size_t(c0) * G * E, R, (c1 - c0) * G, E, ws.x_.data(), E,
-           ws.gates_.data() + size_t(c0) * G, ldg, true, ws.flip_, ws.invariant_);
+  // b + W_ih·x of these cells: their rows of the stacked W_ih (whole 32-column panels when
+  // packed: G is a multiple of 32)
+  biasLinear(params, tp, ws, wih_ + size_t(c0) * G * E, R, (c1 - c0) * G, E, ws.x_.data(), E,
+             ws.gates_.data() + size_t(c0) * G, ldg, ws.bias_.data() + size_t(c0) * G);
 
   // --- self-memory cell (all rows) ---
   if (c1 == cells) {

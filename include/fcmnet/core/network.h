@@ -254,6 +254,11 @@ class Network {
   /// C[m][n] (+)= A[m][k] · W^T for the weight [n][k] at flat offset `off`.
   void linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A, int lda,
               T* C, int ldc, bool acc, bool reverse, bool invariant) const;
+  /// C[m][n] = bias + A[m][k] · W^T: the small kernel starting from the bias when the workspace's
+  /// forward has bias_init_, else bias-filled rows accumulated by linear() (the small path's
+  /// arithmetic, which packed_batch_invariant keeps).
+  void biasLinear(const T* params, const T* tp, const Workspace<T>& ws, size_t off, int m, int n,
+                  int k, const T* A, int lda, T* C, int ldc, const T* bias) const;
   void encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const;
   /// Column of the memory output in the head input.
   int memOffset() const {
