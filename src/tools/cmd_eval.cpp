@@ -1,7 +1,5 @@
 // `fcmnet eval`: greedy evaluation of a weight file; prints a JSON summary.
 #include <cmath>
-#include <cstring>
-#include <filesystem>
 #include <iostream>
 #include <limits>
 #include <string>
@@ -11,8 +9,6 @@
 #include "command.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
-#include "fcmnet/train/checkpoint.h"
-#include "fcmnet/train/train_options.h"
 #include "fcmnet/train/trainer.h"
 #include "run_weights.h"
 
@@ -48,11 +44,7 @@ int runEval(Args& args) {
   args.finish();
 
   RunWeights rw = loadWeightsOrRun(path);
-  struct {
-    ModelConfig config;
-    Parameters<float> actor;
-    std::string source;
-  } w{rw.weights.config, std::move(rw.weights.actor), rw.source};
+  WeightsFile& w = rw.weights;
   const ModelConfig trained = w.config;
   // Evaluation-time overrides: the layout does not depend on them, only the execution does.
   if (has_loss) w.config.loss_prob = loss_prob;
@@ -66,7 +58,7 @@ int runEval(Args& args) {
   for (bool ok : r.success) succ.push_back(ok ? 1.0 : 0.0);
   nlohmann::ordered_json j;
   j["weights"] = path;
-  j["source"] = w.source;
+  j["source"] = rw.source;
   j["model"] = trained.describe();
   j["loss_prob"] = w.config.loss_prob;
   j["order"] = w.config.order;
