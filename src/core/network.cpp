@@ -74,9 +74,13 @@ ParameterLayout NetworkSpec::layout() const {
 
 Parameters<float> keepMessageBits(const ModelConfig& config, const Parameters<float>& actor,
                                   int keep) {
-  if (config.bits <= 0 || keep < 1 || keep > config.bits)
-    throw std::invalid_argument("keepMessageBits: keep " + std::to_string(keep) +
-                                " outside [1, bits = " + std::to_string(config.bits) + "]");
+  if (config.bits <= 0)
+    throw std::invalid_argument(
+        "the model has real-valued messages (bits 0); cutting bits "
+        "applies to binarized models");
+  if (keep < 1 || keep > config.bits)
+    throw std::invalid_argument("keep " + std::to_string(keep) + " outside [1, " +
+                                std::to_string(config.bits) + "] (the model's bits)");
   ModelConfig c = config;
   c.bits = keep;
   Parameters<float> out(actorSpec(c).layout());

@@ -1,8 +1,8 @@
 // `fcmnet export --weights IN --out OUT [--actor-only] [--keep-bits K]`: rewrites a weight file
 // after full validation, optionally without its critic (an actor-only file, what robots need) or
 // with its binarized messages cut to their first K bits.
-#include <algorithm>
 #include <iostream>
+#include <stdexcept>
 #include <string>
 
 #include "command.h"
@@ -24,13 +24,11 @@ int runExport(Args& args) {
     throw UsageError("unexpected argument '" + args.positional()[0] + "'");
   WeightsFile w = loadWeightsOrRun(in).weights;
   if (keep != 0) {
-    if (w.config.bits == 0)
-      throw UsageError("--keep-bits " + std::to_string(keep) + ": " + in +
-                       " has real-valued messages (bits 0); it applies to binarized models");
-    if (keep < 1 || keep > w.config.bits)
-      throw UsageError("--keep-bits " + std::to_string(keep) + " outside [1, " +
-                       std::to_string(w.config.bits) + "] (the bits of " + in + ")");
-    w.actor = keepMessageBits(w.config, w.actor, keep);
+    try {
+      w.actor = keepMessageBits(w.config, w.actor, keep);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError("--keep-bits " + std::to_string(keep) + " (" + in + "): " + e.what());
+    }
     w.config.bits = keep;
   }
   const bool had_critic = w.has_critic;
