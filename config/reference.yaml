@@ -10,6 +10,7 @@ model:
   loss_prob: 0.0
   bits: 0
   train_binarizer: stochastic
+  binarizer: sign
   commnet_rounds: 1
   actor_embed: 128
   critic_embed: 256

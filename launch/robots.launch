@@ -13,6 +13,7 @@
   <arg name="bits" default="0"/>
   <arg name="order" default=""/>
   <arg name="loss" default="-1"/>
+  <arg name="binarizer" default=""/>
   <arg name="seed" default="0"/>
   <arg name="message_deadline_s" default="0.02"/>
   <arg name="greedy" default="true"/>
@@ -38,6 +39,7 @@
       <param name="bits" value="$(arg bits)"/>
       <param name="order" value="$(arg order)"/>
       <param name="loss_prob" value="$(arg loss)"/>
+      <param name="binarizer" value="$(arg binarizer)"/>
       <param name="seed" value="$(arg seed)"/>
       <param name="message_deadline_s" value="$(arg message_deadline_s)"/>
       <param name="greedy" value="$(arg greedy)"/>
@@ -60,6 +62,7 @@
     <arg name="bits" value="$(arg bits)"/>
     <arg name="order" value="$(arg order)"/>
     <arg name="loss" value="$(arg loss)"/>
+    <arg name="binarizer" value="$(arg binarizer)"/>
     <arg name="seed" value="$(arg seed)"/>
     <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
     <arg name="greedy" value="$(arg greedy)"/>

@@ -12,6 +12,7 @@
   <arg name="weights_topic" default="" doc="policy: follow this fcmnet/Weights topic (true: fcmnet/weights, the trainer's); without weights and init_seed the robots wait for it"/>
   <arg name="order" default="" doc="policy: fixed | random (empty: as in the weights)"/>
   <arg name="loss" default="-1" doc="policy: message loss probability (negative: as in the weights)"/>
+  <arg name="binarizer" default="" doc="policy, binarized models: sign | stochastic (empty: as in the weights)"/>
   <arg name="message_deadline_s" default="0.02" doc="policy: deadline per chain position [s]"/>
   <arg name="greedy" default="true" doc="policy: argmax actions (false: sample)"/>
   <arg name="drop_robot" default="-1" doc="policy: this robot drops all its outgoing messages (fault injection)"/>
@@ -61,6 +62,7 @@
     <arg name="bits" value="$(arg bits)"/>
     <arg name="order" value="$(arg order)"/>
     <arg name="loss" value="$(arg loss)"/>
+    <arg name="binarizer" value="$(arg binarizer)"/>
     <arg name="seed" value="$(arg seed)"/>
     <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
     <arg name="greedy" value="$(arg greedy)"/>

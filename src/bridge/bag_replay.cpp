@@ -69,7 +69,8 @@ ReplayReport replayBag(const std::string& bag_path, const PolicyNodeOptions& opt
       known = false;
       continue;
     }
-    step.begin(s.obs->data.data(), StepKey{options.seed, id.first, id.second}, false);
+    step.begin(s.obs->data.data(), StepKey{options.seed, id.first, id.second},
+               model.config().stochasticBits());
     bool ok = true;
     for (int k = 0; k < channels && ok; ++k) {
       if (s.report->status[k] == fcmnet::PolicyStep::RECEIVED) {

@@ -38,6 +38,7 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
   o.bits = static_cast<int>(p.integer("bits", 0, 0, 64));
   o.order = p.str("order", "", {"", "fixed", "random"});
   o.loss_prob = p.real("loss_prob", -1.0, -1.0, 1.0);
+  o.binarizer = p.str("binarizer", "", {"", "sign", "stochastic"});
   o.drop_outgoing_prob = p.real("drop_outgoing_prob", 0.0, 0.0, 1.0);
   o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
   o.message_deadline_s = p.real("message_deadline_s", 0.02, 1e-5, 10.0);
@@ -63,6 +64,12 @@ ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& o
     if (o.loss_prob >= 1.0 && o.loss_prob != 1.0)
       throw std::invalid_argument("parameter ~loss_prob must be in [0, 1]");
     config.loss_prob = o.loss_prob;
+  }
+  if (!o.binarizer.empty()) {
+    if (config.bits == 0 && o.binarizer != "sign")
+      throw std::invalid_argument("parameter ~binarizer = " + o.binarizer +
+                                  " is invalid: the weights have real-valued messages (bits = 0)");
+    config.binarizer = o.binarizer;
   }
   return config;
 }
@@ -349,7 +356,7 @@ void PolicyNode::startStep(const fcmnet::Observation& obs) {
   current_ = {obs.episode, obs.step};
   key_ = StepKey{opt_.seed, obs.episode, obs.step};
   t_obs_ = Clock::now();
-  step_->begin(obs.data.data(), key_, false);
+  step_->begin(obs.data.data(), key_, model_->config().stochasticBits());
   active_ = true;
   pending_ = channels_;
   // Forget buffered messages of steps before this one.

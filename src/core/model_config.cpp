@@ -34,6 +34,13 @@ void ModelConfig::validate() const {
   if (variant != "fcmnet" && bits != 0)
     throw std::invalid_argument("ModelConfig.bits = " + std::to_string(bits) + ": variant '" +
                                 variant + "' has no messages to binarize (bits must be 0)");
+  if (binarizer != "sign" && binarizer != "stochastic")
+    throw std::invalid_argument("ModelConfig.binarizer = '" + binarizer +
+                                "': must be sign|stochastic");
+  if (bits == 0 && binarizer != "sign")
+    throw std::invalid_argument("ModelConfig.binarizer = '" + binarizer +
+                                "': real-valued messages (bits = 0) have nothing to binarize "
+                                "(must be sign)");
   if (variant != "fcmnet" && loss_prob != 0.0)
     throw std::invalid_argument("ModelConfig.loss_prob = " + std::to_string(loss_prob) +
                                 ": variant '" + variant + "' has no messages to lose (must be 0)");
@@ -45,6 +52,7 @@ std::string ModelConfig::describe() const {
      << " state_dim=" << stateDim() << " hidden=" << hidden << " actor_embed=" << actor_embed
      << " critic_embed=" << critic_embed << " num_actions=" << num_actions << " order=" << order
      << " loss_prob=" << loss_prob << " bits=" << bits;
+  if (bits > 0) os << " binarizer=" << binarizer;
   if (variant == "commnet") os << " commnet_rounds=" << commnet_rounds;
   return os.str();
 }
@@ -53,7 +61,7 @@ bool ModelConfig::operator==(const ModelConfig& o) const {
   return variant == o.variant && num_agents == o.num_agents && hidden == o.hidden &&
          actor_embed == o.actor_embed && critic_embed == o.critic_embed &&
          num_actions == o.num_actions && order == o.order && loss_prob == o.loss_prob &&
-         bits == o.bits && commnet_rounds == o.commnet_rounds;
+         bits == o.bits && commnet_rounds == o.commnet_rounds && binarizer == o.binarizer;
 }
 
 }  // namespace fcmnet

@@ -109,6 +109,7 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
     mism("loss_prob", numStr(got.loss_prob), numStr(want.loss_prob));
   if (got.commnet_rounds != want.commnet_rounds)
     mism("commnet_rounds", std::to_string(got.commnet_rounds), std::to_string(want.commnet_rounds));
+  if (got.binarizer != want.binarizer) mism("binarizer", got.binarizer, want.binarizer);
 }
 
 }  // namespace
@@ -162,6 +163,7 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   meta["order"] = config.order;
   meta["loss_prob"] = numStr(config.loss_prob);
   meta["commnet_rounds"] = std::to_string(config.commnet_rounds);
+  meta["binarizer"] = config.binarizer;
   meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
   header["__metadata__"] = meta;
@@ -226,6 +228,8 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   c.order = metaStr(meta, "order");
   c.loss_prob = metaReal(meta, "loss_prob");
   c.commnet_rounds = metaInt(meta, "commnet_rounds");
+  // Optional: files written before the key existed execute with the sign (DESIGN.md §2).
+  if (meta.contains("binarizer")) c.binarizer = metaStr(meta, "binarizer");
   try {
     c.validate();
   } catch (const std::invalid_argument& e) {

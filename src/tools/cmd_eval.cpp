@@ -40,7 +40,8 @@ int runEval(Args& args) {
   const bool has_order = args.has("order");
   const std::string order = args.choice("order", "fixed", {"fixed", "random"});
   const bool brief = args.flag("brief");
-  const bool stochastic_bits = args.flag("stochastic-bits");
+  const bool has_binarizer = args.has("binarizer");
+  const std::string binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
   args.finish();
 
   RunWeights rw = loadWeightsOrRun(path);
@@ -49,11 +50,17 @@ int runEval(Args& args) {
   // Evaluation-time overrides: the layout does not depend on them, only the execution does.
   if (has_loss) w.config.loss_prob = loss_prob;
   if (has_order) w.config.order = order;
+  if (has_binarizer) {
+    if (w.config.bits == 0 && binarizer != "sign")
+      throw std::invalid_argument("--binarizer " + binarizer + ": " + rw.source +
+                                  " has real-valued messages (bits = 0), nothing to binarize");
+    w.config.binarizer = binarizer;
+  }
   w.config.validate();
   arena.num_agents = w.config.num_agents;
   arena.validate();
   const train::EvalResult r =
-      train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads, stochastic_bits);
+      train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads);
   std::vector<double> lengths(r.lengths.begin(), r.lengths.end()), succ;
   for (bool ok : r.success) succ.push_back(ok ? 1.0 : 0.0);
   nlohmann::ordered_json j;
@@ -62,7 +69,7 @@ int runEval(Args& args) {
   j["model"] = trained.describe();
   j["loss_prob"] = w.config.loss_prob;
   j["order"] = w.config.order;
-  j["binarizer"] = w.config.bits > 0 ? (stochastic_bits ? "stochastic" : "sign") : "none";
+  j["binarizer"] = w.config.bits > 0 ? w.config.binarizer : "none";
   j["episodes"] = episodes;
   j["seed"] = seed;
   j["preset"] = arena.preset;
@@ -94,13 +101,14 @@ FCMNET_COMMAND({"eval",
                 "--weights FILE|RUN_DIR [--episodes 16] [--seed 0]\n"
                 "  [--loss-prob P] [--order fixed|random] [--preset reference|bullet_contacts]\n"
                 "  [--max-steps 1024] [--success-radius 0.1] [--threads 2] [--brief]\n"
-                "  [--stochastic-bits]\n"
-                "  Runs N greedy episodes (argmax actions; binarized messages take sign(x),\n"
-                "  or sample their bits as in training with --stochastic-bits)\n"
+                "  [--binarizer sign|stochastic]\n"
+                "  Runs N greedy episodes (argmax actions; binarized messages use the model's\n"
+                "  own binarizer unless --binarizer replaces it: sign(x), or bits sampled as in\n"
+                "  training)\n"
                 "  and prints mean episode length (with a 95% confidence half-width), success\n"
                 "  rate, mean return and every episode (not with --brief). RUN_DIR: the newest\n"
                 "  checkpoint of an `fcmnet train` run. Message loss is the model's own unless\n"
                 "  --loss-prob P replaces it; --order runs the channels in that order.\n"
                 "  Only the actor is used: actor-only files work.",
                 &fcmnet::tools::runEval,
-                {"brief", "stochastic-bits"}});
+                {"brief"}});

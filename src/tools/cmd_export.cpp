@@ -19,6 +19,8 @@ int runExport(Args& args) {
   const std::string out = args.requiredStr("out");
   const bool actor_only = args.flag("actor-only");
   const int keep = int(args.integer("keep-bits", 0, 0, 64));
+  const bool has_binarizer = args.has("binarizer");
+  const std::string binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
   args.finish();
   if (!args.positional().empty())
     throw UsageError("unexpected argument '" + args.positional()[0] + "'");
@@ -30,6 +32,12 @@ int runExport(Args& args) {
       throw UsageError("--keep-bits " + std::to_string(keep) + " (" + in + "): " + e.what());
     }
     w.config.bits = keep;
+  }
+  if (has_binarizer) {
+    if (w.config.bits == 0 && binarizer != "sign")
+      throw UsageError("--binarizer " + binarizer + ": " + in +
+                       " has real-valued messages (bits = 0), nothing to binarize");
+    w.config.binarizer = binarizer;
   }
   const bool had_critic = w.has_critic;
   if (actor_only) {
@@ -51,12 +59,15 @@ int runExport(Args& args) {
 FCMNET_COMMAND({"export",
                 "validate and rewrite a weight file, optionally actor-only",
                 "--weights IN|RUN_DIR --out OUT [--actor-only] [--keep-bits K]\n"
+                "  [--binarizer sign|stochastic]\n"
                 "  Loads IN with every check, writes OUT atomically (OUT may be IN).\n"
                 "  RUN_DIR: the newest checkpoint of an `fcmnet train` run (actor and critic).\n"
                 "  --actor-only: leave the critic out (robots run only the actor).\n"
                 "  --keep-bits K: a binarized model's messages cut to their first K bits\n"
                 "  (the codecs' last encoder and first decoder layers sliced): the model\n"
-                "  with bits K.. of every message at 0, as a K-bit model.",
+                "  with bits K.. of every message at 0, as a K-bit model.\n"
+                "  --binarizer: how the binarized model acts (evaluation, robots): sign(x) or\n"
+                "  bits sampled from the step key as in training; stored in the file.",
                 &runExport,
                 {"actor-only"}});
 

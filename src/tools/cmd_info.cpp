@@ -37,6 +37,7 @@ int runInfo(Args& args) {
                    {"order", c.order},
                    {"loss_prob", c.loss_prob},
                    {"bits", c.bits},
+                   {"binarizer", c.binarizer},
                    {"commnet_rounds", c.commnet_rounds}};
     j["critic"] = w.has_critic ? kWeightsCriticIncluded : kWeightsCriticNone;
     j["actor_parameters"] = w.actor.size();

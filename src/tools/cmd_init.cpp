@@ -21,6 +21,7 @@ int runInit(Args& args) {
   c.loss_prob = args.real("loss-prob", 0.0, 0.0, 0.999999);
   c.bits = static_cast<int>(args.integer("bits", 0, 0, 64));
   c.commnet_rounds = static_cast<int>(args.integer("commnet-rounds", 1, 1, 16));
+  c.binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
   const bool actor_only = args.flag("actor-only");
   args.finish();
   try {
@@ -48,7 +49,7 @@ FCMNET_COMMAND({"init",
                 "write freshly initialised weights",
                 "--out W [--variant fcmnet|nocomm|commnet] [--seed S] [--agents N] [--hidden H]\n"
                 "  [--actor-embed E] [--critic-embed E] [--order fixed|random] [--loss-prob P]\n"
-                "  [--bits 0|B] [--commnet-rounds R] [--actor-only]\n"
+                "  [--bits 0|B] [--binarizer sign|stochastic] [--commnet-rounds R] [--actor-only]\n"
                 "  --actor-only: no critic in the file (what robots need; the actor is the same\n"
                 "  as without the flag for the same seed)",
                 &runInit,

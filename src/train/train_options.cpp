@@ -111,7 +111,10 @@ const std::vector<Field>& fields() {
     f.push_back(choiceField("model.train_binarizer", FCMNET_GET(model, train_binarizer),
                             {"stochastic", "sign"},
                             "binarizer while training: stochastic (DESIGN 2) or sign "
-                            "(straight-through); evaluation always takes the sign"));
+                            "(straight-through); acting greedily uses model.binarizer"));
+    f.push_back(choiceField("model.binarizer", FCMNET_GET(model, binarizer), {"sign", "stochastic"},
+                            "binarizer the model acts with (evaluation, robots; stored in the "
+                            "weights): sign (DESIGN 2) or stochastic (sampled from the step key)"));
     f.push_back(intField("model.commnet_rounds", FCMNET_GET(model, commnet_rounds), 1, 16,
                          "commnet only: communication rounds per step"));
     f.push_back(intField("model.actor_embed", FCMNET_GET(model, actor_embed), 1, 4096,
@@ -401,6 +404,9 @@ void validate(const TrainOptions& o) {
   if (o.model.bits > 0 && o.model.variant != "fcmnet")
     throw ConfigError("model.bits = " + std::to_string(o.model.bits) +
                       ": binarized messages need model.variant = fcmnet, not " + o.model.variant);
+  if (o.model.binarizer != "sign" && o.model.bits == 0)
+    throw ConfigError("model.binarizer = " + o.model.binarizer +
+                      ": needs binarized messages (model.bits > 0); real-valued models take sign");
   if (o.ppo.bit_dropout_keep > 0 && o.ppo.bit_dropout_keep >= o.model.bits)
     throw ConfigError(
         "ppo.bit_dropout_keep = " + std::to_string(o.ppo.bit_dropout_keep) +

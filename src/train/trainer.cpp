@@ -58,6 +58,7 @@ ModelConfig modelConfigFrom(const TrainOptions& o) {
   c.loss_prob = o.model.loss_prob;
   c.bits = o.model.bits;
   c.commnet_rounds = o.model.commnet_rounds;
+  c.binarizer = o.model.binarizer;
   c.validate();
   return c;
 }
@@ -73,8 +74,8 @@ sim::ArenaOptions arenaOptionsFrom(const TrainOptions& o, double success_radius_
 }
 
 EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
-                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads,
-                          bool stochastic_bits) {
+                          const sim::ArenaOptions& arena, int episodes, uint64_t seed,
+                          int threads) {
   EvalResult res;
   if (episodes <= 0) return res;
   const NetworkSpec spec = actorSpec(config);
@@ -104,7 +105,7 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
     fa.mem_h = h.data();
     fa.mem_c = c.data();
     fa.keys = keys.data();
-    fa.stochastic = stochastic_bits;
+    fa.stochastic = config.stochasticBits();
     fa.apply_loss = config.loss_prob > 0;
     fa.head = logits.data();
     fa.new_mem_h = h2.data();
@@ -724,7 +725,11 @@ std::string Trainer::saveCheckpoint() {
 
 void Trainer::restore(const Checkpoint& c) {
   const TrainOptions saved = parseTrainOptions(c.get("options.yaml"), "checkpoint options.yaml");
-  if (modelConfigFrom(saved) != cfg_ || saved.ppo.critic_time_input != opts_.ppo.critic_time_input)
+  // The binarizer the model acts with changes neither its parameters nor its training: a resumed
+  // run may switch it (its evaluations and weight file follow the new one).
+  ModelConfig saved_cfg = modelConfigFrom(saved);
+  saved_cfg.binarizer = cfg_.binarizer;
+  if (saved_cfg != cfg_ || saved.ppo.critic_time_input != opts_.ppo.critic_time_input)
     throw ConfigError("--resume: the checkpoint's model (" + modelConfigFrom(saved).describe() +
                       ") differs from the configured one (" + cfg_.describe() + ")");
   bytesToFloats(c.get("actor_params"), actor_.data(), actor_.size(), "actor_params");

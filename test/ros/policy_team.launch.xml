@@ -5,6 +5,7 @@
   <arg name="order" default="fixed"/>
   <arg name="loss" default="-1"/>
   <arg name="bits" default="0"/>
+  <arg name="binarizer" default=""/>
   <arg name="variant" default="fcmnet"/>
   <arg name="drop_robot" default="-1"/>
   <arg name="expect_lost" default="none"/>
@@ -24,6 +25,7 @@
     <arg name="init_seed" value="11"/>
     <arg name="variant" value="$(arg variant)"/>
     <arg name="bits" value="$(arg bits)"/>
+    <arg name="binarizer" value="$(arg binarizer)"/>
     <arg name="order" value="$(arg order)"/>
     <arg name="loss" value="$(arg loss)"/>
     <arg name="seed" value="5"/>
@@ -39,6 +41,7 @@
     <param name="init_seed" value="11"/>
     <param name="variant" value="$(arg variant)"/>
     <param name="bits" value="$(arg bits)"/>
+    <param name="binarizer" value="$(arg binarizer)"/>
     <param name="order" value="$(arg order)"/>
     <param name="loss_prob" value="$(arg loss)"/>
     <param name="seed" value="5"/>

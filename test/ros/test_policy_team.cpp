@@ -7,7 +7,8 @@
 // and logits (|a - b| <= 1e-5 max(1, |b|)).
 //
 // Private parameters (the model ones must match the policy nodes'):
-//   ~robots, ~init_seed, ~variant, ~bits, ~order, ~loss_prob, ~seed   the team's model and keys
+//   ~robots, ~init_seed, ~variant, ~bits, ~order, ~loss_prob, ~binarizer, ~seed   the team's
+//                     model and keys
 //   ~min_steps        steps that must be compared within ~timeout_s
 //   ~expect_lost      none | some | from_robot: which lost messages are allowed
 //   ~drop_robot       with from_robot: the robot whose outgoing messages are all dropped
@@ -68,6 +69,7 @@ Params readParams() {
   p.param<std::string>("variant", q.model.variant, "fcmnet");
   p.param<std::string>("order", q.model.order, "");
   p.param("loss_prob", q.model.loss_prob, -1.0);
+  p.param<std::string>("binarizer", q.model.binarizer, "");
   p.param("min_steps", q.min_steps, q.min_steps);
   p.param<std::string>("expect_lost", q.expect_lost, "none");
   p.param("drop_robot", q.drop_robot, q.drop_robot);
@@ -225,8 +227,19 @@ class Replayer {
         }
       }
     }
-    team_.run(obs.data(), mem_h_.data(), mem_c_.data(), key, false, false, logits.data(), nh.data(),
-              nc.data(), nullptr, lost.data());
+    const bool sampled = model_.config().stochasticBits();
+    team_.run(obs.data(), mem_h_.data(), mem_c_.data(), key, sampled, false, logits.data(),
+              nh.data(), nc.data(), nullptr, lost.data());
+    if (sampled) {  // the sampled bits must matter: the sign would have given other logits
+      std::vector<float> sl(logits.size()), sh(nh.size()), sc(nc.size());
+      team_.run(obs.data(), mem_h_.data(), mem_c_.data(), key, false, false, sl.data(), sh.data(),
+                sc.data(), nullptr, lost.data());
+      for (size_t j = 0; j < sl.size(); ++j)
+        if (std::fabs(sl[j] - logits[j]) > 1e-4f) {
+          ++sign_differs_;
+          break;
+        }
+    }
     for (int i = 0; i < n_; ++i) {
       const auto& s = steps_[id][i];
       if (static_cast<int>(s->logits.size()) != A_) {
@@ -269,6 +282,7 @@ class Replayer {
   int compared_ = 0;
   double max_rel_err_ = 0.0;
   int action_mismatches_ = 0, bad_reports_ = 0;
+  int sign_differs_ = 0;  // stochastic binarizer: steps whose logits the sign would change
   int lost_total_ = 0, lost_deadline_ = 0, received_total_ = 0;
   int lost_from_drop_robot_ = 0, received_from_drop_robot_ = 0;
 };
@@ -289,6 +303,10 @@ TEST(PolicyTeam, DistributedEqualsCentralized) {
   EXPECT_EQ(r.action_mismatches_, 0) << "actions differ from the centralized model";
   EXPECT_LE(r.max_rel_err_, 1e-5) << "logits differ from the centralized model";
   EXPECT_EQ(r.bad_reports_, 0) << "reports with wrong predecessors, statuses or sizes";
+  if (r.p_.model.binarizer == "stochastic") {
+    EXPECT_TRUE(r.model_.config().stochasticBits());
+    EXPECT_GT(r.sign_differs_, r.compared_ / 2) << "sampled bits barely differ from the sign";
+  }
   RecordProperty("steps_compared", r.compared_);
   RecordProperty("max_rel_err", std::to_string(r.max_rel_err_));
   std::printf("compared %d steps, max relative logit error %.3g, %d messages received, %d lost\n",

@@ -136,6 +136,17 @@ TEST(PolicyNodeParams, EffectiveConfigChecksTeamAndAppliesOverrides) {
   const fcmnet::ModelConfig e = fcmnet::bridge::effectivePolicyConfig(c, o);
   EXPECT_EQ(e.order, "random");
   EXPECT_DOUBLE_EQ(e.loss_prob, 0.1);
+  EXPECT_EQ(e.binarizer, "sign");  // "" keeps the weights' binarizer
+  // ~binarizer: a binarized model acts with the one given; real-valued weights refuse stochastic
+  o.binarizer = "stochastic";
+  try {
+    fcmnet::bridge::effectivePolicyConfig(c, o);
+    ADD_FAILURE() << "stochastic bits for a real-valued model";
+  } catch (const std::invalid_argument& ex) {
+    EXPECT_NE(std::string(ex.what()).find("~binarizer"), std::string::npos) << ex.what();
+  }
+  c.bits = 20;
+  EXPECT_TRUE(fcmnet::bridge::effectivePolicyConfig(c, o).stochasticBits());
   c.num_agents = 4;
   EXPECT_THROW(fcmnet::bridge::effectivePolicyConfig(c, o), std::invalid_argument);
 }

@@ -177,6 +177,7 @@ TEST(NnWeights, OldFormatBytesLoad) {
   const Fixture f = make(c);
   auto [h, data] = split(f.bytes);
   h["__metadata__"].erase("critic");
+  h["__metadata__"].erase("binarizer");
   std::string s = h.dump();
   while ((8 + s.size()) % 8 != 0) s.push_back(' ');
   std::string old(8, '\0');
@@ -186,6 +187,30 @@ TEST(NnWeights, OldFormatBytesLoad) {
   const WeightsFile w = loadWeightsFromBytes(old, &c);
   EXPECT_TRUE(w.has_critic);
   EXPECT_EQ(0, std::memcmp(w.critic.data(), f.critic.data(), f.critic.size() * 4));
+}
+
+/// The binarizer a binarized model acts with travels in the file; files without the key (written
+/// before it existed) act with the sign; an unknown or misplaced value is refused, named.
+TEST(NnWeights, BinarizerRoundTripsAndDefaultsToSign) {
+  ModelConfig c = test::smallConfig();
+  c.bits = 6;
+  c.binarizer = "stochastic";
+  const Fixture f = make(c);
+  EXPECT_EQ(loadWeightsFromBytes(f.bytes, &c).config.binarizer, "stochastic");
+  ModelConfig want_sign = c;
+  want_sign.binarizer = "sign";
+  EXPECT_NE(errorOf(f.bytes, &want_sign).find("binarizer is stochastic, expected sign"),
+            std::string::npos);
+  auto [h, data] = split(f.bytes);
+  h["__metadata__"].erase("binarizer");
+  EXPECT_EQ(loadWeightsFromBytes(join(h, data)).config.binarizer, "sign");
+  h["__metadata__"]["binarizer"] = "dither";
+  EXPECT_NE(errorOf(join(h, data)).find("binarizer = 'dither'"), std::string::npos);
+  // a real-valued model has nothing to binarize
+  const Fixture r = make(test::smallConfig());
+  auto [hr, dr] = split(r.bytes);
+  hr["__metadata__"]["binarizer"] = "stochastic";
+  EXPECT_NE(errorOf(join(hr, dr)).find("bits = 0"), std::string::npos);
 }
 
 TEST(NnWeights, ActorOnlyRejections) {

@@ -143,6 +143,46 @@ TEST_F(ToolsCli, ExportKeepBitsCutsTheMessages) {
   EXPECT_FALSE(std::filesystem::exists(path("never.st")));
 }
 
+// The binarizer a model acts with is stored in its file (export --binarizer), shown by info and
+// used by eval; eval --binarizer replaces it for one evaluation. Real-valued models refuse it.
+TEST_F(ToolsCli, BinarizerIsStoredAndUsedByEval) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --bits 8 --out " + path("b8.st")).status, 0);
+  Result r = run("export --weights " + path("b8.st") + " --out " + path("b8s.st") +
+                 " --binarizer stochastic");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const WeightsFile sign = loadWeights(path("b8.st")), sto = loadWeights(path("b8s.st"));
+  EXPECT_EQ(sign.config.binarizer, "sign");
+  EXPECT_EQ(sto.config.binarizer, "stochastic");
+  ASSERT_EQ(sto.actor.size(), sign.actor.size());
+  EXPECT_EQ(0, std::memcmp(sto.actor.data(), sign.actor.data(), sign.actor.size() * 4));
+  r = run("info --weights " + path("b8s.st") + " --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["config"]["binarizer"], "stochastic");
+  auto eval = [&](const std::string& file, const std::string& extra) {
+    const Result e = run("eval --weights " + path(file) + " --episodes 4 --max-steps 40 --brief " +
+                         "--threads 1" + extra);
+    EXPECT_EQ(e.status, 0) << e.err;
+    return nlohmann::json::parse(e.out);
+  };
+  const nlohmann::json es = eval("b8.st", ""), et = eval("b8s.st", ""),
+                       eo = eval("b8.st", " --binarizer stochastic"),
+                       eb = eval("b8s.st", " --binarizer sign");
+  EXPECT_EQ(es["binarizer"], "sign");
+  EXPECT_EQ(et["binarizer"], "stochastic");
+  EXPECT_EQ(et["mean_return"], eo["mean_return"]);  // the file's binarizer = the override
+  EXPECT_EQ(es["mean_return"], eb["mean_return"]);
+  EXPECT_NE(es["mean_return"], et["mean_return"]);  // sampled bits change the episodes
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("real.st")).status, 0);
+  for (const std::string& cmd : std::vector<std::string>{
+           "export --out " + path("never.st") + " --binarizer stochastic --weights ",
+           "eval --binarizer stochastic --weights "}) {
+    r = run(cmd + path("real.st"));
+    EXPECT_NE(r.status, 0) << cmd;
+    EXPECT_NE(r.err.find("real-valued"), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(path("never.st")));
+}
+
 TEST_F(ToolsCli, ForwardOmitsValuesWithoutACritic) {
   ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
   ASSERT_EQ(run(std::string("init ") + kSmall + " --actor-only --out " + path("a.st")).status, 0);

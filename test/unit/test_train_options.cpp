@@ -146,6 +146,15 @@ TEST(TrainOptions, OutOfRangeIsAnError) {
       },
       {"ppo.bit_dropout_keep", "1..19"});
   EXPECT_NO_THROW(loadTrainOptions("", {"model.bits=64", "ppo.bit_dropout_keep=20"}));
+  expectError([] { loadTrainOptions("", {"model.binarizer=stochastic"}); },
+              {"model.binarizer", "stochastic", "model.bits > 0"});
+  expectError(
+      [] {
+        loadTrainOptions("", {"model.bits=20", "model.binarizer=random"});
+      },
+      {"model.binarizer", "random", "sign", "stochastic"});
+  EXPECT_EQ(loadTrainOptions("", {"model.bits=20", "model.binarizer=stochastic"}).model.binarizer,
+            "stochastic");
   expectError(
       [] {
         loadTrainOptions("", {"ppo.num_arenas=2", "ppo.rollout_steps=3", "ppo.minibatches=7"});

@@ -361,25 +361,25 @@ TEST(Trainer, InitFromCopiesTheTensorsWithTheSameNameAndShape) {
   for (const auto& d : {da, db, dc}) std::filesystem::remove_all(d);
 }
 
-// --stochastic-bits: the binarizer samples its bits (from the StepKeys, so still reproducible),
-// which changes the messages and therefore the episodes of a binarized model, and of no other.
-TEST(Evaluate, StochasticBitsSampleTheBinarizer) {
-  for (const bool binarized : {true, false}) {
-    const TrainOptions o = binarized ? tiny({"model.bits=6"}) : tiny();
-    const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
-    fcmnet::Parameters<float> actor(fcmnet::actorSpec(cfg).layout());
-    fcmnet::initParameters(fcmnet::actorSpec(cfg), actor, 3);
-    const auto arena = fcmnet::train::arenaOptionsFrom(o, 0.1);
-    using fcmnet::train::evaluateGreedy;
-    const auto sign = evaluateGreedy(cfg, actor, arena, 8, 11, 1, false);
-    const auto sto = evaluateGreedy(cfg, actor, arena, 8, 11, 1, true);
-    const auto sto2 = evaluateGreedy(cfg, actor, arena, 8, 11, 1, true);
-    EXPECT_EQ(sto.returns, sto2.returns);
-    if (binarized)
-      EXPECT_NE(sign.returns, sto.returns);
-    else
-      EXPECT_EQ(sign.returns, sto.returns);
-  }
+// The model's own binarizer decides how greedy evaluation binarizes: `stochastic` samples the
+// bits (from the StepKeys, so still reproducible), which changes the messages and therefore the
+// episodes; model.binarizer reaches the config (and with it the weight file).
+TEST(Evaluate, TheModelsBinarizerDecidesTheBits) {
+  const TrainOptions o = tiny({"model.bits=6"});
+  const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
+  ASSERT_EQ(cfg.binarizer, "sign");
+  fcmnet::Parameters<float> actor(fcmnet::actorSpec(cfg).layout());
+  fcmnet::initParameters(fcmnet::actorSpec(cfg), actor, 3);
+  const auto arena = fcmnet::train::arenaOptionsFrom(o, 0.1);
+  const fcmnet::ModelConfig sto_cfg =
+      fcmnet::train::modelConfigFrom(tiny({"model.bits=6", "model.binarizer=stochastic"}));
+  ASSERT_TRUE(sto_cfg.stochasticBits());
+  using fcmnet::train::evaluateGreedy;
+  const auto sign = evaluateGreedy(cfg, actor, arena, 8, 11, 1);
+  const auto sto = evaluateGreedy(sto_cfg, actor, arena, 8, 11, 1);
+  const auto sto2 = evaluateGreedy(sto_cfg, actor, arena, 8, 11, 1);
+  EXPECT_EQ(sto.returns, sto2.returns);
+  EXPECT_NE(sign.returns, sto.returns);
 }
 
 // A tiny learning test (seconds): 2 robots, a small model, short episodes. After a few thousand

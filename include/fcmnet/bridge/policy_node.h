@@ -56,6 +56,7 @@ struct PolicyNodeOptions {
   int bits = 0;                     ///< init only: 0 or 20 (binarized messages)
   std::string order;                ///< "" keeps the weights' order; fixed | random overrides it
   double loss_prob = -1.0;          ///< < 0 keeps the weights' loss_prob; else overrides it
+  std::string binarizer;            ///< "" keeps the weights'; sign | stochastic overrides it
   double drop_outgoing_prob = 0.0;  ///< fault injection: this robot fails to send a message
   uint64_t seed = 0;  ///< step-key seed (random order, loss, sampling); same on all robots
   double message_deadline_s = 0.02;  ///< per chain position [s]

@@ -19,6 +19,11 @@ struct ModelConfig {
   double loss_prob = 0.0;          ///< probability that an actor message is lost, [0, 1)
   int bits = 0;                    ///< 0: real-valued messages; 1..64: binarized actor messages
   int commnet_rounds = 1;          ///< commnet only: communication rounds per step, [1, 16]
+  /// Binarized models: how a robot turns its encoder's outputs into bits when it acts (evaluation,
+  /// the ROS team): `sign` (DESIGN.md §2) or `stochastic` (*ours*: it samples them as the training
+  /// binarizer does, from the step key; every sender draws its own bits, nothing extra is sent).
+  /// Real-valued models: `sign`.
+  std::string binarizer = "sign";
 
   /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).
   int obsDim() const { return 4 + 2 * (num_agents - 1); }
@@ -26,6 +31,8 @@ struct ModelConfig {
   /// velocities (6n).
   int stateDim() const { return 6 + 6 * num_agents; }
   bool randomOrder() const { return order == "random"; }
+  /// Whether acting samples the message bits (binarized model with binarizer `stochastic`).
+  bool stochasticBits() const { return bits > 0 && binarizer == "stochastic"; }
 
   /// @throw std::invalid_argument naming the field, its value and what is allowed.
   void validate() const;

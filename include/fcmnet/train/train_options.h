@@ -39,8 +39,12 @@ struct ModelSection {
   int bits = 0;            ///< 0: real-valued messages; >0: binarized, that many bits (20)
   /// *(ours)* The binarizer while training (rollouts and updates): `stochastic` (DESIGN §2,
   /// b(x) = ±1 with probability (1±x)/2) or `sign` (sign(x), the evaluation binarizer, with the
-  /// same straight-through gradient). Evaluation, the weight file and the robots always use sign.
+  /// same straight-through gradient). Acting greedily (evaluation, the robots) uses `binarizer`.
   std::string train_binarizer = "stochastic";
+  /// *(ours)* The binarizer the model acts with, stored in its weight file
+  /// (ModelConfig::binarizer): `sign` (DESIGN §2) or `stochastic` (sampled from the step key, as in
+  /// training).
+  std::string binarizer = "sign";
   int commnet_rounds = 1;  ///< commnet only: communication rounds per step
   int actor_embed = 128;   ///< actor encoder width (ref 128)
   int critic_embed = 256;  ///< critic encoder width (ref 256)

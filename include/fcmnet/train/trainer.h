@@ -60,14 +60,12 @@ struct EvalResult {
 };
 
 /// Greedy evaluation: `episodes` episodes, one per arena of a VecArena seeded `seed`; actions are
-/// the argmax of the logits, binarized messages take sign(x), message loss (config.loss_prob) is
-/// applied as in execution, drawn from the StepKeys (seed, episode id, step). With
-/// `stochastic_bits` the binarizer samples its bits as in training (from the same StepKeys), so a
-/// binarized model can be evaluated under the message noise it was trained with.
+/// the argmax of the logits; binarized messages take the model's own binarizer
+/// (config.binarizer: sign, or bits sampled from the StepKeys as in training), and message loss
+/// (config.loss_prob) is applied as in execution, drawn from the StepKeys (seed, episode id, step).
 /// @throw std::invalid_argument when `actor` does not match the config's actor layout.
 EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
-                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads,
-                          bool stochastic_bits = false);
+                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads);
 
 /// What one update measured (one metrics.csv row).
 struct UpdateStats {
