@@ -7,7 +7,8 @@ model:
   train_order: same                       # channel order while training only: same (= model.order) or random; evaluation and weights keep model.order
   loss_prob: 0.0                          # probability that an actor message is dropped
   bits: 20                                # 0: real messages; >0: binarized messages with this many bits
-  train_binarizer: sign                   # binarizer while training: stochastic (DESIGN 2) or sign (straight-through); evaluation always takes the sign
+  train_binarizer: stochastic             # binarizer while training: stochastic (DESIGN 2) or sign (straight-through); acting greedily uses model.binarizer
+  binarizer: stochastic                   # binarizer the model acts with (evaluation, robots; stored in the weights): sign (DESIGN 2) or stochastic (sampled from the step key)
   commnet_rounds: 1                       # commnet only: communication rounds per step
   actor_embed: 128                        # actor encoder width
   critic_embed: 256                       # critic encoder width
@@ -20,7 +21,7 @@ ppo:
   rollout_steps: 256                      # steps per arena per update, T
   epochs: 2                               # epochs per update
   minibatches: 4                          # minibatches per epoch
-  actor_lr: 0.001                         # initial actor learning rate
+  actor_lr: 0.00025                       # initial actor learning rate
   critic_lr: 0.001                        # initial critic learning rate
   lr_schedule: linear                     # learning-rate schedule over total_steps
   lr_final_fraction: 0.0                  # final learning rate / initial (linear schedule)
@@ -32,7 +33,7 @@ ppo:
   max_grad_norm: 15.0                     # global gradient-norm clip per network (0 = off)
   entropy_coef: 0.01                      # entropy bonus coefficient
   entropy_schedule: linear                # entropy coefficient schedule
-  entropy_coef_final: 0.0001              # entropy coefficient at the end (linear schedule)
+  entropy_coef_final: 0.0005              # entropy coefficient at the end (linear schedule)
   gamma: 0.99                             # discount
   gae_lambda: 0.95                        # GAE lambda
   normalize_advantages: true              # normalise advantages per minibatch
@@ -43,6 +44,9 @@ ppo:
   critic_time_input: true                 # (ours) time remaining as a critic input
   teacher_coef: 1.0                       # (ours) weight of the oracle-imitation loss on the actor (0 = off)
   teacher_decay_steps: 0                  # (ours) teacher_coef decays linearly to 0 at this many env steps (0 = constant)
+  codec_recon_coef: 0.0                   # (ours) binarized messages: weight of the codec reconstruction loss (0 = off)
+  bit_dropout_keep: 0                     # (ours) binarized messages: bits from this index on are dropped with a rising probability (0 = off)
+  bit_dropout_steps: 0                    # (ours) env steps over which the bit-dropout probability rises 0 -> 1 (0 = 1 at once)
 curriculum:
   enabled: false                          # (ours) success-radius curriculum
   start_radius_m: 0.5                     # initial success radius [m]
@@ -52,7 +56,7 @@ curriculum:
 run:
   seed: 1                                 # master seed
   threads: 1                              # worker threads
-  total_steps: 7000000                    # arena steps of the run
+  total_steps: 5000000                    # arena steps of the run
   eval_interval_steps: 100000             # evaluate every this many arena steps
   eval_episodes: 16                       # greedy episodes per evaluation (0 = no evaluation)
   checkpoint_every_updates: 10            # checkpoint every this many updates
