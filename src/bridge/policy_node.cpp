@@ -66,10 +66,13 @@ ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& o
     config.loss_prob = o.loss_prob;
   }
   if (!o.binarizer.empty()) {
-    if (config.bits == 0 && o.binarizer != "sign")
-      throw std::invalid_argument("parameter ~binarizer = " + o.binarizer +
-                                  " is invalid: the weights have real-valued messages (bits = 0)");
     config.binarizer = o.binarizer;
+    try {
+      config.validate();  // a real-valued model has nothing to binarize
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument("parameter ~binarizer = " + o.binarizer +
+                                  " is invalid for these weights: " + e.what());
+    }
   }
   return config;
 }

@@ -50,12 +50,7 @@ int runEval(Args& args) {
   // Evaluation-time overrides: the layout does not depend on them, only the execution does.
   if (has_loss) w.config.loss_prob = loss_prob;
   if (has_order) w.config.order = order;
-  if (has_binarizer) {
-    if (w.config.bits == 0 && binarizer != "sign")
-      throw std::invalid_argument("--binarizer " + binarizer + ": " + rw.source +
-                                  " has real-valued messages (bits = 0), nothing to binarize");
-    w.config.binarizer = binarizer;
-  }
+  if (has_binarizer) replaceBinarizer(w.config, binarizer, rw.source);
   w.config.validate();
   arena.num_agents = w.config.num_agents;
   arena.validate();

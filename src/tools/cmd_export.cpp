@@ -33,12 +33,7 @@ int runExport(Args& args) {
     }
     w.config.bits = keep;
   }
-  if (has_binarizer) {
-    if (w.config.bits == 0 && binarizer != "sign")
-      throw UsageError("--binarizer " + binarizer + ": " + in +
-                       " has real-valued messages (bits = 0), nothing to binarize");
-    w.config.binarizer = binarizer;
-  }
+  if (has_binarizer) replaceBinarizer(w.config, binarizer, in);
   const bool had_critic = w.has_critic;
   if (actor_only) {
     w.has_critic = false;

@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "command.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/train/checkpoint.h"
 #include "fcmnet/train/train_options.h"
@@ -62,6 +63,16 @@ RunWeights loadWeightsOrRun(const std::string& path) {
   }
   r.source = c->path;
   return r;
+}
+
+void replaceBinarizer(ModelConfig& config, const std::string& binarizer,
+                      const std::string& source) {
+  config.binarizer = binarizer;
+  try {
+    config.validate();
+  } catch (const std::invalid_argument& e) {
+    throw UsageError("--binarizer " + binarizer + " (" + source + "): " + e.what());
+  }
 }
 
 }  // namespace fcmnet::tools
