@@ -19,8 +19,9 @@
 
 namespace {
 
-const std::vector<std::string> kShipped = {"fcmnet_fixed", "fcmnet_random", "fcmnet_bin20",
-                                           "fcmnet_loss3", "nocomm",        "commnet"};
+const std::vector<std::string> kShipped = {"fcmnet_fixed", "fcmnet_random", "fcmnet_bin64",
+                                           "fcmnet_bin20", "fcmnet_loss3",  "nocomm",
+                                           "commnet"};
 
 struct Stats {
   double mean = 0, var = 0;
@@ -58,7 +59,11 @@ TEST(ShippedModels, EachMatchesItsRecordedConfig) {
     ++found;
     const fcmnet::WeightsFile w = fcmnet::loadWeights(base + ".safetensors");
     const fcmnet::train::TrainOptions o = fcmnet::train::loadTrainOptions(base + ".yaml");
-    EXPECT_EQ(w.config, fcmnet::train::modelConfigFrom(o)) << name;
+    fcmnet::ModelConfig expected = fcmnet::train::modelConfigFrom(o);
+    // A run with bit dropout trains more bits than it ships: scripts/train_models exports it with
+    // `--keep-bits ppo.bit_dropout_keep`.
+    if (o.ppo.bit_dropout_keep > 0) expected.bits = o.ppo.bit_dropout_keep;
+    EXPECT_EQ(w.config, expected) << name;
     std::ifstream js(base + ".json");
     ASSERT_TRUE(js) << base << ".json is missing";
     const nlohmann::json rec = nlohmann::json::parse(js);
@@ -69,6 +74,21 @@ TEST(ShippedModels, EachMatchesItsRecordedConfig) {
     EXPECT_GE(steps, o.run.total_steps) << name;
     EXPECT_LT(steps, o.run.total_steps + int64_t(o.ppo.num_arenas) * o.ppo.rollout_steps) << name;
     EXPECT_GT(rec.at("wall_time_s").get<double>(), 0.0);
+    if (rec.contains("init_from")) {
+      // Warm-started from another shipped run: the record names it as it was, and the totals
+      // count both.
+      const nlohmann::json& from = rec.at("init_from");
+      std::ifstream fs("models/" + from.at("name").get<std::string>() + ".json");
+      ASSERT_TRUE(fs) << name << ": init_from names a model without a record";
+      const nlohmann::json base = nlohmann::json::parse(fs);
+      EXPECT_EQ(from.at("env_steps"), base.at("env_steps")) << name;
+      EXPECT_EQ(rec.at("total_env_steps").get<int64_t>(),
+                base.at("env_steps").get<int64_t>() + steps)
+          << name;
+      EXPECT_NEAR(rec.at("total_wall_time_s").get<double>(),
+                  base.at("wall_time_s").get<double>() + rec.at("wall_time_s").get<double>(), 1e-6)
+          << name;
+    }
   }
   EXPECT_EQ(found, int(kShipped.size()));
 }
