@@ -1,4 +1,5 @@
 // `fcmnet eval`: greedy evaluation of a weight file; prints a JSON summary.
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <limits>
@@ -75,14 +76,39 @@ int runEval(Args& args) {
   j["success_rate"] = r.success_rate;
   j["success_rate_ci95"] = ci95(succ);
   j["mean_return"] = r.mean_return;
+  // Per robot, over the solved episodes: when it entered its success radius for the last time,
+  // and how often it was (one of) the last to arrive (a tie shares the episode).
+  const int n = w.config.num_agents;
+  std::vector<double> arrival(n, 0.0), last(n, 0.0);
+  int solved = 0;
+  for (size_t e = 0; e < r.lengths.size(); ++e) {
+    if (!r.success[e]) continue;
+    ++solved;
+    const int* a = r.arrivals.data() + e * n;
+    const int latest = *std::max_element(a, a + n);
+    const auto ties = double(std::count(a, a + n, latest));
+    for (int i = 0; i < n; ++i) {
+      arrival[i] += a[i];
+      if (a[i] == latest) last[i] += 1.0 / ties;
+    }
+  }
+  nlohmann::ordered_json robots = nlohmann::ordered_json::array();
+  for (int i = 0; i < n; ++i)
+    robots.push_back({{"robot", i},
+                      {"mean_arrival_step", solved > 0 ? arrival[i] / solved : 0.0},
+                      {"last_to_arrive_share", solved > 0 ? last[i] / solved : 0.0}});
+  j["per_robot"] = robots;
   if (brief) {
     std::cout << j.dump(2) << "\n";
     return std::cout ? 0 : 1;
   }
   nlohmann::ordered_json per = nlohmann::ordered_json::array();
   for (size_t e = 0; e < r.lengths.size(); ++e)
-    per.push_back(
-        {{"length", r.lengths[e]}, {"success", bool(r.success[e])}, {"return", r.returns[e]}});
+    per.push_back({{"length", r.lengths[e]},
+                   {"success", bool(r.success[e])},
+                   {"return", r.returns[e]},
+                   {"arrivals", std::vector<int>(r.arrivals.begin() + e * n,
+                                                 r.arrivals.begin() + (e + 1) * n)}});
   j["per_episode"] = per;
   std::cout << j.dump(2) << "\n";
   return std::cout ? 0 : 1;
@@ -101,7 +127,9 @@ FCMNET_COMMAND({"eval",
                 "  own binarizer unless --binarizer replaces it: sign(x), or bits sampled as in\n"
                 "  training)\n"
                 "  and prints mean episode length (with a 95% confidence half-width), success\n"
-                "  rate, mean return and every episode (not with --brief). RUN_DIR: the newest\n"
+                "  rate, mean return, per robot the mean step at which it reached its goal and\n"
+                "  its share of being the last to (over solved episodes), and every episode\n"
+                "  (with each robot's arrival step; not with --brief). RUN_DIR: the newest\n"
                 "  checkpoint of an `fcmnet train` run. Message loss is the model's own unless\n"
                 "  --loss-prob P replaces it; --order runs the channels in that order.\n"
                 "  Only the actor is used: actor-only files work.",

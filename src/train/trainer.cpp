@@ -95,6 +95,16 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
   res.lengths.assign(episodes, 0);
   res.success.assign(episodes, false);
   res.returns.assign(episodes, 0.0);
+  res.arrivals.assign(size_t(episodes) * n, -1);
+  // The last step at which each robot was outside its success radius (-1: never), tracked for the
+  // first episode of every arena: a robot's arrival is the step after it.
+  const double r2 = arena.success_radius_m * arena.success_radius_m;
+  std::vector<int> last_out(size_t(episodes) * n, -1);
+  auto markOutside = [&](int e) {
+    for (int i = 0; i < n; ++i)
+      if (vec.arena(e).squaredDistance(i) >= r2) last_out[size_t(e) * n + i] = vec.stepCount(e);
+  };
+  for (int e = 0; e < episodes; ++e) markOutside(e);
   int left = episodes;
   for (int64_t guard = 0; left > 0 && guard <= int64_t(arena.max_steps) + 1; ++guard) {
     for (int e = 0; e < episodes; ++e)
@@ -128,7 +138,14 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
       res.lengths[rec.arena] = rec.length;
       res.success[rec.arena] = rec.success;
       res.returns[rec.arena] = rec.mean_return;
+      if (rec.success)
+        for (int i = 0; i < n; ++i) {
+          const size_t k = size_t(rec.arena) * n + i;
+          res.arrivals[k] = last_out[k] + 1;
+        }
     }
+    for (int e = 0; e < episodes; ++e)
+      if (!finished[e] && !done[e]) markOutside(e);
   }
   double len = 0, succ = 0, ret = 0;
   for (int e = 0; e < episodes; ++e) {

@@ -4,9 +4,11 @@
 // set of seeded greedy episodes by a statistically clear margin computed here.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <numeric>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -109,4 +111,30 @@ TEST(ShippedModels, FcmnetBeatsNoCommunication) {
   // ... and by a real margin: at most half the length, with more episodes solved.
   EXPECT_LT(sa.mean, 0.5 * sb.mean);
   EXPECT_GT(a.success_rate, b.success_rate);
+}
+
+TEST(ShippedModels, ArrivalStepsEndTheSolvedEpisodes) {
+  // evaluateGreedy's per-robot arrival steps: a solved episode ends on the step its last robot
+  // enters its radius (the team is done when all are in), so the largest arrival is its length.
+  const auto r = evalModel("fcmnet_fixed", 24, 777);
+  const int n = int(r.arrivals.size() / r.lengths.size());
+  ASSERT_EQ(r.arrivals.size(), r.lengths.size() * 5);
+  int solved = 0, early = 0;
+  for (size_t e = 0; e < r.lengths.size(); ++e) {
+    const int* a = r.arrivals.data() + e * n;
+    if (!r.success[e]) {
+      for (int i = 0; i < n; ++i) EXPECT_EQ(a[i], -1) << "episode " << e;
+      continue;
+    }
+    ++solved;
+    for (int i = 0; i < n; ++i) {
+      EXPECT_GE(a[i], 0) << "episode " << e;
+      EXPECT_LE(a[i], r.lengths[e]) << "episode " << e;
+    }
+    EXPECT_EQ(*std::max_element(a, a + n), r.lengths[e]) << "episode " << e;
+    early += r.lengths[e] * n - std::accumulate(a, a + n, 0);
+  }
+  EXPECT_GT(solved, 20);
+  // Robots do not all arrive together: the measure tells them apart.
+  EXPECT_GT(early, 0);
 }

@@ -57,6 +57,10 @@ struct EvalResult {
   std::vector<int> lengths;  ///< per episode
   std::vector<bool> success;
   std::vector<double> returns;
+  /// Per episode and robot (row-major, episodes x n): the step at which the robot entered its
+  /// success radius for the last time (0 if it never left it); -1 in episodes not solved. The
+  /// largest entry of a solved episode is its length; the robots holding it arrived last.
+  std::vector<int> arrivals;
 };
 
 /// Greedy evaluation: `episodes` episodes, one per arena of a VecArena seeded `seed`; actions are
