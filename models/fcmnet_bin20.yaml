@@ -6,7 +6,7 @@ model:
   order: fixed                            # channel order: fixed (ref) or a random permutation per step
   train_order: same                       # channel order while training only: same (= model.order) or random; evaluation and weights keep model.order
   loss_prob: 0.0                          # probability that an actor message is dropped
-  bits: 20                                # 0: real messages; >0: binarized messages with this many bits
+  bits: 64                                # 0: real messages; >0: binarized messages with this many bits
   train_binarizer: stochastic             # binarizer while training: stochastic (DESIGN 2) or sign (straight-through); acting greedily uses model.binarizer
   binarizer: stochastic                   # binarizer the model acts with (evaluation, robots; stored in the weights): sign (DESIGN 2) or stochastic (sampled from the step key)
   commnet_rounds: 1                       # commnet only: communication rounds per step
@@ -45,8 +45,8 @@ ppo:
   teacher_coef: 1.0                       # (ours) weight of the oracle-imitation loss on the actor (0 = off)
   teacher_decay_steps: 0                  # (ours) teacher_coef decays linearly to 0 at this many env steps (0 = constant)
   codec_recon_coef: 0.0                   # (ours) binarized messages: weight of the codec reconstruction loss (0 = off)
-  bit_dropout_keep: 0                     # (ours) binarized messages: bits from this index on are dropped with a rising probability (0 = off)
-  bit_dropout_steps: 0                    # (ours) env steps over which the bit-dropout probability rises 0 -> 1 (0 = 1 at once)
+  bit_dropout_keep: 20                    # (ours) binarized messages: bits from this index on are dropped with a rising probability (0 = off)
+  bit_dropout_steps: 2000000              # (ours) env steps over which the bit-dropout probability rises 0 -> 1 (0 = 1 at once)
 curriculum:
   enabled: false                          # (ours) success-radius curriculum
   start_radius_m: 0.5                     # initial success radius [m]
