@@ -93,10 +93,15 @@ int runEval(Args& args) {
     }
   }
   nlohmann::ordered_json robots = nlohmann::ordered_json::array();
-  for (int i = 0; i < n; ++i)
-    robots.push_back({{"robot", i},
-                      {"mean_arrival_step", solved > 0 ? arrival[i] / solved : 0.0},
-                      {"last_to_arrive_share", solved > 0 ? last[i] / solved : 0.0}});
+  for (int i = 0; i < n; ++i) {  // null when no episode was solved
+    nlohmann::ordered_json robot = {
+        {"robot", i}, {"mean_arrival_step", nullptr}, {"last_to_arrive_share", nullptr}};
+    if (solved > 0) {
+      robot["mean_arrival_step"] = arrival[i] / solved;
+      robot["last_to_arrive_share"] = last[i] / solved;
+    }
+    robots.push_back(robot);
+  }
   j["per_robot"] = robots;
   if (brief) {
     std::cout << j.dump(2) << "\n";

@@ -227,5 +227,36 @@ TEST_F(ToolsCli, EvalRunsOnAnActorOnlyFile) {
   EXPECT_EQ(ja["per_episode"].size(), 2u);
 }
 
+TEST_F(ToolsCli, EvalReportsPerRobotArrivals) {
+  // An untrained team solves nothing: no arrival to average.
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --actor-only --out " + path("a.st")).status, 0);
+  const Result u = run("eval --weights " + path("a.st") + " --episodes 2 --max-steps 16 --brief");
+  ASSERT_EQ(u.status, 0) << u.err;
+  const nlohmann::json ju = nlohmann::json::parse(u.out);
+  ASSERT_EQ(ju["per_robot"].size(), 2u);
+  EXPECT_TRUE(ju["per_robot"][0]["mean_arrival_step"].is_null());
+  // The shipped team solves its episodes: the summary is the mean of the episodes' arrivals, and
+  // the shares of arriving last add up to 1.
+  const Result t = run("eval --weights models/fcmnet_fixed.safetensors --episodes 12 --seed 9");
+  ASSERT_EQ(t.status, 0) << t.err;
+  const nlohmann::json jt = nlohmann::json::parse(t.out);
+  const int n = 5;
+  ASSERT_EQ(jt["per_robot"].size(), size_t(n));
+  std::vector<double> sum(n, 0.0);
+  int solved = 0;
+  for (const auto& e : jt["per_episode"]) {
+    if (!e["success"].get<bool>()) continue;
+    ++solved;
+    for (int i = 0; i < n; ++i) sum[i] += e["arrivals"][i].get<int>();
+  }
+  ASSERT_GT(solved, 0);
+  double shares = 0;
+  for (int i = 0; i < n; ++i) {
+    EXPECT_NEAR(jt["per_robot"][i]["mean_arrival_step"].get<double>(), sum[i] / solved, 1e-9);
+    shares += jt["per_robot"][i]["last_to_arrive_share"].get<double>();
+  }
+  EXPECT_NEAR(shares, 1.0, 1e-9);
+}
+
 }  // namespace
 }  // namespace fcmnet
