@@ -317,9 +317,8 @@ StepResult Arena::step(const int* actions) {
   // 5. done.
   ++steps_;
   StepResult res;
-  const double r2 = opt_.success_radius_m * opt_.success_radius_m;
   res.success = true;
-  for (int i = 0; i < n_; ++i) res.success = res.success && dist_[i] < r2;
+  for (int i = 0; i < n_; ++i) res.success = res.success && atGoal(i);
   res.timeout = !res.success && steps_ >= opt_.max_steps;
   res.done = res.success || res.timeout;
   return res;

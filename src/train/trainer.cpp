@@ -98,11 +98,10 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
   res.arrivals.assign(size_t(episodes) * n, -1);
   // The last step at which each robot was outside its success radius (-1: never), tracked for the
   // first episode of every arena: a robot's arrival is the step after it.
-  const double r2 = arena.success_radius_m * arena.success_radius_m;
   std::vector<int> last_out(size_t(episodes) * n, -1);
   auto markOutside = [&](int e) {
     for (int i = 0; i < n; ++i)
-      if (vec.arena(e).squaredDistance(i) >= r2) last_out[size_t(e) * n + i] = vec.stepCount(e);
+      if (!vec.arena(e).atGoal(i)) last_out[size_t(e) * n + i] = vec.stepCount(e);
   };
   for (int e = 0; e < episodes; ++e) markOutside(e);
   int left = episodes;

@@ -117,8 +117,8 @@ TEST(ShippedModels, ArrivalStepsEndTheSolvedEpisodes) {
   // evaluateGreedy's per-robot arrival steps: a solved episode ends on the step its last robot
   // enters its radius (the team is done when all are in), so the largest arrival is its length.
   const auto r = evalModel("fcmnet_fixed", 24, 777);
-  const int n = int(r.arrivals.size() / r.lengths.size());
-  ASSERT_EQ(r.arrivals.size(), r.lengths.size() * 5);
+  const int n = 5;
+  ASSERT_EQ(r.arrivals.size(), r.lengths.size() * n);
   int solved = 0, early = 0;
   for (size_t e = 0; e < r.lengths.size(); ++e) {
     const int* a = r.arrivals.data() + e * n;

@@ -134,6 +134,8 @@ class Arena {
   Vec2 goal(int i) const { return goal_[i]; }     ///< [m]
   /// Squared distance of robot i to its own goal [m²].
   double squaredDistance(int i) const { return dist_[i]; }
+  /// Whether robot i is within the success radius of its goal (the episode succeeds when all are).
+  bool atGoal(int i) const { return dist_[i] < opt_.success_radius_m * opt_.success_radius_m; }
   /// Steps taken in the current episode.
   int stepCount() const { return steps_; }
   /// Index of the current episode among those this arena started (0-based).
