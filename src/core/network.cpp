@@ -381,6 +381,7 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
   linear(params, tp, head_w_, R, spec_.out, F, ws.head_in_.data(), F, args.head, spec_.out, false,
          ws.flip_, ws.invariant_);
   addBias<T>(R, spec_.out, args.head, spec_.out, params + head_b_);
+  if (args.features) std::memcpy(args.features, ws.head_in_.data(), sizeof(T) * size_t(R) * F);
   if (args.new_mem_h)
     for (int r = 0; r < R; ++r)
       std::memcpy(args.new_mem_h + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + memOffset(),
@@ -566,6 +567,8 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
   gemmNN<T>(R, F, O, args.d_head, O, params + head_w_, F, ws.d_head_in_.data(), F, false);
   gemmTN<T>(O, F, R, args.d_head, O, ws.head_in_.data(), F, grad + head_w_, F);
   addColSum<T>(R, O, args.d_head, O, grad + head_b_);
+  if (args.d_features)
+    ArrMap<T>(ws.d_head_in_.data(), size_t(R) * F) += CArrMap<T>(args.d_features, size_t(R) * F);
 
   if (spec_.variant == Variant::kCommnet) commnetBackward(params, ws, grad, R);
   if (spec_.variant == Variant::kFcmnet) channelsBackward(params, args, ws, grad);
@@ -882,6 +885,7 @@ void BatchRunner<T>::forward(const T* params, const ForwardArgs<T>& args) {
     a.head = args.head + r0 * O;
     if (args.new_mem_h) a.new_mem_h = args.new_mem_h + r0 * H;
     if (args.new_mem_c) a.new_mem_c = args.new_mem_c + r0 * H;
+    if (args.features) a.features = args.features + r0 * net_.spec().headIn();
     net_.forward(params, a, *ws_[t]);
   };
   if (T_ == 1) {
@@ -903,6 +907,7 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
     a.d_head = args.d_head + r0 * O;
     if (args.d_new_mem_h) a.d_new_mem_h = args.d_new_mem_h + r0 * H;
     if (args.d_new_mem_c) a.d_new_mem_c = args.d_new_mem_c + r0 * H;
+    if (args.d_features) a.d_features = args.d_features + r0 * net_.spec().headIn();
     if (args.d_mem_h) a.d_mem_h = args.d_mem_h + r0 * H;
     if (args.d_mem_c) a.d_mem_c = args.d_mem_c + r0 * H;
     if (a.codec_recon_batch == 0) a.codec_recon_batch = batch_;

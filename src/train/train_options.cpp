@@ -192,6 +192,9 @@ const std::vector<Field>& fields() {
                          int64_t(1) << 50,
                          "(ours) env steps over which the bit-dropout probability rises 0 -> 1 "
                          "(0 = 1 at once)"));
+    f.push_back(realField("ppo.goal_aux_coef", FCMNET_GET(ppo, goal_aux_coef), 0.0, 1e3,
+                          "(ours) weight of the goal probe's loss back-propagated into the actor "
+                          "(0 = the probe only measures)"));
     // curriculum
     f.push_back(boolField("curriculum.enabled", FCMNET_GET(curriculum, enabled),
                           "(ours) success-radius curriculum"));

@@ -24,6 +24,8 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr size_t kRecentEpisodes = 100;
+/// The goal probe's learning rate (constant: it measures through every schedule).
+constexpr double kGoalProbeLr = 1e-3;
 
 double now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -191,7 +193,9 @@ std::vector<std::string> metricsColumns() {
           "teacher_loss",
           "teacher_agreement",
           "codec_mse",
-          "bit_drop_prob"};
+          "bit_drop_prob",
+          "goal_rmse_m",
+          "goal_rmse_worst_m"};
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
@@ -227,7 +231,9 @@ std::vector<double> metricsRow(const UpdateStats& s) {
           s.teacher_loss,
           s.teacher_agreement,
           s.codec_mse,
-          s.bit_drop_prob};
+          s.bit_drop_prob,
+          s.goal_rmse_m,
+          s.goal_rmse_worst_m};
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -283,6 +289,12 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
   t_ret_.assign(mrows, 0.0f);
   t_old_.assign(mrows, 0.0f);
   t_newlogp_.assign(mrows, 0.0f);
+  const int F = actor_spec_.headIn();
+  goal_probe_.assign(size_t(2) * F + 2, 0.0f);  // zeros: no random draw, and no gradient at first
+  goal_probe_grad_.assign(goal_probe_.size(), 0.0f);
+  adam_goal_probe_ = Adam(goal_probe_.size(), ao);
+  t_feat_.assign(mrows * F, 0.0f);
+  t_dfeat_.assign(mrows * F, 0.0f);
 
   radius_ =
       opts_.curriculum.enabled ? opts_.curriculum.start_radius_m : opts_.arena.success_radius_m;
@@ -433,7 +445,9 @@ void Trainer::learn(UpdateStats& st) {
   st.entropy_coef = ent;
   st.teacher_coef = teach;
   st.bit_drop_prob = bitDropProb();
-  double s_tl = 0, s_tagree = 0, s_codec = 0;
+  double s_tl = 0, s_tagree = 0, s_codec = 0, s_goal = 0, s_goal_worst = 0;
+  const int F = actor_spec_.headIn();
+  const float goal_coef = float(opts_.ppo.goal_aux_coef);
 
   double s_pl = 0, s_vl = 0, s_ent = 0, s_kl = 0, s_cf = 0, s_an = 0, s_cn = 0;
   int count_a = 0, count_c = 0;
@@ -456,6 +470,7 @@ void Trainer::learn(UpdateStats& st) {
       fa.bit_drop_from = opts_.ppo.bit_dropout_keep;
       fa.bit_drop_prob = st.bit_drop_prob;
       fa.head = t_logits_.data();
+      fa.features = t_feat_.data();
       train_actor_->forward(actor_.data(), fa);
       std::copy(mb_.advantages.begin(), mb_.advantages.end(), t_adv_.begin());
       if (opts_.ppo.normalize_advantages) normalizeAdvantages(t_adv_.data(), size_t(R));
@@ -475,9 +490,17 @@ void Trainer::learn(UpdateStats& st) {
           dev = std::max(dev, std::fabs(std::exp(double(t_newlogp_[r]) - double(mb_.logp[r])) - 1));
         st.first_ratio_deviation = dev;
       }
+      // The goal probe: each robot's own goal (criticState's values 2, 3) read from its features.
+      if (goal_coef > 0) std::fill(t_dfeat_.begin(), t_dfeat_.begin() + size_t(R) * F, 0.0f);
+      const float* W = goal_probe_.data();
+      const auto gs = goalProbeLoss<float>(
+          R, n_, F, W, W + size_t(2) * F, t_feat_.data(), mb_.states.data() + 2, state_dim_,
+          goal_coef, goal_probe_grad_.data(), goal_probe_grad_.data() + size_t(2) * F,
+          goal_coef > 0 ? t_dfeat_.data() : nullptr);
       std::fill(actor_grad_.begin(), actor_grad_.end(), 0.0f);
       BackwardArgs<float> ba;
       ba.d_head = t_dlogits_.data();
+      if (goal_coef > 0) ba.d_features = t_dfeat_.data();
       ba.grad = actor_grad_.data();
       float codec_sum = 0;
       if (cfg_.bits > 0) {
@@ -496,6 +519,9 @@ void Trainer::learn(UpdateStats& st) {
         s_tl += is.loss;
         s_tagree += is.agreement;
         s_codec += double(codec_sum) / B;
+        s_goal += gs.mse;
+        s_goal_worst += gs.worst_mse;
+        adam_goal_probe_.step(goal_probe_.data(), goal_probe_grad_.data(), kGoalProbeLr);
         ++count_a;
       } else {
         ++st.skipped_minibatches;
@@ -543,6 +569,8 @@ void Trainer::learn(UpdateStats& st) {
   st.teacher_loss = s_tl * ia;
   st.teacher_agreement = s_tagree * ia;
   st.codec_mse = cfg_.bits > 0 ? s_codec * ia : kNaN;
+  st.goal_rmse_m = std::sqrt(s_goal * ia);
+  st.goal_rmse_worst_m = std::sqrt(s_goal_worst * ia);
   st.actor_grad_norm = s_an * ia;
   st.value_loss = s_vl * ic;
   st.critic_grad_norm = s_cn * ic;
@@ -708,6 +736,8 @@ std::string Trainer::saveCheckpoint() {
   c.put("critic_params", floatsToBytes(critic_.data(), critic_.size()));
   c.put("adam_actor", adam_actor_.saveState());
   c.put("adam_critic", adam_critic_.saveState());
+  c.put("goal_probe", floatsToBytes(goal_probe_.data(), goal_probe_.size()));
+  c.put("adam_goal_probe", adam_goal_probe_.saveState());
   c.put("rng", std::string(reinterpret_cast<const char*>(rng_.state()), 4 * sizeof(uint64_t)));
   c.put("value_norm", vnorm_.saveState());
   c.putInt("update", update_);
@@ -752,6 +782,10 @@ void Trainer::restore(const Checkpoint& c) {
   bytesToFloats(c.get("critic_params"), critic_.data(), critic_.size(), "critic_params");
   adam_actor_.loadState(c.get("adam_actor"));
   adam_critic_.loadState(c.get("adam_critic"));
+  if (c.has("goal_probe")) {  // checkpoints before the probe existed: it starts afresh
+    bytesToFloats(c.get("goal_probe"), goal_probe_.data(), goal_probe_.size(), "goal_probe");
+    adam_goal_probe_.loadState(c.get("adam_goal_probe"));
+  }
   const std::string& r = c.get("rng");
   if (r.size() != 4 * sizeof(uint64_t)) throw CheckpointError("checkpoint blob 'rng': bad size");
   uint64_t s[4];

@@ -38,9 +38,11 @@ struct Case {
   double codec_recon = 0;  ///< BackwardArgs::codec_recon_coef: L gains coef · reconstruction loss
   int bit_drop_from = 0;   ///< ForwardArgs::bit_drop_from
   double bit_drop_prob = 0;  ///< ForwardArgs::bit_drop_prob
+  bool features = false;     ///< L gains <wf, features> (ForwardArgs::features, d_features)
 };
 
-/// Checks d L/d params and d L/d (initial memory) for L = <wy, head> + <wh, h'> + <wc, c'>.
+/// Checks d L/d params and d L/d (initial memory) for L = <wy, head> + <wh, h'> + <wc, c'>
+/// (+ <wf, features> with cs.features).
 void checkNetwork(const Case& cs, int batch = 2) {
   const NetworkSpec spec = cs.critic ? criticSpec(cs.config) : actorSpec(cs.config);
   Network<double> net(spec);
@@ -59,6 +61,9 @@ void checkNetwork(const Case& cs, int batch = 2) {
   std::vector<StepKey> keys(batch);
   for (int b = 0; b < batch; ++b) keys[b] = {7, uint64_t(100 + b), uint64_t(3 * b + 1)};
   std::vector<double> head(size_t(R) * O), nh(size_t(R) * H), nc(size_t(R) * H);
+  const int F = spec.headIn();
+  std::vector<double> feat(size_t(R) * F), wf(size_t(R) * F);
+  fillUniform(wf.data(), wf.size(), 18);
 
   ForwardArgs<double> fa;
   fa.batch = batch;
@@ -73,12 +78,15 @@ void checkNetwork(const Case& cs, int batch = 2) {
   fa.head = head.data();
   fa.new_mem_h = nh.data();
   fa.new_mem_c = nc.data();
+  if (cs.features) fa.features = feat.data();
   std::vector<double> scratch_grad(params.size());
   auto loss = [&]() {
     net.forward(params.data(), fa, ws);
     double l = 0;
     for (size_t i = 0; i < head.size(); ++i) l += wy[i] * head[i];
     for (size_t i = 0; i < nh.size(); ++i) l += wh[i] * nh[i] + wc[i] * nc[i];
+    if (cs.features)
+      for (size_t i = 0; i < feat.size(); ++i) l += wf[i] * feat[i];
     if (cs.codec_recon != 0) {  // the reconstruction loss's value, as backward reports it
       double sum = 0;
       BackwardArgs<double> vb;
@@ -91,7 +99,20 @@ void checkNetwork(const Case& cs, int batch = 2) {
     }
     return l;
   };
-  loss();                      // the reference forward: records the binarization noise
+  loss();             // the reference forward: records the binarization noise
+  if (cs.features) {  // the features are the head's input: head = W·features + b
+    const TensorInfo& w = net.layout().find(spec.prefix + ".head.weight");
+    const TensorInfo& bias = net.layout().find(spec.prefix + ".head.bias");
+    double worst = 0;
+    for (int r = 0; r < R; ++r)
+      for (int o = 0; o < O; ++o) {
+        double y = params.data()[bias.offset + o];
+        for (int f = 0; f < F; ++f)
+          y += params.data()[w.offset + size_t(o) * F + f] * feat[size_t(r) * F + f];
+        worst = std::max(worst, std::abs(y - head[size_t(r) * O + o]));
+      }
+    EXPECT_LT(worst, 1e-12) << "features are not the head's input";
+  }
   if (cs.bit_drop_prob > 0) {  // some bits dropped, none below bit_drop_from
     const int nb = spec.bits;
     int dropped = 0, low = 0;
@@ -121,6 +142,7 @@ void checkNetwork(const Case& cs, int batch = 2) {
   ba.d_mem_h = dmh.data();
   ba.d_mem_c = dmc.data();
   ba.codec_recon_coef = cs.codec_recon;
+  if (cs.features) ba.d_features = wf.data();
   // (loss() above ran a backward of its own for the reconstruction value: forward again, with
   // the same keys and so the same noise, for this backward)
   if (cs.codec_recon != 0) net.forward(params.data(), fa, ws);
@@ -284,6 +306,17 @@ TEST(NnGradients, FcmnetBinarizedCodecReconstruction) {
   Case c = binarizedCase();
   c.codec_recon = 2.5;
   checkNetwork(c, 3);
+}
+
+// The auxiliary-head path (ppo.goal_aux_coef): features out, their gradient in, through the
+// binarized channels and, for the critic, a real-valued network.
+TEST(NnGradients, FeaturesGradient) {
+  Case c = binarizedCase();
+  c.features = true;
+  checkNetwork(c, 3);
+  Case r{test::smallConfig("fcmnet")};
+  r.features = true;
+  checkNetwork(r);
 }
 
 TEST(NnGradients, Nocomm) {

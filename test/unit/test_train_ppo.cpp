@@ -314,3 +314,58 @@ TEST(ImitationLoss, GradientMatchesFiniteDifferences) {
     EXPECT_LT(relErr(g[k], fd, 1e-2 * gmax), 1e-6) << "k " << k << " " << g[k] << " vs " << fd;
   }
 }
+
+// The goal probe (ppo.goal_aux_coef): its loss against a direct computation, and every gradient
+// (weights, bias, features) against central differences in double.
+TEST(GoalProbeLoss, GradientsMatchFiniteDifferences) {
+  fcmnet::Rng rng(12);
+  const int n = 3, N = 4 * n, F = 7, stride = 5;
+  const double coef = 1.7;
+  std::vector<double> W(2 * F), b(2), f(N * F), g(N * stride);
+  for (double& v : W) v = rng.normal();
+  for (double& v : b) v = rng.normal();
+  for (double& v : f) v = rng.uniform(-1, 1);
+  for (double& v : g) v = rng.uniform(-1, 1);
+  auto loss = [&]() {
+    std::vector<double> dW(2 * F), db(2);
+    return fcmnet::train::goalProbeLoss<double>(N, n, F, W.data(), b.data(), f.data(), g.data(),
+                                                stride, coef, dW.data(), db.data(), nullptr);
+  };
+  // direct: mean squared error over rows, and the worst robot's
+  double mse = 0, per[n] = {0, 0, 0};
+  for (int j = 0; j < N; ++j)
+    for (int d = 0; d < 2; ++d) {
+      double y = b[d];
+      for (int k = 0; k < F; ++k) y += W[d * F + k] * f[j * F + k];
+      const double e = y - g[j * stride + d];
+      mse += e * e / N;
+      per[j % n] += e * e / (N / n);
+    }
+  const auto st = loss();
+  EXPECT_NEAR(st.mse, mse, 1e-12);
+  EXPECT_NEAR(st.worst_mse, std::max({per[0], per[1], per[2]}), 1e-12);
+  EXPECT_GT(st.worst_mse, st.mse);
+
+  std::vector<double> dW(2 * F), db(2), df(N * F, 0.5);  // d_feat is added to: starts at 0.5
+  fcmnet::train::goalProbeLoss<double>(N, n, F, W.data(), b.data(), f.data(), g.data(), stride,
+                                       coef, dW.data(), db.data(), df.data());
+  const double h = 1e-6;
+  auto fd = [&](double* x) {
+    const double x0 = *x;
+    *x = x0 + h;
+    const double lp = loss().mse;
+    *x = x0 - h;
+    const double lm = loss().mse;
+    *x = x0;
+    return (lp - lm) / (2 * h);
+  };
+  for (int k = 0; k < 2 * F; ++k) EXPECT_LT(relErr(dW[k], fd(&W[k]), 1e-4), 1e-6) << "W " << k;
+  for (int d = 0; d < 2; ++d) EXPECT_LT(relErr(db[d], fd(&b[d]), 1e-4), 1e-6) << "b " << d;
+  for (int k = 0; k < N * F; ++k)
+    EXPECT_LT(relErr(df[k] - 0.5, coef * fd(&f[k]), 1e-4), 1e-6) << "feature " << k;
+  std::vector<double> dW2(2 * F), db2(2);
+  EXPECT_THROW(
+      fcmnet::train::goalProbeLoss<double>(N - 1, n, F, W.data(), b.data(), f.data(), g.data(),
+                                           stride, coef, dW2.data(), db2.data(), nullptr),
+      std::invalid_argument);
+}

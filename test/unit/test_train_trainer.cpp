@@ -234,7 +234,7 @@ TEST(Trainer, ResumedRunEqualsTheUninterruptedOne) {
   const std::vector<std::string> extra = {
       "ppo.value_normalization=true", "ppo.teacher_coef=0.5",    "ppo.critic_time_input=true",
       "ppo.bootstrap_timeouts=true",  "curriculum.enabled=true", "curriculum.window_episodes=2",
-      "run.total_steps=384"};
+      "ppo.goal_aux_coef=2",          "run.total_steps=384"};
   const std::string a = tempDir("exact_a"), b = tempDir("exact_b");
   Trainer whole(tiny(extra), a, false);
   whole.run();
@@ -259,7 +259,8 @@ TEST(Trainer, ResumedRunEqualsTheUninterruptedOne) {
   const auto cols = fcmnet::train::metricsColumns();
   for (size_t c = 0; c < cols.size(); ++c) {
     if (cols[c] != "policy_loss" && cols[c] != "mean_sq_dist" && cols[c] != "success_radius_m" &&
-        cols[c] != "train_episode_length" && cols[c] != "teacher_agreement")
+        cols[c] != "train_episode_length" && cols[c] != "teacher_agreement" &&
+        cols[c] != "goal_rmse_m" && cols[c] != "goal_rmse_worst_m")
       continue;
     for (size_t r = 0; r < ca.rows.size(); ++r) {
       const double x = ca.rows[r][c], y = cb.rows[r][c];
@@ -404,6 +405,54 @@ TEST(Trainer, TinyTeamLearns) {
   // The reward is negative (a step penalty plus squared distances): learning raises it.
   EXPECT_GT(after.mean_return, before.mean_return + 0.25 * std::fabs(before.mean_return));
   std::filesystem::remove_all(dir);
+}
+
+// The goal probe (ppo.goal_aux_coef): at 0 it only measures, learning from zero weights (an RMSE
+// of |goal|, ~0.8 m, at first) to read the goals better; with a weight its loss teaches the team
+// to tell each robot its goal, which it then reads clearly better than the measuring probe does.
+TEST(Trainer, GoalProbeMeasuresAndItsLossTeachesTheGoals) {
+  auto train = [](const std::string& name, std::vector<std::string> extra,
+                  std::vector<fcmnet::train::UpdateStats>* log) {
+    const std::string dir = tempDir(name);
+    std::vector<std::string> o = {"model.num_agents=3",
+                                  "model.hidden=16",
+                                  "model.actor_embed=32",
+                                  "model.critic_embed=32",
+                                  "arena.max_steps=48",
+                                  "ppo.num_arenas=8",
+                                  "ppo.rollout_steps=48",
+                                  "ppo.epochs=4",
+                                  "ppo.minibatches=4",
+                                  "run.total_steps=15360",
+                                  "run.eval_interval_steps=1000000",
+                                  "run.checkpoint_every_updates=1000"};
+    o.insert(o.end(), extra.begin(), extra.end());
+    Trainer tr(tiny(o), dir, false);
+    tr.on_update = [log](const fcmnet::train::UpdateStats& s) { log->push_back(s); };
+    tr.run();
+    std::filesystem::remove_all(dir);
+  };
+  std::vector<fcmnet::train::UpdateStats> measured, taught;
+  train("goal_measured", {}, &measured);
+  train("goal_taught", {"ppo.goal_aux_coef=20"}, &taught);
+  ASSERT_EQ(measured.size(), 40u);
+  ASSERT_EQ(taught.size(), 40u);
+  for (const auto* v : {&measured, &taught})
+    for (const auto& s : *v) {
+      EXPECT_TRUE(std::isfinite(s.goal_rmse_m));
+      EXPECT_GE(s.goal_rmse_worst_m, s.goal_rmse_m);
+    }
+  EXPECT_GT(measured.front().goal_rmse_m, 0.6);
+  auto tail = [](const std::vector<fcmnet::train::UpdateStats>& v) {
+    double a = 0;
+    for (size_t i = v.size() - 5; i < v.size(); ++i) a += v[i].goal_rmse_m;
+    return a / 5;
+  };
+  const double r_measured = tail(measured), r_taught = tail(taught);
+  std::printf("goal RMSE (last 5 updates): measured %.3f m, taught %.3f m (first %.3f m)\n",
+              r_measured, r_taught, measured.front().goal_rmse_m);
+  EXPECT_LT(r_measured, 0.95 * measured.front().goal_rmse_m);
+  EXPECT_LT(r_taught, 0.8 * r_measured);
 }
 
 // The oracle-imitation term (ppo.teacher_coef): the same tiny team trained with the teacher must

@@ -110,6 +110,9 @@ struct ForwardArgs {
   T* head = nullptr;       ///< [B*n][out]
   T* new_mem_h = nullptr;  ///< [B*n][H]
   T* new_mem_c = nullptr;  ///< [B*n][H]
+  /// Optional output: the head's input [B*n][headIn()] (the n channel outputs and the
+  /// self-memory output), for auxiliary heads trained beside the network (ppo.goal_aux_coef).
+  T* features = nullptr;
 };
 
 /// Inputs/outputs of one batched backward (after a forward on the same workspace).
@@ -118,8 +121,11 @@ struct BackwardArgs {
   const T* d_head = nullptr;       ///< [B*n][out] (required)
   const T* d_new_mem_h = nullptr;  ///< optional [B*n][H]
   const T* d_new_mem_c = nullptr;  ///< optional [B*n][H]
-  T* grad = nullptr;               ///< flat gradient, ACCUMULATED into (required)
-  T* d_mem_h = nullptr;            ///< optional d(initial memory) [B*n][H] (overwritten)
+  /// Optional gradient with respect to ForwardArgs::features [B*n][headIn()], added to what
+  /// flows back from d_head (an auxiliary head's loss on the features).
+  const T* d_features = nullptr;
+  T* grad = nullptr;     ///< flat gradient, ACCUMULATED into (required)
+  T* d_mem_h = nullptr;  ///< optional d(initial memory) [B*n][H] (overwritten)
   T* d_mem_c = nullptr;
   /// *(ours)* Binarized messages: adds the gradient of the codec's reconstruction loss
   /// `codec_recon_coef · (1/B) Σ_samples mean_messages mean_j (dec(b(enc(m)))_j - m_j)²` (m the

@@ -19,11 +19,13 @@
 ///   ∂L_V/∂V_j = (1/N)·(V_j - R_j) where the unclipped error is the max (ties included), else 0.
 /// ε_v <= 0 turns value clipping off.
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace fcmnet::train {
 
@@ -179,6 +181,58 @@ ImitationLossStats<S> imitationLoss(int N, int A, const S* logits, const int32_t
       for (int k = 0; k < A; ++k) g[k] += coef * inv_m * (std::exp(lp[k]) - (k == t ? S(1) : S(0)));
     }
   }
+  return st;
+}
+
+template <typename S>
+struct GoalProbeStats {
+  S mse = 0;        ///< (1/N) Σ_j |W f_j + b - g_j|² [m²]
+  S worst_mse = 0;  ///< the same over the rows of the worst robot index (j mod n) alone
+};
+
+/// *(ours)* Goal probe (ppo.goal_aux_coef): a linear head that reads robot j's goal g_j (2
+/// values) from the features f_j the actor's head sees (ForwardArgs::features, F values):
+///   L_G = (1/N) Σ_j |W f_j + b - g_j|²,   W [2][F], b [2].
+/// Writes ∂L_G/∂W and ∂L_G/∂b into dW, db (overwritten) and, when d_feat is not null, *adds*
+/// coef · ∂L_G/∂f_j = coef · (2/N) Wᵀ e_j to d_feat [N][F] (e_j = W f_j + b - g_j). Rows are
+/// robot-major within a sample (j mod n is the robot). goals: row j's goal at goals + j·stride.
+/// @throw std::invalid_argument for N < 1, n < 1, N not a multiple of n or F < 1.
+template <typename S>
+GoalProbeStats<S> goalProbeLoss(int N, int n, int F, const S* W, const S* b, const S* feat,
+                                const S* goals, int stride, S coef, S* dW, S* db, S* d_feat) {
+  if (N < 1 || n < 1 || N % n != 0 || F < 1)
+    throw std::invalid_argument(
+        "goalProbeLoss: need N >= 1 a multiple of n >= 1 and F >= 1 (N=" + std::to_string(N) +
+        ", n=" + std::to_string(n) + ", F=" + std::to_string(F) + ")");
+  GoalProbeStats<S> st;
+  std::fill(dW, dW + size_t(2) * F, S(0));
+  db[0] = db[1] = S(0);
+  std::vector<S> per_robot(size_t(n), S(0));
+  const S inv = S(1) / S(N), two = S(2) * inv;
+  for (int j = 0; j < N; ++j) {
+    const S* f = feat + size_t(j) * F;
+    S e[2];
+    for (int d = 0; d < 2; ++d) {
+      S y = b[d];
+      const S* w = W + size_t(d) * F;
+      for (int k = 0; k < F; ++k) y += w[k] * f[k];
+      e[d] = y - goals[size_t(j) * stride + d];
+    }
+    const S sq = e[0] * e[0] + e[1] * e[1];
+    st.mse += sq * inv;
+    per_robot[size_t(j % n)] += sq;
+    for (int d = 0; d < 2; ++d) {
+      S* gw = dW + size_t(d) * F;
+      for (int k = 0; k < F; ++k) gw[k] += two * e[d] * f[k];
+      db[d] += two * e[d];
+    }
+    if (d_feat) {
+      S* g = d_feat + size_t(j) * F;
+      for (int k = 0; k < F; ++k) g[k] += coef * two * (W[k] * e[0] + W[size_t(F) + k] * e[1]);
+    }
+  }
+  const S rows = S(N / n);
+  for (S v : per_robot) st.worst_mse = std::max(st.worst_mse, v / rows);
   return st;
 }
 

@@ -110,6 +110,14 @@ struct PpoSection {
   /// warm start (--init-weights) from a model with more bits. 0 = off.
   int bit_dropout_keep = 0;
   int64_t bit_dropout_steps = 0;
+  /// *(ours)* Goal probe: a linear head beside the actor reads each robot's own (hidden) goal
+  /// from the features its policy head sees (goalProbeLoss in ppo_loss.h). The probe always
+  /// trains, on its own, and metrics.csv reports how well it reads the goals (goal_rmse_m,
+  /// goal_rmse_worst_m): a measure of what the messages tell each robot. With a weight > 0 its
+  /// loss, times this weight, is also back-propagated into the actor: through the channels and
+  /// the codec to the robots that send, an auxiliary target of "tell the receiver its goal".
+  /// 0 = off (the probe then only measures).
+  double goal_aux_coef = 0.0;
 };
 
 /// *(ours)* Success-radius curriculum: start wide, shrink towards arena.success_radius_m each time

@@ -103,6 +103,10 @@ struct UpdateStats {
   double teacher_agreement = 0;
   double codec_mse = 0;      ///< binarized: the codec reconstruction loss (without the weight)
   double bit_drop_prob = 0;  ///< ppo.bit_dropout_keep: this update's bit-dropout probability
+  /// The goal probe (ppo.goal_aux_coef): root mean squared error [m] of the robots' own goals as
+  /// read from their policy features, over all robots and over the worst robot index.
+  double goal_rmse_m = 0;
+  double goal_rmse_worst_m = 0;
 };
 
 /// The metrics.csv columns, in UpdateStats order.
@@ -207,6 +211,10 @@ class Trainer {
   // Learning scratch [B·n]...
   std::vector<float> t_logits_, t_dlogits_, t_values_, t_dvalues_, t_adv_, t_ret_, t_old_,
       t_newlogp_;
+  // The goal probe (ppo.goal_aux_coef): W [2][F] then b [2], its gradient and optimiser, and the
+  // actor's features [B·n][F] with their gradient.
+  std::vector<float> goal_probe_, goal_probe_grad_, t_feat_, t_dfeat_;
+  Adam adam_goal_probe_;
 
   Rng rng_;
   ValueNormalizer vnorm_;
