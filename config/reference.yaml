@@ -49,6 +49,7 @@ ppo:
   codec_recon_coef: 0.0
   bit_dropout_keep: 0                     # (ours) binarized: bits from this index on dropped with a rising probability (0 = off)
   bit_dropout_steps: 0                    # (ours) env steps over which that probability rises 0 -> 1
+  goal_aux_coef: 0.0                      # (ours) weight of the goal probe's loss back-propagated into the actor (0 = the probe only measures)
 curriculum:
   enabled: false
   start_radius_m: 0.5
