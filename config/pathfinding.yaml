@@ -22,6 +22,7 @@ model:
   bits: 0
   train_binarizer: stochastic
   binarizer: sign
+  input_fourier: 0                        # (ours) actor input: sin/cos(2^k pi o) of every observation value, k < K (0 = the raw observation)
   commnet_rounds: 1
   actor_embed: 128
   critic_embed: 256

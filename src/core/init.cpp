@@ -47,7 +47,7 @@ void initParameters(const NetworkSpec& spec, Parameters<T>& params, uint64_t see
     } else if (endsWith(".bias_ih")) {
       for (size_t i = 0; i < t.size; ++i)
         d[i] = (i >= size_t(H) && i < size_t(2 * H)) ? T(1) : T(0);
-    } else if (t.shape.size() == 1) {
+    } else if (t.shape.size() == 1 || endsWith(".encoder_fourier.weight")) {
       for (size_t i = 0; i < t.size; ++i) d[i] = T(0);
     } else {
       const double gain = (spec.prefix == "actor" && nm == "actor.head.weight") ? 0.01 : 1.0;

@@ -26,6 +26,7 @@ void ModelConfig::validate() const {
   checkRange("num_actions", num_actions, 2, 64);
   checkRange("bits", bits, 0, 64);
   checkRange("commnet_rounds", commnet_rounds, 1, 16);
+  checkRange("input_fourier", input_fourier, 0, 8);
   if (order != "fixed" && order != "random")
     throw std::invalid_argument("ModelConfig.order = '" + order + "': must be fixed|random");
   if (!(loss_prob >= 0.0 && loss_prob < 1.0))
@@ -54,6 +55,7 @@ std::string ModelConfig::describe() const {
      << " loss_prob=" << loss_prob << " bits=" << bits;
   if (bits > 0) os << " binarizer=" << binarizer;
   if (variant == "commnet") os << " commnet_rounds=" << commnet_rounds;
+  if (input_fourier > 0) os << " input_fourier=" << input_fourier;
   return os.str();
 }
 
@@ -61,7 +63,8 @@ bool ModelConfig::operator==(const ModelConfig& o) const {
   return variant == o.variant && num_agents == o.num_agents && hidden == o.hidden &&
          actor_embed == o.actor_embed && critic_embed == o.critic_embed &&
          num_actions == o.num_actions && order == o.order && loss_prob == o.loss_prob &&
-         bits == o.bits && commnet_rounds == o.commnet_rounds && binarizer == o.binarizer;
+         bits == o.bits && commnet_rounds == o.commnet_rounds && binarizer == o.binarizer &&
+         input_fourier == o.input_fourier;
 }
 
 }  // namespace fcmnet

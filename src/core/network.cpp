@@ -43,6 +43,7 @@ ParameterLayout NetworkSpec::layout() const {
   };
   l.add(p + "encoder.weight", {embed, in_dim});
   l.add(p + "encoder.bias", {embed});
+  if (fourier > 0) l.add(p + "encoder_fourier.weight", {embed, fourierDim()});
   for (int c = 0; c < numCells(); ++c) l.add(cellName(c) + ".weight_ih", {G, embed});
   for (int c = 0; c < numCells(); ++c) l.add(cellName(c) + ".bias_ih", {G});
   for (int c = 0; c < numCells(); ++c) l.add(cellName(c) + ".bias_hh", {G});
@@ -114,6 +115,7 @@ NetworkSpec actorSpec(const ModelConfig& config) {
   s.commnet_rounds = config.commnet_rounds;
   s.random_order = config.randomOrder();
   s.loss_prob = s.variant == Variant::kFcmnet ? config.loss_prob : 0.0;
+  s.fourier = config.input_fourier;
   return s;
 }
 
@@ -125,6 +127,7 @@ NetworkSpec criticSpec(const ModelConfig& config) {
   s.out = 1;
   s.bits = 0;
   s.loss_prob = 0.0;
+  s.fourier = 0;
   return s;
 }
 
@@ -142,6 +145,7 @@ Workspace<T>::Workspace(const NetworkSpec& spec, int max_batch)
   chain_.resize(B * n * n);
   lost_.resize(B * n * n);
   in_.resize(R * spec.in_dim);
+  phi_.resize(R * spec.fourierDim());
   x_.resize(R * E);
   gates_.resize(R * cells * 4 * H);
   mem_h0_.resize(R * H);
@@ -192,6 +196,7 @@ Network<T>::Network(const NetworkSpec& spec) : spec_(spec), layout_(spec.layout(
   const std::string p = spec.prefix + ".";
   enc_w_ = layout_.find(p + "encoder.weight").offset;
   enc_b_ = layout_.find(p + "encoder.bias").offset;
+  if (spec_.fourier > 0) enc_f_ = layout_.find(p + "encoder_fourier.weight").offset;
   const std::string first = spec.variant == Variant::kFcmnet ? p + "channel0" : p + "memory";
   wih_ = layout_.find(first + ".weight_ih").offset;
   bih_ = layout_.find(first + ".bias_ih").offset;
@@ -245,6 +250,7 @@ void Network<T>::makePacked(const T* params, T* out) const {
   };
   const int H = spec_.hidden, G = 4 * H, E = spec_.embed, cells = spec_.numCells();
   pk(enc_w_, E, spec_.in_dim);
+  if (spec_.fourier > 0) pk(enc_f_, E, spec_.fourierDim());
   pk(wih_, cells * G, E);
   for (int c = 0; c < cells; ++c) pk(whh_ + size_t(c) * G * H, G, H);
   pk(head_w_, spec_.out, spec_.headIn());
@@ -261,6 +267,12 @@ template <typename T>
 void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const {
   const int E = spec_.embed, I = spec_.in_dim;
   biasLinear(params, tp, ws, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, params + enc_b_);
+  if (spec_.fourier > 0) {
+    const int D = spec_.fourierDim();
+    fourierFeatures<T>(R, I, spec_.fourier, ws.in_.data(), ws.phi_.data());
+    linear(params, tp, enc_f_, R, E, D, ws.phi_.data(), D, ws.x_.data(), E, true, ws.flip_,
+           ws.invariant_);
+  }
   tanhRows<T>(R, E, ws.x_.data(), E);
 }
 
@@ -286,7 +298,8 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
   if (!args.input || !args.head)
     throw std::invalid_argument("Network::forward: input and head must be given");
   if (ws.spec_.prefix != spec_.prefix || ws.spec_.headIn() != F || ws.spec_.n != n ||
-      ws.spec_.bits != spec_.bits || ws.spec_.in_dim != spec_.in_dim || ws.spec_.embed != E)
+      ws.spec_.bits != spec_.bits || ws.spec_.in_dim != spec_.in_dim || ws.spec_.embed != E ||
+      ws.spec_.fourier != spec_.fourier)
     throw std::invalid_argument("Network::forward: workspace built for another network");
   ws.batch_ = B;
   // Large batches in float with AVX-512 run the small kernel as well: it writes its result once
@@ -616,6 +629,10 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
   gemmTN<T>(E, spec_.in_dim, R, ws.dx_.data(), E, ws.in_.data(), spec_.in_dim, grad + enc_w_,
             spec_.in_dim);
   addColSum<T>(R, E, ws.dx_.data(), E, grad + enc_b_);
+  if (spec_.fourier > 0) {
+    const int D = spec_.fourierDim();
+    gemmTN<T>(E, D, R, ws.dx_.data(), E, ws.phi_.data(), D, grad + enc_f_, D);
+  }
 }
 
 template <typename T>

@@ -53,6 +53,10 @@ RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_
   const std::string first = pre + (s.variant == Variant::kFcmnet ? "channel0" : "memory");
   off_.enc_w = l.find(pre + "encoder.weight").offset;
   off_.enc_b = l.find(pre + "encoder.bias").offset;
+  if (s.fourier > 0) {
+    off_.enc_f = l.find(pre + "encoder_fourier.weight").offset;
+    phi_.resize(size_t(s.fourierDim()));
+  }
   off_.wih = l.find(first + ".weight_ih").offset;
   off_.bih = l.find(first + ".bias_ih").offset;
   off_.bhh = l.find(first + ".bias_hh").offset;
@@ -108,6 +112,11 @@ void RobotStep::begin(const float* obs, const StepKey& key, bool stochastic) {
   key_ = key;
   stochastic_ = stochastic;
   gemmSmallT<float>(1, E_, s.in_dim, obs, s.in_dim, TP + off_.enc_w, x_.data(), E_, false);
+  if (s.fourier > 0) {
+    const int D = s.fourierDim();
+    fourierFeatures<float>(1, s.in_dim, s.fourier, obs, phi_.data());
+    gemmSmallT<float>(1, E_, D, phi_.data(), D, TP + off_.enc_f, x_.data(), E_, true);
+  }
   addBias<float>(1, E_, x_.data(), E_, P + off_.enc_b);
   tanhRows<float>(1, E_, x_.data(), E_);
   const float* bi = P + off_.bih;

@@ -110,6 +110,8 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
   if (got.commnet_rounds != want.commnet_rounds)
     mism("commnet_rounds", std::to_string(got.commnet_rounds), std::to_string(want.commnet_rounds));
   if (got.binarizer != want.binarizer) mism("binarizer", got.binarizer, want.binarizer);
+  if (got.input_fourier != want.input_fourier)
+    mism("input_fourier", std::to_string(got.input_fourier), std::to_string(want.input_fourier));
 }
 
 }  // namespace
@@ -164,6 +166,8 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   meta["loss_prob"] = numStr(config.loss_prob);
   meta["commnet_rounds"] = std::to_string(config.commnet_rounds);
   meta["binarizer"] = config.binarizer;
+  // Only when used: files of models without it stay byte for byte what they were.
+  if (config.input_fourier > 0) meta["input_fourier"] = std::to_string(config.input_fourier);
   meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
   header["__metadata__"] = meta;
@@ -230,6 +234,7 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   c.commnet_rounds = metaInt(meta, "commnet_rounds");
   // Optional: files written before the key existed execute with the sign (DESIGN.md §2).
   if (meta.contains("binarizer")) c.binarizer = metaStr(meta, "binarizer");
+  if (meta.contains("input_fourier")) c.input_fourier = metaInt(meta, "input_fourier");
   try {
     c.validate();
   } catch (const std::invalid_argument& e) {

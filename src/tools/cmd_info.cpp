@@ -38,6 +38,7 @@ int runInfo(Args& args) {
                    {"loss_prob", c.loss_prob},
                    {"bits", c.bits},
                    {"binarizer", c.binarizer},
+                   {"input_fourier", c.input_fourier},
                    {"commnet_rounds", c.commnet_rounds}};
     j["critic"] = w.has_critic ? kWeightsCriticIncluded : kWeightsCriticNone;
     j["actor_parameters"] = w.actor.size();

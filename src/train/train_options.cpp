@@ -115,6 +115,9 @@ const std::vector<Field>& fields() {
     f.push_back(choiceField("model.binarizer", FCMNET_GET(model, binarizer), {"sign", "stochastic"},
                             "binarizer the model acts with (evaluation, robots; stored in the "
                             "weights): sign (DESIGN 2) or stochastic (sampled from the step key)"));
+    f.push_back(intField("model.input_fourier", FCMNET_GET(model, input_fourier), 0, 8,
+                         "(ours) actor input: sin/cos(2^k pi o) of every observation value, "
+                         "k < K (0 = the raw observation)"));
     f.push_back(intField("model.commnet_rounds", FCMNET_GET(model, commnet_rounds), 1, 16,
                          "commnet only: communication rounds per step"));
     f.push_back(intField("model.actor_embed", FCMNET_GET(model, actor_embed), 1, 4096,

@@ -61,6 +61,7 @@ ModelConfig modelConfigFrom(const TrainOptions& o) {
   c.bits = o.model.bits;
   c.commnet_rounds = o.model.commnet_rounds;
   c.binarizer = o.model.binarizer;
+  c.input_fourier = o.model.input_fourier;
   c.validate();
   return c;
 }

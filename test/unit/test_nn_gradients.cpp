@@ -319,6 +319,12 @@ TEST(NnGradients, FeaturesGradient) {
   checkNetwork(r);
 }
 
+TEST(NnGradients, FourierInputFeatures) {
+  Case c = binarizedCase();
+  c.config.input_fourier = 2;
+  checkNetwork(c, 3);
+}
+
 TEST(NnGradients, Nocomm) {
   checkNetwork({test::smallConfig("nocomm")});
 }

@@ -4,9 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <set>
 
 #include "fcmnet/core/init.h"
+#include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/policy.h"
 #include "fcmnet/core/robot_step.h"
 #include "nn_test_util.h"
@@ -174,6 +176,16 @@ TEST(NnRobotStep, BinarizedEqualsBatched) {
   sc.stochastic = true;  // acting: the same noise from the key on both sides
   sc.loss = true;
   sc.config.loss_prob = 0.2;
+  compareRobotStep(sc);
+}
+
+TEST(NnRobotStep, FourierInputEqualsBatched) {
+  StepCase sc{stepConfig()};
+  sc.config.input_fourier = 3;
+  compareRobotStep(sc);
+  sc.config.bits = 20;
+  sc.config.binarizer = "stochastic";
+  sc.stochastic = true;
   compareRobotStep(sc);
 }
 
@@ -531,6 +543,57 @@ TEST(NnConfig, Validate) {
   b.variant = "nocomm";
   b.bits = 20;
   EXPECT_NE(msg(b).find("bits"), std::string::npos);
+  b = c;
+  b.input_fourier = 9;
+  EXPECT_NE(msg(b).find("input_fourier = 9: must be in [0, 8]"), std::string::npos);
+}
+
+// Fourier input features: sin/cos(2^k·π·o) laid out as documented, their weight starts at zero,
+// and at zero the model computes bitwise what the same weights compute without the features (a
+// warm start from a model without them starts as that model).
+TEST(NnFourier, FeaturesAndZeroWeightsAddNothing) {
+  const float in[3] = {0.25f, -0.5f, 1.0f};
+  float phi[12];
+  kernels::fourierFeatures<float>(1, 3, 2, in, phi);
+  for (int k = 0; k < 2; ++k)
+    for (int j = 0; j < 3; ++j) {
+      const double a = std::ldexp(M_PI, k) * in[j];
+      EXPECT_NEAR(phi[k * 6 + j], std::sin(a), 1e-6) << k << " " << j;
+      EXPECT_NEAR(phi[k * 6 + 3 + j], std::cos(a), 1e-6) << k << " " << j;
+    }
+  ModelConfig raw;
+  raw.bits = 20;
+  ModelConfig four = raw;
+  four.input_fourier = 4;
+  const NetworkSpec sf = actorSpec(four);
+  EXPECT_EQ(sf.fourierDim(), 2 * 4 * 12);
+  Parameters<float> pf(sf.layout());
+  initParameters(sf, pf, 3);
+  const float* wf = pf.tensor("actor.encoder_fourier.weight");
+  EXPECT_TRUE(std::all_of(wf, wf + 128 * 96, [](float v) { return v == 0.f; }));
+  const ActorModel a = makeActor(raw, 4);
+  for (const TensorInfo& t : a.params().tensors())
+    std::memcpy(pf.tensor(t.name), a.params().tensor(t.name), t.size * sizeof(float));
+  const ActorModel b(four, std::move(pf));
+  TeamForward ta(a), tb(b);
+  const int n = 5, H = 64, A = 5;
+  std::vector<float> obs(n * 12), mh(n * H, 0.f), mc(n * H, 0.f);
+  fillUniform(obs.data(), obs.size(), 17);
+  std::vector<float> la(n * A), lb(n * A), ha(n * H), hb(n * H), ca(n * H), cb(n * H);
+  const StepKey key{1, 2, 3};
+  ta.run(obs.data(), mh.data(), mc.data(), key, false, false, la.data(), ha.data(), ca.data());
+  tb.run(obs.data(), mh.data(), mc.data(), key, false, false, lb.data(), hb.data(), cb.data());
+  EXPECT_EQ(la, lb);
+  EXPECT_EQ(ha, hb);
+  // and non-zero feature weights change the result
+  Parameters<float> pc = b.params();
+  float* wc = pc.tensor("actor.encoder_fourier.weight");
+  for (int i = 0; i < 128 * 96; ++i) wc[i] = 0.1f * std::sin(0.37f * float(i));
+  const ActorModel c(four, std::move(pc));
+  TeamForward tc(c);
+  std::vector<float> lc(n * A);
+  tc.run(obs.data(), mh.data(), mc.data(), key, false, false, lc.data(), ha.data(), ca.data());
+  EXPECT_NE(la, lc);
 }
 
 TEST(NnInit, ForgetBiasAndOrthogonal) {

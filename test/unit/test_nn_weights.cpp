@@ -213,6 +213,29 @@ TEST(NnWeights, BinarizerRoundTripsAndDefaultsToSign) {
   EXPECT_NE(errorOf(join(hr, dr)).find("bits = 0"), std::string::npos);
 }
 
+TEST(NnWeights, InputFourierRoundTripsAndDefaultsToNone) {
+  ModelConfig c = test::smallConfig();
+  c.bits = 6;
+  c.input_fourier = 3;
+  const Fixture f = make(c);
+  const WeightsFile w = loadWeightsFromBytes(f.bytes, &c);
+  EXPECT_EQ(w.config.input_fourier, 3);
+  EXPECT_EQ(w.actor.size(), f.actor.size());
+  ModelConfig want_none = c;
+  want_none.input_fourier = 0;
+  EXPECT_NE(errorOf(f.bytes, &want_none).find("input_fourier is 3, expected 0"), std::string::npos);
+  // a model without the features writes no key (its files stay what they were) and loads as 0
+  const Fixture r = make(test::smallConfig());
+  auto [hr, dr] = split(r.bytes);
+  EXPECT_FALSE(hr["__metadata__"].contains("input_fourier"));
+  EXPECT_EQ(loadWeightsFromBytes(r.bytes).config.input_fourier, 0);
+  auto [h, data] = split(f.bytes);
+  h["__metadata__"]["input_fourier"] = "9";
+  EXPECT_NE(errorOf(join(h, data)).find("input_fourier = 9"), std::string::npos);
+  h["__metadata__"].erase("input_fourier");  // the tensor is then one too many
+  EXPECT_FALSE(errorOf(join(h, data)).empty());
+}
+
 TEST(NnWeights, ActorOnlyRejections) {
   const ModelConfig c = test::smallConfig();
   const Fixture f = make(c);

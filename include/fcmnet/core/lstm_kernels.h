@@ -12,6 +12,7 @@
 #endif
 #include <Eigen/Core>
 #include <algorithm>
+#include <cmath>
 #include <type_traits>
 #include <vector>
 #if defined(__AVX512F__)
@@ -328,6 +329,23 @@ template <typename T>
 inline void addBias(int rows, int n, T* C, int ldc, const T* b) {
   CArrMap<T> bias(b, n);
   for (int r = 0; r < rows; ++r) ArrMap<T>(C + size_t(r) * ldc, n) += bias;
+}
+
+/// Fourier input features (ModelConfig::input_fourier = K): row r of `out` [rows][2K·I] holds,
+/// for k = 0..K-1, sin(2^k·π·in_rj) for j < I then cos(2^k·π·in_rj) for j < I.
+template <typename T>
+inline void fourierFeatures(int rows, int I, int K, const T* in, T* out) {
+  for (int r = 0; r < rows; ++r) {
+    const T* x = in + size_t(r) * I;
+    T* o = out + size_t(r) * 2 * K * I;
+    for (int k = 0; k < K; ++k, o += 2 * I) {
+      const T f = static_cast<T>(std::ldexp(3.14159265358979323846, k));
+      for (int j = 0; j < I; ++j) {
+        o[j] = std::sin(f * x[j]);
+        o[I + j] = std::cos(f * x[j]);
+      }
+    }
+  }
 }
 
 template <typename T>

@@ -24,6 +24,13 @@ struct ModelConfig {
   /// binarizer does, from the step key; every sender draws its own bits, nothing extra is sent).
   /// Real-valued models: `sign`.
   std::string binarizer = "sign";
+  /// *(ours)* Fourier input features of the actor, [0, 8]: with K > 0 the actor's encoder also
+  /// sees sin(2^k·π·o_j) and cos(2^k·π·o_j) of every observation value o_j for k < K, through
+  /// its own weight `actor.encoder_fourier.weight` [actor_embed][2K·obsDim()] (zero-initialised:
+  /// a fresh one adds nothing, so a warm start from a model without it starts as that model).
+  /// Sharp functions of the goals (a fine code in few message bits) are then easy to learn.
+  /// 0 = the raw observation alone (DESIGN.md §2).
+  int input_fourier = 0;
 
   /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).
   int obsDim() const { return 4 + 2 * (num_agents - 1); }

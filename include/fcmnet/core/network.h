@@ -52,7 +52,9 @@ struct NetworkSpec {
   int commnet_rounds = 1;
   bool random_order = false;
   double loss_prob = 0.0;  ///< actor only
+  int fourier = 0;         ///< actor only: ModelConfig::input_fourier (K; 2K·in_dim features)
 
+  int fourierDim() const { return 2 * fourier * in_dim; }
   /// Number of LSTM cells per robot: n channels + memory (fcmnet) or the memory alone.
   int numCells() const { return variant == Variant::kFcmnet ? n + 1 : 1; }
   /// Index of the memory cell among the cells.
@@ -194,6 +196,7 @@ class Workspace {
   std::vector<int> order_, chain_;
   std::vector<uint8_t> lost_;
   AlignedVector<T> in_, x_;           // input copy [R][in], encoder output [R][E]
+  AlignedVector<T> phi_;              // Fourier input features [R][fourierDim()] (fourier > 0)
   AlignedVector<T> gates_;            // [R][cells*4H] pre-act -> activations -> d(pre-act)
   AlignedVector<T> mem_h0_, mem_c0_;  // initial memory [R][H]
   AlignedVector<T> mem_c1_;           // new memory c [R][H]
@@ -288,7 +291,7 @@ class Network {
   NetworkSpec spec_;
   ParameterLayout layout_;
   // offsets into the flat array
-  size_t enc_w_, enc_b_, wih_, bih_, bhh_, whh_, head_w_, head_b_;
+  size_t enc_w_, enc_b_, enc_f_ = 0, wih_, bih_, bhh_, whh_, head_w_, head_b_;
   std::vector<size_t> cn_w_, cn_b_;  // commnet rounds
   std::vector<size_t> cd_[8];        // codec per channel: w1 b1 w2 b2 w3 b3 w4 b4
 };

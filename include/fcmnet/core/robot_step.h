@@ -90,7 +90,7 @@ class RobotStep {
   const ActorModel& model_;
   int robot_;
   struct Offsets {  // flat offsets of the tensors used (looked up once)
-    size_t enc_w, enc_b, wih, bih, bhh, whh, head_w, head_b;
+    size_t enc_w, enc_b, enc_f = 0, wih, bih, bhh, whh, head_w, head_b;
     std::vector<size_t> codec;  // [channel][8]: enc1.w enc1.b enc2.w enc2.b dec1.w ... dec2.b
   } off_;
   int n_, H_, E_, G_, ldg_;
@@ -100,6 +100,7 @@ class RobotStep {
   std::vector<int> order_, chains_;  // chains_[k*n + p]
   std::vector<uint8_t> done_;
   std::vector<float> mem_h_, mem_c_, new_c_;
+  std::vector<float> phi_;  // Fourier input features (ModelConfig::input_fourier)
   std::vector<float> x_, gates_, head_in_, hh_, cout_, hin_, cin_, msg_, e1_, e2_, d1_, d2_;
 };
 

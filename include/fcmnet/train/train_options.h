@@ -45,6 +45,9 @@ struct ModelSection {
   /// (ModelConfig::binarizer): `sign` (DESIGN §2) or `stochastic` (sampled from the step key, as in
   /// training).
   std::string binarizer = "sign";
+  /// *(ours)* Fourier input features of the actor, K octaves (ModelConfig::input_fourier; 0 =
+  /// off, DESIGN §2).
+  int input_fourier = 0;
   int commnet_rounds = 1;  ///< commnet only: communication rounds per step
   int actor_embed = 128;   ///< actor encoder width (ref 128)
   int critic_embed = 256;  ///< critic encoder width (ref 256)
