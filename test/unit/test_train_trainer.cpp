@@ -50,6 +50,31 @@ TrainOptions tiny(std::vector<std::string> extra = {}) {
   o.insert(o.end(), extra.begin(), extra.end());
   return fcmnet::train::loadTrainOptions("", o);
 }
+
+/// A 40-update run of a small team (hidden 16, 8 arenas x 48 steps, 4 epochs) with `extra`
+/// overrides on tiny(): every update's statistics.
+std::vector<fcmnet::train::UpdateStats> trainSmallTeam(const std::string& name,
+                                                       const std::vector<std::string>& extra) {
+  const std::string dir = tempDir(name);
+  std::vector<std::string> o = {"model.hidden=16",
+                                "model.actor_embed=32",
+                                "model.critic_embed=32",
+                                "arena.max_steps=48",
+                                "ppo.num_arenas=8",
+                                "ppo.rollout_steps=48",
+                                "ppo.epochs=4",
+                                "ppo.minibatches=4",
+                                "run.total_steps=15360",
+                                "run.eval_interval_steps=1000000",
+                                "run.checkpoint_every_updates=1000"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  std::vector<fcmnet::train::UpdateStats> log;
+  Trainer tr(tiny(o), dir, false);
+  tr.on_update = [&log](const fcmnet::train::UpdateStats& s) { log.push_back(s); };
+  tr.run();
+  std::filesystem::remove_all(dir);
+  return log;
+}
 }  // namespace
 
 TEST(Trainer, RunsAndWritesItsRunDirectory) {
@@ -411,30 +436,8 @@ TEST(Trainer, TinyTeamLearns) {
 // of |goal|, ~0.8 m, at first) to read the goals better; with a weight its loss teaches the team
 // to tell each robot its goal, which it then reads clearly better than the measuring probe does.
 TEST(Trainer, GoalProbeMeasuresAndItsLossTeachesTheGoals) {
-  auto train = [](const std::string& name, std::vector<std::string> extra,
-                  std::vector<fcmnet::train::UpdateStats>* log) {
-    const std::string dir = tempDir(name);
-    std::vector<std::string> o = {"model.num_agents=3",
-                                  "model.hidden=16",
-                                  "model.actor_embed=32",
-                                  "model.critic_embed=32",
-                                  "arena.max_steps=48",
-                                  "ppo.num_arenas=8",
-                                  "ppo.rollout_steps=48",
-                                  "ppo.epochs=4",
-                                  "ppo.minibatches=4",
-                                  "run.total_steps=15360",
-                                  "run.eval_interval_steps=1000000",
-                                  "run.checkpoint_every_updates=1000"};
-    o.insert(o.end(), extra.begin(), extra.end());
-    Trainer tr(tiny(o), dir, false);
-    tr.on_update = [log](const fcmnet::train::UpdateStats& s) { log->push_back(s); };
-    tr.run();
-    std::filesystem::remove_all(dir);
-  };
-  std::vector<fcmnet::train::UpdateStats> measured, taught;
-  train("goal_measured", {}, &measured);
-  train("goal_taught", {"ppo.goal_aux_coef=20"}, &taught);
+  const auto measured = trainSmallTeam("goal_measured", {});
+  const auto taught = trainSmallTeam("goal_taught", {"ppo.goal_aux_coef=20"});
   ASSERT_EQ(measured.size(), 40u);
   ASSERT_EQ(taught.size(), 40u);
   for (const auto* v : {&measured, &taught})
@@ -459,32 +462,12 @@ TEST(Trainer, GoalProbeMeasuresAndItsLossTeachesTheGoals) {
 // agree with the oracle's actions clearly more often than without it, and the coefficient follows
 // its linear decay to 0 at ppo.teacher_decay_steps.
 TEST(Trainer, TeacherImitationRaisesAgreementWithTheOracle) {
-  auto train = [](const std::string& name, std::vector<std::string> extra,
-                  std::vector<fcmnet::train::UpdateStats>* log) {
-    const std::string dir = tempDir(name);
-    std::vector<std::string> o = {"model.num_agents=2",
-                                  "model.hidden=16",
-                                  "model.actor_embed=32",
-                                  "model.critic_embed=32",
-                                  "arena.max_steps=48",
-                                  "ppo.num_arenas=8",
-                                  "ppo.rollout_steps=48",
-                                  "ppo.epochs=4",
-                                  "ppo.minibatches=4",
-                                  "ppo.actor_lr=3e-3",
-                                  "ppo.critic_lr=3e-3",
-                                  "run.total_steps=15360",
-                                  "run.eval_interval_steps=1000000",
-                                  "run.checkpoint_every_updates=1000"};
-    o.insert(o.end(), extra.begin(), extra.end());
-    Trainer tr(tiny(o), dir, false);
-    tr.on_update = [log](const fcmnet::train::UpdateStats& s) { log->push_back(s); };
-    tr.run();
-    std::filesystem::remove_all(dir);
-  };
-  std::vector<fcmnet::train::UpdateStats> plain, taught;
-  train("noteacher", {}, &plain);
-  train("teacher", {"ppo.teacher_coef=5", "ppo.teacher_decay_steps=30720"}, &taught);
+  const std::vector<std::string> two = {"model.num_agents=2", "ppo.actor_lr=3e-3",
+                                        "ppo.critic_lr=3e-3"};
+  const auto plain = trainSmallTeam("noteacher", two);
+  std::vector<std::string> with = two;
+  with.insert(with.end(), {"ppo.teacher_coef=5", "ppo.teacher_decay_steps=30720"});
+  const auto taught = trainSmallTeam("teacher", with);
   ASSERT_EQ(plain.size(), 40u);
   ASSERT_EQ(taught.size(), 40u);
   for (const auto& s : plain) EXPECT_EQ(s.teacher_coef, 0.0);
