@@ -424,10 +424,20 @@ TEST(PolicyTeam, RecordedBagReplaysOffline) {
       },
       r.p_.timeout_s));
   int compared = 0;
+  // Deadlines the team misses while recording (a stalled machine): each leaves a step without its
+  // report or message, and the rest of that episode cannot be replayed (its memory is unknown).
+  auto missedTotal = [&r] {
+    uint64_t m = 0;
+    if (r.stats_)
+      for (uint64_t v : r.stats_->missed_actions) m += v;
+    return m;
+  };
+  uint64_t missed = 0;
   {
     std::lock_guard<std::mutex> lock(r.mutex_);
     r.recording_ = true;
     compared = -r.compared_;
+    missed = missedTotal();
   }
   ASSERT_TRUE(waitFor(
       [&] {
@@ -440,17 +450,24 @@ TEST(PolicyTeam, RecordedBagReplaysOffline) {
     r.recording_ = false;
     r.bag_.close();           // writes the index
     compared += r.compared_;  // steps compared centrally while recording
+    missed = missedTotal() - missed;
   }
+  // (The world's statistics arrive once per episode: a miss at the end may be counted late,
+  // which only makes the bound stricter.)
+  const int skipped = 130 + 120 * static_cast<int>(missed);
   for (int i = 0; i < r.n_; ++i) {
     const auto rep = fcmnet::bridge::replayBag(r.p_.record_bag, r.p_.model, i);
-    std::printf("robot %d: replayed %d steps (%d incomplete), %d mismatches, max |dlogit| %g\n", i,
-                rep.steps, rep.incomplete, rep.action_mismatches, rep.max_abs_logit_error);
-    // The recording starts mid-episode: those steps (up to one episode of max_steps = 120) and
-    // any cut off at the end are incomplete; every step the centralized replay compared, bar
-    // those, replays from the bag.
-    EXPECT_GE(rep.steps, compared - 130) << "robot " << i;
+    std::printf(
+        "robot %d: replayed %d steps (%d incomplete; %d deadlines missed while recording), %d "
+        "mismatches, max |dlogit| %g\n",
+        i, rep.steps, rep.incomplete, static_cast<int>(missed), rep.action_mismatches,
+        rep.max_abs_logit_error);
+    // The recording starts mid-episode: those steps (up to one episode of max_steps = 120), any
+    // cut off at the end and the rest of an episode with a missed deadline are incomplete; every
+    // step the centralized replay compared, bar those, replays from the bag.
+    EXPECT_GE(rep.steps, compared - skipped) << "robot " << i;
     EXPECT_GT(rep.steps, 0) << "robot " << i;
-    EXPECT_LE(rep.incomplete, 130) << "robot " << i;
+    EXPECT_LE(rep.incomplete, skipped) << "robot " << i;
     EXPECT_EQ(rep.action_mismatches, 0) << "robot " << i;
     EXPECT_EQ(rep.max_abs_logit_error, 0.0) << "robot " << i << ": replay is not bit-exact";
   }
