@@ -75,6 +75,14 @@ std::vector<fcmnet::train::UpdateStats> trainSmallTeam(const std::string& name,
   std::filesystem::remove_all(dir);
   return log;
 }
+
+/// The mean of one statistic over the last 5 updates of a run.
+double lastFiveMean(const std::vector<fcmnet::train::UpdateStats>& log,
+                    double fcmnet::train::UpdateStats::*stat) {
+  double a = 0;
+  for (size_t i = log.size() - 5; i < log.size(); ++i) a += log[i].*stat;
+  return a / 5;
+}
 }  // namespace
 
 TEST(Trainer, RunsAndWritesItsRunDirectory) {
@@ -446,12 +454,8 @@ TEST(Trainer, GoalProbeMeasuresAndItsLossTeachesTheGoals) {
       EXPECT_GE(s.goal_rmse_worst_m, s.goal_rmse_m);
     }
   EXPECT_GT(measured.front().goal_rmse_m, 0.6);
-  auto tail = [](const std::vector<fcmnet::train::UpdateStats>& v) {
-    double a = 0;
-    for (size_t i = v.size() - 5; i < v.size(); ++i) a += v[i].goal_rmse_m;
-    return a / 5;
-  };
-  const double r_measured = tail(measured), r_taught = tail(taught);
+  const double r_measured = lastFiveMean(measured, &fcmnet::train::UpdateStats::goal_rmse_m);
+  const double r_taught = lastFiveMean(taught, &fcmnet::train::UpdateStats::goal_rmse_m);
   std::printf("goal RMSE (last 5 updates): measured %.3f m, taught %.3f m (first %.3f m)\n",
               r_measured, r_taught, measured.front().goal_rmse_m);
   EXPECT_LT(r_measured, 0.95 * measured.front().goal_rmse_m);
@@ -474,12 +478,8 @@ TEST(Trainer, TeacherImitationRaisesAgreementWithTheOracle) {
   // Linear decay from 5 to 0 at 30720 steps, evaluated at the steps done before each update.
   for (const auto& s : taught)
     EXPECT_NEAR(s.teacher_coef, 5.0 * (1.0 - double(s.env_steps - 384) / 30720.0), 1e-9);
-  auto tail_agreement = [](const std::vector<fcmnet::train::UpdateStats>& v) {
-    double a = 0;
-    for (size_t i = v.size() - 5; i < v.size(); ++i) a += v[i].teacher_agreement;
-    return a / 5;
-  };
-  const double a_plain = tail_agreement(plain), a_taught = tail_agreement(taught);
+  const double a_plain = lastFiveMean(plain, &fcmnet::train::UpdateStats::teacher_agreement);
+  const double a_taught = lastFiveMean(taught, &fcmnet::train::UpdateStats::teacher_agreement);
   std::printf("agreement with the oracle (last 5 updates): without teacher %.3f, with %.3f\n",
               a_plain, a_taught);
   // (The agreement is measured on the minibatches while they are being fitted, so even the

@@ -339,7 +339,7 @@ inline void fourierFeatures(int rows, int I, int K, const T* in, T* out) {
     const T* x = in + size_t(r) * I;
     T* o = out + size_t(r) * 2 * K * I;
     for (int k = 0; k < K; ++k, o += 2 * I) {
-      const T f = static_cast<T>(std::ldexp(3.14159265358979323846, k));
+      const T f = static_cast<T>(std::ldexp(M_PI, k));
       for (int j = 0; j < I; ++j) {
         o[j] = std::sin(f * x[j]);
         o[I + j] = std::cos(f * x[j]);
