@@ -59,6 +59,9 @@ ppo:
   bit_dropout_keep: 0                     # (ours) binarized: bits from this index on dropped with a rising probability (0 = off)
   bit_dropout_steps: 0                    # (ours) env steps over which that probability rises 0 -> 1
   goal_aux_coef: 0.0                      # (ours) weight of the goal probe's loss back-propagated into the actor (0 = the probe only measures)
+  bit_noise_coef: 0.0                     # (ours) binarized messages: weight of the bit-noise penalty, the mean variance of the sampled bits (0 = off)
+  bit_noise_start_steps: 0                # (ours) env step at which the bit-noise penalty starts (0 before it)
+  bit_noise_ramp_steps: 0                 # (ours) env steps over which bit_noise_coef then rises from 0 (0 = at once)
 curriculum:
   enabled: false
   start_radius_m: 0.5

@@ -648,6 +648,12 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
                         T(args.codec_recon_batch > 0 ? args.codec_recon_batch : B);
   if (recon && ws.recon_.size() < size_t(B) * 2 * H) ws.recon_.resize(size_t(B) * 2 * H);
   T recon_sum = 0;
+  // bit-noise term: per message mean over nb bits, per sample mean over its n(n-1) messages
+  const bool noisy = nb > 0 && (args.codec_noise_coef != T(0) || args.codec_noise_sum);
+  const T per_bit = nb > 0 ? T(1) / (T(nb) * T(n) * T(n - 1)) : T(0);
+  const T noise_scale = T(2) * args.codec_noise_coef * per_bit /
+                        T(args.codec_recon_batch > 0 ? args.codec_recon_batch : B);
+  T noise_sum = 0;
   auto st = [&](auto& v, int k, int p) {
     return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
   };
@@ -710,9 +716,20 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
       gemmTN<T>(H, nb, B, dd1, H, bits, nb, grad + cd_[4][k], nb);
       addColSum<T>(B, H, dd1, H, grad + cd_[5][k]);
       gemmNN<T>(B, nb, H, dd1, H, params + cd_[4][k], nb, dbits, nb, false);
-      // straight-through: d b / d x = 1; a dropped bit (0) passes nothing
-      for (size_t q = 0; q < size_t(B) * nb; ++q)
-        dbits[q] = bits[q] == T(0) ? T(0) : dbits[q] * (T(1) - e2[q] * e2[q]);
+      // straight-through: d b / d x = 1; a dropped bit (0) passes nothing. The noise term
+      // (1 - x²) adds -2x to d/dx.
+      for (size_t q = 0; q < size_t(B) * nb; ++q) {
+        if (bits[q] == T(0)) {
+          dbits[q] = T(0);
+          continue;
+        }
+        const T var = T(1) - e2[q] * e2[q];
+        if (noisy) {
+          noise_sum += var * per_bit;
+          dbits[q] -= noise_scale * e2[q];
+        }
+        dbits[q] *= var;
+      }
       gemmTN<T>(nb, H, B, dbits, nb, e1, H, grad + cd_[2][k], H);
       addColSum<T>(B, nb, dbits, nb, grad + cd_[3][k]);
       gemmNN<T>(B, H, nb, dbits, nb, params + cd_[2][k], H, dd1, H, false);
@@ -729,6 +746,7 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
     }
   }
   if (recon && args.codec_recon_sum) *args.codec_recon_sum += recon_sum;
+  if (noisy && args.codec_noise_sum) *args.codec_noise_sum += noise_sum;
 }
 
 template <typename T>
@@ -929,6 +947,7 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
     if (args.d_mem_c) a.d_mem_c = args.d_mem_c + r0 * H;
     if (a.codec_recon_batch == 0) a.codec_recon_batch = batch_;
     if (args.codec_recon_sum) a.codec_recon_sum = &recon_sums_[t];
+    if (args.codec_noise_sum) a.codec_noise_sum = &noise_sums_[t];
     if (T_ > 1) {
       std::fill(grads_[t].begin(), grads_[t].end(), T(0));
       a.grad = grads_[t].data();
@@ -936,12 +955,15 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
     net_.backward(params, a, *ws_[t]);
   };
   recon_sums_.assign(size_t(T_), T(0));
+  noise_sums_.assign(size_t(T_), T(0));
   if (T_ == 1)
     chunk(0);
   else
     pool_->run(T_, chunk);
   if (args.codec_recon_sum)
     for (int t = 0; t < T_; ++t) *args.codec_recon_sum += recon_sums_[t];
+  if (args.codec_noise_sum)
+    for (int t = 0; t < T_; ++t) *args.codec_noise_sum += noise_sums_[t];
   if (T_ == 1) return;  // chunk 0 accumulated into args.grad itself
   const size_t P = net_.layout().size();
   for (int t = 0; t < T_; ++t) {

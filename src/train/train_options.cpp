@@ -198,6 +198,16 @@ const std::vector<Field>& fields() {
     f.push_back(realField("ppo.goal_aux_coef", FCMNET_GET(ppo, goal_aux_coef), 0.0, 1e3,
                           "(ours) weight of the goal probe's loss back-propagated into the actor "
                           "(0 = the probe only measures)"));
+    f.push_back(realField("ppo.bit_noise_coef", FCMNET_GET(ppo, bit_noise_coef), 0.0, 1e3,
+                          "(ours) binarized messages: weight of the bit-noise penalty, the mean "
+                          "variance of the sampled bits (0 = off)"));
+    f.push_back(intField("ppo.bit_noise_start_steps", FCMNET_GET(ppo, bit_noise_start_steps), 0,
+                         int64_t(1) << 50,
+                         "(ours) env step at which the bit-noise penalty starts (0 before it)"));
+    f.push_back(intField("ppo.bit_noise_ramp_steps", FCMNET_GET(ppo, bit_noise_ramp_steps), 0,
+                         int64_t(1) << 50,
+                         "(ours) env steps over which bit_noise_coef then rises from 0 (0 = at "
+                         "once)"));
     // curriculum
     f.push_back(boolField("curriculum.enabled", FCMNET_GET(curriculum, enabled),
                           "(ours) success-radius curriculum"));
@@ -418,6 +428,10 @@ void validate(const TrainOptions& o) {
         "ppo.bit_dropout_keep = " + std::to_string(o.ppo.bit_dropout_keep) +
         ": needs binarized messages with more bits (model.bits = " + std::to_string(o.model.bits) +
         "); allowed: 0 (off) or 1.." + std::to_string(o.model.bits - 1));
+  if (o.ppo.bit_noise_coef > 0 && o.model.bits == 0)
+    throw ConfigError("ppo.bit_noise_coef = " + formatReal(o.ppo.bit_noise_coef) +
+                      ": needs binarized messages (model.bits > 0); allowed for real-valued "
+                      "messages: 0 (off)");
   if (o.model.order == "random" && o.model.variant != "fcmnet")
     throw ConfigError("model.order = random: needs model.variant = fcmnet, not " + o.model.variant);
   if (o.model.train_order == "random" && o.model.variant != "fcmnet")

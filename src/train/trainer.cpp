@@ -196,7 +196,9 @@ std::vector<std::string> metricsColumns() {
           "codec_mse",
           "bit_drop_prob",
           "goal_rmse_m",
-          "goal_rmse_worst_m"};
+          "goal_rmse_worst_m",
+          "bit_noise_coef",
+          "bit_noise"};
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
@@ -234,7 +236,9 @@ std::vector<double> metricsRow(const UpdateStats& s) {
           s.codec_mse,
           s.bit_drop_prob,
           s.goal_rmse_m,
-          s.goal_rmse_worst_m};
+          s.goal_rmse_worst_m,
+          s.bit_noise_coef,
+          s.bit_noise};
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -446,7 +450,15 @@ void Trainer::learn(UpdateStats& st) {
   st.entropy_coef = ent;
   st.teacher_coef = teach;
   st.bit_drop_prob = bitDropProb();
-  double s_tl = 0, s_tagree = 0, s_codec = 0, s_goal = 0, s_goal_worst = 0;
+  const int64_t nstart = opts_.ppo.bit_noise_start_steps;
+  const int64_t nramp = opts_.ppo.bit_noise_ramp_steps;
+  const double noise_coef =
+      done_steps < nstart ? 0.0
+      : nramp > 0 && done_steps - nstart < nramp
+          ? linearSchedule(0.0, opts_.ppo.bit_noise_coef, done_steps - nstart, nramp)
+          : opts_.ppo.bit_noise_coef;
+  st.bit_noise_coef = noise_coef;
+  double s_tl = 0, s_tagree = 0, s_codec = 0, s_noise = 0, s_goal = 0, s_goal_worst = 0;
   const int F = actor_spec_.headIn();
   const float goal_coef = float(opts_.ppo.goal_aux_coef);
 
@@ -503,10 +515,12 @@ void Trainer::learn(UpdateStats& st) {
       ba.d_head = t_dlogits_.data();
       if (goal_coef > 0) ba.d_features = t_dfeat_.data();
       ba.grad = actor_grad_.data();
-      float codec_sum = 0;
+      float codec_sum = 0, noise_sum = 0;
       if (cfg_.bits > 0) {
         ba.codec_recon_coef = float(opts_.ppo.codec_recon_coef);
         ba.codec_recon_sum = &codec_sum;
+        ba.codec_noise_coef = float(noise_coef);
+        ba.codec_noise_sum = &noise_sum;
       }
       train_actor_->backward(actor_.data(), ba);
       const bool ok_a = std::isfinite(ps.loss) && allFinite(actor_grad_.data(), actor_grad_.size());
@@ -520,6 +534,7 @@ void Trainer::learn(UpdateStats& st) {
         s_tl += is.loss;
         s_tagree += is.agreement;
         s_codec += double(codec_sum) / B;
+        s_noise += double(noise_sum) / B;
         s_goal += gs.mse;
         s_goal_worst += gs.worst_mse;
         adam_goal_probe_.step(goal_probe_.data(), goal_probe_grad_.data(), kGoalProbeLr);
@@ -570,6 +585,7 @@ void Trainer::learn(UpdateStats& st) {
   st.teacher_loss = s_tl * ia;
   st.teacher_agreement = s_tagree * ia;
   st.codec_mse = cfg_.bits > 0 ? s_codec * ia : kNaN;
+  st.bit_noise = cfg_.bits > 0 ? s_noise * ia : kNaN;
   st.goal_rmse_m = std::sqrt(s_goal * ia);
   st.goal_rmse_worst_m = std::sqrt(s_goal_worst * ia);
   st.actor_grad_norm = s_an * ia;

@@ -36,6 +36,7 @@ struct Case {
   bool stochastic = false;
   bool with_memory = true;
   double codec_recon = 0;  ///< BackwardArgs::codec_recon_coef: L gains coef · reconstruction loss
+  double codec_noise = 0;  ///< BackwardArgs::codec_noise_coef: L gains coef · bit-noise penalty
   int bit_drop_from = 0;   ///< ForwardArgs::bit_drop_from
   double bit_drop_prob = 0;  ///< ForwardArgs::bit_drop_prob
   bool features = false;     ///< L gains <wf, features> (ForwardArgs::features, d_features)
@@ -87,15 +88,17 @@ void checkNetwork(const Case& cs, int batch = 2) {
     for (size_t i = 0; i < nh.size(); ++i) l += wh[i] * nh[i] + wc[i] * nc[i];
     if (cs.features)
       for (size_t i = 0; i < feat.size(); ++i) l += wf[i] * feat[i];
-    if (cs.codec_recon != 0) {  // the reconstruction loss's value, as backward reports it
-      double sum = 0;
+    if (cs.codec_recon != 0 || cs.codec_noise != 0) {  // the terms' values, as backward reports
+      double sum = 0, noise = 0;
       BackwardArgs<double> vb;
       vb.d_head = wy.data();
       vb.grad = scratch_grad.data();
       vb.codec_recon_sum = &sum;
+      vb.codec_noise_sum = &noise;
       net.backward(params.data(), vb, ws);
       EXPECT_GT(sum, 0.0);
-      l += cs.codec_recon * sum / batch;
+      EXPECT_GT(noise, 0.0);
+      l += cs.codec_recon * sum / batch + cs.codec_noise * noise / batch;
     }
     return l;
   };
@@ -142,10 +145,11 @@ void checkNetwork(const Case& cs, int batch = 2) {
   ba.d_mem_h = dmh.data();
   ba.d_mem_c = dmc.data();
   ba.codec_recon_coef = cs.codec_recon;
+  ba.codec_noise_coef = cs.codec_noise;
   if (cs.features) ba.d_features = wf.data();
   // (loss() above ran a backward of its own for the reconstruction value: forward again, with
   // the same keys and so the same noise, for this backward)
-  if (cs.codec_recon != 0) net.forward(params.data(), fa, ws);
+  if (cs.codec_recon != 0 || cs.codec_noise != 0) net.forward(params.data(), fa, ws);
   net.backward(params.data(), ba, ws);
   fa.reuse_noise = true;  // b(x) = x + fixed ε: the straight-through gradient is exact
 
@@ -306,6 +310,70 @@ TEST(NnGradients, FcmnetBinarizedCodecReconstruction) {
   Case c = binarizedCase();
   c.codec_recon = 2.5;
   checkNetwork(c, 3);
+}
+
+// The bit-noise penalty (ppo.bit_noise_coef), alone and with the reconstruction term, and with
+// dropped bits (which count 0).
+TEST(NnGradients, FcmnetBinarizedBitNoise) {
+  Case c = binarizedCase();
+  c.codec_noise = 3.0;
+  checkNetwork(c, 3);
+  c.codec_recon = 1.5;
+  checkNetwork(c, 3);
+  Case d = binarizedCase();
+  d.config.bits = 5;
+  d.bit_drop_from = 2;
+  d.bit_drop_prob = 0.5;
+  d.codec_noise = 3.0;
+  checkNetwork(d, 3);
+}
+
+// The value backward reports for the bit-noise term: with the codec's last encoder layer at zero
+// every x is 0 and every bit has variance 1, so each sample's mean is exactly 1; with that layer
+// scaled up the bits saturate and the variance goes to 0.
+TEST(NnGradients, BitNoiseValueIsTheBitVariance) {
+  const ModelConfig cfg = binarizedCase().config;
+  const NetworkSpec spec = actorSpec(cfg);
+  Network<double> net(spec);
+  const int batch = 3, R = batch * spec.n;
+  Workspace<double> ws(spec, batch);
+  Parameters<double> params(net.layout());
+  fillUniform(params.data(), params.size(), 21, -0.6, 0.6);
+  std::vector<double> in(size_t(R) * spec.in_dim), head(size_t(R) * spec.out);
+  fillUniform(in.data(), in.size(), 22);
+  std::vector<StepKey> keys(batch);
+  for (int b = 0; b < batch; ++b) keys[b] = {7, uint64_t(100 + b), uint64_t(3 * b + 1)};
+  auto noiseSum = [&]() {
+    ForwardArgs<double> fa;
+    fa.batch = batch;
+    fa.input = in.data();
+    fa.keys = keys.data();
+    fa.stochastic = true;
+    fa.head = head.data();
+    net.forward(params.data(), fa, ws);
+    std::vector<double> dy(head.size(), 0.0), grad(params.size(), 0.0);
+    double noise = 0;
+    BackwardArgs<double> ba;
+    ba.d_head = dy.data();
+    ba.grad = grad.data();
+    ba.codec_noise_sum = &noise;
+    net.backward(params.data(), ba, ws);
+    return noise;
+  };
+  const double base = noiseSum();
+  EXPECT_GT(base, 0.0);
+  EXPECT_LT(base, batch);
+  auto scaleEnc2 = [&](double f) {
+    for (int k = 0; k < spec.n; ++k)
+      for (const char* w : {".codec.enc2.weight", ".codec.enc2.bias"}) {
+        const TensorInfo& t = net.layout().find(spec.prefix + ".channel" + std::to_string(k) + w);
+        for (size_t i = 0; i < t.size; ++i) params.data()[t.offset + i] *= f;
+      }
+  };
+  scaleEnc2(1e6);
+  EXPECT_LT(noiseSum(), 1e-3 * base) << "saturated bits are not noisy";
+  scaleEnc2(0.0);
+  EXPECT_NEAR(noiseSum(), double(batch), 1e-12) << "x = 0: every bit has variance 1";
 }
 
 // The auxiliary-head path (ppo.goal_aux_coef): features out, their gradient in, through the

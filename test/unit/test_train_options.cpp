@@ -146,6 +146,14 @@ TEST(TrainOptions, OutOfRangeIsAnError) {
       },
       {"ppo.bit_dropout_keep", "1..19"});
   EXPECT_NO_THROW(loadTrainOptions("", {"model.bits=64", "ppo.bit_dropout_keep=20"}));
+  expectError([] { loadTrainOptions("", {"ppo.bit_noise_coef=0.5"}); },
+              {"ppo.bit_noise_coef", "0.5", "model.bits > 0"});
+  expectError(
+      [] {
+        loadTrainOptions("", {"model.bits=20", "ppo.bit_noise_coef=-1"});
+      },
+      {"ppo.bit_noise_coef"});
+  EXPECT_NO_THROW(loadTrainOptions("", {"model.bits=20", "ppo.bit_noise_coef=0.5"}));
   expectError([] { loadTrainOptions("", {"model.binarizer=stochastic"}); },
               {"model.binarizer", "stochastic", "model.bits > 0"});
   expectError(

@@ -462,6 +462,40 @@ TEST(Trainer, GoalProbeMeasuresAndItsLossTeachesTheGoals) {
   EXPECT_LT(r_taught, 0.8 * r_measured);
 }
 
+// The bit-noise penalty (ppo.bit_noise_coef): with it the sampled bits of a small binarized team
+// become clearly less noisy than without; its weight is 0 until bit_noise_start_steps, then
+// rises linearly over bit_noise_ramp_steps; real-valued messages have no bit noise.
+TEST(Trainer, BitNoisePenaltyMakesTheBitsChosen) {
+  const std::vector<std::string> bin = {"model.bits=4", "model.train_binarizer=stochastic",
+                                        "model.binarizer=stochastic"};
+  const auto plain = trainSmallTeam("noise_plain", bin);
+  std::vector<std::string> with = bin;
+  with.insert(with.end(), {"ppo.bit_noise_coef=20", "ppo.bit_noise_start_steps=1920",
+                           "ppo.bit_noise_ramp_steps=3840"});
+  const auto pushed = trainSmallTeam("noise_pushed", with);
+  ASSERT_EQ(plain.size(), 40u);
+  ASSERT_EQ(pushed.size(), 40u);
+  for (const auto& s : plain) {
+    EXPECT_EQ(s.bit_noise_coef, 0.0);
+    EXPECT_GT(s.bit_noise, 0.0);
+    EXPECT_LT(s.bit_noise, 1.0);
+  }
+  // 384 steps per update; the weight uses the steps done before the update.
+  for (const auto& s : pushed) {
+    const double done = double(s.env_steps - 384);
+    const double want = done < 1920 ? 0.0 : 20.0 * std::min(1.0, (done - 1920) / 3840);
+    EXPECT_NEAR(s.bit_noise_coef, want, 1e-9) << "update " << s.update;
+  }
+  const double n_plain = lastFiveMean(plain, &fcmnet::train::UpdateStats::bit_noise);
+  const double n_pushed = lastFiveMean(pushed, &fcmnet::train::UpdateStats::bit_noise);
+  std::printf("bit variance (last 5 updates): without the penalty %.3f, with %.3f (first %.3f)\n",
+              n_plain, n_pushed, plain.front().bit_noise);
+  EXPECT_LT(n_pushed, 0.5 * n_plain);
+  const auto real = trainSmallTeam("noise_real", {"run.total_steps=768"});
+  ASSERT_FALSE(real.empty());
+  EXPECT_TRUE(std::isnan(real.back().bit_noise));
+}
+
 // The oracle-imitation term (ppo.teacher_coef): the same tiny team trained with the teacher must
 // agree with the oracle's actions clearly more often than without it, and the coefficient follows
 // its linear decay to 0 at ppo.teacher_decay_steps.

@@ -140,6 +140,16 @@ struct BackwardArgs {
   /// above (without the coefficient): divide by B for the loss. Computed when not null or when
   /// codec_recon_coef != 0; only for bits > 0.
   T* codec_recon_sum = nullptr;
+  /// *(ours)* Binarized messages: adds the gradient of the bit-noise penalty
+  /// `codec_noise_coef · (1/B) Σ_samples mean_messages mean_j (1 - x_j²)`, x the codec's tanh
+  /// output before binarization (x_j² < 1 means bit j is sampled: 1 - x_j² is the variance of the
+  /// stochastic b(x_j) around x_j; a dropped bit counts 0), with respect to the codec's encoder
+  /// and, through it, the cells that send. Pushes the senders towards bits they choose rather
+  /// than draw. B as for codec_recon_batch.
+  T codec_noise_coef = 0;
+  /// Optional, ACCUMULATED into: Σ over this call's samples of the sample's mean bit variance
+  /// above (without the coefficient): divide by B for the mean. Only for bits > 0.
+  T* codec_noise_sum = nullptr;
 };
 
 /// An allocator of cache-line (64-byte) aligned arrays: the workspace's buffers, so that the two
@@ -325,6 +335,7 @@ class BatchRunner {
   std::vector<std::vector<T>> grads_;
   std::vector<int> begin_;
   std::vector<T> recon_sums_;  // per chunk: BackwardArgs::codec_recon_sum
+  std::vector<T> noise_sums_;  // per chunk: BackwardArgs::codec_noise_sum
   std::unique_ptr<detail::WorkerPool> pool_;
 };
 

@@ -121,6 +121,18 @@ struct PpoSection {
   /// the codec to the robots that send, an auxiliary target of "tell the receiver its goal".
   /// 0 = off (the probe then only measures).
   double goal_aux_coef = 0.0;
+  /// *(ours)* Binarized messages (model.bits > 0) with the stochastic binarizer: weight of the
+  /// bit-noise penalty on the actor, the mean variance 1 - x² of the sampled bits around the
+  /// codec's output x (BackwardArgs::codec_noise_coef). It pushes the senders towards bits they
+  /// choose (|x| -> 1) rather than draw, so that every message carries its 20 bits and a team
+  /// trained with sampled bits can act with sign bits. 0 = off; metrics.csv reports the
+  /// variance (bit_noise) either way.
+  double bit_noise_coef = 0.0;
+  /// The weight is 0 before env step bit_noise_start_steps, then rises linearly to
+  /// bit_noise_coef over bit_noise_ramp_steps env steps (0 = at once). A start beyond 0 lets a
+  /// run resumed to a longer total (--resume) begin its penalty where it was resumed.
+  int64_t bit_noise_start_steps = 0;
+  int64_t bit_noise_ramp_steps = 0;
 };
 
 /// *(ours)* Success-radius curriculum: start wide, shrink towards arena.success_radius_m each time

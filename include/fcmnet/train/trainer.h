@@ -107,6 +107,10 @@ struct UpdateStats {
   /// read from their policy features, over all robots and over the worst robot index.
   double goal_rmse_m = 0;
   double goal_rmse_worst_m = 0;
+  double bit_noise_coef = 0;  ///< ppo.bit_noise_coef: this update's weight (after the ramp)
+  /// binarized: mean variance 1 - x² of the actor's sampled message bits (1: pure coin flips,
+  /// 0: every bit chosen); NaN for real-valued messages
+  double bit_noise = 0;
 };
 
 /// The metrics.csv columns, in UpdateStats order.
