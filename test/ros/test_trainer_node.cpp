@@ -349,9 +349,18 @@ TEST(TrainerNode, RobotsRejectMalformedWeights) {
     fcmnet::bridge::fillWeightsMessage(good.version + 13, fcmnet::saveWeightsToBytes(c, a3, c3), m);
     bad.push_back(m);
   }
-  for (const auto& b : bad) {
-    pub.publish(b);
-    ros::WallDuration(0.05).sleep();
+  // One at a time: a robot keeps only the newest weights message in its queue, so on a stalled
+  // machine a burst could reach it as fewer messages than were sent.
+  for (size_t j = 0; j < bad.size(); ++j) {
+    pub.publish(bad[j]);
+    waitFor(
+        [&] {
+          std::lock_guard<std::mutex> lock(r.mutex);
+          for (const auto& s : r.last_step)
+            if (!s || s->weights_rejected < j + 1) return false;
+          return true;
+        },
+        r.timeout_s / double(bad.size()));
   }
   const bool rejected = waitFor(
       [&] {
