@@ -70,3 +70,4 @@ run:
   keep_checkpoints: 3
   plot_every_updates: 10
   max_nonfinite_updates: 5
+  stop_at_update: 0                       # stop after this update although total_steps is not reached (0 = off)

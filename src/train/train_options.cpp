@@ -236,6 +236,8 @@ const std::vector<Field>& fields() {
                          "redraw the learning curve every this many updates"));
     f.push_back(intField("run.max_nonfinite_updates", FCMNET_GET(run, max_nonfinite_updates), 1,
                          1000000, "stop after this many consecutive NaN/Inf updates"));
+    f.push_back(intField("run.stop_at_update", FCMNET_GET(run, stop_at_update), 0, int64_t(1) << 40,
+                         "stop after this update although total_steps is not reached (0 = off)"));
     return f;
   }();
   return table;

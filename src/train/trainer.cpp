@@ -732,8 +732,12 @@ bool Trainer::update(const CollectInfo& info, double t0, double collect_seconds)
 }
 
 void Trainer::run() {
-  while (!stop_ && step()) {
+  const int64_t at = opts_.run.stop_at_update;
+  while (!stop_ && !(at > 0 && update_ >= at) && step()) {
   }
+  if (at > 0 && update_ >= at && env_steps_ < opts_.run.total_steps && log_)
+    *log_ << "stopped at update " << update_ << " (run.stop_at_update); --resume with "
+          << "run.stop_at_update=0 continues\n";
   finish();
 }
 

@@ -303,6 +303,33 @@ TEST(Trainer, ResumedRunEqualsTheUninterruptedOne) {
   for (const auto& d : {a, b}) std::filesystem::remove_all(d);
 }
 
+// run.stop_at_update: the run stops there with a checkpoint, and a resume without it is the
+// uninterrupted run (a branch point for a later stage).
+TEST(Trainer, StoppedAtAnUpdateAndResumedEqualsTheUninterruptedRun) {
+  const std::vector<std::string> extra = {"run.total_steps=384",
+                                          "run.checkpoint_every_updates=100"};
+  const std::string a = tempDir("stop_a"), b = tempDir("stop_b");
+  Trainer whole(tiny(extra), a, false);
+  whole.run();
+  ASSERT_EQ(whole.updates(), 6);
+  {
+    std::vector<std::string> stop = extra;
+    stop.push_back("run.stop_at_update=4");
+    Trainer part(tiny(stop), b, false);
+    part.run();
+    EXPECT_EQ(part.updates(), 4);
+  }
+  Trainer rest(Trainer::resumeOptions(b, {"run.stop_at_update=0"}), b, true);
+  ASSERT_EQ(rest.updates(), 4);
+  rest.run();
+  ASSERT_EQ(rest.updates(), 6);
+  for (size_t i = 0; i < whole.actorParams().size(); ++i)
+    ASSERT_EQ(rest.actorParams().data()[i], whole.actorParams().data()[i]) << "actor " << i;
+  for (size_t i = 0; i < whole.criticParams().size(); ++i)
+    ASSERT_EQ(rest.criticParams().data()[i], whole.criticParams().data()[i]) << "critic " << i;
+  for (const auto& d : {a, b}) std::filesystem::remove_all(d);
+}
+
 TEST(Trainer, TimeInputAndTimeoutBootstrappingRun) {
   const std::string dir = tempDir("ours");
   Trainer tr(tiny({"ppo.critic_time_input=true", "ppo.bootstrap_timeouts=true",

@@ -156,6 +156,11 @@ struct RunSection {
   int keep_checkpoints = 3;              ///< how many checkpoints to keep (the newest ones)
   int plot_every_updates = 10;           ///< redraw the learning-curve PNG every this many updates
   int max_nonfinite_updates = 5;         ///< stop after this many consecutive NaN/Inf updates
+  /// Stop after this update (checkpoint and weights written) although total_steps is not reached
+  /// (0 = run to total_steps). The schedules still run over total_steps: a branch point. A later
+  /// --resume with 0 continues the run as if it had not stopped (with another total_steps, a
+  /// new stage from there).
+  int64_t stop_at_update = 0;
 };
 
 /// All options of a training run. Defaults: the reference recipe (config/reference.yaml).
