@@ -644,15 +644,14 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
   // messages, mean over the batch
   const bool recon = nb > 0 && (args.codec_recon_coef != T(0) || args.codec_recon_sum);
   const T per_msg = T(1) / (T(2 * H) * T(n) * T(n - 1));
-  const T recon_scale = T(2) * args.codec_recon_coef * per_msg /
-                        T(args.codec_recon_batch > 0 ? args.codec_recon_batch : B);
+  const T loss_batch = T(args.codec_recon_batch > 0 ? args.codec_recon_batch : B);
+  const T recon_scale = T(2) * args.codec_recon_coef * per_msg / loss_batch;
   if (recon && ws.recon_.size() < size_t(B) * 2 * H) ws.recon_.resize(size_t(B) * 2 * H);
   T recon_sum = 0;
   // bit-noise term: per message mean over nb bits, per sample mean over its n(n-1) messages
   const bool noisy = nb > 0 && (args.codec_noise_coef != T(0) || args.codec_noise_sum);
   const T per_bit = nb > 0 ? T(1) / (T(nb) * T(n) * T(n - 1)) : T(0);
-  const T noise_scale = T(2) * args.codec_noise_coef * per_bit /
-                        T(args.codec_recon_batch > 0 ? args.codec_recon_batch : B);
+  const T noise_scale = T(2) * args.codec_noise_coef * per_bit / loss_batch;
   T noise_sum = 0;
   auto st = [&](auto& v, int k, int p) {
     return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;

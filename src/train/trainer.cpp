@@ -450,13 +450,12 @@ void Trainer::learn(UpdateStats& st) {
   st.entropy_coef = ent;
   st.teacher_coef = teach;
   st.bit_drop_prob = bitDropProb();
+  // (linearSchedule gives the end value at or past the ramp, and for a ramp of 0.)
   const int64_t nstart = opts_.ppo.bit_noise_start_steps;
-  const int64_t nramp = opts_.ppo.bit_noise_ramp_steps;
-  const double noise_coef =
-      done_steps < nstart ? 0.0
-      : nramp > 0 && done_steps - nstart < nramp
-          ? linearSchedule(0.0, opts_.ppo.bit_noise_coef, done_steps - nstart, nramp)
-          : opts_.ppo.bit_noise_coef;
+  const double noise_coef = done_steps < nstart
+                                ? 0.0
+                                : linearSchedule(0.0, opts_.ppo.bit_noise_coef, done_steps - nstart,
+                                                 opts_.ppo.bit_noise_ramp_steps);
   st.bit_noise_coef = noise_coef;
   double s_tl = 0, s_tagree = 0, s_codec = 0, s_noise = 0, s_goal = 0, s_goal_worst = 0;
   const int F = actor_spec_.headIn();
@@ -733,9 +732,10 @@ bool Trainer::update(const CollectInfo& info, double t0, double collect_seconds)
 
 void Trainer::run() {
   const int64_t at = opts_.run.stop_at_update;
-  while (!stop_ && !(at > 0 && update_ >= at) && step()) {
+  auto stopHere = [&] { return at > 0 && update_ >= at; };
+  while (!stop_ && !stopHere() && step()) {
   }
-  if (at > 0 && update_ >= at && env_steps_ < opts_.run.total_steps && log_)
+  if (stopHere() && env_steps_ < opts_.run.total_steps && log_)
     *log_ << "stopped at update " << update_ << " (run.stop_at_update); --resume with "
           << "run.stop_at_update=0 continues\n";
   finish();
