@@ -71,3 +71,4 @@ run:
   plot_every_updates: 10
   max_nonfinite_updates: 5
   stop_at_update: 0                       # stop after this update although total_steps is not reached (0 = off)
+  snapshot_every_updates: 0               # write the actor to snapshots/ every this many updates (0 = off)

@@ -364,4 +364,36 @@ WeightsFile loadWeights(const std::string& path, const ModelConfig* expected) {
   }
 }
 
+WeightsFile averageWeights(const std::vector<WeightsFile>& files,
+                           const std::vector<std::string>& names) {
+  if (files.empty()) throw std::invalid_argument("averageWeights: no weight file to average");
+  auto name = [&](size_t i) {
+    return i < names.size() ? names[i] : "file " + std::to_string(i + 1);
+  };
+  bool critic = true;
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (files[i].config != files[0].config)
+      throw std::invalid_argument(
+          "averageWeights: " + name(i) + " is " + files[i].config.describe() + ", " + name(0) +
+          " is " + files[0].config.describe() + " (only one model's weights average)");
+    critic = critic && files[i].has_critic;
+  }
+  auto mean = [&](const Parameters<float>& first, const Parameters<float> WeightsFile::*part) {
+    std::vector<double> sum(first.size(), 0.0);
+    for (const WeightsFile& f : files) {
+      const float* d = (f.*part).data();
+      for (size_t j = 0; j < sum.size(); ++j) sum[j] += d[j];
+    }
+    Parameters<float> out(first.layout());
+    for (size_t j = 0; j < sum.size(); ++j) out.data()[j] = float(sum[j] / double(files.size()));
+    return out;
+  };
+  WeightsFile out;
+  out.config = files[0].config;
+  out.actor = mean(files[0].actor, &WeightsFile::actor);
+  out.has_critic = critic;
+  if (critic) out.critic = mean(files[0].critic, &WeightsFile::critic);
+  return out;
+}
+
 }  // namespace fcmnet

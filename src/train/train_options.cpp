@@ -238,6 +238,9 @@ const std::vector<Field>& fields() {
                          1000000, "stop after this many consecutive NaN/Inf updates"));
     f.push_back(intField("run.stop_at_update", FCMNET_GET(run, stop_at_update), 0, int64_t(1) << 40,
                          "stop after this update although total_steps is not reached (0 = off)"));
+    f.push_back(intField("run.snapshot_every_updates", FCMNET_GET(run, snapshot_every_updates), 0,
+                         1000000,
+                         "write the actor to snapshots/ every this many updates (0 = off)"));
     return f;
   }();
   return table;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <iostream>
@@ -716,6 +717,8 @@ bool Trainer::update(const CollectInfo& info, double t0, double collect_seconds)
           << "\n"
           << std::flush;
   if (update_ % opts_.run.checkpoint_every_updates == 0) saveCheckpoint();
+  const int snap = opts_.run.snapshot_every_updates;
+  if (snap > 0 && update_ % snap == 0) saveSnapshot();
   if (update_ % opts_.run.plot_every_updates == 0) {
     std::string w;
     if (!plotLearningCurve(run_dir_ + "/metrics.csv", run_dir_ + "/learning_curve.png",
@@ -788,6 +791,15 @@ std::string Trainer::saveCheckpoint() {
     saveWeights(run_dir_ + "/weights.safetensors", cfg_, actor_);
   }
   return path;
+}
+
+std::string Trainer::saveSnapshot() {
+  char name[40];
+  std::snprintf(name, sizeof(name), "update_%06lld.safetensors", static_cast<long long>(update_));
+  const std::string dir = run_dir_ + "/snapshots";
+  std::filesystem::create_directories(dir);
+  saveWeights(dir + "/" + name, cfg_, actor_);
+  return dir + "/" + name;
 }
 
 void Trainer::restore(const Checkpoint& c) {

@@ -136,6 +136,65 @@ TEST(NnWeights, SaveActorOnlyToDisk) {
   std::remove(path.c_str());
 }
 
+// averageWeights: the element-wise mean, computed here independently per parameter in double.
+TEST(NnWeights, AverageIsTheElementWiseMean) {
+  const ModelConfig c = test::smallConfig();
+  std::vector<WeightsFile> files(3);
+  for (int k = 0; k < 3; ++k) {
+    files[k] = {c, Parameters<float>(actorSpec(c).layout()),
+                Parameters<float>(criticSpec(c).layout()), true};
+    initParameters(actorSpec(c), files[k].actor, 10 + k);
+    initParameters(criticSpec(c), files[k].critic, 20 + k);
+  }
+  const WeightsFile m = averageWeights(files);
+  EXPECT_EQ(m.config, c);
+  ASSERT_TRUE(m.has_critic);
+  ASSERT_EQ(m.actor.size(), files[0].actor.size());
+  ASSERT_EQ(m.critic.size(), files[0].critic.size());
+  int differ = 0;
+  for (size_t j = 0; j < m.actor.size(); ++j) {
+    const double want = (double(files[0].actor.data()[j]) + double(files[1].actor.data()[j]) +
+                         double(files[2].actor.data()[j])) /
+                        3.0;
+    ASSERT_EQ(m.actor.data()[j], float(want)) << "actor " << j;
+    differ += files[0].actor.data()[j] != files[1].actor.data()[j];
+  }
+  EXPECT_GT(differ, int(m.actor.size() / 2)) << "the inputs should differ";
+  for (size_t j = 0; j < m.critic.size(); ++j) {
+    const double want = (double(files[0].critic.data()[j]) + double(files[1].critic.data()[j]) +
+                         double(files[2].critic.data()[j])) /
+                        3.0;
+    ASSERT_EQ(m.critic.data()[j], float(want)) << "critic " << j;
+  }
+  // One file: itself. The result saves and loads as a valid file.
+  const WeightsFile one = averageWeights({files[1]});
+  EXPECT_EQ(0, std::memcmp(one.actor.data(), files[1].actor.data(), one.actor.size() * 4));
+  EXPECT_EQ(loadWeightsFromBytes(saveWeightsToBytes(m)).config, c);
+  // A file without a critic: the mean has none.
+  files[2].has_critic = false;
+  files[2].critic = Parameters<float>();
+  EXPECT_FALSE(averageWeights(files).has_critic);
+}
+
+TEST(NnWeights, AverageRejectsOtherModelsAndNoFiles) {
+  EXPECT_THROW(averageWeights({}), std::invalid_argument);
+  const ModelConfig a = test::smallConfig();
+  ModelConfig b = a;
+  b.hidden = a.hidden * 2;
+  std::vector<WeightsFile> files = {
+      {a, Parameters<float>(actorSpec(a).layout()), Parameters<float>(), false},
+      {b, Parameters<float>(actorSpec(b).layout()), Parameters<float>(), false}};
+  try {
+    averageWeights(files, {"first.safetensors", "second.safetensors"});
+    FAIL() << "configs differ";
+  } catch (const std::invalid_argument& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("second.safetensors"), std::string::npos) << m;
+    EXPECT_NE(m.find("first.safetensors"), std::string::npos) << m;
+    EXPECT_NE(m.find("hidden=" + std::to_string(b.hidden)), std::string::npos) << m;
+  }
+}
+
 TEST(NnWeights, SaveRejectsMismatchedParameters) {
   const Fixture f = make(test::smallConfig());
   Parameters<float> wrong(criticSpec(f.config).layout());

@@ -118,6 +118,34 @@ TEST_F(ToolsCli, ExportStripsTheCritic) {
   EXPECT_FALSE(std::filesystem::exists(path("never.st")));
 }
 
+TEST_F(ToolsCli, AverageWritesTheMeanOfTheFiles) {
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("a.st")).status, 0);
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --seed 5 --out " + path("b.st")).status, 0);
+  Result r = run("average --out " + path("m.st") + " " + path("a.st") + " " + path("b.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("the mean of 2 weight files"), std::string::npos) << r.out;
+  const WeightsFile a = loadWeights(path("a.st")), b = loadWeights(path("b.st"));
+  EXPECT_EQ(readFile(path("m.st")), saveWeightsToBytes(averageWeights({a, b})));
+  const WeightsFile m = loadWeights(path("m.st"));
+  EXPECT_TRUE(m.has_critic);
+  EXPECT_EQ(m.actor.data()[0], float((double(a.actor.data()[0]) + b.actor.data()[0]) / 2));
+  r = run("average --actor-only --out " + path("m1.st") + " " + path("a.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(readFile(path("m1.st")), saveWeightsToBytes(a.config, a.actor));
+  // Another model, no input, a missing file: refused, nothing written.
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --bits 8 --out " + path("b8.st")).status, 0);
+  r = run("average --out " + path("never.st") + " " + path("a.st") + " " + path("b8.st"));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("b8.st is "), std::string::npos) << r.err;
+  r = run("average --out " + path("never.st"));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("no weight file to average"), std::string::npos) << r.err;
+  r = run("average --out " + path("never.st") + " " + path("a.st") + " " + path("nope.st"));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("nope.st"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(path("never.st")));
+}
+
 TEST_F(ToolsCli, ExportKeepBitsCutsTheMessages) {
   ASSERT_EQ(run(std::string("init ") + kSmall + " --bits 8 --out " + path("b8.st")).status, 0);
   Result r =

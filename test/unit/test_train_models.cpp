@@ -91,6 +91,21 @@ TEST(ShippedModels, EachMatchesItsRecordedConfig) {
                   base.at("wall_time_s").get<double>() + rec.at("wall_time_s").get<double>(), 1e-6)
           << name;
     }
+    if (rec.contains("warm_start")) {
+      // Warm-started from this name's earlier model (scripts/train_models INIT=...): the record
+      // keeps that one's and the totals count both.
+      const nlohmann::json& ws = rec.at("warm_start");
+      EXPECT_EQ(ws.at("name").get<std::string>(), name);
+      EXPECT_FALSE(rec.contains("init_from")) << name << ": two warm starts";
+      EXPECT_FALSE(ws.at("command").get<std::string>().empty()) << name;
+      const int64_t before = ws.value("total_env_steps", ws.at("env_steps").get<int64_t>());
+      EXPECT_GT(before, 0) << name;
+      EXPECT_EQ(rec.at("total_env_steps").get<int64_t>(), before + steps) << name;
+      const double wall_before = ws.value("total_wall_time_s", ws.at("wall_time_s").get<double>());
+      EXPECT_NEAR(rec.at("total_wall_time_s").get<double>(),
+                  wall_before + rec.at("wall_time_s").get<double>(), 1e-6)
+          << name;
+    }
   }
   EXPECT_EQ(found, int(kShipped.size()));
 }

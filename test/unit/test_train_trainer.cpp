@@ -6,9 +6,11 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/io.h"
@@ -328,6 +330,63 @@ TEST(Trainer, StoppedAtAnUpdateAndResumedEqualsTheUninterruptedRun) {
   for (size_t i = 0; i < whole.criticParams().size(); ++i)
     ASSERT_EQ(rest.criticParams().data()[i], whole.criticParams().data()[i]) << "critic " << i;
   for (const auto& d : {a, b}) std::filesystem::remove_all(d);
+}
+
+// run.snapshot_every_updates: the actor at every N-th update, actor-only, numbered on across a
+// resume; a run without it writes none.
+TEST(Trainer, SnapshotsHoldTheActorEveryNUpdates) {
+  namespace fs = std::filesystem;
+  const std::string dir = tempDir("snap");
+  auto listed = [&] {
+    std::vector<std::string> v;
+    if (fs::exists(dir + "/snapshots"))
+      for (const auto& e : fs::directory_iterator(dir + "/snapshots"))
+        v.push_back(e.path().filename().string());
+    std::sort(v.begin(), v.end());
+    return v;
+  };
+  auto actorOf = [&](const std::string& file) {
+    const fcmnet::WeightsFile w = fcmnet::loadWeights(dir + "/snapshots/" + file);
+    EXPECT_FALSE(w.has_critic) << file;
+    return w;
+  };
+  std::vector<float> at2;
+  {
+    Trainer part(tiny({"run.total_steps=384", "run.checkpoint_every_updates=100",
+                       "run.snapshot_every_updates=2", "run.stop_at_update=4"}),
+                 dir, false);
+    part.run();
+    ASSERT_EQ(part.updates(), 4);
+    ASSERT_EQ(listed(),
+              (std::vector<std::string>{"update_000002.safetensors", "update_000004.safetensors"}));
+    const fcmnet::WeightsFile w4 = actorOf("update_000004.safetensors");
+    EXPECT_EQ(w4.config, part.modelConfig());
+    ASSERT_EQ(w4.actor.size(), part.actorParams().size());
+    for (size_t i = 0; i < w4.actor.size(); ++i)
+      ASSERT_EQ(w4.actor.data()[i], part.actorParams().data()[i]) << i;
+    const fcmnet::WeightsFile w2 = actorOf("update_000002.safetensors");
+    at2.assign(w2.actor.data(), w2.actor.data() + w2.actor.size());
+    int differ = 0;
+    for (size_t i = 0; i < w4.actor.size(); ++i) differ += at2[i] != w4.actor.data()[i];
+    EXPECT_GT(differ, 0) << "updates 3 and 4 changed nothing";
+  }
+  Trainer rest(Trainer::resumeOptions(dir, {"run.stop_at_update=0"}), dir, true);
+  rest.run();
+  ASSERT_EQ(rest.updates(), 6);
+  EXPECT_EQ(listed(),
+            (std::vector<std::string>{"update_000002.safetensors", "update_000004.safetensors",
+                                      "update_000006.safetensors"}));
+  const fcmnet::WeightsFile w6 = actorOf("update_000006.safetensors");
+  for (size_t i = 0; i < w6.actor.size(); ++i)
+    ASSERT_EQ(w6.actor.data()[i], rest.actorParams().data()[i]) << i;
+  const fcmnet::WeightsFile w2 = actorOf("update_000002.safetensors");
+  for (size_t i = 0; i < w2.actor.size(); ++i)
+    ASSERT_EQ(w2.actor.data()[i], at2[i]) << "the resume rewrote snapshot 2 at " << i;
+  fs::remove_all(dir);
+  Trainer none(tiny({"run.total_steps=128"}), dir, false);
+  none.run();
+  EXPECT_FALSE(fs::exists(dir + "/snapshots"));
+  fs::remove_all(dir);
 }
 
 TEST(Trainer, TimeInputAndTimeoutBootstrappingRun) {

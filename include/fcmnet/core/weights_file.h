@@ -12,6 +12,7 @@
 #include <cstddef>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "fcmnet/core/model_config.h"
 #include "fcmnet/core/parameters.h"
@@ -84,5 +85,13 @@ inline WeightsFile loadWeightsFromBytes(const std::string& bytes,
 }
 /// Reads and validates a file. @throw WeightsError (prefixed with the path).
 WeightsFile loadWeights(const std::string& path, const ModelConfig* expected = nullptr);
+
+/// The element-wise mean of the parameters of `files` (weight averaging, as in stochastic weight
+/// averaging: snapshots of one run late in training), summed in double in the given order and
+/// rounded to float once. Every file must have the same config; the result holds a critic only
+/// when every file does. `names` (optional, one per file) label the files in errors.
+/// @throw std::invalid_argument when `files` is empty or the configs differ (naming both).
+WeightsFile averageWeights(const std::vector<WeightsFile>& files,
+                           const std::vector<std::string>& names = {});
 
 }  // namespace fcmnet

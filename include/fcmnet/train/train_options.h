@@ -161,6 +161,9 @@ struct RunSection {
   /// --resume with 0 continues the run as if it had not stopped (with another total_steps, a
   /// new stage from there).
   int64_t stop_at_update = 0;
+  /// Every this many updates, write the actor to snapshots/update_NNNNNN.safetensors (actor-only,
+  /// kept; 0 = off): the inputs of weight averaging (`fcmnet average`).
+  int snapshot_every_updates = 0;
 };
 
 /// All options of a training run. Defaults: the reference recipe (config/reference.yaml).

@@ -11,7 +11,8 @@
 /// checkpoints as configured.
 ///
 /// Run directory: options.yaml (effective options), metrics.csv, learning_curve.png,
-/// checkpoints/ckpt_NNNNNN.bin + checkpoints/latest, weights.safetensors (the newest weights).
+/// checkpoints/ckpt_NNNNNN.bin + checkpoints/latest, weights.safetensors (the newest weights),
+/// snapshots/update_NNNNNN.safetensors (the actor, with run.snapshot_every_updates).
 ///
 /// Resume restores the learner exactly (weights, both Adam states, shuffling RNG, value
 /// normaliser, counters, curriculum radius); the arenas start fresh episodes, seeded from
@@ -162,6 +163,9 @@ class Trainer {
   void finish();
   /// Thread-safe; run() returns after the current update.
   void requestStop() { stop_ = true; }
+  /// Writes the actor to snapshots/update_NNNNNN.safetensors (actor-only, atomically) now: what
+  /// run.snapshot_every_updates writes. Returns the file's path.
+  std::string saveSnapshot();
   /// Writes a checkpoint (and weights.safetensors) now. Returns the checkpoint's path.
   std::string saveCheckpoint();
   /// Runs an evaluation with the run's options (eval seed fixed per run).
