@@ -11,10 +11,7 @@
   <arg name="expect_lost" default="none"/>
   <arg name="inject_bad" default="false"/>
   <arg name="kill_robot" default="-1"/>
-  <!-- Generous action deadline: the world waits at most this long and steps as soon as every
-       action is in, so it costs nothing unless a robot is silent; a stall of the loaded machine
-       of over 1 s missed actions here (session 10). Tests of silent robots set their own. -->
-  <arg name="deadline_s" default="3.0"/>
+  <arg name="deadline_s" default="1.0"/>
   <!-- Generous per-hop deadline: ctest runs two rostests at once on two cores, and a test that
        expects no lost message must not fail because the machine was busy. -->
   <arg name="message_deadline_s" default="0.2"/>
