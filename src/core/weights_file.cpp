@@ -378,7 +378,8 @@ WeightsFile averageWeights(const std::vector<WeightsFile>& files,
           " is " + files[0].config.describe() + " (only one model's weights average)");
     critic = critic && files[i].has_critic;
   }
-  auto mean = [&](const Parameters<float>& first, const Parameters<float> WeightsFile::*part) {
+  auto mean = [&](const Parameters<float> WeightsFile::*part) {
+    const Parameters<float>& first = files[0].*part;
     std::vector<double> sum(first.size(), 0.0);
     for (const WeightsFile& f : files) {
       const float* d = (f.*part).data();
@@ -390,9 +391,9 @@ WeightsFile averageWeights(const std::vector<WeightsFile>& files,
   };
   WeightsFile out;
   out.config = files[0].config;
-  out.actor = mean(files[0].actor, &WeightsFile::actor);
+  out.actor = mean(&WeightsFile::actor);
   out.has_critic = critic;
-  if (critic) out.critic = mean(files[0].critic, &WeightsFile::critic);
+  if (critic) out.critic = mean(&WeightsFile::critic);
   return out;
 }
 

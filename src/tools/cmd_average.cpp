@@ -7,7 +7,6 @@
 #include <vector>
 
 #include "command.h"
-#include "fcmnet/core/io.h"
 #include "fcmnet/core/weights_file.h"
 #include "run_weights.h"
 
@@ -30,18 +29,9 @@ int runAverage(Args& args) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
-  if (actor_only) {
-    w.has_critic = false;
-    w.critic = Parameters<float>();
-  }
-  const std::string bytes = saveWeightsToBytes(w);
-  writeFileAtomic(out, bytes);
   std::cout << "wrote " << out << ": the mean of " << inputs.size() << " weight file"
-            << (inputs.size() == 1 ? "" : "s") << ", " << w.config.describe() << ", "
-            << w.actor.size() << " actor parameters, "
-            << (w.has_critic ? std::to_string(w.critic.size()) + " critic parameters"
-                             : std::string("no critic (actor-only file)"))
-            << ", " << bytes.size() << " bytes\n";
+            << (inputs.size() == 1 ? "" : "s") << ", "
+            << writeWeightsReport(out, w, actor_only, w.has_critic) << "\n";
   return 0;
 }
 

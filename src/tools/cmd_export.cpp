@@ -34,20 +34,8 @@ int runExport(Args& args) {
     w.config.bits = keep;
   }
   if (has_binarizer) replaceBinarizer(w.config, binarizer, in);
-  const bool had_critic = w.has_critic;
-  if (actor_only) {
-    w.has_critic = false;
-    w.critic = Parameters<float>();
-  }
-  // Read and validated in full before the atomic write: OUT may be IN.
-  const std::string bytes = saveWeightsToBytes(w);
-  writeFileAtomic(out, bytes);
-  std::cout << "wrote " << out << ": " << w.config.describe() << ", " << w.actor.size()
-            << " actor parameters, "
-            << (w.has_critic ? std::to_string(w.critic.size()) + " critic parameters"
-                             : std::string(had_critic ? "critic removed (actor-only file)"
-                                                      : "no critic (actor-only file)"))
-            << ", " << bytes.size() << " bytes\n";
+  std::cout << "wrote " << out << ": " << writeWeightsReport(out, w, actor_only, w.has_critic)
+            << "\n";
   return 0;
 }
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "command.h"
+#include "fcmnet/core/io.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/train/checkpoint.h"
 #include "fcmnet/train/train_options.h"
@@ -26,6 +27,22 @@ void copyBlob(const train::CheckpointDir::Loaded& c, const std::string& key, Par
 }
 
 }  // namespace
+
+std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only,
+                               bool had_critic) {
+  if (actor_only) {
+    w.has_critic = false;
+    w.critic = Parameters<float>();
+  }
+  // Validated in full before the atomic write: OUT may be an input.
+  const std::string bytes = saveWeightsToBytes(w);
+  writeFileAtomic(out, bytes);
+  return w.config.describe() + ", " + std::to_string(w.actor.size()) + " actor parameters, " +
+         (w.has_critic ? std::to_string(w.critic.size()) + " critic parameters"
+                       : std::string(had_critic ? "critic removed (actor-only file)"
+                                                : "no critic (actor-only file)")) +
+         ", " + std::to_string(bytes.size()) + " bytes";
+}
 
 RunWeights loadWeightsOrRun(const std::string& path) {
   RunWeights r;
