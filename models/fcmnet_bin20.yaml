@@ -22,7 +22,7 @@ ppo:
   rollout_steps: 256                      # steps per arena per update, T
   epochs: 2                               # epochs per update
   minibatches: 4                          # minibatches per epoch
-  actor_lr: 5e-05                         # initial actor learning rate
+  actor_lr: 9e-05                         # initial actor learning rate
   critic_lr: 0.001                        # initial critic learning rate
   lr_schedule: linear                     # learning-rate schedule over total_steps
   lr_final_fraction: 0.0                  # final learning rate / initial (linear schedule)
@@ -61,7 +61,7 @@ curriculum:
 run:
   seed: 1                                 # master seed
   threads: 1                              # worker threads
-  total_steps: 10000000                   # arena steps of the run
+  total_steps: 18000000                   # arena steps of the run
   eval_interval_steps: 100000             # evaluate every this many arena steps
   eval_episodes: 16                       # greedy episodes per evaluation (0 = no evaluation)
   checkpoint_every_updates: 10            # checkpoint every this many updates
