@@ -30,8 +30,8 @@ int runAverage(Args& args) {
     throw UsageError(e.what());
   }
   std::cout << "wrote " << out << ": the mean of " << inputs.size() << " weight file"
-            << (inputs.size() == 1 ? "" : "s") << ", "
-            << writeWeightsReport(out, w, actor_only, w.has_critic) << "\n";
+            << (inputs.size() == 1 ? "" : "s") << ", " << writeWeightsReport(out, w, actor_only)
+            << "\n";
   return 0;
 }
 

@@ -34,8 +34,7 @@ int runExport(Args& args) {
     w.config.bits = keep;
   }
   if (has_binarizer) replaceBinarizer(w.config, binarizer, in);
-  std::cout << "wrote " << out << ": " << writeWeightsReport(out, w, actor_only, w.has_critic)
-            << "\n";
+  std::cout << "wrote " << out << ": " << writeWeightsReport(out, w, actor_only) << "\n";
   return 0;
 }
 

@@ -28,8 +28,8 @@ void copyBlob(const train::CheckpointDir::Loaded& c, const std::string& key, Par
 
 }  // namespace
 
-std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only,
-                               bool had_critic) {
+std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only) {
+  const bool had_critic = w.has_critic;
   if (actor_only) {
     w.has_critic = false;
     w.critic = Parameters<float>();

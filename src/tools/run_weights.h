@@ -23,9 +23,8 @@ RunWeights loadWeightsOrRun(const std::string& path);
 
 /// `--actor-only` of `fcmnet export` / `fcmnet average`: leaves the critic out (when `actor_only`),
 /// writes `w` to `out` atomically and returns what was written, for the command's summary line:
-/// "<config>, N actor parameters, <critic>, B bytes" (`had_critic`: whether the input held one).
-std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only,
-                               bool had_critic);
+/// "<config>, N actor parameters, <critic>, B bytes" (the critic "removed" when `w` held one).
+std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only);
 
 /// The `--binarizer` option of `fcmnet eval` / `fcmnet export`: `config` acts with `binarizer`
 /// from now on. Checked by ModelConfig::validate (a real-valued model has nothing to binarize).
