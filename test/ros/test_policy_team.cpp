@@ -16,9 +16,10 @@
 //                     dropped and counted, and the comparison must still hold
 //   ~kill_robot       kill this robot's policy process (SIGKILL) mid-run; the world must keep
 //                     stepping and the respawned robot must act again
-//   ~record_bag       record observations, inboxes and step reports into this bag while replaying;
-//                     then the bag must replay offline (fcmnet::bridge::replayBag) to the same
-//                     decisions, bit for bit
+//   ~record_bag       record observations, inboxes and step reports into this bag until every
+//                     robot has ~min_steps steps in it in full; then the bag must replay offline
+//                     (fcmnet::bridge::replayBag) exactly those steps to the same decisions, bit
+//                     for bit
 //   ~timeout_s        bound on every wait (wall time)
 #include <gtest/gtest.h>
 #include <ros/network.h>
@@ -37,6 +38,7 @@
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/WorldStats.h"
 #include "fcmnet/bridge/bag_replay.h"
+#include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/policy_node.h"
 
 #include "ros_test_util.h"
@@ -110,30 +112,45 @@ class Replayer {
       subs_.push_back(nh_.subscribe<fcmnet::PolicyStep>(ns + "/fcmnet/step", 2000, scb));
       if (!p.record_bag.empty()) {
         boost::function<void(const ros::MessageEvent<const fcmnet::ChannelMessage>&)> icb =
-            [this, ns](const ros::MessageEvent<const fcmnet::ChannelMessage>& ev) {
+            [this, ns, i](const ros::MessageEvent<const fcmnet::ChannelMessage>& ev) {
               std::lock_guard<std::mutex> lock(mutex_);
-              if (recording_)
-                bag_.write(ns + "/fcmnet/inbox", bagTime(), ev.getConstMessage(),
-                           ev.getConnectionHeaderPtr());
+              if (!recording_) return;
+              const auto& c = *ev.getConstMessage();
+              bag_.write(ns + "/fcmnet/inbox", bagTime(), ev.getConstMessage(),
+                         ev.getConnectionHeaderPtr());
+              // What the robot would have accepted: well-formed, from the peer it claims to be.
+              if (c.sender < n_ &&
+                  ev.getPublisherName() ==
+                      "/robot_" + std::to_string(c.sender) + "/" + p_.model.peer_node_name &&
+                  fcmnet::bridge::validateChannelMessage(c, n_, H_, model_.config().bits, i)
+                      .empty())
+                recorded_[i][{c.episode, c.step}].inbox.insert(c.channel);
             };
         inbox_subs_.push_back(
             nh_.subscribe<fcmnet::ChannelMessage>(ns + "/fcmnet/inbox", 2000, icb));
       }
     }
     // Recording starts in RecordedBagReplaysOffline, once every link of the recorder is up.
+    recorded_.resize(n_);
     if (!p.record_bag.empty()) bag_.open(p.record_bag, rosbag::bagmode::Write);
     subs_.push_back(nh_.subscribe("world_stats", 100, &Replayer::onStats, this));
   }
 
   void onObs(const fcmnet::Observation::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (recording_) bag_.write("robot_" + std::to_string(m->robot) + "/observation", bagTime(), m);
+    if (recording_) {
+      bag_.write("robot_" + std::to_string(m->robot) + "/observation", bagTime(), m);
+      if (m->robot < n_) recorded_[m->robot][{m->episode, m->step}].obs = true;
+    }
     obs_[{m->episode, m->step}][m->robot] = m;
     replay();
   }
   void onStep(const fcmnet::PolicyStep::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (recording_) bag_.write("robot_" + std::to_string(m->robot) + "/fcmnet/step", bagTime(), m);
+    if (recording_) {
+      bag_.write("robot_" + std::to_string(m->robot) + "/fcmnet/step", bagTime(), m);
+      if (m->robot < n_) recorded_[m->robot][{m->episode, m->step}].report = m;
+    }
     steps_[{m->episode, m->step}][m->robot] = m;
     last_step_[m->robot] = m;
     replay();
@@ -182,6 +199,34 @@ class Replayer {
       obs_.erase(obs_.begin(), obs_.upper_bound(next));
       steps_.erase(steps_.begin(), steps_.upper_bound(next));
     }
+  }
+
+  /// Robot i's steps that a faithful offline replay of the bag reproduces (caller holds mutex_):
+  /// those whose observation, report and every message the report says was received were
+  /// recorded, in an unbroken run of steps from an episode's step 0 (memory is known only there).
+  /// Whatever the recorder itself lost (a loaded machine drops messages to a slow subscriber) is
+  /// thereby excluded, and only that.
+  int replayable(int i) const {
+    int count = 0;
+    bool known = false;
+    StepId prev{0, 0};
+    for (const auto& [id, rec] : recorded_[i]) {
+      if (id.second == 0)
+        known = true;
+      else if (!(id.first == prev.first && id.second == prev.second + 1))
+        known = false;
+      prev = id;
+      bool ok = rec.obs && rec.report &&
+                static_cast<int>(rec.report->status.size()) == model_.spec().numChannels();
+      for (size_t k = 0; ok && k < rec.report->status.size(); ++k)
+        if (rec.report->status[k] == fcmnet::PolicyStep::RECEIVED && !rec.inbox.count(int(k)))
+          ok = false;
+      if (known && ok)
+        ++count;
+      else
+        known = false;
+    }
+    return count;
   }
 
   bool complete(const StepId& id) const {
@@ -264,6 +309,12 @@ class Replayer {
   Params p_;
   rosbag::Bag bag_;
   bool recording_ = false;
+  struct Recorded {  // what the bag holds of one robot's step
+    bool obs = false;
+    fcmnet::PolicyStep::ConstPtr report;
+    std::set<int> inbox;  // channels with an acceptable message
+  };
+  std::vector<std::map<StepId, Recorded>> recorded_;  // per robot: step -> what was recorded
   int n_;
   fcmnet::ActorModel model_;
   fcmnet::TeamForward team_;
@@ -423,51 +474,45 @@ TEST(PolicyTeam, RecordedBagReplaysOffline) {
         return r.compared_ >= r.p_.min_steps;
       },
       r.p_.timeout_s));
-  int compared = 0;
-  // Deadlines the team misses while recording (a stalled machine): each leaves a step without its
-  // report or message, and the rest of that episode cannot be replayed (its memory is unknown).
-  auto missedTotal = [&r] {
-    uint64_t m = 0;
-    if (r.stats_)
-      for (uint64_t v : r.stats_->missed_actions) m += v;
-    return m;
-  };
-  uint64_t missed = 0;
+  // Record until every robot has min_steps replayable steps in the bag. A loaded machine can drop
+  // messages on their way to this recorder (a lockstep world steps a thousand times a second);
+  // each loss leaves the rest of that robot's episode unreplayable and only makes the recording
+  // longer. The claim checked is the replay's: every step the bag holds in full replays, to the
+  // same decisions bit for bit, and no other step does.
   {
     std::lock_guard<std::mutex> lock(r.mutex_);
     r.recording_ = true;
-    compared = -r.compared_;
-    missed = missedTotal();
   }
-  ASSERT_TRUE(waitFor(
+  std::vector<int> expected(r.n_, 0);
+  const bool enough = waitFor(
       [&] {
         std::lock_guard<std::mutex> lock(r.mutex_);
-        return r.compared_ + compared >= r.p_.min_steps;
+        for (int i = 0; i < r.n_; ++i)
+          if ((expected[i] = r.replayable(i)) < r.p_.min_steps) return false;
+        return true;
       },
-      r.p_.timeout_s));
+      r.p_.timeout_s);
+  std::vector<size_t> recorded(r.n_, 0);
   {
     std::lock_guard<std::mutex> lock(r.mutex_);
     r.recording_ = false;
-    r.bag_.close();           // writes the index
-    compared += r.compared_;  // steps compared centrally while recording
-    missed = missedTotal() - missed;
+    r.bag_.close();  // writes the index
+    for (int i = 0; i < r.n_; ++i) {
+      expected[i] = r.replayable(i);
+      recorded[i] = r.recorded_[i].size();
+    }
   }
-  // (The world's statistics arrive once per episode: a miss at the end may be counted late,
-  // which only makes the bound stricter.)
-  const int skipped = 130 + 120 * static_cast<int>(missed);
   for (int i = 0; i < r.n_; ++i) {
+    EXPECT_TRUE(enough) << "robot " << i << ": only " << expected[i] << " of " << r.p_.min_steps
+                        << " steps recorded in full in " << r.p_.timeout_s << " s";
     const auto rep = fcmnet::bridge::replayBag(r.p_.record_bag, r.p_.model, i);
     std::printf(
-        "robot %d: replayed %d steps (%d incomplete; %d deadlines missed while recording), %d "
+        "robot %d: %zu steps in the bag, %d recorded in full; replayed %d (%d incomplete), %d "
         "mismatches, max |dlogit| %g\n",
-        i, rep.steps, rep.incomplete, static_cast<int>(missed), rep.action_mismatches,
+        i, recorded[i], expected[i], rep.steps, rep.incomplete, rep.action_mismatches,
         rep.max_abs_logit_error);
-    // The recording starts mid-episode: those steps (up to one episode of max_steps = 120), any
-    // cut off at the end and the rest of an episode with a missed deadline are incomplete; every
-    // step the centralized replay compared, bar those, replays from the bag.
-    EXPECT_GE(rep.steps, compared - skipped) << "robot " << i;
-    EXPECT_GT(rep.steps, 0) << "robot " << i;
-    EXPECT_LE(rep.incomplete, skipped) << "robot " << i;
+    EXPECT_EQ(rep.steps, expected[i]) << "robot " << i << ": steps replayed vs recorded in full";
+    EXPECT_EQ(rep.steps + rep.incomplete, static_cast<int>(recorded[i])) << "robot " << i;
     EXPECT_EQ(rep.action_mismatches, 0) << "robot " << i;
     EXPECT_EQ(rep.max_abs_logit_error, 0.0) << "robot " << i << ": replay is not bit-exact";
   }
