@@ -21,6 +21,7 @@
   <arg name="episodes" default="0" doc="world stops (and the launch ends) after this many episodes; 0 = forever"/>
   <arg name="deadline_s" default="1.0" doc="how long the world waits for a step's actions [s]"/>
   <arg name="rate_hz" default="0" doc="0: lockstep; else a fixed control rate [Hz]"/>
+  <arg name="max_rate_hz" default="0" doc="lockstep: at most this many steps per second, wall clock (0: no cap) [Hz]"/>
   <arg name="world_frame" default="world"/>
   <arg name="walls" default="false" doc="bullet_contacts only: static walls around the arena"/>
   <arg name="wait_for_robots_s" default="10.0" doc="at start, wait this long for the robots to connect [s]"/>
@@ -44,6 +45,7 @@
     <param name="max_episodes" value="$(arg episodes)"/>
     <param name="deadline_s" value="$(arg deadline_s)"/>
     <param name="rate_hz" value="$(arg rate_hz)"/>
+    <param name="max_rate_hz" value="$(arg max_rate_hz)"/>
     <param name="world_frame" value="$(arg world_frame)"/>
     <param name="walls" value="$(arg walls)"/>
     <param name="wait_for_robots_s" value="$(arg wait_for_robots_s)"/>

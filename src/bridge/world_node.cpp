@@ -28,6 +28,7 @@ WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
   o.arena.walls = p.boolean("walls", false);
   o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
   o.rate_hz = p.real("rate_hz", 0.0, 0.0, 10000.0);
+  o.max_rate_hz = p.real("max_rate_hz", 0.0, 0.0, 100000.0);
   o.deadline_s = p.real("deadline_s", 1.0, 1e-4, 60.0);
   o.wait_for_robots_s = p.real("wait_for_robots_s", 10.0, 0.0, 600.0);
   o.max_episodes = p.integer("max_episodes", 0, 0, INT32_MAX);
@@ -37,6 +38,13 @@ WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
   o.publish_markers = p.boolean("publish_markers", true);
   o.marker_rate_hz = p.real("marker_rate_hz", 30.0, 0.0, 10000.0);
   p.finish();
+  if (o.rate_hz > 0 && o.max_rate_hz > 0) {
+    std::ostringstream v;
+    v << o.max_rate_hz;
+    p.fail(
+        "max_rate_hz", v.str(),
+        "0 when ~rate_hz is set (a fixed rate already paces the world; the cap is for lockstep)");
+  }
   o.arena.validate();
   return o;
 }
@@ -79,9 +87,15 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
   }
   reset_srv_ = pnh.advertiseService("reset", &WorldNode::onReset, this);
   pause_srv_ = pnh.advertiseService("pause", &WorldNode::onPause, this);
+  std::ostringstream pace;
+  if (opt_.rate_hz > 0)
+    pace << "rate " << opt_.rate_hz << " Hz";
+  else if (opt_.max_rate_hz > 0)
+    pace << "lockstep, at most " << opt_.max_rate_hz << " Hz";
+  else
+    pace << "lockstep";
   ROS_INFO("world: %d robots, preset %s, seed %lu, %s, deadline %.3f s", n_,
-           opt_.arena.preset.c_str(), static_cast<unsigned long>(opt_.seed),
-           opt_.rate_hz > 0 ? ("rate " + std::to_string(opt_.rate_hz) + " Hz").c_str() : "lockstep",
+           opt_.arena.preset.c_str(), static_cast<unsigned long>(opt_.seed), pace.str().c_str(),
            opt_.deadline_s);
 }
 
@@ -358,6 +372,7 @@ void WorldNode::run() {
   ros::WallTime next_tick = ros::WallTime::now();
   const double period = opt_.rate_hz > 0 ? 1.0 / opt_.rate_hz : 0.0;
   const double deadline = period > 0 ? std::min(opt_.deadline_s, period) : opt_.deadline_s;
+  const double min_period = opt_.max_rate_hz > 0 ? 1.0 / opt_.max_rate_hz : 0.0;
   std::unique_ptr<TeamQueueDriver> driver;
   if (opt_.team_queue) driver = std::make_unique<TeamQueueDriver>();
   while (ros::ok()) {
@@ -440,6 +455,10 @@ void WorldNode::run() {
         (next_tick - now).sleep();
       else
         next_tick = now;
+    } else if (min_period > 0) {  // lockstep, capped: the next step starts no earlier than this
+      const ros::WallTime earliest = t0 + ros::WallDuration(min_period);
+      const ros::WallTime now = ros::WallTime::now();
+      if (earliest > now) (earliest - now).sleep();
     }
   }
 }

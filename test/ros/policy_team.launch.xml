@@ -15,6 +15,11 @@
   <!-- Generous per-hop deadline: ctest runs two rostests at once on two cores, and a test that
        expects no lost message must not fail because the machine was busy. -->
   <arg name="message_deadline_s" default="0.2"/>
+  <!-- The test node replays every step centrally (and may record a bag): a lockstep team steps
+       1-10 thousand times a second, faster than it can follow on a loaded machine, and messages
+       dropped on their way to it cost it whole episodes. The cap leaves the deadlines as they are;
+       the n = 2 tests run uncapped (0), as fast as lockstep goes. -->
+  <arg name="max_rate_hz" default="400"/>
   <arg name="min_steps" default="150"/>
   <arg name="test_name"/>
   <arg name="record_bag" default=""/>
@@ -31,6 +36,7 @@
     <arg name="seed" value="5"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
     <arg name="deadline_s" value="$(arg deadline_s)"/>
+    <arg name="max_rate_hz" value="$(arg max_rate_hz)"/>
     <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
     <arg name="max_steps" value="120"/>
     <arg name="required" value="false"/>
@@ -51,6 +57,7 @@
     <param name="inject_bad" value="$(arg inject_bad)"/>
     <param name="kill_robot" value="$(arg kill_robot)"/>
     <param name="timeout_s" value="60"/>
+    <param name="max_rate_hz" value="$(arg max_rate_hz)"/>
     <param name="record_bag" value="$(arg record_bag)"/>
   </test>
 </launch>

@@ -21,11 +21,13 @@
 //                     (fcmnet::bridge::replayBag) exactly those steps to the same decisions, bit
 //                     for bit
 //   ~timeout_s        bound on every wait (wall time)
+//   ~max_rate_hz      the world's step-rate cap, when it has one: the steps it made must keep to it
 #include <gtest/gtest.h>
 #include <ros/network.h>
 #include <ros/ros.h>
 #include <rosbag/bag.h>
 #include <signal.h>
+#include <std_srvs/Empty.h>
 #include <xmlrpcpp/XmlRpcClient.h>
 
 #include <cmath>
@@ -54,6 +56,7 @@ struct Params {
   int kill_robot = -1;
   std::string record_bag;
   double timeout_s = 60.0;
+  double max_rate_hz = 0.0;  // the world's ~max_rate_hz (0: uncapped)
 };
 
 Params readParams() {
@@ -78,6 +81,7 @@ Params readParams() {
   p.param("inject_bad", q.inject_bad, q.inject_bad);
   p.param("kill_robot", q.kill_robot, q.kill_robot);
   p.param("timeout_s", q.timeout_s, q.timeout_s);
+  p.param("max_rate_hz", q.max_rate_hz, q.max_rate_hz);
   p.param<std::string>("record_bag", q.record_bag, "");
   return q;
 }
@@ -136,6 +140,27 @@ class Replayer {
     subs_.push_back(nh_.subscribe("world_stats", 100, &Replayer::onStats, this));
   }
 
+  /// Once this node hears every robot, asks the world for a fresh episode (the world's ~reset):
+  /// the world may have started stepping before this node subscribed, and a replay can only begin
+  /// at an episode's step 0 (waiting for the next one takes a whole episode, 50 s when a silent
+  /// robot's successors make every step last 0.4 s). An error message, or "" on success.
+  std::string startFreshEpisode() {
+    const bool linked = waitFor(
+        [&] {
+          for (const auto& s : subs_)
+            if (s.getNumPublishers() == 0) return false;
+          return true;
+        },
+        p_.timeout_s);
+    if (!linked)
+      return "the robots' topics have no publisher after " + std::to_string(p_.timeout_s) + " s";
+    if (!ros::service::waitForService("world/reset", ros::Duration(p_.timeout_s)))
+      return "no service world/reset";
+    std_srvs::Empty srv;
+    if (!ros::service::call("world/reset", srv)) return "world/reset failed";
+    return "";
+  }
+
   void onObs(const fcmnet::Observation::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (recording_) {
@@ -158,7 +183,10 @@ class Replayer {
   void onStats(const fcmnet::WorldStats::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
     stats_ = m;
-    if (!first_stats_) first_stats_ = m;
+    if (!first_stats_) {
+      first_stats_ = m;
+      first_stats_wall_ = ros::WallTime::now();
+    }
   }
 
   /// Replays every complete step that follows the last replayed one (caller holds mutex_).
@@ -327,6 +355,7 @@ class Replayer {
   std::map<StepId, std::map<int, fcmnet::PolicyStep::ConstPtr>> steps_;
   std::map<int, fcmnet::PolicyStep::ConstPtr> last_step_;
   fcmnet::WorldStats::ConstPtr stats_, first_stats_;
+  ros::WallTime first_stats_wall_;  // when first_stats_ arrived
   bool tracking_ = false;
   StepId current_;
   std::vector<float> mem_h_, mem_c_;
@@ -342,6 +371,8 @@ Replayer* g_replayer = nullptr;
 
 TEST(PolicyTeam, DistributedEqualsCentralized) {
   Replayer& r = *g_replayer;
+  const std::string fresh = r.startFreshEpisode();
+  ASSERT_EQ(fresh, "");
   const bool ok = waitFor(
       [&] {
         std::lock_guard<std::mutex> lock(r.mutex_);
@@ -376,6 +407,17 @@ TEST(PolicyTeam, DistributedEqualsCentralized) {
   ASSERT_TRUE(r.stats_ != nullptr);
   for (size_t i = 0; i < r.stats_->missed_actions.size(); ++i)
     EXPECT_EQ(r.stats_->missed_actions[i], 0u) << "robot " << i << " missed a step's deadline";
+  if (r.p_.max_rate_hz > 0) {
+    // The world kept to its cap. One-sided, so a loaded machine cannot fail it: the steps since
+    // the first statistics this node received, against the wall time since then, with 0.1 s worth
+    // of slack for that first message arriving late (uncapped, a 3-robot team makes ~1000 steps a
+    // second, a one-process one ~7000).
+    const double elapsed = (ros::WallTime::now() - r.first_stats_wall_).toSec();
+    const double steps = double(r.stats_->total_steps - r.first_stats_->total_steps);
+    std::printf("world: %.0f steps in %.2f s (%.0f per second; cap %.0f)\n", steps, elapsed,
+                steps / elapsed, r.p_.max_rate_hz);
+    EXPECT_LE(steps, r.p_.max_rate_hz * (elapsed + 0.1)) << "the world outran ~max_rate_hz";
+  }
 }
 
 TEST(PolicyTeam, DropsMalformedAndSpoofedMessages) {

@@ -69,6 +69,22 @@ TEST(WorldParams, WrongTypeAndBadChoiceAndUnknownKey) {
   EXPECT_NE(errorOf(d).find("deadline_s = -1"), std::string::npos) << errorOf(d);
 }
 
+TEST(WorldParams, RateCapOnlyForLockstep) {
+  XmlRpc::XmlRpcValue v = dict();
+  v["max_rate_hz"] = 500.0;
+  {
+    ParamReader p(v, "/world");
+    EXPECT_DOUBLE_EQ(fcmnet::bridge::WorldNodeOptions::fromParams(p).max_rate_hz, 500.0);
+  }
+  v["rate_hz"] = 10.0;
+  const std::string e = errorOf(v);
+  EXPECT_NE(e.find("/world/max_rate_hz = 500"), std::string::npos) << e;
+  EXPECT_NE(e.find("0 when ~rate_hz is set"), std::string::npos) << e;
+  XmlRpc::XmlRpcValue w = dict();
+  w["max_rate_hz"] = -1.0;
+  EXPECT_NE(errorOf(w).find("max_rate_hz = -1"), std::string::npos) << errorOf(w);
+}
+
 TEST(WorldParams, IntegerAcceptedForReal) {
   XmlRpc::XmlRpcValue v = dict();
   v["deadline_s"] = 2;

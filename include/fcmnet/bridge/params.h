@@ -46,9 +46,12 @@ class ParamReader {
   /// Throws if a parameter was set that no accessor asked for.
   void finish() const;
 
- private:
+  /// Throws std::invalid_argument naming the parameter (with its namespace), the value and what is
+  /// allowed; for the checks across parameters that a node makes after reading them.
   [[noreturn]] void fail(const std::string& name, const std::string& value,
                          const std::string& allowed) const;
+
+ private:
   std::string valueText(const std::string& name) const;
   XmlRpc::XmlRpcValue params_;
   std::string ns_;

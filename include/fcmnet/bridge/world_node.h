@@ -30,7 +30,10 @@ namespace fcmnet::bridge {
 struct WorldNodeOptions {
   sim::ArenaOptions arena;
   uint64_t seed = 0;
-  double rate_hz = 0.0;             ///< 0: lockstep, step as soon as all actions are in [Hz]
+  double rate_hz = 0.0;  ///< 0: lockstep, step as soon as all actions are in [Hz]
+  /// Lockstep only: start a step at most this often (wall time) [Hz], so that observers (rosbag,
+  /// a replaying test) keep up with a team that steps thousands of times a second; 0 = no cap.
+  double max_rate_hz = 0.0;
   double deadline_s = 1.0;          ///< wait for actions at most this long per step [s]
   double wait_for_robots_s = 10.0;  ///< at start, wait this long for every robot to connect [s]
   int64_t max_episodes = 0;         ///< stop (exit 0) after this many episodes; 0 = run forever
