@@ -7,6 +7,7 @@ success_radius_m: 0.1    # all robots closer than this to their goals ends an ep
 goal_teleport_prob: 0.005  # per goal and step
 walls: false             # bullet_contacts only: static walls
 rate_hz: 0.0             # 0: lockstep (step as soon as every action is in); else fixed rate [Hz]
+max_rate_hz: 0.0         # lockstep only: at most this many steps per second, wall clock [Hz]; 0 = no cap
 deadline_s: 1.0          # wait at most this long for a step's actions [s]; missing ones are no-ops
 wait_for_robots_s: 10.0  # at start, wait this long for all robots to connect [s]
 max_episodes: 0          # stop after this many episodes (0 = run forever)
