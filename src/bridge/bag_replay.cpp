@@ -13,10 +13,16 @@
 
 namespace fcmnet::bridge {
 
+bool acceptedInboxMessage(const fcmnet::ChannelMessage& msg, const std::string& caller_id,
+                          const PolicyNodeOptions& options, const ModelConfig& config, int robot) {
+  return msg.sender < config.num_agents &&
+         caller_id == "/robot_" + std::to_string(msg.sender) + "/" + options.peer_node_name &&
+         validateChannelMessage(msg, config.num_agents, config.hidden, config.bits, robot).empty();
+}
+
 ReplayReport replayBag(const std::string& bag_path, const PolicyNodeOptions& options, int robot) {
   const ActorModel model = loadActorModel(options);
   RobotStep step(model, robot);
-  const int n = model.config().num_agents;
   const int channels = model.spec().numChannels();
   const std::string ns = "robot_" + std::to_string(robot);
 
@@ -39,12 +45,8 @@ ReplayReport replayBag(const std::string& bag_path, const PolicyNodeOptions& opt
       if (auto s = m.instantiate<fcmnet::PolicyStep>()) steps[{s->episode, s->step}].report = s;
     } else if (topic == ns + "/fcmnet/inbox") {
       auto c = m.instantiate<fcmnet::ChannelMessage>();
-      if (!c || c->sender >= n) continue;
       // Only what the node accepted: well-formed, from the peer node it claims to be.
-      const std::string expected =
-          "/robot_" + std::to_string(c->sender) + "/" + options.peer_node_name;
-      if (m.getCallerId() != expected) continue;
-      if (!validateChannelMessage(*c, n, model.config().hidden, model.config().bits, robot).empty())
+      if (!c || !acceptedInboxMessage(*c, m.getCallerId(), options, model.config(), robot))
         continue;
       steps[{c->episode, c->step}].inbox.emplace(c->channel, c);  // the first one counts
     }

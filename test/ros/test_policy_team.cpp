@@ -40,7 +40,6 @@
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/WorldStats.h"
 #include "fcmnet/bridge/bag_replay.h"
-#include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/policy_node.h"
 
 #include "ros_test_util.h"
@@ -122,12 +121,8 @@ class Replayer {
               const auto& c = *ev.getConstMessage();
               bag_.write(ns + "/fcmnet/inbox", bagTime(), ev.getConstMessage(),
                          ev.getConnectionHeaderPtr());
-              // What the robot would have accepted: well-formed, from the peer it claims to be.
-              if (c.sender < n_ &&
-                  ev.getPublisherName() ==
-                      "/robot_" + std::to_string(c.sender) + "/" + p_.model.peer_node_name &&
-                  fcmnet::bridge::validateChannelMessage(c, n_, H_, model_.config().bits, i)
-                      .empty())
+              if (fcmnet::bridge::acceptedInboxMessage(c, ev.getPublisherName(), p_.model,
+                                                       model_.config(), i))
                 recorded_[i][{c.episode, c.step}].inbox.insert(c.channel);
             };
         inbox_subs_.push_back(

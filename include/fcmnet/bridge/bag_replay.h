@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "fcmnet/ChannelMessage.h"
 #include "fcmnet/bridge/policy_node.h"
 
 namespace fcmnet::bridge {
@@ -23,6 +24,12 @@ struct ReplayReport {
   int action_mismatches = 0;
   double max_abs_logit_error = 0.0;
 };
+
+/// Whether robot `robot`'s policy node accepted a recorded inbox message, as replayBag counts it:
+/// well-formed for `config` (validateChannelMessage) and published by the peer node it claims to
+/// be (`caller_id`, the publisher's node name, against `options.peer_node_name`).
+bool acceptedInboxMessage(const fcmnet::ChannelMessage& msg, const std::string& caller_id,
+                          const PolicyNodeOptions& options, const ModelConfig& config, int robot);
 
 /// Replays robot `robot` of the bag (the model and step-key options as given to the robot's policy
 /// node; only the model fields and seed are used). Inbox messages not published by the expected
