@@ -11,6 +11,7 @@ model:
   bits: 0
   train_binarizer: stochastic
   binarizer: sign
+  actor_input: observation               # (ours) observation (a robot policy) | state (a privileged teacher, never deployed)
   input_fourier: 0                        # (ours) actor input: sin/cos(2^k pi o) of every observation value, k < K (0 = the raw observation)
   commnet_rounds: 1
   actor_embed: 128
@@ -45,6 +46,8 @@ ppo:
   reward_scale: 1.0
   bootstrap_timeouts: false
   critic_time_input: false
+  teacher: oracle                         # (ours) who labels visited states for imitation: oracle (scripted) | learned | none
+  teacher_weights: ""                     # (ours) teacher = learned: the privileged actor's weight file
   teacher_coef: 0.0
   teacher_decay_steps: 0
   codec_recon_coef: 0.0

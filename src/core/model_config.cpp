@@ -27,6 +27,9 @@ void ModelConfig::validate() const {
   checkRange("bits", bits, 0, 64);
   checkRange("commnet_rounds", commnet_rounds, 1, 16);
   checkRange("input_fourier", input_fourier, 0, 8);
+  if (actor_input != "observation" && actor_input != "state")
+    throw std::invalid_argument("ModelConfig.actor_input = '" + actor_input +
+                                "': must be observation|state");
   if (order != "fixed" && order != "random")
     throw std::invalid_argument("ModelConfig.order = '" + order + "': must be fixed|random");
   if (!(loss_prob >= 0.0 && loss_prob < 1.0))
@@ -56,6 +59,7 @@ std::string ModelConfig::describe() const {
   if (bits > 0) os << " binarizer=" << binarizer;
   if (variant == "commnet") os << " commnet_rounds=" << commnet_rounds;
   if (input_fourier > 0) os << " input_fourier=" << input_fourier;
+  if (privileged()) os << " actor_input=state";
   return os.str();
 }
 
@@ -64,7 +68,7 @@ bool ModelConfig::operator==(const ModelConfig& o) const {
          actor_embed == o.actor_embed && critic_embed == o.critic_embed &&
          num_actions == o.num_actions && order == o.order && loss_prob == o.loss_prob &&
          bits == o.bits && commnet_rounds == o.commnet_rounds && binarizer == o.binarizer &&
-         input_fourier == o.input_fourier;
+         input_fourier == o.input_fourier && actor_input == o.actor_input;
 }
 
 }  // namespace fcmnet

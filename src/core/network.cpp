@@ -107,7 +107,7 @@ NetworkSpec actorSpec(const ModelConfig& config) {
   s.prefix = "actor";
   s.variant = parseVariant(config.variant);
   s.n = config.num_agents;
-  s.in_dim = config.obsDim();
+  s.in_dim = config.actorInDim();
   s.embed = config.actor_embed;
   s.hidden = config.hidden;
   s.out = config.num_actions;

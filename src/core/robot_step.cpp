@@ -48,6 +48,10 @@ RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_
                                 std::to_string(s.n) + ")");
   if (s.variant == Variant::kCommnet)
     throw std::invalid_argument("RobotStep: variant commnet has no per-robot chain inference");
+  if (model.config().privileged())
+    throw std::invalid_argument(
+        "RobotStep: a privileged model (actor_input=state) reads the centralized state, which a "
+        "robot does not have: it is a training teacher, not a robot's policy");
   const std::string pre = s.prefix + ".";
   const ParameterLayout& l = model.network().layout();
   const std::string first = pre + (s.variant == Variant::kFcmnet ? "channel0" : "memory");

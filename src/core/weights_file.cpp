@@ -112,6 +112,7 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
   if (got.binarizer != want.binarizer) mism("binarizer", got.binarizer, want.binarizer);
   if (got.input_fourier != want.input_fourier)
     mism("input_fourier", std::to_string(got.input_fourier), std::to_string(want.input_fourier));
+  if (got.actor_input != want.actor_input) mism("actor_input", got.actor_input, want.actor_input);
 }
 
 }  // namespace
@@ -168,6 +169,7 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   meta["binarizer"] = config.binarizer;
   // Only when used: files of models without it stay byte for byte what they were.
   if (config.input_fourier > 0) meta["input_fourier"] = std::to_string(config.input_fourier);
+  if (config.privileged()) meta["actor_input"] = config.actor_input;
   meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
   header["__metadata__"] = meta;
@@ -235,6 +237,7 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   // Optional: files written before the key existed execute with the sign (DESIGN.md §2).
   if (meta.contains("binarizer")) c.binarizer = metaStr(meta, "binarizer");
   if (meta.contains("input_fourier")) c.input_fourier = metaInt(meta, "input_fourier");
+  if (meta.contains("actor_input")) c.actor_input = metaStr(meta, "actor_input");
   try {
     c.validate();
   } catch (const std::invalid_argument& e) {

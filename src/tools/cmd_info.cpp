@@ -39,6 +39,7 @@ int runInfo(Args& args) {
                    {"bits", c.bits},
                    {"binarizer", c.binarizer},
                    {"input_fourier", c.input_fourier},
+                   {"actor_input", c.actor_input},
                    {"commnet_rounds", c.commnet_rounds}};
     j["critic"] = w.has_critic ? kWeightsCriticIncluded : kWeightsCriticNone;
     j["actor_parameters"] = w.actor.size();

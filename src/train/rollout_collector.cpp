@@ -7,6 +7,7 @@
 #include <string>
 
 #include "fcmnet/core/policy.h"
+#include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/oracle.h"
 #include "fcmnet/sim/vec_arena.h"
 #include "fcmnet/train/trainer.h"
@@ -46,7 +47,7 @@ RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas) {
   shape.steps = o.ppo.rollout_steps;
   shape.arenas = arenas;
   shape.agents = cfg.num_agents;
-  shape.obs_dim = cfg.obsDim();
+  shape.obs_dim = cfg.actorInDim();  // the actor's input: an observation or a privileged state
   shape.state_dim = cfg.stateDim() + (o.ppo.critic_time_input ? 1 : 0);
   shape.actor_hidden = cfg.hidden;
   shape.critic_hidden = cfg.hidden;
@@ -77,7 +78,7 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
   E_ = arenas;
   A_ = cfg_.num_actions;
   H_ = cfg_.hidden;
-  obs_dim_ = cfg_.obsDim();
+  obs_dim_ = cfg_.actorInDim();
   raw_state_dim_ = cfg_.stateDim();
   state_dim_ = critic_spec_.in_dim;
   actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, E_, std::min(threads, E_));
@@ -95,6 +96,61 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
   oracle_.assign(n_, 0);
   keys_.assign(E_, StepKey{});
   next_keys_.assign(E_, StepKey{});
+  if (opts_.ppo.teacher == "learned") {
+    const std::string& path = opts_.ppo.teacher_weights;
+    const WeightsFile w = loadWeights(path);
+    if (!w.config.privileged())
+      throw std::invalid_argument("ppo.teacher_weights = '" + path +
+                                  "': not a privileged actor (its actor_input is '" +
+                                  w.config.actor_input + "'; a teacher reads the state)");
+    if (w.config.num_agents != n_ || w.config.num_actions != A_)
+      throw std::invalid_argument("ppo.teacher_weights = '" + path + "': a model of " +
+                                  std::to_string(w.config.num_agents) + " robots and " +
+                                  std::to_string(w.config.num_actions) + " actions, this run has " +
+                                  std::to_string(n_) + " and " + std::to_string(A_));
+    teacher_cfg_ = w.config;
+    const NetworkSpec ts = actorSpec(teacher_cfg_);
+    teacher_ = std::make_unique<BatchRunner<float>>(ts, E_, std::min(threads, E_));
+    teacher_params_.assign(w.actor.data(), w.actor.data() + w.actor.size());
+    teacher_packed_.resize(teacher_params_.size());
+    teacher_->network().makePacked(teacher_params_.data(), teacher_packed_.data());
+    const size_t tmem = rows * size_t(teacher_cfg_.hidden);
+    teacher_h_.assign(tmem, 0.0f);
+    teacher_c_.assign(tmem, 0.0f);
+    teacher_h2_.assign(tmem, 0.0f);
+    teacher_c2_.assign(tmem, 0.0f);
+    teacher_logits_.assign(rows * A_, 0.0f);
+  }
+}
+
+std::vector<std::vector<float>*> RolloutCollector::memories() {
+  std::vector<std::vector<float>*> m = {&actor_h_, &actor_c_, &critic_h_, &critic_c_};
+  if (teacher_) {
+    m.push_back(&teacher_h_);
+    m.push_back(&teacher_c_);
+  }
+  return m;
+}
+
+void RolloutCollector::teacherLabels(int32_t* out) {
+  ForwardArgs<float> f;
+  f.batch = E_;
+  f.input = vec_->states();
+  f.mem_h = teacher_h_.data();
+  f.mem_c = teacher_c_.data();
+  f.keys = keys_.data();
+  f.stochastic = teacher_cfg_.stochasticBits();
+  f.apply_loss = teacher_cfg_.loss_prob > 0;
+  f.head = teacher_logits_.data();
+  f.new_mem_h = teacher_h2_.data();
+  f.new_mem_c = teacher_c2_.data();
+  f.packed = teacher_packed_.data();
+  f.packed_batch_invariant = true;
+  teacher_->forward(teacher_params_.data(), f);
+  const size_t rows = size_t(E_) * n_;
+  for (size_t r = 0; r < rows; ++r) out[r] = argmaxAction(teacher_logits_.data() + r * A_, A_);
+  teacher_h_.swap(teacher_h2_);
+  teacher_c_.swap(teacher_c2_);
 }
 
 RolloutCollector::~RolloutCollector() = default;
@@ -109,41 +165,48 @@ void RolloutCollector::reset(double success_radius_m, uint64_t arena_seed, uint6
   std::fill(actor_c_.begin(), actor_c_.end(), 0.0f);
   std::fill(critic_h_.begin(), critic_h_.end(), 0.0f);
   std::fill(critic_c_.begin(), critic_c_.end(), 0.0f);
+  std::fill(teacher_h_.begin(), teacher_h_.end(), 0.0f);
+  std::fill(teacher_c_.begin(), teacher_c_.end(), 0.0f);
 }
 
 namespace {
-constexpr uint32_t kCollectorMagic = 0x314C4F43;  // "COL1"
+constexpr uint32_t kCollectorMagic = 0x314C4F43;         // "COL1"
+constexpr uint32_t kCollectorTeacherMagic = 0x324C4F43;  // "COL2": with the teacher's memory
 }  // namespace
 
 std::string RolloutCollector::saveState() const {
   if (!vec_) throw std::logic_error("RolloutCollector::saveState before reset()");
   std::string out;
   auto put = [&out](const void* p, size_t n) { out.append(static_cast<const char*>(p), n); };
-  const uint32_t head[4] = {kCollectorMagic, uint32_t(E_), uint32_t(n_), uint32_t(H_)};
+  const uint32_t head[4] = {teacher_ ? kCollectorTeacherMagic : kCollectorMagic, uint32_t(E_),
+                            uint32_t(n_), uint32_t(H_)};
   put(head, sizeof(head));
   put(&radius_, sizeof(radius_));
   put(&key_seed_, sizeof(key_seed_));
   put(&key_offset_, sizeof(key_offset_));
-  for (const auto* v : {&actor_h_, &actor_c_, &critic_h_, &critic_c_})
+  for (const auto* v : const_cast<RolloutCollector*>(this)->memories())
     put(v->data(), v->size() * sizeof(float));
   out += vec_->saveState();
   return out;
 }
 
 void RolloutCollector::restoreState(const std::string& bytes) {
-  const size_t mem = actor_h_.size() * sizeof(float);
-  const size_t fixed = 4 * sizeof(uint32_t) + sizeof(double) + 2 * sizeof(uint64_t) + 4 * mem;
+  const auto mems = memories();
+  size_t mem_bytes = 0;
+  for (const auto* v : mems) mem_bytes += v->size() * sizeof(float);
+  const size_t fixed = 4 * sizeof(uint32_t) + sizeof(double) + 2 * sizeof(uint64_t) + mem_bytes;
   if (bytes.size() <= fixed)
     throw std::invalid_argument("RolloutCollector::restoreState: " + std::to_string(bytes.size()) +
                                 " bytes is too short for a collector of " + std::to_string(E_) +
                                 " arenas");
   uint32_t head[4];
   std::memcpy(head, bytes.data(), sizeof(head));
-  if (head[0] != kCollectorMagic || int(head[1]) != E_ || int(head[2]) != n_ || int(head[3]) != H_)
+  if (head[0] != (teacher_ ? kCollectorTeacherMagic : kCollectorMagic) || int(head[1]) != E_ ||
+      int(head[2]) != n_ || int(head[3]) != H_)
     throw std::invalid_argument(
         "RolloutCollector::restoreState: the state is not one of this collector's shape (" +
-        std::to_string(E_) + " arenas, " + std::to_string(n_) +
-        " robots, H = " + std::to_string(H_) + ")");
+        std::to_string(E_) + " arenas, " + std::to_string(n_) + " robots, H = " +
+        std::to_string(H_) + (teacher_ ? ", a learned teacher" : ", no learned teacher") + ")");
   size_t at = sizeof(head);
   double radius;
   uint64_t key_seed, key_offset;
@@ -156,9 +219,9 @@ void RolloutCollector::restoreState(const std::string& bytes) {
   // Arenas with the saved radius, then their saved state (validated before the memory is set).
   reset(radius, 0, key_seed, int(key_offset >> 32));
   vec_->restoreState(bytes.substr(fixed));
-  for (auto* v : {&actor_h_, &actor_c_, &critic_h_, &critic_c_}) {
-    std::memcpy(v->data(), bytes.data() + at, mem);
-    at += mem;
+  for (auto* v : mems) {
+    std::memcpy(v->data(), bytes.data() + at, v->size() * sizeof(float));
+    at += v->size() * sizeof(float);
   }
 }
 
@@ -235,7 +298,9 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
       next_keys_[e] = {keys_[e].seed, keys_[e].episode, keys_[e].step + 1};
     }
     std::copy(keys_.begin(), keys_.end(), st.keysAt(t));
-    std::memcpy(st.obsAt(t), vec_->observations(), sizeof(float) * rows * obs_dim_);
+    // The actor's input: the robots' observations or, for a privileged actor, their states.
+    std::memcpy(st.obsAt(t), cfg_.privileged() ? vec_->states() : vec_->observations(),
+                sizeof(float) * rows * obs_dim_);
     fillStates(vec_->states(), st.statesAt(t), false);
     std::memcpy(st.actorHAt(t), actor_h_.data(), sizeof(float) * mem);
     std::memcpy(st.actorCAt(t), actor_c_.data(), sizeof(float) * mem);
@@ -286,12 +351,19 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
         lp[r] = logProb(z, A_, a);
       }
 
-    // The privileged teacher's labels for this state (ppo.teacher_coef; cheap: a 3-step
-    // look-ahead per robot). Recorded always: the agreement with the oracle is a metric.
+    // The teacher's labels for this state (ppo.teacher), recorded whatever teacher_coef is: the
+    // agreement with the teacher is a metric. The scripted oracle (a 3-step look-ahead per
+    // robot) only with ppo.teacher = oracle; `none` labels nothing (-1).
     int32_t* teach = st.teacherActionsAt(t);
-    for (int e = 0; e < E_; ++e) {
-      sim::oracleActions(vec_->arena(e), oracle_.data());
-      for (int i = 0; i < n_; ++i) teach[size_t(e) * n_ + i] = oracle_[i];
+    if (teacher_) {
+      teacherLabels(teach);
+    } else if (opts_.ppo.teacher == "oracle") {
+      for (int e = 0; e < E_; ++e) {
+        sim::oracleActions(vec_->arena(e), oracle_.data());
+        for (int i = 0; i < n_; ++i) teach[size_t(e) * n_ + i] = oracle_[i];
+      }
+    } else {
+      std::fill_n(teach, rows, -1);
     }
 
     const double ta = now();
@@ -322,6 +394,11 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
       std::fill_n(actor_c_.begin() + off, size_t(n_) * H_, 0.0f);
       std::fill_n(critic_h_.begin() + off, size_t(n_) * H_, 0.0f);
       std::fill_n(critic_c_.begin() + off, size_t(n_) * H_, 0.0f);
+      if (teacher_) {
+        const size_t toff = size_t(e) * n_ * teacher_cfg_.hidden;
+        std::fill_n(teacher_h_.begin() + toff, size_t(n_) * teacher_cfg_.hidden, 0.0f);
+        std::fill_n(teacher_c_.begin() + toff, size_t(n_) * teacher_cfg_.hidden, 0.0f);
+      }
     }
     for (const auto& rec : vec_->finished()) info->finished.push_back({rec.length, rec.success});
     for (int e = 0; e < E_; ++e)

@@ -19,7 +19,7 @@ namespace fcmnet::train {
 
 namespace {
 
-enum class Kind { kInt, kReal, kBool, kChoice };
+enum class Kind { kInt, kReal, kBool, kChoice, kString };
 
 /// One configuration key: its dotted name, type, range and how to reach it in TrainOptions.
 struct Field {
@@ -84,6 +84,14 @@ Field choiceField(const std::string& key, Getter get, std::vector<std::string> c
   return f;
 }
 
+/// Free text (a file path); written double-quoted by toYaml.
+template <typename Getter>
+Field stringField(const std::string& key, Getter get, std::string doc) {
+  Field f{key, Kind::kString, 0, 0, false, {}, nullptr, std::move(doc)};
+  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
+  return f;
+}
+
 #define FCMNET_GET(sec, name)     \
   [](TrainOptions & o) -> auto& { \
     return o.sec.name;            \
@@ -115,6 +123,10 @@ const std::vector<Field>& fields() {
     f.push_back(choiceField("model.binarizer", FCMNET_GET(model, binarizer), {"sign", "stochastic"},
                             "binarizer the model acts with (evaluation, robots; stored in the "
                             "weights): sign (DESIGN 2) or stochastic (sampled from the step key)"));
+    f.push_back(choiceField("model.actor_input", FCMNET_GET(model, actor_input),
+                            {"observation", "state"},
+                            "(ours) what the actor reads: observation (a robot policy) or state "
+                            "(the centralized state: a privileged teacher, never a robot's)"));
     f.push_back(intField("model.input_fourier", FCMNET_GET(model, input_fourier), 0, 8,
                          "(ours) actor input: sin/cos(2^k pi o) of every observation value, "
                          "k < K (0 = the raw observation)"));
@@ -179,8 +191,13 @@ const std::vector<Field>& fields() {
                           "(ours) bootstrap through time-limit ends"));
     f.push_back(boolField("ppo.critic_time_input", FCMNET_GET(ppo, critic_time_input),
                           "(ours) time remaining as a critic input"));
+    f.push_back(choiceField("ppo.teacher", FCMNET_GET(ppo, teacher), {"oracle", "learned", "none"},
+                            "(ours) who labels the visited states for imitation: oracle (the "
+                            "scripted expert), learned (ppo.teacher_weights) or none"));
+    f.push_back(stringField("ppo.teacher_weights", FCMNET_GET(ppo, teacher_weights),
+                            "(ours) ppo.teacher = learned: weight file of a privileged actor"));
     f.push_back(realField("ppo.teacher_coef", FCMNET_GET(ppo, teacher_coef), 0.0, 1e3,
-                          "(ours) weight of the oracle-imitation loss on the actor (0 = off)"));
+                          "(ours) weight of the imitation loss on the actor (0 = off)"));
     f.push_back(intField("ppo.teacher_decay_steps", FCMNET_GET(ppo, teacher_decay_steps), 0,
                          int64_t(1) << 50,
                          "(ours) teacher_coef decays linearly to 0 at this many env steps "
@@ -346,6 +363,13 @@ void setField(TrainOptions& o, const Field& f, const std::string& value, const s
       *static_cast<std::string*>(p) = value;
       break;
     }
+    case Kind::kString: {
+      for (const char ch : value)
+        if (static_cast<unsigned char>(ch) < 0x20)
+          throw ConfigError(head + ": control characters are not allowed");
+      *static_cast<std::string*>(p) = value;
+      break;
+    }
   }
 }
 
@@ -360,6 +384,7 @@ std::string getField(const TrainOptions& o, const Field& f) {
     case Kind::kBool:
       return *static_cast<bool*>(p) ? "true" : "false";
     case Kind::kChoice:
+    case Kind::kString:
       return *static_cast<std::string*>(p);
   }
   return "";
@@ -387,6 +412,10 @@ void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& sourc
     for (const auto& kv : body) {
       const std::string key = sname + "." + kv.first.as<std::string>();
       const Field& f = findField(key, source);
+      if (f.kind == Kind::kString && kv.second.IsNull()) {
+        setField(o, f, "", source);  // `key:` with nothing after it: the empty string
+        continue;
+      }
       if (!kv.second.IsScalar())
         throw ConfigError(source + ": " + key + ": expected a scalar value, not a " +
                           (kv.second.IsMap()        ? "map"
@@ -437,6 +466,21 @@ void validate(const TrainOptions& o) {
     throw ConfigError("ppo.bit_noise_coef = " + formatReal(o.ppo.bit_noise_coef) +
                       ": needs binarized messages (model.bits > 0); allowed for real-valued "
                       "messages: 0 (off)");
+  if (o.ppo.teacher == "learned" && o.ppo.teacher_weights.empty())
+    throw ConfigError(
+        "ppo.teacher = learned: needs ppo.teacher_weights, the weight file of a "
+        "privileged actor (model.actor_input = state)");
+  if (o.ppo.teacher != "learned" && !o.ppo.teacher_weights.empty())
+    throw ConfigError("ppo.teacher_weights = '" + o.ppo.teacher_weights +
+                      "': only read with ppo.teacher = learned (ppo.teacher = " + o.ppo.teacher +
+                      ")");
+  if (o.ppo.teacher == "none" && o.ppo.teacher_coef > 0)
+    throw ConfigError("ppo.teacher_coef = " + formatReal(o.ppo.teacher_coef) +
+                      ": ppo.teacher = none gives no labels to imitate; allowed: 0");
+  if (o.model.actor_input == "state" && o.ppo.goal_aux_coef > 0)
+    throw ConfigError("ppo.goal_aux_coef = " + formatReal(o.ppo.goal_aux_coef) +
+                      ": a privileged actor (model.actor_input = state) reads its goal; "
+                      "allowed: 0");
   if (o.model.order == "random" && o.model.variant != "fcmnet")
     throw ConfigError("model.order = random: needs model.variant = fcmnet, not " + o.model.variant);
   if (o.model.train_order == "random" && o.model.variant != "fcmnet")
@@ -481,7 +525,14 @@ std::string toYaml(const TrainOptions& opts) {
       os << sec << ":\n";
       section = sec;
     }
-    std::string line = "  " + f.key.substr(sec.size() + 1) + ": " + getField(opts, f);
+    std::string value = getField(opts, f);
+    if (f.kind == Kind::kString) {
+      std::string q = "\"";
+      for (const char ch : value)
+        q += (ch == '"' || ch == '\\') ? std::string("\\") + ch : std::string(1, ch);
+      value = q + "\"";
+    }
+    std::string line = "  " + f.key.substr(sec.size() + 1) + ": " + value;
     if (line.size() < 40) line += std::string(40 - line.size(), ' ');
     os << line << "  # " << f.doc << "\n";
   }

@@ -63,6 +63,7 @@ ModelConfig modelConfigFrom(const TrainOptions& o) {
   c.commnet_rounds = o.model.commnet_rounds;
   c.binarizer = o.model.binarizer;
   c.input_fourier = o.model.input_fourier;
+  c.actor_input = o.model.actor_input;
   c.validate();
   return c;
 }
@@ -114,7 +115,7 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
       keys[e] = {seed, vec.episodeId(e), uint64_t(vec.stepCount(e))};
     ForwardArgs<float> fa;
     fa.batch = episodes;
-    fa.input = vec.observations();
+    fa.input = config.privileged() ? vec.states() : vec.observations();
     fa.mem_h = h.data();
     fa.mem_c = c.data();
     fa.keys = keys.data();
@@ -263,7 +264,7 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
   T_ = opts_.ppo.rollout_steps;
   A_ = cfg_.num_actions;
   H_ = cfg_.hidden;
-  obs_dim_ = cfg_.obsDim();
+  obs_dim_ = cfg_.actorInDim();
   raw_state_dim_ = cfg_.stateDim();
   state_dim_ = critic_spec_.in_dim;
   const int samples = E_ * T_;
@@ -583,7 +584,7 @@ void Trainer::learn(UpdateStats& st) {
   st.approx_kl = s_kl * ia;
   st.clip_fraction = s_cf * ia;
   st.teacher_loss = s_tl * ia;
-  st.teacher_agreement = s_tagree * ia;
+  st.teacher_agreement = opts_.ppo.teacher == "none" ? kNaN : s_tagree * ia;
   st.codec_mse = cfg_.bits > 0 ? s_codec * ia : kNaN;
   st.bit_noise = cfg_.bits > 0 ? s_noise * ia : kNaN;
   st.goal_rmse_m = std::sqrt(s_goal * ia);

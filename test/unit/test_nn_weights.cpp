@@ -295,6 +295,32 @@ TEST(NnWeights, InputFourierRoundTripsAndDefaultsToNone) {
   EXPECT_FALSE(errorOf(join(h, data)).empty());
 }
 
+// A privileged actor (actor_input = state) reads the centralized state: its file says so and
+// loads as one (its encoder is stateDim wide); files without the key are robot policies.
+TEST(NnWeights, ActorInputRoundTripsAndDefaultsToObservation) {
+  ModelConfig c = test::smallConfig();
+  c.variant = "nocomm";
+  c.actor_input = "state";
+  const Fixture f = make(c);
+  const WeightsFile w = loadWeightsFromBytes(f.actor_only, &c);
+  EXPECT_EQ(w.config.actor_input, "state");
+  EXPECT_EQ(actorSpec(w.config).in_dim, c.stateDim());
+  EXPECT_EQ(w.actor.tensors()[0].shape[1], c.stateDim());  // encoder.weight [E][stateDim]
+  ModelConfig robot = c;
+  robot.actor_input = "observation";
+  EXPECT_NE(errorOf(f.bytes, &robot).find("actor_input is state, expected observation"),
+            std::string::npos);
+  const Fixture r = make(test::smallConfig());
+  auto [hr, dr] = split(r.bytes);
+  EXPECT_FALSE(hr["__metadata__"].contains("actor_input"));
+  EXPECT_EQ(loadWeightsFromBytes(r.bytes).config.actor_input, "observation");
+  auto [h, data] = split(f.bytes);
+  h["__metadata__"]["actor_input"] = "goal";
+  EXPECT_NE(errorOf(join(h, data)).find("actor_input = 'goal'"), std::string::npos);
+  h["__metadata__"].erase("actor_input");  // the encoder is then of the wrong width
+  EXPECT_FALSE(errorOf(join(h, data)).empty());
+}
+
 TEST(NnWeights, ActorOnlyRejections) {
   const ModelConfig c = test::smallConfig();
   const Fixture f = make(c);

@@ -205,3 +205,41 @@ TEST(TrainOptions, ToYamlRoundTrips) {
     EXPECT_NE(y.find("  " + leaf + ":"), std::string::npos) << k;
   }
 }
+
+// The teacher (ppo.teacher): a learned one needs its weight file and nothing else reads one; no
+// teacher takes no imitation weight; a privileged actor has no goal to probe for.
+TEST(TrainOptions, TeacherCombinationsAreChecked) {
+  expectError([] { loadTrainOptions("", {"ppo.teacher=learned"}); },
+              {"ppo.teacher = learned", "ppo.teacher_weights"});
+  expectError([] { loadTrainOptions("", {"ppo.teacher_weights=t.safetensors"}); },
+              {"ppo.teacher_weights", "t.safetensors", "ppo.teacher = learned"});
+  expectError(
+      [] {
+        loadTrainOptions("", {"ppo.teacher=none", "ppo.teacher_coef=1"});
+      },
+      {"ppo.teacher_coef", "none", "allowed: 0"});
+  expectError(
+      [] {
+        loadTrainOptions("", {"model.actor_input=state", "ppo.goal_aux_coef=1"});
+      },
+      {"ppo.goal_aux_coef", "actor_input = state"});
+  expectError([] { loadTrainOptions("", {"model.actor_input=goal"}); },
+              {"model.actor_input", "observation | state"});
+  expectError([] { loadTrainOptions("", {"ppo.teacher=expert"}); },
+              {"ppo.teacher", "oracle | learned | none"});
+  const TrainOptions o =
+      loadTrainOptions("", {"ppo.teacher=learned", "ppo.teacher_weights=runs/t/w.safetensors"});
+  EXPECT_EQ(o.ppo.teacher_weights, "runs/t/w.safetensors");
+}
+
+// A path written by toYaml reads back exactly, quotes and backslashes included; an empty one is
+// written as "" and a bare `teacher_weights:` reads as empty.
+TEST(TrainOptions, StringValuesRoundTrip) {
+  const TrainOptions o = loadTrainOptions(
+      "", {"ppo.teacher=learned", "ppo.teacher_weights=a dir/\"q\" \\x: #1.safetensors"});
+  const TrainOptions back = parseTrainOptions(fcmnet::train::toYaml(o), "roundtrip");
+  EXPECT_EQ(back.ppo.teacher_weights, "a dir/\"q\" \\x: #1.safetensors");
+  const TrainOptions none = parseTrainOptions(fcmnet::train::toYaml(TrainOptions{}), "defaults");
+  EXPECT_EQ(none.ppo.teacher_weights, "");
+  EXPECT_EQ(parseTrainOptions("ppo:\n  teacher_weights:\n", "t.yaml").ppo.teacher_weights, "");
+}

@@ -14,6 +14,8 @@
 
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/io.h"
+#include "fcmnet/core/policy.h"
+#include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/train/metrics.h"
 #include "fcmnet/train/rollout_collector.h"
@@ -606,4 +608,162 @@ TEST(Trainer, TeacherImitationRaisesAgreementWithTheOracle) {
   // first update of the taught run is already above chance; compare the two runs instead.)
   EXPECT_GT(a_taught, a_plain + 0.1);
   for (const auto& s : taught) EXPECT_TRUE(std::isfinite(s.teacher_loss));
+}
+
+namespace {
+/// A privileged actor (model.actor_input = state, nocomm) of tiny()'s sizes with random weights,
+/// saved to `path`; returns its config and parameters.
+std::pair<fcmnet::ModelConfig, fcmnet::Parameters<float>> writePrivilegedTeacher(
+    const std::string& path) {
+  const TrainOptions to = tiny({"model.variant=nocomm", "model.actor_input=state",
+                                "ppo.teacher=none", "ppo.teacher_coef=0"});
+  const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(to);
+  const fcmnet::NetworkSpec spec = fcmnet::actorSpec(cfg);
+  fcmnet::Parameters<float> p(spec.layout());
+  fcmnet::initParameters(spec, p, 123);
+  fcmnet::saveWeights(path, cfg, p, nullptr);
+  return {cfg, p};
+}
+}  // namespace
+
+// ppo.teacher = learned: the labels of every visited state are the greedy actions of the
+// privileged actor in the weight file, run on the robots' centralized states with its own memory
+// (reset when an episode ends); the scripted oracle is not consulted. Replayed here step by step
+// with a plain Network forward (no packed kernel), so a near-tie may differ by rounding alone.
+TEST(Trainer, LearnedTeacherLabelsAreThePrivilegedActorsGreedyActions) {
+  const std::string dir = tempDir("learned_teacher");
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/teacher.safetensors";
+  const auto [tcfg, tparams] = writePrivilegedTeacher(path);
+  const TrainOptions o =
+      tiny({"ppo.teacher=learned", "ppo.teacher_weights=" + path, "ppo.teacher_coef=1"});
+  const int E = 4;
+  fcmnet::train::RolloutCollector col(o, E, 1);
+  col.reset(0.1, 5, 5);
+  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
+  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
+  fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
+  fcmnet::initParameters(as, actor, 1);
+  fcmnet::initParameters(cs, critic, 2);
+  fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
+  fcmnet::train::CollectInfo info;
+  fcmnet::train::ValueNormalizer vn;
+  ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
+
+  const fcmnet::NetworkSpec ts = fcmnet::actorSpec(tcfg);
+  fcmnet::Network<float> net(ts);
+  fcmnet::Workspace<float> ws(ts, E);
+  const int n = ts.n, H = ts.hidden, A = ts.out, T = st.shape().steps;
+  const int sd = st.shape().state_dim;
+  ASSERT_EQ(sd, tcfg.stateDim());  // no time input in tiny(): the stored state is the raw one
+  const size_t mem = size_t(E) * n * H;
+  std::vector<float> h(mem, 0.f), c(mem, 0.f), h2(mem, 0.f), c2(mem, 0.f);
+  std::vector<float> z(size_t(E) * n * A, 0.f);
+  int labels = 0, mismatches = 0;
+  for (int t = 0; t < T; ++t) {
+    fcmnet::ForwardArgs<float> f;
+    f.batch = E;
+    f.input = st.statesAt(t);
+    f.mem_h = h.data();
+    f.mem_c = c.data();
+    f.keys = st.keysAt(t);
+    f.head = z.data();
+    f.new_mem_h = h2.data();
+    f.new_mem_c = c2.data();
+    net.forward(tparams.data(), f, ws);
+    const int32_t* got = st.teacherActionsAt(t);
+    for (int r = 0; r < E * n; ++r) {
+      const float* zr = z.data() + size_t(r) * A;
+      const int want = fcmnet::argmaxAction(zr, A);
+      ++labels;
+      if (got[r] == want) continue;
+      ++mismatches;
+      ASSERT_GE(got[r], 0);
+      EXPECT_LT(std::fabs(zr[got[r]] - zr[want]), 1e-4f) << "step " << t << " row " << r;
+    }
+    h.swap(h2);
+    c.swap(c2);
+    for (int e = 0; e < E; ++e)
+      if (st.donesAt(t)[e]) {
+        std::fill_n(h.begin() + size_t(e) * n * H, size_t(n) * H, 0.f);
+        std::fill_n(c.begin() + size_t(e) * n * H, size_t(n) * H, 0.f);
+      }
+  }
+  EXPECT_EQ(labels, T * E * n);
+  EXPECT_LE(mismatches, 2);
+  std::filesystem::remove_all(dir);
+}
+
+// A privileged actor (model.actor_input = state) acts on the centralized states: the collector
+// stores them as its input; ppo.teacher = none labels nothing; a robot refuses such a model.
+TEST(Trainer, PrivilegedActorReadsTheStateAndNoTeacherLabelsNothing) {
+  const TrainOptions o = tiny({"model.variant=nocomm", "model.actor_input=state",
+                               "ppo.teacher=none", "ppo.teacher_coef=0"});
+  const int E = 4;
+  fcmnet::train::RolloutCollector col(o, E, 1);
+  col.reset(0.1, 5, 5);
+  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
+  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
+  ASSERT_EQ(as.in_dim, 6 + 6 * 3);
+  fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
+  fcmnet::initParameters(as, actor, 1);
+  fcmnet::initParameters(cs, critic, 2);
+  fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
+  ASSERT_EQ(st.shape().obs_dim, st.shape().state_dim);
+  fcmnet::train::CollectInfo info;
+  fcmnet::train::ValueNormalizer vn;
+  ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
+  const size_t per_step = size_t(E) * 3 * st.shape().state_dim;
+  for (int t = 0; t < st.shape().steps; ++t) {
+    for (size_t k = 0; k < per_step; ++k)
+      ASSERT_EQ(st.obsAt(t)[k], st.statesAt(t)[k]) << "step " << t;
+    for (int r = 0; r < E * 3; ++r) ASSERT_EQ(st.teacherActionsAt(t)[r], -1);
+  }
+  const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
+  EXPECT_THROW(
+      {
+        fcmnet::ActorModel model(cfg, actor);
+        fcmnet::RobotStep step(model, 0);
+      },
+      std::invalid_argument);
+  // A short run of it trains and reports no teacher agreement (NaN).
+  const std::string dir = tempDir("privileged_run");
+  Trainer tr(o, dir, false);
+  tr.step();
+  EXPECT_TRUE(std::isnan(tr.lastStats().teacher_agreement));
+  std::filesystem::remove_all(dir);
+}
+
+// The collector's saved state holds the learned teacher's memory: restored into a new collector,
+// the next rollout (labels included) is the one the original collects.
+TEST(Trainer, CollectorStateWithALearnedTeacherRestoresExactly) {
+  const std::string dir = tempDir("teacher_state");
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/teacher.safetensors";
+  writePrivilegedTeacher(path);
+  const TrainOptions o =
+      tiny({"ppo.teacher=learned", "ppo.teacher_weights=" + path, "ppo.teacher_coef=1"});
+  const int E = 4;
+  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
+  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
+  fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
+  fcmnet::initParameters(as, actor, 1);
+  fcmnet::initParameters(cs, critic, 2);
+  fcmnet::train::ValueNormalizer vn;
+  fcmnet::train::CollectInfo info;
+  fcmnet::train::RolloutStorage a(fcmnet::train::rolloutShapeFor(o, E)), b = a;
+  fcmnet::train::RolloutCollector one(o, E, 1);
+  one.reset(0.1, 5, 5);
+  ASSERT_TRUE(one.collect(actor, critic, vn, &a, &info));
+  const std::string saved = one.saveState();
+  ASSERT_TRUE(one.collect(actor, critic, vn, &a, &info));
+  fcmnet::train::RolloutCollector two(o, E, 1);
+  two.restoreState(saved);
+  ASSERT_TRUE(two.collect(actor, critic, vn, &b, &info));
+  EXPECT_EQ(a.teacher_actions, b.teacher_actions);
+  EXPECT_EQ(a.actions, b.actions);
+  // A collector without a teacher refuses that state (another shape), with a clear error.
+  fcmnet::train::RolloutCollector plain(tiny(), E, 1);
+  EXPECT_THROW(plain.restoreState(saved), std::invalid_argument);
+  std::filesystem::remove_all(dir);
 }

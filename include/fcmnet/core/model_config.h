@@ -31,12 +31,21 @@ struct ModelConfig {
   /// Sharp functions of the goals (a fine code in few message bits) are then easy to learn.
   /// 0 = the raw observation alone (DESIGN.md §2).
   int input_fourier = 0;
+  /// *(ours)* What the actor reads: `observation` (the robot's own observation, obsDim(); DESIGN.md
+  /// §2) or `state` (the centralized critic state of the robot, stateDim(), which holds its own
+  /// goal: a *privileged* actor). A privileged actor is a learned teacher for training
+  /// (ppo.teacher = learned), never a robot's policy: RobotStep and the ROS nodes refuse it.
+  std::string actor_input = "observation";
 
   /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).
   int obsDim() const { return 4 + 2 * (num_agents - 1); }
   /// Critic state size of one robot: own position, goal, velocity (6), all positions, goals,
   /// velocities (6n).
   int stateDim() const { return 6 + 6 * num_agents; }
+  /// Size of one robot's actor input: obsDim() or, for a privileged actor, stateDim().
+  int actorInDim() const { return privileged() ? stateDim() : obsDim(); }
+  /// Whether the actor reads the centralized state (actor_input = state).
+  bool privileged() const { return actor_input == "state"; }
   bool randomOrder() const { return order == "random"; }
   /// Whether acting samples the message bits (binarized model with binarizer `stochastic`).
   bool stochasticBits() const { return bits > 0 && binarizer == "stochastic"; }

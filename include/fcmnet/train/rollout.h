@@ -43,17 +43,17 @@ class RolloutStorage {
   /// T·E team steps.
   int numSamples() const { return shape_.steps * shape_.arenas; }
 
-  std::vector<float> obs;                 ///< [T][E][n][obs_dim]
-  std::vector<float> states;              ///< [T][E][n][state_dim]
-  std::vector<int32_t> actions;           ///< [T][E][n]
-  std::vector<int32_t> teacher_actions;   ///< [T][E][n] the oracle's action (-1: no teacher)
-  std::vector<float> logp;                ///< [T][E][n] log π_old(a)
-  std::vector<float> values;              ///< [T][E][n] V_old(s) (normalised if value norm. is on)
-  std::vector<float> rewards;             ///< [T][E][n]
-  std::vector<uint8_t> dones;             ///< [T][E] the step ended the episode
-  std::vector<uint8_t> timeouts;          ///< [T][E] ... by the time limit
-  std::vector<float> terminal_values;     ///< [T][E][n] V(last state) at time-outs (bootstrapping)
-  std::vector<float> actor_h, actor_c;    ///< [T][E][n][actor_hidden] self-memory fed in at t
+  std::vector<float> obs;                ///< [T][E][n][obs_dim]
+  std::vector<float> states;             ///< [T][E][n][state_dim]
+  std::vector<int32_t> actions;          ///< [T][E][n]
+  std::vector<int32_t> teacher_actions;  ///< [T][E][n] the teacher's action (ppo.teacher; -1: none)
+  std::vector<float> logp;               ///< [T][E][n] log π_old(a)
+  std::vector<float> values;             ///< [T][E][n] V_old(s) (normalised if value norm. is on)
+  std::vector<float> rewards;            ///< [T][E][n]
+  std::vector<uint8_t> dones;            ///< [T][E] the step ended the episode
+  std::vector<uint8_t> timeouts;         ///< [T][E] ... by the time limit
+  std::vector<float> terminal_values;    ///< [T][E][n] V(last state) at time-outs (bootstrapping)
+  std::vector<float> actor_h, actor_c;   ///< [T][E][n][actor_hidden] self-memory fed in at t
   std::vector<float> critic_h, critic_c;  ///< [T][E][n][critic_hidden]
   std::vector<StepKey> keys;              ///< [T][E]
   std::vector<float> last_values;         ///< [E][n] V(s_T)

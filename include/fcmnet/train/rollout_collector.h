@@ -127,6 +127,16 @@ class RolloutCollector {
   std::vector<float> logits_, values_, term_states_, term_values_;
   std::vector<int> actions_, oracle_;
   std::vector<StepKey> keys_, next_keys_;
+  /// The learned teacher (ppo.teacher = learned): a privileged actor of its own weight file, run
+  /// greedily on the centralized states with its own memory [E][n][H]; null otherwise.
+  void teacherLabels(int32_t* out);
+  std::unique_ptr<BatchRunner<float>> teacher_;
+  ModelConfig teacher_cfg_;
+  std::vector<float> teacher_params_, teacher_packed_;
+  std::vector<float> teacher_h_, teacher_c_, teacher_h2_, teacher_c2_, teacher_logits_;
+  /// The vectors of acting memory a saved state holds: the actor's and critic's (h, c), then the
+  /// teacher's when there is one.
+  std::vector<std::vector<float>*> memories();
 };
 
 }  // namespace fcmnet::train

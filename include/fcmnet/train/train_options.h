@@ -48,6 +48,10 @@ struct ModelSection {
   /// *(ours)* Fourier input features of the actor, K octaves (ModelConfig::input_fourier; 0 =
   /// off, DESIGN §2).
   int input_fourier = 0;
+  /// *(ours)* What the actor reads (ModelConfig::actor_input): `observation` (ref) or `state`,
+  /// the centralized critic state without the time input: a privileged actor, trained by MAPPO as
+  /// a learned teacher (ppo.teacher = learned) and never deployed on robots.
+  std::string actor_input = "observation";
   int commnet_rounds = 1;  ///< commnet only: communication rounds per step
   int actor_embed = 128;   ///< actor encoder width (ref 128)
   int critic_embed = 256;  ///< critic encoder width (ref 256)
@@ -98,6 +102,15 @@ struct PpoSection {
   /// observations and messages: to imitate the oracle they must learn to tell each other their
   /// goals. 0 = off (ref).
   double teacher_coef = 0.0;
+  /// *(ours)* Who gives the imitation labels: `oracle` (the scripted expert above), `learned` (the
+  /// greedy action of a privileged actor, a learned network read from teacher_weights: run on
+  /// the centralized state of every visited step with its own memory) or `none` (no labels;
+  /// the oracle is never called, teacher_agreement is NaN). A recipe with `learned` or `none`
+  /// uses no scripted expert at any stage.
+  std::string teacher = "oracle";
+  /// Weight file of the learned teacher (ppo.teacher = learned): a model of the run's num_agents
+  /// with actor_input = state. Resolved against the working directory.
+  std::string teacher_weights;
   /// The coefficient decays linearly to 0 at this many env steps (0 = it never decays).
   int64_t teacher_decay_steps = 0;
   /// *(ours)* Binarized messages (model.bits > 0): weight of the codec's reconstruction loss on
