@@ -1,5 +1,6 @@
 #include "fcmnet/core/model_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -27,9 +28,9 @@ void ModelConfig::validate() const {
   checkRange("bits", bits, 0, 64);
   checkRange("commnet_rounds", commnet_rounds, 1, 16);
   checkRange("input_fourier", input_fourier, 0, 8);
-  if (actor_input != "observation" && actor_input != "state")
+  if (actor_input != "observation" && actor_input != "state" && actor_input != "own_state")
     throw std::invalid_argument("ModelConfig.actor_input = '" + actor_input +
-                                "': must be observation|state");
+                                "': must be observation|state|own_state");
   if (order != "fixed" && order != "random")
     throw std::invalid_argument("ModelConfig.order = '" + order + "': must be fixed|random");
   if (!(loss_prob >= 0.0 && loss_prob < 1.0))
@@ -59,8 +60,19 @@ std::string ModelConfig::describe() const {
   if (bits > 0) os << " binarizer=" << binarizer;
   if (variant == "commnet") os << " commnet_rounds=" << commnet_rounds;
   if (input_fourier > 0) os << " input_fourier=" << input_fourier;
-  if (privileged()) os << " actor_input=state";
+  if (privileged()) os << " actor_input=" << actor_input;
   return os.str();
+}
+
+const float* ModelConfig::actorInput(int rows, const float* obs, const float* states,
+                                     std::vector<float>& scratch) const {
+  if (actor_input == "observation") return obs;
+  if (actor_input == "state") return states;
+  const int sd = stateDim();
+  scratch.resize(size_t(rows) * kOwnStateDim);
+  for (int r = 0; r < rows; ++r)
+    std::copy_n(states + size_t(r) * sd, kOwnStateDim, scratch.data() + size_t(r) * kOwnStateDim);
+  return scratch.data();
 }
 
 bool ModelConfig::operator==(const ModelConfig& o) const {

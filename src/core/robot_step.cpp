@@ -50,7 +50,8 @@ RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_
     throw std::invalid_argument("RobotStep: variant commnet has no per-robot chain inference");
   if (model.config().privileged())
     throw std::invalid_argument(
-        "RobotStep: a privileged model (actor_input=state) reads the centralized state, which a "
+        "RobotStep: a privileged model (actor_input=" + model.config().actor_input +
+        ") reads the centralized state, which a "
         "robot does not have: it is a training teacher, not a robot's policy");
   const std::string pre = s.prefix + ".";
   const ParameterLayout& l = model.network().layout();

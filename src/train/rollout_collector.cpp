@@ -135,7 +135,7 @@ std::vector<std::vector<float>*> RolloutCollector::memories() {
 void RolloutCollector::teacherLabels(int32_t* out) {
   ForwardArgs<float> f;
   f.batch = E_;
-  f.input = vec_->states();
+  f.input = teacher_cfg_.actorInput(E_ * n_, vec_->observations(), vec_->states(), input_scratch_);
   f.mem_h = teacher_h_.data();
   f.mem_c = teacher_c_.data();
   f.keys = keys_.data();
@@ -299,7 +299,8 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     }
     std::copy(keys_.begin(), keys_.end(), st.keysAt(t));
     // The actor's input: the robots' observations or, for a privileged actor, their states.
-    std::memcpy(st.obsAt(t), cfg_.privileged() ? vec_->states() : vec_->observations(),
+    std::memcpy(st.obsAt(t),
+                cfg_.actorInput(int(rows), vec_->observations(), vec_->states(), input_scratch_),
                 sizeof(float) * rows * obs_dim_);
     fillStates(vec_->states(), st.statesAt(t), false);
     std::memcpy(st.actorHAt(t), actor_h_.data(), sizeof(float) * mem);

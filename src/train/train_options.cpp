@@ -124,9 +124,9 @@ const std::vector<Field>& fields() {
                             "binarizer the model acts with (evaluation, robots; stored in the "
                             "weights): sign (DESIGN 2) or stochastic (sampled from the step key)"));
     f.push_back(choiceField("model.actor_input", FCMNET_GET(model, actor_input),
-                            {"observation", "state"},
-                            "(ours) what the actor reads: observation (a robot policy) or state "
-                            "(the centralized state: a privileged teacher, never a robot's)"));
+                            {"observation", "state", "own_state"},
+                            "(ours) what the actor reads: observation (a robot policy), state or "
+                            "own_state (privileged: a learned teacher, never a robot's)"));
     f.push_back(intField("model.input_fourier", FCMNET_GET(model, input_fourier), 0, 8,
                          "(ours) actor input: sin/cos(2^k pi o) of every observation value, "
                          "k < K (0 = the raw observation)"));
@@ -479,7 +479,8 @@ void validate(const TrainOptions& o) {
                       ": ppo.teacher = none gives no labels to imitate; allowed: 0");
   if (o.model.actor_input == "state" && o.ppo.goal_aux_coef > 0)
     throw ConfigError("ppo.goal_aux_coef = " + formatReal(o.ppo.goal_aux_coef) +
-                      ": a privileged actor (model.actor_input = state) reads its goal; "
+                      ": a privileged actor (model.actor_input = " + o.model.actor_input +
+                      ") reads its goal; "
                       "allowed: 0");
   if (o.model.order == "random" && o.model.variant != "fcmnet")
     throw ConfigError("model.order = random: needs model.variant = fcmnet, not " + o.model.variant);

@@ -95,6 +95,7 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
   std::vector<float> h(rows * H, 0.0f), c(rows * H, 0.0f), h2(rows * H), c2(rows * H),
       logits(rows * A);
   std::vector<int> actions(rows, 0);
+  std::vector<float> input_scratch;
   std::vector<StepKey> keys(episodes);
   std::vector<uint8_t> finished(episodes, 0);
   res.lengths.assign(episodes, 0);
@@ -115,7 +116,7 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
       keys[e] = {seed, vec.episodeId(e), uint64_t(vec.stepCount(e))};
     ForwardArgs<float> fa;
     fa.batch = episodes;
-    fa.input = config.privileged() ? vec.states() : vec.observations();
+    fa.input = config.actorInput(int(rows), vec.observations(), vec.states(), input_scratch);
     fa.mem_h = h.data();
     fa.mem_c = c.data();
     fa.keys = keys.data();

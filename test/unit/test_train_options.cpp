@@ -224,7 +224,7 @@ TEST(TrainOptions, TeacherCombinationsAreChecked) {
       },
       {"ppo.goal_aux_coef", "actor_input = state"});
   expectError([] { loadTrainOptions("", {"model.actor_input=goal"}); },
-              {"model.actor_input", "observation | state"});
+              {"model.actor_input", "observation | state | own_state"});
   expectError([] { loadTrainOptions("", {"ppo.teacher=expert"}); },
               {"ppo.teacher", "oracle | learned | none"});
   const TrainOptions o =

@@ -694,44 +694,50 @@ TEST(Trainer, LearnedTeacherLabelsAreThePrivilegedActorsGreedyActions) {
   std::filesystem::remove_all(dir);
 }
 
-// A privileged actor (model.actor_input = state) acts on the centralized states: the collector
-// stores them as its input; ppo.teacher = none labels nothing; a robot refuses such a model.
+// A privileged actor acts on the centralized states (model.actor_input = state: the whole row;
+// own_state: its first 6 values, own position, goal and velocity): the collector stores them as
+// its input; ppo.teacher = none labels nothing; a robot refuses such a model.
 TEST(Trainer, PrivilegedActorReadsTheStateAndNoTeacherLabelsNothing) {
-  const TrainOptions o = tiny({"model.variant=nocomm", "model.actor_input=state",
-                               "ppo.teacher=none", "ppo.teacher_coef=0"});
-  const int E = 4;
-  fcmnet::train::RolloutCollector col(o, E, 1);
-  col.reset(0.1, 5, 5);
-  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
-  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
-  ASSERT_EQ(as.in_dim, 6 + 6 * 3);
-  fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
-  fcmnet::initParameters(as, actor, 1);
-  fcmnet::initParameters(cs, critic, 2);
-  fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
-  ASSERT_EQ(st.shape().obs_dim, st.shape().state_dim);
-  fcmnet::train::CollectInfo info;
-  fcmnet::train::ValueNormalizer vn;
-  ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
-  const size_t per_step = size_t(E) * 3 * st.shape().state_dim;
-  for (int t = 0; t < st.shape().steps; ++t) {
-    for (size_t k = 0; k < per_step; ++k)
-      ASSERT_EQ(st.obsAt(t)[k], st.statesAt(t)[k]) << "step " << t;
-    for (int r = 0; r < E * 3; ++r) ASSERT_EQ(st.teacherActionsAt(t)[r], -1);
+  for (const std::string input : {"state", "own_state"}) {
+    SCOPED_TRACE(input);
+    const TrainOptions o = tiny({"model.variant=nocomm", "model.actor_input=" + input,
+                                 "ppo.teacher=none", "ppo.teacher_coef=0"});
+    const int E = 4, n = 3, sd = 6 + 6 * n, width = input == "state" ? sd : 6;
+    fcmnet::train::RolloutCollector col(o, E, 1);
+    col.reset(0.1, 5, 5);
+    const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
+    const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
+    ASSERT_EQ(as.in_dim, width);
+    fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
+    fcmnet::initParameters(as, actor, 1);
+    fcmnet::initParameters(cs, critic, 2);
+    fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
+    ASSERT_EQ(st.shape().obs_dim, width);
+    ASSERT_EQ(st.shape().state_dim, sd);
+    fcmnet::train::CollectInfo info;
+    fcmnet::train::ValueNormalizer vn;
+    ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
+    for (int t = 0; t < st.shape().steps; ++t) {
+      for (int r = 0; r < E * n; ++r)
+        for (int k = 0; k < width; ++k)
+          ASSERT_EQ(st.obsAt(t)[size_t(r) * width + k], st.statesAt(t)[size_t(r) * sd + k])
+              << "step " << t << " row " << r << " value " << k;
+      for (int r = 0; r < E * n; ++r) ASSERT_EQ(st.teacherActionsAt(t)[r], -1);
+    }
+    const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
+    EXPECT_THROW(
+        {
+          fcmnet::ActorModel model(cfg, actor);
+          fcmnet::RobotStep step(model, 0);
+        },
+        std::invalid_argument);
+    // A short run of it trains and reports no teacher agreement (NaN).
+    const std::string dir = tempDir("privileged_run");
+    Trainer tr(o, dir, false);
+    tr.step();
+    EXPECT_TRUE(std::isnan(tr.lastStats().teacher_agreement));
+    std::filesystem::remove_all(dir);
   }
-  const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
-  EXPECT_THROW(
-      {
-        fcmnet::ActorModel model(cfg, actor);
-        fcmnet::RobotStep step(model, 0);
-      },
-      std::invalid_argument);
-  // A short run of it trains and reports no teacher agreement (NaN).
-  const std::string dir = tempDir("privileged_run");
-  Trainer tr(o, dir, false);
-  tr.step();
-  EXPECT_TRUE(std::isnan(tr.lastStats().teacher_agreement));
-  std::filesystem::remove_all(dir);
 }
 
 // The collector's saved state holds the learned teacher's memory: restored into a new collector,

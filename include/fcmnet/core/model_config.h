@@ -4,6 +4,7 @@
 /// Stored in the weight file's metadata.
 
 #include <string>
+#include <vector>
 
 namespace fcmnet {
 
@@ -32,9 +33,11 @@ struct ModelConfig {
   /// 0 = the raw observation alone (DESIGN.md §2).
   int input_fourier = 0;
   /// *(ours)* What the actor reads: `observation` (the robot's own observation, obsDim(); DESIGN.md
-  /// §2) or `state` (the centralized critic state of the robot, stateDim(), which holds its own
-  /// goal: a *privileged* actor). A privileged actor is a learned teacher for training
-  /// (ppo.teacher = learned), never a robot's policy: RobotStep and the ROS nodes refuse it.
+  /// §2), `state` (the centralized critic state of the robot, stateDim(), which holds its own
+  /// goal) or `own_state` (its first kOwnStateDim values: own position, goal and velocity; a
+  /// network of the same shape for every n). `state` and `own_state` make a *privileged* actor: a
+  /// learned teacher for training (ppo.teacher = learned), never a robot's policy: RobotStep and
+  /// the ROS nodes refuse it.
   std::string actor_input = "observation";
 
   /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).
@@ -43,9 +46,21 @@ struct ModelConfig {
   /// velocities (6n).
   int stateDim() const { return 6 + 6 * num_agents; }
   /// Size of one robot's actor input: obsDim() or, for a privileged actor, stateDim().
-  int actorInDim() const { return privileged() ? stateDim() : obsDim(); }
-  /// Whether the actor reads the centralized state (actor_input = state).
-  bool privileged() const { return actor_input == "state"; }
+  int actorInDim() const {
+    return actor_input == "state"       ? stateDim()
+           : actor_input == "own_state" ? kOwnStateDim
+                                        : obsDim();
+  }
+  /// Whether the actor reads (part of) the centralized state (actor_input = state | own_state).
+  bool privileged() const { return actor_input != "observation"; }
+  /// The actor's input for `rows` robots, [rows][actorInDim()], given their observations
+  /// [rows][obsDim()] and raw critic states [rows][stateDim()]: `obs`, `states` or, for
+  /// own_state, the states' first kOwnStateDim columns copied into `scratch`.
+  const float* actorInput(int rows, const float* obs, const float* states,
+                          std::vector<float>& scratch) const;
+
+  /// Values of a critic state that are the robot's own: position (2), goal (2), velocity (2).
+  static constexpr int kOwnStateDim = 6;
   bool randomOrder() const { return order == "random"; }
   /// Whether acting samples the message bits (binarized model with binarizer `stochastic`).
   bool stochasticBits() const { return bits > 0 && binarizer == "stochastic"; }

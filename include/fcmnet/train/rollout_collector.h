@@ -125,6 +125,7 @@ class RolloutCollector {
   // Acting state [E][n][H] and scratch.
   std::vector<float> actor_h_, actor_c_, critic_h_, critic_c_;
   std::vector<float> logits_, values_, term_states_, term_values_;
+  std::vector<float> input_scratch_;  // ModelConfig::actorInput's (own_state)
   std::vector<int> actions_, oracle_;
   std::vector<StepKey> keys_, next_keys_;
   /// The learned teacher (ppo.teacher = learned): a privileged actor of its own weight file, run

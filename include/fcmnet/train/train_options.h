@@ -48,9 +48,10 @@ struct ModelSection {
   /// *(ours)* Fourier input features of the actor, K octaves (ModelConfig::input_fourier; 0 =
   /// off, DESIGN §2).
   int input_fourier = 0;
-  /// *(ours)* What the actor reads (ModelConfig::actor_input): `observation` (ref) or `state`,
-  /// the centralized critic state without the time input: a privileged actor, trained by MAPPO as
-  /// a learned teacher (ppo.teacher = learned) and never deployed on robots.
+  /// *(ours)* What the actor reads (ModelConfig::actor_input): `observation` (ref), `state` (the
+  /// centralized critic state without the time input) or `own_state` (its own position, goal and
+  /// velocity alone, the same network for every n): a privileged actor, trained by MAPPO as a
+  /// learned teacher (ppo.teacher = learned) and never deployed on robots.
   std::string actor_input = "observation";
   int commnet_rounds = 1;  ///< commnet only: communication rounds per step
   int actor_embed = 128;   ///< actor encoder width (ref 128)
