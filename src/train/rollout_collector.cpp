@@ -103,14 +103,25 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
       throw std::invalid_argument("ppo.teacher_weights = '" + path +
                                   "': not a privileged actor (its actor_input is '" +
                                   w.config.actor_input + "'; a teacher reads the state)");
-    if (w.config.num_agents != n_ || w.config.num_actions != A_)
-      throw std::invalid_argument("ppo.teacher_weights = '" + path + "': a model of " +
-                                  std::to_string(w.config.num_agents) + " robots and " +
-                                  std::to_string(w.config.num_actions) + " actions, this run has " +
-                                  std::to_string(n_) + " and " + std::to_string(A_));
     teacher_cfg_ = w.config;
+    // A nocomm teacher that reads its own state alone has the same layout for every team size:
+    // one trained on small teams labels this run's robots.
+    const bool any_n = teacher_cfg_.actor_input == "own_state" && teacher_cfg_.variant == "nocomm";
+    if (any_n) teacher_cfg_.num_agents = n_;
+    if (teacher_cfg_.num_agents != n_ || teacher_cfg_.num_actions != A_)
+      throw std::invalid_argument(
+          "ppo.teacher_weights = '" + path + "': a model of " +
+          std::to_string(w.config.num_agents) + " robots and " +
+          std::to_string(w.config.num_actions) + " actions, this run has " + std::to_string(n_) +
+          " and " + std::to_string(A_) +
+          " (only a nocomm teacher with actor_input = own_state serves another team size)");
     const NetworkSpec ts = actorSpec(teacher_cfg_);
     teacher_ = std::make_unique<BatchRunner<float>>(ts, E_, std::min(threads, E_));
+    if (ts.layout().size() != w.actor.size())
+      throw std::invalid_argument("ppo.teacher_weights = '" + path +
+                                  "': " + std::to_string(w.actor.size()) + " actor parameters, a " +
+                                  std::to_string(n_) + "-robot teacher of its config has " +
+                                  std::to_string(ts.layout().size()));
     teacher_params_.assign(w.actor.data(), w.actor.data() + w.actor.size());
     teacher_packed_.resize(teacher_params_.size());
     teacher_->network().makePacked(teacher_params_.data(), teacher_packed_.data());

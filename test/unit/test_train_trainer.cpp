@@ -773,3 +773,69 @@ TEST(Trainer, CollectorStateWithALearnedTeacherRestoresExactly) {
   EXPECT_THROW(plain.restoreState(saved), std::invalid_argument);
   std::filesystem::remove_all(dir);
 }
+
+// An own_state nocomm teacher has one layout for every team size: trained on 2 robots, it labels
+// a 3-robot run with its greedy actions on each robot's own state; a whole-state teacher of
+// another team size is refused, naming both sizes.
+TEST(Trainer, OwnStateTeacherServesAnotherTeamSize) {
+  const std::string dir = tempDir("own_state_teacher");
+  std::filesystem::create_directories(dir);
+  auto write = [&](const std::string& input) {
+    const TrainOptions to = tiny({"model.num_agents=2", "model.variant=nocomm",
+                                  "model.actor_input=" + input, "ppo.teacher=none"});
+    const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(to);
+    const fcmnet::NetworkSpec spec = fcmnet::actorSpec(cfg);
+    fcmnet::Parameters<float> p(spec.layout());
+    fcmnet::initParameters(spec, p, 321);
+    const std::string path = dir + "/" + input + ".safetensors";
+    fcmnet::saveWeights(path, cfg, p, nullptr);
+    return std::make_pair(path, p);
+  };
+  const auto [own_path, own] = write("own_state");
+  const auto [state_path, state] = write("state");
+  const int E = 4, n = 3;
+  const TrainOptions o =
+      tiny({"ppo.teacher=learned", "ppo.teacher_weights=" + own_path, "ppo.teacher_coef=1"});
+  fcmnet::train::RolloutCollector col(o, E, 1);
+  col.reset(0.1, 5, 5);
+  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
+  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
+  fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
+  fcmnet::initParameters(as, actor, 1);
+  fcmnet::initParameters(cs, critic, 2);
+  fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
+  fcmnet::train::CollectInfo info;
+  fcmnet::train::ValueNormalizer vn;
+  ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
+  // Step 0 (zero memory): the 2-robot network's greedy action on each row's first 6 state values.
+  fcmnet::ModelConfig tcfg = fcmnet::train::modelConfigFrom(o);
+  tcfg.variant = "nocomm";
+  tcfg.actor_input = "own_state";
+  const fcmnet::NetworkSpec ts = fcmnet::actorSpec(tcfg);
+  ASSERT_EQ(ts.layout().size(), own.size());
+  fcmnet::Network<float> net(ts);
+  fcmnet::Workspace<float> ws(ts, E);
+  std::vector<float> in, z(size_t(E) * n * 5, 0.f);
+  const float* x = tcfg.actorInput(E * n, nullptr, st.statesAt(0), in);
+  fcmnet::ForwardArgs<float> f;
+  f.batch = E;
+  f.input = x;
+  f.keys = st.keysAt(0);
+  f.head = z.data();
+  net.forward(own.data(), f, ws);
+  int agree = 0;
+  for (int r = 0; r < E * n; ++r)
+    agree += st.teacherActionsAt(0)[r] == fcmnet::argmaxAction(z.data() + size_t(r) * 5, 5);
+  EXPECT_GE(agree, E * n - 1);
+  const TrainOptions bad =
+      tiny({"ppo.teacher=learned", "ppo.teacher_weights=" + state_path, "ppo.teacher_coef=1"});
+  try {
+    fcmnet::train::RolloutCollector refused(bad, E, 1);
+    ADD_FAILURE() << "a 2-robot whole-state teacher was accepted for 3 robots";
+  } catch (const std::invalid_argument& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("2 robots"), std::string::npos) << m;
+    EXPECT_NE(m.find("own_state"), std::string::npos) << m;
+  }
+  std::filesystem::remove_all(dir);
+}
