@@ -234,7 +234,7 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   c.order = metaStr(meta, "order");
   c.loss_prob = metaReal(meta, "loss_prob");
   c.commnet_rounds = metaInt(meta, "commnet_rounds");
-  // Optional: files written before the key existed execute with the sign (DESIGN.md §2).
+  // Optional: files written before the key existed execute with the sign (docs/design.md §2).
   if (meta.contains("binarizer")) c.binarizer = metaStr(meta, "binarizer");
   if (meta.contains("input_fourier")) c.input_fourier = metaInt(meta, "input_fourier");
   if (meta.contains("actor_input")) c.actor_input = metaStr(meta, "actor_input");

@@ -1,4 +1,4 @@
-// `fcmnet init`: writes freshly initialised weights (DESIGN.md §2 init) for a model config.
+// `fcmnet init`: writes freshly initialised weights (docs/design.md §2 init) for a model config.
 #include <iostream>
 
 #include "command.h"

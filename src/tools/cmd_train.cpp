@@ -1,4 +1,4 @@
-// `fcmnet train`: MAPPO training of FCMNet on in-process vectorized arenas (DESIGN §4).
+// `fcmnet train`: MAPPO training of FCMNet on in-process vectorized arenas (docs/design.md §4).
 #include <csignal>
 #include <iostream>
 #include <string>

@@ -68,7 +68,7 @@ RunWeights loadWeightsOrRun(const std::string& path) {
   w.actor = Parameters<float>(actorSpec(w.config).layout());
   copyBlob(*c, "actor_params", w.actor);
   if (o.ppo.critic_time_input) {
-    // that critic reads one more input than a weight file's critic (DESIGN §2 layout)
+    // that critic reads one more input than a weight file's critic (docs/design.md §2 layout)
     std::cerr << "note: " << c->path
               << ": critic left out (trained with ppo.critic_time_input: not the weight file's "
                  "critic layout)\n";

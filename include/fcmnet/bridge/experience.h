@@ -1,8 +1,9 @@
 #pragma once
 /// @file experience.h
-/// Experience over ROS (aggregate mode, DESIGN.md §5): rollout chunks <-> fcmnet/ExperienceChunk,
-/// their validation, the per-worker sequence / version bookkeeping of the trainer, and the assembly
-/// of accepted chunks into one update's RolloutStorage. No ROS calls: tested by plain gtest.
+/// Experience over ROS (aggregate mode, docs/design.md §5): rollout chunks <->
+/// fcmnet/ExperienceChunk, their validation, the per-worker sequence / version bookkeeping of the
+/// trainer, and the assembly of accepted chunks into one update's RolloutStorage. No ROS calls:
+/// tested by plain gtest.
 
 #include <cstdint>
 #include <map>

@@ -1,6 +1,6 @@
 #pragma once
 /// @file policy_node.h
-/// One robot's FCMNet policy over ROS (DESIGN.md §5). Per step, on its observation, the node
+/// One robot's FCMNet policy over ROS (docs/design.md §5). Per step, on its observation, the node
 /// starts every channel where it is first in the chain; for the others it waits for its
 /// predecessor's message in its inbox `robot_<i>/fcmnet/inbox`; as each message arrives it runs
 /// that channel's LSTM cell (fcmnet::RobotStep, the same code the trainer's batched forward is

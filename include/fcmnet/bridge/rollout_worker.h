@@ -1,7 +1,7 @@
 #pragma once
 /// @file rollout_worker.h
-/// rollout_worker node (DESIGN.md §5, aggregate mode): K vectorized arenas stepped with the newest
-/// weights from the trainer's latched `fcmnet/weights`, sending fixed-size experience chunks
+/// rollout_worker node (docs/design.md §5, aggregate mode): K vectorized arenas stepped with the
+/// newest weights from the trainer's latched `fcmnet/weights`, sending fixed-size experience chunks
 /// (T = the trainer's ppo.rollout_steps steps of the K arenas, fcmnet/ExperienceChunk) on
 /// `fcmnet/experience` and its state on `fcmnet/worker_status`.
 ///

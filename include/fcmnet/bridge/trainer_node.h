@@ -1,7 +1,7 @@
 #pragma once
 /// @file trainer_node.h
-/// MAPPO training over ROS (DESIGN.md §5), embedded mode: the ROS-free fcmnet::train::Trainer runs
-/// its vectorized arenas in this process, in a worker thread (never in a callback), exactly as
+/// MAPPO training over ROS (docs/design.md §5), embedded mode: the ROS-free fcmnet::train::Trainer
+/// runs its vectorized arenas in this process, in a worker thread (never in a callback), exactly as
 /// `fcmnet train` does for the same options (same run directory layout, checkpoints, resume,
 /// metrics, learning curve). After every update the node publishes the new weights, versioned, on
 /// the latched topic `fcmnet/weights` and its progress on the latched topic

@@ -1,7 +1,7 @@
 #pragma once
 /// @file init.h
-/// Fresh parameters (DESIGN.md §2): dense layers orthogonal (gain 1; the actor head 0.01 so the
-/// first policy is near uniform), zero bias; LSTM weights uniform in ±1/sqrt(H) (PyTorch's
+/// Fresh parameters (docs/design.md §2): dense layers orthogonal (gain 1; the actor head 0.01 so
+/// the first policy is near uniform), zero bias; LSTM weights uniform in ±1/sqrt(H) (PyTorch's
 /// default), b_ih = 0 except its forget-gate slice = 1, b_hh = 0.
 
 #include <cstdint>

@@ -1,7 +1,7 @@
 #pragma once
 /// @file model_config.h
-/// The configuration of an FCMNet model (DESIGN.md §2): variant, sizes and communication settings.
-/// Stored in the weight file's metadata.
+/// The configuration of an FCMNet model (docs/design.md §2): variant, sizes and communication
+/// settings. Stored in the weight file's metadata.
 
 #include <string>
 
@@ -20,21 +20,22 @@ struct ModelConfig {
   int bits = 0;                    ///< 0: real-valued messages; 1..64: binarized actor messages
   int commnet_rounds = 1;          ///< commnet only: communication rounds per step, [1, 16]
   /// Binarized models: how a robot turns its encoder's outputs into bits when it acts (evaluation,
-  /// the ROS team): `sign` (DESIGN.md §2) or `stochastic` (*ours*: it samples them as the training
-  /// binarizer does, from the step key; every sender draws its own bits, nothing extra is sent).
-  /// Real-valued models: `sign`.
+  /// the ROS team): `sign` (docs/design.md §2) or `stochastic` (*ours*: it samples them as the
+  /// training binarizer does, from the step key; every sender draws its own bits, nothing extra is
+  /// sent). Real-valued models: `sign`.
   std::string binarizer = "sign";
   /// *(ours)* Fourier input features of the actor, [0, 8]: with K > 0 the actor's encoder also
   /// sees sin(2^k·π·o_j) and cos(2^k·π·o_j) of every observation value o_j for k < K, through
   /// its own weight `actor.encoder_fourier.weight` [actor_embed][2K·obsDim()] (zero-initialised:
   /// a fresh one adds nothing, so a warm start from a model without it starts as that model).
   /// Sharp functions of the goals (a fine code in few message bits) are then easy to learn.
-  /// 0 = the raw observation alone (DESIGN.md §2).
+  /// 0 = the raw observation alone (docs/design.md §2).
   int input_fourier = 0;
-  /// *(ours)* What the actor reads: `observation` (the robot's own observation, obsDim(); DESIGN.md
-  /// §2) or `state` (the centralized critic state of the robot, stateDim(), which holds its own
-  /// goal: a *privileged* actor). A privileged actor is a learned teacher for training
-  /// (ppo.teacher = learned), never a robot's policy: RobotStep and the ROS nodes refuse it.
+  /// *(ours)* What the actor reads: `observation` (the robot's own observation, obsDim();
+  /// docs/design.md §2) or `state` (the centralized critic state of the robot, stateDim(), which
+  /// holds its own goal: a *privileged* actor). A privileged actor is a learned teacher for
+  /// training (ppo.teacher = learned), never a robot's policy: RobotStep and the ROS nodes refuse
+  /// it.
   std::string actor_input = "observation";
 
   /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).

@@ -1,6 +1,6 @@
 #pragma once
 /// @file network.h
-/// One FCMNet network (actor or critic; DESIGN.md §2) with a hand-written batched forward and
+/// One FCMNet network (actor or critic; docs/design.md §2) with a hand-written batched forward and
 /// backward pass over B samples, each one time step of one arena with all n robots.
 ///
 /// For robot i of a sample (rows are sample-major, robot-minor: row = b*n + i):
@@ -62,7 +62,7 @@ struct NetworkSpec {
   int numChannels() const { return variant == Variant::kFcmnet ? n : 0; }
   /// Width of the head input.
   int headIn() const;
-  /// The tensors of this network (DESIGN.md §2 names) in flat order.
+  /// The tensors of this network (docs/design.md §2 names) in flat order.
   ParameterLayout layout() const;
 };
 

@@ -1,8 +1,8 @@
 #pragma once
 /// @file step_key.h
-/// Everything random inside the actor is a pure function of a StepKey (DESIGN.md §4): the robot
-/// order of a step, the message-loss mask and the binarization noise. A distributed robot, the
-/// rollout and the training forward all derive the same values without sending them around.
+/// Everything random inside the actor is a pure function of a StepKey (docs/design.md §4): the
+/// robot order of a step, the message-loss mask and the binarization noise. A distributed robot,
+/// the rollout and the training forward all derive the same values without sending them around.
 
 #include <cstdint>
 #include <vector>
@@ -48,7 +48,7 @@ double binarizeUniform(const StepKey& key, int channel, int position, int bit);
 /// (ForwardArgs::bit_drop_prob; independent of the binarizer's).
 double bitDropUniform(const StepKey& key, int channel, int position, int bit);
 
-/// The stochastic binarizer of DESIGN.md §2: +1 with probability (1+x)/2, else -1 (given the
+/// The stochastic binarizer of docs/design.md §2: +1 with probability (1+x)/2, else -1 (given the
 /// uniform u). At evaluation (`stochastic` false): sign(x), with sign(0) = +1.
 template <typename T>
 inline T binarize(T x, double u, bool stochastic) {

@@ -1,6 +1,6 @@
 #pragma once
 /// @file weights_file.h
-/// Weight files (DESIGN.md §2): safetensors (8-byte little-endian header length, JSON header,
+/// Weight files (docs/design.md §2): safetensors (8-byte little-endian header length, JSON header,
 /// raw little-endian float32 data). Tensor names `actor.encoder.weight`, ..., `critic.head.bias`;
 /// `__metadata__` holds format, version, the ModelConfig and the CRC-32 of the data section.
 ///

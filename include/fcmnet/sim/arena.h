@@ -1,6 +1,7 @@
 #pragma once
 /// @file arena.h
-/// The hidden-goal path-finding arena (DESIGN §3) on Bullet (`btDiscreteDynamicsWorld`). ROS-free.
+/// The hidden-goal path-finding arena (docs/design.md §3) on Bullet (`btDiscreteDynamicsWorld`).
+/// ROS-free.
 ///
 /// n robots move in the plane; each has a goal that only the others observe. Per step, in order:
 /// 1. actions: robot i gets a force of `force_newtons` along its action's axis

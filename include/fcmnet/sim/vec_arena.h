@@ -1,6 +1,6 @@
 #pragma once
 /// @file vec_arena.h
-/// Vectorized arenas (DESIGN §3): E independent arenas stepped together, arena r seeded
+/// Vectorized arenas (docs/design.md §3): E independent arenas stepped together, arena r seeded
 /// `seed + 100·r` (as in the reference), each auto-reset when its episode ends. Observations and
 /// states of all arenas are kept in contiguous float buffers laid out for a batched network.
 /// Stepping may be split over worker threads; since the arenas are independent, results are

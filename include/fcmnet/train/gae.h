@@ -11,7 +11,7 @@
 /// With V_next(t) = values[t+1] (or `last_values` for t = T-1, the value of the state after the
 /// last stored step):
 ///
-///   δ_t = r_t + γ·(1 - done_t)·V_next(t) - V(s_t)                        (reference, DESIGN §4)
+///   δ_t = r_t + γ·(1 - done_t)·V_next(t) - V(s_t)             (reference, docs/design.md §4)
 ///   δ_t = r_t + γ·V(s'_t) - V(s_t)   at a time-out when bootstrap_timeouts, with V(s'_t) =
 ///         terminal_values[t][e][i], the value of the state the time-out cut off (before reset)
 ///   A_t = δ_t + γ·λ·(1 - done_t)·A_{t+1}     (never across an episode boundary),  R_t = A_t + V_t

@@ -50,7 +50,7 @@ struct PlotOptions {
   std::string steps_column = "env_steps";   ///< x axis of the left panel
   std::string time_column = "wall_time_s";  ///< x axis of the right panel [s]
   std::vector<std::string> series = {"eval_episode_length", "train_episode_length"};
-  double oracle_length = 15.0;  ///< horizontal line: scripted-oracle floor (DESIGN §4); <= 0: none
+  double oracle_length = 15.0;  ///< scripted-oracle floor line (docs/design.md §4); <= 0: none
   std::string title = "fcmnet learning curve";
   int width_px = 1400, height_px = 560;
 };
@@ -62,8 +62,8 @@ struct PlotOptions {
 bool plotLearningCurve(const std::string& csv_path, const std::string& png_path,
                        const PlotOptions& opts = {}, std::string* warning = nullptr);
 
-/// The scripted oracle's mean episode length for n robots (DESIGN §4: 11.8, 13.0, 15.0, 17.0 for
-/// n = 2, 3, 5, 8), or 0 where it was not measured.
+/// The scripted oracle's mean episode length for n robots (docs/design.md §4: 11.8, 13.0, 15.0,
+/// 17.0 for n = 2, 3, 5, 8), or 0 where it was not measured.
 double oracleEpisodeLength(int num_agents);
 
 /// "1.23M"-style counts.

@@ -14,7 +14,7 @@ namespace fcmnet::train {
 struct AdamOptions {
   double beta1 = 0.9;
   double beta2 = 0.999;
-  double eps = 1e-5;  ///< DESIGN §4 (PyTorch's default is 1e-8)
+  double eps = 1e-5;  ///< docs/design.md §4 (PyTorch's default is 1e-8)
 };
 
 /// Adam (Kingma & Ba), as torch.optim.Adam (no weight decay, no amsgrad), state in float:

@@ -26,9 +26,9 @@ struct RolloutShape {
   int critic_hidden = 0;  ///< critic self-memory size H
 };
 
-/// What keys everything random inside the actor at one team step (DESIGN §4): (run seed, episode
-/// id, step). With the counter-based RNG the training forward of a sample re-derives the draws
-/// made when acting. The model's own type, so a gathered minibatch feeds ForwardArgs::keys.
+/// What keys everything random inside the actor at one team step (docs/design.md §4): (run seed,
+/// episode id, step). With the counter-based RNG the training forward of a sample re-derives the
+/// draws made when acting. The model's own type, so a gathered minibatch feeds ForwardArgs::keys.
 using StepKey = fcmnet::StepKey;
 
 /// Buffers of one rollout. Fields are public vectors sized by the constructor; the `*At(t)`

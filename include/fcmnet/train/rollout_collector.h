@@ -1,7 +1,7 @@
 #pragma once
 /// @file rollout_collector.h
-/// Rollout collection (DESIGN §4): E vectorized arenas stepped T times with the batched actor and
-/// critic, into a RolloutStorage. The one implementation behind both the embedded Trainer
+/// Rollout collection (docs/design.md §4): E vectorized arenas stepped T times with the batched
+/// actor and critic, into a RolloutStorage. The one implementation behind both the embedded Trainer
 /// (Trainer::step) and the rollout_worker node (aggregate mode), so the experience a worker sends
 /// is what the embedded trainer would have collected with the same arenas, keys and weights.
 ///

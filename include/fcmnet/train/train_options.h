@@ -1,6 +1,7 @@
 #pragma once
 /// @file train_options.h
-/// Every hyper-parameter of a training run (DESIGN §4), typed, documented and loaded from YAML.
+/// Every hyper-parameter of a training run (docs/design.md §4), typed, documented and loaded from
+/// YAML.
 ///
 /// Scheme: the YAML file has five sections, `model:`, `arena:`, `ppo:`, `curriculum:` and `run:`,
 /// each a map of scalar keys (see config/reference.yaml). Command-line overrides name a key by its
@@ -25,7 +26,7 @@ struct ConfigError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// The network (DESIGN §2).
+/// The network (docs/design.md §2).
 struct ModelSection {
   std::string variant = "fcmnet";  ///< fcmnet | nocomm | commnet
   int num_agents = 5;              ///< robots per team, n (2..16)
@@ -37,16 +38,16 @@ struct ModelSection {
   std::string train_order = "same";
   double loss_prob = 0.0;  ///< probability that an actor message is dropped [0, 1)
   int bits = 0;            ///< 0: real-valued messages; >0: binarized, that many bits (20)
-  /// *(ours)* The binarizer while training (rollouts and updates): `stochastic` (DESIGN §2,
+  /// *(ours)* The binarizer while training (rollouts and updates): `stochastic` (docs/design.md §2,
   /// b(x) = ±1 with probability (1±x)/2) or `sign` (sign(x), the evaluation binarizer, with the
   /// same straight-through gradient). Acting greedily (evaluation, the robots) uses `binarizer`.
   std::string train_binarizer = "stochastic";
   /// *(ours)* The binarizer the model acts with, stored in its weight file
-  /// (ModelConfig::binarizer): `sign` (DESIGN §2) or `stochastic` (sampled from the step key, as in
-  /// training).
+  /// (ModelConfig::binarizer): `sign` (docs/design.md §2) or `stochastic` (sampled from the step
+  /// key, as in training).
   std::string binarizer = "sign";
   /// *(ours)* Fourier input features of the actor, K octaves (ModelConfig::input_fourier; 0 =
-  /// off, DESIGN §2).
+  /// off, docs/design.md §2).
   int input_fourier = 0;
   /// *(ours)* What the actor reads (ModelConfig::actor_input): `observation` (ref) or `state`,
   /// the centralized critic state without the time input: a privileged actor, trained by MAPPO as
@@ -57,14 +58,14 @@ struct ModelSection {
   int critic_embed = 256;  ///< critic encoder width (ref 256)
 };
 
-/// The arena (DESIGN §3).
+/// The arena (docs/design.md §3).
 struct ArenaSection {
   std::string preset = "reference";  ///< reference | bullet_contacts
   int max_steps = 1024;              ///< time limit of an episode [steps]
   double success_radius_m = 0.1;     ///< all robots within this distance of their goals -> done [m]
 };
 
-/// One MAPPO update and its optimisers (DESIGN §4).
+/// One MAPPO update and its optimisers (docs/design.md §4).
 struct PpoSection {
   int num_arenas = 16;       ///< arenas stepped together, E
   int rollout_steps = 2048;  ///< steps per arena per update, T (batch = E·T team steps)

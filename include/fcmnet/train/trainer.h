@@ -1,6 +1,6 @@
 #pragma once
 /// @file trainer.h
-/// MAPPO training of FCMNet on vectorized arenas (DESIGN §4), and greedy evaluation.
+/// MAPPO training of FCMNet on vectorized arenas (docs/design.md §4), and greedy evaluation.
 ///
 /// One update: collect T steps in each of E arenas with the batched actor and critic (actions
 /// sampled with the counter-based uniform of (seed, episode, step, robot); everything random inside
