@@ -81,12 +81,13 @@ int runOracle(Args& args) {
 }  // namespace
 }  // namespace fcmnet::tools
 
-FCMNET_COMMAND({"oracle",
-                "run the scripted oracle controller, print episode-length statistics",
-                "[--episodes N=1000] [--seed S=0] [--robots n=5] "
-                "[--preset reference|bullet_contacts] [--max-steps 1024] [--teleport-prob 0.005] "
-                "[--success-radius 0.1] [--lengths]\n"
-                "  Episode e of the run is the arena's episode e for seed S (DESIGN §3). Prints a "
-                "JSON summary;\n  --lengths adds the per-episode lengths.",
-                &fcmnet::tools::runOracle,
-                {"lengths"}});
+FCMNET_COMMAND(
+    {"oracle",
+     "run the scripted oracle controller, print episode-length statistics",
+     "[--episodes N=1000] [--seed S=0] [--robots n=5] "
+     "[--preset reference|bullet_contacts] [--max-steps 1024] [--teleport-prob 0.005] "
+     "[--success-radius 0.1] [--lengths]\n"
+     "  Episode e of the run is the arena's episode e for seed S (docs/design.md §3). Prints a "
+     "JSON summary;\n  --lengths adds the per-episode lengths.",
+     &fcmnet::tools::runOracle,
+     {"lengths"}});

@@ -103,7 +103,8 @@ const std::vector<Field>& fields() {
     std::vector<Field> f;
     // model
     f.push_back(choiceField("model.variant", FCMNET_GET(model, variant),
-                            {"fcmnet", "nocomm", "commnet"}, "network variant (DESIGN 2)"));
+                            {"fcmnet", "nocomm", "commnet"},
+                            "network variant (docs/design.md §2)"));
     f.push_back(
         intField("model.num_agents", FCMNET_GET(model, num_agents), 2, 16, "robots per team, n"));
     f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 1024, "LSTM size H"));
@@ -118,11 +119,12 @@ const std::vector<Field>& fields() {
                          "0: real messages; >0: binarized messages with this many bits"));
     f.push_back(choiceField("model.train_binarizer", FCMNET_GET(model, train_binarizer),
                             {"stochastic", "sign"},
-                            "binarizer while training: stochastic (DESIGN 2) or sign "
+                            "binarizer while training: stochastic (docs/design.md §2) or sign "
                             "(straight-through); acting greedily uses model.binarizer"));
-    f.push_back(choiceField("model.binarizer", FCMNET_GET(model, binarizer), {"sign", "stochastic"},
-                            "binarizer the model acts with (evaluation, robots; stored in the "
-                            "weights): sign (DESIGN 2) or stochastic (sampled from the step key)"));
+    f.push_back(choiceField(
+        "model.binarizer", FCMNET_GET(model, binarizer), {"sign", "stochastic"},
+        "binarizer the model acts with (evaluation, robots; stored in the "
+        "weights): sign (docs/design.md §2) or stochastic (sampled from the step key)"));
     f.push_back(choiceField("model.actor_input", FCMNET_GET(model, actor_input),
                             {"observation", "state", "own_state"},
                             "(ours) what the actor reads: observation (a robot policy), state or "
@@ -138,7 +140,7 @@ const std::vector<Field>& fields() {
                          "critic encoder width"));
     // arena
     f.push_back(choiceField("arena.preset", FCMNET_GET(arena, preset),
-                            {"reference", "bullet_contacts"}, "arena preset (DESIGN 3)"));
+                            {"reference", "bullet_contacts"}, "arena preset (docs/design.md §3)"));
     f.push_back(intField("arena.max_steps", FCMNET_GET(arena, max_steps), 1, 1000000,
                          "episode time limit [steps]"));
     f.push_back(realField("arena.success_radius_m", FCMNET_GET(arena, success_radius_m), 0.0, 10.0,
