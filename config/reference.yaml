@@ -11,7 +11,7 @@ model:
   bits: 0
   train_binarizer: stochastic
   binarizer: sign
-  actor_input: observation               # (ours) observation (a robot policy) | state (a privileged teacher, never deployed)
+  actor_input: observation               # (ours) observation (a robot policy) | state | own_state (privileged teachers, never deployed)
   input_fourier: 0                        # (ours) actor input: sin/cos(2^k pi o) of every observation value, k < K (0 = the raw observation)
   commnet_rounds: 1
   actor_embed: 128

@@ -35,11 +35,22 @@ TEST(TrainOptions, EveryShippedConfigParses) {
     // Only training configs: they have a ppo: or run: section. Other YAML files (node
     // parameters) belong to other parts.
     const std::string name = entry.path().filename().string();
-    if (name != "reference.yaml" && name != "pathfinding.yaml") continue;
+    if (name != "reference.yaml" && name != "pathfinding.yaml" && name != "noexpert.yaml" &&
+        name != "noexpert_teacher.yaml")
+      continue;
     EXPECT_NO_THROW(loadTrainOptions(path)) << path;
     ++n;
   }
-  EXPECT_EQ(n, 2);
+  EXPECT_EQ(n, 4);
+  // The expert-free recipe names no scripted expert: a privileged teacher learned by plain
+  // MAPPO (stage 1), whose weights label stage 2.
+  const TrainOptions teacher = loadTrainOptions("config/noexpert_teacher.yaml");
+  EXPECT_EQ(teacher.ppo.teacher, "none");
+  EXPECT_EQ(teacher.model.actor_input, "own_state");
+  const TrainOptions student = loadTrainOptions("config/noexpert.yaml");
+  EXPECT_EQ(student.ppo.teacher, "learned");
+  EXPECT_EQ(student.ppo.teacher_weights, "models/teacher_noexpert.safetensors");
+  EXPECT_EQ(student.model.actor_input, "observation");
 }
 
 TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {

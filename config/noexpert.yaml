@@ -1,0 +1,79 @@
+# Expert-free recipe, stage 2: the FCMNet team (n = 5) learns from reward and a learned teacher
+# (docs/training.md, "Expert-free"). PPO as in config/pathfinding.yaml, with the imitation labels of
+# every visited state given by the greedy action of the stage-1 teacher
+# (config/noexpert_teacher.yaml, shipped as models/teacher_noexpert.safetensors) instead of the
+# scripted oracle. The robots still see only their observations and messages: to follow a
+# teacher that knows their goals they must tell each other their goals. Run by
+# scripts/train_noexpert. Changes against config/pathfinding.yaml: ppo.teacher,
+# ppo.teacher_weights, run.total_steps, run.threads.
+model:
+  variant: fcmnet
+  num_agents: 5
+  hidden: 64
+  order: fixed
+  train_order: same
+  loss_prob: 0.0
+  bits: 0
+  train_binarizer: stochastic
+  binarizer: sign
+  actor_input: observation               # (ours) observation (a robot policy) | state | own_state (privileged teachers, never deployed)
+  input_fourier: 0                        # (ours) actor input: sin/cos(2^k pi o) of every observation value, k < K (0 = the raw observation)
+  commnet_rounds: 1
+  actor_embed: 128
+  critic_embed: 256
+arena:
+  preset: reference
+  max_steps: 1024
+  success_radius_m: 0.1
+ppo:
+  num_arenas: 16
+  rollout_steps: 256
+  epochs: 2
+  minibatches: 4
+  actor_lr: 1.0e-3
+  critic_lr: 1.0e-3
+  lr_schedule: linear
+  lr_final_fraction: 0.0
+  adam_eps: 1.0e-5
+  clip_ratio: 0.2
+  clip_value: 0.2
+  max_grad_norm: 15.0
+  entropy_coef: 0.01
+  entropy_schedule: constant
+  entropy_coef_final: 0.01
+  gamma: 0.99
+  gae_lambda: 0.95
+  normalize_advantages: true
+  value_normalization: true
+  reward_scale: 1.0
+  bootstrap_timeouts: true
+  critic_time_input: true
+  teacher: learned                        # (ours) who labels visited states for imitation: oracle (scripted) | learned | none
+  teacher_weights: models/teacher_noexpert.safetensors # (ours) teacher = learned: the privileged actor's weight file
+  teacher_coef: 1.0
+  teacher_decay_steps: 0
+  codec_recon_coef: 0.0
+  bit_dropout_keep: 0                     # (ours) binarized: bits from this index on dropped with a rising probability (0 = off)
+  bit_dropout_steps: 0                    # (ours) env steps over which that probability rises 0 -> 1
+  goal_aux_coef: 0.0                      # (ours) weight of the goal probe's loss back-propagated into the actor (0 = the probe only measures)
+  bit_noise_coef: 0.0                     # (ours) binarized messages: weight of the bit-noise penalty, the mean variance of the sampled bits (0 = off)
+  bit_noise_start_steps: 0                # (ours) env step at which the bit-noise penalty starts (0 before it)
+  bit_noise_ramp_steps: 0                 # (ours) env steps over which bit_noise_coef then rises from 0 (0 = at once)
+curriculum:
+  enabled: false
+  start_radius_m: 0.5
+  shrink_factor: 0.8
+  success_threshold: 0.5
+  window_episodes: 64
+run:
+  seed: 1
+  threads: 1
+  total_steps: 3000000
+  eval_interval_steps: 100000
+  eval_episodes: 16
+  checkpoint_every_updates: 10
+  keep_checkpoints: 3
+  plot_every_updates: 10
+  max_nonfinite_updates: 5
+  stop_at_update: 0                       # stop after this update although total_steps is not reached (0 = off)
+  snapshot_every_updates: 0               # write the actor to snapshots/ every this many updates (0 = off)

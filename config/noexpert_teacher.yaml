@@ -1,0 +1,80 @@
+# Expert-free recipe, stage 1: the learned privileged teacher (docs/training.md, "Expert-free").
+# A nocomm actor that reads its own position, goal and velocity (model.actor_input = own_state: the
+# first 6 values of its centralized critic state, so it needs no messages), trained by plain MAPPO
+# on 2-robot teams, where a team's success is nearly each robot's own and PPO learns precise
+# navigation fast: 1M env steps. Its layout does not depend on n, so stage 2
+# (config/noexpert.yaml) uses it as the teacher of the 5-robot team. No scripted expert anywhere:
+# ppo.teacher = none calls no oracle. Run by scripts/train_noexpert.
+# Changes against config/pathfinding.yaml: model.variant, num_agents, actor_input, ppo.teacher,
+# teacher_coef, curriculum.enabled, run.total_steps, eval interval/episodes, threads.
+model:
+  variant: nocomm
+  num_agents: 2
+  hidden: 64
+  order: fixed
+  train_order: same
+  loss_prob: 0.0
+  bits: 0
+  train_binarizer: stochastic
+  binarizer: sign
+  actor_input: own_state                 # (ours) observation (a robot policy) | state | own_state (privileged teachers, never deployed)
+  input_fourier: 0                        # (ours) actor input: sin/cos(2^k pi o) of every observation value, k < K (0 = the raw observation)
+  commnet_rounds: 1
+  actor_embed: 128
+  critic_embed: 256
+arena:
+  preset: reference
+  max_steps: 1024
+  success_radius_m: 0.1
+ppo:
+  num_arenas: 16
+  rollout_steps: 256
+  epochs: 2
+  minibatches: 4
+  actor_lr: 1.0e-3
+  critic_lr: 1.0e-3
+  lr_schedule: linear
+  lr_final_fraction: 0.0
+  adam_eps: 1.0e-5
+  clip_ratio: 0.2
+  clip_value: 0.2
+  max_grad_norm: 15.0
+  entropy_coef: 0.01
+  entropy_schedule: constant
+  entropy_coef_final: 0.01
+  gamma: 0.99
+  gae_lambda: 0.95
+  normalize_advantages: true
+  value_normalization: true
+  reward_scale: 1.0
+  bootstrap_timeouts: true
+  critic_time_input: true
+  teacher: none                           # (ours) who labels visited states for imitation: oracle (scripted) | learned | none
+  teacher_weights: ""                     # (ours) teacher = learned: the privileged actor's weight file
+  teacher_coef: 0.0
+  teacher_decay_steps: 0
+  codec_recon_coef: 0.0
+  bit_dropout_keep: 0                     # (ours) binarized: bits from this index on dropped with a rising probability (0 = off)
+  bit_dropout_steps: 0                    # (ours) env steps over which that probability rises 0 -> 1
+  goal_aux_coef: 0.0                      # (ours) weight of the goal probe's loss back-propagated into the actor (0 = the probe only measures)
+  bit_noise_coef: 0.0                     # (ours) binarized messages: weight of the bit-noise penalty, the mean variance of the sampled bits (0 = off)
+  bit_noise_start_steps: 0                # (ours) env step at which the bit-noise penalty starts (0 before it)
+  bit_noise_ramp_steps: 0                 # (ours) env steps over which bit_noise_coef then rises from 0 (0 = at once)
+curriculum:
+  enabled: true
+  start_radius_m: 0.5
+  shrink_factor: 0.8
+  success_threshold: 0.5
+  window_episodes: 64
+run:
+  seed: 1
+  threads: 1
+  total_steps: 1000000
+  eval_interval_steps: 250000
+  eval_episodes: 32
+  checkpoint_every_updates: 10
+  keep_checkpoints: 3
+  plot_every_updates: 10
+  max_nonfinite_updates: 5
+  stop_at_update: 0                       # stop after this update although total_steps is not reached (0 = off)
+  snapshot_every_updates: 0               # write the actor to snapshots/ every this many updates (0 = off)
