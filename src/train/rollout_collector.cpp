@@ -41,6 +41,16 @@ bool trainingSamplesBits(const TrainOptions& o) {
   return o.model.train_binarizer == "stochastic";
 }
 
+ForwardArgs<float> trainingActorArgs(const TrainOptions& o, int bit_drop_from,
+                                     double bit_drop_prob) {
+  ForwardArgs<float> f;
+  f.stochastic = trainingSamplesBits(o);
+  f.apply_loss = o.model.loss_prob > 0;
+  f.bit_drop_from = bit_drop_from;
+  f.bit_drop_prob = bit_drop_prob;
+  return f;
+}
+
 RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas) {
   const ModelConfig cfg = modelConfigFrom(o);
   RolloutShape shape;
@@ -319,16 +329,12 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     std::memcpy(st.criticHAt(t), critic_h_.data(), sizeof(float) * mem);
     std::memcpy(st.criticCAt(t), critic_c_.data(), sizeof(float) * mem);
 
-    ForwardArgs<float> fa;
+    ForwardArgs<float> fa = trainingActorArgs(opts_, bit_drop_from_, bit_drop_prob_);
     fa.batch = E_;
     fa.input = st.obsAt(t);
     fa.mem_h = st.actorHAt(t);
     fa.mem_c = st.actorCAt(t);
     fa.keys = st.keysAt(t);
-    fa.stochastic = trainingSamplesBits(opts_);
-    fa.apply_loss = cfg_.loss_prob > 0;
-    fa.bit_drop_from = bit_drop_from_;
-    fa.bit_drop_prob = bit_drop_prob_;
     fa.head = logits_.data();
     fa.new_mem_h = actor_h_.data();
     fa.new_mem_c = actor_c_.data();

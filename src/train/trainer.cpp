@@ -43,6 +43,17 @@ void bytesToFloats(const std::string& b, float* p, size_t n, const std::string& 
   std::memcpy(p, b.data(), b.size());
 }
 
+/// One network's optimiser step after a minibatch: skipped when the loss or a gradient is not
+/// finite (NaN returned: the caller counts the skip), else the gradient's global norm is clipped
+/// to `max_norm` (0 = off) and Adam steps with learning rate `lr`. Returns the pre-clip norm.
+double stepNetwork(double loss, std::vector<float>& grad, Parameters<float>& params, Adam& adam,
+                   double lr, double max_norm) {
+  if (!std::isfinite(loss) || !allFinite(grad.data(), grad.size())) return kNaN;
+  const double norm = clipGradNorm(grad.data(), grad.size(), max_norm);
+  adam.step(params.data(), grad.data(), lr);
+  return norm;
+}
+
 uint64_t evalSeed(const TrainOptions& o) {
   return counterHash(uint64_t(o.run.seed), 0xE7A1ULL);
 }
@@ -164,84 +175,75 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
   return res;
 }
 
+namespace {
+
+/// One metrics.csv column: its name is the UpdateStats member it reads (FCMNET_METRIC), so the
+/// header and the values come from this one list.
+struct MetricColumn {
+  const char* name;
+  double (*value)(const UpdateStats&);
+};
+#define FCMNET_METRIC(member)                                      \
+  MetricColumn {                                                   \
+#member, [](const UpdateStats& s) { return double(s.member); } \
+  }
+
+const std::vector<MetricColumn>& metricColumnTable() {
+  static const std::vector<MetricColumn> table = {
+      FCMNET_METRIC(update),
+      FCMNET_METRIC(env_steps),
+      FCMNET_METRIC(wall_time_s),
+      FCMNET_METRIC(steps_per_s),
+      FCMNET_METRIC(train_episode_length),
+      FCMNET_METRIC(train_success_rate),
+      FCMNET_METRIC(episodes),
+      FCMNET_METRIC(eval_episode_length),
+      FCMNET_METRIC(eval_success_rate),
+      FCMNET_METRIC(mean_sq_dist),
+      FCMNET_METRIC(policy_loss),
+      FCMNET_METRIC(value_loss),
+      FCMNET_METRIC(entropy),
+      FCMNET_METRIC(approx_kl),
+      FCMNET_METRIC(clip_fraction),
+      FCMNET_METRIC(actor_grad_norm),
+      FCMNET_METRIC(critic_grad_norm),
+      FCMNET_METRIC(first_ratio_deviation),
+      FCMNET_METRIC(actor_lr),
+      FCMNET_METRIC(critic_lr),
+      FCMNET_METRIC(entropy_coef),
+      FCMNET_METRIC(success_radius_m),
+      FCMNET_METRIC(skipped_minibatches),
+      FCMNET_METRIC(update_seconds),
+      FCMNET_METRIC(collect_seconds),
+      FCMNET_METRIC(learn_seconds),
+      FCMNET_METRIC(eval_seconds),
+      FCMNET_METRIC(arena_seconds),
+      FCMNET_METRIC(teacher_coef),
+      FCMNET_METRIC(teacher_loss),
+      FCMNET_METRIC(teacher_agreement),
+      FCMNET_METRIC(codec_mse),
+      FCMNET_METRIC(bit_drop_prob),
+      FCMNET_METRIC(goal_rmse_m),
+      FCMNET_METRIC(goal_rmse_worst_m),
+      FCMNET_METRIC(bit_noise_coef),
+      FCMNET_METRIC(bit_noise),
+  };
+  return table;
+}
+#undef FCMNET_METRIC
+
+}  // namespace
+
 std::vector<std::string> metricsColumns() {
-  return {"update",
-          "env_steps",
-          "wall_time_s",
-          "steps_per_s",
-          "train_episode_length",
-          "train_success_rate",
-          "episodes",
-          "eval_episode_length",
-          "eval_success_rate",
-          "mean_sq_dist",
-          "policy_loss",
-          "value_loss",
-          "entropy",
-          "approx_kl",
-          "clip_fraction",
-          "actor_grad_norm",
-          "critic_grad_norm",
-          "first_ratio_deviation",
-          "actor_lr",
-          "critic_lr",
-          "entropy_coef",
-          "success_radius_m",
-          "skipped_minibatches",
-          "update_seconds",
-          "collect_seconds",
-          "learn_seconds",
-          "eval_seconds",
-          "arena_seconds",
-          "teacher_coef",
-          "teacher_loss",
-          "teacher_agreement",
-          "codec_mse",
-          "bit_drop_prob",
-          "goal_rmse_m",
-          "goal_rmse_worst_m",
-          "bit_noise_coef",
-          "bit_noise"};
+  std::vector<std::string> names;
+  for (const MetricColumn& c : metricColumnTable()) names.push_back(c.name);
+  return names;
 }
 
 std::vector<double> metricsRow(const UpdateStats& s) {
-  return {double(s.update),
-          double(s.env_steps),
-          s.wall_time_s,
-          s.steps_per_s,
-          s.train_episode_length,
-          s.train_success_rate,
-          double(s.episodes),
-          s.eval_episode_length,
-          s.eval_success_rate,
-          s.mean_sq_dist,
-          s.policy_loss,
-          s.value_loss,
-          s.entropy,
-          s.approx_kl,
-          s.clip_fraction,
-          s.actor_grad_norm,
-          s.critic_grad_norm,
-          s.first_ratio_deviation,
-          s.actor_lr,
-          s.critic_lr,
-          s.entropy_coef,
-          s.success_radius_m,
-          double(s.skipped_minibatches),
-          s.update_seconds,
-          s.collect_seconds,
-          s.learn_seconds,
-          s.eval_seconds,
-          s.arena_seconds,
-          s.teacher_coef,
-          s.teacher_loss,
-          s.teacher_agreement,
-          s.codec_mse,
-          s.bit_drop_prob,
-          s.goal_rmse_m,
-          s.goal_rmse_worst_m,
-          s.bit_noise_coef,
-          s.bit_noise};
+  std::vector<double> row;
+  for (const MetricColumn& c : metricColumnTable()) row.push_back(c.value(s));
+  return row;
 }
 
 // -------------------------------------------------------------------------------------------------
@@ -474,16 +476,13 @@ void Trainer::learn(UpdateStats& st) {
       const int B = mb_.size;
       const int R = B * n_;
       // Actor.
-      ForwardArgs<float> fa;
+      ForwardArgs<float> fa =
+          trainingActorArgs(opts_, opts_.ppo.bit_dropout_keep, st.bit_drop_prob);
       fa.batch = B;
       fa.input = mb_.obs.data();
       fa.mem_h = mb_.actor_h.data();
       fa.mem_c = mb_.actor_c.data();
       fa.keys = mb_.keys.data();
-      fa.stochastic = trainingSamplesBits(opts_);
-      fa.apply_loss = cfg_.loss_prob > 0;
-      fa.bit_drop_from = opts_.ppo.bit_dropout_keep;
-      fa.bit_drop_prob = st.bit_drop_prob;
       fa.head = t_logits_.data();
       fa.features = t_feat_.data();
       train_actor_->forward(actor_.data(), fa);
@@ -525,10 +524,10 @@ void Trainer::learn(UpdateStats& st) {
         ba.codec_noise_sum = &noise_sum;
       }
       train_actor_->backward(actor_.data(), ba);
-      const bool ok_a = std::isfinite(ps.loss) && allFinite(actor_grad_.data(), actor_grad_.size());
-      if (ok_a) {
-        s_an += clipGradNorm(actor_grad_.data(), actor_grad_.size(), opts_.ppo.max_grad_norm);
-        adam_actor_.step(actor_.data(), actor_grad_.data(), lr_a);
+      const double norm_a =
+          stepNetwork(ps.loss, actor_grad_, actor_, adam_actor_, lr_a, opts_.ppo.max_grad_norm);
+      if (!std::isnan(norm_a)) {
+        s_an += norm_a;
         s_pl += ps.policy_loss;
         s_ent += ps.entropy;
         s_kl += ps.approx_kl;
@@ -566,11 +565,10 @@ void Trainer::learn(UpdateStats& st) {
       bc.d_head = t_dvalues_.data();
       bc.grad = critic_grad_.data();
       train_critic_->backward(critic_.data(), bc);
-      const bool ok_c =
-          std::isfinite(vs.loss) && allFinite(critic_grad_.data(), critic_grad_.size());
-      if (ok_c) {
-        s_cn += clipGradNorm(critic_grad_.data(), critic_grad_.size(), opts_.ppo.max_grad_norm);
-        adam_critic_.step(critic_.data(), critic_grad_.data(), lr_c);
+      const double norm_c =
+          stepNetwork(vs.loss, critic_grad_, critic_, adam_critic_, lr_c, opts_.ppo.max_grad_norm);
+      if (!std::isnan(norm_c)) {
+        s_cn += norm_c;
         s_vl += vs.loss;
         ++count_c;
       } else {

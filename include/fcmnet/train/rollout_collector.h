@@ -39,6 +39,13 @@ NetworkSpec trainingCriticSpec(const TrainOptions& o);
 /// Whether a run's rollouts and its PPO updates sample the binarizer (model.train_binarizer =
 /// stochastic) instead of taking the sign: both sides ask here, so a fresh sample's ratio is 1.
 bool trainingSamplesBits(const TrainOptions& o);
+/// The settings of a training actor forward that acting (RolloutCollector::collect) and the PPO
+/// update (Trainer::learn) must share for a fresh sample's PPO ratio to be exactly 1: the
+/// binarizer samples or takes the sign (trainingSamplesBits), message loss is drawn from the
+/// keys (model.loss_prob), bits `bit_drop_from`.. are dropped with `bit_drop_prob`. The caller
+/// adds the batch, the inputs, the memory, the keys and the outputs.
+ForwardArgs<float> trainingActorArgs(const TrainOptions& o, int bit_drop_from,
+                                     double bit_drop_prob);
 /// The rollout shape of a run with `arenas` arenas (T = ppo.rollout_steps).
 RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas);
 
