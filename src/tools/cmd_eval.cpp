@@ -43,6 +43,8 @@ int runEval(Args& args) {
   const bool brief = args.flag("brief");
   const bool has_binarizer = args.has("binarizer");
   const std::string binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
+  const bool has_team_size = args.has("robots");
+  const int team_size = int(args.integer("robots", 5, 2, 16));
   args.finish();
 
   RunWeights rw = loadWeightsOrRun(path);
@@ -52,6 +54,16 @@ int runEval(Args& args) {
   if (has_loss) w.config.loss_prob = loss_prob;
   if (has_order) w.config.order = order;
   if (has_binarizer) replaceBinarizer(w.config, binarizer, rw.source);
+  if (has_team_size && team_size != w.config.num_agents) {
+    // Only a model whose layout does not depend on n runs another team size: a nocomm actor
+    // that reads its own state (a learned teacher trained on small teams).
+    if (w.config.variant != "nocomm" || w.config.actor_input != "own_state")
+      throw UsageError("--robots " + std::to_string(team_size) + ": " + rw.source +
+                       " is a model of " + std::to_string(w.config.num_agents) +
+                       " robots, and only a nocomm model with actor_input own_state runs another "
+                       "team size");
+    w.config.num_agents = team_size;
+  }
   w.config.validate();
   arena.num_agents = w.config.num_agents;
   arena.validate();
@@ -127,7 +139,7 @@ FCMNET_COMMAND({"eval",
                 "--weights FILE|RUN_DIR [--episodes 16] [--seed 0]\n"
                 "  [--loss-prob P] [--order fixed|random] [--preset reference|bullet_contacts]\n"
                 "  [--max-steps 1024] [--success-radius 0.1] [--threads 2] [--brief]\n"
-                "  [--binarizer sign|stochastic]\n"
+                "  [--binarizer sign|stochastic] [--robots N]\n"
                 "  Runs N greedy episodes (argmax actions; binarized messages use the model's\n"
                 "  own binarizer unless --binarizer replaces it: sign(x), or bits sampled as in\n"
                 "  training)\n"
@@ -137,6 +149,8 @@ FCMNET_COMMAND({"eval",
                 "  (with each robot's arrival step; not with --brief). RUN_DIR: the newest\n"
                 "  checkpoint of an `fcmnet train` run. Message loss is the model's own unless\n"
                 "  --loss-prob P replaces it; --order runs the channels in that order.\n"
+                "  --robots N (2..16) runs a team of N robots: only for a nocomm model that\n"
+                "  reads its own state (actor_input own_state, e.g. a learned teacher).\n"
                 "  Only the actor is used: actor-only files work.",
                 &fcmnet::tools::runEval,
                 {"brief"}});

@@ -286,5 +286,22 @@ TEST_F(ToolsCli, EvalReportsPerRobotArrivals) {
   EXPECT_NEAR(shares, 1.0, 1e-9);
 }
 
+// eval --robots N: the shipped expert-free teacher (a nocomm actor on its own state, trained on
+// 2 robots) runs 5-robot episodes and reports 5 robots; a model whose layout depends on n
+// refuses another team size, naming it.
+TEST_F(ToolsCli, EvalRunsAnOwnStateTeacherOnAnotherTeamSize) {
+  const Result t =
+      run("eval --weights models/teacher_noexpert.safetensors --robots 5 --episodes 3 --threads 1");
+  ASSERT_EQ(t.status, 0) << t.err;
+  const nlohmann::json j = nlohmann::json::parse(t.out);
+  EXPECT_EQ(j["per_robot"].size(), 5u);
+  EXPECT_EQ(j["per_episode"].size(), 3u);
+  const Result r =
+      run("eval --weights models/fcmnet_fixed.safetensors --robots 3 --episodes 1 --threads 1");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find("--robots 3"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("own_state"), std::string::npos) << r.err;
+}
+
 }  // namespace
 }  // namespace fcmnet
