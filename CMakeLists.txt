@@ -91,7 +91,8 @@ target_link_libraries(fcmnet PRIVATE fcmnet_core)
 set_target_properties(fcmnet PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CATKIN_DEVEL_PREFIX}/${CATKIN_GLOBAL_BIN_DESTINATION})
 
 # ---------------------------------------------------------------------------------------------------
-# fcmnet_bridge: the ROS side (conversions, node classes); nodes are src/nodes/<name>_node.cpp.
+# fcmnet_bridge: the ROS side (conversions, node classes); node <name>_node's main() is
+# src/nodes/<name>_node_main.cpp (no basename shared with src/bridge/<name>_node.cpp).
 # ---------------------------------------------------------------------------------------------------
 file(GLOB_RECURSE FCMNET_BRIDGE_SRC CONFIGURE_DEPENDS src/bridge/*.cpp)
 if(FCMNET_BRIDGE_SRC)
@@ -109,9 +110,10 @@ if(FCMNET_MSG_FILES OR FCMNET_SRV_FILES)
   add_dependencies(fcmnet_bridge ${PROJECT_NAME}_generate_messages_cpp)
 endif()
 
-file(GLOB FCMNET_NODE_SRC CONFIGURE_DEPENDS src/nodes/*_node.cpp)
+file(GLOB FCMNET_NODE_SRC CONFIGURE_DEPENDS src/nodes/*_node_main.cpp)
 foreach(src ${FCMNET_NODE_SRC})
   get_filename_component(node ${src} NAME_WE)
+  string(REGEX REPLACE "_main$" "" node ${node})
   add_executable(${node} ${src})
   target_compile_options(${node} PRIVATE ${FCMNET_WARNINGS})
   target_link_libraries(${node} PRIVATE fcmnet_bridge)
