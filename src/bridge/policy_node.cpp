@@ -16,6 +16,25 @@ namespace {
 /// most this many steps ahead (same episode) or at the start of the next episode.
 constexpr uint64_t kMaxStepsAhead = 2;
 constexpr size_t kMaxBuffered = 256;
+
+/// A node name relative to a robot's namespace: parts of letters, digits and '_', each starting
+/// with a letter, joined by single '/' (no leading or trailing '/', no '~').
+bool isRelativeNodeName(const std::string& s) {
+  bool part_start = true;
+  for (const char ch : s) {
+    const bool alpha = (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z');
+    const bool digit = ch >= '0' && ch <= '9';
+    if (ch == '/') {
+      if (part_start) return false;
+      part_start = true;
+    } else if (part_start ? alpha : (alpha || digit || ch == '_')) {
+      part_start = false;
+    } else {
+      return false;
+    }
+  }
+  return !part_start;  // not empty, not ending in '/'
+}
 }  // namespace
 
 PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
@@ -46,6 +65,12 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
   o.callbacks = p.str("callbacks", o.callbacks, {"inline", "spinner", "team"});
   o.greedy = p.boolean("greedy", true);
   o.peer_node_name = p.str("peer_node_name", "policy");
+  // The spoof check expects each peer's caller id to be /robot_<j>/<name>: a malformed name would
+  // make this robot drop every legitimate message.
+  if (!isRelativeNodeName(o.peer_node_name))
+    p.fail("peer_node_name", "'" + o.peer_node_name + "'",
+           "the peers' node name under /robot_<j>/ (default policy): letters, digits and _, "
+           "starting with a letter; '/' only between parts");
   p.finish();
   return o;
 }

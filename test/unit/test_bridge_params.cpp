@@ -6,6 +6,7 @@
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/oracle_robot.h"
 #include "fcmnet/bridge/params.h"
+#include "fcmnet/bridge/policy_node.h"
 #include "fcmnet/bridge/world_node.h"
 
 using fcmnet::bridge::ParamReader;
@@ -110,6 +111,53 @@ TEST(OracleParams, IndexRequiredAndBelowRobots) {
   v["index"] = 2;
   ParamReader p(v, "/robot_2/oracle");
   EXPECT_EQ(fcmnet::bridge::OracleRobotOptions::fromParams(p).index, 2);
+}
+
+/// A policy node's parameters: robot 0 of 5 with the given extras.
+XmlRpc::XmlRpcValue policyParams() {
+  XmlRpc::XmlRpcValue v;
+  v["index"] = 0;
+  v["robots"] = 5;
+  return v;
+}
+
+std::string policyErrorOf(XmlRpc::XmlRpcValue v) {
+  try {
+    ParamReader p(v, "/robot_0/policy");
+    fcmnet::bridge::PolicyNodeOptions::fromParams(p);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool contains(const std::string& s, const std::string& what) {
+  return s.find(what) != std::string::npos;
+}
+
+// An empty ~peer_node_name made every peer's caller id "/robot_<j>/", so the robot dropped every
+// legitimate message as spoofed: it is refused at start-up, named, with what is allowed.
+TEST(PolicyParams, PeerNodeNameMustBeANodeName) {
+  XmlRpc::XmlRpcValue v = policyParams();
+  v["init_seed"] = 1;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).peer_node_name, "policy");
+  }
+  for (const char* ok : {"ctrl", "policy_2", "team/policy"}) {
+    v["peer_node_name"] = std::string(ok);
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).peer_node_name, ok);
+  }
+  v["peer_node_name"] = std::string("");
+  std::string e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/peer_node_name = '' is invalid")) << e;
+  EXPECT_TRUE(contains(e, "letters, digits and _")) << e;
+  for (const char* bad : {"/policy", "policy/", "my policy", "2policy", "a//b", "~policy"}) {
+    v["peer_node_name"] = std::string(bad);
+    e = policyErrorOf(v);
+    EXPECT_TRUE(contains(e, std::string("peer_node_name = '") + bad + "' is invalid")) << bad << e;
+  }
 }
 
 TEST(Conversions, ObservationAndCriticStateMatchArena) {
