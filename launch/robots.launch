@@ -33,10 +33,13 @@
       <param name="index" value="$(arg i)"/>
       <param name="robots" value="$(arg robots)"/>
       <param name="weights" value="$(arg weights)"/>
-      <param name="init_seed" value="$(arg init_seed)"/>
+      <!-- init_seed, variant and bits describe fresh weights: set only when used (or changed from
+           their defaults), since the node refuses them beside a weight file. -->
+      <param if="$(eval int(init_seed) &gt;= 0)" name="init_seed" value="$(arg init_seed)"/>
       <param name="weights_topic" value="$(arg weights_topic)"/>
-      <param name="variant" value="$(arg variant)"/>
-      <param name="bits" value="$(arg bits)"/>
+      <param if="$(eval int(init_seed) &gt;= 0 or variant != 'fcmnet')" name="variant"
+             value="$(arg variant)"/>
+      <param if="$(eval int(init_seed) &gt;= 0 or int(bits) != 0)" name="bits" value="$(arg bits)"/>
       <param name="order" value="$(arg order)"/>
       <param name="loss_prob" value="$(arg loss)"/>
       <param name="binarizer" value="$(arg binarizer)"/>

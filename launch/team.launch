@@ -7,8 +7,8 @@
   <arg name="controller" default="policy" doc="policy: FCMNet policy nodes; oracle: scripted robots that know their own goal"/>
   <arg name="weights" default="" doc="policy: weight file (safetensors); empty with robots:=5, no init_seed and no weights_topic: the shipped models/fcmnet_fixed.safetensors"/>
   <arg name="init_seed" default="-1" doc="policy without weights: fresh weights from this seed (testing)"/>
-  <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm"/>
-  <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages)"/>
+  <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm (an error beside weights)"/>
+  <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages; an error beside weights)"/>
   <arg name="weights_topic" default="" doc="policy: follow this fcmnet/Weights topic (true: fcmnet/weights, the trainer's); without weights and init_seed the robots wait for it"/>
   <arg name="order" default="" doc="policy: fixed | random (empty: as in the weights)"/>
   <arg name="loss" default="-1" doc="policy: message loss probability (negative: as in the weights)"/>

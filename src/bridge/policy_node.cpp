@@ -55,6 +55,33 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
         "the trainer, or ~init_seed >= 0 for freshly initialised weights (testing)");
   o.variant = p.str("variant", "fcmnet", {"fcmnet", "nocomm"});
   o.bits = static_cast<int>(p.integer("bits", 0, 0, 64));
+  // ~init_seed, ~variant and ~bits describe freshly initialised weights: given with a weight file
+  // (which brings its own model) they would be ignored, so they are an error ("given" = set on
+  // the parameter server, whatever the value).
+  if (!o.weights.empty()) {
+    const std::string file = "conflicts with ~weights = '" + o.weights + "': ";
+    if (p.has("init_seed"))
+      p.fail("init_seed", std::to_string(o.init_seed),
+             file +
+                 "~init_seed initialises fresh weights when there is no weight file; give one "
+                 "of them");
+    if (p.has("variant"))
+      p.fail("variant", "'" + o.variant + "'",
+             file +
+                 "~variant describes weights initialised from ~init_seed; the weight "
+                 "file has its own variant (remove ~variant)");
+    if (p.has("bits"))
+      p.fail("bits", std::to_string(o.bits),
+             file +
+                 "~bits describes weights initialised from ~init_seed; the weight "
+                 "file has its own message bits (remove ~bits)");
+  } else if (o.init_seed < 0) {
+    const std::string why =
+        " describes weights initialised from ~init_seed, which is not set: the weights from "
+        "~weights_topic have their own (remove it, or set ~init_seed >= 0)";
+    if (p.has("variant")) p.fail("variant", "'" + o.variant + "'", "~variant" + why);
+    if (p.has("bits")) p.fail("bits", std::to_string(o.bits), "~bits" + why);
+  }
   o.order = p.str("order", "", {"", "fixed", "random"});
   o.loss_prob = p.real("loss_prob", -1.0, -1.0, 1.0);
   o.binarizer = p.str("binarizer", "", {"", "sign", "stochastic"});

@@ -160,6 +160,57 @@ TEST(PolicyParams, PeerNodeNameMustBeANodeName) {
   }
 }
 
+// ~init_seed, ~variant and ~bits describe freshly initialised weights: with a weight file they
+// used to be ignored without a word. Given with ~weights (or, for variant and bits, without
+// ~init_seed) they are an error naming both parameters.
+TEST(PolicyParams, InitParametersConflictWithAWeightFile) {
+  XmlRpc::XmlRpcValue base = policyParams();
+  base["weights"] = std::string("models/fcmnet_fixed.safetensors");
+  {
+    ParamReader p(base, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).weights,
+              "models/fcmnet_fixed.safetensors");
+  }
+  XmlRpc::XmlRpcValue v = base;
+  v["init_seed"] = 3;
+  std::string e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/init_seed = 3 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights")) << e;
+  v = base;
+  v["init_seed"] = -1;  // given, even as "none": the file decides, so say so
+  EXPECT_TRUE(contains(policyErrorOf(v), "init_seed = -1 is invalid")) << policyErrorOf(v);
+  v = base;
+  v["bits"] = 20;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/bits = 20 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights")) << e;
+  v = base;
+  v["bits"] = 0;
+  EXPECT_TRUE(contains(policyErrorOf(v), "bits = 0 is invalid")) << policyErrorOf(v);
+  v = base;
+  v["variant"] = std::string("nocomm");
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/variant = 'nocomm' is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights")) << e;
+  // Following the trainer without initial weights: variant and bits have nothing to describe.
+  v = policyParams();
+  v["weights_topic"] = true;
+  v["bits"] = 20;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "bits = 20 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~init_seed")) << e;
+  // With ~init_seed they are what they describe.
+  v = policyParams();
+  v["init_seed"] = 3;
+  v["variant"] = std::string("fcmnet");
+  v["bits"] = 20;
+  v["weights_topic"] = true;
+  ParamReader p(v, "/robot_0/policy");
+  const auto o = fcmnet::bridge::PolicyNodeOptions::fromParams(p);
+  EXPECT_EQ(o.init_seed, 3);
+  EXPECT_EQ(o.bits, 20);
+}
+
 TEST(Conversions, ObservationAndCriticStateMatchArena) {
   fcmnet::sim::ArenaOptions ao;
   ao.num_agents = 4;
