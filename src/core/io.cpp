@@ -1,11 +1,14 @@
 #include "fcmnet/core/io.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cerrno>
+#include <climits>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -71,6 +74,36 @@ void writeFileAtomic(const std::string& path, const void* data, size_t size) {
     ::fsync(dfd);
     ::close(dfd);
   }
+}
+
+namespace {
+/// Whether the process that wrote a temporary with pid suffix `digits` may still be writing it.
+bool writerAlive(const std::string& digits) {
+  if (digits.size() > 10) return false;  // no pid has that many digits
+  const long long pid = std::stoll(digits);
+  if (pid <= 0 || pid > INT_MAX) return false;
+  if (pid == static_cast<long long>(::getpid())) return false;  // see removeStaleTemporaries
+  return ::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM;
+}
+}  // namespace
+
+std::vector<std::string> removeStaleTemporaries(const std::string& dir) {
+  std::vector<std::string> removed;
+  std::error_code ec;
+  std::filesystem::directory_iterator it(dir, ec), end;
+  for (; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    const auto at = name.rfind(".tmp.");
+    if (at == std::string::npos || at == 0) continue;
+    const std::string digits = name.substr(at + 5);
+    if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::error_code type_ec;
+    if (!it->is_regular_file(type_ec) || writerAlive(digits)) continue;
+    std::error_code rm_ec;
+    if (std::filesystem::remove(it->path(), rm_ec)) removed.push_back(name);
+  }
+  std::sort(removed.begin(), removed.end());
+  return removed;
 }
 
 std::string readFile(const std::string& path, size_t max_bytes) {

@@ -197,7 +197,25 @@ CheckpointDir::CheckpointDir(std::string dir, int keep) : dir_(std::move(dir)), 
   std::filesystem::create_directories(dir_, ec);
   if (ec || !std::filesystem::is_directory(dir_))
     throw std::runtime_error("cannot create checkpoint directory '" + dir_ + "': " + ec.message());
+  // A kill during save() leaves ckpt_*.bin.tmp.<pid> / latest.tmp.<pid> (writeFileAtomic).
+  removed_ = removeStaleTemporaries(dir_);
 }
+
+namespace {
+/// The update index of a checkpoint file name, exactly as fileName() writes it (ckpt_%06lld.bin),
+/// or -1: temporaries (ckpt_*.bin.tmp.<pid>), other names and absurd indices are no checkpoint.
+int64_t updateOfName(const std::string& name) {
+  if (name.size() < 10 || name.size() > 28 || name.compare(0, 5, "ckpt_") != 0 ||
+      name.compare(name.size() - 4, 4, ".bin") != 0)
+    return -1;
+  const std::string digits = name.substr(5, name.size() - 9);
+  if (digits.empty() || digits.size() > 18 ||
+      digits.find_first_not_of("0123456789") != std::string::npos)
+    return -1;
+  const int64_t u = std::stoll(digits);
+  return CheckpointDir::fileName(u) == name ? u : -1;
+}
+}  // namespace
 
 std::string CheckpointDir::fileName(int64_t update) {
   char buf[48];
@@ -208,13 +226,10 @@ std::string CheckpointDir::fileName(int64_t update) {
 std::vector<int64_t> CheckpointDir::list() const {
   std::vector<int64_t> out;
   for (const auto& entry : std::filesystem::directory_iterator(dir_)) {
-    const std::string name = entry.path().filename().string();
-    if (name.size() < 10 || name.compare(0, 5, "ckpt_") != 0 ||
-        name.compare(name.size() - 4, 4, ".bin") != 0)
-      continue;
-    const std::string digits = name.substr(5, name.size() - 9);
-    if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) continue;
-    out.push_back(std::stoll(digits));
+    std::error_code ec;
+    if (!entry.is_regular_file(ec)) continue;
+    const int64_t u = updateOfName(entry.path().filename().string());
+    if (u >= 0) out.push_back(u);
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -246,12 +261,7 @@ std::optional<CheckpointDir::Loaded> CheckpointDir::loadLatest(
   try {
     std::string s = readFile(dir_ + "/latest", 4096);
     while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
-    int64_t u = -1;
-    if (s.size() > 9 && s.compare(0, 5, "ckpt_") == 0 && s.compare(s.size() - 4, 4, ".bin") == 0) {
-      const std::string digits = s.substr(5, s.size() - 9);
-      if (!digits.empty() && digits.find_first_not_of("0123456789") == std::string::npos)
-        u = std::stoll(digits);
-    }
+    const int64_t u = updateOfName(s);
     if (u >= 0)
       candidates.push_back(u);
     else

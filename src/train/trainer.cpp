@@ -308,13 +308,24 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
       opts_.curriculum.enabled ? opts_.curriculum.start_radius_m : opts_.arena.success_radius_m;
 
   std::filesystem::create_directories(run_dir_);
-  if (!resume && std::filesystem::exists(run_dir_ + "/checkpoints") &&
-      !std::filesystem::is_empty(run_dir_ + "/checkpoints"))
+  // A run killed while writing leaves writeFileAtomic's `<name>.tmp.<pid>` (options.yaml, weights,
+  // metrics, checkpoints, snapshots): removed before anything else looks at the directory, so
+  // that a stale checkpoint temporary is not taken for an earlier run's checkpoint.
+  std::vector<std::string> removed;
+  for (const char* sub : {"", "/snapshots"})
+    for (const std::string& f : removeStaleTemporaries(run_dir_ + sub))
+      removed.push_back(run_dir_ + sub + "/" + f);
+  ckpt_dir_ =
+      std::make_unique<CheckpointDir>(run_dir_ + "/checkpoints", opts_.run.keep_checkpoints);
+  for (const std::string& f : ckpt_dir_->removedTemporaries())
+    removed.push_back(ckpt_dir_->dir() + "/" + f);
+  if (log_)
+    for (const std::string& f : removed)
+      *log_ << "warning: removed " << f << ", a temporary file left by a killed writer\n";
+  if (!resume && !std::filesystem::is_empty(ckpt_dir_->dir()))
     throw std::runtime_error("run directory '" + run_dir_ +
                              "' already holds checkpoints: pass --resume to continue that run, "
                              "or choose a new directory");
-  ckpt_dir_ =
-      std::make_unique<CheckpointDir>(run_dir_ + "/checkpoints", opts_.run.keep_checkpoints);
   if (resume) {
     std::vector<std::string> warnings;
     auto loaded = ckpt_dir_->loadLatest(&warnings);

@@ -2,6 +2,7 @@
 // keep-last-K with a `latest` pointer and fallback to the previous checkpoint.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -33,6 +34,18 @@ Checkpoint sample(int64_t update) {
   c.putInt("update", update);
   c.putReal("wall_time_s", 12.5);
   return c;
+}
+
+/// The pid of no running process: a child that has exited and been reaped.
+pid_t deadPid() {
+  const pid_t p = ::fork();
+  if (p == 0) ::_exit(0);
+  ::waitpid(p, nullptr, 0);
+  return p;
+}
+
+bool exists(const std::string& path) {
+  return std::filesystem::exists(path);
 }
 }  // namespace
 
@@ -156,5 +169,44 @@ TEST(CheckpointDir, EmptyDirHasNothing) {
   const std::string dir = tempDir("empty");
   CheckpointDir cd(dir, 2);
   EXPECT_FALSE(cd.loadLatest().has_value());
+  std::filesystem::remove_all(dir);
+}
+
+// A kill during a save leaves the checkpoint (or `latest`) under writeFileAtomic's temporary name
+// `<name>.tmp.<pid>`. Opening the directory removes those of dead writers and keeps those of a
+// live one; none of them, nor a name that only looks like a checkpoint, is ever listed or loaded.
+TEST(CheckpointDir, StaleTemporariesAreRemovedAndNeverLoaded) {
+  const std::string dir = tempDir("stale");
+  const std::string dead = std::to_string(deadPid());
+  // A complete checkpoint, killed after its write but before the rename.
+  sample(9).save(dir + "/ckpt_000009.bin");
+  std::filesystem::rename(dir + "/ckpt_000009.bin", dir + "/ckpt_000009.bin.tmp." + dead);
+  fcmnet::writeFileAtomic(dir + "/latest.tmp." + dead, "ckpt_000009.bin\n");
+  // A live writer's temporary (this test's parent process): kept.
+  const std::string live = dir + "/ckpt_000010.bin.tmp." + std::to_string(::getppid());
+  fcmnet::writeFileAtomic(live, sample(10).serialize());
+  // Not temporaries of writeFileAtomic: kept.
+  fcmnet::writeFileAtomic(dir + "/notes.tmp.txt", "x");
+  fcmnet::writeFileAtomic(dir + "/ckpt_000011.bin.tmp.", "x");
+  // Names that look like checkpoints but are none (an index that overflows int64).
+  fcmnet::writeFileAtomic(dir + "/ckpt_99999999999999999999.bin", sample(12).serialize());
+
+  CheckpointDir cd(dir, 3);
+  EXPECT_FALSE(exists(dir + "/ckpt_000009.bin.tmp." + dead));
+  EXPECT_FALSE(exists(dir + "/latest.tmp." + dead));
+  EXPECT_EQ(cd.removedTemporaries(),
+            (std::vector<std::string>{"ckpt_000009.bin.tmp." + dead, "latest.tmp." + dead}));
+  EXPECT_TRUE(exists(live));
+  EXPECT_TRUE(exists(dir + "/notes.tmp.txt"));
+  EXPECT_TRUE(exists(dir + "/ckpt_000011.bin.tmp."));
+  EXPECT_EQ(cd.list(), std::vector<int64_t>{});
+  std::vector<std::string> warnings;
+  EXPECT_FALSE(cd.loadLatest(&warnings).has_value());
+  // The directory keeps working: the next save is the newest, the live temporary is not.
+  cd.save(sample(3), 3);
+  EXPECT_EQ(cd.list(), std::vector<int64_t>{3});
+  auto l = cd.loadLatest();
+  ASSERT_TRUE(l.has_value());
+  EXPECT_EQ(l->ckpt.getInt("update"), 3);
   std::filesystem::remove_all(dir);
 }

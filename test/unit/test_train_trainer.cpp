@@ -4,11 +4,14 @@
 // learner exactly.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -88,6 +91,35 @@ double lastFiveMean(const std::vector<fcmnet::train::UpdateStats>& log,
   return a / 5;
 }
 }  // namespace
+
+// A run killed while writing options.yaml or a checkpoint leaves `<name>.tmp.<pid>` behind
+// (writeFileAtomic). A new run in that directory removes them at start-up and says so, instead of
+// taking a stale checkpoint temporary for a checkpoint of an earlier run.
+TEST(Trainer, StartRemovesTemporariesLeftByAKilledRun) {
+  const std::string dir = tempDir("stale_tmp");
+  std::filesystem::create_directories(dir + "/checkpoints");
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ::waitpid(child, nullptr, 0);  // `child` now names no running process
+  const std::string dead = std::to_string(child);
+  const std::vector<std::string> stale = {dir + "/options.yaml.tmp." + dead,
+                                          dir + "/weights.safetensors.tmp." + dead,
+                                          dir + "/checkpoints/ckpt_000002.bin.tmp." + dead};
+  for (const auto& f : stale) fcmnet::writeFileAtomic(f, "partial");
+  std::ostringstream log;
+  std::unique_ptr<Trainer> tr;
+  try {
+    tr = std::make_unique<Trainer>(tiny(), dir, false, &log);
+  } catch (const std::exception& e) {
+    FAIL() << "a run directory holding only stale temporaries refused: " << e.what();
+  }
+  for (const auto& f : stale) EXPECT_FALSE(std::filesystem::exists(f)) << f;
+  EXPECT_NE(log.str().find("ckpt_000002.bin.tmp." + dead), std::string::npos) << log.str();
+  EXPECT_NE(log.str().find("options.yaml.tmp." + dead), std::string::npos) << log.str();
+  EXPECT_TRUE(std::filesystem::exists(dir + "/options.yaml"));
+  tr.reset();
+  std::filesystem::remove_all(dir);
+}
 
 TEST(Trainer, RunsAndWritesItsRunDirectory) {
   const std::string dir = tempDir("run");

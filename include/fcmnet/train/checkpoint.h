@@ -82,10 +82,13 @@ class CheckpointDir {
   std::vector<int64_t> list() const;
   static std::string fileName(int64_t update);
   const std::string& dir() const { return dir_; }
+  /// The stale temporaries the constructor removed (file names), for the caller's log.
+  const std::vector<std::string>& removedTemporaries() const { return removed_; }
 
  private:
   std::string dir_;
   int keep_;
+  std::vector<std::string> removed_;
 };
 
 }  // namespace fcmnet::train
