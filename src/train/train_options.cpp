@@ -392,12 +392,31 @@ std::string getField(const TrainOptions& o, const Field& f) {
   return "";
 }
 
+/// "line N" of a parsed node (yaml-cpp counts from 0), or "?" when the node has no position.
+std::string lineOf(const YAML::Node& n) {
+  const YAML::Mark m = n.Mark();
+  return m.line >= 0 ? "line " + std::to_string(m.line + 1) : std::string("?");
+}
+
 void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& source) {
-  if (!root || root.IsNull()) return;  // empty file: all defaults
+  // Text without a single key (an empty file, comments only) is refused: a run would otherwise
+  // start from the built-in defaults while its user believes it runs the file. No file at all is
+  // loadTrainOptions("").
+  if (!root || root.IsNull())
+    throw ConfigError(source +
+                      ": holds no options (empty, or comments only); give at least one section "
+                      "(model, arena, ppo, curriculum, run), or no options file for the defaults");
   if (!root.IsMap()) throw ConfigError(source + ": top level must be a map of sections");
+  // yaml-cpp keeps every entry of a map whose key repeats (the last would win): each repeated
+  // section or key is an error naming both places.
+  std::map<std::string, std::string> sections_seen;
   for (const auto& sec : root) {
     const std::string sname = sec.first.as<std::string>();
     const YAML::Node& body = sec.second;
+    if (const auto seen = sections_seen.find(sname); seen != sections_seen.end())
+      throw ConfigError(source + ": section '" + sname + "' is given twice (" + lineOf(sec.first) +
+                        ", first at " + seen->second + "): merge them into one");
+    sections_seen[sname] = lineOf(sec.first);
     bool known = false;
     for (const auto& f : fields())
       if (f.key.compare(0, sname.size() + 1, sname + ".") == 0) known = true;
@@ -411,9 +430,14 @@ void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& sourc
     }
     if (body.IsNull()) continue;
     if (!body.IsMap()) throw ConfigError(source + ": section '" + sname + "' must be a map");
+    std::map<std::string, std::string> keys_seen;
     for (const auto& kv : body) {
       const std::string key = sname + "." + kv.first.as<std::string>();
       const Field& f = findField(key, source);
+      if (const auto seen = keys_seen.find(key); seen != keys_seen.end())
+        throw ConfigError(source + ": " + key + " is given twice (" + lineOf(kv.first) +
+                          ", first at " + seen->second + "): keep one");
+      keys_seen[key] = lineOf(kv.first);
       if (f.kind == Kind::kString && kv.second.IsNull()) {
         setField(o, f, "", source);  // `key:` with nothing after it: the empty string
         continue;
@@ -508,7 +532,12 @@ TrainOptions parseTrainOptions(const std::string& yaml_text, const std::string& 
 
 TrainOptions loadTrainOptions(const std::string& yaml_path,
                               const std::vector<std::string>& overrides) {
-  if (yaml_path.empty()) return parseTrainOptions("", "defaults", overrides);
+  if (yaml_path.empty()) {  // no file: the built-in defaults
+    TrainOptions o;
+    for (const auto& a : overrides) applyOverride(o, a);
+    validate(o);
+    return o;
+  }
   std::string text;
   try {
     text = readFile(yaml_path, size_t(1) << 24);

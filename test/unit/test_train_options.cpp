@@ -2,6 +2,8 @@
 // types and ranges are rejected with messages that name them, and toYaml round-trips.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <filesystem>
 #include <string>
 
@@ -193,6 +195,39 @@ TEST(TrainOptions, OutOfRangeIsAnError) {
 
 TEST(TrainOptions, MissingFileIsAnError) {
   EXPECT_THROW(loadTrainOptions("config/does_not_exist.yaml"), ConfigError);
+}
+
+// An empty options file (or one of comments only) used to start a run with the built-in defaults
+// without a word; a key or section given twice kept its last value without a word. Both are
+// errors naming the file and the key; no file at all (loadTrainOptions("")) still means the
+// defaults.
+TEST(TrainOptions, EmptyFilesAndDuplicateKeysAreErrors) {
+  const std::string dir = ::testing::TempDir() + "fcmnet_options_" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  const std::string empty = dir + "/empty.yaml", comments = dir + "/comments.yaml";
+  fcmnet::writeFileAtomic(empty, "");
+  fcmnet::writeFileAtomic(comments, "# ppo:\n#   epochs: 3\n\n");
+  expectError([&] { loadTrainOptions(empty); }, {"empty.yaml", "no options"});
+  expectError([&] { loadTrainOptions(comments); }, {"comments.yaml", "no options"});
+  expectError([] { parseTrainOptions("", "t.yaml"); }, {"t.yaml", "no options"});
+  expectError([] { parseTrainOptions("---\n", "t.yaml"); }, {"t.yaml", "no options"});
+  // A duplicate key, in block and in flow style, names the file, the key and both lines.
+  expectError([] { parseTrainOptions("ppo:\n  epochs: 3\n  gamma: 0.9\n  epochs: 4\n", "t.yaml"); },
+              {"t.yaml", "ppo.epochs", "twice", "line 4", "line 2"});
+  expectError([] { parseTrainOptions("ppo: {epochs: 3, epochs: 4}\n", "t.yaml"); },
+              {"t.yaml", "ppo.epochs", "twice"});
+  // A section given twice, even with other keys in it.
+  expectError(
+      [] {
+        parseTrainOptions("ppo:\n  epochs: 3\nrun:\n  seed: 1\nppo:\n  gamma: 0.9\n", "t.yaml");
+      },
+      {"t.yaml", "section 'ppo'", "twice", "line 5", "line 1"});
+  // The defaults without a file, and distinct keys, still load.
+  EXPECT_EQ(loadTrainOptions("").ppo.epochs, TrainOptions().ppo.epochs);
+  const TrainOptions o = parseTrainOptions("ppo:\n  epochs: 3\n  gamma: 0.9\n", "t.yaml");
+  EXPECT_EQ(o.ppo.epochs, 3);
+  EXPECT_EQ(o.ppo.gamma, 0.9);
+  std::filesystem::remove_all(dir);
 }
 
 TEST(TrainOptions, ToYamlRoundTrips) {

@@ -191,12 +191,14 @@ struct TrainOptions {
 };
 
 /// Loads `yaml_path` (empty: start from the defaults) and then applies `overrides`, each
-/// `section.key=value`, in order. Validates every value and the cross-field constraints.
+/// `section.key=value`, in order. Validates every value and the cross-field constraints. A file
+/// without a single key (empty, or comments only) and a section or key given twice are errors.
 /// @throw ConfigError naming the file or override, the key, the value and what is allowed.
 TrainOptions loadTrainOptions(const std::string& yaml_path,
                               const std::vector<std::string>& overrides = {});
 
-/// Parses YAML text (`source` names it in errors), then applies `overrides` as above.
+/// Parses YAML text (`source` names it in errors), then applies `overrides` as above; text
+/// without a key is an error, as is a repeated section or key (yaml-cpp itself keeps the last).
 TrainOptions parseTrainOptions(const std::string& yaml_text, const std::string& source,
                                const std::vector<std::string>& overrides = {});
 
