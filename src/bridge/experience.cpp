@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <vector>
 
+#include "fcmnet/bridge/untrusted_text.h"
+
 namespace fcmnet::bridge {
 
 namespace {
@@ -94,8 +96,18 @@ ChunkShape ChunkShape::of(const train::RolloutShape& u, int num_actions) {
   return c;
 }
 
+std::string describeChunk(const fcmnet::ExperienceChunk& m) {
+  return "from " + clipUntrusted(m.worker) + " (sequence " + std::to_string(m.sequence) +
+         ", version " + std::to_string(m.policy_version) + ")";
+}
+
 std::string validateExperienceChunk(const fcmnet::ExperienceChunk& m, const ChunkShape& s,
                                     uint32_t newest_version) {
+  // The worker id becomes a key of the trainer's ledger and a status field: bounded.
+  if (m.worker.empty()) return "empty worker id";
+  if (m.worker.size() > kMaxWorkerIdBytes)
+    return "worker id of " + std::to_string(m.worker.size()) + " bytes (at most " +
+           std::to_string(kMaxWorkerIdBytes) + ")";
   if (m.policy_version < 1 || m.policy_version > newest_version)
     return "unknown policy version " + std::to_string(m.policy_version) +
            " (newest published: " + std::to_string(newest_version) + ")";

@@ -6,6 +6,7 @@
 #include "fcmnet/Action.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/team_queue.h"
+#include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/weights_file.h"
 
@@ -293,7 +294,7 @@ void PolicyNode::onWeights(const fcmnet::Weights::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++counters_.weights_rejected;
     ROS_WARN_THROTTLE(5.0, "policy %d: rejected weights (keeping version %u): %s", opt_.index,
-                      weights_version_, e.what());
+                      weights_version_, clipUntrusted(e.what(), kMaxUntrustedErrorChars).c_str());
   }
 }
 
@@ -334,13 +335,13 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
     if (!why.empty()) {
       ++counters_.dropped_malformed;
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped malformed message from %s: %s", opt_.index,
-                        event.getPublisherName().c_str(), why.c_str());
+                        clipUntrusted(event.getPublisherName()).c_str(), why.c_str());
       return;
     }
     if (event.getPublisherName() != peer_names_[m->sender]) {
       ++counters_.dropped_spoofed;
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped spoofed message: sender %u but published by %s",
-                        opt_.index, m->sender, event.getPublisherName().c_str());
+                        opt_.index, m->sender, clipUntrusted(event.getPublisherName()).c_str());
       return;
     }
     const StepId id{m->episode, m->step};

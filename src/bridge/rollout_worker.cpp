@@ -11,6 +11,7 @@
 #include "fcmnet/WorkerStatus.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/experience.h"
+#include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/train/trainer.h"
@@ -35,6 +36,10 @@ uint64_t drawSession() {
 RolloutWorkerOptions RolloutWorkerOptions::fromParams(ParamReader& p) {
   RolloutWorkerOptions o;
   o.worker_id = p.str("worker_id", "");
+  if (o.worker_id.size() > kMaxWorkerIdBytes)
+    p.fail(
+        "worker_id", "'" + clipUntrusted(o.worker_id) + "'",
+        "at most " + std::to_string(kMaxWorkerIdBytes) + " bytes (the trainer refuses longer ids)");
   o.envs = static_cast<int>(p.integer("envs", 4, 1, 1024));
   o.threads = static_cast<int>(p.integer("threads", 1, 1, 64));
   o.seed = p.integer("seed", -1, -1, INT32_MAX);
@@ -84,6 +89,10 @@ WorkerWeights workerWeightsFromMessage(const fcmnet::Weights& msg) {
 RolloutWorker::RolloutWorker(ros::NodeHandle nh, const RolloutWorkerOptions& options)
     : nh_(nh), opt_(options) {
   id_ = opt_.worker_id.empty() ? ros::this_node::getName() : opt_.worker_id;
+  if (id_.size() > kMaxWorkerIdBytes)
+    throw std::invalid_argument("worker id (the node name) '" + clipUntrusted(id_) + "' is over " +
+                                std::to_string(kMaxWorkerIdBytes) +
+                                " bytes, which the trainer refuses: set a shorter ~worker_id");
   session_ = drawSession();
   chunk_pub_ = nh_.advertise<fcmnet::ExperienceChunk>("fcmnet/experience", 4);
   // Statuses come at every weights message and chunk (hundreds per second with a tiny model).
@@ -170,8 +179,9 @@ bool RolloutWorker::installNewest() {
     return true;
   } catch (const std::exception& e) {
     ++weights_rejected_;
+    // The error may quote the message's options text or weight-file metadata: clipped.
     ROS_WARN_THROTTLE(10.0, "rollout worker %s: weights version %u rejected: %s", id_.c_str(),
-                      msg->version, e.what());
+                      msg->version, clipUntrusted(e.what(), kMaxUntrustedErrorChars).c_str());
     publishStatus();
     return false;
   }

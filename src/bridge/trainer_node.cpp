@@ -8,6 +8,7 @@
 
 #include "fcmnet/Weights.h"
 #include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/weights_file.h"
 
@@ -180,8 +181,8 @@ void TrainerNode::trainLoop() {
              opt_.run_dir.c_str());
   } catch (const std::exception& e) {
     state = fcmnet::TrainerStatus::FAILED;
-    message = e.what();
-    ROS_ERROR("trainer: training failed: %s", e.what());
+    message = clipUntrusted(e.what(), kMaxUntrustedErrorChars);  // may quote a chunk's content
+    ROS_ERROR("trainer: training failed: %s", message.c_str());
   }
   publishStatus(state, message);
   {
@@ -238,11 +239,10 @@ void TrainerNode::onChunk(const fcmnet::ExperienceChunk::ConstPtr& msg) {
       }
     }
   }
-  if (why)
-    ROS_WARN_THROTTLE(opt_.warn_period_s,
-                      "trainer: rejected a %s chunk from %s (sequence %llu, version %u)%s%s", why,
-                      msg->worker.c_str(), static_cast<unsigned long long>(msg->sequence),
-                      msg->policy_version, detail.empty() ? "" : ": ", detail.c_str());
+  if (why)  // the worker id is untrusted (any length): describeChunk clips it
+    ROS_WARN_THROTTLE(opt_.warn_period_s, "trainer: rejected a %s chunk %s%s%s", why,
+                      describeChunk(*msg).c_str(), detail.empty() ? "" : ": ",
+                      clipUntrusted(detail, kMaxUntrustedErrorChars).c_str());
   cv_.notify_all();
 }
 
@@ -431,7 +431,8 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     s->worker_sessions = static_cast<uint32_t>(ledger_.sessions());
     s->update_min_version = update_min_version_;
     s->update_max_version = update_max_version_;
-    s->update_workers = update_workers_;
+    s->update_workers.clear();  // ids from the chunks: untrusted
+    for (const std::string& w : update_workers_) s->update_workers.push_back(clipUntrusted(w));
     s->chunk_bytes = chunk_bytes_;
     s->chunk_delay_s = chunks_used_ > 0 ? chunk_delay_s_ : kNaN;
   }

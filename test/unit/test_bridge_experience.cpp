@@ -18,6 +18,7 @@
 #include "fcmnet/bridge/experience.h"
 #include "fcmnet/bridge/rollout_worker.h"
 #include "fcmnet/bridge/trainer_node.h"
+#include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/trainer.h"
 
@@ -162,6 +163,57 @@ TEST(ExperienceChunk, ValidChunkPassesAndEveryCorruptionIsNamed) {
     const std::string err = validateExperienceChunk(bad, shape, 1);
     EXPECT_NE(err.find(c.expect), std::string::npos) << c.what << ": got '" << err << "'";
   }
+}
+
+// Strings from messages are untrusted: a 120 MB worker id became a 125 MB log line. What is
+// logged or republished of one is its first 64 bytes and its length, control characters shown as
+// '?' (no forged log lines, no terminal escapes).
+TEST(UntrustedText, ClipBoundsWhatIsKeptOfAReceivedString) {
+  using fcmnet::bridge::clipUntrusted;
+  EXPECT_EQ(clipUntrusted(""), "");
+  EXPECT_EQ(clipUntrusted("/rollout_worker_1"), "/rollout_worker_1");
+  const std::string a64(64, 'a');
+  EXPECT_EQ(clipUntrusted(a64), a64);
+  EXPECT_EQ(clipUntrusted(a64 + "b"), a64 + "... (65 bytes)");
+  const std::string huge(size_t(120) << 20, 'w');
+  const std::string clipped = clipUntrusted(huge);  // (not printed whole if it fails)
+  EXPECT_TRUE(clipped == std::string(64, 'w') + "... (125829120 bytes)")
+      << clipped.size() << " bytes: " << clipped.substr(0, 100);
+  EXPECT_EQ(clipUntrusted("a\nb\x1b[31m\x7f\t"), "a?b?[31m??");
+  EXPECT_EQ(clipUntrusted("abcdefghij", 4), "abcd... (10 bytes)");
+  EXPECT_EQ(clipUntrusted(std::string("x\0y", 3)), "x?y");
+}
+
+// The trainer's warning about a rejected chunk (TrainerNode::onChunk) describes the chunk with
+// describeChunk; a chunk with an absurd worker id is malformed, so the id is never stored (the
+// ledger's key, the status's update_workers).
+TEST(UntrustedText, ARejectedChunkIsDescribedShortlyAndAHugeWorkerIdIsMalformed) {
+  ExperienceChunk m;
+  m.worker = std::string(size_t(1) << 20, 'w');
+  m.sequence = 7;
+  m.policy_version = 3;
+  const std::string d = fcmnet::bridge::describeChunk(m);
+  EXPECT_LT(d.size(), 120u) << d.size();
+  EXPECT_NE(d.find("from " + std::string(64, 'w') + "... (1048576 bytes)"), std::string::npos);
+  EXPECT_NE(d.find("sequence 7"), std::string::npos) << d.substr(0, 200);
+  EXPECT_NE(d.find("version 3"), std::string::npos) << d.substr(0, 200);
+  m.worker = "/worker\n[FATAL] forged";
+  EXPECT_EQ(fcmnet::bridge::describeChunk(m).find('\n'), std::string::npos);
+
+  const TrainOptions opts = tiny();
+  ExperienceChunk c = sampleChunk(opts);
+  const ChunkShape shape = shapeOf(opts);
+  c.worker = std::string(fcmnet::bridge::kMaxWorkerIdBytes, 'w');
+  EXPECT_EQ(validateExperienceChunk(c, shape, 1), "");
+  c.worker += "w";
+  const std::string err = validateExperienceChunk(c, shape, 1);
+  EXPECT_NE(
+      err.find("worker id of " + std::to_string(fcmnet::bridge::kMaxWorkerIdBytes + 1) + " bytes"),
+      std::string::npos)
+      << err.substr(0, 300);
+  EXPECT_LT(err.size(), 200u);
+  c.worker = "";
+  EXPECT_NE(validateExperienceChunk(c, shape, 1).find("empty worker id"), std::string::npos);
 }
 
 TEST(ExperienceChunk, LedgerTellsFreshDuplicateOutOfOrderAndGaps) {
@@ -408,4 +460,15 @@ TEST(AggregateParams, TrainerModeLagAndWorkerParameters) {
   w["envs"] = 2;
   w["env"] = 2;  // a typo
   EXPECT_NE(workerError(w).find("env"), std::string::npos) << workerError(w);
+  // A worker id the trainer would refuse (validateExperienceChunk) fails at start-up instead.
+  XmlRpc::XmlRpcValue id;
+  id["worker_id"] = std::string(fcmnet::bridge::kMaxWorkerIdBytes, 'w');
+  EXPECT_EQ(workerError(id), "");
+  id["worker_id"] = std::string(fcmnet::bridge::kMaxWorkerIdBytes + 1, 'w');
+  const std::string e = workerError(id);
+  EXPECT_NE(e.find("/worker/worker_id = 'wwww"), std::string::npos) << e;
+  EXPECT_NE(e.find("at most " + std::to_string(fcmnet::bridge::kMaxWorkerIdBytes) + " bytes"),
+            std::string::npos)
+      << e;
+  EXPECT_LT(e.size(), 300u) << e;
 }

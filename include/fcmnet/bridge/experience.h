@@ -43,7 +43,16 @@ struct ChunkShape {
   static ChunkShape of(const train::RolloutShape& update_shape, int num_actions);
 };
 
-/// Checks a chunk's shape (header fields against `shape`, every array's size), values (finite
+/// Longest accepted worker id [bytes] (a chunk's `worker`, a worker's ~worker_id): node names are
+/// far shorter; a longer one is malformed, so that the trainer never stores an absurd string.
+constexpr size_t kMaxWorkerIdBytes = 256;
+
+/// "from <worker> (sequence S, version V)" for log lines about a chunk; the worker id (untrusted)
+/// clipped by clipUntrusted.
+std::string describeChunk(const fcmnet::ExperienceChunk& msg);
+
+/// Checks a chunk's worker id (not empty, at most kMaxWorkerIdBytes), its shape (header fields
+/// against `shape`, every array's size), values (finite
 /// floats, log-probs <= 0, actions in [0, A), dones / time-outs 0 or 1, a time-out is a done,
 /// episode lists of equal length) and its version (1..newest_version). Empty when valid, else what
 /// is wrong (the first problem found).
