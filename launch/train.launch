@@ -25,6 +25,7 @@
   <arg name="max_policy_lag" default="0" doc="aggregate: oldest usable chunk version = current - this"/>
   <arg name="local_envs" default="0" doc="aggregate: the trainer also collects with this many arenas itself"/>
   <arg name="local_wait_s" default="1.0" doc="aggregate with local_envs: wait this long for workers before collecting more of an update itself"/>
+  <arg name="status_period_s" default="5.0" doc="republish fcmnet/trainer_status when none went out for this long (0: off) [s]"/>
 
   <node pkg="fcmnet" type="trainer_node" name="trainer" output="screen" required="true">
     <param name="config" value="$(arg config)"/>
@@ -36,6 +37,7 @@
     <param name="max_policy_lag" value="$(arg max_policy_lag)"/>
     <param name="local_envs" value="$(arg local_envs)"/>
     <param name="local_wait_s" value="$(arg local_wait_s)"/>
+    <param name="status_period_s" value="$(arg status_period_s)"/>
   </node>
 
   <include if="$(eval workers > 0)" file="$(find fcmnet)/launch/workers.launch">

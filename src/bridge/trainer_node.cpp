@@ -1,9 +1,11 @@
 #include "fcmnet/bridge/trainer_node.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <ostream>
+#include <sstream>
 #include <streambuf>
 
 #include "fcmnet/Weights.h"
@@ -74,8 +76,20 @@ TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
   o.experience_queue_size = static_cast<int>(p.integer("experience_queue_size", 16, 1, 10000));
   o.local_envs = static_cast<int>(p.integer("local_envs", 0, 0, 1024));
   o.local_wait_s = p.real("local_wait_s", 1.0, 0.0, 3600.0);
+  o.status_period_s = p.real("status_period_s", 5.0, 0.0, 3600.0);
+  if (o.status_period_s > 0 && o.status_period_s < 0.1) {
+    std::ostringstream os;
+    os << o.status_period_s;
+    p.fail("status_period_s", os.str(),
+           "0 (off) or [0.1, 3600] s (a status every few ms floods "
+           "the topic)");
+  }
   p.finish();
   return o;
+}
+
+bool statusDue(double last_s, double now_s, double period_s) {
+  return period_s > 0 && now_s - last_s >= period_s;
 }
 
 train::TrainOptions trainOptionsFor(const TrainerNodeOptions& o) {
@@ -131,6 +145,11 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
                       &TrainerNode::onChunk, this, ros::TransportHints().tcpNoDelay());
   }
   publishStatus(fcmnet::TrainerStatus::STARTING);
+  if (opt_.status_period_s > 0) {
+    // Ticks at a quarter period: a status is at most 1.25 periods old (statusDue decides).
+    status_timer_ = nh_.createSteadyTimer(ros::WallDuration(opt_.status_period_s / 4),
+                                          &TrainerNode::onStatusTimer, this);
+  }
   ROS_INFO("trainer: %s; run dir %s; %s update %ld, weights version %u (%u bytes)",
            trainer_->modelConfig().describe().c_str(), opt_.run_dir.c_str(),
            opt_.resume ? "resumed at" : "starting at", static_cast<long>(trainer_->updates()),
@@ -139,6 +158,7 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
 }
 
 TrainerNode::~TrainerNode() {
+  status_timer_.stop();
   requestStop();
   if (thread_.joinable()) thread_.join();
 }
@@ -391,9 +411,15 @@ void TrainerNode::publishWeights() {
   weights_pub_.publish(msg);
 }
 
+namespace {
+double steadyNow() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
 void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
+  // Training thread (and the constructor): the trainer's own fields are not changing.
   auto s = boost::make_shared<fcmnet::TrainerStatus>();
-  s->header.stamp = wallStamp();
   s->state = state;
   s->message = message;
   const bool any = trainer_->updates() > 0;
@@ -408,6 +434,7 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
   s->wall_time_s = any ? st.wall_time_s : 0.0;
   const double left = double(s->total_steps) - double(s->env_steps);
   s->eta_s = left <= 0 ? 0.0 : (any && st.steps_per_s > 0 ? left / st.steps_per_s : kNaN);
+  std::lock_guard<std::mutex> status_lock(status_mutex_);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     s->weights_version = version_;
@@ -418,24 +445,51 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     s->mode = opt_.mode;
     s->max_policy_lag = uint32_t(opt_.max_policy_lag);
     s->learning_version = learning_version_;
-    s->chunks_received = chunks_received_;
     s->chunks_used = chunks_used_;
     s->chunks_local = chunks_local_;
-    s->chunks_stale = chunks_stale_;
-    s->chunks_duplicate = chunks_duplicate_;
-    s->chunks_out_of_order = chunks_out_of_order_;
-    s->chunks_missing = ledger_.missing();
-    s->chunks_malformed = chunks_malformed_;
-    s->workers = static_cast<uint32_t>(
-        ledger_.activeSessions(ros::WallTime::now().toSec(), opt_.worker_timeout_s));
-    s->worker_sessions = static_cast<uint32_t>(ledger_.sessions());
     s->update_min_version = update_min_version_;
     s->update_max_version = update_max_version_;
     s->update_workers.clear();  // ids from the chunks: untrusted
     for (const std::string& w : update_workers_) s->update_workers.push_back(clipUntrusted(w));
-    s->chunk_bytes = chunk_bytes_;
     s->chunk_delay_s = chunks_used_ > 0 ? chunk_delay_s_ : kNaN;
+    fillReceptionLocked(*s);
   }
+  sendStatusLocked(s);
+}
+
+void TrainerNode::onStatusTimer(const ros::SteadyTimerEvent&) {
+  // Spinner thread. The last status again, its chunk reception counters brought up to date (they
+  // move without updates: a starved trainer's rejections); its progress fields (updates,
+  // versions, chunks used, the last update's workers) stay those of one moment, consistent.
+  std::lock_guard<std::mutex> status_lock(status_mutex_);
+  if (!last_status_ || !statusDue(last_status_s_, steadyNow(), opt_.status_period_s)) return;
+  auto s = boost::make_shared<fcmnet::TrainerStatus>(*last_status_);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    fillReceptionLocked(*s);
+  }
+  sendStatusLocked(s);
+}
+
+void TrainerNode::fillReceptionLocked(fcmnet::TrainerStatus& s) const {
+  s.chunks_received = chunks_received_;
+  s.chunks_stale = chunks_stale_;
+  s.chunks_duplicate = chunks_duplicate_;
+  s.chunks_out_of_order = chunks_out_of_order_;
+  s.chunks_missing = ledger_.missing();
+  s.chunks_malformed = chunks_malformed_;
+  s.workers = static_cast<uint32_t>(
+      ledger_.activeSessions(ros::WallTime::now().toSec(), opt_.worker_timeout_s));
+  s.worker_sessions = static_cast<uint32_t>(ledger_.sessions());
+  s.chunk_bytes = chunk_bytes_;
+}
+
+void TrainerNode::sendStatusLocked(const boost::shared_ptr<fcmnet::TrainerStatus>& s) {
+  // Under status_mutex_, so that statuses go out in the order they are made: a periodic copy never
+  // follows a newer status.
+  s->header.stamp = wallStamp();
+  last_status_ = s;
+  last_status_s_ = steadyNow();
   status_pub_.publish(s);
 }
 

@@ -78,6 +78,61 @@ TEST(TrainerNodeParams, ErrorsNameTheParameter) {
   EXPECT_EQ(errorOf(w), "");  // continue with the run's own options
 }
 
+// trainer_status used to come only at start and after updates: a trainer starved of chunks showed
+// no reject counters at all. ~status_period_s (default 5 s) republishes it while nothing else
+// does; 0 turns that off, and a period that would flood the topic is refused.
+TEST(TrainerNodeParams, StatusPeriodIsValidated) {
+  XmlRpc::XmlRpcValue v;
+  v["config"] = std::string("c.yaml");
+  v["run_dir"] = std::string("/tmp/x");
+  {
+    ParamReader p(v, "/trainer");
+    EXPECT_DOUBLE_EQ(TrainerNodeOptions::fromParams(p).status_period_s, 5.0);
+  }
+  for (const double ok : {0.0, 0.1, 2.5, 3600.0}) {
+    v["status_period_s"] = ok;
+    ParamReader p(v, "/trainer");
+    EXPECT_DOUBLE_EQ(TrainerNodeOptions::fromParams(p).status_period_s, ok);
+  }
+  v["status_period_s"] = 0.01;
+  EXPECT_TRUE(contains(errorOf(v), "/trainer/status_period_s = 0.01 is invalid")) << errorOf(v);
+  EXPECT_TRUE(contains(errorOf(v), "0 (off) or [0.1, 3600]")) << errorOf(v);
+  v["status_period_s"] = -1.0;
+  EXPECT_TRUE(contains(errorOf(v), "status_period_s = -1")) << errorOf(v);
+  v["status_period_s"] = 3601.0;
+  EXPECT_TRUE(contains(errorOf(v), "status_period_s = 3601")) << errorOf(v);
+  v["status_period_s"] = std::string("often");
+  EXPECT_TRUE(contains(errorOf(v), "status_period_s = 'often'")) << errorOf(v);
+}
+
+// The timer's decision: a status is due once a period has passed since the last one of any kind
+// (at start, after an update, or periodic). A starved trainer thus publishes every period; an
+// update moves the next periodic one a period after it.
+TEST(TrainerStatusTimer, DueAPeriodAfterTheLastStatus) {
+  using fcmnet::bridge::statusDue;
+  EXPECT_FALSE(statusDue(10.0, 10.0, 5.0));
+  EXPECT_FALSE(statusDue(10.0, 14.9, 5.0));
+  EXPECT_TRUE(statusDue(10.0, 15.0, 5.0));
+  EXPECT_TRUE(statusDue(10.0, 1e6, 5.0));
+  EXPECT_FALSE(statusDue(10.0, 1e6, 0.0)) << "period 0: off";
+  // A starved trainer: the start status at t = 0, the timer ticking every 1.25 s (period / 4)
+  // up to 30 s, and one update's status at t = 12.6, just after a tick.
+  std::vector<double> periodic, all = {0.0};
+  double last = 0.0;
+  for (int k = 1; k <= 24; ++k) {
+    const double now = 1.25 * k;
+    if (statusDue(last, now, 5.0)) {
+      periodic.push_back(now);
+      all.push_back(now);
+      last = now;
+    }
+    if (k == 10) all.push_back(last = 12.6);
+  }
+  EXPECT_EQ(periodic, (std::vector<double>{5.0, 10.0, 18.75, 23.75, 28.75}));
+  // Never longer than a period and a tick without a status.
+  for (size_t i = 1; i < all.size(); ++i) EXPECT_LE(all[i] - all[i - 1], 5.0 + 1.25);
+}
+
 TEST(TrainerNodeParams, BadTrainingOptionsFailAtStart) {
   TrainerNodeOptions o;
   o.config = "";

@@ -5,8 +5,9 @@
 /// `fcmnet train` does for the same options (same run directory layout, checkpoints, resume,
 /// metrics, learning curve). After every update the node publishes the new weights, versioned, on
 /// the latched topic `fcmnet/weights` and its progress on the latched topic
-/// `fcmnet/trainer_status`. On shutdown it asks the trainer to stop after the current update,
-/// which then writes its final checkpoint.
+/// `fcmnet/trainer_status` (also every ~status_period_s without an update: the last status with
+/// its chunk reception counters brought up to date). On shutdown it asks the trainer to stop after
+/// the current update, which then writes its final checkpoint.
 ///
 /// Weights versions: 1 = the run's initial weights (published before the first update), k + 1
 /// after update k; a resumed run continues from its checkpoint's update count.
@@ -62,6 +63,10 @@ struct TrainerNodeOptions {
   /// local_wait_s.
   int local_envs = 0;
   double local_wait_s = 1.0;  ///< aggregate with local_envs: see local_envs [s]
+  /// Republish fcmnet/trainer_status when none was published for this long (a trainer starved
+  /// of chunks, a long update), so that its counters stay visible; 0: only at start, after
+  /// updates and at the end [s].
+  double status_period_s = 5.0;
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static TrainerNodeOptions fromParams(ParamReader& params);
@@ -76,6 +81,10 @@ train::TrainOptions trainOptionsFor(const TrainerNodeOptions& options);
 /// critic time input, whose layout the weight format does not have, the critic is a fixed fresh
 /// one; robots run the actor only).
 std::string trainerWeightsBytes(const train::Trainer& trainer);
+
+/// Whether a periodic trainer_status is due at `now_s`: `period_s` > 0 and at least `period_s`
+/// since the last status of any kind, published at `last_s` (seconds of one steady clock).
+bool statusDue(double last_s, double now_s, double period_s);
 
 class TrainerNode {
  public:
@@ -99,6 +108,9 @@ class TrainerNode {
   void onUpdate(const train::UpdateStats& st);
   void publishWeights();
   void publishStatus(uint8_t state, const std::string& message = "");
+  void onStatusTimer(const ros::SteadyTimerEvent& event);
+  void fillReceptionLocked(fcmnet::TrainerStatus& status) const;                  // under mutex_
+  void sendStatusLocked(const boost::shared_ptr<fcmnet::TrainerStatus>& status);  // status_mutex_
 
   ros::NodeHandle nh_;
   TrainerNodeOptions opt_;
@@ -115,6 +127,11 @@ class TrainerNode {
   bool aggregate_ = false;
   ChunkShape chunk_shape_;
   std::atomic<bool> stop_{false};
+  // The last status published (its counters refreshed by the timer) and when (steady clock, s).
+  std::mutex status_mutex_;  // taken before mutex_
+  boost::shared_ptr<fcmnet::TrainerStatus> last_status_;
+  double last_status_s_ = 0;
+  ros::SteadyTimer status_timer_;
 
   std::mutex mutex_;  // guards the fields below
   std::condition_variable cv_;
