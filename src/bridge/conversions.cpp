@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <sstream>
 
 #include "fcmnet/core/io.h"
 
@@ -106,6 +107,17 @@ std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots
   for (size_t k = 0; k < msg.h.size(); ++k)
     if (!std::isfinite(msg.h[k]) || !std::isfinite(msg.c[k]))
       return "non-finite value at index " + std::to_string(k);
+  // Finite but beyond what an LSTM cell can send (kMaxChannelH / kMaxChannelC).
+  auto outside = [](const char* name, size_t k, float v, float bound) {
+    std::ostringstream os;
+    os << name << "[" << k << "] = " << v << " is outside [" << -bound << ", " << bound
+       << "], the range of an LSTM cell's " << name;
+    return os.str();
+  };
+  for (size_t k = 0; k < msg.h.size(); ++k) {
+    if (std::fabs(msg.h[k]) > kMaxChannelH) return outside("h", k, msg.h[k], kMaxChannelH);
+    if (std::fabs(msg.c[k]) > kMaxChannelC) return outside("c", k, msg.c[k], kMaxChannelC);
+  }
   return "";
 }
 

@@ -1,7 +1,8 @@
 #pragma once
 /// @file conversions.h
-/// The one place where core types meet ROS messages (static conversion functions, each tested by a
-/// round trip in test/unit/test_bridge_conversions.cpp).
+/// The one place where core types meet ROS messages (static conversion functions; channel messages
+/// are tested in test/unit/test_bridge_conversions.cpp, observations, critic states, transforms and
+/// colours in test_bridge_params.cpp, weights messages in test_bridge_trainer_node.cpp).
 
 #include <geometry_msgs/TransformStamped.h>
 #include <ros/time.h>
@@ -42,9 +43,21 @@ OwnState ownStateFromCriticState(const fcmnet::CriticState& msg);
 /// Payload of a channel message <-> the model's wire message (h and c, or packed bits).
 void fillChannelPayload(const WireMessage& wire, fcmnet::ChannelMessage& msg);
 WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg);
+/// Bounds of a real-valued channel message's payload. An LSTM cell's h = o * tanh(c) with the gate
+/// o in (0, 1), so |h| <= 1 (Eigen's float tanh and logistic never leave [-1, 1]: checked over
+/// every float of magnitude 2^-10..100). Its c_t = f * c_{t-1} + i * g with f, i in (0, 1) and
+/// g = tanh(.), so |c_t| <= |c_{t-1}| + 1, exactly in float too (rounding is monotone, the bounds
+/// are integers): after T cells from a zero state |c| <= T. A message of a chain carries the c of
+/// the cell before the receiver, T = its chain position <= n - 1 <= 15 (each step's chain starts
+/// from zero; the self-memory, which would grow with the episode, is never sent). 1e4 is a
+/// generous bound on that: it would still hold for a chain carried through a few thousand cells.
+constexpr float kMaxChannelH = 1.0f;
+constexpr float kMaxChannelC = 1e4f;
+
 /// Checks a channel message's shape for a team of `robots`, cells of `hidden` floats and `bits`
 /// encoded bits (0: real-valued), addressed to `receiver`: channel and position in range, the
-/// receiver, payload sizes, finite values. Empty when valid, else what is wrong.
+/// receiver, payload sizes, finite values within kMaxChannelH / kMaxChannelC. Empty when valid,
+/// else what is wrong.
 std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,
                                    int bits, int receiver);
 
