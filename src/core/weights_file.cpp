@@ -8,6 +8,7 @@
 #include <cstring>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <string_view>
 #include <vector>
 
 #include "fcmnet/core/io.h"
@@ -86,6 +87,42 @@ double metaReal(const json& meta, const char* key) {
   if (s.empty() || *end != '\0' || !std::isfinite(v))
     fail(std::string("metadata '") + key + "' = '" + s + "' is not a finite number");
   return v;
+}
+
+/// The key and opening quote before the 8 hex digits of the whole-file CRC in the header text.
+std::string fileCrcPrefix() {
+  return std::string("\"") + kWeightsFileCrcKey + "\":\"";
+}
+
+bool isHex8(const std::string& s) {
+  return s.size() == 8 && s.find_first_not_of("0123456789abcdef") == std::string::npos;
+}
+
+/// CRC-32 of `size` bytes with the 8 bytes at `digits` read as "00000000".
+uint32_t fileCrc(const char* p, size_t size, size_t digits) {
+  uint32_t crc = crc32(p, digits);
+  crc = crc32("00000000", 8, crc);
+  return crc32(p + digits + 8, size - digits - 8, crc);
+}
+
+/// Version 2: the metadata's file_crc32 against the whole file (header length `n`).
+void checkFileCrc(const char* p, size_t size, uint64_t n, const json& meta) {
+  const std::string& want = metaStr(meta, kWeightsFileCrcKey);
+  if (!isHex8(want))
+    fail(std::string("metadata ") + kWeightsFileCrcKey + " '" + want +
+         "' is not 8 lowercase hex digits");
+  const std::string key = fileCrcPrefix();
+  const std::string_view header(p + 8, n);
+  const size_t at = header.find(key);
+  if (at == std::string_view::npos || header.find(key, at + 1) != std::string_view::npos ||
+      header.compare(at + key.size(), 8, want) != 0)
+    fail(std::string("metadata ") + kWeightsFileCrcKey + " must appear once in the header, as " +
+         key + "<8 hex digits>\" (as fcmnet writes it)");
+  const uint32_t got = fileCrc(p, size, 8 + at + key.size());
+  if (got != static_cast<uint32_t>(std::strtoul(want.c_str(), nullptr, 16)))
+    fail("CRC-32 mismatch: metadata " + std::string(kWeightsFileCrcKey) + " says " + want +
+         ", the file has " + hex8(got) +
+         " (header, metadata or data corrupted, or the file truncated)");
 }
 
 void compareConfig(const ModelConfig& got, const ModelConfig& want) {
@@ -172,6 +209,7 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   if (config.privileged()) meta["actor_input"] = config.actor_input;
   meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
+  meta[kWeightsFileCrcKey] = "00000000";  // sealed below, once the file's bytes are known
   header["__metadata__"] = meta;
   size_t base = 0;
   for (const ParameterLayout* l : layouts) {
@@ -192,6 +230,9 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   for (int i = 0; i < 8; ++i) out[i] = static_cast<char>((n >> (8 * i)) & 0xff);
   out += h;
   out += data;
+  const size_t digits = 8 + h.find(fileCrcPrefix()) + fileCrcPrefix().size();
+  const std::string crc = hex8(fileCrc(out.data(), out.size(), digits));
+  out.replace(digits, 8, crc);
   return out;
 }
 
@@ -219,10 +260,18 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   const json& meta = *mit;
   if (metaStr(meta, "format") != kWeightsFormat)
     fail("metadata format is '" + metaStr(meta, "format") + "', expected '" + kWeightsFormat + "'");
-  if (metaInt(meta, "version") != kWeightsVersion)
-    fail("metadata version " + metaStr(meta, "version") + " is not supported (expected " +
-         std::to_string(kWeightsVersion) + ")");
   WeightsFile wf;
+  wf.format_version = metaInt(meta, "version");
+  if (wf.format_version == kWeightsVersion)
+    checkFileCrc(p, size, n, meta);  // before anything else is believed of the header
+  else if (wf.format_version == 1)
+    wf.integrity_note =
+        "format version 1: its CRC-32 covers the tensor data only, not the header and metadata "
+        "(fcmnet export re-saves it as version " +
+        std::to_string(kWeightsVersion) + ", whose CRC covers the whole file)";
+  else
+    fail("metadata version " + metaStr(meta, "version") + " is not supported (expected 1 or " +
+         std::to_string(kWeightsVersion) + ")");
   ModelConfig& c = wf.config;
   c.variant = metaStr(meta, "variant");
   c.num_agents = metaInt(meta, "num_agents");
@@ -251,8 +300,7 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
          std::to_string(c.num_agents) + " (expected " + std::to_string(c.stateDim()) + ")");
   if (expected) compareConfig(c, *expected);
   const std::string& crc_s = metaStr(meta, "crc32");
-  if (crc_s.size() != 8 || crc_s.find_first_not_of("0123456789abcdef") != std::string::npos)
-    fail("metadata crc32 '" + crc_s + "' is not 8 lowercase hex digits");
+  if (!isHex8(crc_s)) fail("metadata crc32 '" + crc_s + "' is not 8 lowercase hex digits");
   const uint32_t crc_file = static_cast<uint32_t>(std::strtoul(crc_s.c_str(), nullptr, 16));
   for (auto it = meta.begin(); it != meta.end(); ++it)
     if (!it->is_string()) fail("metadata '" + it.key() + "' must be a string");

@@ -1,5 +1,5 @@
 // `fcmnet info W`: describes a weight file (config, whether it holds a critic, parameter counts
-// per network and tensor).
+// per network and tensor, and a note for an older format whose check covers less).
 #include <iostream>
 #include <nlohmann/json.hpp>
 
@@ -42,6 +42,8 @@ int runInfo(Args& args) {
                    {"actor_input", c.actor_input},
                    {"commnet_rounds", c.commnet_rounds}};
     j["critic"] = w.has_critic ? kWeightsCriticIncluded : kWeightsCriticNone;
+    j["format_version"] = w.format_version;
+    j["integrity_note"] = w.integrity_note;  // "" for a current file
     j["actor_parameters"] = w.actor.size();
     j["critic_parameters"] = w.critic.size();  // 0 in an actor-only file
     if (tensors) {
@@ -57,6 +59,7 @@ int runInfo(Args& args) {
     std::cout << w.critic.size() << " parameters (" << w.critic.tensors().size() << " tensors)\n";
   else
     std::cout << "none (actor-only file)\n";
+  if (!w.integrity_note.empty()) std::cout << "  note: " << w.integrity_note << "\n";
   if (tensors)
     for (const Parameters<float>* p : {&w.actor, &w.critic})
       for (const TensorInfo& t : p->tensors()) {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "fcmnet/core/init.h"
@@ -54,12 +55,39 @@ std::pair<nlohmann::json, std::string> split(const std::string& b) {
   std::memcpy(&n, b.data(), 8);
   return {nlohmann::json::parse(b.substr(8, n)), b.substr(8 + n)};
 }
+/// The file CRC of a version-2 file, by the format's rule: CRC-32 of every byte of the file with
+/// the 8 hex digits of metadata `file_crc32` read as "00000000" (written without spaces).
+uint32_t fileCrcBySpec(std::string b) {
+  const std::string key = "\"file_crc32\":\"";
+  const size_t at = b.find(key);
+  if (at == std::string::npos) return 0;
+  b.replace(at + key.size(), 8, "00000000");
+  return crc32(b.data(), b.size());
+}
+std::string hex8(uint32_t v) {
+  char buf[9];
+  std::snprintf(buf, sizeof buf, "%08x", v);
+  return buf;
+}
+/// Rebuilds a file from (header JSON, data). A header with `file_crc32` (version 2) is sealed
+/// again, so that an edit reaches the checks after the file CRC.
 std::string join(const nlohmann::json& h, const std::string& data) {
   const std::string s = h.dump();
   std::string out(8, '\0');
   const uint64_t n = s.size();
   std::memcpy(&out[0], &n, 8);
-  return out + s + data;
+  out += s + data;
+  const std::string key = "\"file_crc32\":\"";
+  const size_t at = out.find(key);
+  if (h.is_object() && h.contains("__metadata__") && h["__metadata__"].contains("file_crc32") &&
+      at != std::string::npos && at < 8 + n)
+    out.replace(at + key.size(), 8, hex8(fileCrcBySpec(out)));
+  return out;
+}
+/// What a file written before the file CRC existed looks like: version 1, no `file_crc32`.
+void toVersion1(nlohmann::json& h) {
+  h["__metadata__"]["version"] = "1";
+  h["__metadata__"].erase("file_crc32");
 }
 
 TEST(NnWeights, RoundTripEveryVariant) {
@@ -141,8 +169,12 @@ TEST(NnWeights, AverageIsTheElementWiseMean) {
   const ModelConfig c = test::smallConfig();
   std::vector<WeightsFile> files(3);
   for (int k = 0; k < 3; ++k) {
-    files[k] = {c, Parameters<float>(actorSpec(c).layout()),
-                Parameters<float>(criticSpec(c).layout()), true};
+    files[k] = {c,
+                Parameters<float>(actorSpec(c).layout()),
+                Parameters<float>(criticSpec(c).layout()),
+                true,
+                kWeightsVersion,
+                ""};
     initParameters(actorSpec(c), files[k].actor, 10 + k);
     initParameters(criticSpec(c), files[k].critic, 20 + k);
   }
@@ -181,9 +213,10 @@ TEST(NnWeights, AverageRejectsOtherModelsAndNoFiles) {
   const ModelConfig a = test::smallConfig();
   ModelConfig b = a;
   b.hidden = a.hidden * 2;
-  std::vector<WeightsFile> files = {
-      {a, Parameters<float>(actorSpec(a).layout()), Parameters<float>(), false},
-      {b, Parameters<float>(actorSpec(b).layout()), Parameters<float>(), false}};
+  std::vector<WeightsFile> files = {{a, Parameters<float>(actorSpec(a).layout()),
+                                     Parameters<float>(), false, kWeightsVersion, ""},
+                                    {b, Parameters<float>(actorSpec(b).layout()),
+                                     Parameters<float>(), false, kWeightsVersion, ""}};
   try {
     averageWeights(files, {"first.safetensors", "second.safetensors"});
     FAIL() << "configs differ";
@@ -211,6 +244,7 @@ TEST(NnWeights, FilesWithoutTheCriticKeyLoadAsBefore) {
   const ModelConfig c = test::smallConfig();
   const Fixture f = make(c);
   auto [h, data] = split(f.bytes);
+  toVersion1(h);
   h["__metadata__"].erase("critic");
   const std::string old = join(h, data);
   const WeightsFile w = loadWeightsFromBytes(old, &c);
@@ -225,6 +259,7 @@ TEST(NnWeights, FilesWithoutTheCriticKeyLoadAsBefore) {
   EXPECT_NE(e.find("missing tensor 'critic.head.bias'"), std::string::npos) << e;
   // ... and an actor-only file stripped of its key is a full file missing the critic.
   auto [ha, da] = split(f.actor_only);
+  toVersion1(ha);
   ha["__metadata__"].erase("critic");
   EXPECT_NE(errorOf(join(ha, da)).find("missing tensor 'critic."), std::string::npos);
 }
@@ -235,6 +270,7 @@ TEST(NnWeights, OldFormatBytesLoad) {
   const ModelConfig c = test::smallConfig("nocomm", 2);
   const Fixture f = make(c);
   auto [h, data] = split(f.bytes);
+  toVersion1(h);
   h["__metadata__"].erase("critic");
   h["__metadata__"].erase("binarizer");
   std::string s = h.dump();
@@ -368,7 +404,7 @@ TEST(NnWeights, ActorOnlyRejections) {
   std::string flipped = f.actor_only;
   flipped[flipped.size() - 10] ^= 0x01;
   EXPECT_NE(errorOf(flipped).find("CRC-32 mismatch"), std::string::npos);
-  EXPECT_NE(errorOf(f.actor_only.substr(0, f.actor_only.size() - 4)).find("outside the data"),
+  EXPECT_NE(errorOf(f.actor_only.substr(0, f.actor_only.size() - 4)).find("CRC-32 mismatch"),
             std::string::npos);
   e = errorWith(ha, da, [](auto&, std::string& d) { d += "xxxx"; });
   EXPECT_NE(e.find("tensors cover"), std::string::npos) << e;
@@ -399,6 +435,11 @@ TEST(NnWeights, FileNamesAndMetadataFollowTheDesign) {
   EXPECT_FALSE(h.contains("critic.channel0.codec.enc1.weight"));
   EXPECT_EQ(h["__metadata__"]["crc32"].get<std::string>().size(), 8u);
   EXPECT_EQ((8 + f.bytes.size() - data.size()) % 8, 8 % 8);
+  // Version 2: `file_crc32` covers every byte of the file (its own digits read as zeros).
+  EXPECT_EQ(h["__metadata__"]["version"], "2");
+  EXPECT_EQ(h["__metadata__"]["crc32"], hex8(crc32(data.data(), data.size())));
+  EXPECT_EQ(h["__metadata__"]["file_crc32"], hex8(fileCrcBySpec(f.bytes)));
+  EXPECT_EQ(loadWeightsFromBytes(f.bytes).integrity_note, "");
 }
 
 TEST(NnWeights, SaveIsAtomicAndLoadsFromDisk) {
@@ -436,7 +477,8 @@ TEST(NnWeights, Rejections) {
   // truncated anywhere
   EXPECT_NE(errorOf(b.substr(0, 5)).find("too short"), std::string::npos);
   EXPECT_NE(errorOf(b.substr(0, 100)).find("header length"), std::string::npos);
-  EXPECT_NE(errorOf(b.substr(0, b.size() - 4)).find("outside the data section"), std::string::npos);
+  // (a version 2 file: its whole-file CRC, checked first, catches the truncation)
+  EXPECT_NE(errorOf(b.substr(0, b.size() - 4)).find("CRC-32 mismatch"), std::string::npos);
   // a bit flipped in the data -> CRC
   std::string flipped = b;
   flipped[b.size() - 1000] ^= 0x10;
@@ -499,10 +541,18 @@ TEST(NnWeights, Rejections) {
             std::string::npos);
   EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["obs_dim"] = "11"; }).find("obs_dim"),
             std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["version"] = "2"; }).find("version"),
+  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["version"] = "3"; }).find("version"),
             std::string::npos);
   EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"].erase("crc32"); }).find("crc32"),
             std::string::npos);
+  EXPECT_NE(with([](auto& j, auto&) {
+              j["__metadata__"].erase("file_crc32");
+            }).find("missing 'file_crc32'"),
+            std::string::npos);
+  std::string bad_hex = b;  // (join would seal it again)
+  bad_hex[bad_hex.find("\"file_crc32\":\"") + 20] = 'g';
+  EXPECT_NE(errorOf(bad_hex).find("file_crc32 '"), std::string::npos) << errorOf(bad_hex);
+  EXPECT_NE(errorOf(bad_hex).find("not 8 lowercase hex digits"), std::string::npos);
   EXPECT_NE(with([](auto& j, auto&) { j.erase("__metadata__"); }).find("__metadata__"),
             std::string::npos);
   // overlapping ranges: swap two tensors' offsets of different sizes
@@ -526,6 +576,80 @@ TEST(NnWeights, Rejections) {
   // extra data after the tensors
   EXPECT_NE(with([](auto&, std::string& d) { d += "xxxx"; }).find("tensors cover"),
             std::string::npos);
+}
+
+// The data CRC alone let single-bit flips in the metadata through: a file loaded with another
+// commnet_rounds or critic_embed. Every single-bit flip anywhere in a new file's 8-byte length
+// and header (metadata included), full and actor-only, is rejected.
+TEST(NnWeights, MetadataBitFlipsAreRejected) {
+  ModelConfig c = test::smallConfig("commnet", 3);
+  const Fixture f = make(c);
+  for (const std::string* base : {&f.bytes, &f.actor_only}) {
+    SCOPED_TRACE(base == &f.bytes ? "full file" : "actor-only file");
+    uint64_t hn = 0;
+    std::memcpy(&hn, base->data(), 8);
+    const size_t meta_at = base->find("\"__metadata__\"");
+    ASSERT_LT(meta_at, 8 + hn);
+    const size_t meta_end = base->find('}', meta_at);
+    int accepted = 0, accepted_in_metadata = 0, flips = 0;
+    std::string first;
+    for (size_t pos = 0; pos < 8 + hn; ++pos)
+      for (int bit = 0; bit < 8; ++bit) {
+        std::string m = *base;
+        m[pos] = static_cast<char>(m[pos] ^ (1u << bit));
+        ++flips;
+        try {
+          const WeightsFile w = loadWeightsFromBytes(m);
+          ++accepted;
+          if (pos > meta_at && pos < meta_end) ++accepted_in_metadata;
+          if (first.empty())
+            first = "byte " + std::to_string(pos) + " bit " + std::to_string(bit) + ": " +
+                    w.config.describe();
+        } catch (const WeightsError&) {
+        }
+      }
+    EXPECT_GT(flips, 8 * 200);
+    EXPECT_EQ(accepted, 0) << accepted_in_metadata << " in the metadata; first " << first;
+  }
+  // The issue's two: a flipped digit of commnet_rounds and of critic_embed.
+  for (const char* key : {"commnet_rounds", "critic_embed"}) {
+    std::string m = f.bytes;
+    const size_t at = m.find(std::string("\"") + key + "\":\"");
+    ASSERT_NE(at, std::string::npos) << key;
+    m[at + std::strlen(key) + 4] ^= 0x01;  // first digit of the value
+    EXPECT_NE(errorOf(m).find("CRC-32 mismatch"), std::string::npos) << key << ": " << errorOf(m);
+  }
+}
+
+// Files written before the file CRC (version 1: the CRC covers the data only) still load, with a
+// note saying so; every shipped model is one. New files carry no note.
+TEST(NnWeights, Version1FilesLoadWithANote) {
+  const ModelConfig c = test::smallConfig();
+  const Fixture f = make(c);
+  EXPECT_EQ(loadWeightsFromBytes(f.bytes).integrity_note, "");
+  auto [h, data] = split(f.bytes);
+  toVersion1(h);
+  const WeightsFile w = loadWeightsFromBytes(join(h, data), &c);
+  EXPECT_EQ(w.format_version, 1);
+  EXPECT_NE(w.integrity_note.find("version 1"), std::string::npos) << w.integrity_note;
+  EXPECT_NE(w.integrity_note.find("data only"), std::string::npos) << w.integrity_note;
+  EXPECT_EQ(0, std::memcmp(w.actor.data(), f.actor.data(), f.actor.size() * 4));
+  // Its data CRC is still checked.
+  std::string flipped = join(h, data);
+  flipped[flipped.size() - 5] ^= 0x04;
+  EXPECT_NE(errorOf(flipped).find("CRC-32 mismatch"), std::string::npos);
+  // A version 1 file re-saved is a version 2 file, byte for byte what a fresh save writes.
+  EXPECT_EQ(saveWeightsToBytes(w), f.bytes);
+  int shipped = 0;
+  for (const auto& entry : std::filesystem::directory_iterator("models")) {
+    if (entry.path().extension() != ".safetensors") continue;
+    SCOPED_TRACE(entry.path().string());
+    const WeightsFile m = loadWeights(entry.path().string());
+    EXPECT_EQ(m.format_version, 1);
+    EXPECT_FALSE(m.integrity_note.empty());
+    ++shipped;
+  }
+  EXPECT_GE(shipped, 8);
 }
 
 /// Random mutations of a valid file (byte flips, truncation, byte runs in the header) for a

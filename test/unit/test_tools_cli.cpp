@@ -88,6 +88,27 @@ TEST_F(ToolsCli, InfoSaysWhetherThereIsACritic) {
     EXPECT_NE(it.key().rfind("critic.", 0), 0u) << it.key();
   r = run("info --json " + path("full.st"));
   EXPECT_EQ(nlohmann::json::parse(r.out)["critic"], "included");
+  EXPECT_EQ(nlohmann::json::parse(r.out)["integrity_note"], "");
+  EXPECT_EQ(run("info " + path("full.st")).out.find("note:"), std::string::npos);
+}
+
+// A version 1 file (the shipped models: their CRC covers the data only) loads, and info says so;
+// export re-saves it as a current file, which has no note.
+TEST_F(ToolsCli, InfoNotesAnOlderFormat) {
+  Result r = run("info models/fcmnet_fixed.safetensors");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("note: format version 1: its CRC-32 covers the tensor data only"),
+            std::string::npos)
+      << r.out;
+  r = run("info --json models/fcmnet_fixed.safetensors");
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["format_version"], 1);
+  EXPECT_NE(j["integrity_note"].get<std::string>().find("data only"), std::string::npos);
+  ASSERT_EQ(run("export --weights models/fcmnet_fixed.safetensors --out " + path("v2.st")).status,
+            0);
+  r = run("info --json " + path("v2.st"));
+  EXPECT_EQ(nlohmann::json::parse(r.out)["format_version"], 2);
+  EXPECT_EQ(nlohmann::json::parse(r.out)["integrity_note"], "");
 }
 
 TEST_F(ToolsCli, ExportStripsTheCritic) {

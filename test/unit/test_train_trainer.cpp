@@ -477,7 +477,8 @@ TEST(Evaluate, GreedyEpisodesAreRecorded) {
 TEST(Trainer, InitFromCopiesTheTensorsWithTheSameNameAndShape) {
   const std::string da = tempDir("init_a"), db = tempDir("init_b"), dc = tempDir("init_c");
   Trainer a(tiny({"run.seed=8"}), da, false);
-  fcmnet::WeightsFile w{a.modelConfig(), a.actorParams(), a.criticParams(), true};
+  fcmnet::WeightsFile w{
+      a.modelConfig(), a.actorParams(), a.criticParams(), true, fcmnet::kWeightsVersion, ""};
   Trainer b(tiny({"model.bits=6"}), db, false);
   const fcmnet::Parameters<float> fresh = b.actorParams();
   const std::string said = b.initFrom(w);

@@ -2,7 +2,11 @@
 /// @file weights_file.h
 /// Weight files (docs/design.md §2): safetensors (8-byte little-endian header length, JSON header,
 /// raw little-endian float32 data). Tensor names `actor.encoder.weight`, ..., `critic.head.bias`;
-/// `__metadata__` holds format, version, the ModelConfig and the CRC-32 of the data section.
+/// `__metadata__` holds format, version, the ModelConfig, `crc32` (the CRC-32 of the data section)
+/// and, from version 2 on, `file_crc32`: the CRC-32 of every byte of the file (length, header,
+/// metadata, data) with its own 8 hex digits read as "00000000", written without whitespace
+/// (`"file_crc32":"1a2b3c4d"`, once). Version 1 files (no `file_crc32`: a flipped bit in their
+/// header or metadata goes unnoticed) still load, with WeightsFile::integrity_note saying so.
 ///
 /// Actor-only files (what robots need: they run only the actor) omit every `critic.*` tensor and
 /// say so in the metadata: `critic` = `none`; a full file says `critic` = `included`. Files
@@ -24,18 +28,26 @@ struct WeightsError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+constexpr const char* kWeightsFormat = "fcmnet-weights";
+/// The version written: 2, whose metadata `file_crc32` covers the whole file. Version 1 (the CRC
+/// covers the data section only) still loads, with WeightsFile::integrity_note saying so.
+constexpr int kWeightsVersion = 2;
+
 /// The content of a weight file.
 struct WeightsFile {
   ModelConfig config;
   Parameters<float> actor;
   Parameters<float> critic;  ///< empty (no layout, size 0) when `has_critic` is false
   bool has_critic = true;    ///< false for an actor-only file (metadata `critic` = `none`)
+  int format_version = kWeightsVersion;  ///< metadata `version` of the file read
+  /// Empty for a current file; for an older one, what its integrity check does not cover.
+  std::string integrity_note;
 };
 
-constexpr const char* kWeightsFormat = "fcmnet-weights";
-constexpr int kWeightsVersion = 1;
 /// Largest accepted JSON header [bytes].
 constexpr size_t kMaxHeaderBytes = size_t(16) << 20;
+/// Metadata key of the whole-file CRC (version 2).
+constexpr const char* kWeightsFileCrcKey = "file_crc32";
 /// Metadata key and values telling whether the file holds the critic.
 constexpr const char* kWeightsCriticKey = "critic";
 constexpr const char* kWeightsCriticIncluded = "included";
@@ -72,11 +84,12 @@ inline void saveWeights(const std::string& path, const ModelConfig& config,
   saveWeights(path, config, actor, nullptr);
 }
 
-/// Parses and validates the bytes of a weight file: magic/header length bounds, JSON, metadata
-/// (and, when `expected` is given, that it matches), every tensor's name, dtype, shape and byte
-/// range, that the tensors tile the data section, the CRC-32, finite values; a full file must hold
-/// every actor and critic tensor, an actor-only file every actor tensor and no `critic.*` tensor.
-/// Never reads out of bounds. @throw WeightsError naming what is wrong.
+/// Parses and validates the bytes of a weight file: magic/header length bounds, JSON, the version
+/// and (version 2) the whole-file CRC-32 before anything else is read from the metadata, then the
+/// metadata (and, when `expected` is given, that it matches), every tensor's name, dtype, shape and
+/// byte range, that the tensors tile the data section, the data CRC-32, finite values; a full file
+/// must hold every actor and critic tensor, an actor-only file every actor tensor and no `critic.*`
+/// tensor. Never reads out of bounds. @throw WeightsError naming what is wrong.
 WeightsFile loadWeightsFromBytes(const void* data, size_t size,
                                  const ModelConfig* expected = nullptr);
 inline WeightsFile loadWeightsFromBytes(const std::string& bytes,
