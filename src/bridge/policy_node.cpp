@@ -6,6 +6,7 @@
 #include "fcmnet/Action.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/team_queue.h"
+#include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/weights_file.h"
 
@@ -16,6 +17,25 @@ namespace {
 /// most this many steps ahead (same episode) or at the start of the next episode.
 constexpr uint64_t kMaxStepsAhead = 2;
 constexpr size_t kMaxBuffered = 256;
+
+/// A node name relative to a robot's namespace: parts of letters, digits and '_', each starting
+/// with a letter, joined by single '/' (no leading or trailing '/', no '~').
+bool isRelativeNodeName(const std::string& s) {
+  bool part_start = true;
+  for (const char ch : s) {
+    const bool alpha = (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z');
+    const bool digit = ch >= '0' && ch <= '9';
+    if (ch == '/') {
+      if (part_start) return false;
+      part_start = true;
+    } else if (part_start ? alpha : (alpha || digit || ch == '_')) {
+      part_start = false;
+    } else {
+      return false;
+    }
+  }
+  return !part_start;  // not empty, not ending in '/'
+}
 }  // namespace
 
 PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
@@ -36,6 +56,33 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
         "the trainer, or ~init_seed >= 0 for freshly initialised weights (testing)");
   o.variant = p.str("variant", "fcmnet", {"fcmnet", "nocomm"});
   o.bits = static_cast<int>(p.integer("bits", 0, 0, 64));
+  // ~init_seed, ~variant and ~bits describe freshly initialised weights: given with a weight file
+  // (which brings its own model) they would be ignored, so they are an error ("given" = set on
+  // the parameter server, whatever the value).
+  if (!o.weights.empty()) {
+    const std::string file = "conflicts with ~weights = '" + o.weights + "': ";
+    if (p.has("init_seed"))
+      p.fail("init_seed", std::to_string(o.init_seed),
+             file +
+                 "~init_seed initialises fresh weights when there is no weight file; give one "
+                 "of them");
+    if (p.has("variant"))
+      p.fail("variant", "'" + o.variant + "'",
+             file +
+                 "~variant describes weights initialised from ~init_seed; the weight "
+                 "file has its own variant (remove ~variant)");
+    if (p.has("bits"))
+      p.fail("bits", std::to_string(o.bits),
+             file +
+                 "~bits describes weights initialised from ~init_seed; the weight "
+                 "file has its own message bits (remove ~bits)");
+  } else if (o.init_seed < 0) {
+    const std::string why =
+        " describes weights initialised from ~init_seed, which is not set: the weights from "
+        "~weights_topic have their own (remove it, or set ~init_seed >= 0)";
+    if (p.has("variant")) p.fail("variant", "'" + o.variant + "'", "~variant" + why);
+    if (p.has("bits")) p.fail("bits", std::to_string(o.bits), "~bits" + why);
+  }
   o.order = p.str("order", "", {"", "fixed", "random"});
   o.loss_prob = p.real("loss_prob", -1.0, -1.0, 1.0);
   o.binarizer = p.str("binarizer", "", {"", "sign", "stochastic"});
@@ -46,6 +93,12 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
   o.callbacks = p.str("callbacks", o.callbacks, {"inline", "spinner", "team"});
   o.greedy = p.boolean("greedy", true);
   o.peer_node_name = p.str("peer_node_name", "policy");
+  // The spoof check expects each peer's caller id to be /robot_<j>/<name>: a malformed name would
+  // make this robot drop every legitimate message.
+  if (!isRelativeNodeName(o.peer_node_name))
+    p.fail("peer_node_name", "'" + o.peer_node_name + "'",
+           "the peers' node name under /robot_<j>/ (default policy): letters, digits and _, "
+           "starting with a letter; '/' only between parts");
   p.finish();
   return o;
 }
@@ -241,7 +294,7 @@ void PolicyNode::onWeights(const fcmnet::Weights::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++counters_.weights_rejected;
     ROS_WARN_THROTTLE(5.0, "policy %d: rejected weights (keeping version %u): %s", opt_.index,
-                      weights_version_, e.what());
+                      weights_version_, clipUntrusted(e.what(), kMaxUntrustedErrorChars).c_str());
   }
 }
 
@@ -282,13 +335,13 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
     if (!why.empty()) {
       ++counters_.dropped_malformed;
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped malformed message from %s: %s", opt_.index,
-                        event.getPublisherName().c_str(), why.c_str());
+                        clipUntrusted(event.getPublisherName()).c_str(), why.c_str());
       return;
     }
     if (event.getPublisherName() != peer_names_[m->sender]) {
       ++counters_.dropped_spoofed;
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped spoofed message: sender %u but published by %s",
-                        opt_.index, m->sender, event.getPublisherName().c_str());
+                        opt_.index, m->sender, clipUntrusted(event.getPublisherName()).c_str());
       return;
     }
     const StepId id{m->episode, m->step};

@@ -6,6 +6,7 @@
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/oracle_robot.h"
 #include "fcmnet/bridge/params.h"
+#include "fcmnet/bridge/policy_node.h"
 #include "fcmnet/bridge/world_node.h"
 
 using fcmnet::bridge::ParamReader;
@@ -110,6 +111,104 @@ TEST(OracleParams, IndexRequiredAndBelowRobots) {
   v["index"] = 2;
   ParamReader p(v, "/robot_2/oracle");
   EXPECT_EQ(fcmnet::bridge::OracleRobotOptions::fromParams(p).index, 2);
+}
+
+/// A policy node's parameters: robot 0 of 5 with the given extras.
+XmlRpc::XmlRpcValue policyParams() {
+  XmlRpc::XmlRpcValue v;
+  v["index"] = 0;
+  v["robots"] = 5;
+  return v;
+}
+
+std::string policyErrorOf(XmlRpc::XmlRpcValue v) {
+  try {
+    ParamReader p(v, "/robot_0/policy");
+    fcmnet::bridge::PolicyNodeOptions::fromParams(p);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool contains(const std::string& s, const std::string& what) {
+  return s.find(what) != std::string::npos;
+}
+
+// An empty ~peer_node_name made every peer's caller id "/robot_<j>/", so the robot dropped every
+// legitimate message as spoofed: it is refused at start-up, named, with what is allowed.
+TEST(PolicyParams, PeerNodeNameMustBeANodeName) {
+  XmlRpc::XmlRpcValue v = policyParams();
+  v["init_seed"] = 1;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).peer_node_name, "policy");
+  }
+  for (const char* ok : {"ctrl", "policy_2", "team/policy"}) {
+    v["peer_node_name"] = std::string(ok);
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).peer_node_name, ok);
+  }
+  v["peer_node_name"] = std::string("");
+  std::string e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/peer_node_name = '' is invalid")) << e;
+  EXPECT_TRUE(contains(e, "letters, digits and _")) << e;
+  for (const char* bad : {"/policy", "policy/", "my policy", "2policy", "a//b", "~policy"}) {
+    v["peer_node_name"] = std::string(bad);
+    e = policyErrorOf(v);
+    EXPECT_TRUE(contains(e, std::string("peer_node_name = '") + bad + "' is invalid")) << bad << e;
+  }
+}
+
+// ~init_seed, ~variant and ~bits describe freshly initialised weights: with a weight file they
+// used to be ignored without a word. Given with ~weights (or, for variant and bits, without
+// ~init_seed) they are an error naming both parameters.
+TEST(PolicyParams, InitParametersConflictWithAWeightFile) {
+  XmlRpc::XmlRpcValue base = policyParams();
+  base["weights"] = std::string("models/fcmnet_fixed.safetensors");
+  {
+    ParamReader p(base, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).weights,
+              "models/fcmnet_fixed.safetensors");
+  }
+  XmlRpc::XmlRpcValue v = base;
+  v["init_seed"] = 3;
+  std::string e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/init_seed = 3 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights")) << e;
+  v = base;
+  v["init_seed"] = -1;  // given, even as "none": the file decides, so say so
+  EXPECT_TRUE(contains(policyErrorOf(v), "init_seed = -1 is invalid")) << policyErrorOf(v);
+  v = base;
+  v["bits"] = 20;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/bits = 20 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights")) << e;
+  v = base;
+  v["bits"] = 0;
+  EXPECT_TRUE(contains(policyErrorOf(v), "bits = 0 is invalid")) << policyErrorOf(v);
+  v = base;
+  v["variant"] = std::string("nocomm");
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/variant = 'nocomm' is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights")) << e;
+  // Following the trainer without initial weights: variant and bits have nothing to describe.
+  v = policyParams();
+  v["weights_topic"] = true;
+  v["bits"] = 20;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "bits = 20 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~init_seed")) << e;
+  // With ~init_seed they are what they describe.
+  v = policyParams();
+  v["init_seed"] = 3;
+  v["variant"] = std::string("fcmnet");
+  v["bits"] = 20;
+  v["weights_topic"] = true;
+  ParamReader p(v, "/robot_0/policy");
+  const auto o = fcmnet::bridge::PolicyNodeOptions::fromParams(p);
+  EXPECT_EQ(o.init_seed, 3);
+  EXPECT_EQ(o.bits, 20);
 }
 
 TEST(Conversions, ObservationAndCriticStateMatchArena) {
