@@ -1,4 +1,4 @@
-// The shipped models (models/, issue 7): each weight file loads, matches the options it was
+// The shipped models (models/): each weight file loads, matches the options it was
 // trained with (models/<name>.yaml, written by scripts/train_models) and its record
 // (models/<name>.json); and the FCMNet team beats the team that cannot talk (nocomm) on a fixed
 // set of seeded greedy episodes by a statistically clear margin computed here.
@@ -152,4 +152,78 @@ TEST(ShippedModels, ArrivalStepsEndTheSolvedEpisodes) {
   EXPECT_GT(solved, 20);
   // Robots do not all arrive together: the measure tells them apart.
   EXPECT_GT(early, 0);
+}
+
+namespace {
+// The expert-free models (scripts/train_noexpert): a learned privileged teacher and the students
+// that learned from it; no scripted expert at any stage.
+const std::vector<std::string> kExpertFree = {"teacher_noexpert", "fcmnet_fixed_noexpert",
+                                              "fcmnet_random_noexpert", "commnet_noexpert",
+                                              "nocomm_noexpert"};
+
+nlohmann::json record(const std::string& name) {
+  std::ifstream js("models/" + name + ".json");
+  if (!js) return nlohmann::json();
+  return nlohmann::json::parse(js);
+}
+}  // namespace
+
+TEST(ShippedModels, ExpertFreeRecordsCountEveryStage) {
+  const nlohmann::json teacher = record("teacher_noexpert");
+  ASSERT_FALSE(teacher.is_null()) << "models/teacher_noexpert.json is missing";
+  for (const std::string& name : kExpertFree) {
+    SCOPED_TRACE(name);
+    const std::string base = "models/" + name;
+    ASSERT_TRUE(std::filesystem::exists(base + ".safetensors"));
+    const fcmnet::WeightsFile w = fcmnet::loadWeights(base + ".safetensors");
+    const fcmnet::train::TrainOptions o = fcmnet::train::loadTrainOptions(base + ".yaml");
+    EXPECT_EQ(w.config, fcmnet::train::modelConfigFrom(o));
+    EXPECT_FALSE(w.has_critic);  // actor-only
+    const nlohmann::json rec = record(name);
+    ASSERT_FALSE(rec.is_null()) << base << ".json is missing";
+    EXPECT_EQ(rec.at("name").get<std::string>(), name);
+    EXPECT_FALSE(rec.at("scripted_expert").get<bool>());
+    EXPECT_FALSE(rec.at("commands").empty());
+    // No oracle labels at any stage: the options name a learned teacher or none.
+    EXPECT_NE(o.ppo.teacher, "oracle");
+    const int64_t steps = rec.at("env_steps").get<int64_t>();
+    EXPECT_GE(steps, o.run.total_steps);
+    EXPECT_LT(steps, o.run.total_steps + int64_t(o.ppo.num_arenas) * o.ppo.rollout_steps);
+    int64_t total = steps;
+    double wall = rec.at("wall_time_s").get<double>();
+    if (name == "teacher_noexpert") {
+      EXPECT_EQ(o.ppo.teacher, "none");
+      EXPECT_TRUE(w.config.privileged());
+      EXPECT_FALSE(rec.contains("teacher"));
+    } else {
+      // A student: it learned from the shipped teacher, whose budget its totals include, and it
+      // is a robot policy (its actor reads observations).
+      EXPECT_EQ(o.ppo.teacher, "learned");
+      EXPECT_EQ(o.ppo.teacher_weights, "models/teacher_noexpert.safetensors");
+      EXPECT_FALSE(w.config.privileged());
+      EXPECT_EQ(rec.at("teacher").at("env_steps"), teacher.at("env_steps"));
+      total += teacher.at("env_steps").get<int64_t>();
+      wall += teacher.at("wall_time_s").get<double>();
+    }
+    EXPECT_EQ(rec.at("env_steps_total").get<int64_t>(), total);
+    EXPECT_NEAR(rec.at("wall_minutes_total").get<double>(), wall / 60, 0.051);
+  }
+}
+
+TEST(ShippedModels, ExpertFreeFcmnetSolvesEveryEpisodeAndNeedsItsMessages) {
+  // 48 seeded greedy episodes (not those of training or the trainer's evaluation): the
+  // expert-free team solves every one, within 1.5x the oracle-taught team's mean length, and the
+  // team trained the same way without messages (nocomm) is far behind.
+  const auto a = evalModel("fcmnet_fixed_noexpert", 48, 424242);
+  const auto b = evalModel("fcmnet_fixed", 48, 424242);
+  const auto c = evalModel("nocomm_noexpert", 48, 424242);
+  const Stats sa = lengthStats(a), sb = lengthStats(b), sc = lengthStats(c);
+  std::printf(
+      "greedy mean episode length over 48 seeded episodes: expert-free %.2f, oracle-taught "
+      "%.2f, expert-free nocomm %.2f\n",
+      sa.mean, sb.mean, sc.mean);
+  EXPECT_EQ(a.success_rate, 1.0);
+  EXPECT_LT(sa.mean, 1.5 * sb.mean);
+  EXPECT_LT(sa.mean, 0.5 * sc.mean);
+  EXPECT_GT(a.success_rate, c.success_rate);
 }
