@@ -47,8 +47,15 @@ void ParamReader::fail(const std::string& name, const std::string& value,
   throw std::invalid_argument("parameter " + ns + name + " = " + value + " is invalid: " + allowed);
 }
 
+void ParamReader::record(ParamSpec spec) {
+  for (const ParamSpec& s : specs_)
+    if (s.name == spec.name) return;  // asked again (e.g. a cross-check): the first ask counts
+  specs_.push_back(std::move(spec));
+}
+
 int64_t ParamReader::integer(const std::string& name, int64_t def, int64_t min, int64_t max) {
   used_.insert(name);
+  record({name, "int", std::to_string(def), true, double(min), double(max), {}, false});
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   if (x.getType() != XmlRpc::XmlRpcValue::TypeInt)
@@ -62,6 +69,11 @@ int64_t ParamReader::integer(const std::string& name, int64_t def, int64_t min, 
 
 double ParamReader::real(const std::string& name, double def, double min, double max) {
   used_.insert(name);
+  {
+    std::ostringstream d;
+    d << def;
+    record({name, "double", d.str(), true, min, max, {}, false});
+  }
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   double v = 0;
@@ -81,6 +93,7 @@ double ParamReader::real(const std::string& name, double def, double min, double
 
 bool ParamReader::boolean(const std::string& name, bool def) {
   used_.insert(name);
+  record({name, "bool", def ? "true" : "false", false, 0, 0, {}, false});
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   if (x.getType() != XmlRpc::XmlRpcValue::TypeBoolean)
@@ -91,6 +104,7 @@ bool ParamReader::boolean(const std::string& name, bool def) {
 std::string ParamReader::str(const std::string& name, const std::string& def,
                              const std::vector<std::string>& allowed) {
   used_.insert(name);
+  record({name, "string", def, false, 0, 0, allowed, false});
   std::string v = def;
   if (has(name)) {
     XmlRpc::XmlRpcValue& x = params_[name];
@@ -109,6 +123,7 @@ std::string ParamReader::str(const std::string& name, const std::string& def,
 std::vector<std::string> ParamReader::strList(const std::string& name,
                                               const std::vector<std::string>& def) {
   used_.insert(name);
+  record({name, "list", "", false, 0, 0, {}, false});
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   std::vector<std::string> out;
@@ -130,6 +145,7 @@ std::vector<std::string> ParamReader::strList(const std::string& name,
 
 std::string ParamReader::topicOrFlag(const std::string& name, const std::string& on_value) {
   used_.insert(name);
+  record({name, "topic", "", false, 0, 0, {}, false});
   if (!has(name)) return "";
   XmlRpc::XmlRpcValue& x = params_[name];
   if (x.getType() == XmlRpc::XmlRpcValue::TypeBoolean) return static_cast<bool>(x) ? on_value : "";
@@ -142,7 +158,10 @@ std::string ParamReader::requiredStr(const std::string& name) {
     used_.insert(name);
     fail(name, "(not set)", "this parameter is required");
   }
-  return str(name, "");
+  std::string v = str(name, "");
+  for (ParamSpec& s : specs_)
+    if (s.name == name) s.required = true;
+  return v;
 }
 
 void ParamReader::finish() const {

@@ -18,6 +18,18 @@ class NodeHandle;
 
 namespace fcmnet::bridge {
 
+/// What a node asked for one parameter: the reader's record of the node's options table (the
+/// reference page docs/ros_api.md is tested against it, so defaults and ranges cannot drift).
+struct ParamSpec {
+  std::string name;
+  std::string type;  ///< int | double | bool | string | list | topic
+  std::string def;   ///< the default as text ("" for strings and required values)
+  bool has_range = false;
+  double min = 0, max = 0;           ///< int / double
+  std::vector<std::string> allowed;  ///< string choices (empty: any)
+  bool required = false;
+};
+
 class ParamReader {
  public:
   /// Reads all parameters under the private handle's namespace.
@@ -45,6 +57,8 @@ class ParamReader {
 
   /// Throws if a parameter was set that no accessor asked for.
   void finish() const;
+  /// Every parameter asked for so far, in the order first asked, with its default and range.
+  const std::vector<ParamSpec>& specs() const { return specs_; }
 
   /// Throws std::invalid_argument naming the parameter (with its namespace), the value and what is
   /// allowed; for the checks across parameters that a node makes after reading them.
@@ -56,6 +70,8 @@ class ParamReader {
   XmlRpc::XmlRpcValue params_;
   std::string ns_;
   std::set<std::string> used_;
+  std::vector<ParamSpec> specs_;
+  void record(ParamSpec spec);
 };
 
 }  // namespace fcmnet::bridge
