@@ -6,13 +6,19 @@
 //      threads: time, achieved GFLOP/s (FLOPs actually executed) and the ratio to the roofline;
 //      then forward+backward+Adam (both networks' Adam steps, as one minibatch of an update).
 //   4. Small-GEMM roofline: one team step's W_ih product (n rows x embed -> (n+1)·4H), 1 thread.
-// Usage: bench_model [--quick] [--fwdbwd-only]
+//   5. (--kernels) Our small kernel against Eigen's GEMM at every product shape of the batched
+//      forward+backward (the minibatch's rows), 1 thread: the measurement behind the choice of
+//      kernel for large batches (lstm_kernels.h).
+// Usage: bench_model [--quick] [--fwdbwd-only] [--kernels] [--batch B] [--threads T]
 //   --fwdbwd-only: only the roofline and section 3 (for profiling the training kernels).
+//   --kernels: only section 5.  --batch: the minibatch of sections 3 and 5 (default 4096).
+//   --threads: the largest thread count of sections 1 and 3 (default 2; 1: single thread only).
 // Besides the human-readable lines it prints `RESULT <key> <value>` lines (read by bench/run).
 #include <time.h>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <string>
 #include <thread>
@@ -103,26 +109,134 @@ void countFlops(const NetworkSpec& s, int B, double& fwd, double& bwd) {
   bwd = enc + 2 * (wih + mem + chan + codec + comm + head);  // no input gradient of the encoder
 }
 
+/// Seconds of the best of `reps` calls of fn (after one warm-up call).
+template <typename F>
+double bestTime(int reps, F&& fn) {
+  std::vector<double> t;
+  for (int rep = 0; rep < reps + 1; ++rep) {
+    const auto t0 = Clock::now();
+    fn();
+    if (rep > 0) t.push_back(seconds(t0, Clock::now()));
+  }
+  return best(t);
+}
+
+/// Section 5: every product of one batched forward+backward of the default model at minibatch B,
+/// our small kernel (weights packed once for C = A·W^T, as the forward does; packed on every call
+/// for C = A·W, as gemmNN does) against Eigen's GEMM, 1 thread, interleaved per shape.
+void kernelShapes(const ModelConfig& cfg, int B, int reps) {
+  const int n = cfg.num_agents, R = B * n, H = cfg.hidden, G = 4 * H, cells = n + 1;
+  const int F = (n + 1) * H, Ea = cfg.actor_embed, Ec = cfg.critic_embed;
+  struct Shape {
+    const char* name;
+    bool nn;  // C = A·W (input gradient) instead of C = A·W^T
+    int m, n, k;
+    bool acc;
+  };
+  const Shape shapes[] = {
+      {"actor encoder      fwd", false, R, Ea, cfg.actorInDim(), false},
+      {"critic encoder     fwd", false, R, Ec, cfg.stateDim(), false},
+      {"actor W_ih         fwd", false, R, cells * G, Ea, false},
+      {"critic W_ih        fwd", false, R, cells * G, Ec, false},
+      {"memory W_hh        fwd", false, R, G, H, true},
+      {"channel W_hh       fwd", false, B, G, H, false},
+      {"actor head         fwd", false, R, cfg.num_actions, F, false},
+      {"critic head        fwd", false, R, 1, F, false},
+      {"actor d head_in    bwd", true, R, F, cfg.num_actions, false},
+      {"channel dh         bwd", true, B, H, G, false},
+      {"memory d mem_h     bwd", true, R, H, G, false},
+      {"actor dx           bwd", true, R, Ea, cells * G, false},
+      {"critic dx          bwd", true, R, Ec, cells * G, false},
+  };
+  std::printf("\n== Product shapes of a batched forward+backward at minibatch %d, 1 thread ==\n",
+              B);
+  double sum_ours = 0, sum_eigen = 0;
+  for (const Shape& s : shapes) {
+    std::vector<float> a(size_t(s.m) * s.k), w(size_t(s.n) * s.k), wp(w.size()),
+        c(size_t(s.m) * s.n);
+    fill(a, 11);
+    fill(w, 12);
+    fill(c, 13);
+    if (!s.nn) kernels::packWeights<float>(w.data(), s.n, s.k, wp.data());
+    auto eigen = [&] {
+      if (s.nn) {  // W [k][n]
+        kernels::CMapS<float> am(a.data(), s.m, s.k, Eigen::OuterStride<>(s.k));
+        kernels::CMapS<float> wm(w.data(), s.k, s.n, Eigen::OuterStride<>(s.n));
+        kernels::MapS<float> cm(c.data(), s.m, s.n, Eigen::OuterStride<>(s.n));
+        cm.noalias() = am * wm;
+      } else {
+        kernels::gemmNT<float>(s.m, s.n, s.k, a.data(), s.k, w.data(), s.k, c.data(), s.n, s.acc);
+      }
+    };
+    auto ours = [&] {
+      if (s.nn) kernels::packColumns<float>(w.data(), s.k, s.n, s.n, wp.data());
+      kernels::gemmSmallT<float>(s.m, s.n, s.k, a.data(), s.k, wp.data(), c.data(), s.n, s.acc);
+    };
+    double te = 1e30, to = 1e30;
+    for (int round = 0; round < 2; ++round) {  // interleaved: Eigen, ours, Eigen, ours
+      te = std::min(te, bestTime(reps, eigen));
+      to = std::min(to, bestTime(reps, ours));
+    }
+    const double flop = 2.0 * s.m * s.n * s.k;
+    sum_ours += to;
+    sum_eigen += te;
+    std::printf(
+        "%s  %6d x %4d -> %4d%s: Eigen %7.3f ms %5.1f GFLOP/s  ours %7.3f ms %5.1f GFLOP/s  "
+        "ours/Eigen time %.2f\n",
+        s.name, s.m, s.k, s.n, s.acc ? " (acc)" : "      ", te * 1e3, flop / te / 1e9, to * 1e3,
+        flop / to / 1e9, to / te);
+  }
+  std::printf("all shapes: Eigen %.2f ms  ours %.2f ms  ours/Eigen time %.2f\n", sum_eigen * 1e3,
+              sum_ours * 1e3, sum_ours / sum_eigen);
+  std::printf("RESULT kernels_ours_over_eigen %.3f\n", sum_ours / sum_eigen);
+}
+
+const char* simdPath() {
+#if defined(__AVX512F__)
+  return "AVX-512";
+#elif defined(__AVX2__) && defined(__FMA__)
+  return "AVX2+FMA (no AVX-512)";
+#else
+  return "neither AVX-512 nor AVX2+FMA";
+#endif
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool quick = false, fwdbwd_only = false;
+  bool quick = false, fwdbwd_only = false, kernels_only = false;
+  int batch = 4096, max_threads = 2;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--quick") {
       quick = true;
     } else if (a == "--fwdbwd-only") {
       fwdbwd_only = true;
+    } else if (a == "--kernels") {
+      kernels_only = true;
+    } else if ((a == "--batch" || a == "--threads") && i + 1 < argc) {
+      (a == "--batch" ? batch : max_threads) = std::atoi(argv[++i]);
     } else {
-      std::fprintf(stderr, "bench_model: unknown argument '%s' (known: --quick, --fwdbwd-only)\n",
+      std::fprintf(stderr,
+                   "bench_model: unknown argument '%s' (known: --quick, --fwdbwd-only, --kernels, "
+                   "--batch B, --threads T)\n",
                    a.c_str());
       return 2;
     }
   }
+  if (batch < 1 || max_threads < 1 || max_threads > 2) {
+    std::fprintf(stderr, "bench_model: --batch must be >= 1 and --threads 1 or 2\n");
+    return 2;
+  }
   const int reps = quick ? 2 : 4;
+  std::printf("compiled for: %s\n", simdPath());
+  if (kernels_only) {
+    kernelShapes(ModelConfig{}, batch, reps);
+    return 0;
+  }
   std::printf("== GEMM roofline (Eigen float, C = A·W^T) ==\n");
   double roof[3] = {0, 0, 0};
-  for (int threads = 1; threads <= 2; ++threads) {
+  for (int threads = 1; threads <= max_threads; ++threads) {
     const double g1 = gemmRoofline(20480, 192, 256, threads, reps);
     const double g2 = gemmRoofline(20480, 320, 256, threads, reps);
     roof[threads] = 0.5 * (g1 + g2);
@@ -170,17 +284,19 @@ int main(int argc, char** argv) {
                   median(tc) * 1e6, s[s.size() / 2] * 1e6, fwd / 1e6);
       std::printf("RESULT small_roofline_gflops %.2f\n", small);
 
-      // The same steps with the cells split over two threads (TeamForward threads = 2): wall time
-      // (the calling thread spins while the helper finishes, so its CPU time is about its wall).
-      TeamForward team2(model, 2);
-      const bench::StepTimes t2 =
-          bench::timeTeamSteps(team2, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 2);
-      std::printf(
-          "2 threads (cells split): wall median %.2f us  p90 %.2f us;  calling thread CPU median "
-          "%.2f us (target <= 30 us)\n",
-          median(t2.wall) * 1e6, quantile(t2.wall, 0.9) * 1e6, median(t2.cpu) * 1e6);
-      std::printf("RESULT team2_wall_us %.3f\nRESULT team2_cpu_us %.3f\n", median(t2.wall) * 1e6,
-                  median(t2.cpu) * 1e6);
+      if (max_threads >= 2) {
+        // The same steps with the cells split over two threads (TeamForward threads = 2): wall time
+        // (the calling thread spins while the helper finishes, so its CPU time is about its wall).
+        TeamForward team2(model, 2);
+        const bench::StepTimes t2 =
+            bench::timeTeamSteps(team2, cfg, obs, (quick ? 2000 : 20000) / bench::kTeamBlock, 2);
+        std::printf(
+            "2 threads (cells split): wall median %.2f us  p90 %.2f us;  calling thread CPU median "
+            "%.2f us (target <= 30 us)\n",
+            median(t2.wall) * 1e6, quantile(t2.wall, 0.9) * 1e6, median(t2.cpu) * 1e6);
+        std::printf("RESULT team2_wall_us %.3f\nRESULT team2_cpu_us %.3f\n", median(t2.wall) * 1e6,
+                    median(t2.cpu) * 1e6);
+      }
     }
 
     std::printf("\n== Per-robot step (RobotStep: begin, 5 channels, finish), one robot ==\n");
@@ -213,9 +329,9 @@ int main(int argc, char** argv) {
     }
 
   }  // !fwdbwd_only
-  std::printf("\n== Batched forward+backward, minibatch 4096 x %d robots, actor + critic ==\n",
+  std::printf("\n== Batched forward+backward, minibatch %d x %d robots, actor + critic ==\n", batch,
               cfg.num_agents);
-  const int B = 4096;
+  const int B = batch;
   const NetworkSpec as = actorSpec(cfg), cs = criticSpec(cfg);
   Parameters<float> pa(as.layout()), pc(cs.layout());
   initParameters(as, pa, 1);
@@ -237,7 +353,7 @@ int main(int argc, char** argv) {
   countFlops(cs, B, fc, bc);
   std::printf("FLOPs executed: actor fwd %.2f G, critic fwd %.2f G, fwd+bwd total %.2f G\n",
               fa / 1e9, fc / 1e9, (fa + ba + fc + bc) / 1e9);
-  for (int threads = 1; threads <= 2; ++threads) {
+  for (int threads = 1; threads <= max_threads; ++threads) {
     BatchRunner<float> ra(as, B, threads), rc(cs, B, threads);
     std::vector<double> tf, tb, tad;
     train::Adam adam_a(pa.size(), train::AdamOptions{}), adam_c(pc.size(), train::AdamOptions{});
