@@ -443,9 +443,9 @@ std::vector<T> gradientsIn(const NetworkSpec& spec, int batch, const FwdBwdInput
   return out;  // [params | d mem_h | d mem_c]
 }
 
-/// The float training path has kernels of its own (AVX-512 row kernels for H a multiple of 16,
-/// the small kernel for large batches, a column-major long-depth weight-gradient product): the
-/// float backward must match the (finite-difference checked) double backward of the same
+/// The float training path has kernels of its own (AVX-512 / AVX2 row kernels for H a multiple of
+/// 16 / 8, the small kernel for large batches, a column-major long-depth weight-gradient product):
+/// the float backward must match the (finite-difference checked) double backward of the same
 /// parameters and inputs.
 void checkFloatMatchesDouble(const ModelConfig& config, bool critic) {
   const NetworkSpec spec = critic ? criticSpec(config) : actorSpec(config);
@@ -488,11 +488,13 @@ void checkFloatMatchesDouble(const ModelConfig& config, bool critic) {
 
 TEST(NnGradients, FloatBackwardMatchesDouble) {
   ModelConfig c = test::smallConfig("fcmnet", 3);
-  c.hidden = 16;  // a multiple of 16: the AVX-512 row kernels
+  c.hidden = 16;  // a multiple of 16: the AVX-512 (and AVX2) row kernels
   c.actor_embed = 24;
   c.critic_embed = 20;
   checkFloatMatchesDouble(c, false);
   checkFloatMatchesDouble(c, true);
+  c.hidden = 24;  // a multiple of 8 only: the AVX2 row kernels, the generic ones on AVX-512
+  checkFloatMatchesDouble(c, false);
   c.hidden = 12;  // the generic float path
   checkFloatMatchesDouble(c, false);
   c.variant = "nocomm";

@@ -15,11 +15,22 @@
 #include <cmath>
 #include <type_traits>
 #include <vector>
-#if defined(__AVX512F__)
+// The fast float paths: AVX-512 (16-wide), else AVX2 + FMA (8-wide), else the generic code (every
+// path computes the same products; see each kernel for what it guarantees).
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
 #include <immintrin.h>
 #endif
 
 namespace fcmnet::kernels {
+
+/// The fast float path compiled in: "avx512", "avx2" (AVX2 + FMA, no AVX-512) or "generic".
+#if defined(__AVX512F__)
+constexpr const char* kKernelIsa = "avx512";
+#elif defined(__AVX2__) && defined(__FMA__)
+constexpr const char* kKernelIsa = "avx2";
+#else
+constexpr const char* kKernelIsa = "generic";
+#endif
 
 template <typename T>
 using MatR = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -153,6 +164,157 @@ inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int 
   }
 }
 static_assert(kPanel == 32, "gemmSmallPanelF assumes 32-column panels");
+#elif defined(__AVX2__) && defined(__FMA__)
+/// float, AVX2 + FMA (no AVX-512): the AVX-512 kernel's arithmetic with 8-wide registers. A panel
+/// row is NV <= 4 registers (the last one masked when the panel is narrower); the 16 registers
+/// hold the accumulators of a group of at most 12 / NV rows (12 accumulators, the NV weights of
+/// the panel row, one broadcast), so a call's M rows are run in groups over the same panel (the
+/// later groups read it from L1). Every column of a row is one chain of FMAs in k order starting
+/// from 0 (or the bias) whatever the group, then + C with acc: with Invariant (S = 1) a row's
+/// result does not depend on M (NnKernels.SmallKernelMatchesReferenceAndIsBatchInvariant), and is
+/// the AVX-512 kernel's, bit for bit (compared by hand on an AVX-512 machine). Without Invariant,
+/// groups of fewer than 8 accumulators split the k loop into S interleaved partial sums (FMA
+/// latency; S <= 4, at most 12 accumulators).
+namespace avx2 {
+
+// The register-block loops carry `#pragma GCC unroll`: unrolled that early, the accumulators
+// stay in registers (without it GCC kept them as a stack array, stored on every k step).
+// A weight register used by several FMAs stays a register: GCC would fold its load into every
+// FMA instead (3 loads per FMA row, load-port bound: ~40 % slower at the training shapes).
+#if defined(__GNUC__)
+#define FCMNET_IN_REGISTER(x) __asm__("" : "+x"(x))
+#else
+#define FCMNET_IN_REGISTER(x)
+#endif
+
+/// Lanes 0..w-1 set (w in 1..8), for the masked loads and stores of a narrow panel.
+inline __m256i laneMask(int w) {
+  return _mm256_cmpgt_epi32(_mm256_set1_epi32(w), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+}
+
+/// Register v of a panel row (the last one masked when Masked).
+template <int NV, bool Masked>
+inline __m256 loadPanel(const float* p, int v, __m256i mlast) {
+  return Masked && v == NV - 1 ? _mm256_maskload_ps(p + 8 * v, mlast) : _mm256_loadu_ps(p + 8 * v);
+}
+
+/// s[r][v] += A[r][q] · P[q][v] for the Rg rows and NV registers of a panel row: the broadcasts
+/// first (Rg + 1 registers besides the accumulators) or the weights first (NV + 1), whichever
+/// leaves the accumulators in registers.
+template <int Rg, int NV, bool Masked>
+inline void panelStep(const float* a, int lda, const float* p, __m256i mlast, __m256 (&s)[Rg][NV]) {
+  if constexpr (Rg <= NV) {
+    __m256 av[Rg];
+#pragma GCC unroll 16
+    for (int r = 0; r < Rg; ++r) av[r] = _mm256_broadcast_ss(a + size_t(r) * lda);
+#pragma GCC unroll 16
+    for (int v = 0; v < NV; ++v) {
+      __m256 wv = loadPanel<NV, Masked>(p, v, mlast);
+      FCMNET_IN_REGISTER(wv);
+#pragma GCC unroll 16
+      for (int r = 0; r < Rg; ++r) s[r][v] = _mm256_fmadd_ps(av[r], wv, s[r][v]);
+    }
+  } else {
+    __m256 wv[NV];
+#pragma GCC unroll 16
+    for (int v = 0; v < NV; ++v) {
+      wv[v] = loadPanel<NV, Masked>(p, v, mlast);
+      FCMNET_IN_REGISTER(wv[v]);
+    }
+#pragma GCC unroll 16
+    for (int r = 0; r < Rg; ++r) {
+      const __m256 av = _mm256_broadcast_ss(a + size_t(r) * lda);
+#pragma GCC unroll 16
+      for (int v = 0; v < NV; ++v) s[r][v] = _mm256_fmadd_ps(av, wv[v], s[r][v]);
+    }
+  }
+}
+
+/// One group of Rg rows of a panel of width w (NV registers, the last one under `mlast` when
+/// Masked).
+template <int Rg, int NV, bool Masked, bool Invariant>
+inline void panelRows(int k, const float* A, int lda, const float* P, int w, __m256i mlast,
+                      float* C, int ldc, bool acc, const float* bias) {
+  constexpr int S = Invariant || Rg * NV >= 8 ? 1 : (12 / (Rg * NV) < 4 ? 12 / (Rg * NV) : 4);
+  __m256 s[S][Rg][NV];
+#pragma GCC unroll 16
+  for (int u = 0; u < S; ++u) {
+#pragma GCC unroll 16
+    for (int r = 0; r < Rg; ++r) {
+#pragma GCC unroll 16
+      for (int v = 0; v < NV; ++v) s[u][r][v] = _mm256_setzero_ps();
+    }
+  }
+  if (bias && !acc) {
+#pragma GCC unroll 16
+    for (int v = 0; v < NV; ++v) {
+      const __m256 b = loadPanel<NV, Masked>(bias, v, mlast);
+#pragma GCC unroll 16
+      for (int r = 0; r < Rg; ++r) s[0][r][v] = b;
+    }
+  }
+  int q = 0;
+  for (; q + S <= k; q += S) {
+#pragma GCC unroll 16
+    for (int u = 0; u < S; ++u)
+      panelStep<Rg, NV, Masked>(A + q + u, lda, P + size_t(q + u) * w, mlast, s[u]);
+  }
+  for (; q < k; ++q) panelStep<Rg, NV, Masked>(A + q, lda, P + size_t(q) * w, mlast, s[0]);
+#pragma GCC unroll 16
+  for (int r = 0; r < Rg; ++r) {
+    float* c = C + size_t(r) * ldc;
+#pragma GCC unroll 16
+    for (int v = 0; v < NV; ++v) {
+      __m256 t = s[0][r][v];
+#pragma GCC unroll 16
+      for (int u = 1; u < S; ++u) t = _mm256_add_ps(t, s[u][r][v]);
+      if (acc) t = _mm256_add_ps(t, loadPanel<NV, Masked>(c, v, mlast));
+      if (Masked && v == NV - 1)
+        _mm256_maskstore_ps(c + 8 * v, mlast, t);
+      else
+        _mm256_storeu_ps(c + 8 * v, t);
+    }
+  }
+}
+
+/// M rows of a panel: groups of at most 12 / NV rows, as even as possible (8 rows of a full panel:
+/// 3 + 3 + 2).
+template <int M, int NV, bool Masked, bool Invariant>
+inline void panelGroups(int k, const float* A, int lda, const float* P, int w, __m256i mlast,
+                        float* C, int ldc, bool acc, const float* bias) {
+  constexpr int Rmax = 12 / NV, groups = (M + Rmax - 1) / Rmax, Rg = (M + groups - 1) / groups;
+  panelRows<Rg, NV, Masked, Invariant>(k, A, lda, P, w, mlast, C, ldc, acc, bias);
+  if constexpr (M > Rg)
+    panelGroups<M - Rg, NV, Masked, Invariant>(k, A + size_t(Rg) * lda, lda, P, w, mlast,
+                                               C + size_t(Rg) * ldc, ldc, acc, bias);
+}
+
+#undef FCMNET_IN_REGISTER
+}  // namespace avx2
+
+/// The AVX2 panel kernel, with the AVX-512 one's signature (w <= 32 columns).
+template <int M, bool Invariant>
+inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int w, float* C,
+                            int ldc, bool acc, const float* bias) {
+  if (w == 32) {
+    avx2::panelGroups<M, 4, false, Invariant>(k, A, lda, P, w, _mm256_setzero_si256(), C, ldc, acc,
+                                              bias);
+    return;
+  }
+  const int nv = (w + 7) / 8;
+  const __m256i mlast = avx2::laneMask(w - 8 * (nv - 1));
+  switch (nv) {
+    case 4:
+      return avx2::panelGroups<M, 4, true, Invariant>(k, A, lda, P, w, mlast, C, ldc, acc, bias);
+    case 3:
+      return avx2::panelGroups<M, 3, true, Invariant>(k, A, lda, P, w, mlast, C, ldc, acc, bias);
+    case 2:
+      return avx2::panelGroups<M, 2, true, Invariant>(k, A, lda, P, w, mlast, C, ldc, acc, bias);
+    default:
+      return avx2::panelGroups<M, 1, true, Invariant>(k, A, lda, P, w, mlast, C, ldc, acc, bias);
+  }
+}
+static_assert(kPanel == 32, "gemmSmallPanelF assumes 32-column panels");
 #endif
 
 template <typename T, int M, bool Invariant>
@@ -161,7 +323,7 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
   const int np = n / kPanel, w = n - np * kPanel;
   auto panel = [&](int i) {
     const int j0 = i * kPanel;
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
     if constexpr (std::is_same_v<T, float>) {
       gemmSmallPanelF<M, Invariant>(k, A, lda, Wp + size_t(j0) * k, kPanel, C + j0, ldc, acc,
                                     bias ? bias + j0 : nullptr);
@@ -175,7 +337,7 @@ inline void gemmSmallRows(int n, int k, const T* A, int lda, const T* Wp, T* C, 
     if (w == 0) return;
     const int j0 = np * kPanel;
     const T* P = Wp + size_t(j0) * k;
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
     if constexpr (std::is_same_v<T, float>) {
       gemmSmallPanelF<M, Invariant>(k, A, lda, P, w, C + j0, ldc, acc, bias ? bias + j0 : nullptr);
       return;
@@ -232,8 +394,8 @@ inline void gemmSmallRowsAny(int mm, int n, int k, const T* A, int lda, const T*
 /// slower for m < 4): then splitting a batch into calls of any sizes gives the same bits.
 /// `bias` [n] (only without acc; null: none): C = bias + A·W^T, the bias starting the sums (no
 /// separate pass over C). It is also the faster kernel for large m in float with AVX-512
-/// (~1.6x Eigen's GEMM at 20480 x 128 -> 1536: it writes C once and never reads it), which the
-/// batched forward uses.
+/// (~1.6x Eigen's GEMM at 20480 x 128 -> 1536: it writes C once and never reads it) and with AVX2
+/// (~1.5x there, see Network::forward), which the batched forward uses.
 template <typename T>
 inline void gemmSmallT(int m, int n, int k, const T* A, int lda, const T* Wp, T* C, int ldc,
                        bool acc, bool reverse = false, bool invariant = false,
@@ -257,14 +419,16 @@ inline void packColumns(const T* W, int k, int n, int ldw, T* out) {
   packPanels(W, n, k, 1, size_t(ldw), out);
 }
 
-/// C[m][n] (+)= A[m][k] · W[k][n]  (input gradients: dX = dY · W). float with AVX-512 and more
-/// than 128 rows: W packed into a per-thread buffer and the small kernel (faster than Eigen's
-/// GEMM there, as for the forward; NnGradients.FloatBackwardMatchesDouble checks it).
+/// C[m][n] (+)= A[m][k] · W[k][n]  (input gradients: dX = dY · W). float with AVX-512 or AVX2 and
+/// more than 128 rows: W packed into a per-thread buffer and the small kernel (faster than Eigen's
+/// GEMM there, as for the forward; NnGradients.FloatBackwardMatchesDouble checks it). AVX2
+/// (`bench_model --kernels`, built with -mno-avx512f on an AVX-512 Zen 5, 1 thread, minibatch
+/// 4096, packing included): ~1.2-1.6x Eigen's rate at every input-gradient shape.
 template <typename T>
 inline void gemmNN(int m, int n, int k, const T* A, int lda, const T* W, int ldw, T* C, int ldc,
                    bool acc) {
   if (m == 0 || n == 0) return;
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
   if constexpr (std::is_same_v<T, float>) {
     if (m > 128 && k > 0) {
       thread_local std::vector<float> packed;
@@ -356,15 +520,28 @@ inline void tanhRows(int rows, int n, T* C, int ldc) {
   }
 }
 
+// The fused float row kernels below run on Eigen's packets of the widest ISA compiled for: 16
+// floats (AVX-512) or 8 (AVX2 + FMA), for H a multiple of kRowPacket.
 #if defined(__AVX512F__)
-/// lstmRow for float, H a multiple of 16, AVX-512: one pass over the four gates per 16 columns
-/// with Eigen's own packet functions (the same logistic and tanh approximations as the array
-/// expressions below), instead of six array passes. Both the batched forward and the per-robot
-/// step use it, so they still compute the same floats. A team step: ~6 us less (of ~34).
+using RowPacket = Eigen::internal::Packet16f;
+constexpr int kRowPacket = 16;
+#define FCMNET_ROW_KERNELS 1
+#elif defined(__AVX2__) && defined(__FMA__)
+using RowPacket = Eigen::internal::Packet8f;
+constexpr int kRowPacket = 8;
+#define FCMNET_ROW_KERNELS 1
+#endif
+
+#if defined(FCMNET_ROW_KERNELS)
+/// lstmRow for float, H a multiple of kRowPacket (16 on AVX-512, 8 on AVX2): one pass over the
+/// four gates per packet of columns with Eigen's own packet functions (the same logistic and tanh
+/// approximations as the array expressions below), instead of six array passes. Both the batched
+/// forward and the per-robot step use it, so they still compute the same floats. A team step:
+/// ~6 us less (of ~34, AVX-512).
 inline void lstmRowF(float* a, const float* hh, const float* cin, float* cout, float* hout, int H) {
-  using P = Eigen::internal::Packet16f;
+  using P = RowPacket;
   const Eigen::internal::scalar_logistic_op<float> sig;
-  for (int j = 0; j < H; j += 16) {
+  for (int j = 0; j < H; j += kRowPacket) {
     P pi = Eigen::internal::ploadu<P>(a + j), pf = Eigen::internal::ploadu<P>(a + H + j),
       pg = Eigen::internal::ploadu<P>(a + 2 * H + j),
       po = Eigen::internal::ploadu<P>(a + 3 * H + j);
@@ -396,9 +573,9 @@ inline void lstmRowF(float* a, const float* hh, const float* cin, float* cout, f
 /// (cin null = zero state), h' = σ(o)⊙tanh(c').
 template <typename T>
 inline void lstmRow(T* a, const T* hh, const T* cin, T* cout, T* hout, int H) {
-#if defined(__AVX512F__)
+#if defined(FCMNET_ROW_KERNELS)
   if constexpr (std::is_same_v<T, float>) {
-    if (H % 16 == 0) {
+    if (H % kRowPacket == 0) {
       lstmRowF(a, hh, cin, cout, hout, H);
       return;
     }
@@ -449,19 +626,20 @@ inline void lstmBackRow(const T* a, const T* cin, const T* c, const T* dh1, cons
   if (dcin) ArrMap<T>(dcin, H) = dct * af;
 }
 
-#if defined(__AVX512F__)
-/// lstmBackRow for float, H a multiple of 16, AVX-512: one pass per 16 columns over the four
-/// gates, writing d(pre-activations) to `dgate` and, when not null, to `dgate2` as well (the
-/// batched backward keeps one copy in its compact per-position buffer and one in the gate row),
-/// and adding them to `colsum` [4H] when not null (the bias gradient, without another pass
-/// over all gate rows). Same arithmetic, in the same order, as lstmBackRow's array expressions.
+#if defined(FCMNET_ROW_KERNELS)
+/// lstmBackRow for float, H a multiple of kRowPacket (16 on AVX-512, 8 on AVX2): one pass per
+/// packet of columns over the four gates, writing d(pre-activations) to `dgate` and, when not null,
+/// to `dgate2` as well (the batched backward keeps one copy in its compact per-position buffer and
+/// one in the gate row), and adding them to `colsum` [4H] when not null (the bias gradient, without
+/// another pass over all gate rows). Same arithmetic, in the same order, as lstmBackRow's array
+/// expressions.
 inline void lstmBackRowF(const float* a, const float* cin, const float* c, const float* dh1,
                          const float* dh2, const float* dc, float* dgate, float* dgate2,
                          float* colsum, float* dcin, int H) {
-  using P = Eigen::internal::Packet16f;
+  using P = RowPacket;
   namespace ei = Eigen::internal;
   const P one = ei::pset1<P>(1.0f);
-  for (int j = 0; j < H; j += 16) {
+  for (int j = 0; j < H; j += kRowPacket) {
     const P ai = ei::ploadu<P>(a + j), af = ei::ploadu<P>(a + H + j),
             ag = ei::ploadu<P>(a + 2 * H + j), ao = ei::ploadu<P>(a + 3 * H + j);
     const P tc = ei::ptanh(ei::ploadu<P>(c + j));
@@ -488,13 +666,14 @@ inline void lstmBackRowF(const float* a, const float* cin, const float* c, const
 #endif
 
 /// lstmBackRow, plus: `dgate2` (null: none) receives a second copy of d(pre-activations) and
-/// `colsum` (null: none) accumulates them. The float AVX-512 path fuses all of it in one pass.
+/// `colsum` (null: none) accumulates them. The float AVX-512 / AVX2 path fuses all of it in one
+/// pass.
 template <typename T>
 inline void lstmBackRow2(const T* a, const T* cin, const T* c, const T* dh1, const T* dh2,
                          const T* dc, T* dgate, T* dgate2, T* colsum, T* dcin, T* scratch, int H) {
-#if defined(__AVX512F__)
+#if defined(FCMNET_ROW_KERNELS)
   if constexpr (std::is_same_v<T, float>) {
-    if (H % 16 == 0) {
+    if (H % kRowPacket == 0) {
       lstmBackRowF(a, cin, c, dh1, dh2, dc, dgate, dgate2, colsum, dcin, H);
       return;
     }

@@ -100,9 +100,9 @@ struct ForwardArgs {
   double bit_drop_prob = 0.0;
   /// Optional: Network::makePacked() of the same params. Small batches (at most
   /// kSmallBatchRows rows per thread) then use the weight-streaming small kernel (team steps,
-  /// per-robot inference, rollout steps of 16 arenas). Larger float batches on AVX-512 use that
-  /// kernel in any case (faster than Eigen's GEMM there too), packing the weights into the
-  /// workspace when `packed` is not given.
+  /// per-robot inference, rollout steps of 16 arenas). Larger float batches on AVX-512 or AVX2 +
+  /// FMA use that kernel in any case (faster than Eigen's GEMM there too), packing the weights into
+  /// the workspace when `packed` is not given.
   const T* packed = nullptr;
   /// With `packed`: the small kernel's result for a sample independent of the batch size (as
   /// Eigen's GEMM; a little slower for batches of 1-3): results then do not depend on how samples
