@@ -14,6 +14,15 @@ option(FCMNET_NATIVE "Compile with -march=native (Eigen falls back to SSE2 witho
 if(FCMNET_NATIVE)
   add_compile_options(-march=native)
 endif()
+# The model's kernels have an AVX-512 path and an AVX2 + FMA path (include/fcmnet/core/
+# lstm_kernels.h). OFF: -mno-avx512f after -march=native, the AVX2 path on an AVX-512 machine
+# (for measuring it; the tests build both paths anyway, see FCMNET_NOAVX512_TESTS below).
+option(FCMNET_AVX512 "Use AVX-512 where -march=native has it (OFF: the AVX2 + FMA path)" ON)
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-mno-avx512f FCMNET_HAVE_MNO_AVX512F)
+if(NOT FCMNET_AVX512 AND FCMNET_HAVE_MNO_AVX512F)
+  add_compile_options(-mno-avx512f)
+endif()
 # Our own code: warnings are errors. Third-party headers are included as SYSTEM below.
 set(FCMNET_WARNINGS -Wall -Wextra -Werror)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
@@ -77,6 +86,19 @@ function(fcmnet_core_part name dir)
   target_link_libraries(${name} ${vis} nlohmann_json::nlohmann_json Threads::Threads ${ARGN})
 endfunction()
 fcmnet_core_part(fcmnet_nn src/core)
+# The same sources without AVX-512 (the AVX2 + FMA kernels where -march=native has them), for the
+# model's tests of that path (test_nn_*_noavx512 below); built by the `tests` target only.
+set(FCMNET_NOAVX512_TESTS OFF)
+if(CATKIN_ENABLE_TESTING AND FCMNET_AVX512 AND FCMNET_HAVE_MNO_AVX512F)
+  set(FCMNET_NOAVX512_TESTS ON)
+  file(GLOB_RECURSE FCMNET_NN_SRC CONFIGURE_DEPENDS src/core/*.cpp)
+  add_library(fcmnet_nn_noavx512 STATIC EXCLUDE_FROM_ALL ${FCMNET_NN_SRC})
+  target_compile_options(fcmnet_nn_noavx512 PRIVATE ${FCMNET_WARNINGS})
+  target_compile_options(fcmnet_nn_noavx512 PUBLIC -mno-avx512f)
+  target_include_directories(fcmnet_nn_noavx512 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_include_directories(fcmnet_nn_noavx512 SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS})
+  target_link_libraries(fcmnet_nn_noavx512 PUBLIC nlohmann_json::nlohmann_json Threads::Threads)
+endif()
 fcmnet_core_part(fcmnet_sim src/sim ${BULLET_LIBRARIES})
 fcmnet_core_part(fcmnet_train src/train fcmnet_nn fcmnet_sim yaml-cpp)
 add_library(fcmnet_core INTERFACE)
@@ -120,7 +142,8 @@ endforeach()
 # ---------------------------------------------------------------------------------------------------
 # Tests. test/unit/test_<part>_*.cpp: gtest without a master, linking only the part it tests
 # (nn, sim, train; bridge tests link fcmnet_bridge). test/ros/: rostests (see test/ros/CMakeLists.txt).
-# Test executables are built by the `tests` target.
+# Test executables are built by the `tests` target. The model's tests (test_nn_*) also run on the
+# AVX2 kernels as test_nn_*_noavx512 (see fcmnet_nn_noavx512) when the build has AVX-512 on.
 # ---------------------------------------------------------------------------------------------------
 if(CATKIN_ENABLE_TESTING)
   file(GLOB FCMNET_UNIT_TESTS CONFIGURE_DEPENDS test/unit/test_*.cpp)
@@ -137,6 +160,20 @@ if(CATKIN_ENABLE_TESTING)
     endif()
     if(t MATCHES "^test_nn_")
       target_link_libraries(${t} fcmnet_nn)
+      if(FCMNET_NOAVX512_TESTS)
+        # The same test on the AVX2 path: test and library compiled with -mno-avx512f (the
+        # library's PUBLIC option), so every inline kernel of the program is the AVX2 one.
+        catkin_add_gtest(${t}_noavx512 ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+        target_compile_options(${t}_noavx512 PRIVATE ${FCMNET_WARNINGS})
+        target_include_directories(${t}_noavx512 PRIVATE test/unit)
+        if(TARGET gtest_main)
+          target_link_libraries(${t}_noavx512 gtest_main)
+        elseif(GTEST_MAIN_LIBRARIES)
+          target_link_libraries(${t}_noavx512 ${GTEST_MAIN_LIBRARIES})
+        endif()
+        target_link_libraries(${t}_noavx512 fcmnet_nn_noavx512)
+        target_compile_definitions(${t}_noavx512 PRIVATE FCMNET_EXPECT_NO_AVX512=1)
+      endif()
     elseif(t MATCHES "^test_sim_")
       target_link_libraries(${t} fcmnet_sim)
     elseif(t MATCHES "^test_bridge_")
