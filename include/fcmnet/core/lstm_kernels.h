@@ -103,7 +103,9 @@ inline void gemmSmallPanel(int k, const T* A, int lda, const T* P, T* C, int ldc
 #if defined(__AVX512F__)
 /// float, AVX-512: a panel of 32 columns in two registers per row, M rows; for M < 4 (unless
 /// Invariant) the k loop is split into S interleaved partial sums so that the FMA latency is
-/// hidden. `bias` (not with acc; null: none) starts the first partial sums of every row.
+/// hidden. `bias` (not with acc; null: none) starts the first partial sums of every row. The
+/// loops over S and M carry `#pragma GCC unroll`: where GCC did not inline the kernel it kept the
+/// accumulators as a stack array otherwise, stored on every k step (half the speed).
 template <int M, bool Invariant>
 inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int w, float* C,
                             int ldc, bool acc, const float* bias) {
@@ -115,13 +117,16 @@ inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int 
   // rows share the call (as with Eigen's GEMM); else small M trade that for latency hiding.
   constexpr int S = Invariant ? 1 : (M == 1 ? 4 : (M < 4 ? 2 : 1));
   __m512 s0[S][M], s1[S][M];
+#pragma GCC unroll 16
   for (int u = 0; u < S; ++u)
+#pragma GCC unroll 16
     for (int r = 0; r < M; ++r) {
       s0[u][r] = _mm512_setzero_ps();
       s1[u][r] = _mm512_setzero_ps();
     }
   if (bias && !acc) {
     const __m512 b0 = _mm512_maskz_loadu_ps(m0, bias), b1 = _mm512_maskz_loadu_ps(m1, bias + 16);
+#pragma GCC unroll 16
     for (int r = 0; r < M; ++r) {
       s0[0][r] = b0;
       s1[0][r] = b1;
@@ -129,9 +134,11 @@ inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int 
   }
   int q = 0;
   for (; q + S <= k; q += S) {
+#pragma GCC unroll 16
     for (int u = 0; u < S; ++u) {
       const __m512 w0 = _mm512_maskz_loadu_ps(m0, P + size_t(q + u) * w);
       const __m512 w1 = _mm512_maskz_loadu_ps(m1, P + size_t(q + u) * w + 16);
+#pragma GCC unroll 16
       for (int r = 0; r < M; ++r) {
         const __m512 a = _mm512_set1_ps(A[size_t(r) * lda + q + u]);
         s0[u][r] = _mm512_fmadd_ps(a, w0, s0[u][r]);
@@ -142,14 +149,17 @@ inline void gemmSmallPanelF(int k, const float* A, int lda, const float* P, int 
   for (; q < k; ++q) {
     const __m512 w0 = _mm512_maskz_loadu_ps(m0, P + size_t(q) * w);
     const __m512 w1 = _mm512_maskz_loadu_ps(m1, P + size_t(q) * w + 16);
+#pragma GCC unroll 16
     for (int r = 0; r < M; ++r) {
       const __m512 a = _mm512_set1_ps(A[size_t(r) * lda + q]);
       s0[0][r] = _mm512_fmadd_ps(a, w0, s0[0][r]);
       s1[0][r] = _mm512_fmadd_ps(a, w1, s1[0][r]);
     }
   }
+#pragma GCC unroll 16
   for (int r = 0; r < M; ++r) {
     __m512 t0 = s0[0][r], t1 = s1[0][r];
+#pragma GCC unroll 16
     for (int u = 1; u < S; ++u) {
       t0 = _mm512_add_ps(t0, s0[u][r]);
       t1 = _mm512_add_ps(t1, s1[u][r]);
