@@ -306,9 +306,10 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
   // and never reads it, which beats Eigen's GEMM (~1.6x at 20480 x 128 -> 1536); the weights are
   // packed into the workspace (~1 ms) unless the caller packed them. So does the AVX2 kernel
   // (`bench_model --kernels`, built with -march=native -mno-avx512f on an AVX-512 Zen 5, 1 thread,
-  // minibatch 4096: ~100 against Eigen's ~65-70 GFLOP/s at the W_ih, encoder and W_hh shapes, 0.66
-  // of Eigen's time over all the products of a forward+backward; slower only at the critic's
-  // one-column head, +1.4 ms of a ~450 ms forward; docs/performance.md, "AVX2 kernels").
+  // minibatch 4096: ~95-105 against Eigen's ~50-70 GFLOP/s at the W_ih, encoder and channel W_hh
+  // shapes, 0.62-0.67 of Eigen's time over all the products of a forward+backward; slower only at
+  // the critic's one-column head, +1.4 ms of a ~450 ms forward; docs/performance.md, "AVX2
+  // kernels").
 #if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
   const bool large_packed = std::is_same_v<T, float> && R > kSmallBatchRows;
 #else

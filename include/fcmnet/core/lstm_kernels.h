@@ -433,7 +433,8 @@ inline void packColumns(const T* W, int k, int n, int ldw, T* out) {
 /// more than 128 rows: W packed into a per-thread buffer and the small kernel (faster than Eigen's
 /// GEMM there, as for the forward; NnGradients.FloatBackwardMatchesDouble checks it). AVX2
 /// (`bench_model --kernels`, built with -mno-avx512f on an AVX-512 Zen 5, 1 thread, minibatch
-/// 4096, packing included): ~1.2-1.6x Eigen's rate at every input-gradient shape.
+/// 4096, packing included): ~1.3-1.8x Eigen's rate at the W_ih and W_hh input gradients, about
+/// Eigen's at the head's (depth 5); docs/performance.md, "AVX2 kernels".
 template <typename T>
 inline void gemmNN(int m, int n, int k, const T* A, int lda, const T* W, int ldw, T* C, int ldc,
                    bool acc) {
