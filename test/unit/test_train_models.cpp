@@ -157,9 +157,9 @@ TEST(ShippedModels, ArrivalStepsEndTheSolvedEpisodes) {
 namespace {
 // The expert-free models (scripts/train_noexpert): a learned privileged teacher and the students
 // that learned from it; no scripted expert at any stage.
-const std::vector<std::string> kExpertFree = {"teacher_noexpert", "fcmnet_fixed_noexpert",
+const std::vector<std::string> kExpertFree = {"teacher_noexpert",       "fcmnet_fixed_noexpert",
                                               "fcmnet_random_noexpert", "commnet_noexpert",
-                                              "nocomm_noexpert"};
+                                              "nocomm_noexpert",        "commnet_plain"};
 
 nlohmann::json record(const std::string& name) {
   std::ifstream js("models/" + name + ".json");
@@ -194,6 +194,12 @@ TEST(ShippedModels, ExpertFreeRecordsCountEveryStage) {
     if (name == "teacher_noexpert") {
       EXPECT_EQ(o.ppo.teacher, "none");
       EXPECT_TRUE(w.config.privileged());
+      EXPECT_FALSE(rec.contains("teacher"));
+    } else if (o.ppo.teacher == "none") {
+      // Plain MAPPO: no teacher of any kind and no auxiliary that names a goal.
+      EXPECT_EQ(o.ppo.teacher_coef, 0.0);
+      EXPECT_EQ(o.ppo.goal_aux_coef, 0.0);
+      EXPECT_FALSE(w.config.privileged());
       EXPECT_FALSE(rec.contains("teacher"));
     } else {
       // A student: it learned from the shipped teacher, whose budget its totals include, and it
