@@ -46,8 +46,8 @@ std::vector<DocRow> docRows(const std::string& node) {
   EXPECT_NE(start, std::string::npos) << "docs/ros_api.md has no section '## " << node << "'";
   if (start == std::string::npos) return {};
   const auto end = text.find("\n## ", start + 1);
-  std::istringstream in(text.substr(start, end == std::string::npos ? std::string::npos
-                                                                     : end - start));
+  std::istringstream in(
+      text.substr(start, end == std::string::npos ? std::string::npos : end - start));
   std::vector<DocRow> rows;
   std::string line;
   while (std::getline(in, line)) {
@@ -129,7 +129,8 @@ int compare(const std::string& node, const std::vector<ParamSpec>& specs) {
     }
     // The range, where the page gives a plain [a, b], [a, b) or a..b.
     if (s.has_range && range.find(" or ") == std::string::npos) {
-      static const std::regex br("^[\\[(]([^,\\]]+),([^\\])]+)[\\])]"), dots("^([0-9.e-]+)\\.\\.([0-9.e-]+)$");
+      static const std::regex br("^[\\[(]([^,\\]]+),([^\\])]+)[\\])]"),
+          dots("^([0-9.e-]+)\\.\\.([0-9.e-]+)$");
       std::smatch m;
       double lo = 0, hi = 0;
       if ((std::regex_search(range, m, br) || std::regex_match(range, m, dots)) &&
@@ -161,31 +162,26 @@ XmlRpc::XmlRpcValue params(const std::map<std::string, XmlRpc::XmlRpcValue>& kv)
 
 TEST(RosApiDoc, EveryNodeParameterIsDocumentedWithItsDefaultAndRange) {
   int compared = 0;
-  compared += compare("world_node", specsOf(
-                                        [](ParamReader& p) {
-                                          fcmnet::bridge::WorldNodeOptions::fromParams(p);
-                                        },
-                                        params({{"robots", 5}})));
-  compared += compare("oracle_robot_node", specsOf(
-                                               [](ParamReader& p) {
-                                                 fcmnet::bridge::OracleRobotOptions::fromParams(p);
-                                               },
-                                               params({{"index", 0}})));
-  compared += compare("policy_node", specsOf(
-                                         [](ParamReader& p) {
-                                           fcmnet::bridge::PolicyNodeOptions::fromParams(p);
-                                         },
-                                         params({{"index", 0}, {"init_seed", 1}})));
-  compared += compare("trainer_node",
-                      specsOf(
-                          [](ParamReader& p) { fcmnet::bridge::TrainerNodeOptions::fromParams(p); },
-                          params({{"run_dir", std::string("/tmp/fcmnet_doc_test")},
-                                  {"config", std::string("config/pathfinding.yaml")}})));
-  compared += compare("rollout_worker", specsOf(
-                                            [](ParamReader& p) {
-                                              fcmnet::bridge::RolloutWorkerOptions::fromParams(p);
-                                            },
-                                            params({})));
+  compared += compare(
+      "world_node", specsOf([](ParamReader& p) { fcmnet::bridge::WorldNodeOptions::fromParams(p); },
+                            params({{"robots", 5}})));
+  compared +=
+      compare("oracle_robot_node",
+              specsOf([](ParamReader& p) { fcmnet::bridge::OracleRobotOptions::fromParams(p); },
+                      params({{"index", 0}})));
+  compared +=
+      compare("policy_node",
+              specsOf([](ParamReader& p) { fcmnet::bridge::PolicyNodeOptions::fromParams(p); },
+                      params({{"index", 0}, {"init_seed", 1}})));
+  compared +=
+      compare("trainer_node",
+              specsOf([](ParamReader& p) { fcmnet::bridge::TrainerNodeOptions::fromParams(p); },
+                      params({{"run_dir", std::string("/tmp/fcmnet_doc_test")},
+                              {"config", std::string("config/pathfinding.yaml")}})));
+  compared +=
+      compare("rollout_worker",
+              specsOf([](ParamReader& p) { fcmnet::bridge::RolloutWorkerOptions::fromParams(p); },
+                      params({})));
   std::printf("docs/ros_api.md: %d defaults and ranges compared with the code\n", compared);
   EXPECT_GT(compared, 60);
 }

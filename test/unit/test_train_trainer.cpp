@@ -644,6 +644,28 @@ TEST(Trainer, TeacherImitationRaisesAgreementWithTheOracle) {
 }
 
 namespace {
+/// One rollout of `E` arenas by a fresh collector of `o` (radius 0.1, arena and key seeds 5),
+/// acting with freshly initialised networks (actor seed 1, critic seed 2).
+struct OneRollout {
+  fcmnet::Parameters<float> actor;
+  fcmnet::train::RolloutStorage storage;
+};
+OneRollout collectOnce(const TrainOptions& o, int E) {
+  fcmnet::train::RolloutCollector col(o, E, 1);
+  col.reset(0.1, 5, 5);
+  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
+  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
+  OneRollout r{fcmnet::Parameters<float>(as.layout()),
+               fcmnet::train::RolloutStorage(fcmnet::train::rolloutShapeFor(o, E))};
+  fcmnet::Parameters<float> critic(cs.layout());
+  fcmnet::initParameters(as, r.actor, 1);
+  fcmnet::initParameters(cs, critic, 2);
+  fcmnet::train::CollectInfo info;
+  fcmnet::train::ValueNormalizer vn;
+  EXPECT_TRUE(col.collect(r.actor, critic, vn, &r.storage, &info));
+  return r;
+}
+
 /// A privileged actor (model.actor_input = state, nocomm) of tiny()'s sizes with random weights,
 /// saved to `path`; returns its config and parameters.
 std::pair<fcmnet::ModelConfig, fcmnet::Parameters<float>> writePrivilegedTeacher(
@@ -671,17 +693,8 @@ TEST(Trainer, LearnedTeacherLabelsAreThePrivilegedActorsGreedyActions) {
   const TrainOptions o =
       tiny({"ppo.teacher=learned", "ppo.teacher_weights=" + path, "ppo.teacher_coef=1"});
   const int E = 4;
-  fcmnet::train::RolloutCollector col(o, E, 1);
-  col.reset(0.1, 5, 5);
-  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
-  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
-  fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
-  fcmnet::initParameters(as, actor, 1);
-  fcmnet::initParameters(cs, critic, 2);
-  fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
-  fcmnet::train::CollectInfo info;
-  fcmnet::train::ValueNormalizer vn;
-  ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
+  OneRollout one = collectOnce(o, E);
+  fcmnet::train::RolloutStorage& st = one.storage;
 
   const fcmnet::NetworkSpec ts = fcmnet::actorSpec(tcfg);
   fcmnet::Network<float> net(ts);
@@ -736,20 +749,12 @@ TEST(Trainer, PrivilegedActorReadsTheStateAndNoTeacherLabelsNothing) {
     const TrainOptions o = tiny({"model.variant=nocomm", "model.actor_input=" + input,
                                  "ppo.teacher=none", "ppo.teacher_coef=0"});
     const int E = 4, n = 3, sd = 6 + 6 * n, width = input == "state" ? sd : 6;
-    fcmnet::train::RolloutCollector col(o, E, 1);
-    col.reset(0.1, 5, 5);
-    const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
-    const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
-    ASSERT_EQ(as.in_dim, width);
-    fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
-    fcmnet::initParameters(as, actor, 1);
-    fcmnet::initParameters(cs, critic, 2);
-    fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
+    ASSERT_EQ(fcmnet::train::trainingActorSpec(o).in_dim, width);
+    OneRollout one = collectOnce(o, E);
+    fcmnet::train::RolloutStorage& st = one.storage;
+    const fcmnet::Parameters<float>& actor = one.actor;
     ASSERT_EQ(st.shape().obs_dim, width);
     ASSERT_EQ(st.shape().state_dim, sd);
-    fcmnet::train::CollectInfo info;
-    fcmnet::train::ValueNormalizer vn;
-    ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
     for (int t = 0; t < st.shape().steps; ++t) {
       for (int r = 0; r < E * n; ++r)
         for (int k = 0; k < width; ++k)
@@ -829,17 +834,8 @@ TEST(Trainer, OwnStateTeacherServesAnotherTeamSize) {
   const int E = 4, n = 3;
   const TrainOptions o =
       tiny({"ppo.teacher=learned", "ppo.teacher_weights=" + own_path, "ppo.teacher_coef=1"});
-  fcmnet::train::RolloutCollector col(o, E, 1);
-  col.reset(0.1, 5, 5);
-  const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
-  const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
-  fcmnet::Parameters<float> actor(as.layout()), critic(cs.layout());
-  fcmnet::initParameters(as, actor, 1);
-  fcmnet::initParameters(cs, critic, 2);
-  fcmnet::train::RolloutStorage st(fcmnet::train::rolloutShapeFor(o, E));
-  fcmnet::train::CollectInfo info;
-  fcmnet::train::ValueNormalizer vn;
-  ASSERT_TRUE(col.collect(actor, critic, vn, &st, &info));
+  OneRollout one = collectOnce(o, E);
+  fcmnet::train::RolloutStorage& st = one.storage;
   // Step 0 (zero memory): the 2-robot network's greedy action on each row's first 6 state values.
   fcmnet::ModelConfig tcfg = fcmnet::train::modelConfigFrom(o);
   tcfg.variant = "nocomm";
