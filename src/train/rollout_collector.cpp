@@ -51,6 +51,13 @@ ForwardArgs<float> trainingActorArgs(const TrainOptions& o, int bit_drop_from,
   return f;
 }
 
+ForwardArgs<float> deployedActorArgs(const ModelConfig& c) {
+  ForwardArgs<float> f;
+  f.stochastic = c.stochasticBits();
+  f.apply_loss = c.loss_prob > 0;
+  return f;
+}
+
 RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas) {
   const ModelConfig cfg = modelConfigFrom(o);
   RolloutShape shape;
@@ -154,14 +161,12 @@ std::vector<std::vector<float>*> RolloutCollector::memories() {
 }
 
 void RolloutCollector::teacherLabels(int32_t* out) {
-  ForwardArgs<float> f;
+  ForwardArgs<float> f = deployedActorArgs(teacher_cfg_);
   f.batch = E_;
   f.input = teacher_cfg_.actorInput(E_ * n_, vec_->observations(), vec_->states(), input_scratch_);
   f.mem_h = teacher_h_.data();
   f.mem_c = teacher_c_.data();
   f.keys = keys_.data();
-  f.stochastic = teacher_cfg_.stochasticBits();
-  f.apply_loss = teacher_cfg_.loss_prob > 0;
   f.head = teacher_logits_.data();
   f.new_mem_h = teacher_h2_.data();
   f.new_mem_c = teacher_c2_.data();

@@ -125,14 +125,12 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
   for (int64_t guard = 0; left > 0 && guard <= int64_t(arena.max_steps) + 1; ++guard) {
     for (int e = 0; e < episodes; ++e)
       keys[e] = {seed, vec.episodeId(e), uint64_t(vec.stepCount(e))};
-    ForwardArgs<float> fa;
+    ForwardArgs<float> fa = deployedActorArgs(config);
     fa.batch = episodes;
     fa.input = config.actorInput(int(rows), vec.observations(), vec.states(), input_scratch);
     fa.mem_h = h.data();
     fa.mem_c = c.data();
     fa.keys = keys.data();
-    fa.stochastic = config.stochasticBits();
-    fa.apply_loss = config.loss_prob > 0;
     fa.head = logits.data();
     fa.new_mem_h = h2.data();
     fa.new_mem_c = c2.data();

@@ -46,6 +46,10 @@ bool trainingSamplesBits(const TrainOptions& o);
 /// adds the batch, the inputs, the memory, the keys and the outputs.
 ForwardArgs<float> trainingActorArgs(const TrainOptions& o, int bit_drop_from,
                                      double bit_drop_prob);
+/// The settings of an actor forward that acts as the model `c` is deployed (greedy evaluation, a
+/// learned teacher's labels): its own binarizer (ModelConfig::stochasticBits) and its own message
+/// loss, drawn from the keys. The caller adds the batch, the inputs and the outputs.
+ForwardArgs<float> deployedActorArgs(const ModelConfig& c);
 /// The rollout shape of a run with `arenas` arenas (T = ppo.rollout_steps).
 RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas);
 
