@@ -640,16 +640,22 @@ TEST(NnWeights, Version1FilesLoadWithANote) {
   EXPECT_NE(errorOf(flipped).find("CRC-32 mismatch"), std::string::npos);
   // A version 1 file re-saved is a version 2 file, byte for byte what a fresh save writes.
   EXPECT_EQ(saveWeightsToBytes(w), f.bytes);
-  int shipped = 0;
+  // The shipped models written before version 2 still load, each with the note; those written
+  // since are version 2, without one.
+  int shipped_v1 = 0;
   for (const auto& entry : std::filesystem::directory_iterator("models")) {
     if (entry.path().extension() != ".safetensors") continue;
     SCOPED_TRACE(entry.path().string());
     const WeightsFile m = loadWeights(entry.path().string());
-    EXPECT_EQ(m.format_version, 1);
-    EXPECT_FALSE(m.integrity_note.empty());
-    ++shipped;
+    if (m.format_version == 1) {
+      EXPECT_FALSE(m.integrity_note.empty());
+      ++shipped_v1;
+    } else {
+      EXPECT_EQ(m.format_version, 2);
+      EXPECT_TRUE(m.integrity_note.empty()) << m.integrity_note;
+    }
   }
-  EXPECT_GE(shipped, 8);
+  EXPECT_GE(shipped_v1, 8);
 }
 
 /// Random mutations of a valid file (byte flips, truncation, byte runs in the header) for a
