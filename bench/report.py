@@ -66,6 +66,8 @@ def main():
     t1, t2 = pad(t1), pad(t2)
     up0 = open(os.path.join(raw, "uptime_start.txt")).read().strip()
     up1 = open(os.path.join(raw, "uptime_end.txt")).read().strip()
+    mpath = os.path.join(raw, "machine.txt")
+    machine = open(mpath).read().strip() if os.path.exists(mpath) else "cpu: not recorded"
     load = lambda s: s.split("load average:")[-1].strip()
 
     rows = []  # (what, measured, ratio, target)
@@ -200,7 +202,7 @@ plot '{dat}' using 1:2 with linespoints lw 2 title 'fcmnet (thread CPU)', \\
             print(f"report: gnuplot failed: {e}", file=sys.stderr)
 
     lines = [f"# fcmnet bench/run ({R} round(s); ratios within a round, median [range])", "",
-             f"- start: {up0}", f"- end:   {up1}",
+             f"- {machine}", f"- start: {up0}", f"- end:   {up1}",
              "- 2 shared cores: other processes ran alongside (the load above); compare within "
              "this table only.", "",
              "| what | measured | ratio | target |", "|---|---|---|---|"]

@@ -17,7 +17,7 @@ Timed, with `--threads` intra-op threads (torch.set_num_threads):
 Prints `RESULT <key> <value>` lines (seconds / microseconds) for bench/run, medians over repeats.
 
 Tuning (set by bench/run; a careful user does the same): Debian's python3-torch with OpenBLAS's
-OpenMP build selected as libblas.so.3 (update-alternatives), OPENBLAS_CORETYPE=SkylakeX,
+OpenMP build selected as libblas.so.3 (update-alternatives), OPENBLAS_CORETYPE for the CPU's ISA,
 GLIBC_TUNABLES=glibc.malloc.hugetlb=1.
 
   /usr/bin/python3 bench/torch_model.py --threads 2 [--robots 5] [--batch 4096] [--reps 5]
