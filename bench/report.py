@@ -55,7 +55,6 @@ def main():
     ap.add_argument("--raw", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--plot", required=True)
-    ap.add_argument("--train-config", default="")
     a = ap.parse_args()
     raw = a.raw
     model = rounds(raw, "model")
@@ -131,10 +130,13 @@ def main():
     rows.append(("per-robot step (RobotStep, one robot, thread CPU)",
                  med(col(lambda m, x, y: get(m, "robot_step_us"))) + " us", "-", "-"))
 
-    # Training loop.
-    mpath = os.path.join(raw, "train_metrics.csv")
-    if os.path.exists(mpath):
+    # Training loops: every recipe bench/run trained, at 1 and 2 threads (train_<recipe>_t<T>_metrics.csv).
+    for mpath in sorted(glob.glob(os.path.join(raw, "train_*_t*_metrics.csv"))):
+        tag = os.path.basename(mpath)[len("train_"):-len("_metrics.csv")]
+        recipe, threads = tag.rsplit("_t", 1)
         recs = list(csv.DictReader(open(mpath)))
+        if not recs:
+            continue
         f = lambda k: sum(float(r[k]) for r in recs)
         steps = float(recs[-1]["env_steps"])
         tot, col_s, learn, arena = f("update_seconds"), f("collect_seconds"), f("learn_seconds"), \
@@ -142,7 +144,7 @@ def main():
         infer = col_s - arena
         other = tot - col_s - learn
         T = steps / 16.0 / len(recs)  # rollout steps per update (16 arenas)
-        rows.append((f"training loop ({os.path.basename(a.train_config)}, {len(recs)} update(s), "
+        rows.append((f"training loop ({recipe}.yaml, {threads} thread(s), {len(recs)} update(s), "
                      f"{int(steps)} env steps): env steps/s",
                      f"{steps / tot:.0f} steps/s",
                      f"arena {arena / tot:.2f}, rollout inference {infer / tot:.2f}, "
@@ -150,9 +152,9 @@ def main():
         rows.append(("  split in steps/s of each phase alone",
                      f"arena {steps / arena:.0f}, rollout inference {steps / infer:.0f}, "
                      f"update {steps / learn:.0f}", "-", "-"))
-        rows.append(("rollout inference per step, 16 arenas (actor + critic + sampling)",
+        rows.append(("  rollout inference per step, 16 arenas (actor + critic + sampling + labels)",
                      f"{infer / (T * len(recs)) * 1e3:.3f} ms", "-", "well under 1 ms"))
-        if "reference" in os.path.basename(a.train_config):
+        if recipe == "reference" and threads == "2":
             tt2 = [get(d, "torch_update_best_s") for d in t2]
             tt2 = [v for v in tt2 if v]
             if tt2:
