@@ -55,9 +55,9 @@ int runEval(Args& args) {
   if (has_order) w.config.order = order;
   if (has_binarizer) replaceBinarizer(w.config, binarizer, rw.source);
   if (has_team_size && team_size != w.config.num_agents) {
-    // Only a model whose layout does not depend on n runs another team size: a nocomm actor
-    // that reads its own state (a learned teacher trained on small teams).
-    if (w.config.variant != "nocomm" || w.config.actor_input != "own_state")
+    // Only a model whose layout does not depend on n runs another team size (a learned teacher
+    // trained on small teams).
+    if (!w.config.actorServesAnyTeamSize())
       throw UsageError("--robots " + std::to_string(team_size) + ": " + rw.source +
                        " is a model of " + std::to_string(w.config.num_agents) +
                        " robots, and only a nocomm model with actor_input own_state runs another "

@@ -121,10 +121,8 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
                                   "': not a privileged actor (its actor_input is '" +
                                   w.config.actor_input + "'; a teacher reads the state)");
     teacher_cfg_ = w.config;
-    // A nocomm teacher that reads its own state alone has the same layout for every team size:
-    // one trained on small teams labels this run's robots.
-    const bool any_n = teacher_cfg_.actor_input == "own_state" && teacher_cfg_.variant == "nocomm";
-    if (any_n) teacher_cfg_.num_agents = n_;
+    // A teacher trained on small teams labels this run's robots when its layout allows it.
+    if (teacher_cfg_.actorServesAnyTeamSize()) teacher_cfg_.num_agents = n_;
     if (teacher_cfg_.num_agents != n_ || teacher_cfg_.num_actions != A_)
       throw std::invalid_argument(
           "ppo.teacher_weights = '" + path + "': a model of " +

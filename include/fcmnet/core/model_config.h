@@ -51,6 +51,9 @@ struct ModelConfig {
            : actor_input == "own_state" ? kOwnStateDim
                                         : obsDim();
   }
+  /// Whether the actor's layout is the same for every team size (a nocomm actor that reads its own
+  /// state alone), so that one trained on n robots acts for any other number (num_agents set).
+  bool actorServesAnyTeamSize() const { return variant == "nocomm" && actor_input == "own_state"; }
   /// Whether the actor reads (part of) the centralized state (actor_input = state | own_state).
   bool privileged() const { return actor_input != "observation"; }
   /// The actor's input for `rows` robots, [rows][actorInDim()], given their observations
