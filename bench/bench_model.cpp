@@ -353,6 +353,10 @@ int main(int argc, char** argv) {
   countFlops(cs, B, fc, bc);
   std::printf("FLOPs executed: actor fwd %.2f G, critic fwd %.2f G, fwd+bwd total %.2f G\n",
               fa / 1e9, fc / 1e9, (fa + ba + fc + bc) / 1e9);
+  // Per sample (one team step of n robots), for bench/run's FLOP limit of the training loop:
+  // an update runs fwd+bwd per sample and epoch, the rollout one forward per sample.
+  std::printf("RESULT fwd_flop_per_sample %.1f\nRESULT fwdbwd_flop_per_sample %.1f\n",
+              (fa + fc) / B, (fa + ba + fc + bc) / B);
   for (int threads = 1; threads <= max_threads; ++threads) {
     BatchRunner<float> ra(as, B, threads), rc(cs, B, threads);
     std::vector<double> tf, tb, tad;

@@ -104,6 +104,22 @@ def main():
                      f"ours {med([v * 1e3 if v else None for v in ours], '{:.0f}')} ms, "
                      f"PyTorch {med([v * 1e3 if v else None for v in theirs], '{:.0f}')} ms",
                      med(rr), "< 1"))
+    # The same at the recipes' own minibatch (bench/run's modelmb_* / torchmb*_* files).
+    mbm = rounds(raw, "modelmb")
+    mb1, mb2 = pad(rounds(raw, "torchmb1"))[:len(mbm)], pad(rounds(raw, "torchmb2"))[:len(mbm)]
+    mbm_b = next((int(m_.group(1)) for f in sorted(glob.glob(os.path.join(raw, "modelmb_*.txt")))
+                  for m_ in [re.search(r"minibatch (\d+) x", open(f).read())] if m_), None)
+    for t, tt in ((1, mb1), (2, mb2)):
+        if not mbm:
+            break
+        ours = [get(m, f"update_{t}t_s") for m in mbm]
+        theirs = [get(d, "torch_update_best_s") for d in tt] + [None] * (len(mbm) - len(tt))
+        g = [get(m, f"fwdbwd_{t}t_gflops") for m in mbm]
+        rows.append((f"fwd+bwd+Adam at the recipes' minibatch {mbm_b}x5, {t} thread"
+                     f"{'s' if t > 1 else ''}: ours / PyTorch (fwd+bwd {med(g, '{:.1f}')} GFLOP/s)",
+                     f"ours {med([v * 1e3 if v else None for v in ours], '{:.0f}')} ms, "
+                     f"PyTorch {med([v * 1e3 if v else None for v in theirs], '{:.0f}')} ms",
+                     med([ratio(o, p) for o, p in zip(ours, theirs)]), "< 1"))
     team = col(lambda m, x, y: get(m, "team_cpu_us"))
     teamw = col(lambda m, x, y: get(m, "team_wall_us"))
     tteam = [get(d, "torch_team_us") for d in t1]
@@ -130,6 +146,28 @@ def main():
     rows.append(("per-robot step (RobotStep, one robot, thread CPU)",
                  med(col(lambda m, x, y: get(m, "robot_step_us"))) + " us", "-", "-"))
 
+    # The loop's FLOP limit: its FLOPs per env step at the tuned BLAS's single-thread sgemm rate
+    # (PyTorch's torch.mm on OpenBLAS at the model's shapes), times the threads.
+    fb = statistics.median([v for v in col(lambda m, x, y: get(m, "fwdbwd_flop_per_sample")) if v]
+                           or [0]) or None
+    fw = statistics.median([v for v in col(lambda m, x, y: get(m, "fwd_flop_per_sample")) if v]
+                           or [0]) or None
+    blas = [v for v in (get(d, "torch_sgemm_gflops") for d in t1) if v]
+    if blas:
+        blas_rate, blas_what = statistics.median(blas), "OpenBLAS sgemm (torch.mm)"
+    else:
+        stand = [max(v for v in (get(m, "roofline_1t_gflops"), get(m, "ours_roofline_1t_gflops"))
+                     if v) for m in model if get(m, "roofline_1t_gflops")]
+        blas_rate = statistics.median(stand) if stand else None
+        blas_what = "no PyTorch: the faster of Eigen's GEMM and our kernel"
+    if blas_rate:
+        rows.append(("sgemm at the model's shapes (20480x192\\|320x256), 1 thread: the FLOP "
+                     "limit's rate", f"{blas_rate:.1f} GFLOP/s ({blas_what})",
+                     med(col(lambda m, x, y: ratio(blas_rate, get(m, "roofline_1t_gflops")))) +
+                     "x of Eigen's", "-"))
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    rollout5 = results(os.path.join(raw, "scaling.txt")).get("scaling_5_rollout_us")
+
     # Training loops: every recipe bench/run trained, at 1 and 2 threads (train_<recipe>_t<T>_metrics.csv).
     for mpath in sorted(glob.glob(os.path.join(raw, "train_*_t*_metrics.csv"))):
         tag = os.path.basename(mpath)[len("train_"):-len("_metrics.csv")]
@@ -152,8 +190,22 @@ def main():
         rows.append(("  split in steps/s of each phase alone",
                      f"arena {steps / arena:.0f}, rollout inference {steps / infer:.0f}, "
                      f"update {steps / learn:.0f}", "-", "-"))
-        rows.append(("  rollout inference per step, 16 arenas (actor + critic + sampling + labels)",
-                     f"{infer / (T * len(recs)) * 1e3:.3f} ms", "-", "well under 1 ms"))
+        per_step_ms = infer / (T * len(recs)) * 1e3
+        rows.append(("  rollout inference per step, 16 arenas (actor + critic + sampling + labels) "
+                     "/ bench_scaling's rollout row (n=5, 16 arenas, actor + critic)",
+                     f"{per_step_ms:.3f} ms",
+                     f"{per_step_ms * 1e3 / rollout5:.2f}" if rollout5 else "-", "<= 1.2"))
+        cfg_path = os.path.join(repo, "config", recipe + ".yaml")
+        if fb and fw and blas_rate and os.path.exists(cfg_path):
+            text = open(cfg_path).read()
+            g = lambda k: int(re.search(r"^  " + k + r": (\d+)", text, re.M).group(1))
+            samples = g("num_arenas") * g("rollout_steps")  # per update; epochs pass each once
+            flop_step = (g("epochs") * fb + fw) * samples / (steps / len(recs))
+            limit = blas_rate * 1e9 * int(threads) / flop_step
+            rows.append((f"  FLOP limit: {flop_step / 1e6:.1f} MFLOP per env step ({g('epochs')} "
+                         f"epochs fwd+bwd + the rollout's fwd, actor + critic) at {blas_rate:.0f} "
+                         f"GFLOP/s x {threads} thread(s)", f"limit {limit:.0f} steps/s",
+                         f"{steps / tot / limit:.2f} of the limit", ">= 0.8"))
         if recipe == "reference" and threads == "2":
             tt2 = [get(d, "torch_update_best_s") for d in t2]
             tt2 = [v for v in tt2 if v]

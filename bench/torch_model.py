@@ -13,8 +13,9 @@ self-memory, float32, no autograd in the team step (torch.inference_mode).
 Timed, with `--threads` intra-op threads (torch.set_num_threads):
   update:   forward + backward + Adam (eps 1e-5) of actor and critic on one minibatch of 4096
             samples x n robots (the head gradient is a fixed random tensor, as in bench_model);
-  team:     one team step, n robots, actor only, batch 1 (inference).
-Prints `RESULT <key> <value>` lines (seconds / microseconds) for bench/run, medians over repeats.
+  team:     one team step, n robots, actor only, batch 1 (inference);
+  gemm:     sgemm (torch.mm, the BLAS) at 20480 x 192 | 320 x 256, best of the repeats.
+Prints `RESULT <key> <value>` lines (seconds / microseconds / GFLOP/s) for bench/run, medians over repeats.
 
 Tuning (set by bench/run; a careful user does the same): Debian's python3-torch with OpenBLAS's
 OpenMP build selected as libblas.so.3 (update-alternatives), OPENBLAS_CORETYPE for the CPU's ISA,
@@ -148,6 +149,18 @@ def main():
         med, best = median_time(update, a.reps)
         print(f"RESULT torch_update_s {med:.6f}")
         print(f"RESULT torch_update_best_s {best:.6f}")
+
+    if "gemm" in what:
+        # The tuned BLAS's sgemm at the batched forward's two largest product shapes (rows =
+        # minibatch 4096 x 5 robots, K = 192 | 320 gate inputs, N = 256 gates): bench/run's FLOP
+        # limit of the training loop divides by this rate.
+        rates = []
+        for m, k, nn in ((20480, 192, 256), (20480, 320, 256)):
+            x, w = torch.rand(m, k), torch.rand(k, nn)
+            y = torch.empty(m, nn)
+            _, best = median_time(lambda: torch.mm(x, w, out=y), max(a.reps, 5))
+            rates.append(2.0 * m * k * nn / best / 1e9)
+        print(f"RESULT torch_sgemm_gflops {statistics.mean(rates):.2f}")
 
     if "team" in what:
         o = torch.rand(1, n, obs_dim) * 2 - 1
