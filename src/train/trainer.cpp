@@ -25,8 +25,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr size_t kRecentEpisodes = 100;
-/// The goal probe's learning rate (constant: it measures through every schedule).
-constexpr double kGoalProbeLr = 1e-3;
 
 double now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -41,17 +39,6 @@ void bytesToFloats(const std::string& b, float* p, size_t n, const std::string& 
     throw CheckpointError("checkpoint blob '" + what + "' holds " + std::to_string(b.size() / 4) +
                           " floats, this model has " + std::to_string(n));
   std::memcpy(p, b.data(), b.size());
-}
-
-/// One network's optimiser step after a minibatch: skipped when the loss or a gradient is not
-/// finite (NaN returned: the caller counts the skip), else the gradient's global norm is clipped
-/// to `max_norm` (0 = off) and Adam steps with learning rate `lr`. Returns the pre-clip norm.
-double stepNetwork(double loss, std::vector<float>& grad, Parameters<float>& params, Adam& adam,
-                   double lr, double max_norm) {
-  if (!std::isfinite(loss) || !allFinite(grad.data(), grad.size())) return kNaN;
-  const double norm = clipGradNorm(grad.data(), grad.size(), max_norm);
-  adam.step(params.data(), grad.data(), lr);
-  return norm;
 }
 
 uint64_t evalSeed(const TrainOptions& o) {
@@ -430,176 +417,6 @@ TrainOptions Trainer::resumeOptions(const std::string& run_dir,
     throw CheckpointError("--resume: no loadable checkpoint in '" + run_dir + "/checkpoints'");
   return parseTrainOptions(loaded->ckpt.get("options.yaml"), loaded->path + ":options.yaml",
                            overrides);
-}
-
-void Trainer::learn(UpdateStats& st) {
-  const bool vn = opts_.ppo.value_normalization;
-  storage_.computeAdvantages(
-      GaeParams{opts_.ppo.gamma, opts_.ppo.gae_lambda, opts_.ppo.bootstrap_timeouts});
-  if (vn) vnorm_.update(storage_.returns.data(), storage_.returns.size());
-
-  const double progress_steps = double(env_steps_);
-  const double total = double(opts_.run.total_steps);
-  const bool lin = opts_.ppo.lr_schedule == "linear";
-  const double fin = opts_.ppo.lr_final_fraction;
-  const int64_t done_steps = int64_t(progress_steps);
-  const double lr_a =
-      lin ? linearSchedule(opts_.ppo.actor_lr, opts_.ppo.actor_lr * fin, done_steps, int64_t(total))
-          : opts_.ppo.actor_lr;
-  const double lr_c = lin ? linearSchedule(opts_.ppo.critic_lr, opts_.ppo.critic_lr * fin,
-                                           done_steps, int64_t(total))
-                          : opts_.ppo.critic_lr;
-  const double ent = opts_.ppo.entropy_schedule == "linear"
-                         ? linearSchedule(opts_.ppo.entropy_coef, opts_.ppo.entropy_coef_final,
-                                          done_steps, int64_t(total))
-                         : opts_.ppo.entropy_coef;
-  const int64_t tdecay = opts_.ppo.teacher_decay_steps;
-  const double teach =
-      tdecay > 0
-          ? (done_steps >= tdecay ? 0.0
-                                  : linearSchedule(opts_.ppo.teacher_coef, 0.0, done_steps, tdecay))
-          : opts_.ppo.teacher_coef;
-  st.actor_lr = lr_a;
-  st.critic_lr = lr_c;
-  st.entropy_coef = ent;
-  st.teacher_coef = teach;
-  st.bit_drop_prob = bitDropProb();
-  // (linearSchedule gives the end value at or past the ramp, and for a ramp of 0.)
-  const int64_t nstart = opts_.ppo.bit_noise_start_steps;
-  const double noise_coef = done_steps < nstart
-                                ? 0.0
-                                : linearSchedule(0.0, opts_.ppo.bit_noise_coef, done_steps - nstart,
-                                                 opts_.ppo.bit_noise_ramp_steps);
-  st.bit_noise_coef = noise_coef;
-  double s_tl = 0, s_tagree = 0, s_codec = 0, s_noise = 0, s_goal = 0, s_goal_worst = 0;
-  const int F = actor_spec_.headIn();
-  const float goal_coef = float(opts_.ppo.goal_aux_coef);
-
-  double s_pl = 0, s_vl = 0, s_ent = 0, s_kl = 0, s_cf = 0, s_an = 0, s_cn = 0;
-  int count_a = 0, count_c = 0;
-  bool first = true;
-  for (int epoch = 0; epoch < opts_.ppo.epochs; ++epoch) {
-    const auto batches = shuffledMinibatches(storage_.numSamples(), opts_.ppo.minibatches, rng_);
-    for (const auto& idx : batches) {
-      gatherMinibatch(storage_, idx.data(), int(idx.size()), &mb_);
-      const int B = mb_.size;
-      const int R = B * n_;
-      // Actor.
-      ForwardArgs<float> fa =
-          trainingActorArgs(opts_, opts_.ppo.bit_dropout_keep, st.bit_drop_prob);
-      fa.batch = B;
-      fa.input = mb_.obs.data();
-      fa.mem_h = mb_.actor_h.data();
-      fa.mem_c = mb_.actor_c.data();
-      fa.keys = mb_.keys.data();
-      fa.head = t_logits_.data();
-      fa.features = t_feat_.data();
-      train_actor_->forward(actor_.data(), fa);
-      std::copy(mb_.advantages.begin(), mb_.advantages.end(), t_adv_.begin());
-      if (opts_.ppo.normalize_advantages) normalizeAdvantages(t_adv_.data(), size_t(R));
-      const auto ps = policyLoss<float>(R, A_, t_logits_.data(), mb_.actions.data(),
-                                        mb_.logp.data(), t_adv_.data(), float(opts_.ppo.clip_ratio),
-                                        float(ent), t_dlogits_.data(), t_newlogp_.data());
-      // The oracle-imitation term: measured always (cross-entropy, agreement), and its gradient
-      // teach·∂CE/∂z added to the policy gradient when the teacher is on.
-      const auto is =
-          imitationLoss<float>(R, A_, t_logits_.data(), mb_.teacher_actions.data(), 1.0f, nullptr);
-      if (teach > 0)
-        imitationLoss<float>(R, A_, t_logits_.data(), mb_.teacher_actions.data(), float(teach),
-                             t_dlogits_.data());
-      if (first) {
-        double dev = 0;
-        for (int r = 0; r < R; ++r)
-          dev = std::max(dev, std::fabs(std::exp(double(t_newlogp_[r]) - double(mb_.logp[r])) - 1));
-        st.first_ratio_deviation = dev;
-      }
-      // The goal probe: each robot's own goal (criticState's values 2, 3) read from its features.
-      if (goal_coef > 0) std::fill(t_dfeat_.begin(), t_dfeat_.begin() + size_t(R) * F, 0.0f);
-      const float* W = goal_probe_.data();
-      const auto gs = goalProbeLoss<float>(
-          R, n_, F, W, W + size_t(2) * F, t_feat_.data(), mb_.states.data() + 2, state_dim_,
-          goal_coef, goal_probe_grad_.data(), goal_probe_grad_.data() + size_t(2) * F,
-          goal_coef > 0 ? t_dfeat_.data() : nullptr);
-      std::fill(actor_grad_.begin(), actor_grad_.end(), 0.0f);
-      BackwardArgs<float> ba;
-      ba.d_head = t_dlogits_.data();
-      if (goal_coef > 0) ba.d_features = t_dfeat_.data();
-      ba.grad = actor_grad_.data();
-      float codec_sum = 0, noise_sum = 0;
-      if (cfg_.bits > 0) {
-        ba.codec_recon_coef = float(opts_.ppo.codec_recon_coef);
-        ba.codec_recon_sum = &codec_sum;
-        ba.codec_noise_coef = float(noise_coef);
-        ba.codec_noise_sum = &noise_sum;
-      }
-      train_actor_->backward(actor_.data(), ba);
-      const double norm_a =
-          stepNetwork(ps.loss, actor_grad_, actor_, adam_actor_, lr_a, opts_.ppo.max_grad_norm);
-      if (!std::isnan(norm_a)) {
-        s_an += norm_a;
-        s_pl += ps.policy_loss;
-        s_ent += ps.entropy;
-        s_kl += ps.approx_kl;
-        s_cf += ps.clip_fraction;
-        s_tl += is.loss;
-        s_tagree += is.agreement;
-        s_codec += double(codec_sum) / B;
-        s_noise += double(noise_sum) / B;
-        s_goal += gs.mse;
-        s_goal_worst += gs.worst_mse;
-        adam_goal_probe_.step(goal_probe_.data(), goal_probe_grad_.data(), kGoalProbeLr);
-        ++count_a;
-      } else {
-        ++st.skipped_minibatches;
-      }
-      // Critic.
-      ForwardArgs<float> fc;
-      fc.batch = B;
-      fc.input = mb_.states.data();
-      fc.mem_h = mb_.critic_h.data();
-      fc.mem_c = mb_.critic_c.data();
-      fc.keys = mb_.keys.data();
-      fc.head = t_values_.data();
-      train_critic_->forward(critic_.data(), fc);
-      std::copy(mb_.returns.begin(), mb_.returns.end(), t_ret_.begin());
-      std::copy(mb_.values.begin(), mb_.values.end(), t_old_.begin());
-      if (vn) {
-        vnorm_.normalize(t_ret_.data(), size_t(R));
-        vnorm_.normalize(t_old_.data(), size_t(R));
-      }
-      const auto vs = valueLoss<float>(R, t_values_.data(), t_old_.data(), t_ret_.data(),
-                                       float(opts_.ppo.clip_value), t_dvalues_.data());
-      std::fill(critic_grad_.begin(), critic_grad_.end(), 0.0f);
-      BackwardArgs<float> bc;
-      bc.d_head = t_dvalues_.data();
-      bc.grad = critic_grad_.data();
-      train_critic_->backward(critic_.data(), bc);
-      const double norm_c =
-          stepNetwork(vs.loss, critic_grad_, critic_, adam_critic_, lr_c, opts_.ppo.max_grad_norm);
-      if (!std::isnan(norm_c)) {
-        s_cn += norm_c;
-        s_vl += vs.loss;
-        ++count_c;
-      } else {
-        ++st.skipped_minibatches;
-      }
-      first = false;
-    }
-  }
-  const double ia = count_a ? 1.0 / count_a : kNaN, ic = count_c ? 1.0 / count_c : kNaN;
-  st.policy_loss = s_pl * ia;
-  st.entropy = s_ent * ia;
-  st.approx_kl = s_kl * ia;
-  st.clip_fraction = s_cf * ia;
-  st.teacher_loss = s_tl * ia;
-  st.teacher_agreement = opts_.ppo.teacher == "none" ? kNaN : s_tagree * ia;
-  st.codec_mse = cfg_.bits > 0 ? s_codec * ia : kNaN;
-  st.bit_noise = cfg_.bits > 0 ? s_noise * ia : kNaN;
-  st.goal_rmse_m = std::sqrt(s_goal * ia);
-  st.goal_rmse_worst_m = std::sqrt(s_goal_worst * ia);
-  st.actor_grad_norm = s_an * ia;
-  st.value_loss = s_vl * ic;
-  st.critic_grad_norm = s_cn * ic;
 }
 
 void Trainer::maybeCurriculum() {

@@ -35,6 +35,7 @@
 #include "fcmnet/train/metrics.h"
 #include "fcmnet/train/numeric_guard.h"
 #include "fcmnet/train/optim.h"
+#include "fcmnet/train/ppo_update.h"
 #include "fcmnet/train/rollout.h"
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/train_options.h"
@@ -195,7 +196,12 @@ class Trainer {
   double bitDropProb() const;
   void buildArenas(uint64_t seed);
   bool update(const CollectInfo& info, double t0, double collect_seconds);
+  /// GAE and the PPO epochs over this update's experience (src/train/ppo_update.cpp).
   void learn(UpdateStats& st);
+  /// One minibatch's actor step (mb_); returns the largest |ratio - 1| it saw before stepping.
+  double actorStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateStats& st);
+  /// One minibatch's critic step (mb_).
+  void criticStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateStats& st);
   void restore(const Checkpoint& c);
   void maybeCurriculum();
   double elapsed() const;
