@@ -14,8 +14,7 @@ option(FCMNET_NATIVE "Compile with -march=native (Eigen falls back to SSE2 witho
 if(FCMNET_NATIVE)
   add_compile_options(-march=native)
 endif()
-# The model's kernels have an AVX-512 path and an AVX2 + FMA path (include/fcmnet/core/
-# lstm_kernels.h). OFF: -mno-avx512f after -march=native, the AVX2 path on an AVX-512 machine
+# The model's kernels have an AVX-512 path and an AVX2 + FMA path (src/core/lstm_kernels.h). OFF: -mno-avx512f after -march=native, the AVX2 path on an AVX-512 machine
 # (for measuring it; the tests build both paths anyway, see FCMNET_NOAVX512_TESTS below).
 option(FCMNET_AVX512 "Use AVX-512 where -march=native has it (OFF: the AVX2 + FMA path)" ON)
 include(CheckCXXCompilerFlag)
@@ -29,6 +28,12 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # GCC 12 reports false "may be used uninitialized" inside its own AVX-512 intrinsics when Eigen's
   # kernels are inlined into our code (avx512fintrin.h, `__Y`); it is not about our code.
   list(APPEND FCMNET_WARNINGS -Wno-maybe-uninitialized)
+endif()
+# The targets that include src/core/lstm_kernels.h (the model's library, its tests, bench_model):
+# GCC 12's false positives inside Eigen's inlined AVX-512 intrinsics (see that header).
+set(FCMNET_KERNEL_WARNINGS)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set(FCMNET_KERNEL_WARNINGS -Wno-array-bounds -Wno-stringop-overflow)
 endif()
 
 # ---------------------------------------------------------------------------------------------------
@@ -86,6 +91,7 @@ function(fcmnet_core_part name dir)
   target_link_libraries(${name} ${vis} nlohmann_json::nlohmann_json Threads::Threads ${ARGN})
 endfunction()
 fcmnet_core_part(fcmnet_nn src/core)
+target_compile_options(fcmnet_nn PRIVATE ${FCMNET_KERNEL_WARNINGS})
 # The same sources without AVX-512 (the AVX2 + FMA kernels where -march=native has them), for the
 # model's tests of that path (test_nn_*_noavx512 below); built by the `tests` target only.
 set(FCMNET_NOAVX512_TESTS OFF)
@@ -93,7 +99,7 @@ if(CATKIN_ENABLE_TESTING AND FCMNET_AVX512 AND FCMNET_HAVE_MNO_AVX512F)
   set(FCMNET_NOAVX512_TESTS ON)
   file(GLOB_RECURSE FCMNET_NN_SRC CONFIGURE_DEPENDS src/core/*.cpp)
   add_library(fcmnet_nn_noavx512 STATIC EXCLUDE_FROM_ALL ${FCMNET_NN_SRC})
-  target_compile_options(fcmnet_nn_noavx512 PRIVATE ${FCMNET_WARNINGS})
+  target_compile_options(fcmnet_nn_noavx512 PRIVATE ${FCMNET_WARNINGS} ${FCMNET_KERNEL_WARNINGS})
   target_compile_options(fcmnet_nn_noavx512 PUBLIC -mno-avx512f)
   target_include_directories(fcmnet_nn_noavx512 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
   target_include_directories(fcmnet_nn_noavx512 SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS})
@@ -162,12 +168,14 @@ if(CATKIN_ENABLE_TESTING)
     endif()
     if(t MATCHES "^test_nn_")
       target_link_libraries(${t} fcmnet_nn)
+      target_compile_options(${t} PRIVATE ${FCMNET_KERNEL_WARNINGS})
+      target_include_directories(${t} PRIVATE src/core)  # lstm_kernels.h
       if(FCMNET_NOAVX512_TESTS)
         # The same test on the AVX2 path: test and library compiled with -mno-avx512f (the
         # library's PUBLIC option), so every inline kernel of the program is the AVX2 one.
         catkin_add_gtest(${t}_noavx512 ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
-        target_compile_options(${t}_noavx512 PRIVATE ${FCMNET_WARNINGS})
-        target_include_directories(${t}_noavx512 PRIVATE test/unit)
+        target_compile_options(${t}_noavx512 PRIVATE ${FCMNET_WARNINGS} ${FCMNET_KERNEL_WARNINGS})
+        target_include_directories(${t}_noavx512 PRIVATE test/unit src/core)
         if(TARGET gtest_main)
           target_link_libraries(${t}_noavx512 gtest_main)
         elseif(GTEST_MAIN_LIBRARIES)
@@ -205,6 +213,10 @@ foreach(src ${FCMNET_BENCH_SRC})
   add_executable(${b} EXCLUDE_FROM_ALL ${src})
   target_compile_options(${b} PRIVATE ${FCMNET_WARNINGS})
   target_link_libraries(${b} PRIVATE fcmnet_core)
+  if(b STREQUAL "bench_model")  # times the model's kernels themselves
+    target_compile_options(${b} PRIVATE ${FCMNET_KERNEL_WARNINGS})
+    target_include_directories(${b} PRIVATE src/core)
+  endif()
   file(READ ${src} bench_text)
   if(bench_text MATCHES "benchmark/benchmark.h")
     target_link_libraries(${b} PRIVATE benchmark::benchmark)

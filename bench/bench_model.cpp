@@ -26,10 +26,10 @@
 
 #include "bench_util.h"
 #include "fcmnet/core/init.h"
-#include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/train/optim.h"
+#include "lstm_kernels.h"  // src/core: the model's internal kernels
 
 using namespace fcmnet;
 using bench::Clock;

@@ -1,7 +1,5 @@
 #include "fcmnet/core/init.h"
 
-#include "fcmnet/core/lstm_kernels.h"  // first: silences GCC's false Eigen warnings
-
 #include <Eigen/QR>
 #include <cmath>
 #include <vector>

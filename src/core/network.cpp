@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <thread>
 
-#include "fcmnet/core/lstm_kernels.h"
+#include "lstm_kernels.h"
 
 namespace fcmnet {
 

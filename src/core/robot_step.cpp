@@ -14,8 +14,8 @@
 #include <immintrin.h>
 #endif
 
-#include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/policy.h"
+#include "lstm_kernels.h"
 
 namespace fcmnet {
 

@@ -3,9 +3,9 @@
 
 #include <functional>
 
-#include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/policy.h"
+#include "lstm_kernels.h"  // src/core: the model's internal kernels
 #include "nn_test_util.h"
 
 namespace fcmnet {

@@ -9,9 +9,9 @@
 #include <set>
 
 #include "fcmnet/core/init.h"
-#include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/policy.h"
 #include "fcmnet/core/robot_step.h"
+#include "lstm_kernels.h"  // src/core: the model's internal kernels
 #include "nn_test_util.h"
 
 namespace fcmnet {

@@ -12,9 +12,9 @@
 
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/io.h"
-#include "fcmnet/core/lstm_kernels.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/weights_file.h"
+#include "lstm_kernels.h"  // src/core: the model's internal kernels
 #include "nn_test_util.h"
 
 namespace fcmnet {

@@ -1,15 +1,14 @@
 #pragma once
 /// @file lstm_kernels.h
 /// Row kernels and GEMM wrappers shared by the batched network and the per-robot step, so both
-/// compute the same arithmetic. Internal to fcmnet_nn (Eigen only).
-
-// GCC 12 reports false -Wmaybe-uninitialized inside Eigen's AVX-512 intrinsics (inlined into our
-// code, so the SYSTEM include does not silence it). Disabled for translation units using Eigen.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Warray-bounds"
-#pragma GCC diagnostic ignored "-Wstringop-overflow"
-#endif
+/// compute the same arithmetic. Private to fcmnet_nn (src/core, not installed); the model's tests
+/// and bench_model include it to test and time the kernels themselves.
+///
+/// GCC 12 reports false -Wmaybe-uninitialized, -Warray-bounds and -Wstringop-overflow inside
+/// Eigen's AVX-512 intrinsics once they are inlined into these kernels (so the SYSTEM include does
+/// not silence them, and neither does a push/pop around this header: the warnings are issued where
+/// the templates are instantiated). CMakeLists.txt switches those three off for the targets that
+/// include this header (FCMNET_KERNEL_WARNINGS), and nowhere else.
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
