@@ -143,7 +143,7 @@ endforeach()
 
 # ---------------------------------------------------------------------------------------------------
 # Tests. test/unit/test_<part>_*.cpp: gtest without a master, linking only the part it tests
-# (nn, sim, train; bridge tests link fcmnet_bridge). test/ros/: rostests (see test/ros/CMakeLists.txt).
+# (nn and core: fcmnet_nn, sim, train; bridge tests link fcmnet_bridge). test/ros/: rostests (see test/ros/CMakeLists.txt).
 # Test executables are built by the `tests` target. The model's tests (test_nn_*) also run on the
 # AVX2 kernels as test_nn_*_noavx512 (see fcmnet_nn_noavx512) when the build has AVX-512 on.
 # ---------------------------------------------------------------------------------------------------
@@ -176,6 +176,9 @@ if(CATKIN_ENABLE_TESTING)
         target_link_libraries(${t}_noavx512 fcmnet_nn_noavx512)
         target_compile_definitions(${t}_noavx512 PRIVATE FCMNET_EXPECT_NO_AVX512=1)
       endif()
+    elseif(t MATCHES "^test_core_")
+      # ROS-free protocol code in fcmnet_nn (src/core), e.g. the chain protocol.
+      target_link_libraries(${t} fcmnet_nn)
     elseif(t MATCHES "^test_sim_")
       target_link_libraries(${t} fcmnet_sim)
     elseif(t MATCHES "^test_bridge_")

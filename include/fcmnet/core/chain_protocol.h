@@ -1,0 +1,248 @@
+#pragma once
+/// @file chain_protocol.h
+/// The per-robot chain protocol of a distributed FCMNet team (docs/design.md §5), without ROS:
+/// which step a robot is in, which channel messages the step needs and from whom (the StepKey's
+/// order, chain and loss), the buffer of messages that come before their step's observation, the
+/// deadlines (the message into chain position p is due p · message_deadline_s after the
+/// observation; after that it is lost: zeros, as a message dropped in training), the rejection
+/// and counting of late, duplicate, early, spoofed and malformed messages, abandoning a step when
+/// a newer observation comes, and switching weights at a step boundary only.
+///
+/// ChainProtocol owns no thread, clock or transport: the caller hands it observations, messages
+/// and the time (`now`, a time point of any clock it likes; tests pass a fake one), holds its own
+/// lock around every call, and carries out what it decides (Decisions: the cells it ran and why,
+/// the messages to send and the finished steps to report). fcmnet::bridge::PolicyNode is the ROS
+/// adapter (threads, mutex, publishers, the deadline thread); bridge::replayBag and the tests use
+/// the same acceptance rule (checkChainMessage). Tested with a fake clock in
+/// test/unit/test_core_chain_protocol.cpp.
+
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "fcmnet/core/random.h"
+#include "fcmnet/core/robot_step.h"
+
+namespace fcmnet {
+
+/// One hop of a channel, as the protocol sees it: the (h, c) or bits of the sender's cell on
+/// `channel`, for the cell of `receiver` at chain `position` (1..n-1) of step (episode, step).
+/// The field widths are those of the wire format (fcmnet/ChannelMessage).
+struct ChainMessage {
+  uint64_t episode = 0;
+  uint32_t step = 0;
+  uint8_t channel = 0;
+  uint16_t sender = 0;
+  uint16_t receiver = 0;
+  uint8_t position = 0;
+  WireMessage payload;
+  /// Who sent it, as the transport saw it (ROS: the publishing node's name, its caller id).
+  /// Outgoing messages leave it empty.
+  std::string caller_id;
+};
+
+/// The shape of a channel message for a team of `robots`, cells of `hidden` floats and `bits`
+/// encoded bits (0: real-valued), addressed to `receiver`: channel and position in range, the
+/// receiver, a sender other than the receiver, payload sizes, finite values within kMaxChannelH /
+/// kMaxChannelC. Empty when valid, else what is wrong.
+std::string validateChainMessage(const ChainMessage& msg, int robots, int hidden, int bits,
+                                 int receiver);
+/// Bounds of a real-valued message's payload: an LSTM cell's |h| <= 1 and, after T <= 15 cells
+/// from a zero state, |c| <= T; 1e4 is a generous bound (see fcmnet/bridge/conversions.h).
+constexpr float kMaxChannelH = 1.0f;
+constexpr float kMaxChannelC = 1e4f;
+
+/// The team's namespace prefix, from a robot node's namespace: "/team/robot_2" -> "/team/" for
+/// robot 2; "/" when the namespace does not end in robot_<index>. Always ends in '/'.
+std::string teamPrefix(const std::string& robot_namespace, int index);
+/// The caller id that robot `j`'s messages must come from:
+/// `<team_prefix>robot_<j>/<peer_node_name>` (one node per robot), or, with `peers_in_process`
+/// (team_node: every robot is an object in one node), that node's own name `process_caller_id`.
+std::string peerCallerId(const std::string& team_prefix, int j, const std::string& peer_node_name,
+                         bool peers_in_process, const std::string& process_caller_id);
+
+/// What the acceptance rule says about an incoming message.
+struct ChainCheck {
+  enum Verdict { kAccepted, kMalformed, kSpoofed };
+  Verdict verdict = kAccepted;
+  std::string why;  ///< empty when accepted
+  bool accepted() const { return verdict == kAccepted; }
+};
+/// The one acceptance rule for a message into robot `receiver`'s inbox, whatever its step:
+/// well-formed for the model (validateChainMessage; a model without channels accepts none), the
+/// sender is the receiver's predecessor at the stated chain position of that step's chain (order
+/// from StepKey{seed, episode, step}), and its caller id is `peer_caller_ids[sender]` (else
+/// spoofed). Malformed is checked first.
+ChainCheck checkChainMessage(const ChainMessage& msg, const ActorModel& model, uint64_t seed,
+                             int receiver, const std::vector<std::string>& peer_caller_ids);
+
+struct ChainProtocolOptions {
+  int index = 0;                     ///< this robot
+  int robots = 5;                    ///< team size n
+  uint64_t seed = 0;                 ///< step-key seed, the same on every robot
+  double message_deadline_s = 0.02;  ///< per chain position [s]
+  double drop_outgoing_prob = 0.0;   ///< fault injection: this robot fails to send a message
+  bool greedy = true;                ///< argmax (true) or sample the action from the step key
+  /// [j]: the caller id robot j's messages must come from (peerCallerId); n entries.
+  std::vector<std::string> peer_caller_ids;
+};
+
+class ChainProtocol {
+ public:
+  using Clock = std::chrono::steady_clock;
+  using TimePoint = Clock::time_point;
+
+  /// What happened to the message into a cell (the values of fcmnet/PolicyStep's constants).
+  enum Status : uint8_t { kFirst = 0, kReceived = 1, kLostDeadline = 2, kLostInjected = 3 };
+
+  /// Counters since start (the fields of fcmnet/PolicyStep of the same names).
+  struct Counters {
+    uint64_t steps = 0;
+    uint64_t messages_sent = 0;
+    uint64_t messages_received = 0;
+    uint64_t lost_deadline = 0;
+    uint64_t lost_injected = 0;
+    uint64_t dropped_malformed = 0;  ///< observations and messages
+    uint64_t dropped_spoofed = 0;
+    uint64_t dropped_stale = 0;   ///< late, duplicate, for a finished step or from the past
+    uint64_t dropped_future = 0;  ///< too far ahead, or the early buffer full
+    uint64_t steps_abandoned = 0;
+    uint64_t bytes_sent = 0;
+    uint64_t weights_received = 0;
+    uint64_t weights_rejected = 0;
+    uint64_t weights_switches = 0;
+  };
+
+  /// A cell this robot ran: channel, and what came in (the message, or zeros and why).
+  struct ChannelRun {
+    int channel = 0;
+    Status status = kFirst;
+  };
+
+  /// A step that ended: the action to publish (unless abandoned) and the step's report.
+  struct FinishedStep {
+    uint64_t episode = 0;
+    uint32_t step = 0;
+    bool publish_action = true;  ///< false: abandoned (a newer observation came first)
+    int action = 0;
+    std::vector<float> logits;
+    std::vector<int16_t> predecessor;  ///< per channel; -1 where first
+    std::vector<uint8_t> status;       ///< per channel: Status
+    uint32_t weights_version = 0;      ///< of the weights that computed it
+    TimePoint observed_at{};           ///< `now` of the step's observation
+    Counters counters;                 ///< after this step
+    size_t after_sends = 0;  ///< how many of Decisions::sends come before it (publish in order)
+  };
+
+  /// What one call decided, in order. Reused between calls (clear() keeps the capacity).
+  struct Decisions {
+    std::vector<ChannelRun> runs;
+    std::vector<ChainMessage> sends;  ///< each to robot `receiver`'s inbox
+    std::vector<FinishedStep> finished;
+    void clear() {
+      runs.clear();
+      sends.clear();
+      finished.clear();
+    }
+  };
+
+  /// Messages may arrive before this robot's own observation of their step: those at most this
+  /// many steps ahead (same episode) or at the start of the next episode are kept, up to
+  /// kMaxBuffered of them.
+  static constexpr uint64_t kMaxStepsAhead = 2;
+  static constexpr size_t kMaxBuffered = 256;
+
+  /// @throw std::invalid_argument for an index outside [0, robots) or peer_caller_ids not of n.
+  explicit ChainProtocol(const ChainProtocolOptions& options);
+
+  /// Weights. A model must be installed (installModel) before the first observation.
+  bool hasModel() const { return model_ != nullptr; }
+  const ActorModel& model() const { return *model_; }
+  uint32_t weightsVersion() const { return weights_version_; }
+  /// Runs `model` (for this team size) from now on, keeping the self-memory; no step may be in
+  /// progress. Counts a switch when it replaces a model. @throw std::logic_error mid-step.
+  void installModel(std::unique_ptr<ActorModel> model, uint32_t version);
+  /// A weights message of `version` arrived (counted): whether it is newer than the newest
+  /// accepted one (else it needs no checking: a latched repeat).
+  bool weightsOffered(uint32_t version);
+  /// A checked model of `version`: installed at once when no step is in progress, else at the end
+  /// of the current one (a later offer replaces a pending one).
+  enum class Offer { kInstalled, kPending, kNotNewer, kMismatch };
+  /// kMismatch (counted as rejected, `why` says why) when its config differs from the running
+  /// model's.
+  Offer offerModel(std::unique_ptr<ActorModel> model, uint32_t version, std::string* why = nullptr);
+  /// A weights message that failed its checks (counted).
+  void weightsRejected() { ++counters_.weights_rejected; }
+
+  /// This robot's observation of step (episode, step) at `now` (obs_dim floats, already
+  /// validated). A repeat of the current or an older step is ignored. A newer one abandons a step
+  /// in progress (its pending cells run with zeros, its memory is kept, its action is not
+  /// published). Starts the step: first cells, injected losses and buffered messages run at once.
+  void observe(uint64_t episode, uint32_t step, const float* obs, TimePoint now, Decisions& out);
+  /// An observation that failed validation (counted as malformed).
+  void observationMalformed() { ++counters_.dropped_malformed; }
+
+  /// An incoming message (checkChainMessage; then used at once, buffered for a future step, or
+  /// dropped and counted). A message is late only once expire() has passed its deadline.
+  ChainCheck receive(ChainMessage msg, Decisions& out);
+
+  /// Gives up on every pending input whose deadline is <= now (zeros, in chain order of the
+  /// channels), which may finish the step.
+  void expire(TimePoint now, Decisions& out);
+  /// The earliest deadline of a pending input; TimePoint::max() when none.
+  TimePoint nextDeadline() const;
+
+  bool active() const { return active_; }
+  const Counters& counters() const { return counters_; }
+  int channels() const { return channels_; }
+  int robots() const { return n_; }
+  int index() const { return opt_.index; }
+  const std::vector<std::string>& peerCallerIds() const { return opt_.peer_caller_ids; }
+  /// Messages held for future steps.
+  size_t buffered() const { return early_.size(); }
+
+ private:
+  struct StepId {
+    uint64_t episode = 0;
+    uint64_t step = 0;
+    bool operator<(const StepId& o) const {
+      return episode != o.episode ? episode < o.episode : step < o.step;
+    }
+    bool operator==(const StepId& o) const { return episode == o.episode && step == o.step; }
+  };
+  void startStep(uint64_t episode, uint32_t step, const float* obs, TimePoint now, Decisions& out);
+  void finishStep(bool publish_action, Decisions& out);
+  void runChannel(int k, const WireMessage* in, Status status, Decisions& out);
+  bool channelPending(int k) const;
+
+  ChainProtocolOptions opt_;
+  int n_;
+  int channels_ = 0;
+  std::unique_ptr<ActorModel> model_;  // replaced only between steps
+  std::unique_ptr<RobotStep> step_;    // uses *model_
+  uint32_t weights_version_ = 0;       ///< of model_
+  uint32_t newest_version_ = 0;        ///< newest accepted (== weights_version_ unless pending)
+  std::unique_ptr<ActorModel> next_model_;  ///< accepted during a step: installed at its end
+  uint32_t next_version_ = 0;
+
+  bool active_ = false;
+  bool have_episode_ = false;
+  uint64_t episode_ = 0;
+  StepId current_, finished_;
+  bool have_finished_ = false;
+  StepKey key_;
+  TimePoint t_obs_{};
+  std::vector<TimePoint> deadline_;
+  std::vector<uint8_t> status_;
+  std::vector<int16_t> pred_;
+  int pending_ = 0;
+  std::map<std::tuple<uint64_t, uint64_t, int>, ChainMessage> early_;
+  Rng drop_rng_;
+  Counters counters_;
+};
+
+}  // namespace fcmnet
