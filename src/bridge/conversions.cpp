@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <sstream>
 
 #include "fcmnet/core/io.h"
 
@@ -79,46 +78,65 @@ WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg) {
   return w;
 }
 
+ChainMessage chainFromChannelMessage(const fcmnet::ChannelMessage& msg,
+                                     const std::string& caller_id) {
+  ChainMessage m;
+  m.episode = msg.episode;
+  m.step = msg.step;
+  m.channel = msg.channel;
+  m.sender = msg.sender;
+  m.receiver = msg.receiver;
+  m.position = msg.position;
+  m.payload = wireFromChannelMessage(msg);
+  m.caller_id = caller_id;
+  return m;
+}
+
+void fillChannelMessage(ChainMessage&& msg, const ros::Time& stamp, fcmnet::ChannelMessage& out) {
+  out.header.stamp = stamp;
+  out.episode = msg.episode;
+  out.step = msg.step;
+  out.channel = msg.channel;
+  out.sender = msg.sender;
+  out.receiver = msg.receiver;
+  out.position = msg.position;
+  out.h = std::move(msg.payload.h);
+  out.c = std::move(msg.payload.c);
+  out.bits = std::move(msg.payload.bits);
+}
+
+void fillPolicyStep(const ChainProtocol::FinishedStep& f, int robot, const ros::Time& stamp,
+                    double latency_s, fcmnet::PolicyStep& s) {
+  const ChainProtocol::Counters& c = f.counters;
+  s.header.stamp = stamp;
+  s.episode = f.episode;
+  s.step = f.step;
+  s.robot = static_cast<uint16_t>(robot);
+  s.action = static_cast<uint8_t>(f.action);
+  s.logits.assign(f.logits.begin(), f.logits.end());
+  s.weights_version = f.weights_version;
+  s.predecessor.assign(f.predecessor.begin(), f.predecessor.end());
+  s.status.assign(f.status.begin(), f.status.end());
+  s.latency_s = latency_s;
+  s.steps = c.steps;
+  s.messages_sent = c.messages_sent;
+  s.messages_received = c.messages_received;
+  s.lost_deadline = c.lost_deadline;
+  s.lost_injected = c.lost_injected;
+  s.dropped_malformed = c.dropped_malformed;
+  s.dropped_spoofed = c.dropped_spoofed;
+  s.dropped_stale = c.dropped_stale;
+  s.dropped_future = c.dropped_future;
+  s.steps_abandoned = c.steps_abandoned;
+  s.bytes_sent = c.bytes_sent;
+  s.weights_received = c.weights_received;
+  s.weights_rejected = c.weights_rejected;
+  s.weights_switches = c.weights_switches;
+}
+
 std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,
                                    int bits, int receiver) {
-  if (msg.channel >= robots)
-    return "unknown channel " + std::to_string(msg.channel) + " (team of " +
-           std::to_string(robots) + ")";
-  if (msg.receiver != receiver)
-    return "receiver " + std::to_string(msg.receiver) + " is not this robot (" +
-           std::to_string(receiver) + ")";
-  if (msg.sender >= robots || msg.sender == receiver)
-    return "invalid sender " + std::to_string(msg.sender);
-  if (msg.position < 1 || msg.position >= robots)
-    return "invalid chain position " + std::to_string(msg.position);
-  if (bits > 0) {
-    const size_t bytes = static_cast<size_t>((bits + 7) / 8);
-    if (msg.bits.size() != bytes || !msg.h.empty() || !msg.c.empty())
-      return "binarized message needs " + std::to_string(bytes) +
-             " bytes of bits and no h/c (got " + std::to_string(msg.bits.size()) + " bytes, " +
-             std::to_string(msg.h.size()) + "+" + std::to_string(msg.c.size()) + " floats)";
-    return "";
-  }
-  if (msg.h.size() != static_cast<size_t>(hidden) || msg.c.size() != static_cast<size_t>(hidden) ||
-      !msg.bits.empty())
-    return "h and c need " + std::to_string(hidden) + " floats each (got " +
-           std::to_string(msg.h.size()) + " and " + std::to_string(msg.c.size()) + ", " +
-           std::to_string(msg.bits.size()) + " bytes of bits)";
-  for (size_t k = 0; k < msg.h.size(); ++k)
-    if (!std::isfinite(msg.h[k]) || !std::isfinite(msg.c[k]))
-      return "non-finite value at index " + std::to_string(k);
-  // Finite but beyond what an LSTM cell can send (kMaxChannelH / kMaxChannelC).
-  auto outside = [](const char* name, size_t k, float v, float bound) {
-    std::ostringstream os;
-    os << name << "[" << k << "] = " << v << " is outside [" << -bound << ", " << bound
-       << "], the range of an LSTM cell's " << name;
-    return os.str();
-  };
-  for (size_t k = 0; k < msg.h.size(); ++k) {
-    if (std::fabs(msg.h[k]) > kMaxChannelH) return outside("h", k, msg.h[k], kMaxChannelH);
-    if (std::fabs(msg.c[k]) > kMaxChannelC) return outside("c", k, msg.c[k], kMaxChannelC);
-  }
-  return "";
+  return validateChainMessage(chainFromChannelMessage(msg, ""), robots, hidden, bits, receiver);
 }
 
 geometry_msgs::TransformStamped makeTransform(const std::string& parent, const std::string& child,

@@ -149,28 +149,33 @@ ActorModel loadActorModel(const PolicyNodeOptions& o) {
   return ActorModel(effectivePolicyConfig(config, o), std::move(actor));
 }
 
+ChainProtocolOptions policyProtocolOptions(const std::string& ns, const std::string& node_name,
+                                           const PolicyNodeOptions& o) {
+  ChainProtocolOptions c;
+  c.index = o.index;
+  c.robots = o.robots;
+  c.seed = o.seed;
+  c.message_deadline_s = o.message_deadline_s;
+  c.drop_outgoing_prob = o.drop_outgoing_prob;
+  c.greedy = o.greedy;
+  // Peers live beside this robot's namespace: /robot_<i>/policy -> /robot_<j>/policy.
+  const std::string prefix = teamPrefix(ns, o.index);
+  for (int j = 0; j < o.robots; ++j)
+    c.peer_caller_ids.push_back(
+        peerCallerId(prefix, j, o.peer_node_name, o.peers_in_process, node_name));
+  return c;
+}
+
 PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     : nh_(nh),
       opt_(options),
       n_(options.robots),
-      deadline_(n_),
-      status_(n_),
-      pred_(n_),
-      drop_rng_(counterHash(options.seed, 0x64726f70ULL, static_cast<uint64_t>(options.index))),
-      order_tmp_(n_),
-      chain_tmp_(n_) {
-  // Peers live beside this robot's namespace: /robot_<i>/policy -> /robot_<j>/policy.
-  std::string ns = nh_.getNamespace();  // e.g. "/robot_2" (also in team_node)
-  const std::string mine = "robot_" + std::to_string(opt_.index);
-  if (ns.size() >= mine.size() && ns.compare(ns.size() - mine.size(), mine.size(), mine) == 0)
-    ns_prefix_ = ns.substr(0, ns.size() - mine.size());
-  else
-    ns_prefix_ = "/";
-  if (ns_prefix_.empty() || ns_prefix_.back() != '/') ns_prefix_ += '/';
+      protocol_(policyProtocolOptions(nh.getNamespace(), ros::this_node::getName(), options)) {
+  const std::string ns_prefix = teamPrefix(nh_.getNamespace(), opt_.index);
   if (!opt_.weights_topic.empty()) {
     // Relative names resolve in the team's namespace (where the trainer's fcmnet/weights is).
     const std::string topic =
-        opt_.weights_topic[0] == '/' ? opt_.weights_topic : ns_prefix_ + opt_.weights_topic;
+        opt_.weights_topic[0] == '/' ? opt_.weights_topic : ns_prefix + opt_.weights_topic;
     ros::NodeHandle root("/");
     root.setCallbackQueue(&weights_queue_);
     weights_sub_ = root.subscribe(topic, 2, &PolicyNode::onWeights, this);
@@ -180,7 +185,7 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   if (!opt_.weights.empty() || opt_.init_seed >= 0) {
     ActorModel m = loadActorModel(opt_);
     std::lock_guard<std::mutex> lock(mutex_);
-    installModel(std::make_unique<ActorModel>(m.config(), m.params()), 0);
+    protocol_.installModel(std::make_unique<ActorModel>(m.config(), m.params()), 0);
   } else {
     std::unique_lock<std::mutex> lock(mutex_);
     ROS_INFO("policy %d: waiting for weights on %s", opt_.index, weights_sub_.getTopic().c_str());
@@ -188,21 +193,16 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     const Clock::time_point until =
         Clock::now() + std::chrono::duration_cast<Clock::duration>(
                            std::chrono::duration<double>(opt_.wait_for_weights_s));
-    while (!model_ && ros::ok() && Clock::now() < until)
+    while (!protocol_.hasModel() && ros::ok() && Clock::now() < until)
       cv_.wait_for(lock, std::chrono::milliseconds(100));
-    if (!model_)
+    if (!protocol_.hasModel())
       throw std::runtime_error("no valid weights on " + weights_sub_.getTopic() + " within " +
                                std::to_string(opt_.wait_for_weights_s) +
                                " s (~wait_for_weights_s)");
   }
-  channels_ = model_->spec().numChannels();
-  H_ = model_->config().hidden;
-  bits_ = model_->config().bits;
   ros::NodeHandle root("/");
   for (int j = 0; j < n_; ++j) {
-    const std::string robot = ns_prefix_ + "robot_" + std::to_string(j);
-    peer_names_.push_back(opt_.peers_in_process ? ros::this_node::getName()
-                                                : robot + "/" + opt_.peer_node_name);
+    const std::string robot = ns_prefix + "robot_" + std::to_string(j);
     if (j == opt_.index) {
       inbox_pub_.emplace_back();
       continue;
@@ -225,10 +225,11 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     std::lock_guard<std::mutex> lock(mutex_);
     action_pub_ = nh_.advertise<fcmnet::Action>("action", 10);
   }
-  counters_.robot = static_cast<uint16_t>(opt_.index);
   deadline_thread_ = std::thread([this] { deadlineLoop(); });
+  std::lock_guard<std::mutex> lock(mutex_);
   ROS_INFO("policy %d/%d: %s, message deadline %.1f ms per hop, weights version %u", opt_.index, n_,
-           model_->config().describe().c_str(), 1e3 * opt_.message_deadline_s, weights_version_);
+           protocol_.model().config().describe().c_str(), 1e3 * opt_.message_deadline_s,
+           protocol_.weightsVersion());
 }
 
 PolicyNode::~PolicyNode() {
@@ -247,7 +248,12 @@ PolicyNode::~PolicyNode() {
 }
 
 void PolicyNode::waitForPeers() {
-  if (channels_ == 0) return;
+  int channels = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    channels = protocol_.channels();
+  }
+  if (channels == 0) return;
   const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(opt_.wait_for_peers_s);
   while (ros::ok() && ros::WallTime::now() < until) {
     bool all = true;
@@ -269,60 +275,33 @@ void PolicyNode::onWeights(const fcmnet::Weights::ConstPtr& msg) {
   try {
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      ++counters_.weights_received;
-      if (msg->version <= newest_version_) return;  // not newer (e.g. a latched repeat)
+      if (!protocol_.weightsOffered(msg->version)) return;  // not newer (e.g. a latched repeat)
     }
     WeightsFile w = weightsFromMessage(*msg);
     const ModelConfig config = effectivePolicyConfig(w.config, opt_);
     auto model = std::make_unique<ActorModel>(config, std::move(w.actor));
     std::lock_guard<std::mutex> lock(mutex_);
-    if (model_ && !(model->config() == model_->config()))
-      throw WeightsError("weights version " + std::to_string(msg->version) + " are for " +
-                         model->config().describe() + ", this team runs " +
-                         model_->config().describe());
-    if (msg->version <= newest_version_) return;
-    newest_version_ = msg->version;
-    if (!model_ || !active_) {
-      next_model_.reset();
-      installModel(std::move(model), msg->version);
-      cv_.notify_all();
-    } else {
-      next_model_ = std::move(model);  // at the end of the current step
-      next_version_ = msg->version;
+    std::string why;
+    const uint32_t kept = protocol_.weightsVersion();
+    switch (protocol_.offerModel(std::move(model), msg->version, &why)) {
+      case ChainProtocol::Offer::kInstalled:
+        cv_.notify_all();
+        break;
+      case ChainProtocol::Offer::kMismatch:  // counted by the protocol
+        ROS_WARN_THROTTLE(5.0, "policy %d: rejected weights (keeping version %u): %s", opt_.index,
+                          kept, clipUntrusted(why, kMaxUntrustedErrorChars).c_str());
+        break;
+      case ChainProtocol::Offer::kPending:  // at the end of the current step
+      case ChainProtocol::Offer::kNotNewer:
+        break;
     }
   } catch (const std::exception& e) {
     std::lock_guard<std::mutex> lock(mutex_);
-    ++counters_.weights_rejected;
+    protocol_.weightsRejected();
     ROS_WARN_THROTTLE(5.0, "policy %d: rejected weights (keeping version %u): %s", opt_.index,
-                      weights_version_, clipUntrusted(e.what(), kMaxUntrustedErrorChars).c_str());
+                      protocol_.weightsVersion(),
+                      clipUntrusted(e.what(), kMaxUntrustedErrorChars).c_str());
   }
-}
-
-void PolicyNode::installModel(std::unique_ptr<ActorModel> model, uint32_t version) {
-  auto step = std::make_unique<RobotStep>(*model, opt_.index);
-  if (step_) {
-    step->setMemory(step_->memoryH().data(), step_->memoryC().data());
-    ++counters_.weights_switches;
-  }
-  step_ = std::move(step);  // the old step (which uses the old model) goes first
-  model_ = std::move(model);
-  weights_version_ = version;
-  newest_version_ = std::max(newest_version_, version);
-}
-
-std::string PolicyNode::malformed(const fcmnet::ChannelMessage& m) const {
-  std::string why = validateChannelMessage(m, n_, H_, bits_, opt_.index);
-  if (!why.empty()) return why;
-  if (channels_ == 0) return "this model has no channels";
-  // The sender must be this robot's predecessor in that step's chain, at the stated position.
-  const StepKey key{opt_.seed, m.episode, m.step};
-  int order[16], chain[16];
-  robotOrder(key, n_, model_->config().randomOrder(), order);
-  channelChain(m.channel, order, n_, chain);
-  if (chain[m.position] != opt_.index || chain[m.position - 1] != m.sender)
-    return "sender " + std::to_string(m.sender) + " at position " + std::to_string(m.position) +
-           " is not this robot's predecessor on channel " + std::to_string(m.channel);
-  return "";
 }
 
 void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event) {
@@ -330,45 +309,17 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
     const fcmnet::ChannelMessage::ConstPtr m = event.getConstMessage();
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_) return;
-    ++counters_.messages_received;
-    const std::string why = malformed(*m);
-    if (!why.empty()) {
-      ++counters_.dropped_malformed;
+    const ChainCheck check =
+        protocol_.receive(chainFromChannelMessage(*m, event.getPublisherName()), decisions_);
+    if (check.verdict == ChainCheck::kMalformed)
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped malformed message from %s: %s", opt_.index,
-                        clipUntrusted(event.getPublisherName()).c_str(), why.c_str());
-      return;
-    }
-    if (event.getPublisherName() != peer_names_[m->sender]) {
-      ++counters_.dropped_spoofed;
+                        clipUntrusted(event.getPublisherName()).c_str(), check.why.c_str());
+    else if (check.verdict == ChainCheck::kSpoofed)
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped spoofed message: sender %u but published by %s",
                         opt_.index, m->sender, clipUntrusted(event.getPublisherName()).c_str());
-      return;
-    }
-    const StepId id{m->episode, m->step};
-    if (active_ && id == current_) {
-      if (channelPending(m->channel)) {
-        runChannel(m->channel, m.get(), fcmnet::PolicyStep::RECEIVED);
-        if (pending_ == 0) finishStep(true);
-      } else {
-        ++counters_.dropped_stale;  // duplicate, late, or already given up on
-      }
-      return;
-    }
-    const StepId ref = active_ ? current_ : finished_;
-    const bool have_ref = active_ || have_finished_;
-    if (have_ref && !(ref < id)) {
-      ++counters_.dropped_stale;
-      return;
-    }
-    const bool near = !have_ref ||
-                      (id.episode == ref.episode && id.step <= ref.step + kMaxStepsAhead) ||
-                      (id.episode == ref.episode + 1 && id.step < kMaxStepsAhead);
-    if (!near || early_.size() >= kMaxBuffered) {
-      ++counters_.dropped_future;
-      return;
-    }
-    early_[std::make_tuple(id.episode, id.step, static_cast<int>(m->channel))] = m;
+    carryOut(decisions_);
   } catch (const std::exception& e) {
+    decisions_.clear();
     ROS_ERROR_THROTTLE(5.0, "policy %d: error handling a message: %s", opt_.index, e.what());
   }
 }
@@ -379,170 +330,72 @@ void PolicyNode::onObservation(const fcmnet::Observation::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_ || !action_pub_) return;  // shutting down, or still starting up
     if (!why.empty()) {
-      ++counters_.dropped_malformed;
+      protocol_.observationMalformed();
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped observation: %s", opt_.index, why.c_str());
       return;
     }
-    const StepId id{msg->episode, msg->step};
-    if (active_) {
-      if (!(current_ < id)) return;  // a repeat of the current step
-      // The world moved on without this robot's action: complete the old step with zeros so the
-      // self-memory stays consistent, but do not act on it.
-      ++counters_.steps_abandoned;
-      for (int k = 0; k < channels_; ++k)
-        if (channelPending(k)) runChannel(k, nullptr, fcmnet::PolicyStep::LOST_DEADLINE);
-      finishStep(false);
-    } else if (have_finished_ && !(finished_ < id)) {
-      return;
-    }
-    startStep(*msg);
+    protocol_.observe(msg->episode, msg->step, msg->data.data(), Clock::now(), decisions_);
+    carryOut(decisions_);
+    // The deadline thread sleeps until the earliest deadline it knew of, which is earlier than
+    // this step's unless it had none (then it sleeps long): wake it only then, not on every step
+    // (a thread wake per robot and step costs more than the step's cells on this machine).
+    if (protocol_.nextDeadline() < armed_until_) cv_.notify_all();
   } catch (const std::exception& e) {
+    decisions_.clear();
     ROS_ERROR_THROTTLE(5.0, "policy %d: error handling an observation: %s", opt_.index, e.what());
   }
 }
 
-bool PolicyNode::channelPending(int k) const {
-  return active_ && !step_->channelDone(k);
-}
-
-void PolicyNode::startStep(const fcmnet::Observation& obs) {
-  if (!have_episode_ || obs.episode != episode_ || obs.step == 0) step_->resetMemory();
-  have_episode_ = true;
-  episode_ = obs.episode;
-  current_ = {obs.episode, obs.step};
-  key_ = StepKey{opt_.seed, obs.episode, obs.step};
-  t_obs_ = Clock::now();
-  step_->begin(obs.data.data(), key_, model_->config().stochasticBits());
-  active_ = true;
-  pending_ = channels_;
-  // Forget buffered messages of steps before this one.
-  for (auto it = early_.begin(); it != early_.end();) {
-    const StepId id{std::get<0>(it->first), std::get<1>(it->first)};
-    if (id < current_)
-      it = early_.erase(it);
-    else
-      ++it;
-  }
-  for (int k = 0; k < channels_; ++k) {
-    const int p = step_->position(k);
-    pred_[k] = static_cast<int16_t>(step_->predecessor(k));
-    deadline_[k] = t_obs_ + std::chrono::duration_cast<Clock::duration>(
-                                std::chrono::duration<double>(p * opt_.message_deadline_s));
-    if (p == 0) {
-      runChannel(k, nullptr, fcmnet::PolicyStep::FIRST);
-    } else if (step_->incomingLost(k)) {
-      runChannel(k, nullptr, fcmnet::PolicyStep::LOST_INJECTED);
-    } else {
-      auto it = early_.find(std::make_tuple(current_.episode, current_.step, k));
-      if (it != early_.end()) {
-        const auto m = it->second;
-        early_.erase(it);
-        runChannel(k, m.get(), fcmnet::PolicyStep::RECEIVED);
-      }
+void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
+  size_t sent = 0;
+  auto sendUpTo = [&](size_t end) {
+    for (; sent < end; ++sent) {
+      ChainMessage& c = d.sends[sent];
+      const int to = c.receiver;
+      auto msg = boost::make_shared<fcmnet::ChannelMessage>();
+      fillChannelMessage(std::move(c), ros::Time::now(), *msg);
+      inbox_pub_[to].publish(msg);
     }
+  };
+  for (const ChainProtocol::FinishedStep& f : d.finished) {
+    sendUpTo(f.after_sends);
+    const ros::Time stamp = ros::Time::now();
+    if (f.publish_action) {
+      // Shared pointers throughout: a subscriber in this process (team_node) gets it without a
+      // copy.
+      auto a = boost::make_shared<fcmnet::Action>();
+      a->header.stamp = stamp;
+      a->episode = f.episode;
+      a->step = f.step;
+      a->robot = static_cast<uint16_t>(opt_.index);
+      a->action = static_cast<uint8_t>(f.action);
+      a->logits.assign(f.logits.begin(), f.logits.end());
+      a->weights_version = f.weights_version;
+      action_pub_.publish(a);
+    }
+    auto s = boost::make_shared<fcmnet::PolicyStep>();
+    fillPolicyStep(f, opt_.index, stamp,
+                   std::chrono::duration<double>(Clock::now() - f.observed_at).count(), *s);
+    step_pub_.publish(s);
   }
-  if (pending_ == 0) {
-    finishStep(true);
-    return;
-  }
-  // The deadline thread sleeps until the earliest deadline it knew of, which is earlier than this
-  // step's unless it had none (then it sleeps long): wake it only then, not on every step (a
-  // thread wake per robot and step costs more than the step's cells on this machine).
-  Clock::time_point earliest = Clock::time_point::max();
-  for (int k = 0; k < channels_; ++k)
-    if (channelPending(k)) earliest = std::min(earliest, deadline_[k]);
-  if (earliest < armed_until_) cv_.notify_all();
-}
-
-void PolicyNode::runChannel(int k, const fcmnet::ChannelMessage* in, uint8_t status) {
-  WireMessage out;
-  if (in) {
-    const WireMessage wire = wireFromChannelMessage(*in);
-    out = step_->runChannel(k, &wire);
-  } else {
-    out = step_->runChannel(k, nullptr);
-  }
-  status_[k] = status;
-  if (status == fcmnet::PolicyStep::LOST_DEADLINE) ++counters_.lost_deadline;
-  if (status == fcmnet::PolicyStep::LOST_INJECTED) ++counters_.lost_injected;
-  --pending_;
-  const int succ = step_->successor(k);
-  if (succ < 0 || out.empty()) return;
-  if (opt_.drop_outgoing_prob > 0 && drop_rng_.uniform() < opt_.drop_outgoing_prob) return;
-  auto msg = boost::make_shared<fcmnet::ChannelMessage>();
-  msg->header.stamp = ros::Time::now();
-  msg->episode = current_.episode;
-  msg->step = static_cast<uint32_t>(current_.step);
-  msg->channel = static_cast<uint8_t>(k);
-  msg->sender = static_cast<uint16_t>(opt_.index);
-  msg->receiver = static_cast<uint16_t>(succ);
-  msg->position = static_cast<uint8_t>(step_->position(k) + 1);
-  fillChannelPayload(out, *msg);
-  inbox_pub_[succ].publish(msg);
-  ++counters_.messages_sent;
-  counters_.bytes_sent += 4 * (msg->h.size() + msg->c.size()) + msg->bits.size();
-}
-
-void PolicyNode::finishStep(bool publish_action) {
-  const double u = actionUniform(key_, opt_.index);
-  const RobotStep::Result r = step_->finish(opt_.greedy, u);
-  active_ = false;
-  finished_ = current_;
-  have_finished_ = true;
-  ++counters_.steps;
-  const ros::Time stamp = ros::Time::now();
-  if (publish_action) {
-    // Shared pointers throughout: a subscriber in this process (team_node) gets it without a copy.
-    auto a = boost::make_shared<fcmnet::Action>();
-    a->header.stamp = stamp;
-    a->episode = current_.episode;
-    a->step = static_cast<uint32_t>(current_.step);
-    a->robot = static_cast<uint16_t>(opt_.index);
-    a->action = static_cast<uint8_t>(r.action);
-    a->logits.assign(r.logits.begin(), r.logits.end());
-    a->weights_version = weights_version_;
-    action_pub_.publish(a);
-  }
-  auto s = boost::make_shared<fcmnet::PolicyStep>(counters_);
-  s->header.stamp = stamp;
-  s->episode = current_.episode;
-  s->step = static_cast<uint32_t>(current_.step);
-  s->action = static_cast<uint8_t>(r.action);
-  s->logits.assign(r.logits.begin(), r.logits.end());
-  s->predecessor.assign(pred_.begin(), pred_.begin() + channels_);
-  s->status.assign(status_.begin(), status_.begin() + channels_);
-  s->latency_s = std::chrono::duration<double>(Clock::now() - t_obs_).count();
-  s->weights_version = weights_version_;
-  step_pub_.publish(s);
-  // Step boundary: weights accepted during the step take over now.
-  if (next_model_) installModel(std::move(next_model_), next_version_);
-}
-
-void PolicyNode::expireDeadlines(Clock::time_point now) {
-  if (!active_) return;
-  // In chain order of deadlines: an expired input is replaced by zeros and the cell runs, so the
-  // successor still gets this robot's message within its own (later) deadline.
-  for (int k = 0; k < channels_; ++k)
-    if (channelPending(k) && deadline_[k] <= now)
-      runChannel(k, nullptr, fcmnet::PolicyStep::LOST_DEADLINE);
-  if (pending_ == 0) finishStep(true);
+  sendUpTo(d.sends.size());
+  d.clear();
 }
 
 void PolicyNode::deadlineLoop() {
   std::unique_lock<std::mutex> lock(mutex_);
   while (!stop_) {
-    Clock::time_point next = Clock::time_point::max();
-    if (active_)
-      for (int k = 0; k < channels_; ++k)
-        if (channelPending(k)) next = std::min(next, deadline_[k]);
+    Clock::time_point next = protocol_.nextDeadline();
     if (next == Clock::time_point::max()) next = Clock::now() + std::chrono::milliseconds(200);
     armed_until_ = next;
     cv_.wait_until(lock, next);
     armed_until_ = Clock::time_point::min();  // awake: it looks at the deadlines before sleeping
     if (stop_) break;
     try {
-      expireDeadlines(Clock::now());
+      protocol_.expire(Clock::now(), decisions_);
+      carryOut(decisions_);
     } catch (const std::exception& e) {
+      decisions_.clear();
       ROS_ERROR_THROTTLE(5.0, "policy %d: error at a deadline: %s", opt_.index, e.what());
     }
   }

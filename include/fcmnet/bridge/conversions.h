@@ -15,7 +15,9 @@
 #include "fcmnet/ChannelMessage.h"
 #include "fcmnet/CriticState.h"
 #include "fcmnet/Observation.h"
+#include "fcmnet/PolicyStep.h"
 #include "fcmnet/Weights.h"
+#include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
@@ -43,6 +45,15 @@ OwnState ownStateFromCriticState(const fcmnet::CriticState& msg);
 /// Payload of a channel message <-> the model's wire message (h and c, or packed bits).
 void fillChannelPayload(const WireMessage& wire, fcmnet::ChannelMessage& msg);
 WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg);
+/// A channel message <-> the chain protocol's (fcmnet/core/chain_protocol.h). `caller_id`: the
+/// publishing node's name (ros::MessageEvent::getPublisherName(), a bag's getCallerId()).
+ChainMessage chainFromChannelMessage(const fcmnet::ChannelMessage& msg,
+                                     const std::string& caller_id);
+/// Moves the payload out of `msg` (stamp: the header's).
+void fillChannelMessage(ChainMessage&& msg, const ros::Time& stamp, fcmnet::ChannelMessage& out);
+/// A finished step's report, as a policy node publishes it on robot_<i>/fcmnet/step.
+void fillPolicyStep(const ChainProtocol::FinishedStep& step, int robot, const ros::Time& stamp,
+                    double latency_s, fcmnet::PolicyStep& out);
 /// Bounds of a real-valued channel message's payload. An LSTM cell's h = o * tanh(c) with the gate
 /// o in (0, 1), so |h| <= 1 (Eigen's float tanh and logistic never leave [-1, 1]: checked over
 /// every float of magnitude 2^-10..100). Its c_t = f * c_{t-1} + i * g with f, i in (0, 1) and
@@ -51,13 +62,14 @@ WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg);
 /// the cell before the receiver, T = its chain position <= n - 1 <= 15 (each step's chain starts
 /// from zero; the self-memory, which would grow with the episode, is never sent). 1e4 is a
 /// generous bound on that: it would still hold for a chain carried through a few thousand cells.
-constexpr float kMaxChannelH = 1.0f;
-constexpr float kMaxChannelC = 1e4f;
+/// (Defined in fcmnet/core/chain_protocol.h, whose validateChainMessage applies them.)
+using fcmnet::kMaxChannelC;
+using fcmnet::kMaxChannelH;
 
 /// Checks a channel message's shape for a team of `robots`, cells of `hidden` floats and `bits`
 /// encoded bits (0: real-valued), addressed to `receiver`: channel and position in range, the
 /// receiver, payload sizes, finite values within kMaxChannelH / kMaxChannelC. Empty when valid,
-/// else what is wrong.
+/// else what is wrong (fcmnet::validateChainMessage of the message).
 std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,
                                    int bits, int receiver);
 

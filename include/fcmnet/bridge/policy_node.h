@@ -8,12 +8,21 @@
 /// All channels proceed concurrently, event-driven (no busy waiting). When every channel and the
 /// self-memory are done it publishes its action.
 ///
+/// The step state machine is not here: it is fcmnet::ChainProtocol (fcmnet/core/chain_protocol.h,
+/// ROS-free, tested with a fake clock in test/unit/test_core_chain_protocol.cpp): step ids, which
+/// messages a step needs and from whom, the early-message buffer, the deadlines, the acceptance
+/// rule (sizes, NaN/Inf, channel, receiver, chain slot, step window, and the sender against the
+/// publishing node's caller id, with the team's namespace prefix and, in team_node, the one
+/// process's caller id), abandoning a step, the weights switch at a step boundary and the
+/// counters. PolicyNode is its ROS adapter: it converts messages (conversions.h), calls the
+/// protocol under its mutex with the steady clock's now, and publishes what the protocol decided
+/// (messages, then actions and step reports in order); its deadline thread sleeps until the
+/// protocol's next deadline and then calls ChainProtocol::expire.
+///
 /// Deadlines: the message into chain position p must arrive within p · message_deadline_s of the
 /// observation (so a predecessor that gave up on its own input still reaches this robot in time);
 /// otherwise it is lost (zeros), exactly as a message dropped in training. Late messages are
-/// discarded and counted. Incoming messages are validated (sizes, NaN/Inf, channel, receiver,
-/// chain slot, step window) and their sender field is checked against the publishing node's
-/// caller id; bad ones are dropped and counted, never crash the node.
+/// discarded and counted; bad ones are dropped and counted, never crash the node.
 ///
 /// Following the trainer (`weights_topic`): the node subscribes to the latched fcmnet/Weights
 /// topic (on a callback queue and thread of its own: checking 3 MB is kept off the step path),
@@ -29,11 +38,9 @@
 
 #include <chrono>
 #include <condition_variable>
-#include <map>
 #include <memory>
 #include <mutex>
 #include <thread>
-#include <tuple>
 #include <vector>
 
 #include "fcmnet/ChannelMessage.h"
@@ -42,7 +49,7 @@
 #include "fcmnet/Weights.h"
 #include "fcmnet/bridge/inline_callback_queue.h"
 #include "fcmnet/bridge/params.h"
-#include "fcmnet/core/random.h"
+#include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/robot_step.h"
 
 namespace fcmnet::bridge {
@@ -86,6 +93,14 @@ ActorModel loadActorModel(const PolicyNodeOptions& options);
 /// options and applies their order / loss overrides. @throw std::invalid_argument.
 ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& options);
 
+/// The chain protocol's options of robot `options.index` run by the node `node_name` (its caller
+/// id) in namespace `robot_namespace` (e.g. "/robot_2", or "/team/robot_2" in team_node under
+/// /team): the peers' caller ids are `<team prefix>robot_<j>/<peer_node_name>`, or `node_name`
+/// itself with `options.peers_in_process`.
+ChainProtocolOptions policyProtocolOptions(const std::string& robot_namespace,
+                                           const std::string& node_name,
+                                           const PolicyNodeOptions& options);
+
 class PolicyNode {
  public:
   PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options);
@@ -94,74 +109,37 @@ class PolicyNode {
   PolicyNode& operator=(const PolicyNode&) = delete;
 
  private:
-  using Clock = std::chrono::steady_clock;
-  struct StepId {
-    uint64_t episode = 0;
-    uint64_t step = 0;
-    bool operator<(const StepId& o) const {
-      return episode != o.episode ? episode < o.episode : step < o.step;
-    }
-    bool operator==(const StepId& o) const { return episode == o.episode && step == o.step; }
-  };
+  using Clock = ChainProtocol::Clock;
 
   void onObservation(const fcmnet::Observation::ConstPtr& msg);
   void onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event);
   void deadlineLoop();
   void waitForPeers();
   void onWeights(const fcmnet::Weights::ConstPtr& msg);
-  /// Runs `model` from now on (mutex_ held, no step in progress); keeps the self-memory.
-  void installModel(std::unique_ptr<ActorModel> model, uint32_t version);
-
-  // All below: called with mutex_ held.
-  /// Empty when valid, else why it is malformed.
-  std::string malformed(const fcmnet::ChannelMessage& m) const;
-  void startStep(const fcmnet::Observation& obs);
-  void finishStep(bool publish_action);
-  void runChannel(int k, const fcmnet::ChannelMessage* in, uint8_t status);
-  void expireDeadlines(Clock::time_point now);
-  bool channelPending(int k) const;
+  /// Publishes what the protocol decided (mutex_ held): the messages to send and, in their
+  /// order, the finished steps' actions and reports; then clears `d`.
+  void carryOut(ChainProtocol::Decisions& d);
 
   ros::NodeHandle nh_;
   PolicyNodeOptions opt_;
-  std::unique_ptr<ActorModel> model_;  // replaced only between steps, with mutex_ held
-  std::unique_ptr<RobotStep> step_;    // uses *model_
-  int n_, channels_, H_, bits_;
-  std::string ns_prefix_;
+  int n_;
 
   InlineCallbackQueue inline_queue_;  ///< outlives the subscriptions that use it
   ros::Subscriber obs_sub_, inbox_sub_;
   ros::Publisher action_pub_, step_pub_;
   std::vector<ros::Publisher> inbox_pub_;  ///< [j]: robot_<j>/fcmnet/inbox (unused for j = i)
-  std::vector<std::string> peer_names_;    ///< expected caller id of robot j
 
-  std::mutex mutex_;
+  std::mutex mutex_;  ///< guards protocol_ and decisions_
   std::condition_variable cv_;
   bool stop_ = false;
   std::thread deadline_thread_;
   /// When the deadline thread wakes up next (min() while it is awake).
   Clock::time_point armed_until_ = Clock::time_point::min();
 
-  bool active_ = false;
-  bool have_episode_ = false;
-  uint64_t episode_ = 0;
-  StepId current_, finished_;
-  bool have_finished_ = false;
-  StepKey key_;
-  Clock::time_point t_obs_;
-  std::vector<Clock::time_point> deadline_;
-  std::vector<uint8_t> status_;
-  std::vector<int16_t> pred_;
-  int pending_ = 0;
-  std::map<std::tuple<uint64_t, uint64_t, int>, fcmnet::ChannelMessage::ConstPtr> early_;
-  Rng drop_rng_;
-  fcmnet::PolicyStep counters_;
-  std::vector<int> order_tmp_, chain_tmp_;
+  ChainProtocol protocol_;  ///< the step state machine, the model and the counters
+  ChainProtocol::Decisions decisions_;
 
   // Following the weights topic.
-  uint32_t weights_version_ = 0;  ///< of model_
-  uint32_t newest_version_ = 0;   ///< newest accepted (== weights_version_ unless one is pending)
-  std::unique_ptr<ActorModel> next_model_;  ///< accepted during a step: installed at its end
-  uint32_t next_version_ = 0;
   ros::CallbackQueue weights_queue_;
   std::unique_ptr<ros::AsyncSpinner> weights_spinner_;
   ros::Subscriber weights_sub_;
