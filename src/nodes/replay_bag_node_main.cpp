@@ -55,7 +55,10 @@ int main(int argc, char** argv) {
       std::cout << "{\"robot\": " << r.robot << ", \"steps\": " << r.steps
                 << ", \"incomplete\": " << r.incomplete
                 << ", \"action_mismatches\": " << r.action_mismatches
-                << ", \"max_abs_logit_error\": " << r.max_abs_logit_error << "}" << std::endl;
+                << ", \"max_abs_logit_error\": " << r.max_abs_logit_error << ", \"team_prefix\": \""
+                << r.team_prefix
+                << "\", \"peers_in_process\": " << (r.peers_in_process ? "true" : "false") << "}"
+                << std::endl;
       failures += r.action_mismatches + (r.steps == 0 ? 1 : 0);
     }
     return failures == 0 ? 0 : 3;

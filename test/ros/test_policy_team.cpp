@@ -104,7 +104,10 @@ class Replayer {
         model_(fcmnet::bridge::loadActorModel(p.model)),
         team_(model_),
         H_(model_.config().hidden),
-        A_(model_.config().num_actions) {
+        A_(model_.config().num_actions),
+        // The bag's observations and reports are written without their publishers' headers:
+        // replayBag then expects the peers of a team of nodes at the root, as here.
+        peers_(fcmnet::bridge::recordedPeerCallerIds("/", "", "", p.model)) {
     for (int i = 0; i < n_; ++i) {
       const std::string ns = "robot_" + std::to_string(i);
       boost::function<void(const fcmnet::Observation::ConstPtr&)> ocb =
@@ -121,8 +124,8 @@ class Replayer {
               const auto& c = *ev.getConstMessage();
               bag_.write(ns + "/fcmnet/inbox", bagTime(), ev.getConstMessage(),
                          ev.getConnectionHeaderPtr());
-              if (fcmnet::bridge::acceptedInboxMessage(c, ev.getPublisherName(), p_.model,
-                                                       model_.config(), i))
+              if (fcmnet::bridge::acceptedInboxMessage(c, ev.getPublisherName(), p_.model, model_,
+                                                       i, peers_))
                 recorded_[i][{c.episode, c.step}].inbox.insert(c.channel);
             };
         inbox_subs_.push_back(
@@ -342,6 +345,7 @@ class Replayer {
   fcmnet::ActorModel model_;
   fcmnet::TeamForward team_;
   int H_, A_;
+  std::vector<std::string> peers_;  // the caller id each robot's messages must come from
   ros::NodeHandle nh_;
   std::vector<ros::Subscriber> subs_;
   std::vector<ros::Subscriber> inbox_subs_;  // with ~record_bag: robot i's, from every peer
