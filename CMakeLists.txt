@@ -227,7 +227,7 @@ foreach(src ${FCMNET_BENCH_SRC})
   add_dependencies(benchmarks ${b})
 endforeach()
 # ROS benchmarks: bench/ros_<name>.cpp -> ros_<name>, linked with fcmnet_bridge (roscpp, messages);
-# used by scripts/bench_ros_latency.
+# used by bench/bench_ros_latency.
 file(GLOB FCMNET_ROS_BENCH_SRC CONFIGURE_DEPENDS bench/ros_*.cpp)
 foreach(src ${FCMNET_ROS_BENCH_SRC})
   get_filename_component(b ${src} NAME_WE)

@@ -264,10 +264,10 @@ plot '{dat}' using 1:2 with linespoints lw 2 title 'fcmnet (thread CPU)', \\
         lines.append(f"| {w} | {m} | {r} | {t} |")
     ros = os.path.join(os.path.dirname(a.out), "ros_latency.md")
     if os.path.exists(ros):
-        lines += ["", "## ROS (from scripts/bench_ros_latency, its own run: "
+        lines += ["", "## ROS (from bench/bench_ros_latency, its own run: "
                   f"{os.path.basename(ros)})", "", open(ros).read().strip()]
     else:
-        lines += ["", "ROS control step vs hop floor: run scripts/bench_ros_latency "
+        lines += ["", "ROS control step vs hop floor: run bench/bench_ros_latency "
                   "(writes bench/results/ros_latency.md, included here when present)."]
     text = "\n".join(lines) + "\n"
     open(a.out, "w").write(text)

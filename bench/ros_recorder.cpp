@@ -1,4 +1,4 @@
-// ros_recorder: records a running team's control-step timing for scripts/bench_ros_latency.
+// ros_recorder: records a running team's control-step timing for bench/bench_ros_latency.
 // Subscribes to world_stats (the world's last_step_wait_s: observations published -> last action
 // in) and robot_<i>/fcmnet/step (each policy node's latency and counters) and writes them as CSV
 // when the world stops publishing, after --count world steps, or at --timeout.
