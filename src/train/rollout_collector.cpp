@@ -149,13 +149,23 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
   }
 }
 
-std::vector<std::vector<float>*> RolloutCollector::memories() {
-  std::vector<std::vector<float>*> m = {&actor_h_, &actor_c_, &critic_h_, &critic_c_};
-  if (teacher_) {
-    m.push_back(&teacher_h_);
-    m.push_back(&teacher_c_);
+template <class Self>
+auto RolloutCollector::memoriesOf(Self& self) {
+  std::vector<decltype(&self.actor_h_)> m = {&self.actor_h_, &self.actor_c_, &self.critic_h_,
+                                             &self.critic_c_};
+  if (self.teacher_) {
+    m.push_back(&self.teacher_h_);
+    m.push_back(&self.teacher_c_);
   }
   return m;
+}
+
+std::vector<std::vector<float>*> RolloutCollector::memories() {
+  return memoriesOf(*this);
+}
+
+std::vector<const std::vector<float>*> RolloutCollector::memories() const {
+  return memoriesOf(*this);
 }
 
 void RolloutCollector::teacherLabels(int32_t* out) {
@@ -208,8 +218,7 @@ std::string RolloutCollector::saveState() const {
   put(&radius_, sizeof(radius_));
   put(&key_seed_, sizeof(key_seed_));
   put(&key_offset_, sizeof(key_offset_));
-  for (const auto* v : const_cast<RolloutCollector*>(this)->memories())
-    put(v->data(), v->size() * sizeof(float));
+  for (const auto* v : memories()) put(v->data(), v->size() * sizeof(float));
   out += vec_->saveState();
   return out;
 }

@@ -149,6 +149,9 @@ class RolloutCollector {
   /// The vectors of acting memory a saved state holds: the actor's and critic's (h, c), then the
   /// teacher's when there is one.
   std::vector<std::vector<float>*> memories();
+  std::vector<const std::vector<float>*> memories() const;
+  template <class Self>
+  static auto memoriesOf(Self& self);  ///< the one list behind both memories()
 };
 
 }  // namespace fcmnet::train
