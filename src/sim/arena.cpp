@@ -324,16 +324,21 @@ StepResult Arena::step(const int* actions) {
   return res;
 }
 
-void Arena::observation(int i, float* out) const {
-  *out++ = float(pos_[i].x());
-  *out++ = float(pos_[i].y());
-  *out++ = float(vel_[i].x());
-  *out++ = float(vel_[i].y());
-  for (int j = 0; j < n_; ++j) {
+void writeObservation(int i, int n, const Vec2& position, const Vec2& velocity, const Vec2* goals,
+                      float* out) {
+  *out++ = float(position.x());
+  *out++ = float(position.y());
+  *out++ = float(velocity.x());
+  *out++ = float(velocity.y());
+  for (int j = 0; j < n; ++j) {
     if (j == i) continue;
-    *out++ = float(goal_[j].x());
-    *out++ = float(goal_[j].y());
+    *out++ = float(goals[j].x());
+    *out++ = float(goals[j].y());
   }
+}
+
+void Arena::observation(int i, float* out) const {
+  writeObservation(i, n_, pos_[i], vel_[i], goal_.data(), out);
 }
 
 void Arena::criticState(int i, float* out) const {

@@ -71,6 +71,12 @@ inline int stateDim(int n) {
   return 6 + 6 * n;
 }
 
+/// Writes robot i's actor observation, obsDim(n) floats: its position, its velocity, then the
+/// other robots' goals in index order (`goals[i]` is not read). Arena::observation writes this
+/// for its own state; deploy mode (deploy_mapping.h) builds it from measured poses and goals.
+void writeObservation(int i, int n, const Vec2& position, const Vec2& velocity, const Vec2* goals,
+                      float* out);
+
 /// Arena parameters, SI units in the names. Checked by validate() (the Arena constructor calls it).
 struct ArenaOptions {
   int num_agents = 5;                 ///< robots, [2, 16]
