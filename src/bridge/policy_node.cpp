@@ -514,6 +514,7 @@ void PolicyNode::finishStep(bool publish_action) {
   s->latency_s = std::chrono::duration<double>(Clock::now() - t_obs_).count();
   s->weights_version = weights_version_;
   step_pub_.publish(s);
+  if (publish_action && step_callback_) step_callback_(*s);
   // Step boundary: weights accepted during the step take over now.
   if (next_model_) installModel(std::move(next_model_), next_version_);
 }

@@ -29,6 +29,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -92,6 +93,17 @@ class PolicyNode {
   ~PolicyNode();
   PolicyNode(const PolicyNode&) = delete;
   PolicyNode& operator=(const PolicyNode&) = delete;
+
+  /// Deploy mode (deploy_adapter.h): an adapter in this process hands in observations directly,
+  /// as the `observation` topic would.
+  void observe(const fcmnet::Observation::ConstPtr& msg) { onObservation(msg); }
+  /// Called with the report of every step that acts (its action, its channels' statuses), after
+  /// the action is published; with the node's lock held, so it must not call into the node. Set
+  /// it before the first observation.
+  void setStepCallback(std::function<void(const fcmnet::PolicyStep&)> callback) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    step_callback_ = std::move(callback);
+  }
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -165,6 +177,7 @@ class PolicyNode {
   ros::CallbackQueue weights_queue_;
   std::unique_ptr<ros::AsyncSpinner> weights_spinner_;
   ros::Subscriber weights_sub_;
+  std::function<void(const fcmnet::PolicyStep&)> step_callback_;
 };
 
 }  // namespace fcmnet::bridge
