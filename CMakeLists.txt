@@ -35,10 +35,10 @@ endif()
 # Dependencies
 # ---------------------------------------------------------------------------------------------------
 set(FCMNET_CATKIN_DEPS
-  roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
+  roscpp std_msgs std_srvs geometry_msgs nav_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
   tf2 tf2_ros tf2_msgs rosbag message_runtime)
 find_package(catkin REQUIRED COMPONENTS
-  roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
+  roscpp std_msgs std_srvs geometry_msgs nav_msgs visualization_msgs diagnostic_msgs rosgraph_msgs
   tf2 tf2_ros tf2_msgs rosbag message_generation)
 find_package(Eigen3 REQUIRED)
 find_package(Bullet REQUIRED)

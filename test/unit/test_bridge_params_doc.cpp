@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "fcmnet/bridge/base_sim.h"
+#include "fcmnet/bridge/deploy_adapter.h"
 #include "fcmnet/bridge/oracle_robot.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/bridge/policy_node.h"
@@ -173,6 +175,13 @@ TEST(RosApiDoc, EveryNodeParameterIsDocumentedWithItsDefaultAndRange) {
       compare("policy_node",
               specsOf([](ParamReader& p) { fcmnet::bridge::PolicyNodeOptions::fromParams(p); },
                       params({{"index", 0}, {"init_seed", 1}})));
+  compared +=
+      compare("deploy_node",
+              specsOf([](ParamReader& p) { fcmnet::bridge::DeployNodeOptions::fromParams(p); },
+                      params({{"index", 0}, {"init_seed", 1}})));
+  compared += compare(
+      "base_sim_node",
+      specsOf([](ParamReader& p) { fcmnet::bridge::BaseSimOptions::fromParams(p); }, params({})));
   compared +=
       compare("trainer_node",
               specsOf([](ParamReader& p) { fcmnet::bridge::TrainerNodeOptions::fromParams(p); },

@@ -1,0 +1,142 @@
+#pragma once
+/// @file deploy_adapter.h
+/// Deploy mode (docs/design.md §5, "Deploy mode"): one robot's PolicyNode driven by a real (or
+/// simulated) base instead of world_node, in the same process (deploy_node). The adapter
+/// - reads the robot's own pose from tf (`~world_frame` -> `robot_<i>/base_link`) or from
+///   `nav_msgs/Odometry` on `robot_<i>/odom` (`~pose_source`), its velocity from the odometry
+///   twist (or from successive tf poses);
+/// - reads the other robots' goals from `robot_<j>/goal` (`geometry_msgs/PoseStamped`, latched,
+///   any frame tf can transform into the world frame); it never subscribes to its own goal;
+/// - once per control period (tick k at time k / `~rate_hz` of ros::Time, sim time or
+///   synchronized clocks) builds the observation exactly as the arena does (DeployMapping) and
+///   hands it to the PolicyNode directly (PolicyNode::observe), keyed by the team's step id
+///   (below);
+/// - when the step's action comes back (PolicyNode::setStepCallback), publishes
+///   `geometry_msgs/Twist` on `robot_<i>/cmd_vel`: the velocity the arena's dynamics give after
+///   the action, in m/s, in the base frame, clamped to `~max_speed_mps`.
+///
+/// Step ids: a goal set is an episode. Whoever issues goals stamps every goal of a set with the
+/// same header.stamp T (and re-publishes the whole set, with a new stamp, to change any goal);
+/// the set takes effect at the first tick at or after T, k0 = that tick is the episode id and
+/// step = k - k0 (sim::teamStep). Every robot sees at least one goal of the set, so all agree on
+/// (episode, step) without talking, given a common clock; a set published ahead of its stamp
+/// waits in the robot until its tick (at most 4 per robot are held).
+///
+/// Safety: a zero Twist (and no observation) when the own pose is older than `~stale_s` or a
+/// needed goal is missing (or, with `~goal_stale_s`, not re-received in time); a zero Twist when
+/// `~max_missed_steps` steps in a row lost a channel message to its deadline or produced no
+/// action before the next tick; a zero Twist while stopped through `~stop` (`std_srvs/SetBool`;
+/// the robot keeps computing its cells, so the team's chain stays whole); and on shutdown.
+
+#include <geometry_msgs/PoseStamped.h>
+#include <geometry_msgs/Twist.h>
+#include <nav_msgs/Odometry.h>
+#include <ros/ros.h>
+#include <std_srvs/SetBool.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <atomic>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "fcmnet/PolicyStep.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/bridge/policy_node.h"
+#include "fcmnet/sim/deploy_mapping.h"
+
+namespace fcmnet::bridge {
+
+struct DeployAdapterOptions {
+  std::string pose_source = "odom";  ///< odom | tf
+  std::string world_frame = "world";
+  std::string base_frame;  ///< "" : robot_<i>/base_link
+  sim::DeployMappingOptions mapping;
+  int max_missed_steps = 3;  ///< consecutive degraded or missing steps before a zero Twist
+
+  /// Reads the deploy parameters (not finish(): deploy_node reads the policy's after these).
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
+  static DeployAdapterOptions fromParams(ParamReader& params);
+};
+
+/// deploy_node's parameters: the adapter's, then policy_node's (which ends with finish()).
+struct DeployNodeOptions {
+  DeployAdapterOptions deploy;
+  PolicyNodeOptions policy;
+  static DeployNodeOptions fromParams(ParamReader& params);
+};
+
+class DeployAdapter {
+ public:
+  /// `nh`: the robot's namespace (robot_<i>); `pnh`: the node's private one (for ~stop). Starts
+  /// the control thread.
+  DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh, const DeployAdapterOptions& options,
+                int index, int robots, PolicyNode& policy);
+  /// Stops the control thread and publishes a zero Twist.
+  ~DeployAdapter();
+  DeployAdapter(const DeployAdapter&) = delete;
+  DeployAdapter& operator=(const DeployAdapter&) = delete;
+
+  /// Stops the control thread, publishes a zero Twist (call before ros::shutdown()).
+  void shutdown();
+
+ private:
+  struct Goal {
+    geometry_msgs::PoseStamped msg;
+    double received_s = 0.0;  ///< ros::Time of the last (re-)receipt
+  };
+  struct Pending {  ///< the step whose action is awaited
+    bool active = false;
+    uint64_t episode = 0;
+    uint32_t step = 0;
+    sim::Pose2 pose;
+    sim::Vec2 v_world = sim::Vec2::Zero();
+  };
+
+  void onOdom(const nav_msgs::Odometry::ConstPtr& msg);
+  void onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg);
+  bool onStop(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
+  void onStep(const fcmnet::PolicyStep& s);
+  void controlLoop();
+  void tick(uint64_t k);
+  /// The own pose and world velocity at tick time t; false (with `why`) when unavailable.
+  bool ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec2* v_world, std::string* why);
+  /// A frame's transform into the world frame at its latest time; false when tf has none.
+  bool toWorld(const std::string& frame, const ros::Time& at, sim::Pose2* pose) const;
+  void publish(const sim::Vec2& v_base);
+  void publishZero() { publish(sim::Vec2::Zero()); }
+
+  DeployAdapterOptions opt_;
+  sim::DeployMapping map_;
+  int index_, n_;
+  PolicyNode& policy_;
+  std::string base_frame_;
+
+  tf2_ros::Buffer tf_;
+  std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
+  ros::Subscriber odom_sub_;
+  std::vector<ros::Subscriber> goal_subs_;
+  ros::ServiceServer stop_srv_;
+  ros::Publisher cmd_pub_;
+
+  std::mutex mutex_;
+  nav_msgs::Odometry::ConstPtr odom_;
+  std::vector<std::deque<Goal>> goals_;  ///< [j]: by stamp, oldest first
+  bool stopped_ = false;
+  int missed_ = 0;
+  Pending pending_;
+  bool have_prev_tf_ = false;  ///< tf mode: the pose at the previous tick, for the velocity
+  double prev_tf_t_ = 0.0;
+  sim::Vec2 prev_tf_p_ = sim::Vec2::Zero();
+  sim::Vec2 prev_tf_v_ = sim::Vec2::Zero();
+
+  std::atomic<bool> quit_{false};
+  bool shut_down_ = false;
+  std::thread thread_;
+};
+
+}  // namespace fcmnet::bridge

@@ -1,0 +1,339 @@
+#include "fcmnet/bridge/base_sim.h"
+
+#include <geometry_msgs/PoseStamped.h>
+#include <geometry_msgs/TransformStamped.h>
+#include <nav_msgs/Odometry.h>
+#include <rosgraph_msgs/Clock.h>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "fcmnet/BaseSimStatus.h"
+
+namespace fcmnet::bridge {
+
+namespace {
+
+std::vector<sim::Vec2> points(const YAML::Node& node, int robots, const std::string& where) {
+  if (!node.IsSequence() || static_cast<int>(node.size()) != robots)
+    throw std::invalid_argument(where + ": must be a list of " + std::to_string(robots) +
+                                " [x, y] points");
+  std::vector<sim::Vec2> out;
+  for (const auto& p : node) {
+    if (!p.IsSequence() || p.size() != 2)
+      throw std::invalid_argument(where + ": every point must be [x, y]");
+    const double x = p[0].as<double>(), y = p[1].as<double>();
+    if (!std::isfinite(x) || !std::isfinite(y))
+      throw std::invalid_argument(where + ": points must be finite");
+    out.emplace_back(x, y);
+  }
+  return out;
+}
+
+geometry_msgs::Quaternion yawQuaternion(double yaw) {
+  geometry_msgs::Quaternion q;
+  q.z = std::sin(0.5 * yaw);
+  q.w = std::cos(0.5 * yaw);
+  return q;
+}
+
+}  // namespace
+
+std::vector<GoalSet> loadGoalSets(const std::string& path, int robots) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const std::exception& e) {
+    throw std::invalid_argument("goal sets '" + path + "': " + e.what());
+  }
+  if (root.IsMap() && root["sets"]) root = root["sets"];
+  if (!root.IsSequence() || root.size() == 0)
+    throw std::invalid_argument("goal sets '" + path + "': must be a non-empty list of sets");
+  std::vector<GoalSet> sets;
+  try {
+    for (size_t s = 0; s < root.size(); ++s) {
+      const std::string where = "goal sets '" + path + "', set " + std::to_string(s);
+      const YAML::Node& n = root[s];
+      if (!n.IsMap() || !n["goals"])
+        throw std::invalid_argument(where + ": must be a map with 'goals' (and 'starts')");
+      GoalSet g;
+      g.goals = points(n["goals"], robots, where + " goals");
+      if (n["starts"]) g.starts = points(n["starts"], robots, where + " starts");
+      sets.push_back(std::move(g));
+    }
+  } catch (const YAML::Exception& e) {
+    throw std::invalid_argument("goal sets '" + path + "': " + e.what());
+  }
+  return sets;
+}
+
+BaseSimOptions BaseSimOptions::fromParams(ParamReader& p) {
+  BaseSimOptions o;
+  o.bases.robots = static_cast<int>(p.integer("robots", 5, 2, 16));
+  sim::DeployMappingOptions& m = o.mapping;
+  m.rate_hz = p.real("rate_hz", 10.0, 0.1, 1000.0);
+  m.scale_m = p.real("scale_m", 1.0, 1e-6, 1e4);
+  m.origin_x_m = p.real("origin_x_m", 0.0, -1e7, 1e7);
+  m.origin_y_m = p.real("origin_y_m", 0.0, -1e7, 1e7);
+  m.origin_yaw_rad = p.real("origin_yaw_rad", 0.0, -M_PI, M_PI);
+  o.bases.period_s = 1.0 / m.rate_hz;
+  o.bases.tau_s = p.real("tau_s", 0.05, 0.0, 10.0);
+  o.bases.velocity_noise = p.real("velocity_noise", 0.0, 0.0, 1.0);
+  const double latency_s = p.real("latency_s", 0.0, 0.0, 10.0);
+  o.bases.latency_steps = static_cast<int>(std::lround(latency_s * m.rate_hz));
+  if (o.bases.latency_steps > 100)
+    p.fail("latency_s", std::to_string(latency_s), "at most 100 control periods");
+  o.seed = p.integer("seed", 0, 0, INT32_MAX);
+  o.bases.seed = static_cast<uint64_t>(o.seed);
+  o.world_frame = p.str("world_frame", "world");
+  if (o.world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
+  o.goals = p.str("goals", "");
+  o.episodes = p.integer("episodes", 0, 0, INT32_MAX);
+  o.max_steps = static_cast<int>(p.integer("max_steps", 1024, 1, 1000000));
+  o.success_radius = p.real("success_radius", 0.1, 1e-3, 10.0);
+  o.spawn_half_extent = p.real("spawn_half_extent", 1.0, 1e-3, 100.0);
+  o.goal_rate_hz = p.real("goal_rate_hz", 1.0, 0.0, 100.0);
+  o.yaw_rad = p.real("yaw_rad", 0.0, -M_PI, M_PI);
+  o.publish_clock = p.boolean("publish_clock", false);
+  o.lockstep = p.boolean("lockstep", true);
+  o.lockstep_timeout_s = p.real("lockstep_timeout_s", 1.0, 1e-3, 60.0);
+  o.wait_for_robots_s = p.real("wait_for_robots_s", 30.0, 0.0, 600.0);
+  o.freeze_robot = static_cast<int>(p.integer("freeze_robot", -1, -1, 15));
+  o.freeze_at_s = p.real("freeze_at_s", 0.0, 0.0, 1e6);
+  p.finish();
+  return o;
+}
+
+BaseSimNode::BaseSimNode(ros::NodeHandle nh, ros::NodeHandle pnh, const BaseSimOptions& options)
+    : opt_(options),
+      map_(options.mapping),
+      team_(options.bases),
+      n_(options.bases.robots),
+      cmd_(n_),
+      got_(n_, false),
+      goals_world_(n_, sim::Vec2::Zero()) {
+  if (!opt_.goals.empty()) {
+    sets_ = loadGoalSets(opt_.goals, n_);
+  } else {
+    sim::ArenaOptions ao;
+    ao.num_agents = n_;
+    ao.spawn_half_extent_m = opt_.spawn_half_extent;
+    arena_ = std::make_unique<sim::Arena>(ao, static_cast<uint64_t>(opt_.seed));
+  }
+  for (int i = 0; i < n_; ++i) {
+    const std::string robot = "robot_" + std::to_string(i);
+    odom_pub_.push_back(nh.advertise<nav_msgs::Odometry>(robot + "/odom", 10));
+    goal_pub_.push_back(nh.advertise<geometry_msgs::PoseStamped>(robot + "/goal", 1, true));
+    const boost::function<void(const geometry_msgs::Twist::ConstPtr&)> cb =
+        [this, i](const geometry_msgs::Twist::ConstPtr& m) { onCmd(i, m); };
+    cmd_sub_.push_back(nh.subscribe<geometry_msgs::Twist>(
+        robot + "/cmd_vel", 10, cb, ros::VoidConstPtr(), ros::TransportHints().tcpNoDelay()));
+  }
+  status_pub_ = pnh.advertise<fcmnet::BaseSimStatus>("status", 100);
+  if (opt_.publish_clock) clock_pub_ = nh.advertise<rosgraph_msgs::Clock>("/clock", 10);
+  thread_ = std::thread([this] {
+    try {
+      loop();
+    } catch (const std::exception& e) {
+      ROS_FATAL("base_sim: %s", e.what());
+      ros::shutdown();
+    }
+  });
+}
+
+BaseSimNode::~BaseSimNode() {
+  quit_ = true;
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void BaseSimNode::onCmd(int i, const geometry_msgs::Twist::ConstPtr& msg) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    cmd_[i] = *msg;
+    got_[i] = true;
+  }
+  cv_.notify_all();
+}
+
+GoalSet BaseSimNode::nextSet() {
+  if (!sets_.empty()) return sets_[drawn_++ % sets_.size()];
+  if (drawn_++ > 0) arena_->reset();
+  GoalSet s;
+  for (int i = 0; i < n_; ++i) {
+    s.starts.push_back(arena_->position(i));
+    s.goals.push_back(arena_->goal(i));
+  }
+  return s;
+}
+
+void BaseSimNode::waitForRobots() {
+  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(opt_.wait_for_robots_s);
+  auto ready = [&] {
+    for (int i = 0; i < n_; ++i)
+      if (cmd_sub_[i].getNumPublishers() == 0 ||
+          static_cast<int>(goal_pub_[i].getNumSubscribers()) < n_ - 1)
+        return false;
+    return true;
+  };
+  while (!quit_ && ros::ok() && ros::WallTime::now() < until && !ready())
+    ros::WallDuration(0.01).sleep();
+  if (!ready())
+    ROS_WARN("base_sim: not every robot is up after %.1f s (cmd_vel publishers, goal subscribers)",
+             opt_.wait_for_robots_s);
+  ros::WallDuration(0.5).sleep();  // latched goals and first connections settle
+}
+
+void BaseSimNode::publishGoals(const ros::Time& stamp) {
+  for (int i = 0; i < n_; ++i) {
+    geometry_msgs::PoseStamped g;
+    g.header.stamp = stamp;
+    g.header.frame_id = opt_.world_frame;
+    g.pose.position.x = goals_world_[i].x();
+    g.pose.position.y = goals_world_[i].y();
+    g.pose.orientation.w = 1.0;
+    goal_pub_[i].publish(g);
+  }
+}
+
+void BaseSimNode::publishState(uint64_t k) {
+  const ros::Time t(double(k) * map_.period());
+  const bool frozen_now = t.toSec() >= opt_.freeze_at_s - 1e-9;
+  for (int i = 0; i < n_; ++i) {
+    if (i == opt_.freeze_robot && frozen_now) continue;
+    const sim::Pose2& p = team_.pose(i);
+    const std::string base = "robot_" + std::to_string(i) + "/base_link";
+    nav_msgs::Odometry o;
+    o.header.stamp = t;
+    o.header.frame_id = opt_.world_frame;
+    o.child_frame_id = base;
+    o.pose.pose.position.x = p.p.x();
+    o.pose.pose.position.y = p.p.y();
+    o.pose.pose.orientation = yawQuaternion(p.yaw);
+    const sim::Vec2 vb = sim::DeployMapping::worldToBase(team_.velocity(i), p.yaw);
+    o.twist.twist.linear.x = vb.x();
+    o.twist.twist.linear.y = vb.y();
+    o.twist.twist.angular.z = team_.yawRate(i);
+    odom_pub_[i].publish(o);
+    geometry_msgs::TransformStamped tr;
+    tr.header = o.header;
+    tr.child_frame_id = base;
+    tr.transform.translation.x = p.p.x();
+    tr.transform.translation.y = p.p.y();
+    tr.transform.rotation = o.pose.pose.orientation;
+    tf_pub_.sendTransform(tr);
+  }
+  if (clock_pub_) {
+    rosgraph_msgs::Clock c;
+    c.clock = t;
+    clock_pub_.publish(c);
+  }
+}
+
+void BaseSimNode::loop() {
+  const double period = map_.period();
+  uint64_t k = 1;           // the first period (sim time 0 means "no clock yet" to the robots)
+  uint64_t k0 = 0;          // where the set in progress began
+  uint64_t start_at = 1;    // a new set begins at this period
+  uint64_t last_goals = 0;  // when the goals were last published
+  uint32_t episode = 0, done_count = 0, successes = 0, last_steps = 0;
+  bool last_success = false, finished = false;
+  GoalSet next = nextSet();
+  for (int i = 0; i < n_; ++i) goals_world_[i] = map_.arenaToWorld(next.goals[i]);
+  goals_stamp_ = ros::Time(double(start_at) * period);
+  publishGoals(goals_stamp_);  // latched: the robots have them before the first period
+  waitForRobots();
+  ros::WallTime wall_next = ros::WallTime::now();
+  while (!quit_ && ros::ok()) {
+    if (k == start_at) {
+      // The set published one period ahead begins: robots at their starts, at rest.
+      if (!next.starts.empty())
+        for (int i = 0; i < n_; ++i) {
+          sim::Pose2 pose;
+          pose.p = map_.arenaToWorld(next.starts[i]);
+          pose.yaw = opt_.yaw_rad;
+          team_.place(i, pose);
+        }
+      k0 = k;
+      last_goals = k;
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      std::fill(got_.begin(), got_.end(), false);
+    }
+    publishState(k);
+    // Success: every robot within the radius (arena units), as the arena's d² < r².
+    fcmnet::BaseSimStatus st;
+    st.header.stamp = ros::Time(double(k) * period);
+    st.header.frame_id = opt_.world_frame;
+    st.episode = episode;
+    st.steps = static_cast<uint32_t>(k - k0);
+    st.all_at_goal = true;
+    for (int i = 0; i < n_; ++i) {
+      const double d =
+          (map_.worldToArena(team_.pose(i).p) - map_.worldToArena(goals_world_[i])).norm();
+      st.distances.push_back(static_cast<float>(d));
+      st.all_at_goal = st.all_at_goal && d < opt_.success_radius;
+    }
+    if (!finished && (st.all_at_goal || st.steps >= uint32_t(opt_.max_steps))) {
+      st.done = true;
+      ++done_count;
+      last_steps = st.steps;
+      last_success = st.all_at_goal;
+      if (last_success) ++successes;
+      ROS_INFO("base_sim: set %u %s in %u periods (%u of %u solved)", episode,
+               last_success ? "solved" : "not solved", last_steps, successes, done_count);
+      finished = opt_.episodes > 0 && done_count >= uint64_t(opt_.episodes);
+      if (!finished) {
+        ++episode;
+        next = nextSet();
+        start_at = k + 1;
+        for (int i = 0; i < n_; ++i) goals_world_[i] = map_.arenaToWorld(next.goals[i]);
+        goals_stamp_ = ros::Time(double(start_at) * period);
+        publishGoals(goals_stamp_);  // one period ahead of its start
+        last_goals = k;
+      }
+    } else if (opt_.goal_rate_hz > 0 &&
+               double(k - last_goals) * period >= 1.0 / opt_.goal_rate_hz) {
+      publishGoals(goals_stamp_);  // heartbeat, same stamp
+      last_goals = k;
+    }
+    st.episodes_done = done_count;
+    st.successes = successes;
+    st.last_steps = last_steps;
+    st.last_success = last_success;
+    st.finished = finished;
+    status_pub_.publish(st);
+    // Wait for the period's commands (lockstep) or for the period to pass (wall clock).
+    std::vector<geometry_msgs::Twist> cmd;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      if (opt_.lockstep) {
+        const auto all = [&] {
+          return quit_ || std::all_of(got_.begin(), got_.end(), [](bool b) { return b; });
+        };
+        if (!cv_.wait_for(lock, std::chrono::duration<double>(opt_.lockstep_timeout_s), all))
+          ROS_WARN_THROTTLE(5.0, "base_sim: not every robot's command arrived within %.2f s",
+                            opt_.lockstep_timeout_s);
+      }
+      cmd = cmd_;
+    }
+    if (!opt_.lockstep) {
+      wall_next += ros::WallDuration(period);
+      const ros::WallTime now = ros::WallTime::now();
+      if (wall_next > now)
+        (wall_next - now).sleep();
+      else
+        wall_next = now;
+    }
+    for (int i = 0; i < n_; ++i)
+      team_.command(i, sim::Vec2(cmd[i].linear.x, cmd[i].linear.y), cmd[i].angular.z);
+    team_.step();
+    ++k;
+  }
+}
+
+}  // namespace fcmnet::bridge

@@ -1,0 +1,373 @@
+#include "fcmnet/bridge/deploy_adapter.h"
+
+#include <tf2/exceptions.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+
+#include "fcmnet/Observation.h"
+
+namespace fcmnet::bridge {
+
+namespace {
+
+double yawOf(const geometry_msgs::Quaternion& q) {
+  return std::atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+}
+
+/// `local` (a planar pose in some frame) composed with that frame's pose in the world.
+sim::Pose2 compose(const sim::Pose2& frame, const sim::Pose2& local) {
+  sim::Pose2 out;
+  out.p = frame.p + sim::DeployMapping::baseToWorld(local.p, frame.yaw);
+  out.yaw = frame.yaw + local.yaw;
+  return out;
+}
+
+sim::Pose2 poseOf(const geometry_msgs::Pose& p) {
+  sim::Pose2 out;
+  out.p = sim::Vec2(p.position.x, p.position.y);
+  out.yaw = yawOf(p.orientation);
+  return out;
+}
+
+/// How many goal messages per robot are held (a set may arrive before its tick).
+constexpr size_t kMaxHeldGoals = 4;
+
+}  // namespace
+
+DeployAdapterOptions DeployAdapterOptions::fromParams(ParamReader& p) {
+  DeployAdapterOptions o;
+  o.pose_source = p.str("pose_source", "odom", {"odom", "tf"});
+  o.world_frame = p.str("world_frame", "world");
+  if (o.world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
+  o.base_frame = p.str("base_frame", "");
+  sim::DeployMappingOptions& m = o.mapping;
+  m.scale_m = p.real("scale_m", 1.0, 1e-6, 1e4);
+  m.origin_x_m = p.real("origin_x_m", 0.0, -1e7, 1e7);
+  m.origin_y_m = p.real("origin_y_m", 0.0, -1e7, 1e7);
+  m.origin_yaw_rad = p.real("origin_yaw_rad", 0.0, -M_PI, M_PI);
+  m.rate_hz = p.real("rate_hz", 10.0, 0.1, 1000.0);
+  m.max_speed_mps = p.real("max_speed_mps", 2.0, 1e-3, 100.0);
+  m.stale_s = p.real("stale_s", 0.5, 1e-3, 60.0);
+  m.goal_stale_s = p.real("goal_stale_s", 0.0, 0.0, 3600.0);
+  o.max_missed_steps = static_cast<int>(p.integer("max_missed_steps", 3, 1, 1000));
+  return o;
+}
+
+DeployNodeOptions DeployNodeOptions::fromParams(ParamReader& p) {
+  DeployNodeOptions o;
+  o.deploy = DeployAdapterOptions::fromParams(p);
+  o.policy = PolicyNodeOptions::fromParams(p);  // finish(): no unknown parameters
+  return o;
+}
+
+DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
+                             const DeployAdapterOptions& options, int index, int robots,
+                             PolicyNode& policy)
+    : opt_(options),
+      map_(options.mapping),
+      index_(index),
+      n_(robots),
+      policy_(policy),
+      goals_(robots) {
+  const std::string mine = "robot_" + std::to_string(index_);
+  base_frame_ = opt_.base_frame.empty() ? mine + "/base_link" : opt_.base_frame;
+  // Peers beside this robot's namespace, as PolicyNode finds them.
+  std::string ns = nh.getNamespace();
+  std::string prefix = "/";
+  if (ns.size() >= mine.size() && ns.compare(ns.size() - mine.size(), mine.size(), mine) == 0)
+    prefix = ns.substr(0, ns.size() - mine.size());
+  if (prefix.empty() || prefix.back() != '/') prefix += '/';
+
+  tf_listener_ = std::make_unique<tf2_ros::TransformListener>(tf_);
+  ros::NodeHandle root("/");
+  for (int j = 0; j < n_; ++j) {
+    if (j == index_) {
+      goal_subs_.emplace_back();  // never its own goal
+      continue;
+    }
+    const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> cb =
+        [this, j](const geometry_msgs::PoseStamped::ConstPtr& m) { onGoal(j, m); };
+    goal_subs_.push_back(root.subscribe<geometry_msgs::PoseStamped>(
+        prefix + "robot_" + std::to_string(j) + "/goal", 2, cb));
+  }
+  if (opt_.pose_source == "odom")
+    odom_sub_ =
+        nh.subscribe("odom", 10, &DeployAdapter::onOdom, this, ros::TransportHints().tcpNoDelay());
+  stop_srv_ = pnh.advertiseService("stop", &DeployAdapter::onStop, this);
+  cmd_pub_ = nh.advertise<geometry_msgs::Twist>("cmd_vel", 10);
+  policy_.setStepCallback([this](const fcmnet::PolicyStep& s) { onStep(s); });
+  thread_ = std::thread([this] { controlLoop(); });
+  ROS_INFO(
+      "deploy %d/%d: pose from %s (%s -> %s), %.1f Hz, scale %.3f m per arena unit, max %.2f "
+      "m/s, stale after %.2f s",
+      index_, n_, opt_.pose_source.c_str(), opt_.world_frame.c_str(), base_frame_.c_str(),
+      opt_.mapping.rate_hz, opt_.mapping.scale_m, opt_.mapping.max_speed_mps, opt_.mapping.stale_s);
+}
+
+DeployAdapter::~DeployAdapter() {
+  shutdown();
+}
+
+void DeployAdapter::shutdown() {
+  quit_ = true;
+  if (thread_.joinable()) thread_.join();
+  policy_.setStepCallback(nullptr);  // waits for a callback in progress
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (shut_down_) return;
+  shut_down_ = true;
+  stopped_ = true;
+  pending_.active = false;
+  publishZero();
+}
+
+void DeployAdapter::publish(const sim::Vec2& v_base) {
+  geometry_msgs::Twist t;
+  t.linear.x = v_base.x();
+  t.linear.y = v_base.y();
+  cmd_pub_.publish(t);
+}
+
+void DeployAdapter::onOdom(const nav_msgs::Odometry::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  odom_ = msg;
+}
+
+void DeployAdapter::onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto& q = goals_[j];
+  const double received = ros::Time::now().toSec();
+  for (Goal& g : q)
+    if (g.msg.header.stamp == msg->header.stamp) {  // a re-publication of the same set
+      g.msg = *msg;
+      g.received_s = received;
+      return;
+    }
+  Goal g{*msg, received};
+  auto at = std::find_if(q.begin(), q.end(),
+                         [&](const Goal& x) { return msg->header.stamp < x.msg.header.stamp; });
+  q.insert(at, g);
+  while (q.size() > kMaxHeldGoals) q.pop_front();
+}
+
+bool DeployAdapter::onStop(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  stopped_ = req.data;
+  if (stopped_) publishZero();
+  res.success = true;
+  res.message = stopped_ ? "stopped: zero Twist until resumed" : "resumed";
+  ROS_INFO("deploy %d: %s", index_, res.message.c_str());
+  return true;
+}
+
+bool DeployAdapter::toWorld(const std::string& frame, const ros::Time& at, sim::Pose2* pose) const {
+  if (frame.empty() || frame == opt_.world_frame) {
+    *pose = sim::Pose2{};
+    return true;
+  }
+  try {
+    const geometry_msgs::TransformStamped t = tf_.lookupTransform(opt_.world_frame, frame, at);
+    pose->p = sim::Vec2(t.transform.translation.x, t.transform.translation.y);
+    pose->yaw = yawOf(t.transform.rotation);
+    return true;
+  } catch (const tf2::TransformException&) {
+    return false;
+  }
+}
+
+bool DeployAdapter::ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec2* v_world,
+                             std::string* why) {
+  // Wait (wall clock, at most half a period) for data of this tick: a base publishes the state
+  // of a tick about when the clock reaches it.
+  const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(0.5 * map_.period());
+  if (opt_.pose_source == "odom") {
+    nav_msgs::Odometry::ConstPtr odom;
+    while (true) {
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        odom = odom_;
+      }
+      if ((odom && odom->header.stamp.toSec() >= t - 1e-6) || ros::WallTime::now() >= until ||
+          quit_)
+        break;
+      ros::WallDuration(0.0005).sleep();
+    }
+    if (!odom) {
+      *why = "no odometry yet";
+      return false;
+    }
+    sim::Pose2 frame;
+    if (!toWorld(odom->header.frame_id, ros::Time(0), &frame)) {
+      *why = "no transform from the odometry frame '" + odom->header.frame_id + "' to '" +
+             opt_.world_frame + "'";
+      return false;
+    }
+    *pose = compose(frame, poseOf(odom->pose.pose));
+    *stamp = odom->header.stamp.toSec();
+    // REP 105: the twist is in the child frame (the base).
+    *v_world = sim::DeployMapping::baseToWorld(
+        sim::Vec2(odom->twist.twist.linear.x, odom->twist.twist.linear.y), pose->yaw);
+    return true;
+  }
+  const ros::Time at(t);
+  while (!tf_.canTransform(opt_.world_frame, base_frame_, at, ros::Duration(0)) &&
+         ros::WallTime::now() < until && !quit_)
+    ros::WallDuration(0.0005).sleep();
+  geometry_msgs::TransformStamped tr;
+  try {
+    tr = tf_.lookupTransform(opt_.world_frame, base_frame_, ros::Time(0));
+  } catch (const tf2::TransformException& e) {
+    *why = std::string("no transform ") + opt_.world_frame + " -> " + base_frame_ + ": " + e.what();
+    return false;
+  }
+  pose->p = sim::Vec2(tr.transform.translation.x, tr.transform.translation.y);
+  pose->yaw = yawOf(tr.transform.rotation);
+  *stamp = tr.header.stamp.toSec();
+  // Velocity from successive poses (the previous tick's), when they are close in time.
+  const double dt = *stamp - prev_tf_t_;
+  if (have_prev_tf_ && dt > 1e-9 && dt <= 3.0 * map_.period())
+    prev_tf_v_ = (pose->p - prev_tf_p_) / dt;
+  else if (!have_prev_tf_ || dt > 3.0 * map_.period())
+    prev_tf_v_ = sim::Vec2::Zero();
+  if (!have_prev_tf_ || dt > 1e-9) {
+    prev_tf_p_ = pose->p;
+    prev_tf_t_ = *stamp;
+    have_prev_tf_ = true;
+  }
+  *v_world = prev_tf_v_;
+  return true;
+}
+
+void DeployAdapter::controlLoop() {
+  const double period = map_.period();
+  bool started = false;
+  uint64_t k = 0;
+  while (!quit_ && ros::ok()) {
+    const double now = ros::Time::now().toSec();
+    if (!(now > 0)) {  // simulated time before the first /clock
+      ros::WallDuration(0.001).sleep();
+      continue;
+    }
+    const uint64_t cur = sim::tickAtOrBefore(now, period);
+    if (!started || cur + 10 < k) {  // first tick, or the clock went back (a restarted sim)
+      k = cur;
+      started = true;
+    }
+    if (cur < k) {
+      ros::WallDuration(0.001).sleep();
+      continue;
+    }
+    if (cur > k) {
+      ROS_WARN_THROTTLE(5.0, "deploy %d: %llu control periods skipped (the node fell behind)",
+                        index_, static_cast<unsigned long long>(cur - k));
+      k = cur;
+    }
+    try {
+      tick(k);
+    } catch (const std::exception& e) {
+      ROS_ERROR_THROTTLE(5.0, "deploy %d: error in a control step: %s", index_, e.what());
+      std::lock_guard<std::mutex> lock(mutex_);
+      publishZero();
+    }
+    ++k;
+  }
+}
+
+void DeployAdapter::tick(uint64_t k) {
+  const double t = double(k) * map_.period();
+  {
+    // The previous step's action never came: as world_node does, a no-op; repeatedly: stop.
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (pending_.active) {
+      pending_.active = false;
+      ++missed_;
+      ROS_WARN_THROTTLE(5.0, "deploy %d: no action for step %u before the next period", index_,
+                        pending_.step);
+      if (stopped_ || missed_ >= opt_.max_missed_steps)
+        publishZero();
+      else
+        publish(map_.command(pending_.pose, pending_.v_world, 0));
+    }
+  }
+  sim::Pose2 pose;
+  double stamp = 0;
+  sim::Vec2 v_world;
+  std::string why;
+  const bool have = ownState(t, &pose, &stamp, &v_world, &why);
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (!have || map_.poseStale(true, stamp, t)) {
+    publishZero();
+    if (have) why = "own pose is " + std::to_string(t - stamp) + " s old (~stale_s)";
+    ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: %s", index_, why.c_str());
+    return;
+  }
+  // The goals in effect at this tick: per robot the newest whose set began at or before it.
+  std::vector<sim::Vec2> goals(n_, sim::Vec2::Zero());
+  uint64_t episode_tick = 0;
+  for (int j = 0; j < n_; ++j) {
+    if (j == index_) continue;
+    auto& q = goals_[j];
+    const Goal* g = nullptr;
+    size_t at = 0;
+    for (size_t a = 0; a < q.size(); ++a)
+      if (sim::tickAtOrAfter(q[a].msg.header.stamp.toSec(), map_.period()) <= k) {
+        g = &q[a];
+        at = a;
+      }
+    std::string problem;
+    sim::Pose2 frame;
+    if (!g || map_.goalStale(true, g->received_s, t)) {
+      problem = g ? "is stale (~goal_stale_s)" : "has not arrived";
+    } else if (!toWorld(g->msg.header.frame_id, ros::Time(0), &frame)) {
+      problem = "cannot be transformed from '" + g->msg.header.frame_id + "' to '" +
+                opt_.world_frame + "'";
+    }
+    if (!problem.empty()) {
+      publishZero();
+      ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: robot %d's goal %s", index_, j,
+                        problem.c_str());
+      return;
+    }
+    goals[j] = compose(frame, poseOf(g->msg.pose)).p;
+    episode_tick =
+        std::max(episode_tick, sim::tickAtOrAfter(g->msg.header.stamp.toSec(), map_.period()));
+    q.erase(q.begin(), q.begin() + static_cast<std::ptrdiff_t>(at));  // superseded sets
+  }
+  const sim::TeamStep id = sim::teamStep(k, episode_tick);
+  auto obs = boost::make_shared<fcmnet::Observation>();
+  obs->header.stamp = ros::Time(t);
+  obs->header.frame_id = opt_.world_frame;
+  obs->episode = id.episode;
+  obs->step = id.step;
+  obs->robot = static_cast<uint16_t>(index_);
+  obs->robots = static_cast<uint16_t>(n_);
+  obs->data.resize(sim::obsDim(n_));
+  map_.observation(index_, pose.p, v_world, goals, obs->data.data());
+  pending_.active = true;
+  pending_.episode = id.episode;
+  pending_.step = id.step;
+  pending_.pose = pose;
+  pending_.v_world = v_world;
+  lock.unlock();
+  policy_.observe(obs);  // the action comes back through onStep (perhaps within this call)
+}
+
+void DeployAdapter::onStep(const fcmnet::PolicyStep& s) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!pending_.active || s.episode != pending_.episode || s.step != pending_.step) return;
+  pending_.active = false;
+  const bool lost = std::any_of(s.status.begin(), s.status.end(),
+                                [](uint8_t x) { return x == fcmnet::PolicyStep::LOST_DEADLINE; });
+  missed_ = lost ? missed_ + 1 : 0;
+  if (stopped_ || missed_ >= opt_.max_missed_steps) {
+    if (missed_ == opt_.max_missed_steps)
+      ROS_WARN("deploy %d: %d steps in a row lost messages to their deadline: zero Twist", index_,
+               missed_);
+    publishZero();
+    return;
+  }
+  publish(map_.command(pending_.pose, pending_.v_world, s.action));
+}
+
+}  // namespace fcmnet::bridge
