@@ -37,3 +37,10 @@ set_tests_properties(
   _ctest_fcmnet_rostest_test_ros_trainer_workers.test
   _ctest_fcmnet_rostest_test_ros_trainer_local_worker.test
   PROPERTIES RESOURCE_LOCK fcmnet_aggregate_trainer)
+
+# Deploy mode: deploy_node per robot on base_sim_node's simulated bases (simulated time).
+add_rostest_gtest(test_deploy deploy_solve.test test_deploy.cpp)
+target_compile_options(test_deploy PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_deploy fcmnet_bridge ${catkin_LIBRARIES})
+add_rostest(deploy_noise_latency.test DEPENDENCIES test_deploy)
+add_rostest(deploy_safety.test DEPENDENCIES test_deploy)

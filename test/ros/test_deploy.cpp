@@ -1,0 +1,243 @@
+// rostest node for deploy mode (deploy_node per robot + base_sim_node, simulated time). Private
+// parameters:
+//   ~mode            solve: every goal set must be solved within ~max_steps_allowed periods;
+//                    report: the same run, success rate and mean steps only printed;
+//                    safety: ~stop, a stale pose (the sim freezes ~freeze_robot's odometry at
+//                    ~freeze_at_s) and shutdown must give a zero Twist
+//   ~robots, ~episodes, ~max_steps_allowed, ~stale_s, ~period_s, ~freeze_robot, ~freeze_at_s
+//   ~timeout_s       bound on every wait (wall time)
+#include <geometry_msgs/Twist.h>
+#include <gtest/gtest.h>
+#include <nav_msgs/Odometry.h>
+#include <ros/ros.h>
+#include <std_srvs/SetBool.h>
+
+#include <algorithm>
+#include <csignal>
+#include <cstdio>
+#include <map>
+#include <mutex>
+#include <vector>
+
+#include "fcmnet/BaseSimStatus.h"
+
+#include "ros_test_util.h"
+
+namespace {
+
+using fcmnet::test::waitFor;
+
+struct Params {
+  std::string mode = "solve";
+  int robots = 5, episodes = 20, max_steps_allowed = 45, freeze_robot = 0;
+  double stale_s = 0.5, period_s = 0.1, freeze_at_s = 8.0, timeout_s = 240.0;
+};
+
+Params readParams() {
+  ros::NodeHandle p("~");
+  Params q;
+  p.param("mode", q.mode, q.mode);
+  p.param("robots", q.robots, q.robots);
+  p.param("episodes", q.episodes, q.episodes);
+  p.param("max_steps_allowed", q.max_steps_allowed, q.max_steps_allowed);
+  p.param("freeze_robot", q.freeze_robot, q.freeze_robot);
+  p.param("stale_s", q.stale_s, q.stale_s);
+  p.param("period_s", q.period_s, q.period_s);
+  p.param("freeze_at_s", q.freeze_at_s, q.freeze_at_s);
+  p.param("timeout_s", q.timeout_s, q.timeout_s);
+  return q;
+}
+
+struct Cmd {
+  double t;  ///< simulated time of receipt
+  double vx, vy;
+  bool zero() const { return vx == 0.0 && vy == 0.0; }
+};
+
+/// Everything the tests observe, subscribed once for the process.
+class Monitor {
+ public:
+  explicit Monitor(const Params& p) : p_(p), cmds_(p.robots), last_odom_(p.robots, -1.0) {
+    status_sub_ = nh_.subscribe("base_sim/status", 10000, &Monitor::onStatus, this);
+    for (int i = 0; i < p_.robots; ++i) {
+      const std::string r = "robot_" + std::to_string(i);
+      const boost::function<void(const geometry_msgs::Twist::ConstPtr&)> on_cmd =
+          [this, i](const geometry_msgs::Twist::ConstPtr& m) {
+            std::lock_guard<std::mutex> lock(mutex_);
+            cmds_[i].push_back({ros::Time::now().toSec(), m->linear.x, m->linear.y});
+          };
+      cmd_subs_.push_back(nh_.subscribe<geometry_msgs::Twist>(r + "/cmd_vel", 1000, on_cmd));
+      const boost::function<void(const nav_msgs::Odometry::ConstPtr&)> on_odom =
+          [this, i](const nav_msgs::Odometry::ConstPtr& m) {
+            std::lock_guard<std::mutex> lock(mutex_);
+            last_odom_[i] = m->header.stamp.toSec();
+          };
+      odom_subs_.push_back(nh_.subscribe<nav_msgs::Odometry>(r + "/odom", 100, on_odom));
+    }
+  }
+  void onStatus(const fcmnet::BaseSimStatus::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (m->done) done_.push_back(*m);
+    finished_ = finished_ || m->finished;
+    last_status_ = m;
+  }
+
+  const Params p_;
+  ros::NodeHandle nh_;
+  ros::Subscriber status_sub_;
+  std::vector<ros::Subscriber> cmd_subs_, odom_subs_;
+  std::mutex mutex_;
+  std::vector<fcmnet::BaseSimStatus> done_;
+  bool finished_ = false;
+  fcmnet::BaseSimStatus::ConstPtr last_status_;
+  std::vector<std::vector<Cmd>> cmds_;
+  std::vector<double> last_odom_;
+};
+
+Monitor* g_monitor = nullptr;
+
+TEST(Deploy, GoalSetsAreSolved) {
+  Monitor& m = *g_monitor;
+  if (m.p_.mode != "solve" && m.p_.mode != "report") GTEST_SKIP() << "mode " << m.p_.mode;
+  const bool done = waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(m.mutex_);
+        return m.finished_;
+      },
+      m.p_.timeout_s);
+  std::lock_guard<std::mutex> lock(m.mutex_);
+  ASSERT_TRUE(done) << "the sim finished " << m.done_.size() << " of " << m.p_.episodes
+                    << " goal sets within " << m.p_.timeout_s << " s (wall)";
+  int solved = 0, within = 0;
+  double steps = 0;
+  uint32_t worst = 0;
+  for (const auto& s : m.done_) {
+    solved += s.last_success ? 1 : 0;
+    within += (s.last_success && int(s.last_steps) <= m.p_.max_steps_allowed) ? 1 : 0;
+    steps += s.last_steps;
+    worst = std::max(worst, s.last_steps);
+  }
+  const int n = static_cast<int>(m.done_.size());
+  std::printf(
+      "deploy (%s): %d goal sets, success rate %.3f, within %d steps %.3f, mean steps %.2f, "
+      "max %u\n",
+      m.p_.mode.c_str(), n, double(solved) / n, m.p_.max_steps_allowed, double(within) / n,
+      steps / n, worst);
+  std::fflush(stdout);
+  RecordProperty("success_rate", std::to_string(double(solved) / n));
+  RecordProperty("mean_steps", std::to_string(steps / n));
+  RecordProperty("max_steps", std::to_string(worst));
+  EXPECT_EQ(n, m.p_.episodes);
+  if (m.p_.mode == "solve") {
+    for (const auto& s : m.done_) {
+      EXPECT_TRUE(s.last_success) << "set " << s.episode << " not solved in " << s.last_steps;
+      EXPECT_LE(int(s.last_steps), m.p_.max_steps_allowed) << "set " << s.episode;
+    }
+  }
+}
+
+/// Robot i's commands received at simulated times in [from, to).
+std::vector<Cmd> cmdsBetween(Monitor& m, int i, double from, double to) {
+  std::lock_guard<std::mutex> lock(m.mutex_);
+  std::vector<Cmd> out;
+  for (const Cmd& c : m.cmds_[i])
+    if (c.t >= from && c.t < to) out.push_back(c);
+  return out;
+}
+
+bool waitSimTime(double t, double timeout_s) {
+  return waitFor([&] { return ros::Time::now().toSec() >= t; }, timeout_s);
+}
+
+TEST(Deploy, Safety) {
+  Monitor& m = *g_monitor;
+  if (m.p_.mode != "safety") GTEST_SKIP() << "mode " << m.p_.mode;
+  const double T = m.p_.period_s;
+  const int stopper = (m.p_.freeze_robot + 1) % m.p_.robots;
+  const int killed = (m.p_.freeze_robot + 2) % m.p_.robots;
+  const std::string stop_srv = "/robot_" + std::to_string(stopper) + "/deploy/stop";
+  ASSERT_TRUE(ros::service::waitForService(stop_srv, ros::Duration(m.p_.timeout_s)));
+  // The team runs: commands from every robot, not all zero.
+  ASSERT_TRUE(waitSimTime(2.0, m.p_.timeout_s)) << "simulated time did not reach 2 s";
+  ASSERT_FALSE(cmdsBetween(m, stopper, 0, 2.0).empty());
+
+  // ~stop: zero Twist from the next period on, until resumed.
+  std_srvs::SetBool stop;
+  stop.request.data = true;
+  ASSERT_TRUE(ros::service::call(stop_srv, stop));
+  EXPECT_TRUE(stop.response.success);
+  const double t_stop = ros::Time::now().toSec();
+  ASSERT_TRUE(waitSimTime(t_stop + 1.0, m.p_.timeout_s));
+  const std::vector<Cmd> stopped = cmdsBetween(m, stopper, t_stop + 2 * T, t_stop + 1.0);
+  EXPECT_GE(stopped.size(), 5u);
+  for (const Cmd& c : stopped) EXPECT_TRUE(c.zero()) << "robot " << stopper << " at " << c.t;
+  stop.request.data = false;
+  ASSERT_TRUE(ros::service::call(stop_srv, stop));
+  const double t_resume = ros::Time::now().toSec();
+  EXPECT_TRUE(waitFor(
+      [&] {
+        for (const Cmd& c : cmdsBetween(m, stopper, t_resume + 2 * T, 1e9))
+          if (!c.zero()) return true;
+        return false;
+      },
+      m.p_.timeout_s))
+      << "robot " << stopper << " did not move again after ~stop false";
+
+  // A stale pose: the sim stops robot f's odometry at freeze_at_s.
+  const int f = m.p_.freeze_robot;
+  const double onset_wait = m.p_.freeze_at_s + m.p_.stale_s + 1.0;
+  ASSERT_TRUE(waitSimTime(onset_wait, m.p_.timeout_s));
+  double last_odom;
+  {
+    std::lock_guard<std::mutex> lock(m.mutex_);
+    last_odom = m.last_odom_[f];
+  }
+  EXPECT_NEAR(last_odom, m.p_.freeze_at_s - T, 1e-6);
+  const double onset = last_odom + m.p_.stale_s;  // stale from here on
+  const std::vector<Cmd> before = cmdsBetween(m, f, 0, last_odom);
+  int moving = 0;
+  for (const Cmd& c : before) moving += c.zero() ? 0 : 1;
+  EXPECT_GT(moving, 0) << "robot " << f << " never moved before its pose went stale";
+  // Within one period of the onset (one more for the receipt's race with /clock): zero.
+  const std::vector<Cmd> after = cmdsBetween(m, f, onset + 2 * T, onset_wait);
+  EXPECT_GE(after.size(), 3u);
+  for (const Cmd& c : after) EXPECT_TRUE(c.zero()) << "robot " << f << " at " << c.t;
+  bool zero_in_time = false;
+  for (const Cmd& c : cmdsBetween(m, f, onset, onset + 2 * T + 1e-6))
+    zero_in_time = zero_in_time || c.zero();
+  EXPECT_TRUE(zero_in_time) << "no zero Twist within one period of the pose going stale at "
+                            << onset;
+
+  // Shutdown: the last command of a robot that is stopped (SIGINT) is a zero Twist.
+  const int pid = fcmnet::test::nodePid("/robot_" + std::to_string(killed) + "/deploy");
+  ASSERT_GT(pid, 0);
+  size_t count_before;
+  {
+    std::lock_guard<std::mutex> lock(m.mutex_);
+    count_before = m.cmds_[killed].size();
+  }
+  ASSERT_EQ(::kill(pid, SIGINT), 0);
+  ros::WallDuration(3.0).sleep();
+  std::lock_guard<std::mutex> lock(m.mutex_);
+  ASSERT_GT(m.cmds_[killed].size(), count_before);
+  EXPECT_TRUE(m.cmds_[killed].back().zero()) << "robot " << killed << "'s last command";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_deploy");
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  int rc = 0;
+  {
+    Monitor monitor(readParams());
+    g_monitor = &monitor;
+    rc = RUN_ALL_TESTS();
+    spinner.stop();
+    g_monitor = nullptr;
+  }
+  ros::shutdown();
+  return rc;
+}
