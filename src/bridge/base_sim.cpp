@@ -118,10 +118,9 @@ BaseSimNode::BaseSimNode(ros::NodeHandle nh, ros::NodeHandle pnh, const BaseSimO
   if (!opt_.goals.empty()) {
     sets_ = loadGoalSets(opt_.goals, n_);
   } else {
-    sim::ArenaOptions ao;
-    ao.num_agents = n_;
-    ao.spawn_half_extent_m = opt_.spawn_half_extent;
-    arena_ = std::make_unique<sim::Arena>(ao, static_cast<uint64_t>(opt_.seed));
+    arena_options_.num_agents = n_;
+    arena_options_.spawn_half_extent_m = opt_.spawn_half_extent;
+    arena_options_.validate();
   }
   for (int i = 0; i < n_; ++i) {
     const std::string robot = "robot_" + std::to_string(i);
@@ -161,11 +160,13 @@ void BaseSimNode::onCmd(int i, const geometry_msgs::Twist::ConstPtr& msg) {
 
 GoalSet BaseSimNode::nextSet() {
   if (!sets_.empty()) return sets_[drawn_++ % sets_.size()];
-  if (drawn_++ > 0) arena_->reset();
+  // Set e: the first episode of an arena of seed + 100 e, as `fcmnet eval --seed` draws its
+  // episode e (VecArena's arena e).
+  const sim::Arena arena(arena_options_, static_cast<uint64_t>(opt_.seed) + 100 * drawn_++);
   GoalSet s;
   for (int i = 0; i < n_; ++i) {
-    s.starts.push_back(arena_->position(i));
-    s.goals.push_back(arena_->goal(i));
+    s.starts.push_back(arena.position(i));
+    s.goals.push_back(arena.goal(i));
   }
   return s;
 }

@@ -5,8 +5,9 @@
 /// a first-order lag, optional velocity noise and command latency; per control period the node
 /// publishes `robot_<i>/odom` (nav_msgs/Odometry, twist in the base frame) and tf
 /// (`world` -> `robot_<i>/base_link`), and `/clock` when asked. Goal sets (arena units, mapped to
-/// the world by ~scale_m and the origin) come from a YAML list or are drawn per episode from an
-/// arena of ~seed (the same episodes as `fcmnet eval --seed`); each set's goals are published
+/// the world by ~scale_m and the origin) come from a YAML list or are drawn: set e is the first
+/// episode of an arena of ~seed + 100 e, the starts and goals of `fcmnet eval --seed`'s episode e
+/// (whose goals may also teleport; here they do not); each set's goals are published
 /// latched on `robot_<i>/goal` with one stamp, the period where the set begins (deploy_adapter.h),
 /// one period ahead. `~status` says when every robot is within the success radius and how many
 /// periods it took.
@@ -86,7 +87,7 @@ class BaseSimNode {
   sim::BaseTeam team_;
   int n_;
   std::vector<GoalSet> sets_;
-  std::unique_ptr<sim::Arena> arena_;  ///< random sets
+  sim::ArenaOptions arena_options_;  ///< random sets
   uint64_t drawn_ = 0;
 
   std::vector<ros::Publisher> odom_pub_, goal_pub_;
