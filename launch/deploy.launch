@@ -33,6 +33,7 @@
   <arg name="goal_stale_s" default="0.0" doc="zero Twist when a goal was not re-received within this [s] (0: never)"/>
   <arg name="max_missed_steps" default="3" doc="zero Twist after this many degraded steps in a row"/>
   <arg name="message_deadline_s" default="0.02" doc="policy: deadline per chain position [s]"/>
+  <arg name="drop_robot" default="-1" doc="fault injection: this robot drops all its outgoing messages"/>
 
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
@@ -76,6 +77,7 @@
     <arg name="stale_s" value="$(arg stale_s)"/>
     <arg name="goal_stale_s" value="$(arg goal_stale_s)"/>
     <arg name="max_missed_steps" value="$(arg max_missed_steps)"/>
+    <arg name="drop_robot" value="$(arg drop_robot)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/deploy.rviz"/>

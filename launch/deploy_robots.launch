@@ -18,6 +18,7 @@
   <arg name="stale_s" default="0.5"/>
   <arg name="goal_stale_s" default="0.0"/>
   <arg name="max_missed_steps" default="3"/>
+  <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages (fault injection)"/>
 
   <group ns="robot_$(arg i)">
     <node pkg="fcmnet" type="deploy_node" name="deploy" output="log">
@@ -38,6 +39,7 @@
       <param name="stale_s" value="$(arg stale_s)"/>
       <param name="goal_stale_s" value="$(arg goal_stale_s)"/>
       <param name="max_missed_steps" value="$(arg max_missed_steps)"/>
+      <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
     </node>
   </group>
 
@@ -59,5 +61,6 @@
     <arg name="stale_s" value="$(arg stale_s)"/>
     <arg name="goal_stale_s" value="$(arg goal_stale_s)"/>
     <arg name="max_missed_steps" value="$(arg max_missed_steps)"/>
+    <arg name="drop_robot" value="$(arg drop_robot)"/>
   </include>
 </launch>

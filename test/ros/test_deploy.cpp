@@ -3,7 +3,9 @@
 //   ~mode            solve: every goal set must be solved within ~max_steps_allowed periods;
 //                    report: the same run, success rate and mean steps only printed;
 //                    safety: ~stop, a stale pose (the sim freezes ~freeze_robot's odometry at
-//                    ~freeze_at_s) and shutdown must give a zero Twist
+//                    ~freeze_at_s) and shutdown must give a zero Twist;
+//                    deadline: ~drop_robot sends no messages, so its successors' steps lose
+//                    messages to their deadline: zero Twists after ~max_missed_steps
 //   ~robots, ~episodes, ~max_steps_allowed, ~stale_s, ~period_s, ~freeze_robot, ~freeze_at_s
 //   ~timeout_s       bound on every wait (wall time)
 #include <geometry_msgs/Twist.h>
@@ -19,7 +21,10 @@
 #include <mutex>
 #include <vector>
 
+#include <xmlrpcpp/XmlRpcValue.h>
+
 #include "fcmnet/BaseSimStatus.h"
+#include "fcmnet/core/step_key.h"
 
 #include "ros_test_util.h"
 
@@ -29,7 +34,8 @@ using fcmnet::test::waitFor;
 
 struct Params {
   std::string mode = "solve";
-  int robots = 5, episodes = 20, max_steps_allowed = 45, freeze_robot = 0;
+  int robots = 5, episodes = 20, max_steps_allowed = 45, freeze_robot = 0, drop_robot = -1;
+  int max_missed_steps = 3;
   double stale_s = 0.5, period_s = 0.1, freeze_at_s = 8.0, timeout_s = 240.0;
 };
 
@@ -41,6 +47,8 @@ Params readParams() {
   p.param("episodes", q.episodes, q.episodes);
   p.param("max_steps_allowed", q.max_steps_allowed, q.max_steps_allowed);
   p.param("freeze_robot", q.freeze_robot, q.freeze_robot);
+  p.param("drop_robot", q.drop_robot, q.drop_robot);
+  p.param("max_missed_steps", q.max_missed_steps, q.max_missed_steps);
   p.param("stale_s", q.stale_s, q.stale_s);
   p.param("period_s", q.period_s, q.period_s);
   p.param("freeze_at_s", q.freeze_at_s, q.freeze_at_s);
@@ -95,6 +103,35 @@ class Monitor {
 };
 
 Monitor* g_monitor = nullptr;
+
+// Runs first: the safety test stops a robot.
+TEST(Deploy, NoRobotSubscribesToItsOwnGoal) {
+  Monitor& m = *g_monitor;
+  XmlRpc::XmlRpcValue args, result, payload;
+  args[0] = ros::this_node::getName();
+  ASSERT_TRUE(waitFor(
+      [&] {
+        if (!ros::master::execute("getSystemState", args, result, payload, true)) return false;
+        int complete = 0;
+        for (int k = 0; k < payload[1].size(); ++k)  // [topic, [subscriber nodes]]
+          for (int i = 0; i < m.p_.robots; ++i)
+            if (static_cast<std::string>(payload[1][k][0]) ==
+                    "/robot_" + std::to_string(i) + "/goal" &&
+                payload[1][k][1].size() >= m.p_.robots - 1)
+              ++complete;
+        return complete == m.p_.robots;
+      },
+      m.p_.timeout_s));
+  for (int k = 0; k < payload[1].size(); ++k)
+    for (int i = 0; i < m.p_.robots; ++i) {
+      if (static_cast<std::string>(payload[1][k][0]) != "/robot_" + std::to_string(i) + "/goal")
+        continue;
+      for (int s = 0; s < payload[1][k][1].size(); ++s)
+        EXPECT_NE(static_cast<std::string>(payload[1][k][1][s]),
+                  "/robot_" + std::to_string(i) + "/deploy")
+            << "robot " << i << " subscribes to its own goal";
+    }
+}
 
 TEST(Deploy, GoalSetsAreSolved) {
   Monitor& m = *g_monitor;
@@ -221,6 +258,40 @@ TEST(Deploy, Safety) {
   std::lock_guard<std::mutex> lock(m.mutex_);
   ASSERT_GT(m.cmds_[killed].size(), count_before);
   EXPECT_TRUE(m.cmds_[killed].back().zero()) << "robot " << killed << "'s last command";
+}
+
+TEST(Deploy, RepeatedDeadlineFailuresStopTheRobots) {
+  Monitor& m = *g_monitor;
+  if (m.p_.mode != "deadline") GTEST_SKIP() << "mode " << m.p_.mode;
+  const int d = m.p_.drop_robot;
+  ASSERT_GE(d, 0);
+  ASSERT_TRUE(waitSimTime(3.0, m.p_.timeout_s)) << "simulated time did not reach 3 s";
+  // Robot d's successors in the channels' chains (fixed order) lose an input message to the
+  // deadline every step; after max_missed_steps such steps (from the first tick at 0.1 s) they
+  // send zeros. The rule is per robot: the others, whose inputs arrive (a successor still passes
+  // its own cells on, at its deadline), go on acting.
+  const int n = m.p_.robots;
+  std::vector<int> order(n), chain(n);
+  fcmnet::robotOrder(fcmnet::StepKey{}, n, false, order.data());
+  std::vector<bool> downstream(n, false);
+  for (int k = 0; k < n; ++k) {
+    fcmnet::channelChain(k, order.data(), n, chain.data());
+    for (int p = 0; p + 1 < n; ++p)
+      if (chain[p] == d) downstream[chain[p + 1]] = true;
+  }
+  const double from = 0.1 * (m.p_.max_missed_steps + 2);
+  for (int i = 0; i < n; ++i) {
+    const std::vector<Cmd> cmds = cmdsBetween(m, i, from, 3.0);
+    EXPECT_GE(cmds.size(), 10u) << "robot " << i;
+    int moving = 0;
+    for (const Cmd& c : cmds) moving += c.zero() ? 0 : 1;
+    std::printf("deploy (deadline): robot %d (%s): %d of %zu commands not zero\n", i,
+                downstream[i] ? "after the silent robot" : "inputs intact", moving, cmds.size());
+    if (downstream[i])
+      EXPECT_EQ(moving, 0) << "robot " << i << " kept moving on degraded steps";
+    else
+      EXPECT_GT(moving, 0) << "robot " << i << " receives its messages: it should act";
+  }
 }
 
 }  // namespace
