@@ -205,6 +205,11 @@ bool DeployAdapter::ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec
     }
     *pose = compose(frame, poseOf(odom->pose.pose));
     *stamp = odom->header.stamp.toSec();
+    if (*stamp < t - 1e-6)
+      ROS_WARN_THROTTLE(5.0,
+                        "deploy %d: no odometry of this period within half a period: using "
+                        "one %.3f s old",
+                        index_, t - *stamp);
     // REP 105: the twist is in the child frame (the base).
     *v_world = sim::DeployMapping::baseToWorld(
         sim::Vec2(odom->twist.twist.linear.x, odom->twist.twist.linear.y), pose->yaw);
@@ -224,6 +229,11 @@ bool DeployAdapter::ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec
   pose->p = sim::Vec2(tr.transform.translation.x, tr.transform.translation.y);
   pose->yaw = yawOf(tr.transform.rotation);
   *stamp = tr.header.stamp.toSec();
+  if (*stamp < t - 1e-6)
+    ROS_WARN_THROTTLE(5.0,
+                      "deploy %d: no pose of this period within half a period: using one "
+                      "%.3f s old",
+                      index_, t - *stamp);
   // Velocity from successive poses (the previous tick's), when they are close in time.
   const double dt = *stamp - prev_tf_t_;
   if (have_prev_tf_ && dt > 1e-9 && dt <= 3.0 * map_.period())
