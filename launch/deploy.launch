@@ -19,6 +19,7 @@
   <arg name="yaw_rad" default="0.0" doc="sim: every base's yaw at the start of a set"/>
   <arg name="freeze_robot" default="-1" doc="sim, fault injection: this robot's odom and tf stop ..."/>
   <arg name="freeze_at_s" default="0.0" doc="... at this simulated time [s]"/>
+  <arg name="lockstep" default="true" doc="sim: advance a period only when every robot's command is in"/>
   <arg name="lockstep_timeout_s" default="1.0" doc="sim: wait at most this long for the robots' commands [s]"/>
   <arg name="use_sim_time" default="$(arg sim)" doc="the robots' clock: /clock from the sim"/>
   <arg name="pose_source" default="odom" doc="odom (nav_msgs/Odometry on robot_i/odom) | tf (world_frame -> robot_i/base_link)"/>
@@ -50,6 +51,7 @@
     <param name="yaw_rad" value="$(arg yaw_rad)"/>
     <param name="freeze_robot" value="$(arg freeze_robot)"/>
     <param name="freeze_at_s" value="$(arg freeze_at_s)"/>
+    <param name="lockstep" value="$(arg lockstep)"/>
     <param name="lockstep_timeout_s" value="$(arg lockstep_timeout_s)"/>
     <param name="publish_clock" value="$(arg use_sim_time)"/>
     <param name="world_frame" value="$(arg world_frame)"/>

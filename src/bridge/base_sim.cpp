@@ -236,17 +236,33 @@ void BaseSimNode::publishState(uint64_t k) {
 
 void BaseSimNode::loop() {
   const double period = map_.period();
-  uint64_t k = 1;           // the first period (sim time 0 means "no clock yet" to the robots)
+  // With its own /clock the sim's time starts at period 1 (time 0 means "no clock yet" to the
+  // robots). Without, it runs on the wall clock's periods, as real bases would.
+  const bool wall_clock = !opt_.publish_clock;
+  const auto sleepUntil = [](double t) {
+    const ros::WallTime at(t), now = ros::WallTime::now();
+    if (at > now) (at - now).sleep();
+  };
+  uint64_t k = 1;
   uint64_t k0 = 0;          // where the set in progress began
-  uint64_t start_at = 1;    // a new set begins at this period
   uint64_t last_goals = 0;  // when the goals were last published
   uint32_t episode = 0, done_count = 0, successes = 0, last_steps = 0;
   bool last_success = false, finished = false;
   GoalSet next = nextSet();
   for (int i = 0; i < n_; ++i) goals_world_[i] = map_.arenaToWorld(next.goals[i]);
+  if (wall_clock) {
+    waitForRobots();
+    // Half a second ahead: the latched goals reach every robot before their set begins.
+    k = sim::tickAtOrBefore(ros::WallTime::now().toSec(), period) +
+        std::max<uint64_t>(1, static_cast<uint64_t>(std::lround(0.5 / period)));
+  }
+  uint64_t start_at = k;  // a new set begins at this period
   goals_stamp_ = ros::Time(double(start_at) * period);
   publishGoals(goals_stamp_);  // latched: the robots have them before the first period
-  waitForRobots();
+  if (wall_clock)
+    sleepUntil(double(k) * period);
+  else
+    waitForRobots();
   ros::WallTime wall_next = ros::WallTime::now();
   while (!quit_ && ros::ok()) {
     if (k == start_at) {
@@ -308,27 +324,31 @@ void BaseSimNode::loop() {
     st.last_success = last_success;
     st.finished = finished;
     status_pub_.publish(st);
-    // Wait for the period's commands (lockstep) or for the period to pass (wall clock).
-    std::vector<geometry_msgs::Twist> cmd;
-    {
+    // Wait for the period's commands (lockstep) and for the period to pass (real time); then
+    // the newest command of each robot holds for the next period.
+    if (opt_.lockstep) {
       std::unique_lock<std::mutex> lock(mutex_);
-      if (opt_.lockstep) {
-        const auto all = [&] {
-          return quit_ || std::all_of(got_.begin(), got_.end(), [](bool b) { return b; });
-        };
-        if (!cv_.wait_for(lock, std::chrono::duration<double>(opt_.lockstep_timeout_s), all))
-          ROS_WARN_THROTTLE(5.0, "base_sim: not every robot's command arrived within %.2f s",
-                            opt_.lockstep_timeout_s);
-      }
-      cmd = cmd_;
+      const auto all = [&] {
+        return quit_ || std::all_of(got_.begin(), got_.end(), [](bool b) { return b; });
+      };
+      if (!cv_.wait_for(lock, std::chrono::duration<double>(opt_.lockstep_timeout_s), all))
+        ROS_WARN_THROTTLE(5.0, "base_sim: not every robot's command arrived within %.2f s",
+                          opt_.lockstep_timeout_s);
     }
-    if (!opt_.lockstep) {
+    if (wall_clock) {
+      sleepUntil(double(k + 1) * period);
+    } else if (!opt_.lockstep) {
       wall_next += ros::WallDuration(period);
       const ros::WallTime now = ros::WallTime::now();
       if (wall_next > now)
         (wall_next - now).sleep();
       else
         wall_next = now;
+    }
+    std::vector<geometry_msgs::Twist> cmd;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      cmd = cmd_;
     }
     for (int i = 0; i < n_; ++i)
       team_.command(i, sim::Vec2(cmd[i].linear.x, cmd[i].linear.y), cmd[i].angular.z);
