@@ -377,6 +377,7 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
     fillPolicyStep(f, opt_.index, stamp,
                    std::chrono::duration<double>(Clock::now() - f.observed_at).count(), *s);
     step_pub_.publish(s);
+    if (f.publish_action && step_callback_) step_callback_(*s);
   }
   sendUpTo(d.sends.size());
   d.clear();
