@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "bench_util.h"
+#include "fcmnet/core/batch_runner.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/robot_step.h"

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "bench_util.h"
+#include "fcmnet/core/batch_runner.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/random.h"

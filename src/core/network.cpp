@@ -1,13 +1,8 @@
 #include "fcmnet/core/network.h"
 
 #include <algorithm>
-#include <condition_variable>
 #include <cstring>
-#include <exception>
-#include <functional>
-#include <mutex>
 #include <stdexcept>
-#include <thread>
 
 #include "lstm_kernels.h"
 
@@ -222,24 +217,24 @@ Network<T>::Network(const NetworkSpec& spec) : spec_(spec), layout_(spec.layout(
 }
 
 template <typename T>
-void Network<T>::linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A,
-                        int lda, T* C, int ldc, bool acc, bool reverse, bool invariant) const {
-  if (tp)
-    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, acc, reverse, invariant);
+void Network<T>::linear(const T* params, const StageKernel<T>& kn, size_t off, int m, int n, int k,
+                        const T* A, int lda, T* C, int ldc, bool acc) const {
+  if (kn.packed)
+    gemmSmallT<T>(m, n, k, A, lda, kn.packed + off, C, ldc, acc, kn.reverse, kn.invariant);
   else
     gemmNT<T>(m, n, k, A, lda, params + off, k, C, ldc, acc);
 }
 
 template <typename T>
-void Network<T>::biasLinear(const T* params, const T* tp, const Workspace<T>& ws, size_t off, int m,
-                            int n, int k, const T* A, int lda, T* C, int ldc, const T* bias) const {
-  if (ws.bias_init_) {
-    gemmSmallT<T>(m, n, k, A, lda, tp + off, C, ldc, false, ws.flip_, ws.invariant_, bias);
+void Network<T>::biasLinear(const T* params, const StageKernel<T>& kn, size_t off, int m, int n,
+                            int k, const T* A, int lda, T* C, int ldc, const T* bias) const {
+  if (kn.bias_init && kn.packed) {
+    gemmSmallT<T>(m, n, k, A, lda, kn.packed + off, C, ldc, false, kn.reverse, kn.invariant, bias);
     return;
   }
   // bias first, then accumulate: Eigen's `C = A·B` would zero C first (one more pass over C)
   setRows<T>(m, n, C, ldc, bias);
-  linear(params, tp, off, m, n, k, A, lda, C, ldc, true, ws.flip_, ws.invariant_);
+  linear(params, kn, off, m, n, k, A, lda, C, ldc, true);
 }
 
 template <typename T>
@@ -263,18 +258,110 @@ void Network<T>::makePacked(const T* params, T* out) const {
   }
 }
 
+// ------------------------------------------------------------------------------------------------
+// Stages (forward() and RobotStep run the layers through these)
+// ------------------------------------------------------------------------------------------------
+
 template <typename T>
-void Network<T>::encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const {
+void Network<T>::encode(const T* params, const StageKernel<T>& kn, int m, const T* in, T* phi,
+                        T* x) const {
   const int E = spec_.embed, I = spec_.in_dim;
-  biasLinear(params, tp, ws, enc_w_, R, E, I, ws.in_.data(), I, ws.x_.data(), E, params + enc_b_);
+  biasLinear(params, kn, enc_w_, m, E, I, in, I, x, E, params + enc_b_);
   if (spec_.fourier > 0) {
     const int D = spec_.fourierDim();
-    fourierFeatures<T>(R, I, spec_.fourier, ws.in_.data(), ws.phi_.data());
-    linear(params, tp, enc_f_, R, E, D, ws.phi_.data(), D, ws.x_.data(), E, true, ws.flip_,
-           ws.invariant_);
+    fourierFeatures<T>(m, I, spec_.fourier, in, phi);
+    linear(params, kn, enc_f_, m, E, D, phi, D, x, E, true);
   }
-  tanhRows<T>(R, E, ws.x_.data(), E);
+  tanhRows<T>(m, E, x, E);
 }
+
+template <typename T>
+void Network<T>::cellBias(const T* params, T* bias) const {
+  const T* bi = params + bih_;
+  const T* bh = params + bhh_;
+  const int ldg = spec_.numCells() * 4 * spec_.hidden;
+  for (int j = 0; j < ldg; ++j) bias[j] = bi[j] + bh[j];
+}
+
+template <typename T>
+void Network<T>::cellInputs(const T* params, const StageKernel<T>& kn, int m, int c0, int c1,
+                            const T* x, const T* bias, T* gates, int ldg) const {
+  // their rows of the stacked W_ih (whole 32-column panels when packed: G is a multiple of 32)
+  const int G = 4 * spec_.hidden, E = spec_.embed;
+  biasLinear(params, kn, wih_ + size_t(c0) * G * E, m, (c1 - c0) * G, E, x, E,
+             gates + size_t(c0) * G, ldg, bias + size_t(c0) * G);
+}
+
+template <typename T>
+void Network<T>::memoryCell(const T* params, const StageKernel<T>& kn, int m, T* a, int lda,
+                            const T* h, const T* c, T* cout, T* hout, int ldh) const {
+  const int H = spec_.hidden, G = 4 * H;
+  if (h) linear(params, kn, whh_ + size_t(spec_.memCell()) * G * H, m, G, H, h, H, a, lda, true);
+  for (int r = 0; r < m; ++r)
+    lstmRow<T>(a + size_t(r) * lda, nullptr, c ? c + size_t(r) * H : nullptr, cout + size_t(r) * H,
+               hout + size_t(r) * ldh, H);
+}
+
+template <typename T>
+void Network<T>::channelCell(const T* params, const StageKernel<T>& kn, int k, T* a, const T* h,
+                             const T* c, bool lost, T* hh, T* cout, T* hout) const {
+  const int H = spec_.hidden, G = 4 * H;
+  if (h) {
+    linear(params, kn, whh_ + size_t(k) * G * H, 1, G, H, h, H, hh, G, false);
+    lstmRow<T>(a, hh, c, cout, hout, H);
+  } else if (lost) {
+    // forward() multiplies the zero state: W_hh·0 is +0 in every gate, and c is 0 (hh's first H
+    // zeros serve as that c: lstmRow never writes hh)
+    std::fill_n(hh, G, T(0));
+    lstmRow<T>(a, hh, hh, cout, hout, H);
+  } else {
+    lstmRow<T>(a, nullptr, nullptr, cout, hout, H);
+  }
+}
+
+template <typename T>
+void Network<T>::codecEncode(const T* params, const StageKernel<T>& kn, int k, int m, const T* msg,
+                             T* e1, T* x) const {
+  const int H = spec_.hidden, nb = spec_.bits;
+  linear(params, kn, cd_[0][k], m, H, 2 * H, msg, 2 * H, e1, H, false);
+  addBias<T>(m, H, e1, H, params + cd_[1][k]);
+  tanhRows<T>(m, H, e1, H);
+  linear(params, kn, cd_[2][k], m, nb, H, e1, H, x, nb, false);
+  addBias<T>(m, nb, x, nb, params + cd_[3][k]);
+  tanhRows<T>(m, nb, x, nb);
+}
+
+template <typename T>
+void Network<T>::binarizeMessage(const StepKey& key, int k, int to, bool stochastic, int bits,
+                                 const T* x, T* b) {
+  for (int j = 0; j < bits; ++j) {
+    const double u = stochastic ? binarizeUniform(key, k, to, j) : 0.0;
+    b[j] = binarize<T>(x[j], u, stochastic);
+  }
+}
+
+template <typename T>
+void Network<T>::codecDecode(const T* params, const StageKernel<T>& kn, int k, int m, const T* b,
+                             T* d1, T* out) const {
+  const int H = spec_.hidden, nb = spec_.bits;
+  linear(params, kn, cd_[4][k], m, H, nb, b, nb, d1, H, false);
+  addBias<T>(m, H, d1, H, params + cd_[5][k]);
+  tanhRows<T>(m, H, d1, H);
+  linear(params, kn, cd_[6][k], m, 2 * H, H, d1, H, out, 2 * H, false);
+  addBias<T>(m, 2 * H, out, 2 * H, params + cd_[7][k]);
+}
+
+template <typename T>
+void Network<T>::applyHead(const T* params, const StageKernel<T>& kn, int m, const T* features,
+                           int ldf, T* out) const {
+  const int O = spec_.out;
+  linear(params, kn, head_w_, m, O, spec_.headIn(), features, ldf, out, O, false);
+  addBias<T>(m, O, out, O, params + head_b_);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Batched forward
+// ------------------------------------------------------------------------------------------------
 
 template <typename T>
 void Network<T>::forward(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws) const {
@@ -291,7 +378,7 @@ template <typename T>
 void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Workspace<T>& ws,
                              const PairRunner* pair) const {
   const int B = args.batch, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
-  const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
+  const int cells = spec_.numCells(), G = 4 * H, R = B * n;
   if (B < 1 || B > ws.max_batch_)
     throw std::invalid_argument("Network::forward: batch " + std::to_string(B) + " outside [1, " +
                                 std::to_string(ws.max_batch_) + "]");
@@ -372,13 +459,10 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
   }
 
   // --- encoder and W_ih·x of every cell at once ---
+  const StageKernel<T> kn = kernelOf(tp, ws);
   std::memcpy(ws.in_.data(), args.input, sizeof(T) * size_t(R) * spec_.in_dim);
-  encoder(params, tp, ws, R);
-  {
-    const T* bi = params + bih_;
-    const T* bh = params + bhh_;
-    for (int j = 0; j < ldg; ++j) ws.bias_[j] = bi[j] + bh[j];
-  }
+  encode(params, kn, R, ws.in_.data(), ws.phi_.data(), ws.x_.data());
+  cellBias(params, ws.bias_.data());
   if (pair && tp && spec_.variant == Variant::kFcmnet) {
     const size_t scratch = size_t(B) * G;
     if (ws.hh2_.size() < scratch) ws.hh2_.resize(scratch);
@@ -396,9 +480,7 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
   if (spec_.variant == Variant::kCommnet) commnetForward(params, tp, ws, R);
 
   // --- head ---
-  linear(params, tp, head_w_, R, spec_.out, F, ws.head_in_.data(), F, args.head, spec_.out, false,
-         ws.flip_, ws.invariant_);
-  addBias<T>(R, spec_.out, args.head, spec_.out, params + head_b_);
+  applyHead(params, kn, R, ws.head_in_.data(), F, args.head);
   if (args.features) std::memcpy(args.features, ws.head_in_.data(), sizeof(T) * size_t(R) * F);
   if (args.new_mem_h)
     for (int r = 0; r < R; ++r)
@@ -410,27 +492,19 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
 template <typename T>
 void Network<T>::cellsForward(const T* params, const T* tp, const ForwardArgs<T>& args,
                               Workspace<T>& ws, int c0, int c1, T* hh, T* d2) const {
-  const int B = ws.batch_, n = spec_.n, H = spec_.hidden, E = spec_.embed, F = spec_.headIn();
+  const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int cells = spec_.numCells(), G = 4 * H, ldg = cells * G, R = B * n;
-  // b + W_ih·x of these cells: their rows of the stacked W_ih (whole 32-column panels when
-  // packed: G is a multiple of 32)
-  biasLinear(params, tp, ws, wih_ + size_t(c0) * G * E, R, (c1 - c0) * G, E, ws.x_.data(), E,
-             ws.gates_.data() + size_t(c0) * G, ldg, ws.bias_.data() + size_t(c0) * G);
+  const StageKernel<T> kn = kernelOf(tp, ws);
+  // b + W_ih·x of these cells
+  cellInputs(params, kn, R, c0, c1, ws.x_.data(), ws.bias_.data(), ws.gates_.data(), ldg);
 
   // --- self-memory cell (all rows) ---
   if (c1 == cells) {
-    const int mo = spec_.memCell() * G;
-    const int hoff = memOffset();
-    if (args.mem_h) {
-      std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
-      linear(params, tp, whh_ + size_t(spec_.memCell()) * G * H, R, G, H, ws.mem_h0_.data(), H,
-             ws.gates_.data() + mo, ldg, true, ws.flip_, ws.invariant_);
-    }
+    if (args.mem_h) std::memcpy(ws.mem_h0_.data(), args.mem_h, sizeof(T) * size_t(R) * H);
     if (args.mem_c) std::memcpy(ws.mem_c0_.data(), args.mem_c, sizeof(T) * size_t(R) * H);
-    for (int r = 0; r < R; ++r)
-      lstmRow<T>(ws.gates_.data() + size_t(r) * ldg + mo, nullptr,
-                 args.mem_c ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
-                 ws.mem_c1_.data() + size_t(r) * H, ws.head_in_.data() + size_t(r) * F + hoff, H);
+    memoryCell(params, kn, R, ws.gates_.data() + size_t(spec_.memCell()) * G, ldg,
+               args.mem_h ? ws.mem_h0_.data() : nullptr, args.mem_c ? ws.mem_c0_.data() : nullptr,
+               ws.mem_c1_.data(), ws.head_in_.data() + memOffset(), F);
   }
 
   if (spec_.variant == Variant::kFcmnet)
@@ -443,6 +517,7 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
   const size_t BH = size_t(B) * H;
+  const StageKernel<T> kn = kernelOf(tp, ws);
   auto st = [&](auto& v, int k, int p) {  // per (k, p) compact [B][H] block
     return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
   };
@@ -453,9 +528,9 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
       T* hin = st(ws.hin_, k, p);
       T* cin = st(ws.cin_, k, p);
       T* cout = st(ws.cout_, k, p);
-      if (p > 0)
-        linear(params, tp, whh_ + size_t(k) * G * H, B, G, H, hin, H, hh, G, false, ws.flip_,
-               ws.invariant_);
+      // channelCell() gathered over the batch: one W_hh·h product for the position, then the
+      // cell's row kernel for every sample (a lost message is the zero state in hin/cin)
+      if (p > 0) linear(params, kn, whh_ + size_t(k) * G * H, B, G, H, hin, H, hh, G, false);
       for (int b = 0; b < B; ++b) {
         const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
         lstmRow<T>(ws.gates_.data() + size_t(row) * ldg + size_t(k) * G,
@@ -494,32 +569,26 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
                     sizeof(T) * H);
         std::memcpy(msg + size_t(b) * 2 * H + H, cout + size_t(b) * H, sizeof(T) * H);
       }
-      linear(params, tp, cd_[0][k], B, H, 2 * H, msg, 2 * H, e1, H, false, ws.flip_, ws.invariant_);
-      addBias<T>(B, H, e1, H, params + cd_[1][k]);
-      tanhRows<T>(B, H, e1, H);
-      linear(params, tp, cd_[2][k], B, nb, H, e1, H, e2, nb, false, ws.flip_, ws.invariant_);
-      addBias<T>(B, nb, e2, nb, params + cd_[3][k]);
-      tanhRows<T>(B, nb, e2, nb);
-      for (int b = 0; b < B; ++b)
-        for (int j = 0; j < nb; ++j) {
-          const size_t q = size_t(b) * nb + j;
-          if (args.reuse_noise) {
-            bits[q] = dropped[q] ? T(0) : e2[q] + noise[q];
-          } else {
-            const double u = args.stochastic ? binarizeUniform(args.keys[b], k, p + 1, j) : 0.0;
-            bits[q] = binarize<T>(e2[q], u, args.stochastic);
-            if (j >= args.bit_drop_from && args.bit_drop_prob > 0 &&
-                bitDropUniform(args.keys[b], k, p + 1, j) < args.bit_drop_prob)
-              bits[q] = T(0);  // dropped (a kept bit is ±1, never 0)
-            dropped[q] = bits[q] == T(0);
-            noise[q] = bits[q] - e2[q];
-          }
+      codecEncode(params, kn, k, B, msg, e1, e2);
+      for (int b = 0; b < B; ++b) {
+        const size_t q0 = size_t(b) * nb;
+        if (args.reuse_noise) {
+          for (int j = 0; j < nb; ++j)
+            bits[q0 + j] = dropped[q0 + j] ? T(0) : e2[q0 + j] + noise[q0 + j];
+          continue;
         }
-      linear(params, tp, cd_[4][k], B, H, nb, bits, nb, d1, H, false, ws.flip_, ws.invariant_);
-      addBias<T>(B, H, d1, H, params + cd_[5][k]);
-      tanhRows<T>(B, H, d1, H);
-      linear(params, tp, cd_[6][k], B, 2 * H, H, d1, H, d2, 2 * H, false, ws.flip_, ws.invariant_);
-      addBias<T>(B, 2 * H, d2, 2 * H, params + cd_[7][k]);
+        binarizeMessage(args.keys ? args.keys[b] : StepKey{}, k, p + 1, args.stochastic, nb,
+                        e2 + q0, bits + q0);
+        for (int j = 0; j < nb; ++j) {
+          const size_t q = q0 + j;
+          if (j >= args.bit_drop_from && args.bit_drop_prob > 0 &&
+              bitDropUniform(args.keys[b], k, p + 1, j) < args.bit_drop_prob)
+            bits[q] = T(0);  // dropped (a kept bit is ±1, never 0)
+          dropped[q] = bits[q] == T(0);
+          noise[q] = bits[q] - e2[q];
+        }
+      }
+      codecDecode(params, kn, k, B, bits, d1, d2);
       for (int b = 0; b < B; ++b) {
         if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
           std::fill_n(hnext + size_t(b) * H, H, T(0));
@@ -556,7 +625,7 @@ void Network<T>::commnetForward(const T* params, const T* tp, Workspace<T>& ws, 
       }
     }
     T* out = ws.cout_r_.data() + size_t(r) * R * H;
-    linear(params, tp, cn_w_[r], R, H, Z, z, Z, out, H, false, ws.flip_, ws.invariant_);
+    linear(params, kernelOf(tp, ws), cn_w_[r], R, H, Z, z, Z, out, H, false);
     addBias<T>(R, H, out, H, params + cn_b_[r]);
     tanhRows<T>(R, H, out, H);
   }
@@ -792,195 +861,9 @@ void Network<T>::commnetBackward(const T* params, Workspace<T>& ws, T* grad, int
         CArrMap<T>(dz + size_t(row) * H, H);
 }
 
-// ------------------------------------------------------------------------------------------------
-// BatchRunner
-// ------------------------------------------------------------------------------------------------
-
-namespace detail {
-
-/// `workers` threads started once; run(count, fn) calls fn(t) for t = 1..count-1 on worker t-1
-/// and fn(0) on the calling thread, waits for all of them and rethrows the first exception in
-/// chunk order. Chunk t always runs as fn(t), so results do not depend on which thread ran it.
-class WorkerPool {
- public:
-  explicit WorkerPool(int workers) {
-    for (int w = 0; w < workers; ++w) threads_.emplace_back([this, w] { loop(w + 1); });
-  }
-  ~WorkerPool() {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      stop_ = true;
-      ++generation_;
-    }
-    wake_.notify_all();
-    for (auto& th : threads_) th.join();
-  }
-  WorkerPool(const WorkerPool&) = delete;
-  WorkerPool& operator=(const WorkerPool&) = delete;
-
-  void run(int count, const std::function<void(int)>& fn) {
-    count = std::min(count, int(threads_.size()) + 1);
-    errors_.assign(size_t(std::max(count, 1)), nullptr);
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      fn_ = &fn;
-      count_ = count;
-      pending_ = count - 1;
-      ++generation_;
-    }
-    if (count > 1) wake_.notify_all();
-    try {
-      fn(0);
-    } catch (...) {
-      errors_[0] = std::current_exception();
-    }
-    {
-      std::unique_lock<std::mutex> lock(mu_);
-      done_.wait(lock, [this] { return pending_ == 0; });
-      fn_ = nullptr;
-    }
-    for (auto& e : errors_)
-      if (e) std::rethrow_exception(e);
-  }
-
- private:
-  void loop(int t) {
-    uint64_t seen = 0;
-    for (;;) {
-      const std::function<void(int)>* fn = nullptr;
-      {
-        std::unique_lock<std::mutex> lock(mu_);
-        wake_.wait(lock, [&] { return generation_ != seen; });
-        seen = generation_;
-        if (stop_) return;
-        if (t >= count_) continue;  // not needed this time (a smaller batch)
-        fn = fn_;
-      }
-      try {
-        (*fn)(t);
-      } catch (...) {
-        errors_[size_t(t)] = std::current_exception();
-      }
-      {
-        std::lock_guard<std::mutex> lock(mu_);
-        if (--pending_ == 0) done_.notify_one();
-      }
-    }
-  }
-
-  std::vector<std::thread> threads_;
-  std::mutex mu_;
-  std::condition_variable wake_, done_;
-  uint64_t generation_ = 0;
-  bool stop_ = false;
-  int count_ = 0, pending_ = 0;
-  const std::function<void(int)>* fn_ = nullptr;
-  std::vector<std::exception_ptr> errors_;
-};
-
-}  // namespace detail
-
-template <typename T>
-BatchRunner<T>::~BatchRunner() = default;
-template <typename T>
-BatchRunner<T>::BatchRunner(BatchRunner&&) = default;
-template <typename T>
-BatchRunner<T>& BatchRunner<T>::operator=(BatchRunner&&) = default;
-
-template <typename T>
-BatchRunner<T>::BatchRunner(const NetworkSpec& spec, int max_batch, int threads)
-    : net_(spec), threads_(threads) {
-  if (threads < 1 || threads > 64)
-    throw std::invalid_argument("BatchRunner: threads " + std::to_string(threads) +
-                                " outside [1, 64]");
-  const int per = (max_batch + threads - 1) / threads;
-  for (int t = 0; t < threads; ++t) {
-    ws_.emplace_back(new Workspace<T>(spec, std::max(1, per)));
-    if (threads > 1) grads_.emplace_back(net_.layout().size(), T(0));
-  }
-  begin_.resize(threads + 1);
-  if (threads > 1) pool_ = std::make_unique<detail::WorkerPool>(threads - 1);
-}
-
-template <typename T>
-void BatchRunner<T>::forward(const T* params, const ForwardArgs<T>& args) {
-  const int n = net_.spec().n, H = net_.spec().hidden, O = net_.spec().out;
-  const int I = net_.spec().in_dim;
-  batch_ = args.batch;
-  const int T_ = std::min(threads_, std::max(1, batch_));
-  for (int t = 0; t <= threads_; ++t) begin_[t] = t <= T_ ? int(int64_t(batch_) * t / T_) : batch_;
-  auto chunk = [&](int t) {
-    const int b0 = begin_[t], nb = begin_[t + 1] - b0;
-    if (nb <= 0) return;
-    ForwardArgs<T> a = args;
-    const size_t r0 = size_t(b0) * n;
-    a.batch = nb;
-    a.input = args.input + r0 * I;
-    if (args.mem_h) a.mem_h = args.mem_h + r0 * H;
-    if (args.mem_c) a.mem_c = args.mem_c + r0 * H;
-    if (args.keys) a.keys = args.keys + b0;
-    if (args.order) a.order = args.order + r0;
-    if (args.lost) a.lost = args.lost + r0 * n;
-    a.head = args.head + r0 * O;
-    if (args.new_mem_h) a.new_mem_h = args.new_mem_h + r0 * H;
-    if (args.new_mem_c) a.new_mem_c = args.new_mem_c + r0 * H;
-    if (args.features) a.features = args.features + r0 * net_.spec().headIn();
-    net_.forward(params, a, *ws_[t]);
-  };
-  if (T_ == 1) {
-    chunk(0);
-    return;
-  }
-  pool_->run(T_, chunk);
-}
-
-template <typename T>
-void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
-  const int n = net_.spec().n, H = net_.spec().hidden, O = net_.spec().out;
-  const int T_ = std::min(threads_, std::max(1, batch_));
-  auto chunk = [&](int t) {
-    const int b0 = begin_[t], nb = begin_[t + 1] - b0;
-    if (nb <= 0) return;
-    BackwardArgs<T> a = args;
-    const size_t r0 = size_t(b0) * n;
-    a.d_head = args.d_head + r0 * O;
-    if (args.d_new_mem_h) a.d_new_mem_h = args.d_new_mem_h + r0 * H;
-    if (args.d_new_mem_c) a.d_new_mem_c = args.d_new_mem_c + r0 * H;
-    if (args.d_features) a.d_features = args.d_features + r0 * net_.spec().headIn();
-    if (args.d_mem_h) a.d_mem_h = args.d_mem_h + r0 * H;
-    if (args.d_mem_c) a.d_mem_c = args.d_mem_c + r0 * H;
-    if (a.codec_recon_batch == 0) a.codec_recon_batch = batch_;
-    if (args.codec_recon_sum) a.codec_recon_sum = &recon_sums_[t];
-    if (args.codec_noise_sum) a.codec_noise_sum = &noise_sums_[t];
-    if (T_ > 1) {
-      std::fill(grads_[t].begin(), grads_[t].end(), T(0));
-      a.grad = grads_[t].data();
-    }
-    net_.backward(params, a, *ws_[t]);
-  };
-  recon_sums_.assign(size_t(T_), T(0));
-  noise_sums_.assign(size_t(T_), T(0));
-  if (T_ == 1)
-    chunk(0);
-  else
-    pool_->run(T_, chunk);
-  if (args.codec_recon_sum)
-    for (int t = 0; t < T_; ++t) *args.codec_recon_sum += recon_sums_[t];
-  if (args.codec_noise_sum)
-    for (int t = 0; t < T_; ++t) *args.codec_noise_sum += noise_sums_[t];
-  if (T_ == 1) return;  // chunk 0 accumulated into args.grad itself
-  const size_t P = net_.layout().size();
-  for (int t = 0; t < T_; ++t) {
-    const T* g = grads_[t].data();
-    for (size_t i = 0; i < P; ++i) args.grad[i] += g[i];
-  }
-}
-
 template class Workspace<float>;
 template class Workspace<double>;
 template class Network<float>;
 template class Network<double>;
-template class BatchRunner<float>;
-template class BatchRunner<double>;
 
 }  // namespace fcmnet

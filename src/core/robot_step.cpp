@@ -1,5 +1,6 @@
 #include "fcmnet/core/robot_step.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -15,21 +16,8 @@
 #endif
 
 #include "fcmnet/core/policy.h"
-#include "lstm_kernels.h"
 
 namespace fcmnet {
-
-using namespace kernels;
-
-ActorModel::ActorModel(const ModelConfig& config, Parameters<float> params)
-    : config_(config), spec_(actorSpec(config)), params_(std::move(params)), net_(spec_) {
-  if (params_.size() != net_.layout().size())
-    throw std::invalid_argument("ActorModel: parameters have " + std::to_string(params_.size()) +
-                                " values, the actor of this config needs " +
-                                std::to_string(net_.layout().size()));
-  packed_.resize(params_.size());
-  net_.makePacked(params_.data(), packed_.data());
-}
 
 void packBits(const float* pm1, int n, uint8_t* out) {
   for (int i = 0; i < (n + 7) / 8; ++i) out[i] = 0;
@@ -41,7 +29,8 @@ void unpackBits(const uint8_t* in, int n, float* pm1_out) {
   for (int j = 0; j < n; ++j) pm1_out[j] = (in[j / 8] >> (j % 8)) & 1u ? 1.f : -1.f;
 }
 
-RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_(robot) {
+RobotStep::RobotStep(const ActorModel& model, int robot)
+    : model_(model), net_(model.network()), robot_(robot) {
   const NetworkSpec& s = model.spec();
   if (robot < 0 || robot >= s.n)
     throw std::invalid_argument("RobotStep: robot " + std::to_string(robot) + " outside [0, " +
@@ -53,31 +42,9 @@ RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_
         "RobotStep: a privileged model (actor_input=" + model.config().actor_input +
         ") reads the centralized state, which a "
         "robot does not have: it is a training teacher, not a robot's policy");
-  const std::string pre = s.prefix + ".";
-  const ParameterLayout& l = model.network().layout();
-  const std::string first = pre + (s.variant == Variant::kFcmnet ? "channel0" : "memory");
-  off_.enc_w = l.find(pre + "encoder.weight").offset;
-  off_.enc_b = l.find(pre + "encoder.bias").offset;
-  if (s.fourier > 0) {
-    off_.enc_f = l.find(pre + "encoder_fourier.weight").offset;
-    phi_.resize(size_t(s.fourierDim()));
-  }
-  off_.wih = l.find(first + ".weight_ih").offset;
-  off_.bih = l.find(first + ".bias_ih").offset;
-  off_.bhh = l.find(first + ".bias_hh").offset;
-  off_.whh = l.find(first + ".weight_hh").offset;
-  off_.head_w = l.find(pre + "head.weight").offset;
-  off_.head_b = l.find(pre + "head.bias").offset;
-  static const char* codec[8] = {"enc1.weight", "enc1.bias", "enc2.weight", "enc2.bias",
-                                 "dec1.weight", "dec1.bias", "dec2.weight", "dec2.bias"};
-  if (s.bits > 0)
-    for (int k = 0; k < s.numChannels(); ++k)
-      for (int j = 0; j < 8; ++j)
-        off_.codec.push_back(
-            l.find(pre + "channel" + std::to_string(k) + ".codec." + codec[j]).offset);
+  kn_.packed = model.packed();  // the small kernel at m = 1, as in a batch-1 forward
   n_ = s.n;
   H_ = s.hidden;
-  E_ = s.embed;
   G_ = 4 * H_;
   ldg_ = s.numCells() * G_;
   order_.resize(n_);
@@ -86,13 +53,14 @@ RobotStep::RobotStep(const ActorModel& model, int robot) : model_(model), robot_
   mem_h_.assign(H_, 0.f);
   mem_c_.assign(H_, 0.f);
   new_c_.resize(H_);
-  x_.resize(E_);
+  bias_.resize(ldg_);
+  net_.cellBias(model.params().data(), bias_.data());
+  phi_.resize(size_t(s.fourierDim()));
+  x_.resize(s.embed);
   gates_.resize(ldg_);
   head_in_.resize(s.headIn());
   hh_.resize(G_);
   cout_.resize(H_);
-  hin_.resize(H_);
-  cin_.resize(H_);
   msg_.resize(2 * H_);
   e1_.resize(H_);
   e2_.resize(std::max(1, s.bits));
@@ -113,28 +81,12 @@ void RobotStep::setMemory(const float* h, const float* c) {
 void RobotStep::begin(const float* obs, const StepKey& key, bool stochastic) {
   const NetworkSpec& s = model_.spec();
   const float* P = model_.params().data();
-  const float* TP = model_.packed();
   key_ = key;
   stochastic_ = stochastic;
-  gemmSmallT<float>(1, E_, s.in_dim, obs, s.in_dim, TP + off_.enc_w, x_.data(), E_, false);
-  if (s.fourier > 0) {
-    const int D = s.fourierDim();
-    fourierFeatures<float>(1, s.in_dim, s.fourier, obs, phi_.data());
-    gemmSmallT<float>(1, E_, D, phi_.data(), D, TP + off_.enc_f, x_.data(), E_, true);
-  }
-  addBias<float>(1, E_, x_.data(), E_, P + off_.enc_b);
-  tanhRows<float>(1, E_, x_.data(), E_);
-  const float* bi = P + off_.bih;
-  const float* bh = P + off_.bhh;
-  gemmSmallT<float>(1, ldg_, E_, x_.data(), E_, TP + off_.wih, gates_.data(), ldg_, false);
-  for (int j = 0; j < ldg_; ++j) gates_[j] += bi[j] + bh[j];
-  // self-memory cell
-  const int mc = s.memCell();
-  const float* whh = TP + off_.whh + size_t(mc) * G_ * H_;
-  float* a = gates_.data() + size_t(mc) * G_;
-  gemmSmallT<float>(1, G_, H_, mem_h_.data(), H_, whh, a, G_, true);
-  const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;
-  lstmRow<float>(a, nullptr, mem_c_.data(), new_c_.data(), head_in_.data() + hoff, H_);
+  net_.encode(P, kn_, 1, obs, phi_.data(), x_.data());
+  net_.cellInputs(P, kn_, 1, 0, s.numCells(), x_.data(), bias_.data(), gates_.data(), ldg_);
+  net_.memoryCell(P, kn_, 1, gates_.data() + size_t(s.memCell()) * G_, ldg_, mem_h_.data(),
+                  mem_c_.data(), new_c_.data(), head_in_.data() + net_.memOffset(), H_);
   // chains
   robotOrder(key, n_, s.random_order, order_.data());
   for (int k = 0; k < s.numChannels(); ++k)
@@ -171,7 +123,6 @@ bool RobotStep::incomingLost(int channel) const {
 WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   const NetworkSpec& s = model_.spec();
   const float* P = model_.params().data();
-  const float* TP = model_.packed();
   const int p = position(k);
   if (done_[k]) throw std::logic_error("RobotStep: channel " + std::to_string(k) + " already ran");
   if (p == 0 && in)
@@ -185,13 +136,7 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
         throw std::invalid_argument("RobotStep: binarized message on channel " + std::to_string(k) +
                                     " must carry " + std::to_string((nb + 7) / 8) + " bytes");
       unpackBits(in->bits.data(), nb, e2_.data());
-      gemmSmallT<float>(1, H_, nb, e2_.data(), nb, TP + off_.codec[size_t(k) * 8 + 4], d1_.data(),
-                        H_, false);
-      addBias<float>(1, H_, d1_.data(), H_, P + off_.codec[size_t(k) * 8 + 5]);
-      tanhRows<float>(1, H_, d1_.data(), H_);
-      gemmSmallT<float>(1, 2 * H_, H_, d1_.data(), H_, TP + off_.codec[size_t(k) * 8 + 6],
-                        d2_.data(), 2 * H_, false);
-      addBias<float>(1, 2 * H_, d2_.data(), 2 * H_, P + off_.codec[size_t(k) * 8 + 7]);
+      net_.codecDecode(P, kn_, k, 1, e2_.data(), d1_.data(), d2_.data());
       hin = d2_.data();
       cin = d2_.data() + H_;
     } else {
@@ -206,20 +151,10 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
       cin = in->c.data();
     }
   }
-  float* a = gates_.data() + size_t(k) * G_;
+  // no message at p > 0: lost (the zero state); at p = 0: the chain's first cell (no state)
   float* hout = head_in_.data() + size_t(k) * H_;
-  if (hin) {
-    const float* whh = TP + off_.whh + size_t(k) * G_ * H_;
-    gemmSmallT<float>(1, G_, H_, hin, H_, whh, hh_.data(), G_, false);
-    lstmRow<float>(a, hh_.data(), cin, cout_.data(), hout, H_);
-  } else if (p > 0) {
-    // lost message: the batched forward multiplies a zero state; the same as no state
-    std::fill(hh_.begin(), hh_.end(), 0.f);
-    std::fill(cin_.begin(), cin_.end(), 0.f);
-    lstmRow<float>(a, hh_.data(), cin_.data(), cout_.data(), hout, H_);
-  } else {
-    lstmRow<float>(a, nullptr, nullptr, cout_.data(), hout, H_);
-  }
+  net_.channelCell(P, kn_, k, gates_.data() + size_t(k) * G_, hin, cin, p > 0, hh_.data(),
+                   cout_.data(), hout);
   done_[k] = 1;
   WireMessage out;
   if (p == n_ - 1) return out;
@@ -230,18 +165,8 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   }
   std::memcpy(msg_.data(), hout, sizeof(float) * H_);
   std::memcpy(msg_.data() + H_, cout_.data(), sizeof(float) * H_);
-  gemmSmallT<float>(1, H_, 2 * H_, msg_.data(), 2 * H_, TP + off_.codec[size_t(k) * 8 + 0],
-                    e1_.data(), H_, false);
-  addBias<float>(1, H_, e1_.data(), H_, P + off_.codec[size_t(k) * 8 + 1]);
-  tanhRows<float>(1, H_, e1_.data(), H_);
-  gemmSmallT<float>(1, nb, H_, e1_.data(), H_, TP + off_.codec[size_t(k) * 8 + 2], e2_.data(), nb,
-                    false);
-  addBias<float>(1, nb, e2_.data(), nb, P + off_.codec[size_t(k) * 8 + 3]);
-  tanhRows<float>(1, nb, e2_.data(), nb);
-  for (int j = 0; j < nb; ++j) {
-    const double u = stochastic_ ? binarizeUniform(key_, k, p + 1, j) : 0.0;
-    e2_[j] = binarize<float>(e2_[j], u, stochastic_);
-  }
+  net_.codecEncode(P, kn_, k, 1, msg_.data(), e1_.data(), e2_.data());
+  Network<float>::binarizeMessage(key_, k, p + 1, stochastic_, nb, e2_.data(), e2_.data());
   out.bits.resize((nb + 7) / 8);
   packBits(e2_.data(), nb, out.bits.data());
   return out;
@@ -253,18 +178,12 @@ RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
   for (int k = 0; k < s.numChannels(); ++k)
     if (!done_[k])
       throw std::logic_error("RobotStep: channel " + std::to_string(k) + " has not run");
-  const float* P = model_.params().data();
-  const float* TP = model_.packed();
-  const int F = s.headIn();
   Result r;
   r.logits.resize(s.out);
-  gemmSmallT<float>(1, s.out, F, head_in_.data(), F, TP + off_.head_w, r.logits.data(), s.out,
-                    false);
-  addBias<float>(1, s.out, r.logits.data(), s.out, P + off_.head_b);
+  net_.applyHead(model_.params().data(), kn_, 1, head_in_.data(), s.headIn(), r.logits.data());
   r.action =
       greedy ? argmaxAction(r.logits.data(), s.out) : sampleAction(r.logits.data(), s.out, uniform);
-  const int hoff = s.variant == Variant::kFcmnet ? n_ * H_ : 0;
-  std::memcpy(mem_h_.data(), head_in_.data() + hoff, sizeof(float) * H_);
+  std::memcpy(mem_h_.data(), head_in_.data() + net_.memOffset(), sizeof(float) * H_);
   mem_c_ = new_c_;
   begun_ = false;
   return r;

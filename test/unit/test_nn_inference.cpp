@@ -8,6 +8,7 @@
 #include <cstring>
 #include <set>
 
+#include "fcmnet/core/batch_runner.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/policy.h"
 #include "fcmnet/core/robot_step.h"

@@ -18,6 +18,11 @@
 ///     [z^R; h_mem].
 ///   head: linear on [ch0 .. ch_{n-1}, mem] ((n+1)H), [mem] (nocomm) or [z^R, mem] (commnet).
 ///
+/// The forward's layers are also public stages over m rows (encode, cellInputs, memoryCell,
+/// channelCell, the codec, applyHead): RobotStep runs one robot's step as a schedule of them at
+/// m = 1 on the packed weights, so the actor has this one implementation (docs/design.md §2,
+/// "Inference paths"). BatchRunner (batch_runner.h) runs a batch over several threads.
+///
 /// Performance: W_ih·x of every cell is one GEMM (all channels read the same x); each channel
 /// position is one GEMM over the whole batch; the first cell of every chain skips W_hh·h (zero
 /// state). Workspaces are allocated once; forward/backward do not allocate (Eigen's GEMM blocking
@@ -236,7 +241,27 @@ class Workspace {
   AlignedVector<T> packed_;              // makePacked() of the params (large float batches)
 };
 
+/// How one of Network's stages runs its matrix products.
+template <typename T>
+struct StageKernel {
+  /// Network::makePacked() of the parameters: the small kernel (kernels::gemmSmallT) streams
+  /// them, the batch-1 path of per-robot inference and team steps; null: Eigen's GEMM on the
+  /// plain parameters.
+  const T* packed = nullptr;
+  bool reverse = false;    ///< small kernel: stream the weights last panel first (same results)
+  bool invariant = false;  ///< small kernel: ForwardArgs::packed_batch_invariant
+  bool bias_init = false;  ///< small kernel: a product with a bias starts its sums from it
+};
+
 /// The forward and backward of one network (stateless; parameters passed in as a flat array).
+///
+/// Besides the batched forward() and backward(), the network exposes the stages forward() is
+/// made of, each over m rows of one layer: the encoder, the cells' input products, the
+/// self-memory cell, one channel cell, the message codec and the head. RobotStep runs a robot's
+/// step as a schedule of these stages at m = 1 on the packed weights (docs/design.md §2,
+/// "Inference paths"); forward() calls the same stages over the whole batch, except for the
+/// channel cells, which it gathers over the batch (one W_hh·h product per chain position, then
+/// the cell's row kernel for every sample, the arithmetic of channelCell()).
 template <typename T>
 class Network {
  public:
@@ -269,21 +294,67 @@ class Network {
   /// Backward of the last forward on `ws`; accumulates parameter gradients into args.grad.
   void backward(const T* params, const BackwardArgs<T>& args, Workspace<T>& ws) const;
 
- private:
-  /// C[m][n] (+)= A[m][k] · W^T for the weight [n][k] at flat offset `off`.
-  void linear(const T* params, const T* tp, size_t off, int m, int n, int k, const T* A, int lda,
-              T* C, int ldc, bool acc, bool reverse, bool invariant) const;
-  /// C[m][n] = bias + A[m][k] · W^T: the small kernel starting from the bias when the workspace's
-  /// forward has bias_init_, else bias-filled rows accumulated by linear() (the small path's
-  /// arithmetic, which packed_batch_invariant keeps).
-  void biasLinear(const T* params, const T* tp, const Workspace<T>& ws, size_t off, int m, int n,
-                  int k, const T* A, int lda, T* C, int ldc, const T* bias) const;
-  void encoder(const T* params, const T* tp, Workspace<T>& ws, int R) const;
-  /// Column of the memory output in the head input.
+  // --- Stages of forward(), over m rows (robot-major rows of one layer); `params` the flat
+  // parameters (biases are read there), `kn` how the products run. ---
+
+  /// Encoder: x [m][embed] = tanh(b_e + W_e·in + W_f·φ(in)), in [m][in_dim]; the Fourier features
+  /// φ (fourier > 0; no W_f term otherwise) are written to `phi` [m][fourierDim()] (null when
+  /// fourier is 0).
+  void encode(const T* params, const StageKernel<T>& kn, int m, const T* in, T* phi, T* x) const;
+  /// b_ih + b_hh of every cell [numCells()·4H], the gates' bias (cellInputs()).
+  void cellBias(const T* params, T* bias) const;
+  /// The input part of the gates of cells [c0, c1): for rows r < m, columns c·4H.. of gates
+  /// [m][ldg] = bias + W_ih·x of cell c (x [m][embed], bias from cellBias()). All cells of a row
+  /// read the same x: one product with the stacked W_ih.
+  void cellInputs(const T* params, const StageKernel<T>& kn, int m, int c0, int c1, const T* x,
+                  const T* bias, T* gates, int ldg) const;
+  /// The self-memory cell: `a` [m][lda] holds its gates from cellInputs(); adds W_hh·h (h [m][H];
+  /// null: the zero state, no product), applies the cell with the cell state c [m][H] (null: 0)
+  /// in place (activations), writes c' [m][H] to cout and h' to hout (rows ldh apart).
+  void memoryCell(const T* params, const StageKernel<T>& kn, int m, T* a, int lda, const T* h,
+                  const T* c, T* cout, T* hout, int ldh) const;
+  /// One robot's cell of channel k (one row): `a` [4H] holds its gates from cellInputs() and
+  /// becomes its activations; writes c' to cout and h' to hout [H] (the message it sends). The
+  /// incoming message is (h, c) [H] each, its gate part W_hh·h computed into `hh` [4H]
+  /// (scratch); h null is no message: `lost` false for the first cell of a chain (no state),
+  /// true for a lost message (the zero state, computed as forward() computes it).
+  void channelCell(const T* params, const StageKernel<T>& kn, int k, T* a, const T* h, const T* c,
+                   bool lost, T* hh, T* cout, T* hout) const;
+  /// Binarized messages (bits > 0), the codec of channel k: the encoder, msg [m][2H] = (h, c) ->
+  /// e1 [m][H] (tanh) -> x [m][bits] (tanh, the binarizer's input).
+  void codecEncode(const T* params, const StageKernel<T>& kn, int k, int m, const T* msg, T* e1,
+                   T* x) const;
+  /// The binarizer of one message of channel k into chain position `to`: b [bits] = b(x), the
+  /// sign (sign(0) = +1) or, `stochastic`, sampled with the key's draws (binarizeUniform). In
+  /// place (b == x) allowed.
+  static void binarizeMessage(const StepKey& key, int k, int to, bool stochastic, int bits,
+                              const T* x, T* b);
+  /// The decoder: b [m][bits] (±1, 0 for a dropped bit) -> d1 [m][H] (tanh) -> out [m][2H], the
+  /// (h, c) the receiving cell takes.
+  void codecDecode(const T* params, const StageKernel<T>& kn, int k, int m, const T* b, T* d1,
+                   T* out) const;
+  /// The head: out [m][spec().out] = b + W·features, features [m][headIn()] (rows ldf apart).
+  void applyHead(const T* params, const StageKernel<T>& kn, int m, const T* features, int ldf,
+                 T* out) const;
+  /// Column of the self-memory output h in the head input (features).
   int memOffset() const {
     return spec_.variant == Variant::kFcmnet
                ? spec_.n * spec_.hidden
                : (spec_.variant == Variant::kCommnet ? spec_.hidden : 0);
+  }
+
+ private:
+  /// C[m][n] (+)= A[m][k] · W^T for the weight [n][k] at flat offset `off`.
+  void linear(const T* params, const StageKernel<T>& kn, size_t off, int m, int n, int k,
+              const T* A, int lda, T* C, int ldc, bool acc) const;
+  /// C[m][n] = bias + A[m][k] · W^T: the small kernel starting from the bias with kn.bias_init,
+  /// else bias-filled rows accumulated by linear() (the small path's arithmetic, which
+  /// packed_batch_invariant keeps).
+  void biasLinear(const T* params, const StageKernel<T>& kn, size_t off, int m, int n, int k,
+                  const T* A, int lda, T* C, int ldc, const T* bias) const;
+  /// The stage kernel of the workspace's current forward with the weights `tp` (null: Eigen).
+  static StageKernel<T> kernelOf(const T* tp, const Workspace<T>& ws) {
+    return StageKernel<T>{tp, ws.flip_, ws.invariant_, ws.bias_init_};
   }
   /// W_ih·x, the self-memory cell and the channels of the cells [c0, c1) (see forward's split).
   void cellsForward(const T* params, const T* tp, const ForwardArgs<T>& args, Workspace<T>& ws,
@@ -306,44 +377,9 @@ class Network {
   std::vector<size_t> cd_[8];        // codec per channel: w1 b1 w2 b2 w3 b3 w4 b4
 };
 
-namespace detail {
-class WorkerPool;  // persistent worker threads of one BatchRunner (network.cpp)
-}
-
-/// A batched forward/backward split over a fixed number of threads: samples are cut into
-/// `threads` contiguous chunks; each chunk has its own workspace and gradient buffer; gradients are
-/// reduced in chunk order. Deterministic for a fixed thread count. The `threads - 1` helper
-/// threads are started once, in the constructor, and wait for work between calls (starting
-/// threads on every call cost milliseconds per rollout step on a loaded machine).
-template <typename T>
-class BatchRunner {
- public:
-  BatchRunner(const NetworkSpec& spec, int max_batch, int threads);
-  ~BatchRunner();
-  BatchRunner(BatchRunner&&);
-  BatchRunner& operator=(BatchRunner&&);
-  int threads() const { return threads_; }
-  const Network<T>& network() const { return net_; }
-  void forward(const T* params, const ForwardArgs<T>& args);
-  void backward(const T* params, const BackwardArgs<T>& args);
-
- private:
-  Network<T> net_;
-  int threads_;
-  int batch_ = 0;
-  std::vector<std::unique_ptr<Workspace<T>>> ws_;
-  std::vector<std::vector<T>> grads_;
-  std::vector<int> begin_;
-  std::vector<T> recon_sums_;  // per chunk: BackwardArgs::codec_recon_sum
-  std::vector<T> noise_sums_;  // per chunk: BackwardArgs::codec_noise_sum
-  std::unique_ptr<detail::WorkerPool> pool_;
-};
-
 extern template class Workspace<float>;
 extern template class Workspace<double>;
 extern template class Network<float>;
 extern template class Network<double>;
-extern template class BatchRunner<float>;
-extern template class BatchRunner<double>;
 
 }  // namespace fcmnet

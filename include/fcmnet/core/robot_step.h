@@ -2,37 +2,26 @@
 /// @file robot_step.h
 /// Inference for execution: the step-wise per-robot API of the ROS policy node (each robot runs
 /// its own cells as messages arrive) and the centralized one-sample team forward.
+///
+/// Both run the one actor implementation, Network (network.h): TeamForward is Network::forward()
+/// at batch 1; RobotStep is a scheduler over Network's stages for one robot (which stage when,
+/// and the buffers between them; docs/design.md §2, "Inference paths"): begin() runs the encoder,
+/// the input products of every cell and the self-memory cell, runChannel() the codec's decoder
+/// for a binarized message, the channel's cell and the encoder and binarizer of the message it
+/// sends, finish() the head. Every stage runs on the packed weights of ActorModel::packed() with
+/// the small kernel at m = 1, the batch-1 path of the batched forward.
 
 #include <cstdint>
 #include <memory>
 #include <vector>
 
+#include "fcmnet/core/actor_model.h"
 #include "fcmnet/core/model_config.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/parameters.h"
 #include "fcmnet/core/step_key.h"
 
 namespace fcmnet {
-
-/// The actor of a model: its config and float parameters.
-class ActorModel {
- public:
-  /// @throw std::invalid_argument when the parameters are not laid out for the config's actor.
-  ActorModel(const ModelConfig& config, Parameters<float> params);
-  const ModelConfig& config() const { return config_; }
-  const NetworkSpec& spec() const { return spec_; }
-  const Parameters<float>& params() const { return params_; }
-  const Network<float>& network() const { return net_; }
-  /// Network::makePacked() of the parameters (the small-batch kernels' weights).
-  const float* packed() const { return packed_.data(); }
-
- private:
-  ModelConfig config_;
-  NetworkSpec spec_;
-  Parameters<float> params_;
-  Network<float> net_;
-  std::vector<float> packed_;
-};
 
 /// One message between two cells of a channel: the (h, c) of the sender's cell, H floats each,
 /// or, for binarized models, the encoded bits packed LSB-first (bit j in byte j/8, 1 = +1).
@@ -48,8 +37,11 @@ void packBits(const float* pm1, int n, uint8_t* out);
 void unpackBits(const uint8_t* in, int n, float* pm1_out);
 
 /// Step-wise inference of one robot. Per step: begin(), then runChannel() for every channel, in
-/// any order, each as soon as its incoming message is there (or known lost), then finish(). Gives
-/// the same logits and actions as the batched team forward (within float rounding).
+/// any order, each as soon as its incoming message is there (or known lost), then finish(). A
+/// scheduler over the stages of the model's Network (no layer of its own): it keeps the robot's
+/// chain positions, its self-memory and the buffers between the stages. Gives the same logits
+/// and actions as the batched team forward (within float rounding: at m = 1 the small kernel
+/// splits its sums differently).
 class RobotStep {
  public:
   /// @throw std::invalid_argument for a robot outside [0, n) or the commnet variant (whose
@@ -88,20 +80,21 @@ class RobotStep {
 
  private:
   const ActorModel& model_;
+  const Network<float>& net_;  // model_.network(): the stages
+  StageKernel<float> kn_;      // the small kernel on model_.packed()
   int robot_;
-  struct Offsets {  // flat offsets of the tensors used (looked up once)
-    size_t enc_w, enc_b, enc_f = 0, wih, bih, bhh, whh, head_w, head_b;
-    std::vector<size_t> codec;  // [channel][8]: enc1.w enc1.b enc2.w enc2.b dec1.w ... dec2.b
-  } off_;
-  int n_, H_, E_, G_, ldg_;
+  int n_, H_, G_, ldg_;
   StepKey key_;
   bool stochastic_ = false;
   bool begun_ = false;
   std::vector<int> order_, chains_;  // chains_[k*n + p]
   std::vector<uint8_t> done_;
   std::vector<float> mem_h_, mem_c_, new_c_;
-  std::vector<float> phi_;  // Fourier input features (ModelConfig::input_fourier)
-  std::vector<float> x_, gates_, head_in_, hh_, cout_, hin_, cin_, msg_, e1_, e2_, d1_, d2_;
+  std::vector<float> bias_;  // Network::cellBias()
+  std::vector<float> phi_;   // Fourier input features (ModelConfig::input_fourier)
+  // x [E], gates [cells·4H], head input [headIn], W_hh·h [4H], c' [H], and the codec's buffers:
+  // message (h, c) [2H], e1 [H], bits [bits], d1 [H], the decoded (h, c) [2H]
+  std::vector<float> x_, gates_, head_in_, hh_, cout_, msg_, e1_, e2_, d1_, d2_;
 };
 
 namespace detail {

@@ -19,6 +19,7 @@
 #include <memory>
 #include <vector>
 
+#include "fcmnet/core/batch_runner.h"
 #include "fcmnet/core/model_config.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/parameters.h"

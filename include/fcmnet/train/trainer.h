@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "fcmnet/core/batch_runner.h"
 #include "fcmnet/core/model_config.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/parameters.h"
