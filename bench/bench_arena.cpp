@@ -108,8 +108,9 @@ void BM_OracleActions(benchmark::State& state) {
   }
 }
 
-// The DESIGN §8 anchor: a plain btDiscreteDynamicsWorld with n default sphere bodies (no gravity,
-// default pools and flags, collision detection on), one stepSimulation(0.1, 0) per iteration.
+// The docs/design.md §8 anchor: a plain btDiscreteDynamicsWorld with n default sphere bodies (no
+// gravity, default pools and flags, collision detection on), one stepSimulation(0.1, 0) per
+// iteration.
 void BM_BareBulletWorld(benchmark::State& state) {
   const int n = int(state.range(0));
   btDefaultCollisionConfiguration config;

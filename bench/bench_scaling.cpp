@@ -1,4 +1,4 @@
-// Scaling benchmark (a small harness; no Google Benchmark needed), DESIGN.md §7:
+// Scaling benchmark (a small harness; no Google Benchmark needed), docs/design.md §7:
 //   for each team size n: one team step (TeamForward: centralized, actor only, one sample) and
 //   one rollout inference step of E arenas (BatchRunner forward of actor + critic over E samples,
 //   as the trainer's collect loop does), median over repeats, with the FLOPs executed.

@@ -1,8 +1,9 @@
-// ros_pingpong: the TCPROS hop floor on loopback (DESIGN.md §7, §8). Two nodes in two processes
-// (this binary spawns itself with the role `pong`) bounce an fcmnet/ChannelMessage back and forth
-// N times, each side republishing from its subscriber callback (as policy_node forwards (h, c)),
-// and the ping side prints median and p99 of the round trip, of the one-way time (round trip / 2)
-// and of the directly measured pong -> ping time (both processes read the same CLOCK_MONOTONIC).
+// ros_pingpong: the TCPROS hop floor on loopback (docs/design.md §7, §8). Two nodes in two
+// processes (this binary spawns itself with the role `pong`) bounce an fcmnet/ChannelMessage back
+// and forth N times, each side republishing from its subscriber callback (as policy_node forwards
+// (h, c)), and the ping side prints median and p99 of the round trip, of the one-way time (round
+// trip / 2) and of the directly measured pong -> ping time (both processes read the same
+// CLOCK_MONOTONIC).
 //
 // Payloads: `real` = 64 + 64 floats (the FCMNet (h, c) message), `tiny` = 3 bytes of bits (a
 // binarized 20-bit message); each with and without TCP_NODELAY on both subscribers. Also the

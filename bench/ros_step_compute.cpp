@@ -1,8 +1,8 @@
-// ros_step_compute: the compute part of the distributed step's floor (DESIGN.md §7): one robot's
-// full step as policy_node runs it, in-process, without ROS transport. A team of n RobotSteps (the
-// weights policy_node would load: loadActorModel with ~init_seed) runs every channel chain by
-// chain; for each robot the time of begin() + its n runChannel() calls (with the ChannelMessage
-// conversions and validation policy_node does per message) + finish() is one sample.
+// ros_step_compute: the compute part of the distributed step's floor (docs/design.md §7): one
+// robot's full step as policy_node runs it, in-process, without ROS transport. A team of n
+// RobotSteps (the weights policy_node would load: loadActorModel with ~init_seed) runs every
+// channel chain by chain; for each robot the time of begin() + its n runChannel() calls (with the
+// ChannelMessage conversions and validation policy_node does per message) + finish() is one sample.
 //
 //   ros_step_compute [--robots N] [--bits B] [--steps S]
 //

@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""FCMNet actor + critic in PyTorch, the comparison point of bench/run (DESIGN.md §2, §7).
+"""FCMNet actor + critic in PyTorch, the comparison point of bench/run (docs/design.md §2, §7).
 
 Same shapes as fcmnet's model: n robots (default 5), observation 4 + 2(n-1), critic state 6 + 6n,
 H = 64, actor encoder 128, critic encoder 256, 5 actions / 1 value. Channel k is the chain over

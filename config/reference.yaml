@@ -1,4 +1,4 @@
-# The reference recipe (DESIGN §4, marmotlab/FCMNet pathfinding branch): MAPPO, 16 arenas x 2048
+# The reference recipe (docs/design.md §4, marmotlab/FCMNet pathfinding branch): MAPPO, 16 arenas x 2048
 # steps, 8 epochs x 8 minibatches, Adam lr 4e-4 decayed linearly to 0 over 1e8 steps.
 # Every (ours) improvement is off. Keys: include/fcmnet/train/train_options.h.
 model:

@@ -1,6 +1,6 @@
 # fcmnet training options (section.key; see include/fcmnet/train/train_options.h)
 model:
-  variant: fcmnet                         # network variant (DESIGN 2)
+  variant: fcmnet                         # network variant (docs/design.md §2)
   num_agents: 5                           # robots per team, n
   hidden: 64                              # LSTM size H
   order: fixed                            # channel order: fixed (ref) or a random permutation per step
@@ -11,7 +11,7 @@ model:
   actor_embed: 128                        # actor encoder width
   critic_embed: 256                       # critic encoder width
 arena:
-  preset: reference                       # arena preset (DESIGN 3)
+  preset: reference                       # arena preset (docs/design.md §3)
   max_steps: 1024                         # episode time limit [steps]
   success_radius_m: 0.1                   # success radius [m]
 ppo:

@@ -1,18 +1,18 @@
 # fcmnet training options (section.key; see include/fcmnet/train/train_options.h)
 model:
-  variant: fcmnet                         # network variant (DESIGN 2)
+  variant: fcmnet                         # network variant (docs/design.md §2)
   num_agents: 5                           # robots per team, n
   hidden: 64                              # LSTM size H
   order: random                           # channel order: fixed (ref) or a random permutation per step
   train_order: same                       # channel order while training only: same (= model.order) or random; evaluation and weights keep model.order
   loss_prob: 0.0                          # probability that an actor message is dropped
   bits: 0                                 # 0: real messages; >0: binarized messages with this many bits
-  train_binarizer: stochastic             # binarizer while training: stochastic (DESIGN 2) or sign (straight-through); evaluation always takes the sign
+  train_binarizer: stochastic             # binarizer while training: stochastic (docs/design.md §2) or sign (straight-through); evaluation always takes the sign
   commnet_rounds: 1                       # commnet only: communication rounds per step
   actor_embed: 128                        # actor encoder width
   critic_embed: 256                       # critic encoder width
 arena:
-  preset: reference                       # arena preset (DESIGN 3)
+  preset: reference                       # arena preset (docs/design.md §3)
   max_steps: 1024                         # episode time limit [steps]
   success_radius_m: 0.1                   # success radius [m]
 ppo:

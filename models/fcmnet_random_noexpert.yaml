@@ -1,21 +1,21 @@
 # fcmnet training options (section.key; see include/fcmnet/train/train_options.h)
 model:
-  variant: fcmnet                         # network variant (DESIGN 2)
+  variant: fcmnet                         # network variant (docs/design.md §2)
   num_agents: 5                           # robots per team, n
   hidden: 64                              # LSTM size H
   order: random                           # channel order: fixed (ref) or a random permutation per step
   train_order: same                       # channel order while training only: same (= model.order) or random; evaluation and weights keep model.order
   loss_prob: 0.0                          # probability that an actor message is dropped
   bits: 0                                 # 0: real messages; >0: binarized messages with this many bits
-  train_binarizer: stochastic             # binarizer while training: stochastic (DESIGN 2) or sign (straight-through); acting greedily uses model.binarizer
-  binarizer: sign                         # binarizer the model acts with (evaluation, robots; stored in the weights): sign (DESIGN 2) or stochastic (sampled from the step key)
+  train_binarizer: stochastic             # binarizer while training: stochastic (docs/design.md §2) or sign (straight-through); acting greedily uses model.binarizer
+  binarizer: sign                         # binarizer the model acts with (evaluation, robots; stored in the weights): sign (docs/design.md §2) or stochastic (sampled from the step key)
   actor_input: observation                # (ours) what the actor reads: observation (a robot policy), state or own_state (privileged: a learned teacher, never a robot's)
   input_fourier: 0                        # (ours) actor input: sin/cos(2^k pi o) of every observation value, k < K (0 = the raw observation)
   commnet_rounds: 1                       # commnet only: communication rounds per step
   actor_embed: 128                        # actor encoder width
   critic_embed: 256                       # critic encoder width
 arena:
-  preset: reference                       # arena preset (DESIGN 3)
+  preset: reference                       # arena preset (docs/design.md §3)
   max_steps: 1024                         # episode time limit [steps]
   success_radius_m: 0.1                   # success radius [m]
 ppo:

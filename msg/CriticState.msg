@@ -1,5 +1,5 @@
 # One robot's centralized critic state for one step, published by world_node on robot_<i>/critic_state.
-# Layout (DESIGN.md §3), state_dim = 6 + 6n floats: own position [m], own goal [m], own velocity [m/s],
+# Layout (docs/design.md §3), state_dim = 6 + 6n floats: own position [m], own goal [m], own velocity [m/s],
 # then all positions, all goals, all velocities (index order, self included). Used by the trainer and
 # by the scripted oracle (which, unlike a learned robot, is allowed to know its own goal).
 std_msgs/Header header

@@ -1,5 +1,5 @@
 # One robot's observation for one control step, published by world_node on robot_<i>/observation.
-# Layout (DESIGN.md §3), obs_dim = 4 + 2(n-1) floats: own position [m] (x, y), own velocity [m/s]
+# Layout (docs/design.md §3), obs_dim = 4 + 2(n-1) floats: own position [m] (x, y), own velocity [m/s]
 # (x, y), then the goals [m] of the other robots in index order, skipping this robot's own goal.
 std_msgs/Header header  # stamp: simulated time of the step (/clock); frame_id: the world frame
 uint64 episode          # episode id, unique within a run; with step it keys random order and loss

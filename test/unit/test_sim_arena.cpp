@@ -1,5 +1,5 @@
-// The Bullet arena (DESIGN §3): dynamics against the closed form, rewards, layouts, termination,
-// goal teleports, determinism, action and option validation, the contacts preset.
+// The Bullet arena (docs/design.md §3): dynamics against the closed form, rewards, layouts,
+// termination, goal teleports, determinism, action and option validation, the contacts preset.
 #include <gtest/gtest.h>
 
 #include <algorithm>

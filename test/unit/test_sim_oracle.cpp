@@ -1,4 +1,4 @@
-// The scripted oracle: basic decisions and episode lengths against DESIGN §4.
+// The scripted oracle: basic decisions and episode lengths against docs/design.md §4.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -50,8 +50,8 @@ Stats run(int n, int episodes, uint64_t seed) {
   return s;
 }
 
-// DESIGN §4: 11.8 (n = 2), 14.99 +- 0.20 (n = 5), 17.0 (n = 8), episode-length sd ~4-6. With 200
-// episodes the standard error is ~0.35: accept 5 of them either side.
+// docs/design.md §4: 11.8 (n = 2), 14.99 +- 0.20 (n = 5), 17.0 (n = 8), episode-length sd ~4-6.
+// With 200 episodes the standard error is ~0.35: accept 5 of them either side.
 TEST(Oracle, EpisodeLengthsMatchDesign) {
   const struct {
     int n;

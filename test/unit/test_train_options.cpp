@@ -1,5 +1,5 @@
-// Training options: the shipped configs parse, the reference recipe is DESIGN §4's, bad keys,
-// types and ranges are rejected with messages that name them, and toYaml round-trips.
+// Training options: the shipped configs parse, the reference recipe is docs/design.md §4's, bad
+// keys, types and ranges are rejected with messages that name them, and toYaml round-trips.
 #include <gtest/gtest.h>
 
 #include <unistd.h>
