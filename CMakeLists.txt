@@ -51,6 +51,9 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
 find_package(benchmark QUIET)
+# libsodium: the team key's message authentication (crypto_auth, HMAC-SHA512-256; core/team_auth.h).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 
 file(GLOB FCMNET_MSG_FILES RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/msg CONFIGURE_DEPENDS msg/*.msg)
 file(GLOB FCMNET_SRV_FILES RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/srv CONFIGURE_DEPENDS srv/*.srv)
@@ -90,7 +93,7 @@ function(fcmnet_core_part name dir)
   target_include_directories(${name} SYSTEM ${vis} ${EIGEN3_INCLUDE_DIRS} ${BULLET_INCLUDE_DIRS})
   target_link_libraries(${name} ${vis} nlohmann_json::nlohmann_json Threads::Threads ${ARGN})
 endfunction()
-fcmnet_core_part(fcmnet_nn src/core)
+fcmnet_core_part(fcmnet_nn src/core PkgConfig::SODIUM)
 target_compile_options(fcmnet_nn PRIVATE ${FCMNET_KERNEL_WARNINGS})
 # The same sources without AVX-512 (the AVX2 + FMA kernels where -march=native has them), for the
 # model's tests of that path (test_nn_*_noavx512 below); built by the `tests` target only.
@@ -103,7 +106,8 @@ if(CATKIN_ENABLE_TESTING AND FCMNET_AVX512 AND FCMNET_HAVE_MNO_AVX512F)
   target_compile_options(fcmnet_nn_noavx512 PUBLIC -mno-avx512f)
   target_include_directories(fcmnet_nn_noavx512 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
   target_include_directories(fcmnet_nn_noavx512 SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS})
-  target_link_libraries(fcmnet_nn_noavx512 PUBLIC nlohmann_json::nlohmann_json Threads::Threads)
+  target_link_libraries(fcmnet_nn_noavx512 PUBLIC nlohmann_json::nlohmann_json Threads::Threads
+                        PkgConfig::SODIUM)
 endif()
 fcmnet_core_part(fcmnet_sim src/sim ${BULLET_LIBRARIES})
 fcmnet_core_part(fcmnet_train src/train fcmnet_nn fcmnet_sim yaml-cpp)

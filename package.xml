@@ -16,6 +16,8 @@
   <build_depend>eigen</build_depend>
   <build_depend>nlohmann-json-dev</build_depend>
   <build_depend>yaml-cpp</build_depend>
+  <build_depend>libsodium-dev</build_depend>
+  <exec_depend>libsodium-dev</exec_depend>
 
   <depend>roscpp</depend>
   <depend>std_msgs</depend>

@@ -65,6 +65,17 @@ std::string peerCallerId(const std::string& team_prefix, int j, const std::strin
   return team_prefix + "robot_" + std::to_string(j) + "/" + peer_node_name;
 }
 
+StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
+                      uint64_t step, uint64_t max_ahead) {
+  if (!have_ref) return StepWindow::kAhead;
+  if (episode < ref_episode || (episode == ref_episode && step < ref_step))
+    return StepWindow::kPast;
+  if (episode == ref_episode && step == ref_step) return StepWindow::kCurrent;
+  const bool near = (episode == ref_episode && step <= ref_step + max_ahead) ||
+                    (episode == ref_episode + 1 && step < max_ahead);
+  return near ? StepWindow::kAhead : StepWindow::kTooFar;
+}
+
 ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uint64_t seed,
                              int receiver, const std::vector<std::string>& peer_caller_ids) {
   const ModelConfig& config = model.config();
@@ -182,15 +193,13 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
     return check;
   }
   const StepId ref = active_ ? current_ : finished_;
-  const bool have_ref = active_ || have_finished_;
-  if (have_ref && !(ref < id)) {
+  const StepWindow w = stepWindow(active_ || have_finished_, ref.episode, ref.step, id.episode,
+                                  id.step, kMaxStepsAhead);
+  if (w == StepWindow::kPast || w == StepWindow::kCurrent) {
     ++counters_.dropped_stale;
     return check;
   }
-  const bool near = !have_ref ||
-                    (id.episode == ref.episode && id.step <= ref.step + kMaxStepsAhead) ||
-                    (id.episode == ref.episode + 1 && id.step < kMaxStepsAhead);
-  if (!near || early_.size() >= kMaxBuffered) {
+  if (w == StepWindow::kTooFar || early_.size() >= kMaxBuffered) {
     ++counters_.dropped_future;
     return check;
   }

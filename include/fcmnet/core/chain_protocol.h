@@ -40,6 +40,8 @@ struct ChainMessage {
   uint16_t receiver = 0;
   uint8_t position = 0;
   WireMessage payload;
+  /// Authentication tag (team_auth.h: crypto_auth over encodeChainMessage); empty: untagged.
+  std::vector<uint8_t> mac;
   /// Who sent it, as the transport saw it (ROS: the publishing node's name, its caller id).
   /// Outgoing messages leave it empty.
   std::string caller_id;
@@ -64,6 +66,15 @@ std::string teamPrefix(const std::string& robot_namespace, int index);
 /// (team_node: every robot is an object in one node), that node's own name `process_caller_id`.
 std::string peerCallerId(const std::string& team_prefix, int j, const std::string& peer_node_name,
                          bool peers_in_process, const std::string& process_caller_id);
+
+/// Where step (episode, step) stands against a receiver's reference step (its current step, else
+/// the last one it finished; `have_ref` false: none yet, everything is kAhead): before it, it, at
+/// most `max_ahead` steps ahead in the same episode or among the first `max_ahead` steps of the
+/// next episode, or further. The chain protocol's step window (ChainProtocol::receive) and
+/// ReplayGuard's (team_auth.h).
+enum class StepWindow { kPast, kCurrent, kAhead, kTooFar };
+StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
+                      uint64_t step, uint64_t max_ahead);
 
 /// What the acceptance rule says about an incoming message.
 struct ChainCheck {

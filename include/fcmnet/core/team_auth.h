@@ -1,0 +1,129 @@
+#pragma once
+/// @file team_auth.h
+/// Team authentication without ROS (docs/security.md): a 32-byte team key shared by every robot
+/// (and the world), read from a key file of mode 0600, and message authentication tags with
+/// libsodium's crypto_auth (HMAC-SHA512-256, 32-byte tags) over a canonical byte encoding of a
+/// message's content and identity. A tag binds a message to its type (a domain string), its step
+/// (episode, step), its sender and receiver and its payload, so a tagged message cannot be
+/// altered, moved to another step, channel or robot, or passed off as another message type.
+///
+/// Replay: a valid tag is valid forever, so a receiver must also refuse a message it has already
+/// accepted and one outside the step it is in. The chain protocol does that with its own step
+/// logic (fcmnet::ChainProtocol::receive: a cell takes one message per step; past steps are stale;
+/// the same stepWindow() as ReplayGuard); ReplayGuard is the same rule for other message streams
+/// (observations, actions).
+///
+/// Not protected: confidentiality (messages are not encrypted), the ROS master and parameter
+/// server, topic metadata, denial of service. See docs/security.md.
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "fcmnet/core/chain_protocol.h"
+
+namespace fcmnet {
+
+constexpr size_t kTeamKeyBytes = 32;  ///< crypto_auth_KEYBYTES
+constexpr size_t kAuthTagBytes = 32;  ///< crypto_auth_BYTES
+
+/// A key file that cannot be used, libsodium failing to start, and the like; the message names
+/// the file and what is wrong.
+class TeamAuthError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Starts libsodium (once; thread-safe). @throw TeamAuthError when sodium_init fails.
+void initSodium();
+
+/// The team's shared secret. Wiped from memory when destroyed.
+class TeamKey {
+ public:
+  TeamKey();  ///< all zeros (a placeholder: use loadTeamKey / randomTeamKey)
+  explicit TeamKey(const std::array<uint8_t, kTeamKeyBytes>& bytes);
+  TeamKey(const TeamKey&);
+  TeamKey& operator=(const TeamKey&);
+  ~TeamKey();
+  const uint8_t* data() const { return bytes_.data(); }
+
+ private:
+  std::array<uint8_t, kTeamKeyBytes> bytes_;
+};
+
+/// A fresh random key (libsodium's CSPRNG).
+TeamKey randomTeamKey();
+/// Reads the key file `path`: exactly kTeamKeyBytes raw bytes, a regular file readable by its
+/// owner only (no group or world permission bits). @throw TeamAuthError naming the path: missing
+/// or unreadable, not a regular file, group/world-accessible, wrong size.
+TeamKey loadTeamKey(const std::string& path);
+/// Writes a fresh random key to `path` with mode 0600 (created; an existing file is never
+/// overwritten). @throw TeamAuthError naming the path.
+TeamKey makeTeamKey(const std::string& path);
+
+using AuthTag = std::array<uint8_t, kAuthTagBytes>;
+
+/// The canonical encoding that is tagged: a domain string (the message type and a format
+/// version) then the fields, integers little-endian at their wire width, floats as their IEEE-754
+/// bits little-endian, arrays prefixed with their length (uint32).
+class AuthEncoder {
+ public:
+  explicit AuthEncoder(const char* domain);
+  AuthEncoder& u8(uint8_t v);
+  AuthEncoder& u16(uint16_t v);
+  AuthEncoder& u32(uint32_t v);
+  AuthEncoder& u64(uint64_t v);
+  AuthEncoder& floats(const float* v, size_t n);
+  AuthEncoder& bytes(const uint8_t* v, size_t n);
+  const std::vector<uint8_t>& data() const { return buf_; }
+
+ private:
+  std::vector<uint8_t> buf_;
+};
+
+AuthTag authTag(const TeamKey& key, const std::vector<uint8_t>& encoded);
+/// Constant-time check of `tag` (`tag_len` bytes; any other length than kAuthTagBytes fails).
+bool authVerify(const TeamKey& key, const std::vector<uint8_t>& encoded, const uint8_t* tag,
+                size_t tag_len);
+
+/// A channel message's encoding: episode, step, channel, sender, receiver, position, h, c, bits
+/// (not `mac`, not `caller_id`).
+std::vector<uint8_t> encodeChainMessage(const ChainMessage& msg);
+/// Sets msg.mac to the message's tag.
+void tagChainMessage(const TeamKey& key, ChainMessage& msg);
+/// Whether msg.mac is a valid tag of the message under `key`.
+bool verifyChainMessage(const TeamKey& key, const ChainMessage& msg);
+
+/// An observation's encoding (fcmnet/Observation: episode, step, robot, robots, data) and an
+/// action's (fcmnet/Action: episode, step, robot, action, logits, weights_version), for the ROS
+/// side to tag and check.
+std::vector<uint8_t> encodeObservation(uint64_t episode, uint32_t step, uint16_t robot,
+                                       uint16_t robots, const float* data, size_t n);
+std::vector<uint8_t> encodeAction(uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
+                                  const float* logits, size_t n, uint32_t weights_version);
+
+/// Replay protection for a stream of tagged messages keyed by (sender, episode, step, channel):
+/// accepts each key once, and only within the step window of the newest step it has been told
+/// about (stepWindow, as the chain protocol's): not before it, at most kMaxStepsAhead ahead.
+/// Call accept() only for messages whose tag verified.
+class ReplayGuard {
+ public:
+  /// The receiver's current step (a newer one forgets the keys of older steps).
+  void advance(uint64_t episode, uint32_t step);
+  /// Whether a verified message of this key is fresh (then it is remembered).
+  bool accept(uint16_t sender, uint64_t episode, uint32_t step, uint8_t channel = 0);
+  size_t remembered() const { return seen_.size(); }
+
+ private:
+  bool have_ = false;
+  uint64_t episode_ = 0;
+  uint32_t step_ = 0;
+  std::set<std::tuple<uint64_t, uint32_t, uint16_t, uint8_t>> seen_;
+};
+
+}  // namespace fcmnet
