@@ -5,6 +5,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "fcmnet/core/team_auth.h"
+
 namespace fcmnet {
 
 std::string validateChainMessage(const ChainMessage& msg, int robots, int hidden, int bits,
@@ -77,7 +79,8 @@ StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, ui
 }
 
 ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uint64_t seed,
-                             int receiver, const std::vector<std::string>& peer_caller_ids) {
+                             int receiver, const std::vector<std::string>& peer_caller_ids,
+                             const TeamKey* team_key, bool require_auth) {
   const ModelConfig& config = model.config();
   const int n = config.num_agents;
   ChainCheck c;
@@ -100,6 +103,12 @@ ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uin
   if (m.sender >= peer_caller_ids.size() || m.caller_id != peer_caller_ids[m.sender]) {
     c.verdict = ChainCheck::kSpoofed;
     c.why = "sender " + std::to_string(m.sender) + " but published by " + m.caller_id;
+    return c;
+  }
+  if (team_key && (require_auth || !m.mac.empty()) && !verifyChainMessage(*team_key, m)) {
+    c.verdict = ChainCheck::kUnauthenticated;
+    c.why = m.mac.empty() ? "no authentication tag (the team requires one)"
+                          : "invalid authentication tag from sender " + std::to_string(m.sender);
   }
   return c;
 }
@@ -173,13 +182,18 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
     ++counters_.dropped_malformed;
     return {ChainCheck::kMalformed, "no weights yet"};
   }
-  ChainCheck check = checkChainMessage(m, *model_, opt_.seed, opt_.index, opt_.peer_caller_ids);
+  ChainCheck check = checkChainMessage(m, *model_, opt_.seed, opt_.index, opt_.peer_caller_ids,
+                                       opt_.team_key.get(), opt_.require_auth);
   if (check.verdict == ChainCheck::kMalformed) {
     ++counters_.dropped_malformed;
     return check;
   }
   if (check.verdict == ChainCheck::kSpoofed) {
     ++counters_.dropped_spoofed;
+    return check;
+  }
+  if (check.verdict == ChainCheck::kUnauthenticated) {
+    ++counters_.dropped_unauthenticated;
     return check;
   }
   const StepId id{m.episode, m.step};
@@ -203,7 +217,12 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
     ++counters_.dropped_future;
     return check;
   }
-  early_[std::make_tuple(id.episode, id.step, static_cast<int>(m.channel))] = std::move(m);
+  // The first message for a (step, channel) is kept: a repeat (e.g. a replayed tagged message) is
+  // stale.
+  if (!early_
+           .emplace(std::make_tuple(id.episode, id.step, static_cast<int>(m.channel)), std::move(m))
+           .second)
+    ++counters_.dropped_stale;
   return check;
 }
 
@@ -283,6 +302,7 @@ void ChainProtocol::runChannel(int k, const WireMessage* in, Status status, Deci
   msg.receiver = static_cast<uint16_t>(succ);
   msg.position = static_cast<uint8_t>(step_->position(k) + 1);
   msg.payload = std::move(wire);
+  if (opt_.team_key) tagChainMessage(*opt_.team_key, msg);
   ++counters_.messages_sent;
   counters_.bytes_sent +=
       4 * (msg.payload.h.size() + msg.payload.c.size()) + msg.payload.bits.size();

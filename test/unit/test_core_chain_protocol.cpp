@@ -2,7 +2,8 @@
 // branch of the step state machine (early, late, duplicate, spoofed, malformed, future, lost at
 // the deadline, abandoned, weights switched at the step boundary), the acceptance rule shared with
 // the bag replay (team namespace prefix, peers in one process, chain slot), and a team of
-// protocols routed in-process against the centralized team forward.
+// protocols routed in-process against the centralized team forward; with a team key
+// (team_auth.h): untagged, forged and replayed messages.
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -15,6 +16,7 @@
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/robot_step.h"
+#include "fcmnet/core/team_auth.h"
 
 namespace fcmnet {
 namespace {
@@ -87,10 +89,16 @@ struct Team {
   std::vector<std::vector<FinishedStep>> finished;
   std::vector<std::vector<ChainProtocol::ChannelRun>> runs;
 
-  explicit Team(const ModelConfig& c, uint64_t weights_seed = 3) : config(c) {
+  /// With `key`, every robot tags and checks messages with it (require_auth as given).
+  explicit Team(const ModelConfig& c, uint64_t weights_seed = 3,
+                std::shared_ptr<const TeamKey> key = nullptr, bool require_auth = true)
+      : config(c) {
     model = makeModel(c, weights_seed);
     for (int i = 0; i < c.num_agents; ++i) {
-      robots.push_back(std::make_unique<ChainProtocol>(options(i, c.num_agents)));
+      ChainProtocolOptions o = options(i, c.num_agents);
+      o.team_key = key;
+      o.require_auth = require_auth;
+      robots.push_back(std::make_unique<ChainProtocol>(o));
       robots.back()->installModel(std::make_unique<ActorModel>(model->config(), model->params()),
                                   1);
     }
@@ -167,8 +175,9 @@ TEST(CoreChainProtocol, TeamPrefixAndPeerCallerIds) {
 // ----------------------------------------------------------------------------------------------
 // A team of protocols equals the centralized team forward.
 
-void expectTeamEqualsCentralized(const ModelConfig& c) {
-  Team team(c);
+void expectTeamEqualsCentralized(const ModelConfig& c,
+                                 std::shared_ptr<const TeamKey> key = nullptr) {
+  Team team(c, 3, key);
   const int n = c.num_agents, A = c.num_actions, H = c.hidden;
   TeamForward central(*team.model);
   std::vector<float> mem_h(static_cast<size_t>(n * H), 0.f), mem_c(mem_h.size(), 0.f);
@@ -218,6 +227,7 @@ void expectTeamEqualsCentralized(const ModelConfig& c) {
     const auto& k = team[i].counters();
     EXPECT_EQ(k.steps, 16u);
     EXPECT_EQ(k.dropped_malformed + k.dropped_spoofed + k.dropped_future, 0u);
+    EXPECT_EQ(k.dropped_unauthenticated, 0u);
     EXPECT_EQ(k.lost_deadline, 0u);
     stale += k.dropped_stale;
   }
@@ -236,6 +246,12 @@ TEST(CoreChainProtocol, TeamEqualsCentralizedRandomOrderWithLoss) {
 
 TEST(CoreChainProtocol, TeamEqualsCentralizedBinarized) {
   expectTeamEqualsCentralized(smallConfig(3, "random", 0.0, 20));
+}
+
+TEST(CoreChainProtocol, AuthenticatedTeamEqualsCentralized) {
+  const auto key = std::make_shared<const TeamKey>(randomTeamKey());
+  expectTeamEqualsCentralized(smallConfig(5, "random", 0.3), key);
+  expectTeamEqualsCentralized(smallConfig(3, "random", 0.0, 20), key);
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -445,6 +461,143 @@ TEST(CoreChainProtocol, SpoofedSendersAreDropped) {
   EXPECT_TRUE(team.finished[2].empty());
   for (auto& m : ms) EXPECT_TRUE(team.deliver(m).accepted());  // the real ones still count
   EXPECT_EQ(team.finished[2].back().status, (std::vector<uint8_t>{1, 1, 1}));
+}
+
+// ----------------------------------------------------------------------------------------------
+// A team with a key (fcmnet/core/team_auth.h).
+
+std::shared_ptr<const TeamKey> teamKey() {
+  return std::make_shared<const TeamKey>(randomTeamKey());
+}
+
+TEST(CoreChainProtocol, AuthenticatedMessagesAreTaggedAndUsed) {
+  const auto key = teamKey();
+  Team team(smallConfig(3), 3, key);
+  auto ms = messagesForRobot2(team, 1, 0, t(0));
+  for (const auto& m : ms) {
+    EXPECT_EQ(m.mac.size(), kAuthTagBytes);
+    EXPECT_TRUE(verifyChainMessage(*key, m));
+  }
+  team.observe(2, 1, 0, t(0));
+  for (auto& m : ms) EXPECT_TRUE(team.deliver(m).accepted());
+  EXPECT_EQ(team.finished[2].back().status, (std::vector<uint8_t>{1, 1, 1}));
+  // Without a key nothing is tagged.
+  Team plain(smallConfig(3));
+  for (const auto& m : messagesForRobot2(plain, 1, 0, t(0))) EXPECT_TRUE(m.mac.empty());
+}
+
+TEST(CoreChainProtocol, UntaggedAndForgedMessagesAreUnauthenticated) {
+  const auto key = teamKey();
+  Team team(smallConfig(3), 3, key);
+  auto ms = messagesForRobot2(team, 1, 0, t(0));
+  team.observe(2, 1, 0, t(0));
+  ChainMessage untagged = onChannel(ms, 0);
+  untagged.mac.clear();
+  ChainCheck c = team.deliver(untagged);
+  EXPECT_EQ(c.verdict, ChainCheck::kUnauthenticated);
+  EXPECT_NE(c.why.find("no authentication tag"), std::string::npos) << c.why;
+  // From the right node and chain slot, well-formed, but the payload changed after tagging.
+  ChainMessage forged = onChannel(ms, 0);
+  forged.payload.h[0] = -forged.payload.h[0];
+  c = team.deliver(forged);
+  EXPECT_EQ(c.verdict, ChainCheck::kUnauthenticated);
+  EXPECT_NE(c.why.find("invalid authentication tag"), std::string::npos) << c.why;
+  // Tagged with another key (another team, or a robot with a stale key file).
+  ChainMessage other = onChannel(ms, 1);
+  tagChainMessage(randomTeamKey(), other);
+  EXPECT_EQ(team.deliver(other).verdict, ChainCheck::kUnauthenticated);
+  // A tag copied from another message.
+  ChainMessage copied = onChannel(ms, 2);
+  copied.mac = onChannel(ms, 1).mac;
+  EXPECT_EQ(team.deliver(copied).verdict, ChainCheck::kUnauthenticated);
+  // Spoofed is checked before the tag; malformed before both.
+  ChainMessage spoofed = onChannel(ms, 0);
+  spoofed.caller_id = "/intruder";
+  EXPECT_EQ(team.deliver(spoofed).verdict, ChainCheck::kSpoofed);
+  ChainMessage malformed = untagged;
+  malformed.payload.h.pop_back();
+  EXPECT_EQ(team.deliver(malformed).verdict, ChainCheck::kMalformed);
+  const auto& k = team[2].counters();
+  EXPECT_EQ(k.dropped_unauthenticated, 4u);
+  EXPECT_EQ(k.dropped_spoofed, 1u);
+  EXPECT_EQ(k.dropped_malformed, 1u);
+  EXPECT_TRUE(team[2].active());
+  EXPECT_TRUE(team.finished[2].empty());
+  for (auto& m : ms) EXPECT_TRUE(team.deliver(m).accepted());  // the real ones still count
+  const auto o = observation(team.config, 1, 0, 2);
+  EXPECT_EQ(team.finished[2].back().logits,
+            directLogits(
+                *team.model, 2, o, StepKey{5, 1, 0},
+                {&onChannel(ms, 0).payload, &onChannel(ms, 1).payload, &onChannel(ms, 2).payload}));
+  // A robot without the key (untagged) is unauthenticated for every peer: robot 2 runs on zeros.
+  auto ms2 = messagesForRobot2(team, 1, 1, t(10));
+  team.observe(2, 1, 1, t(10));
+  for (auto& m : ms2) {
+    m.mac.clear();
+    EXPECT_EQ(team.deliver(m).verdict, ChainCheck::kUnauthenticated);
+  }
+  Decisions d;
+  team[2].expire(t(10) + std::chrono::milliseconds(40), d);
+  team.collect(2, d);
+  EXPECT_EQ(team.finished[2].back().status, (std::vector<uint8_t>{2, 2, 2}));
+}
+
+TEST(CoreChainProtocol, ReplayedMessagesAreRefused) {
+  const auto key = teamKey();
+  Team team(smallConfig(3), 3, key);
+  auto ms = messagesForRobot2(team, 1, 0, t(0));
+  // Early: the first of a (step, channel) is kept, a replay of it is stale.
+  EXPECT_TRUE(team.deliver(onChannel(ms, 0)).accepted());
+  team.deliver(onChannel(ms, 0));
+  EXPECT_EQ(team[2].buffered(), 1u);
+  EXPECT_EQ(team[2].counters().dropped_stale, 1u);
+  team.observe(2, 1, 0, t(0));
+  // Mid-step: a replay of a used message is stale.
+  team.deliver(onChannel(ms, 0));
+  EXPECT_EQ(team[2].counters().dropped_stale, 2u);
+  for (int k = 1; k < 3; ++k) team.deliver(onChannel(ms, k));
+  ASSERT_EQ(team.finished[2].size(), 1u);
+  // After the step: every replay is stale, and moving a message to a later step (or another
+  // episode, channel or position) breaks its tag.
+  for (const auto& m : ms) team.deliver(m);
+  EXPECT_EQ(team[2].counters().dropped_stale, 5u);
+  team.observe(2, 1, 1, t(10));
+  for (const auto& m : ms) {
+    ChainMessage moved = m;
+    moved.step = 1;
+    EXPECT_EQ(team.deliver(moved).verdict, ChainCheck::kUnauthenticated);
+    moved = m;
+    moved.episode = 2;
+    moved.step = 0;
+    EXPECT_EQ(team.deliver(moved).verdict, ChainCheck::kUnauthenticated);
+  }
+  EXPECT_EQ(team[2].counters().dropped_unauthenticated, 6u);
+  EXPECT_EQ(team[2].counters().dropped_stale, 5u);
+  EXPECT_EQ(team[2].buffered(), 0u);
+}
+
+TEST(CoreChainProtocol, AuthNotRequiredAcceptsUntaggedButNotForged) {
+  const auto key = teamKey();
+  Team team(smallConfig(3), 3, key, /*require_auth=*/false);
+  auto ms = messagesForRobot2(team, 1, 0, t(0));
+  team.observe(2, 1, 0, t(0));
+  ChainMessage forged = onChannel(ms, 0);
+  forged.payload.h[0] = -forged.payload.h[0];
+  EXPECT_EQ(team.deliver(forged).verdict, ChainCheck::kUnauthenticated);
+  ChainMessage untagged = onChannel(ms, 0);
+  untagged.mac.clear();
+  EXPECT_TRUE(team.deliver(untagged).accepted());
+  EXPECT_TRUE(team.deliver(onChannel(ms, 1)).accepted());
+  EXPECT_TRUE(team.deliver(onChannel(ms, 2)).accepted());
+  EXPECT_EQ(team.finished[2].back().status, (std::vector<uint8_t>{1, 1, 1}));
+  // Without a key, tags are not looked at.
+  Team plain(smallConfig(3));
+  auto pm = messagesForRobot2(plain, 1, 0, t(0));
+  plain.observe(2, 1, 0, t(0));
+  for (auto& m : pm) {
+    m.mac.assign(kAuthTagBytes, 0xee);
+    EXPECT_TRUE(plain.deliver(m).accepted());
+  }
 }
 
 TEST(CoreChainProtocol, PeersInOneProcessUnderANamespace) {

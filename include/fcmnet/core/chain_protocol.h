@@ -13,7 +13,9 @@
 /// lock around every call, and carries out what it decides (Decisions: the cells it ran and why,
 /// the messages to send and the finished steps to report). fcmnet::bridge::PolicyNode is the ROS
 /// adapter (threads, mutex, publishers, the deadline thread); bridge::replayBag and the tests use
-/// the same acceptance rule (checkChainMessage). Tested with a fake clock in
+/// the same acceptance rule (checkChainMessage). With a team key (ChainProtocolOptions::team_key,
+/// fcmnet/core/team_auth.h) it tags the messages it sends and the acceptance rule checks the tags
+/// of those it receives (docs/security.md). Tested with a fake clock in
 /// test/unit/test_core_chain_protocol.cpp.
 
 #include <chrono>
@@ -28,6 +30,8 @@
 #include "fcmnet/core/robot_step.h"
 
 namespace fcmnet {
+
+class TeamKey;  // fcmnet/core/team_auth.h
 
 /// One hop of a channel, as the protocol sees it: the (h, c) or bits of the sender's cell on
 /// `channel`, for the cell of `receiver` at chain `position` (1..n-1) of step (episode, step).
@@ -78,7 +82,7 @@ StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, ui
 
 /// What the acceptance rule says about an incoming message.
 struct ChainCheck {
-  enum Verdict { kAccepted, kMalformed, kSpoofed };
+  enum Verdict { kAccepted, kMalformed, kSpoofed, kUnauthenticated };
   Verdict verdict = kAccepted;
   std::string why;  ///< empty when accepted
   bool accepted() const { return verdict == kAccepted; }
@@ -87,9 +91,12 @@ struct ChainCheck {
 /// well-formed for the model (validateChainMessage; a model without channels accepts none), the
 /// sender is the receiver's predecessor at the stated chain position of that step's chain (order
 /// from StepKey{seed, episode, step}), and its caller id is `peer_caller_ids[sender]` (else
-/// spoofed). Malformed is checked first.
+/// spoofed). With a `team_key`, its `mac` must be a valid tag (verifyChainMessage), else
+/// unauthenticated; an untagged message (empty mac) passes only when `require_auth` is false.
+/// Malformed is checked first, then spoofed, then the tag.
 ChainCheck checkChainMessage(const ChainMessage& msg, const ActorModel& model, uint64_t seed,
-                             int receiver, const std::vector<std::string>& peer_caller_ids);
+                             int receiver, const std::vector<std::string>& peer_caller_ids,
+                             const TeamKey* team_key = nullptr, bool require_auth = true);
 
 struct ChainProtocolOptions {
   int index = 0;                     ///< this robot
@@ -100,6 +107,12 @@ struct ChainProtocolOptions {
   bool greedy = true;                ///< argmax (true) or sample the action from the step key
   /// [j]: the caller id robot j's messages must come from (peerCallerId); n entries.
   std::vector<std::string> peer_caller_ids;
+  /// The team key (team_auth.h): outgoing messages are tagged with it and incoming ones checked
+  /// against it. Null: messages go untagged and tags are not checked (an unauthenticated team).
+  std::shared_ptr<const TeamKey> team_key;
+  /// With a team key: false also accepts untagged messages (a team part-way through adopting
+  /// keys); a message with a tag must still carry a valid one.
+  bool require_auth = true;
 };
 
 class ChainProtocol {
@@ -119,6 +132,7 @@ class ChainProtocol {
     uint64_t lost_injected = 0;
     uint64_t dropped_malformed = 0;  ///< observations and messages
     uint64_t dropped_spoofed = 0;
+    uint64_t dropped_unauthenticated = 0;  ///< no valid tag under the team key
     uint64_t dropped_stale = 0;   ///< late, duplicate, for a finished step or from the past
     uint64_t dropped_future = 0;  ///< too far ahead, or the early buffer full
     uint64_t steps_abandoned = 0;
@@ -163,7 +177,7 @@ class ChainProtocol {
 
   /// Messages may arrive before this robot's own observation of their step: those at most this
   /// many steps ahead (same episode) or at the start of the next episode are kept, up to
-  /// kMaxBuffered of them.
+  /// kMaxBuffered of them, the first one for each (step, channel) (a repeat is stale).
   static constexpr uint64_t kMaxStepsAhead = 2;
   static constexpr size_t kMaxBuffered = 256;
 
