@@ -1,6 +1,7 @@
 // The `fcmnet` command-line tool with actor-only weight files, run as a subprocess: `init
 // --actor-only`, `info` (text and JSON say whether there is a critic), `export --actor-only`,
-// `forward` (no values without a critic), `eval` (needs only the actor).
+// `forward` (no values without a critic), `eval` (needs only the actor); `keygen` (a team key
+// file that loadTeamKey reads, never overwritten).
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -12,6 +13,7 @@
 
 #include "fcmnet/core/io.h"
 #include "fcmnet/core/network.h"
+#include "fcmnet/core/team_auth.h"
 #include "fcmnet/core/weights_file.h"
 
 namespace fcmnet {
@@ -54,6 +56,23 @@ class ToolsCli : public ::testing::Test {
 };
 
 const char* kSmall = "--agents 2 --hidden 8 --actor-embed 16 --critic-embed 16 --seed 4";
+
+TEST_F(ToolsCli, KeygenWritesATeamKey) {
+  Result r = run("keygen --out " + path("team.key"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find(path("team.key")), std::string::npos) << r.out;
+  EXPECT_EQ(std::filesystem::status(path("team.key")).permissions(),
+            std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  const TeamKey a = loadTeamKey(path("team.key"));
+  ASSERT_EQ(run("keygen --out " + path("other.key")).status, 0);
+  EXPECT_NE(std::memcmp(a.data(), loadTeamKey(path("other.key")).data(), kTeamKeyBytes), 0);
+  // An existing file is never overwritten.
+  r = run("keygen --out " + path("team.key"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("exists"), std::string::npos) << r.err;
+  EXPECT_EQ(std::memcmp(a.data(), loadTeamKey(path("team.key")).data(), kTeamKeyBytes), 0);
+  EXPECT_EQ(run("keygen").status, 2);  // --out is required
+}
 
 TEST_F(ToolsCli, InitActorOnlyHasTheSameActor) {
   ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
