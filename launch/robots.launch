@@ -19,6 +19,7 @@
   <arg name="greedy" default="true"/>
   <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages"/>
   <arg name="single_process" default="false" doc="policy: only the parameters; team_node runs the robots"/>
+  <arg name="team_key_file" default="" doc="policy: the team key file (docs/security.md); empty: unauthenticated"/>
 
   <group ns="robot_$(arg i)" if="$(eval i != skip)">
     <node if="$(eval controller == 'oracle')" pkg="fcmnet" type="oracle_robot_node" name="oracle"
@@ -47,6 +48,8 @@
       <param name="message_deadline_s" value="$(arg message_deadline_s)"/>
       <param name="greedy" value="$(arg greedy)"/>
       <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
+      <!-- The key file's path only: the key itself never goes on the parameter server. -->
+      <param if="$(eval team_key_file != '')" name="team_key_file" value="$(arg team_key_file)"/>
     </group>
     <node if="$(eval controller == 'policy' and not single_process)" pkg="fcmnet" type="policy_node"
           name="policy" respawn="true" respawn_delay="1"/>
@@ -71,5 +74,6 @@
     <arg name="greedy" value="$(arg greedy)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
     <arg name="single_process" value="$(arg single_process)"/>
+    <arg name="team_key_file" value="$(arg team_key_file)"/>
   </include>
 </launch>

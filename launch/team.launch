@@ -27,6 +27,7 @@
   <arg name="wait_for_robots_s" default="10.0" doc="at start, wait this long for the robots to connect [s]"/>
   <arg name="required" default="true" doc="end the whole launch when the world node exits"/>
   <arg name="skip" default="-1" doc="leave robot i's controller out (a robot that never answers)"/>
+  <arg name="team_key_file" default="" doc="policy: the team key file, the same file on every machine (mode 0600, fcmnet keygen --out FILE; docs/security.md); empty: the robots run unauthenticated, with a warning"/>
   <arg name="single_process" default="false" doc="policy: the world and all robots in one process (team_node): in-process hops, no TCPROS between them; no per-robot respawn"/>
 
   <!-- The shipped n = 5 fixed-order team is the default policy; other team sizes need weights
@@ -70,6 +71,7 @@
     <arg name="greedy" value="$(arg greedy)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
     <arg name="single_process" value="$(eval single_process and controller == 'policy')"/>
+    <arg name="team_key_file" value="$(arg team_key_file)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/team.rviz"/>

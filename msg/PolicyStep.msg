@@ -24,6 +24,7 @@ uint64 lost_deadline
 uint64 lost_injected
 uint64 dropped_malformed   # wrong sizes, NaN/Inf, unknown channel, not for me, wrong sender slot
 uint64 dropped_spoofed     # sender field does not match the publishing node
+uint64 dropped_unauthenticated  # no valid tag under the team key (~team_key_file, ~require_auth)
 uint64 dropped_stale       # for a step already finished (late) or from the past
 uint64 dropped_future      # for a step too far ahead
 uint64 steps_abandoned     # a newer observation came before this step finished

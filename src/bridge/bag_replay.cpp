@@ -45,8 +45,10 @@ std::vector<std::string> recordedPeerCallerIds(const std::string& team_prefix,
 bool acceptedInboxMessage(const fcmnet::ChannelMessage& msg, const std::string& caller_id,
                           const PolicyNodeOptions& options, const ActorModel& model, int robot,
                           const std::vector<std::string>& peer_caller_ids) {
+  // With the team's key (~team_key_file) the tags are checked as the node checked them; without
+  // it they are not (a replay needs no secret; see docs/security.md).
   return checkChainMessage(chainFromChannelMessage(msg, caller_id), model, options.seed, robot,
-                           peer_caller_ids)
+                           peer_caller_ids, options.team_key.get(), options.require_auth)
       .accepted();
 }
 

@@ -88,6 +88,7 @@ ChainMessage chainFromChannelMessage(const fcmnet::ChannelMessage& msg,
   m.receiver = msg.receiver;
   m.position = msg.position;
   m.payload = wireFromChannelMessage(msg);
+  m.mac.assign(msg.mac.begin(), msg.mac.end());
   m.caller_id = caller_id;
   return m;
 }
@@ -103,6 +104,7 @@ void fillChannelMessage(ChainMessage&& msg, const ros::Time& stamp, fcmnet::Chan
   out.h = std::move(msg.payload.h);
   out.c = std::move(msg.payload.c);
   out.bits = std::move(msg.payload.bits);
+  out.mac = std::move(msg.mac);
 }
 
 void fillPolicyStep(const ChainProtocol::FinishedStep& f, int robot, const ros::Time& stamp,
@@ -125,6 +127,7 @@ void fillPolicyStep(const ChainProtocol::FinishedStep& f, int robot, const ros::
   s.lost_injected = c.lost_injected;
   s.dropped_malformed = c.dropped_malformed;
   s.dropped_spoofed = c.dropped_spoofed;
+  s.dropped_unauthenticated = c.dropped_unauthenticated;
   s.dropped_stale = c.dropped_stale;
   s.dropped_future = c.dropped_future;
   s.steps_abandoned = c.steps_abandoned;

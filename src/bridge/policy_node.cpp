@@ -99,6 +99,19 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
     p.fail("peer_node_name", "'" + o.peer_node_name + "'",
            "the peers' node name under /robot_<j>/ (default policy): letters, digits and _, "
            "starting with a letter; '/' only between parts");
+  o.team_key_file = p.str("team_key_file", "");
+  o.require_auth = p.boolean("require_auth", !o.team_key_file.empty());
+  if (o.require_auth && o.team_key_file.empty())
+    p.fail("require_auth", "true",
+           "authentication needs the team key: set ~team_key_file (or require_auth false for an "
+           "unauthenticated team)");
+  if (!o.team_key_file.empty()) {
+    try {
+      o.team_key = std::make_shared<const TeamKey>(loadTeamKey(o.team_key_file));
+    } catch (const TeamAuthError& e) {
+      p.fail("team_key_file", "'" + o.team_key_file + "'", e.what());
+    }
+  }
   p.finish();
   return o;
 }
@@ -158,6 +171,8 @@ ChainProtocolOptions policyProtocolOptions(const std::string& ns, const std::str
   c.message_deadline_s = o.message_deadline_s;
   c.drop_outgoing_prob = o.drop_outgoing_prob;
   c.greedy = o.greedy;
+  c.team_key = o.team_key;
+  c.require_auth = o.require_auth;
   // Peers live beside this robot's namespace: /robot_<i>/policy -> /robot_<j>/policy.
   const std::string prefix = teamPrefix(ns, o.index);
   for (int j = 0; j < o.robots; ++j)
@@ -200,6 +215,16 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
                                std::to_string(opt_.wait_for_weights_s) +
                                " s (~wait_for_weights_s)");
   }
+  if (!opt_.team_key)
+    ROS_WARN(
+        "policy %d: NO TEAM KEY (~team_key_file): this robot's channel messages are not "
+        "authenticated; any node on the ROS graph can forge them (docs/security.md)",
+        opt_.index);
+  else if (!opt_.require_auth)
+    ROS_WARN("policy %d: ~require_auth false: untagged channel messages are accepted", opt_.index);
+  else
+    ROS_INFO("policy %d: channel messages authenticated (team key %s)", opt_.index,
+             opt_.team_key_file.c_str());
   ros::NodeHandle root("/");
   for (int j = 0; j < n_; ++j) {
     const std::string robot = ns_prefix + "robot_" + std::to_string(j);
@@ -317,6 +342,10 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
     else if (check.verdict == ChainCheck::kSpoofed)
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped spoofed message: sender %u but published by %s",
                         opt_.index, m->sender, clipUntrusted(event.getPublisherName()).c_str());
+    else if (check.verdict == ChainCheck::kUnauthenticated)
+      ROS_WARN_THROTTLE(5.0, "policy %d: dropped unauthenticated message (sender %u, %s): %s",
+                        opt_.index, m->sender, clipUntrusted(event.getPublisherName()).c_str(),
+                        check.why.c_str());
     carryOut(decisions_);
   } catch (const std::exception& e) {
     decisions_.clear();

@@ -18,6 +18,17 @@ foreach(t policy_n2_fixed policy_n2_random policy_n3_fixed policy_n3_random poli
           policy_single_n5_fixed policy_single_n3_random policy_single_drop_robot)
   add_rostest(${t}.test DEPENDENCIES test_policy_team)
 endforeach()
+# An authenticated team (docs/security.md), with a test key made here: 32 random characters (a
+# test key, not a strong one), mode 0600 as the nodes require. The other rostests run
+# unauthenticated (no team_key_file).
+set(FCMNET_TEST_TEAM_KEY ${CMAKE_BINARY_DIR}/test_team.key)
+if(NOT EXISTS ${FCMNET_TEST_TEAM_KEY})
+  string(RANDOM LENGTH 32 test_key)
+  file(WRITE ${FCMNET_TEST_TEAM_KEY} "${test_key}")
+endif()
+execute_process(COMMAND chmod 600 ${FCMNET_TEST_TEAM_KEY})
+add_rostest(policy_n3_auth.test ARGS team_key_file:=${FCMNET_TEST_TEAM_KEY}
+            DEPENDENCIES test_policy_team)
 
 # trainer_node (embedded) and policy nodes following its weights topic.
 add_rostest_gtest(test_trainer_node trainer_team.test test_trainer_node.cpp)

@@ -1,13 +1,19 @@
 // Start-up parameter validation and message conversions of the ROS side (no master needed).
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
 
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/oracle_robot.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/bridge/policy_node.h"
 #include "fcmnet/bridge/world_node.h"
+#include "fcmnet/core/team_auth.h"
 
 using fcmnet::bridge::ParamReader;
 
@@ -158,6 +164,58 @@ TEST(PolicyParams, PeerNodeNameMustBeANodeName) {
     e = policyErrorOf(v);
     EXPECT_TRUE(contains(e, std::string("peer_node_name = '") + bad + "' is invalid")) << bad << e;
   }
+}
+
+// ~team_key_file is read (and checked) at start-up; ~require_auth defaults to whether there is
+// one, and needs one.
+TEST(PolicyParams, TeamKeyFile) {
+  char tmpl[] = "/tmp/fcmnet_params_key_XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl, key = dir + "/team.key", open_key = dir + "/open.key";
+  fcmnet::makeTeamKey(key);
+  fcmnet::makeTeamKey(open_key);
+  ::chmod(open_key.c_str(), 0644);
+  XmlRpc::XmlRpcValue v = policyParams();
+  v["init_seed"] = 1;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    const auto o = fcmnet::bridge::PolicyNodeOptions::fromParams(p);
+    EXPECT_EQ(o.team_key, nullptr);  // the default: an unauthenticated team
+    EXPECT_FALSE(o.require_auth);
+    const auto c = fcmnet::bridge::policyProtocolOptions("/robot_0", "/robot_0/policy", o);
+    EXPECT_EQ(c.team_key, nullptr);
+  }
+  v["team_key_file"] = key;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    const auto o = fcmnet::bridge::PolicyNodeOptions::fromParams(p);
+    ASSERT_NE(o.team_key, nullptr);
+    EXPECT_TRUE(o.require_auth);
+    const auto c = fcmnet::bridge::policyProtocolOptions("/robot_0", "/robot_0/policy", o);
+    EXPECT_EQ(c.team_key, o.team_key);
+    EXPECT_TRUE(c.require_auth);
+  }
+  v["require_auth"] = false;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_FALSE(fcmnet::bridge::PolicyNodeOptions::fromParams(p).require_auth);
+  }
+  v["team_key_file"] = open_key;
+  std::string e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/team_key_file = '" + open_key + "' is invalid")) << e;
+  EXPECT_TRUE(contains(e, "group or others")) << e;
+  v["team_key_file"] = dir + "/missing.key";
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "missing.key")) << e;
+  EXPECT_TRUE(contains(e, "No such file")) << e;
+  v["team_key_file"] = std::string("");
+  v["require_auth"] = true;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "require_auth = true is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~team_key_file")) << e;
+  std::remove(key.c_str());
+  std::remove(open_key.c_str());
+  ::rmdir(dir.c_str());
 }
 
 // ~init_seed, ~variant and ~bits describe freshly initialised weights: with a weight file they

@@ -44,7 +44,8 @@ std::vector<std::string> recordedPeerCallerIds(const std::string& team_prefix,
 
 /// Whether robot `robot`'s policy node accepts a recorded inbox message: fcmnet::checkChainMessage,
 /// the rule the node applies (well-formed for `model`, from the sender's chain slot of that step,
-/// published by `peer_caller_ids[sender]`; `caller_id`: the publisher's node name).
+/// published by `peer_caller_ids[sender]`; `caller_id`: the publisher's node name); with
+/// `options.team_key` also its tag (as `options.require_auth` says), else tags are not checked.
 bool acceptedInboxMessage(const fcmnet::ChannelMessage& msg, const std::string& caller_id,
                           const PolicyNodeOptions& options, const ActorModel& model, int robot,
                           const std::vector<std::string>& peer_caller_ids);

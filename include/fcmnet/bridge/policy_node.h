@@ -13,11 +13,12 @@
 /// messages a step needs and from whom, the early-message buffer, the deadlines, the acceptance
 /// rule (sizes, NaN/Inf, channel, receiver, chain slot, step window, and the sender against the
 /// publishing node's caller id, with the team's namespace prefix and, in team_node, the one
-/// process's caller id), abandoning a step, the weights switch at a step boundary and the
-/// counters. PolicyNode is its ROS adapter: it converts messages (conversions.h), calls the
-/// protocol under its mutex with the steady clock's now, and publishes what the protocol decided
-/// (messages, then actions and step reports in order); its deadline thread sleeps until the
-/// protocol's next deadline and then calls ChainProtocol::expire.
+/// process's caller id; with a team key, ~team_key_file, the message's tag: docs/security.md),
+/// abandoning a step, the weights switch at a step boundary and the counters. PolicyNode is its
+/// ROS adapter: it converts messages (conversions.h), calls the protocol under its mutex with the
+/// steady clock's now, and publishes what the protocol decided (messages, then actions and step
+/// reports in order); its deadline thread sleeps until the protocol's next deadline and then calls
+/// ChainProtocol::expire.
 ///
 /// Deadlines: the message into chain position p must arrive within p · message_deadline_s of the
 /// observation (so a predecessor that gave up on its own input still reaches this robot in time);
@@ -51,6 +52,7 @@
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/robot_step.h"
+#include "fcmnet/core/team_auth.h"
 
 namespace fcmnet::bridge {
 
@@ -81,6 +83,13 @@ struct PolicyNodeOptions {
   /// (the parent of robot_<i>). Without weights / init_seed the node waits for its first message.
   std::string weights_topic;
   double wait_for_weights_s = 60.0;  ///< at start without weights / init_seed [s]
+  /// The team key file (docs/security.md; "" = an unauthenticated team) and the key read from it
+  /// at start-up (fromParams): channel messages are tagged with it, and incoming ones checked.
+  std::string team_key_file;
+  std::shared_ptr<const TeamKey> team_key;
+  /// With a key: refuse untagged messages (default); false also accepts them (a team part-way
+  /// through adopting keys). Without a key it must be false.
+  bool require_auth = false;
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static PolicyNodeOptions fromParams(ParamReader& params);
