@@ -61,5 +61,6 @@
     <param name="timeout_s" value="60"/>
     <param name="max_rate_hz" value="$(arg max_rate_hz)"/>
     <param name="record_bag" value="$(arg record_bag)"/>
+    <param name="team_key_file" value="$(arg team_key_file)"/>
   </test>
 </launch>

@@ -16,6 +16,9 @@
 //                     dropped and counted, and the comparison must still hold
 //   ~kill_robot       kill this robot's policy process (SIGKILL) mid-run; the world must keep
 //                     stepping and the respawned robot must act again
+//   ~team_key_file    the team's key (an authenticated team): with ~record_bag, every recorded
+//                     peer message must carry a valid tag, and the recording and the replay check
+//                     the tags as the robots did
 //   ~record_bag       record observations, inboxes and step reports into this bag until every
 //                     robot has ~min_steps steps in it in full; then the bag must replay offline
 //                     (fcmnet::bridge::replayBag) exactly those steps to the same decisions, bit
@@ -40,6 +43,7 @@
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/WorldStats.h"
 #include "fcmnet/bridge/bag_replay.h"
+#include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/policy_node.h"
 
 #include "ros_test_util.h"
@@ -82,6 +86,12 @@ Params readParams() {
   p.param("timeout_s", q.timeout_s, q.timeout_s);
   p.param("max_rate_hz", q.max_rate_hz, q.max_rate_hz);
   p.param<std::string>("record_bag", q.record_bag, "");
+  p.param<std::string>("team_key_file", q.model.team_key_file, "");
+  if (!q.model.team_key_file.empty()) {
+    q.model.team_key =
+        std::make_shared<const fcmnet::TeamKey>(fcmnet::loadTeamKey(q.model.team_key_file));
+    q.model.require_auth = true;
+  }
   return q;
 }
 
@@ -124,6 +134,12 @@ class Replayer {
               const auto& c = *ev.getConstMessage();
               bag_.write(ns + "/fcmnet/inbox", bagTime(), ev.getConstMessage(),
                          ev.getConnectionHeaderPtr());
+              if (p_.model.team_key && c.sender < peers_.size() &&
+                  ev.getPublisherName() == peers_[c.sender]) {
+                ++peer_messages_;
+                tagged_ += fcmnet::verifyChainMessage(
+                    *p_.model.team_key, fcmnet::bridge::chainFromChannelMessage(c, ""));
+              }
               if (fcmnet::bridge::acceptedInboxMessage(c, ev.getPublisherName(), p_.model, model_,
                                                        i, peers_))
                 recorded_[i][{c.episode, c.step}].inbox.insert(c.channel);
@@ -349,6 +365,9 @@ class Replayer {
   ros::NodeHandle nh_;
   std::vector<ros::Subscriber> subs_;
   std::vector<ros::Subscriber> inbox_subs_;  // with ~record_bag: robot i's, from every peer
+  // With ~team_key_file and ~record_bag: recorded messages from the peers, and those with a
+  // valid tag.
+  uint64_t peer_messages_ = 0, tagged_ = 0;
   std::mutex mutex_;
   std::map<StepId, std::map<int, fcmnet::Observation::ConstPtr>> obs_;
   std::map<StepId, std::map<int, fcmnet::PolicyStep::ConstPtr>> steps_;
@@ -424,7 +443,10 @@ TEST(PolicyTeam, DropsMalformedAndSpoofedMessages) {
   if (!r.p_.inject_bad) GTEST_SKIP() << "~inject_bad is off in this launch";
   ros::NodeHandle nh;
   ros::Publisher pub = nh.advertise<fcmnet::ChannelMessage>("robot_1/fcmnet/inbox", 100);
-  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0; }, r.p_.timeout_s));
+  // Robot 1, and with ~record_bag this node's own recorder (linked in-process at once: counting
+  // it alone, the messages could go out before robot 1 is linked).
+  const uint32_t links = r.p_.record_bag.empty() ? 1 : 2;
+  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() >= links; }, r.p_.timeout_s));
   fcmnet::PolicyStep::ConstPtr before;
   ASSERT_TRUE(waitFor(
       [&] {
@@ -538,6 +560,13 @@ TEST(PolicyTeam, RecordedBagReplaysOffline) {
     std::lock_guard<std::mutex> lock(r.mutex_);
     r.recording_ = false;
     r.bag_.close();  // writes the index
+    if (r.p_.model.team_key) {
+      EXPECT_GT(r.peer_messages_, 0u);
+      EXPECT_EQ(r.tagged_, r.peer_messages_) << "peer messages without a valid tag";
+      std::printf("authenticated team: %llu of %llu recorded peer messages with a valid tag\n",
+                  static_cast<unsigned long long>(r.tagged_),
+                  static_cast<unsigned long long>(r.peer_messages_));
+    }
     for (int i = 0; i < r.n_; ++i) {
       expected[i] = r.replayable(i);
       recorded[i] = r.recorded_[i].size();

@@ -12,6 +12,7 @@
 
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/core/robot_step.h"
+#include "fcmnet/core/team_auth.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
 
@@ -73,6 +74,36 @@ TEST(ChannelPayload, RealAndBinarizedRoundTrip) {
   float un[20];
   fcmnet::unpackBits(packed, 20, un);
   EXPECT_TRUE(std::equal(un, un + 20, pm1));
+}
+
+// The tag travels in fcmnet/ChannelMessage's mac and still verifies after the round trip through
+// the ROS message (the tag covers the protocol's fields, not the header).
+TEST(ChannelPayload, TagSurvivesTheRosMessage) {
+  const fcmnet::TeamKey key = fcmnet::randomTeamKey();
+  fcmnet::ChainMessage m;
+  m.episode = 9;
+  m.step = 4;
+  m.channel = 1;
+  m.sender = 2;
+  m.receiver = 0;
+  m.position = 2;
+  m.payload.h = {0.25f, -0.5f};
+  m.payload.c = {1.5f, -2.0f};
+  fcmnet::tagChainMessage(key, m);
+  const std::vector<uint8_t> mac = m.mac;
+  ChannelMessage ros_msg;
+  fcmnet::bridge::fillChannelMessage(fcmnet::ChainMessage(m), ros::Time(12, 34), ros_msg);
+  EXPECT_EQ(std::vector<uint8_t>(ros_msg.mac.begin(), ros_msg.mac.end()), mac);
+  const fcmnet::ChainMessage back =
+      fcmnet::bridge::chainFromChannelMessage(ros_msg, "/robot_2/policy");
+  EXPECT_EQ(back.mac, mac);
+  EXPECT_TRUE(fcmnet::verifyChainMessage(key, back));
+  ros_msg.header.stamp = ros::Time(99, 0);  // not covered
+  EXPECT_TRUE(
+      fcmnet::verifyChainMessage(key, fcmnet::bridge::chainFromChannelMessage(ros_msg, "")));
+  ros_msg.c[1] = -2.5f;
+  EXPECT_FALSE(
+      fcmnet::verifyChainMessage(key, fcmnet::bridge::chainFromChannelMessage(ros_msg, "")));
 }
 
 TEST(ChannelValidation, EveryMalformedFieldIsNamed) {
