@@ -5,6 +5,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "fcmnet/core/team_auth.h"
+
 namespace fcmnet {
 
 std::string validateChainMessage(const ChainMessage& msg, int robots, int hidden, int bits,
@@ -65,8 +67,20 @@ std::string peerCallerId(const std::string& team_prefix, int j, const std::strin
   return team_prefix + "robot_" + std::to_string(j) + "/" + peer_node_name;
 }
 
+StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
+                      uint64_t step, uint64_t max_ahead) {
+  if (!have_ref) return StepWindow::kAhead;
+  if (episode < ref_episode || (episode == ref_episode && step < ref_step))
+    return StepWindow::kPast;
+  if (episode == ref_episode && step == ref_step) return StepWindow::kCurrent;
+  const bool near = (episode == ref_episode && step <= ref_step + max_ahead) ||
+                    (episode == ref_episode + 1 && step < max_ahead);
+  return near ? StepWindow::kAhead : StepWindow::kTooFar;
+}
+
 ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uint64_t seed,
-                             int receiver, const std::vector<std::string>& peer_caller_ids) {
+                             int receiver, const std::vector<std::string>& peer_caller_ids,
+                             const TeamKey* team_key, bool require_auth) {
   const ModelConfig& config = model.config();
   const int n = config.num_agents;
   ChainCheck c;
@@ -89,6 +103,12 @@ ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uin
   if (m.sender >= peer_caller_ids.size() || m.caller_id != peer_caller_ids[m.sender]) {
     c.verdict = ChainCheck::kSpoofed;
     c.why = "sender " + std::to_string(m.sender) + " but published by " + m.caller_id;
+    return c;
+  }
+  if (team_key && (require_auth || !m.mac.empty()) && !verifyChainMessage(*team_key, m)) {
+    c.verdict = ChainCheck::kUnauthenticated;
+    c.why = m.mac.empty() ? "no authentication tag (the team requires one)"
+                          : "invalid authentication tag from sender " + std::to_string(m.sender);
   }
   return c;
 }
@@ -162,13 +182,18 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
     ++counters_.dropped_malformed;
     return {ChainCheck::kMalformed, "no weights yet"};
   }
-  ChainCheck check = checkChainMessage(m, *model_, opt_.seed, opt_.index, opt_.peer_caller_ids);
+  ChainCheck check = checkChainMessage(m, *model_, opt_.seed, opt_.index, opt_.peer_caller_ids,
+                                       opt_.team_key.get(), opt_.require_auth);
   if (check.verdict == ChainCheck::kMalformed) {
     ++counters_.dropped_malformed;
     return check;
   }
   if (check.verdict == ChainCheck::kSpoofed) {
     ++counters_.dropped_spoofed;
+    return check;
+  }
+  if (check.verdict == ChainCheck::kUnauthenticated) {
+    ++counters_.dropped_unauthenticated;
     return check;
   }
   const StepId id{m.episode, m.step};
@@ -182,19 +207,22 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
     return check;
   }
   const StepId ref = active_ ? current_ : finished_;
-  const bool have_ref = active_ || have_finished_;
-  if (have_ref && !(ref < id)) {
+  const StepWindow w = stepWindow(active_ || have_finished_, ref.episode, ref.step, id.episode,
+                                  id.step, kMaxStepsAhead);
+  if (w == StepWindow::kPast || w == StepWindow::kCurrent) {
     ++counters_.dropped_stale;
     return check;
   }
-  const bool near = !have_ref ||
-                    (id.episode == ref.episode && id.step <= ref.step + kMaxStepsAhead) ||
-                    (id.episode == ref.episode + 1 && id.step < kMaxStepsAhead);
-  if (!near || early_.size() >= kMaxBuffered) {
+  if (w == StepWindow::kTooFar || early_.size() >= kMaxBuffered) {
     ++counters_.dropped_future;
     return check;
   }
-  early_[std::make_tuple(id.episode, id.step, static_cast<int>(m.channel))] = std::move(m);
+  // The first message for a (step, channel) is kept: a repeat (e.g. a replayed tagged message) is
+  // stale.
+  if (!early_
+           .emplace(std::make_tuple(id.episode, id.step, static_cast<int>(m.channel)), std::move(m))
+           .second)
+    ++counters_.dropped_stale;
   return check;
 }
 
@@ -274,6 +302,7 @@ void ChainProtocol::runChannel(int k, const WireMessage* in, Status status, Deci
   msg.receiver = static_cast<uint16_t>(succ);
   msg.position = static_cast<uint8_t>(step_->position(k) + 1);
   msg.payload = std::move(wire);
+  if (opt_.team_key) tagChainMessage(*opt_.team_key, msg);
   ++counters_.messages_sent;
   counters_.bytes_sent +=
       4 * (msg.payload.h.size() + msg.payload.c.size()) + msg.payload.bits.size();
