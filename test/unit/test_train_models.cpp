@@ -157,9 +157,9 @@ TEST(ShippedModels, ArrivalStepsEndTheSolvedEpisodes) {
 namespace {
 // The expert-free models (scripts/train_noexpert): a learned privileged teacher and the students
 // that learned from it; no scripted expert at any stage.
-const std::vector<std::string> kExpertFree = {"teacher_noexpert",       "fcmnet_fixed_noexpert",
-                                              "fcmnet_random_noexpert", "commnet_noexpert",
-                                              "nocomm_noexpert",        "commnet_plain"};
+const std::vector<std::string> kExpertFree = {
+    "teacher_noexpert", "fcmnet_fixed_noexpert", "fcmnet_random_noexpert", "commnet_noexpert",
+    "nocomm_noexpert",  "commnet_plain",         "fcmnet_fixed_plain"};
 
 nlohmann::json record(const std::string& name) {
   std::ifstream js("models/" + name + ".json");
