@@ -1,4 +1,4 @@
-# One hop of a communication channel (DESIGN.md §2): the (h, c) that the sender's LSTM cell produced
+# One hop of a communication channel (docs/design.md §2): the (h, c) that the sender's LSTM cell produced
 # on `channel`, sent to the next robot of that channel's chain, on robot_<receiver>/fcmnet/inbox.
 # Real-valued models fill h and c (H floats each); binarized models fill bits instead (the encoded
 # message, LSB-first, ceil(bits/8) bytes: 3 bytes for 20 bits).
