@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstddef>
 
+#include "fcmnet/DeployLatency.h"
 #include "fcmnet/Observation.h"
 
 namespace fcmnet::bridge {
@@ -33,6 +34,22 @@ sim::Pose2 poseOf(const geometry_msgs::Pose& p) {
 
 /// How many goal messages per robot are held (a set may arrive before its tick).
 constexpr size_t kMaxHeldGoals = 4;
+
+/// Latency samples kept for the shutdown summary (a day at 10 Hz).
+constexpr size_t kMaxSamples = 864000;
+
+double secondsBetween(std::chrono::steady_clock::time_point a,
+                      std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+/// The q-quantile (nearest rank) of `v`, which it sorts.
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t rank = static_cast<size_t>(std::ceil(q * static_cast<double>(v.size())));
+  return v[std::min(v.size() - 1, rank == 0 ? 0 : rank - 1)];
+}
 
 }  // namespace
 
@@ -97,6 +114,7 @@ DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
         nh.subscribe("odom", 10, &DeployAdapter::onOdom, this, ros::TransportHints().tcpNoDelay());
   stop_srv_ = pnh.advertiseService("stop", &DeployAdapter::onStop, this);
   cmd_pub_ = nh.advertise<geometry_msgs::Twist>("cmd_vel", 10);
+  latency_pub_ = pnh.advertise<fcmnet::DeployLatency>("latency", 50);
   policy_.setStepCallback([this](const fcmnet::PolicyStep& s) { onStep(s); });
   thread_ = std::thread([this] { controlLoop(); });
   ROS_INFO(
@@ -120,6 +138,34 @@ void DeployAdapter::shutdown() {
   stopped_ = true;
   pending_.active = false;
   publishZero();
+  logLatencySummary();
+}
+
+void DeployAdapter::recordLatency(SteadyTime published) {
+  fcmnet::DeployLatency m;
+  m.header.stamp = ros::Time(pending_.tick_s);
+  m.header.frame_id = opt_.world_frame;
+  m.episode = pending_.episode;
+  m.step = pending_.step;
+  m.robot = static_cast<uint16_t>(index_);
+  m.from_pose_s = secondsBetween(pending_.pose_rx, published);
+  m.from_tick_s = secondsBetween(pending_.tick_start, published);
+  m.tick_late_s = pending_.tick_late_s;
+  if (from_pose_s_.size() < kMaxSamples) {
+    from_pose_s_.push_back(m.from_pose_s);
+    from_tick_s_.push_back(m.from_tick_s);
+  }
+  latency_pub_.publish(m);
+}
+
+void DeployAdapter::logLatencySummary() const {
+  if (from_pose_s_.empty()) return;
+  ROS_INFO(
+      "deploy %d: control-step latency over %zu steps [ms]: pose -> cmd_vel median %.2f, p99 "
+      "%.2f; tick -> cmd_vel median %.2f, p99 %.2f",
+      index_, from_pose_s_.size(), 1e3 * quantile(from_pose_s_, 0.5),
+      1e3 * quantile(from_pose_s_, 0.99), 1e3 * quantile(from_tick_s_, 0.5),
+      1e3 * quantile(from_tick_s_, 0.99));
 }
 
 void DeployAdapter::publish(const sim::Vec2& v_base) {
@@ -130,8 +176,10 @@ void DeployAdapter::publish(const sim::Vec2& v_base) {
 }
 
 void DeployAdapter::onOdom(const nav_msgs::Odometry::ConstPtr& msg) {
+  const SteadyTime received = std::chrono::steady_clock::now();
   std::lock_guard<std::mutex> lock(mutex_);
   odom_ = msg;
+  odom_rx_ = received;
 }
 
 void DeployAdapter::onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg) {
@@ -176,8 +224,8 @@ bool DeployAdapter::toWorld(const std::string& frame, const ros::Time& at, sim::
   }
 }
 
-bool DeployAdapter::ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec2* v_world,
-                             std::string* why) {
+bool DeployAdapter::ownState(double t, SteadyTime since, sim::Pose2* pose, double* stamp,
+                             sim::Vec2* v_world, SteadyTime* pose_rx, std::string* why) {
   // Wait (wall clock, at most half a period) for data of this tick: a base publishes the state
   // of a tick about when the clock reaches it.
   const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(0.5 * map_.period());
@@ -187,6 +235,7 @@ bool DeployAdapter::ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec
       {
         std::lock_guard<std::mutex> lock(mutex_);
         odom = odom_;
+        *pose_rx = odom_rx_;
       }
       if ((odom && odom->header.stamp.toSec() >= t - 1e-6) || ros::WallTime::now() >= until ||
           quit_)
@@ -216,9 +265,14 @@ bool DeployAdapter::ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec
     return true;
   }
   const ros::Time at(t);
+  // tf gives no receipt times: the tick's transform counts as arriving when first seen here
+  // (polled every 0.5 ms), or at `since` when it was there at once.
+  *pose_rx = since;
   while (!tf_.canTransform(opt_.world_frame, base_frame_, at, ros::Duration(0)) &&
-         ros::WallTime::now() < until && !quit_)
+         ros::WallTime::now() < until && !quit_) {
     ros::WallDuration(0.0005).sleep();
+    *pose_rx = std::chrono::steady_clock::now();
+  }
   geometry_msgs::TransformStamped tr;
   try {
     tr = tf_.lookupTransform(opt_.world_frame, base_frame_, ros::Time(0));
@@ -285,7 +339,9 @@ void DeployAdapter::controlLoop() {
 }
 
 void DeployAdapter::tick(uint64_t k) {
+  const SteadyTime tick_start = std::chrono::steady_clock::now();
   const double t = double(k) * map_.period();
+  const double tick_late_s = ros::Time::now().toSec() - t;
   {
     // The previous step's action never came: as world_node does, a no-op; repeatedly: stop.
     std::lock_guard<std::mutex> lock(mutex_);
@@ -304,7 +360,8 @@ void DeployAdapter::tick(uint64_t k) {
   double stamp = 0;
   sim::Vec2 v_world;
   std::string why;
-  const bool have = ownState(t, &pose, &stamp, &v_world, &why);
+  SteadyTime pose_rx = tick_start;
+  const bool have = ownState(t, tick_start, &pose, &stamp, &v_world, &pose_rx, &why);
   std::unique_lock<std::mutex> lock(mutex_);
   if (!have || map_.poseStale(true, stamp, t)) {
     publishZero();
@@ -359,6 +416,10 @@ void DeployAdapter::tick(uint64_t k) {
   pending_.step = id.step;
   pending_.pose = pose;
   pending_.v_world = v_world;
+  pending_.tick_s = t;
+  pending_.tick_late_s = tick_late_s;
+  pending_.tick_start = tick_start;
+  pending_.pose_rx = pose_rx;
   lock.unlock();
   policy_.observe(obs);  // the action comes back through onStep (perhaps within this call)
 }
@@ -378,6 +439,7 @@ void DeployAdapter::onStep(const fcmnet::PolicyStep& s) {
     return;
   }
   publish(map_.command(pending_.pose, pending_.v_world, s.action));
+  recordLatency(std::chrono::steady_clock::now());
 }
 
 }  // namespace fcmnet::bridge

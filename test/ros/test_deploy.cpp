@@ -15,6 +15,7 @@
 #include <std_srvs/SetBool.h>
 
 #include <algorithm>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <map>
@@ -24,6 +25,7 @@
 #include <xmlrpcpp/XmlRpcValue.h>
 
 #include "fcmnet/BaseSimStatus.h"
+#include "fcmnet/DeployLatency.h"
 #include "fcmnet/core/step_key.h"
 
 #include "ros_test_util.h"
@@ -65,7 +67,8 @@ struct Cmd {
 /// Everything the tests observe, subscribed once for the process.
 class Monitor {
  public:
-  explicit Monitor(const Params& p) : p_(p), cmds_(p.robots), last_odom_(p.robots, -1.0) {
+  explicit Monitor(const Params& p)
+      : p_(p), cmds_(p.robots), last_odom_(p.robots, -1.0), latency_(p.robots) {
     status_sub_ = nh_.subscribe("base_sim/status", 10000, &Monitor::onStatus, this);
     for (int i = 0; i < p_.robots; ++i) {
       const std::string r = "robot_" + std::to_string(i);
@@ -81,6 +84,13 @@ class Monitor {
             last_odom_[i] = m->header.stamp.toSec();
           };
       odom_subs_.push_back(nh_.subscribe<nav_msgs::Odometry>(r + "/odom", 100, on_odom));
+      const boost::function<void(const fcmnet::DeployLatency::ConstPtr&)> on_latency =
+          [this, i](const fcmnet::DeployLatency::ConstPtr& m) {
+            std::lock_guard<std::mutex> lock(mutex_);
+            latency_[i].push_back(*m);
+          };
+      latency_subs_.push_back(
+          nh_.subscribe<fcmnet::DeployLatency>(r + "/deploy/latency", 1000, on_latency));
     }
   }
   void onStatus(const fcmnet::BaseSimStatus::ConstPtr& m) {
@@ -93,13 +103,14 @@ class Monitor {
   const Params p_;
   ros::NodeHandle nh_;
   ros::Subscriber status_sub_;
-  std::vector<ros::Subscriber> cmd_subs_, odom_subs_;
+  std::vector<ros::Subscriber> cmd_subs_, odom_subs_, latency_subs_;
   std::mutex mutex_;
   std::vector<fcmnet::BaseSimStatus> done_;
   bool finished_ = false;
   fcmnet::BaseSimStatus::ConstPtr last_status_;
   std::vector<std::vector<Cmd>> cmds_;
   std::vector<double> last_odom_;
+  std::vector<std::vector<fcmnet::DeployLatency>> latency_;
 };
 
 Monitor* g_monitor = nullptr;
@@ -155,6 +166,10 @@ TEST(Deploy, GoalSetsAreSolved) {
     worst = std::max(worst, s.last_steps);
   }
   const int n = static_cast<int>(m.done_.size());
+  std::printf("deploy (%s): periods per set:", m.p_.mode.c_str());
+  for (const auto& s : m.done_)
+    std::printf(" %u%s", s.last_steps, s.last_success ? "" : "(failed)");
+  std::printf("\n");
   std::printf(
       "deploy (%s): %d goal sets, success rate %.3f, within %d steps %.3f, mean steps %.2f, "
       "max %u\n",
@@ -171,6 +186,38 @@ TEST(Deploy, GoalSetsAreSolved) {
       EXPECT_LE(int(s.last_steps), m.p_.max_steps_allowed) << "set " << s.episode;
     }
   }
+}
+
+// After GoalSetsAreSolved: every robot reported its control steps' latency on ~latency (well
+// formed; the values are printed, never compared with a bound: the machine is shared).
+TEST(Deploy, LatencyIsReported) {
+  Monitor& m = *g_monitor;
+  if (m.p_.mode != "solve" && m.p_.mode != "report") GTEST_SKIP() << "mode " << m.p_.mode;
+  std::lock_guard<std::mutex> lock(m.mutex_);
+  for (int i = 0; i < m.p_.robots; ++i) {
+    const auto& l = m.latency_[i];
+    ASSERT_FALSE(l.empty()) << "robot " << i << " published no latency";
+    std::vector<double> from_pose, from_tick;
+    for (size_t k = 0; k < l.size(); ++k) {
+      EXPECT_EQ(l[k].robot, i);
+      EXPECT_TRUE(std::isfinite(l[k].from_pose_s) && l[k].from_pose_s >= 0) << l[k].from_pose_s;
+      EXPECT_TRUE(std::isfinite(l[k].from_tick_s) && l[k].from_tick_s >= 0) << l[k].from_tick_s;
+      EXPECT_TRUE(std::isfinite(l[k].tick_late_s));
+      if (k > 0) {
+        EXPECT_LT(l[k - 1].header.stamp, l[k].header.stamp) << "one per tick";
+      }
+      from_pose.push_back(l[k].from_pose_s);
+      from_tick.push_back(l[k].from_tick_s);
+    }
+    std::sort(from_pose.begin(), from_pose.end());
+    std::sort(from_tick.begin(), from_tick.end());
+    std::printf(
+        "deploy (%s): robot %d latency over %zu steps: pose -> cmd_vel median %.2f ms, "
+        "tick -> cmd_vel median %.2f ms\n",
+        m.p_.mode.c_str(), i, l.size(), 1e3 * from_pose[from_pose.size() / 2],
+        1e3 * from_tick[from_tick.size() / 2]);
+  }
+  std::fflush(stdout);
 }
 
 /// Robot i's commands received at simulated times in [from, to).

@@ -27,6 +27,11 @@
 /// `~max_missed_steps` steps in a row lost a channel message to its deadline or produced no
 /// action before the next tick; a zero Twist while stopped through `~stop` (`std_srvs/SetBool`;
 /// the robot keeps computing its cells, so the team's chain stays whole); and on shutdown.
+///
+/// Latency: with every cmd_vel that carries a step's action the adapter publishes
+/// `fcmnet/DeployLatency` on `~latency` (the newest pose used arriving -> cmd_vel, the control
+/// tick -> cmd_vel, wall clock) and logs their median and p99 at shutdown
+/// (bench/bench_deploy_latency collects them).
 
 #include <geometry_msgs/PoseStamped.h>
 #include <geometry_msgs/Twist.h>
@@ -37,6 +42,7 @@
 #include <tf2_ros/transform_listener.h>
 
 #include <atomic>
+#include <chrono>
 #include <deque>
 #include <memory>
 #include <mutex>
@@ -89,12 +95,17 @@ class DeployAdapter {
     geometry_msgs::PoseStamped msg;
     double received_s = 0.0;  ///< ros::Time of the last (re-)receipt
   };
+  using SteadyTime = std::chrono::steady_clock::time_point;
   struct Pending {  ///< the step whose action is awaited
     bool active = false;
     uint64_t episode = 0;
     uint32_t step = 0;
     sim::Pose2 pose;
     sim::Vec2 v_world = sim::Vec2::Zero();
+    double tick_s = 0.0;       ///< the tick's time (ros::Time)
+    double tick_late_s = 0.0;  ///< ros::Time at the tick's start minus tick_s
+    SteadyTime tick_start;     ///< the tick starting in the node
+    SteadyTime pose_rx;        ///< the pose it used arriving
   };
 
   void onOdom(const nav_msgs::Odometry::ConstPtr& msg);
@@ -104,11 +115,17 @@ class DeployAdapter {
   void controlLoop();
   void tick(uint64_t k);
   /// The own pose and world velocity at tick time t; false (with `why`) when unavailable.
-  bool ownState(double t, sim::Pose2* pose, double* stamp, sim::Vec2* v_world, std::string* why);
+  /// `pose_rx`: when that pose arrived (odom: its receipt; tf: when first seen, at the earliest
+  /// `since`).
+  bool ownState(double t, SteadyTime since, sim::Pose2* pose, double* stamp, sim::Vec2* v_world,
+                SteadyTime* pose_rx, std::string* why);
   /// A frame's transform into the world frame at its latest time; false when tf has none.
   bool toWorld(const std::string& frame, const ros::Time& at, sim::Pose2* pose) const;
   void publish(const sim::Vec2& v_base);
   void publishZero() { publish(sim::Vec2::Zero()); }
+  /// Publishes ~latency for the pending step whose command just went out, and keeps the sample.
+  void recordLatency(SteadyTime published);
+  void logLatencySummary() const;
 
   DeployAdapterOptions opt_;
   sim::DeployMapping map_;
@@ -122,10 +139,13 @@ class DeployAdapter {
   std::vector<ros::Subscriber> goal_subs_;
   ros::ServiceServer stop_srv_;
   ros::Publisher cmd_pub_;
+  ros::Publisher latency_pub_;
 
   std::mutex mutex_;
   nav_msgs::Odometry::ConstPtr odom_;
-  std::vector<std::deque<Goal>> goals_;  ///< [j]: by stamp, oldest first
+  SteadyTime odom_rx_;                             ///< odom_'s receipt
+  std::vector<double> from_pose_s_, from_tick_s_;  ///< latency samples (at most kMaxSamples)
+  std::vector<std::deque<Goal>> goals_;            ///< [j]: by stamp, oldest first
   bool stopped_ = false;
   int missed_ = 0;
   Pending pending_;
