@@ -35,6 +35,7 @@ int runEval(Args& args) {
   arena.preset = args.choice("preset", "reference", {"reference", "bullet_contacts"});
   arena.max_steps = int(args.integer("max-steps", arena.max_steps, 1, 100000000));
   arena.success_radius_m = args.real("success-radius", arena.success_radius_m, 1e-6, 10.0);
+  arena.goal_teleport_prob = args.real("teleport-prob", arena.goal_teleport_prob, 0.0, 1.0);
   const int threads = int(args.integer("threads", 2, 1, 256));
   const bool has_loss = args.has("loss-prob");
   const double loss_prob = args.real("loss-prob", 0.0, 0.0, 0.999);
@@ -83,6 +84,7 @@ int runEval(Args& args) {
   j["preset"] = arena.preset;
   j["max_steps"] = arena.max_steps;
   j["success_radius_m"] = arena.success_radius_m;
+  j["goal_teleport_prob"] = arena.goal_teleport_prob;
   j["mean_episode_length"] = r.mean_length;
   j["episode_length_ci95"] = ci95(lengths);
   j["success_rate"] = r.success_rate;
@@ -138,7 +140,8 @@ FCMNET_COMMAND({"eval",
                 "greedy evaluation of a weight file (JSON summary)",
                 "--weights FILE|RUN_DIR [--episodes 16] [--seed 0]\n"
                 "  [--loss-prob P] [--order fixed|random] [--preset reference|bullet_contacts]\n"
-                "  [--max-steps 1024] [--success-radius 0.1] [--threads 2] [--brief]\n"
+                "  [--max-steps 1024] [--success-radius 0.1] [--teleport-prob 0.005]\n"
+                "  [--threads 2] [--brief]\n"
                 "  [--binarizer sign|stochastic] [--robots N]\n"
                 "  Runs N greedy episodes (argmax actions; binarized messages use the model's\n"
                 "  own binarizer unless --binarizer replaces it: sign(x), or bits sampled as in\n"
@@ -151,6 +154,9 @@ FCMNET_COMMAND({"eval",
                 "  --loss-prob P replaces it; --order runs the channels in that order.\n"
                 "  --robots N (2..16) runs a team of N robots: only for a nocomm model that\n"
                 "  reads its own state (actor_input own_state, e.g. a learned teacher).\n"
+                "  --teleport-prob: each goal's chance per step to jump to a new place (0: the\n"
+                "  episodes' goals stay, as deploy mode's goal sets; episode e's starts and\n"
+                "  goals do not depend on it).\n"
                 "  Only the actor is used: actor-only files work.",
                 &fcmnet::tools::runEval,
                 {"brief"}});

@@ -307,6 +307,25 @@ TEST_F(ToolsCli, EvalReportsPerRobotArrivals) {
   EXPECT_NEAR(shares, 1.0, 1e-9);
 }
 
+// eval --teleport-prob: the same episodes (starts and goals), with goals that stay put (0, as
+// base_sim_node's goal sets) or jump every step (1: the team cannot settle on them).
+TEST_F(ToolsCli, EvalTeleportProbability) {
+  auto eval = [&](const std::string& extra) {
+    const Result r =
+        run("eval --weights models/fcmnet_fixed.safetensors --episodes 4 --seed 3 --max-steps 60 "
+            "--threads 1" +
+            extra);
+    EXPECT_EQ(r.status, 0) << r.err;
+    return nlohmann::json::parse(r.out);
+  };
+  const nlohmann::json still = eval(" --teleport-prob 0"), jumping = eval(" --teleport-prob 1");
+  EXPECT_EQ(still["goal_teleport_prob"].get<double>(), 0.0);
+  EXPECT_EQ(jumping["goal_teleport_prob"].get<double>(), 1.0);
+  EXPECT_EQ(eval("")["goal_teleport_prob"].get<double>(), 0.005);
+  EXPECT_GT(still["success_rate"].get<double>(), jumping["success_rate"].get<double>());
+  EXPECT_NE(run("eval --weights models/fcmnet_fixed.safetensors --teleport-prob 1.5").status, 0);
+}
+
 // eval --robots N: the shipped expert-free teacher (a nocomm actor on its own state, trained on
 // 2 robots) runs 5-robot episodes and reports 5 robots; a model whose layout depends on n
 // refuses another team size, naming it.
