@@ -3,6 +3,7 @@
 // independently computed reference values.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +20,12 @@
 
 namespace fcmnet {
 namespace {
+
+/// A temporary file name of this process alone: ctest runs test_nn_weights and its
+/// _noavx512 twin at the same time, and a shared name let one remove the other's file.
+std::string uniqueTempPath(const std::string& name) {
+  return ::testing::TempDir() + "/" + std::to_string(::getpid()) + "_" + name;
+}
 
 struct Fixture {
   ModelConfig config;
@@ -155,7 +162,7 @@ TEST(NnWeights, ActorOnlyIsMuchSmallerForTheDefaultModel) {
 
 TEST(NnWeights, SaveActorOnlyToDisk) {
   const Fixture f = make(ModelConfig{});
-  const std::string path = ::testing::TempDir() + "/fcmnet_weights_actor_only.safetensors";
+  const std::string path = uniqueTempPath("fcmnet_weights_actor_only.safetensors");
   saveWeights(path, f.config, f.actor);
   EXPECT_EQ(readFile(path), f.actor_only);
   const WeightsFile w = loadWeights(path, &f.config);
@@ -444,7 +451,7 @@ TEST(NnWeights, FileNamesAndMetadataFollowTheDesign) {
 
 TEST(NnWeights, SaveIsAtomicAndLoadsFromDisk) {
   const Fixture f = make(ModelConfig{});
-  const std::string path = ::testing::TempDir() + "/fcmnet_weights_test.safetensors";
+  const std::string path = uniqueTempPath("fcmnet_weights_test.safetensors");
   saveWeights(path, f.config, f.actor, f.critic);
   EXPECT_EQ(readFile(path), f.bytes);
   EXPECT_EQ(loadWeights(path).config, f.config);
