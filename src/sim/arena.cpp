@@ -9,25 +9,16 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "range_check.h"
+
 namespace fcmnet::sim {
 
 namespace {
 
-std::string fmt(double v) {
-  std::ostringstream os;
-  os.precision(17);
-  os << v;
-  return os.str();
-}
+using detail::fmt;
 
-/// Checks lo (<|<=) value (<|<=) hi; NaN fails every comparison.
 void checkRange(const char* field, double value, double lo, bool lo_open, double hi, bool hi_open) {
-  const bool ok = std::isfinite(value) && (lo_open ? value > lo : value >= lo) &&
-                  (hi_open ? value < hi : value <= hi);
-  if (!ok)
-    throw std::invalid_argument(std::string("ArenaOptions.") + field + " = " + fmt(value) +
-                                ": must be in " + (lo_open ? "(" : "[") + fmt(lo) + ", " + fmt(hi) +
-                                (hi_open ? ")" : "]"));
+  detail::checkRange("ArenaOptions", field, value, lo, lo_open, hi, hi_open);
 }
 
 }  // namespace

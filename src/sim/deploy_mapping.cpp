@@ -1,27 +1,17 @@
 #include "fcmnet/sim/deploy_mapping.h"
 
 #include <cmath>
-#include <sstream>
 #include <stdexcept>
 #include <string>
+
+#include "range_check.h"
 
 namespace fcmnet::sim {
 
 namespace {
 
-std::string fmt(double v) {
-  std::ostringstream os;
-  os.precision(17);
-  os << v;
-  return os.str();
-}
-
 void checkRange(const char* field, double value, double lo, bool lo_open, double hi) {
-  const bool ok = std::isfinite(value) && (lo_open ? value > lo : value >= lo) && value <= hi;
-  if (!ok)
-    throw std::invalid_argument(std::string("DeployMappingOptions.") + field + " = " + fmt(value) +
-                                ": must be in " + (lo_open ? "(" : "[") + fmt(lo) + ", " + fmt(hi) +
-                                "]");
+  detail::checkRange("DeployMappingOptions", field, value, lo, lo_open, hi, false);
 }
 
 }  // namespace
