@@ -148,10 +148,11 @@ def main():
 
     # The loop's FLOP limit: its FLOPs per env step at the tuned BLAS's single-thread sgemm rate
     # (PyTorch's torch.mm on OpenBLAS at the model's shapes), times the threads.
-    fb = statistics.median([v for v in col(lambda m, x, y: get(m, "fwdbwd_flop_per_sample")) if v]
-                           or [0]) or None
-    fw = statistics.median([v for v in col(lambda m, x, y: get(m, "fwd_flop_per_sample")) if v]
-                           or [0]) or None
+    def model_median(key):
+        vals = [v for v in (get(m, key) for m in model) if v]
+        return statistics.median(vals) if vals else None
+
+    fb, fw = model_median("fwdbwd_flop_per_sample"), model_median("fwd_flop_per_sample")
     blas = [v for v in (get(d, "torch_sgemm_gflops") for d in t1) if v]
     if blas:
         blas_rate, blas_what = statistics.median(blas), "OpenBLAS sgemm (torch.mm)"
@@ -166,7 +167,8 @@ def main():
                      med(col(lambda m, x, y: ratio(blas_rate, get(m, "roofline_1t_gflops")))) +
                      "x of Eigen's", "-"))
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    rollout5 = results(os.path.join(raw, "scaling.txt")).get("scaling_5_rollout_us")
+    sc = results(os.path.join(raw, "scaling.txt"))  # bench_scaling: the rollout row, the scaling rows
+    rollout5 = sc.get("scaling_5_rollout_us")
 
     # Training loops: every recipe bench/run trained, at 1 and 2 threads (train_<recipe>_t<T>_metrics.csv).
     for mpath in sorted(glob.glob(os.path.join(raw, "train_*_t*_metrics.csv"))):
@@ -217,7 +219,6 @@ def main():
                              f"ours {per:.1f} s, PyTorch >= {p:.1f} s", f"{per / p:.2f}", "< 1"))
 
     # Scaling.
-    sc = results(os.path.join(raw, "scaling.txt"))
     ts = results(os.path.join(raw, "torch_scaling.txt"))
     ns = sorted({int(m.group(1)) for k in sc for m in [re.match(r"scaling_(\d+)_team_us", k)] if m})
     base = sc.get("scaling_5_team_us")

@@ -117,8 +117,7 @@ void Trainer::learn(UpdateStats& st) {
     for (const auto& idx :
          shuffledMinibatches(storage_.numSamples(), opts_.ppo.minibatches, rng_)) {
       gatherMinibatch(storage_, idx.data(), int(idx.size()), &mb_);
-      const double dev = actorStep(sched, sums, st);
-      if (first) st.first_ratio_deviation = dev;
+      actorStep(sched, first, sums, st);
       criticStep(sched, sums, st);
       first = false;
     }
@@ -126,7 +125,8 @@ void Trainer::learn(UpdateStats& st) {
   sums.writeTo(st, opts_.ppo.teacher != "none", cfg_.bits > 0);
 }
 
-double Trainer::actorStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateStats& st) {
+void Trainer::actorStep(const UpdateSchedule& sched, bool first, UpdateSums& sums,
+                        UpdateStats& st) {
   const int B = mb_.size;
   const int R = B * n_;
   const int F = actor_spec_.headIn();
@@ -152,10 +152,12 @@ double Trainer::actorStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateS
   if (sched.teacher_coef > 0)
     imitationLoss<float>(R, A_, t_logits_.data(), mb_.teacher_actions.data(),
                          float(sched.teacher_coef), t_dlogits_.data());
-  // How far the ratio is from 1 (the first minibatch of an update must give exactly 1).
-  double dev = 0;
-  for (int r = 0; r < R; ++r)
-    dev = std::max(dev, std::fabs(std::exp(double(t_newlogp_[r]) - double(mb_.logp[r])) - 1));
+  if (first) {  // how far the ratio is from 1 (the first minibatch of an update must give 1)
+    double dev = 0;
+    for (int r = 0; r < R; ++r)
+      dev = std::max(dev, std::fabs(std::exp(double(t_newlogp_[r]) - double(mb_.logp[r])) - 1));
+    st.first_ratio_deviation = dev;
+  }
   // The goal probe: each robot's own goal (criticState's values 2, 3) read from its features.
   if (goal_coef > 0) std::fill(t_dfeat_.begin(), t_dfeat_.begin() + size_t(R) * F, 0.0f);
   const float* W = goal_probe_.data();
@@ -184,7 +186,6 @@ double Trainer::actorStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateS
     sums.addActor(ps, is, gs, codec_sum, noise_sum, B, norm);
     adam_goal_probe_.step(goal_probe_.data(), goal_probe_grad_.data(), kGoalProbeLr);
   }
-  return dev;
 }
 
 void Trainer::criticStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateStats& st) {

@@ -199,8 +199,9 @@ class Trainer {
   bool update(const CollectInfo& info, double t0, double collect_seconds);
   /// GAE and the PPO epochs over this update's experience (src/train/ppo_update.cpp).
   void learn(UpdateStats& st);
-  /// One minibatch's actor step (mb_); returns the largest |ratio - 1| it saw before stepping.
-  double actorStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateStats& st);
+  /// One minibatch's actor step (mb_); on the update's first minibatch it also records the
+  /// largest |ratio - 1| before stepping (st.first_ratio_deviation).
+  void actorStep(const UpdateSchedule& sched, bool first, UpdateSums& sums, UpdateStats& st);
   /// One minibatch's critic step (mb_).
   void criticStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateStats& st);
   void restore(const Checkpoint& c);
