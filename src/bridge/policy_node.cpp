@@ -54,7 +54,7 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
     throw std::invalid_argument(
         "parameter ~weights is not set: give a weight file (~weights), ~weights_topic to follow "
         "the trainer, or ~init_seed >= 0 for freshly initialised weights (testing)");
-  o.variant = p.str("variant", "fcmnet", {"fcmnet", "nocomm"});
+  o.variant = parseVariant("~variant", p.str("variant", "fcmnet", {"fcmnet", "nocomm"}));
   o.bits = static_cast<int>(p.integer("bits", 0, 0, 64));
   // ~init_seed, ~variant and ~bits describe freshly initialised weights: given with a weight file
   // (which brings its own model) they would be ignored, so they are an error ("given" = set on
@@ -67,7 +67,7 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
                  "~init_seed initialises fresh weights when there is no weight file; give one "
                  "of them");
     if (p.has("variant"))
-      p.fail("variant", "'" + o.variant + "'",
+      p.fail("variant", "'" + toString(o.variant) + "'",
              file +
                  "~variant describes weights initialised from ~init_seed; the weight "
                  "file has its own variant (remove ~variant)");
@@ -80,12 +80,14 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
     const std::string why =
         " describes weights initialised from ~init_seed, which is not set: the weights from "
         "~weights_topic have their own (remove it, or set ~init_seed >= 0)";
-    if (p.has("variant")) p.fail("variant", "'" + o.variant + "'", "~variant" + why);
+    if (p.has("variant")) p.fail("variant", "'" + toString(o.variant) + "'", "~variant" + why);
     if (p.has("bits")) p.fail("bits", std::to_string(o.bits), "~bits" + why);
   }
-  o.order = p.str("order", "", {"", "fixed", "random"});
+  if (const std::string s = p.str("order", "", {"", "fixed", "random"}); !s.empty())
+    o.order = parseMessageOrder("~order", s);
   o.loss_prob = p.real("loss_prob", -1.0, -1.0, 1.0);
-  o.binarizer = p.str("binarizer", "", {"", "sign", "stochastic"});
+  if (const std::string s = p.str("binarizer", "", {"", "sign", "stochastic"}); !s.empty())
+    o.binarizer = parseBinarizer("~binarizer", s);
   o.drop_outgoing_prob = p.real("drop_outgoing_prob", 0.0, 0.0, 1.0);
   o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
   o.message_deadline_s = p.real("message_deadline_s", 0.02, 1e-5, 10.0);
@@ -121,22 +123,22 @@ ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& o
     throw std::invalid_argument("parameter ~robots = " + std::to_string(o.robots) +
                                 " does not match the weights, which are for " +
                                 std::to_string(config.num_agents) + " robots");
-  if (config.variant == "commnet")
+  if (config.variant == Variant::kCommnet)
     throw std::invalid_argument(
         "the commnet variant's communication is not a chain of messages: run it centrally "
         "(fcmnet eval), not as a ROS team");
-  if (!o.order.empty()) config.order = o.order;
+  if (o.order) config.order = *o.order;
   if (o.loss_prob >= 0.0) {
     if (o.loss_prob >= 1.0 && o.loss_prob != 1.0)
       throw std::invalid_argument("parameter ~loss_prob must be in [0, 1]");
     config.loss_prob = o.loss_prob;
   }
-  if (!o.binarizer.empty()) {
-    config.binarizer = o.binarizer;
+  if (o.binarizer) {
+    config.binarizer = *o.binarizer;
     try {
       config.validate();  // a real-valued model has nothing to binarize
     } catch (const std::invalid_argument& e) {
-      throw std::invalid_argument("parameter ~binarizer = " + o.binarizer +
+      throw std::invalid_argument("parameter ~binarizer = " + toString(*o.binarizer) +
                                   " is invalid for these weights: " + e.what());
     }
   }

@@ -16,10 +16,101 @@ void checkRange(const char* field, int v, int lo, int hi) {
 }
 }  // namespace
 
+namespace {
+/// Every value of an enum, in the order its error message lists them.
+template <typename E>
+struct Values;
+template <>
+struct Values<Variant> {
+  static constexpr Variant all[] = {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet};
+};
+template <>
+struct Values<MessageOrder> {
+  static constexpr MessageOrder all[] = {MessageOrder::kFixed, MessageOrder::kRandom};
+};
+template <>
+struct Values<Binarizer> {
+  static constexpr Binarizer all[] = {Binarizer::kSign, Binarizer::kStochastic};
+};
+template <>
+struct Values<ActorInput> {
+  static constexpr ActorInput all[] = {ActorInput::kObservation, ActorInput::kState,
+                                       ActorInput::kOwnState};
+};
+
+template <typename E>
+E parseEnum(std::string_view field, const std::string& s) {
+  std::string allowed;
+  for (const E e : Values<E>::all) {
+    if (toString(e) == s) return e;
+    allowed += (allowed.empty() ? "" : "|") + toString(e);
+  }
+  throw std::invalid_argument(std::string(field) + " = '" + s + "': must be one of " + allowed);
+}
+
+[[noreturn]] void badValue(const char* type, int v) {
+  throw std::invalid_argument(std::string("not a ") + type + " value: " + std::to_string(v));
+}
+}  // namespace
+
+std::string toString(Variant v) {
+  switch (v) {
+    case Variant::kFcmnet:
+      return "fcmnet";
+    case Variant::kNocomm:
+      return "nocomm";
+    case Variant::kCommnet:
+      return "commnet";
+  }
+  badValue("Variant", static_cast<int>(v));
+}
+
+std::string toString(MessageOrder o) {
+  switch (o) {
+    case MessageOrder::kFixed:
+      return "fixed";
+    case MessageOrder::kRandom:
+      return "random";
+  }
+  badValue("MessageOrder", static_cast<int>(o));
+}
+
+std::string toString(Binarizer b) {
+  switch (b) {
+    case Binarizer::kSign:
+      return "sign";
+    case Binarizer::kStochastic:
+      return "stochastic";
+  }
+  badValue("Binarizer", static_cast<int>(b));
+}
+
+std::string toString(ActorInput a) {
+  switch (a) {
+    case ActorInput::kObservation:
+      return "observation";
+    case ActorInput::kState:
+      return "state";
+    case ActorInput::kOwnState:
+      return "own_state";
+  }
+  badValue("ActorInput", static_cast<int>(a));
+}
+
+Variant parseVariant(std::string_view field, const std::string& s) {
+  return parseEnum<Variant>(field, s);
+}
+MessageOrder parseMessageOrder(std::string_view field, const std::string& s) {
+  return parseEnum<MessageOrder>(field, s);
+}
+Binarizer parseBinarizer(std::string_view field, const std::string& s) {
+  return parseEnum<Binarizer>(field, s);
+}
+ActorInput parseActorInput(std::string_view field, const std::string& s) {
+  return parseEnum<ActorInput>(field, s);
+}
+
 void ModelConfig::validate() const {
-  if (variant != "fcmnet" && variant != "nocomm" && variant != "commnet")
-    throw std::invalid_argument("ModelConfig.variant = '" + variant +
-                                "': must be one of fcmnet|nocomm|commnet");
   checkRange("num_agents", num_agents, 1, 64);
   checkRange("hidden", hidden, 1, 1024);
   checkRange("actor_embed", actor_embed, 1, 4096);
@@ -28,46 +119,40 @@ void ModelConfig::validate() const {
   checkRange("bits", bits, 0, 64);
   checkRange("commnet_rounds", commnet_rounds, 1, 16);
   checkRange("input_fourier", input_fourier, 0, 8);
-  if (actor_input != "observation" && actor_input != "state" && actor_input != "own_state")
-    throw std::invalid_argument("ModelConfig.actor_input = '" + actor_input +
-                                "': must be observation|state|own_state");
-  if (order != "fixed" && order != "random")
-    throw std::invalid_argument("ModelConfig.order = '" + order + "': must be fixed|random");
   if (!(loss_prob >= 0.0 && loss_prob < 1.0))
     throw std::invalid_argument("ModelConfig.loss_prob = " + std::to_string(loss_prob) +
                                 ": must be in [0, 1)");
-  if (variant != "fcmnet" && bits != 0)
+  if (variant != Variant::kFcmnet && bits != 0)
     throw std::invalid_argument("ModelConfig.bits = " + std::to_string(bits) + ": variant '" +
-                                variant + "' has no messages to binarize (bits must be 0)");
-  if (binarizer != "sign" && binarizer != "stochastic")
-    throw std::invalid_argument("ModelConfig.binarizer = '" + binarizer +
-                                "': must be sign|stochastic");
-  if (bits == 0 && binarizer != "sign")
-    throw std::invalid_argument("ModelConfig.binarizer = '" + binarizer +
+                                toString(variant) +
+                                "' has no messages to binarize (bits must be 0)");
+  if (bits == 0 && binarizer != Binarizer::kSign)
+    throw std::invalid_argument("ModelConfig.binarizer = '" + toString(binarizer) +
                                 "': real-valued messages (bits = 0) have nothing to binarize "
                                 "(must be sign)");
-  if (variant != "fcmnet" && loss_prob != 0.0)
+  if (variant != Variant::kFcmnet && loss_prob != 0.0)
     throw std::invalid_argument("ModelConfig.loss_prob = " + std::to_string(loss_prob) +
-                                ": variant '" + variant + "' has no messages to lose (must be 0)");
+                                ": variant '" + toString(variant) +
+                                "' has no messages to lose (must be 0)");
 }
 
 std::string ModelConfig::describe() const {
   std::ostringstream os;
-  os << "variant=" << variant << " num_agents=" << num_agents << " obs_dim=" << obsDim()
+  os << "variant=" << toString(variant) << " num_agents=" << num_agents << " obs_dim=" << obsDim()
      << " state_dim=" << stateDim() << " hidden=" << hidden << " actor_embed=" << actor_embed
-     << " critic_embed=" << critic_embed << " num_actions=" << num_actions << " order=" << order
-     << " loss_prob=" << loss_prob << " bits=" << bits;
-  if (bits > 0) os << " binarizer=" << binarizer;
-  if (variant == "commnet") os << " commnet_rounds=" << commnet_rounds;
+     << " critic_embed=" << critic_embed << " num_actions=" << num_actions
+     << " order=" << toString(order) << " loss_prob=" << loss_prob << " bits=" << bits;
+  if (bits > 0) os << " binarizer=" << toString(binarizer);
+  if (variant == Variant::kCommnet) os << " commnet_rounds=" << commnet_rounds;
   if (input_fourier > 0) os << " input_fourier=" << input_fourier;
-  if (privileged()) os << " actor_input=" << actor_input;
+  if (privileged()) os << " actor_input=" << toString(actor_input);
   return os.str();
 }
 
 const float* ModelConfig::actorInput(int rows, const float* obs, const float* states,
                                      std::vector<float>& scratch) const {
-  if (actor_input == "observation") return obs;
-  if (actor_input == "state") return states;
+  if (actor_input == ActorInput::kObservation) return obs;
+  if (actor_input == ActorInput::kState) return states;
   const int sd = stateDim();
   scratch.resize(size_t(rows) * kOwnStateDim);
   for (int r = 0; r < rows; ++r)

@@ -10,13 +10,6 @@ namespace fcmnet {
 
 using namespace kernels;
 
-Variant parseVariant(const std::string& name) {
-  if (name == "fcmnet") return Variant::kFcmnet;
-  if (name == "nocomm") return Variant::kNocomm;
-  if (name == "commnet") return Variant::kCommnet;
-  throw std::invalid_argument("variant '" + name + "': must be one of fcmnet|nocomm|commnet");
-}
-
 int NetworkSpec::headIn() const {
   switch (variant) {
     case Variant::kFcmnet:
@@ -100,7 +93,7 @@ NetworkSpec actorSpec(const ModelConfig& config) {
   config.validate();
   NetworkSpec s;
   s.prefix = "actor";
-  s.variant = parseVariant(config.variant);
+  s.variant = config.variant;
   s.n = config.num_agents;
   s.in_dim = config.actorInDim();
   s.embed = config.actor_embed;

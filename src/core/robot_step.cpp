@@ -39,7 +39,7 @@ RobotStep::RobotStep(const ActorModel& model, int robot)
     throw std::invalid_argument("RobotStep: variant commnet has no per-robot chain inference");
   if (model.config().privileged())
     throw std::invalid_argument(
-        "RobotStep: a privileged model (actor_input=" + model.config().actor_input +
+        "RobotStep: a privileged model (actor_input=" + toString(model.config().actor_input) +
         ") reads the centralized state, which a "
         "robot does not have: it is a training teacher, not a robot's policy");
   kn_.packed = model.packed();  // the small kernel at m = 1, as in a batch-1 forward

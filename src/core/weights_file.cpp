@@ -89,6 +89,17 @@ double metaReal(const json& meta, const char* key) {
   return v;
 }
 
+/// A choice of the model (variant, order, ...) from its word in the metadata.
+template <typename E>
+E metaEnum(const json& meta, const char* key, E (*parse)(std::string_view, const std::string&)) {
+  const std::string& s = metaStr(meta, key);
+  try {
+    return parse(std::string("ModelConfig.") + key, s);
+  } catch (const std::invalid_argument& e) {
+    fail(std::string("metadata: ") + e.what());
+  }
+}
+
 /// The key and opening quote before the 8 hex digits of the whole-file CRC in the header text.
 std::string fileCrcPrefix() {
   return std::string("\"") + kWeightsFileCrcKey + "\":\"";
@@ -129,7 +140,7 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
   auto mism = [](const char* field, const std::string& g, const std::string& w) {
     fail(std::string("metadata ") + field + " is " + g + ", expected " + w);
   };
-  if (got.variant != want.variant) mism("variant", got.variant, want.variant);
+  if (got.variant != want.variant) mism("variant", toString(got.variant), toString(want.variant));
   if (got.num_agents != want.num_agents)
     mism("num_agents", std::to_string(got.num_agents), std::to_string(want.num_agents));
   if (got.hidden != want.hidden)
@@ -141,15 +152,17 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
   if (got.num_actions != want.num_actions)
     mism("num_actions", std::to_string(got.num_actions), std::to_string(want.num_actions));
   if (got.bits != want.bits) mism("bits", std::to_string(got.bits), std::to_string(want.bits));
-  if (got.order != want.order) mism("order", got.order, want.order);
+  if (got.order != want.order) mism("order", toString(got.order), toString(want.order));
   if (got.loss_prob != want.loss_prob)
     mism("loss_prob", numStr(got.loss_prob), numStr(want.loss_prob));
   if (got.commnet_rounds != want.commnet_rounds)
     mism("commnet_rounds", std::to_string(got.commnet_rounds), std::to_string(want.commnet_rounds));
-  if (got.binarizer != want.binarizer) mism("binarizer", got.binarizer, want.binarizer);
+  if (got.binarizer != want.binarizer)
+    mism("binarizer", toString(got.binarizer), toString(want.binarizer));
   if (got.input_fourier != want.input_fourier)
     mism("input_fourier", std::to_string(got.input_fourier), std::to_string(want.input_fourier));
-  if (got.actor_input != want.actor_input) mism("actor_input", got.actor_input, want.actor_input);
+  if (got.actor_input != want.actor_input)
+    mism("actor_input", toString(got.actor_input), toString(want.actor_input));
 }
 
 }  // namespace
@@ -191,7 +204,7 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   json meta = json::object();
   meta["format"] = kWeightsFormat;
   meta["version"] = std::to_string(kWeightsVersion);
-  meta["variant"] = config.variant;
+  meta["variant"] = toString(config.variant);
   meta["num_agents"] = std::to_string(config.num_agents);
   meta["obs_dim"] = std::to_string(config.obsDim());
   meta["state_dim"] = std::to_string(config.stateDim());
@@ -200,13 +213,13 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   meta["critic_embed"] = std::to_string(config.critic_embed);
   meta["num_actions"] = std::to_string(config.num_actions);
   meta["bits"] = std::to_string(config.bits);
-  meta["order"] = config.order;
+  meta["order"] = toString(config.order);
   meta["loss_prob"] = numStr(config.loss_prob);
   meta["commnet_rounds"] = std::to_string(config.commnet_rounds);
-  meta["binarizer"] = config.binarizer;
+  meta["binarizer"] = toString(config.binarizer);
   // Only when used: files of models without it stay byte for byte what they were.
   if (config.input_fourier > 0) meta["input_fourier"] = std::to_string(config.input_fourier);
-  if (config.privileged()) meta["actor_input"] = config.actor_input;
+  if (config.privileged()) meta["actor_input"] = toString(config.actor_input);
   meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
   meta[kWeightsFileCrcKey] = "00000000";  // sealed below, once the file's bytes are known
@@ -273,20 +286,20 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
     fail("metadata version " + metaStr(meta, "version") + " is not supported (expected 1 or " +
          std::to_string(kWeightsVersion) + ")");
   ModelConfig& c = wf.config;
-  c.variant = metaStr(meta, "variant");
+  c.variant = metaEnum(meta, "variant", parseVariant);
   c.num_agents = metaInt(meta, "num_agents");
   c.hidden = metaInt(meta, "hidden");
   c.actor_embed = metaInt(meta, "actor_embed");
   c.critic_embed = metaInt(meta, "critic_embed");
   c.num_actions = metaInt(meta, "num_actions");
   c.bits = metaInt(meta, "bits");
-  c.order = metaStr(meta, "order");
+  c.order = metaEnum(meta, "order", parseMessageOrder);
   c.loss_prob = metaReal(meta, "loss_prob");
   c.commnet_rounds = metaInt(meta, "commnet_rounds");
   // Optional: files written before the key existed execute with the sign (docs/design.md §2).
-  if (meta.contains("binarizer")) c.binarizer = metaStr(meta, "binarizer");
+  if (meta.contains("binarizer")) c.binarizer = metaEnum(meta, "binarizer", parseBinarizer);
   if (meta.contains("input_fourier")) c.input_fourier = metaInt(meta, "input_fourier");
-  if (meta.contains("actor_input")) c.actor_input = metaStr(meta, "actor_input");
+  if (meta.contains("actor_input")) c.actor_input = metaEnum(meta, "actor_input", parseActorInput);
   try {
     c.validate();
   } catch (const std::invalid_argument& e) {

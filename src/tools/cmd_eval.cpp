@@ -40,10 +40,12 @@ int runEval(Args& args) {
   const bool has_loss = args.has("loss-prob");
   const double loss_prob = args.real("loss-prob", 0.0, 0.0, 0.999);
   const bool has_order = args.has("order");
-  const std::string order = args.choice("order", "fixed", {"fixed", "random"});
+  const MessageOrder order =
+      parseMessageOrder("--order", args.choice("order", "fixed", {"fixed", "random"}));
   const bool brief = args.flag("brief");
   const bool has_binarizer = args.has("binarizer");
-  const std::string binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
+  const Binarizer binarizer =
+      parseBinarizer("--binarizer", args.choice("binarizer", "sign", {"sign", "stochastic"}));
   const bool has_team_size = args.has("robots");
   const int team_size = int(args.integer("robots", 5, 2, 16));
   args.finish();
@@ -77,8 +79,8 @@ int runEval(Args& args) {
   j["source"] = rw.source;
   j["model"] = trained.describe();
   j["loss_prob"] = w.config.loss_prob;
-  j["order"] = w.config.order;
-  j["binarizer"] = w.config.bits > 0 ? w.config.binarizer : "none";
+  j["order"] = toString(w.config.order);
+  j["binarizer"] = w.config.bits > 0 ? toString(w.config.binarizer) : "none";
   j["episodes"] = episodes;
   j["seed"] = seed;
   j["preset"] = arena.preset;

@@ -20,7 +20,8 @@ int runExport(Args& args) {
   const bool actor_only = args.flag("actor-only");
   const int keep = int(args.integer("keep-bits", 0, 0, 64));
   const bool has_binarizer = args.has("binarizer");
-  const std::string binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
+  const Binarizer binarizer =
+      parseBinarizer("--binarizer", args.choice("binarizer", "sign", {"sign", "stochastic"}));
   args.finish();
   if (!args.positional().empty())
     throw UsageError("unexpected argument '" + args.positional()[0] + "'");

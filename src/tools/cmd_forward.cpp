@@ -101,9 +101,10 @@ int runForward(Args& args) {
     if (!ok) bad(it.key(), "unknown key");
   }
   if (cfg.privileged())
-    throw std::invalid_argument(path + " is a privileged teacher (actor_input=" + cfg.actor_input +
-                                "), not a robot "
-                                "policy: `fcmnet eval` runs it in the arena");
+    throw std::invalid_argument(
+        path + " is a privileged teacher (actor_input=" + toString(cfg.actor_input) +
+        "), not a robot "
+        "policy: `fcmnet eval` runs it in the arena");
   if (!in.contains("observations")) bad("observations", "missing");
   const std::vector<float> obs = matrix(in["observations"], "observations", n, cfg.obsDim());
   std::vector<float> ah, ac, ch, cc;

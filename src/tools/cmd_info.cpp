@@ -26,7 +26,7 @@ int runInfo(Args& args) {
   if (as_json) {
     nlohmann::json j;
     j["path"] = path;
-    j["config"] = {{"variant", c.variant},
+    j["config"] = {{"variant", toString(c.variant)},
                    {"num_agents", c.num_agents},
                    {"obs_dim", c.obsDim()},
                    {"state_dim", c.stateDim()},
@@ -34,12 +34,12 @@ int runInfo(Args& args) {
                    {"actor_embed", c.actor_embed},
                    {"critic_embed", c.critic_embed},
                    {"num_actions", c.num_actions},
-                   {"order", c.order},
+                   {"order", toString(c.order)},
                    {"loss_prob", c.loss_prob},
                    {"bits", c.bits},
-                   {"binarizer", c.binarizer},
+                   {"binarizer", toString(c.binarizer)},
                    {"input_fourier", c.input_fourier},
-                   {"actor_input", c.actor_input},
+                   {"actor_input", toString(c.actor_input)},
                    {"commnet_rounds", c.commnet_rounds}};
     j["critic"] = w.has_critic ? kWeightsCriticIncluded : kWeightsCriticNone;
     j["format_version"] = w.format_version;

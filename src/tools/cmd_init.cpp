@@ -10,18 +10,20 @@ namespace {
 
 int runInit(Args& args) {
   ModelConfig c;
-  c.variant = args.choice("variant", "fcmnet", {"fcmnet", "nocomm", "commnet"});
+  c.variant =
+      parseVariant("--variant", args.choice("variant", "fcmnet", {"fcmnet", "nocomm", "commnet"}));
   const uint64_t seed = static_cast<uint64_t>(args.integer("seed", 0, 0, INT64_MAX));
   const std::string out = args.requiredStr("out");
   c.num_agents = static_cast<int>(args.integer("agents", 5, 1, 64));
   c.hidden = static_cast<int>(args.integer("hidden", 64, 1, 1024));
   c.actor_embed = static_cast<int>(args.integer("actor-embed", 128, 1, 4096));
   c.critic_embed = static_cast<int>(args.integer("critic-embed", 256, 1, 4096));
-  c.order = args.choice("order", "fixed", {"fixed", "random"});
+  c.order = parseMessageOrder("--order", args.choice("order", "fixed", {"fixed", "random"}));
   c.loss_prob = args.real("loss-prob", 0.0, 0.0, 0.999999);
   c.bits = static_cast<int>(args.integer("bits", 0, 0, 64));
   c.commnet_rounds = static_cast<int>(args.integer("commnet-rounds", 1, 1, 16));
-  c.binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
+  c.binarizer =
+      parseBinarizer("--binarizer", args.choice("binarizer", "sign", {"sign", "stochastic"}));
   const bool actor_only = args.flag("actor-only");
   args.finish();
   try {

@@ -82,13 +82,12 @@ RunWeights loadWeightsOrRun(const std::string& path) {
   return r;
 }
 
-void replaceBinarizer(ModelConfig& config, const std::string& binarizer,
-                      const std::string& source) {
+void replaceBinarizer(ModelConfig& config, Binarizer binarizer, const std::string& source) {
   config.binarizer = binarizer;
   try {
     config.validate();
   } catch (const std::invalid_argument& e) {
-    throw UsageError("--binarizer " + binarizer + " (" + source + "): " + e.what());
+    throw UsageError("--binarizer " + toString(binarizer) + " (" + source + "): " + e.what());
   }
 }
 

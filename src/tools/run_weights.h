@@ -29,6 +29,6 @@ std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor
 /// The `--binarizer` option of `fcmnet eval` / `fcmnet export`: `config` acts with `binarizer`
 /// from now on. Checked by ModelConfig::validate (a real-valued model has nothing to binarize).
 /// @throw UsageError naming the option, its value, `source` and what is wrong.
-void replaceBinarizer(ModelConfig& config, const std::string& binarizer, const std::string& source);
+void replaceBinarizer(ModelConfig& config, Binarizer binarizer, const std::string& source);
 
 }  // namespace fcmnet::tools

@@ -122,7 +122,7 @@ void Trainer::learn(UpdateStats& st) {
       first = false;
     }
   }
-  sums.writeTo(st, opts_.ppo.teacher != "none", cfg_.bits > 0);
+  sums.writeTo(st, opts_.ppo.teacher != Teacher::kNone, cfg_.bits > 0);
 }
 
 void Trainer::actorStep(const UpdateSchedule& sched, bool first, UpdateSums& sums,

@@ -25,20 +25,20 @@ double now() {
 NetworkSpec trainingActorSpec(const TrainOptions& o) {
   NetworkSpec s = actorSpec(modelConfigFrom(o));
   // Training sees permuted chains (same layout); evaluation and the weights keep model.order.
-  if (o.model.train_order == "random") s.random_order = true;
+  if (o.model.train_order == TrainOrder::kRandom) s.random_order = true;
   return s;
 }
 
 NetworkSpec trainingCriticSpec(const TrainOptions& o) {
   const ModelConfig cfg = modelConfigFrom(o);
   NetworkSpec s = criticSpec(cfg);
-  if (o.model.train_order == "random") s.random_order = true;
+  if (o.model.train_order == TrainOrder::kRandom) s.random_order = true;
   s.in_dim = cfg.stateDim() + (o.ppo.critic_time_input ? 1 : 0);
   return s;
 }
 
 bool trainingSamplesBits(const TrainOptions& o) {
-  return o.model.train_binarizer == "stochastic";
+  return o.model.train_binarizer == Binarizer::kStochastic;
 }
 
 ForwardArgs<float> trainingActorArgs(const TrainOptions& o, int bit_drop_from,
@@ -113,13 +113,13 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
   oracle_.assign(n_, 0);
   keys_.assign(E_, StepKey{});
   next_keys_.assign(E_, StepKey{});
-  if (opts_.ppo.teacher == "learned") {
+  if (opts_.ppo.teacher == Teacher::kLearned) {
     const std::string& path = opts_.ppo.teacher_weights;
     const WeightsFile w = loadWeights(path);
     if (!w.config.privileged())
       throw std::invalid_argument("ppo.teacher_weights = '" + path +
                                   "': not a privileged actor (its actor_input is '" +
-                                  w.config.actor_input + "'; a teacher reads the state)");
+                                  toString(w.config.actor_input) + "'; a teacher reads the state)");
     teacher_cfg_ = w.config;
     // A teacher trained on small teams labels this run's robots when its layout allows it.
     if (teacher_cfg_.actorServesAnyTeamSize()) teacher_cfg_.num_agents = n_;
@@ -387,7 +387,7 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     int32_t* teach = st.teacherActionsAt(t);
     if (teacher_) {
       teacherLabels(teach);
-    } else if (opts_.ppo.teacher == "oracle") {
+    } else if (opts_.ppo.teacher == Teacher::kOracle) {
       for (int e = 0; e < E_; ++e) {
         sim::oracleActions(vec_->arena(e), oracle_.data());
         for (int i = 0; i < n_; ++i) teach[size_t(e) * n_ + i] = oracle_[i];

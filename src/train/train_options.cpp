@@ -8,8 +8,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <initializer_list>
 #include <map>
 #include <sstream>
+#include <string_view>
 #include <type_traits>
 #include <utility>
 
@@ -19,7 +21,7 @@ namespace fcmnet::train {
 
 namespace {
 
-enum class Kind { kInt, kReal, kBool, kChoice, kString };
+enum class Kind { kInt, kReal, kBool, kChoice, kEnum, kString };
 
 /// One configuration key: its dotted name, type, range and how to reach it in TrainOptions.
 struct Field {
@@ -27,10 +29,14 @@ struct Field {
   Kind kind;
   double min = 0, max = 0;           // kInt / kReal, inclusive
   bool min_open = false;             // kReal: (min, max]
-  std::vector<std::string> choices;  // kChoice
+  std::vector<std::string> choices;  // kChoice, kEnum: the allowed words
   std::function<void*(TrainOptions&)> ref;
   std::string doc;
   bool is64 = false;  // kInt: int64_t (else int)
+  // kEnum: sets the field from its word (false for a word that is not one of `choices`), and
+  // spells it.
+  std::function<bool(TrainOptions&, const std::string&)> set_enum = nullptr;
+  std::function<std::string(const TrainOptions&)> get_enum = nullptr;
 };
 
 std::string formatReal(double v) {
@@ -84,6 +90,28 @@ Field choiceField(const std::string& key, Getter get, std::vector<std::string> c
   return f;
 }
 
+/// A choice held as an enum E: `values` in the order messages list them, each written as
+/// toString(value) and read back by `parse`.
+template <typename Getter, typename E>
+Field enumField(const std::string& key, Getter get,
+                E (*parse)(std::string_view, const std::string&), const std::vector<E>& values,
+                std::string doc) {
+  std::vector<std::string> words;
+  for (const E e : values) words.push_back(toString(e));
+  Field f{key, Kind::kEnum, 0, 0, false, std::move(words), nullptr, std::move(doc)};
+  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
+  f.set_enum = [get, parse, key](TrainOptions& o, const std::string& s) {
+    try {
+      get(o) = parse(key, s);
+      return true;
+    } catch (const std::invalid_argument&) {
+      return false;
+    }
+  };
+  f.get_enum = [get](const TrainOptions& o) { return toString(get(const_cast<TrainOptions&>(o))); };
+  return f;
+}
+
 /// Free text (a file path); written double-quoted by toYaml.
 template <typename Getter>
 Field stringField(const std::string& key, Getter get, std::string doc) {
@@ -102,33 +130,36 @@ const std::vector<Field>& fields() {
     const double kInf = 1e300;
     std::vector<Field> f;
     // model
-    f.push_back(choiceField("model.variant", FCMNET_GET(model, variant),
-                            {"fcmnet", "nocomm", "commnet"},
-                            "network variant (docs/design.md §2)"));
+    f.push_back(enumField("model.variant", FCMNET_GET(model, variant), parseVariant,
+                          {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet},
+                          "network variant (docs/design.md §2)"));
     f.push_back(
         intField("model.num_agents", FCMNET_GET(model, num_agents), 2, 16, "robots per team, n"));
     f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 1024, "LSTM size H"));
-    f.push_back(choiceField("model.order", FCMNET_GET(model, order), {"fixed", "random"},
-                            "channel order: fixed (ref) or a random permutation per step"));
-    f.push_back(choiceField("model.train_order", FCMNET_GET(model, train_order), {"same", "random"},
-                            "channel order while training only: same (= model.order) or random; "
-                            "evaluation and weights keep model.order"));
+    f.push_back(enumField("model.order", FCMNET_GET(model, order), parseMessageOrder,
+                          {MessageOrder::kFixed, MessageOrder::kRandom},
+                          "channel order: fixed (ref) or a random permutation per step"));
+    f.push_back(enumField("model.train_order", FCMNET_GET(model, train_order), parseTrainOrder,
+                          {TrainOrder::kSame, TrainOrder::kRandom},
+                          "channel order while training only: same (= model.order) or random; "
+                          "evaluation and weights keep model.order"));
     f.push_back(realField("model.loss_prob", FCMNET_GET(model, loss_prob), 0.0, 0.999,
                           "probability that an actor message is dropped"));
     f.push_back(intField("model.bits", FCMNET_GET(model, bits), 0, 64,
                          "0: real messages; >0: binarized messages with this many bits"));
-    f.push_back(choiceField("model.train_binarizer", FCMNET_GET(model, train_binarizer),
-                            {"stochastic", "sign"},
-                            "binarizer while training: stochastic (docs/design.md §2) or sign "
-                            "(straight-through); acting greedily uses model.binarizer"));
-    f.push_back(choiceField(
-        "model.binarizer", FCMNET_GET(model, binarizer), {"sign", "stochastic"},
-        "binarizer the model acts with (evaluation, robots; stored in the "
-        "weights): sign (docs/design.md §2) or stochastic (sampled from the step key)"));
-    f.push_back(choiceField("model.actor_input", FCMNET_GET(model, actor_input),
-                            {"observation", "state", "own_state"},
-                            "(ours) what the actor reads: observation (a robot policy), state or "
-                            "own_state (privileged: a learned teacher, never a robot's)"));
+    f.push_back(enumField("model.train_binarizer", FCMNET_GET(model, train_binarizer),
+                          parseBinarizer, {Binarizer::kStochastic, Binarizer::kSign},
+                          "binarizer while training: stochastic (docs/design.md §2) or sign "
+                          "(straight-through); acting greedily uses model.binarizer"));
+    f.push_back(
+        enumField("model.binarizer", FCMNET_GET(model, binarizer), parseBinarizer,
+                  {Binarizer::kSign, Binarizer::kStochastic},
+                  "binarizer the model acts with (evaluation, robots; stored in the "
+                  "weights): sign (docs/design.md §2) or stochastic (sampled from the step key)"));
+    f.push_back(enumField("model.actor_input", FCMNET_GET(model, actor_input), parseActorInput,
+                          {ActorInput::kObservation, ActorInput::kState, ActorInput::kOwnState},
+                          "(ours) what the actor reads: observation (a robot policy), state or "
+                          "own_state (privileged: a learned teacher, never a robot's)"));
     f.push_back(intField("model.input_fourier", FCMNET_GET(model, input_fourier), 0, 8,
                          "(ours) actor input: sin/cos(2^k pi o) of every observation value, "
                          "k < K (0 = the raw observation)"));
@@ -193,9 +224,10 @@ const std::vector<Field>& fields() {
                           "(ours) bootstrap through time-limit ends"));
     f.push_back(boolField("ppo.critic_time_input", FCMNET_GET(ppo, critic_time_input),
                           "(ours) time remaining as a critic input"));
-    f.push_back(choiceField("ppo.teacher", FCMNET_GET(ppo, teacher), {"oracle", "learned", "none"},
-                            "(ours) who labels the visited states for imitation: oracle (the "
-                            "scripted expert), learned (ppo.teacher_weights) or none"));
+    f.push_back(enumField("ppo.teacher", FCMNET_GET(ppo, teacher), parseTeacher,
+                          {Teacher::kOracle, Teacher::kLearned, Teacher::kNone},
+                          "(ours) who labels the visited states for imitation: oracle (the "
+                          "scripted expert), learned (ppo.teacher_weights) or none"));
     f.push_back(stringField("ppo.teacher_weights", FCMNET_GET(ppo, teacher_weights),
                             "(ours) ppo.teacher = learned: weight file of a privileged actor"));
     f.push_back(realField("ppo.teacher_coef", FCMNET_GET(ppo, teacher_coef), 0.0, 1e3,
@@ -365,6 +397,14 @@ void setField(TrainOptions& o, const Field& f, const std::string& value, const s
       *static_cast<std::string*>(p) = value;
       break;
     }
+    case Kind::kEnum: {
+      if (!f.set_enum(o, value)) {
+        std::string list;
+        for (const auto& c : f.choices) list += (list.empty() ? "" : " | ") + c;
+        throw ConfigError(head + ": expected one of " + list);
+      }
+      break;
+    }
     case Kind::kString: {
       for (const char ch : value)
         if (static_cast<unsigned char>(ch) < 0x20)
@@ -385,6 +425,8 @@ std::string getField(const TrainOptions& o, const Field& f) {
       return formatReal(*static_cast<double*>(p));
     case Kind::kBool:
       return *static_cast<bool*>(p) ? "true" : "false";
+    case Kind::kEnum:
+      return f.get_enum(o);
     case Kind::kChoice:
     case Kind::kString:
       return *static_cast<std::string*>(p);
@@ -454,6 +496,48 @@ void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& sourc
 
 }  // namespace
 
+std::string toString(TrainOrder o) {
+  switch (o) {
+    case TrainOrder::kSame:
+      return "same";
+    case TrainOrder::kRandom:
+      return "random";
+  }
+  throw std::invalid_argument("not a TrainOrder value: " + std::to_string(static_cast<int>(o)));
+}
+
+std::string toString(Teacher t) {
+  switch (t) {
+    case Teacher::kOracle:
+      return "oracle";
+    case Teacher::kLearned:
+      return "learned";
+    case Teacher::kNone:
+      return "none";
+  }
+  throw std::invalid_argument("not a Teacher value: " + std::to_string(static_cast<int>(t)));
+}
+
+namespace {
+template <typename E>
+E parseEnum(std::string_view field, const std::string& s, std::initializer_list<E> values) {
+  std::string allowed;
+  for (const E e : values) {
+    if (toString(e) == s) return e;
+    allowed += (allowed.empty() ? "" : "|") + toString(e);
+  }
+  throw std::invalid_argument(std::string(field) + " = '" + s + "': must be one of " + allowed);
+}
+}  // namespace
+
+TrainOrder parseTrainOrder(std::string_view field, const std::string& s) {
+  return parseEnum(field, s, {TrainOrder::kSame, TrainOrder::kRandom});
+}
+
+Teacher parseTeacher(std::string_view field, const std::string& s) {
+  return parseEnum(field, s, {Teacher::kOracle, Teacher::kLearned, Teacher::kNone});
+}
+
 void applyOverride(TrainOptions& opts, const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)
@@ -477,11 +561,12 @@ void validate(const TrainOptions& o) {
     throw ConfigError(
         "curriculum.start_radius_m = " + formatReal(o.curriculum.start_radius_m) +
         ": must be >= arena.success_radius_m = " + formatReal(o.arena.success_radius_m));
-  if (o.model.bits > 0 && o.model.variant != "fcmnet")
+  if (o.model.bits > 0 && o.model.variant != Variant::kFcmnet)
     throw ConfigError("model.bits = " + std::to_string(o.model.bits) +
-                      ": binarized messages need model.variant = fcmnet, not " + o.model.variant);
-  if (o.model.binarizer != "sign" && o.model.bits == 0)
-    throw ConfigError("model.binarizer = " + o.model.binarizer +
+                      ": binarized messages need model.variant = fcmnet, not " +
+                      toString(o.model.variant));
+  if (o.model.binarizer != Binarizer::kSign && o.model.bits == 0)
+    throw ConfigError("model.binarizer = " + toString(o.model.binarizer) +
                       ": needs binarized messages (model.bits > 0); real-valued models take sign");
   if (o.ppo.bit_dropout_keep > 0 && o.ppo.bit_dropout_keep >= o.model.bits)
     throw ConfigError(
@@ -492,27 +577,28 @@ void validate(const TrainOptions& o) {
     throw ConfigError("ppo.bit_noise_coef = " + formatReal(o.ppo.bit_noise_coef) +
                       ": needs binarized messages (model.bits > 0); allowed for real-valued "
                       "messages: 0 (off)");
-  if (o.ppo.teacher == "learned" && o.ppo.teacher_weights.empty())
+  if (o.ppo.teacher == Teacher::kLearned && o.ppo.teacher_weights.empty())
     throw ConfigError(
         "ppo.teacher = learned: needs ppo.teacher_weights, the weight file of a "
         "privileged actor (model.actor_input = state)");
-  if (o.ppo.teacher != "learned" && !o.ppo.teacher_weights.empty())
-    throw ConfigError("ppo.teacher_weights = '" + o.ppo.teacher_weights +
-                      "': only read with ppo.teacher = learned (ppo.teacher = " + o.ppo.teacher +
-                      ")");
-  if (o.ppo.teacher == "none" && o.ppo.teacher_coef > 0)
+  if (o.ppo.teacher != Teacher::kLearned && !o.ppo.teacher_weights.empty())
+    throw ConfigError(
+        "ppo.teacher_weights = '" + o.ppo.teacher_weights +
+        "': only read with ppo.teacher = learned (ppo.teacher = " + toString(o.ppo.teacher) + ")");
+  if (o.ppo.teacher == Teacher::kNone && o.ppo.teacher_coef > 0)
     throw ConfigError("ppo.teacher_coef = " + formatReal(o.ppo.teacher_coef) +
                       ": ppo.teacher = none gives no labels to imitate; allowed: 0");
-  if (o.model.actor_input == "state" && o.ppo.goal_aux_coef > 0)
+  if (o.model.actor_input == ActorInput::kState && o.ppo.goal_aux_coef > 0)
     throw ConfigError("ppo.goal_aux_coef = " + formatReal(o.ppo.goal_aux_coef) +
-                      ": a privileged actor (model.actor_input = " + o.model.actor_input +
+                      ": a privileged actor (model.actor_input = " + toString(o.model.actor_input) +
                       ") reads its goal; "
                       "allowed: 0");
-  if (o.model.order == "random" && o.model.variant != "fcmnet")
-    throw ConfigError("model.order = random: needs model.variant = fcmnet, not " + o.model.variant);
-  if (o.model.train_order == "random" && o.model.variant != "fcmnet")
+  if (o.model.order == MessageOrder::kRandom && o.model.variant != Variant::kFcmnet)
+    throw ConfigError("model.order = random: needs model.variant = fcmnet, not " +
+                      toString(o.model.variant));
+  if (o.model.train_order == TrainOrder::kRandom && o.model.variant != Variant::kFcmnet)
     throw ConfigError("model.train_order = random: needs model.variant = fcmnet, not " +
-                      o.model.variant);
+                      toString(o.model.variant));
 }
 
 TrainOptions parseTrainOptions(const std::string& yaml_text, const std::string& source,

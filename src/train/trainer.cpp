@@ -342,7 +342,7 @@ Trainer::~Trainer() = default;
 PlotOptions Trainer::plotOptions() const {
   PlotOptions p;
   p.oracle_length = oracleEpisodeLength(n_);
-  p.title = "fcmnet " + cfg_.variant + (cfg_.randomOrder() ? " (random order)" : "") +
+  p.title = "fcmnet " + toString(cfg_.variant) + (cfg_.randomOrder() ? " (random order)" : "") +
             ", n = " + std::to_string(n_) + ", " + run_dir_;
   return p;
 }

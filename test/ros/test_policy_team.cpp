@@ -74,10 +74,14 @@ Params readParams() {
   q.model.init_seed = init_seed;
   q.model.bits = bits;
   q.model.seed = static_cast<uint64_t>(seed);
-  p.param<std::string>("variant", q.model.variant, "fcmnet");
-  p.param<std::string>("order", q.model.order, "");
+  std::string variant, order, binarizer;
+  p.param<std::string>("variant", variant, "fcmnet");
+  p.param<std::string>("order", order, "");
   p.param("loss_prob", q.model.loss_prob, -1.0);
-  p.param<std::string>("binarizer", q.model.binarizer, "");
+  p.param<std::string>("binarizer", binarizer, "");
+  q.model.variant = fcmnet::parseVariant("~variant", variant);
+  if (!order.empty()) q.model.order = fcmnet::parseMessageOrder("~order", order);
+  if (!binarizer.empty()) q.model.binarizer = fcmnet::parseBinarizer("~binarizer", binarizer);
   p.param("min_steps", q.min_steps, q.min_steps);
   p.param<std::string>("expect_lost", q.expect_lost, "none");
   p.param("drop_robot", q.drop_robot, q.drop_robot);
@@ -403,7 +407,7 @@ TEST(PolicyTeam, DistributedEqualsCentralized) {
   EXPECT_EQ(r.action_mismatches_, 0) << "actions differ from the centralized model";
   EXPECT_LE(r.max_rel_err_, 1e-5) << "logits differ from the centralized model";
   EXPECT_EQ(r.bad_reports_, 0) << "reports with wrong predecessors, statuses or sizes";
-  if (r.p_.model.binarizer == "stochastic") {
+  if (r.p_.model.binarizer == fcmnet::Binarizer::kStochastic) {
     EXPECT_TRUE(r.model_.config().stochasticBits());
     EXPECT_GT(r.sign_differs_, r.compared_ / 2) << "sampled bits barely differ from the sign";
   }

@@ -10,7 +10,7 @@
 namespace fcmnet::test {
 
 /// A small config that keeps finite-difference checks fast.
-inline ModelConfig smallConfig(const std::string& variant = "fcmnet", int n = 3) {
+inline ModelConfig smallConfig(Variant variant = Variant::kFcmnet, int n = 3) {
   ModelConfig c;
   c.variant = variant;
   c.num_agents = n;

@@ -58,7 +58,7 @@ PolicyNodeOptions teamOptions(int robots, int index) {
   o.robots = robots;
   o.index = index;
   o.init_seed = 11;
-  o.order = "random";
+  o.order = MessageOrder::kRandom;
   o.loss_prob = 0.2;
   o.seed = 5;
   o.message_deadline_s = 0.02;

@@ -186,14 +186,14 @@ TEST(PolicyNodeParams, EffectiveConfigChecksTeamAndAppliesOverrides) {
   fcmnet::ModelConfig c;
   c.num_agents = 3;
   c.validate();
-  o.order = "random";
+  o.order = fcmnet::MessageOrder::kRandom;
   o.loss_prob = 0.1;
   const fcmnet::ModelConfig e = fcmnet::bridge::effectivePolicyConfig(c, o);
-  EXPECT_EQ(e.order, "random");
+  EXPECT_EQ(e.order, fcmnet::MessageOrder::kRandom);
   EXPECT_DOUBLE_EQ(e.loss_prob, 0.1);
-  EXPECT_EQ(e.binarizer, "sign");  // "" keeps the weights' binarizer
+  EXPECT_EQ(e.binarizer, fcmnet::Binarizer::kSign);  // "" keeps the weights' binarizer
   // ~binarizer: a binarized model acts with the one given; real-valued weights refuse stochastic
-  o.binarizer = "stochastic";
+  o.binarizer = fcmnet::Binarizer::kStochastic;
   try {
     fcmnet::bridge::effectivePolicyConfig(c, o);
     ADD_FAILURE() << "stochastic bits for a real-valued model";

@@ -34,8 +34,8 @@ TimePoint t(double ms) {
                            std::chrono::duration<double, std::milli>(ms + 1e6));
 }
 
-ModelConfig smallConfig(int n = 3, const std::string& order = "fixed", double loss = 0.0,
-                        int bits = 0, const std::string& variant = "fcmnet") {
+ModelConfig smallConfig(int n = 3, MessageOrder order = MessageOrder::kFixed, double loss = 0.0,
+                        int bits = 0, Variant variant = Variant::kFcmnet) {
   ModelConfig c;
   c.variant = variant;
   c.num_agents = n;
@@ -241,17 +241,17 @@ TEST(CoreChainProtocol, TeamEqualsCentralizedFixedOrder) {
 }
 
 TEST(CoreChainProtocol, TeamEqualsCentralizedRandomOrderWithLoss) {
-  expectTeamEqualsCentralized(smallConfig(5, "random", 0.3));
+  expectTeamEqualsCentralized(smallConfig(5, MessageOrder::kRandom, 0.3));
 }
 
 TEST(CoreChainProtocol, TeamEqualsCentralizedBinarized) {
-  expectTeamEqualsCentralized(smallConfig(3, "random", 0.0, 20));
+  expectTeamEqualsCentralized(smallConfig(3, MessageOrder::kRandom, 0.0, 20));
 }
 
 TEST(CoreChainProtocol, AuthenticatedTeamEqualsCentralized) {
   const auto key = std::make_shared<const TeamKey>(randomTeamKey());
-  expectTeamEqualsCentralized(smallConfig(5, "random", 0.3), key);
-  expectTeamEqualsCentralized(smallConfig(3, "random", 0.0, 20), key);
+  expectTeamEqualsCentralized(smallConfig(5, MessageOrder::kRandom, 0.3), key);
+  expectTeamEqualsCentralized(smallConfig(3, MessageOrder::kRandom, 0.0, 20), key);
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -670,7 +670,7 @@ TEST(CoreChainProtocol, MalformedMessagesAreDropped) {
 }
 
 TEST(CoreChainProtocol, ModelsWithoutChannelsAcceptNoMessage) {
-  Team team(smallConfig(3, "fixed", 0.0, 0, "nocomm"));
+  Team team(smallConfig(3, MessageOrder::kFixed, 0.0, 0, Variant::kNocomm));
   EXPECT_EQ(team[2].channels(), 0);
   team.observe(2, 1, 0, t(0));
   ASSERT_EQ(team.finished[2].size(), 1u);  // nothing to wait for

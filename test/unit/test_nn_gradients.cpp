@@ -272,13 +272,13 @@ TEST(NnGradients, FcmnetZeroInitialMemory) {
 }
 
 TEST(NnGradients, FcmnetRandomOrder) {
-  Case c{test::smallConfig("fcmnet", 4)};
-  c.config.order = "random";
+  Case c{test::smallConfig(Variant::kFcmnet, 4)};
+  c.config.order = MessageOrder::kRandom;
   checkNetwork(c, 3);
 }
 
 TEST(NnGradients, FcmnetMessageLoss) {
-  Case c{test::smallConfig("fcmnet", 4)};
+  Case c{test::smallConfig(Variant::kFcmnet, 4)};
   c.config.loss_prob = 0.3;
   c.apply_loss = true;
   checkNetwork(c, 3);
@@ -382,7 +382,7 @@ TEST(NnGradients, FeaturesGradient) {
   Case c = binarizedCase();
   c.features = true;
   checkNetwork(c, 3);
-  Case r{test::smallConfig("fcmnet")};
+  Case r{test::smallConfig(Variant::kFcmnet)};
   r.features = true;
   checkNetwork(r);
 }
@@ -394,11 +394,11 @@ TEST(NnGradients, FourierInputFeatures) {
 }
 
 TEST(NnGradients, Nocomm) {
-  checkNetwork({test::smallConfig("nocomm")});
+  checkNetwork({test::smallConfig(Variant::kNocomm)});
 }
 
 TEST(NnGradients, Commnet) {
-  Case c{test::smallConfig("commnet")};
+  Case c{test::smallConfig(Variant::kCommnet)};
   c.config.commnet_rounds = 2;
   checkNetwork(c);
   c.critic = true;
@@ -406,7 +406,7 @@ TEST(NnGradients, Commnet) {
 }
 
 TEST(NnGradients, SingleRobot) {
-  checkNetwork({test::smallConfig("fcmnet", 1)});
+  checkNetwork({test::smallConfig(Variant::kFcmnet, 1)});
 }
 
 /// Inputs and output gradients of one forward+backward, in double (converted for float runs).
@@ -487,7 +487,7 @@ void checkFloatMatchesDouble(const ModelConfig& config, bool critic) {
 }
 
 TEST(NnGradients, FloatBackwardMatchesDouble) {
-  ModelConfig c = test::smallConfig("fcmnet", 3);
+  ModelConfig c = test::smallConfig(Variant::kFcmnet, 3);
   c.hidden = 16;  // a multiple of 16: the AVX-512 (and AVX2) row kernels
   c.actor_embed = 24;
   c.critic_embed = 20;
@@ -497,7 +497,7 @@ TEST(NnGradients, FloatBackwardMatchesDouble) {
   checkFloatMatchesDouble(c, false);
   c.hidden = 12;  // the generic float path
   checkFloatMatchesDouble(c, false);
-  c.variant = "nocomm";
+  c.variant = Variant::kNocomm;
   c.hidden = 16;
   checkFloatMatchesDouble(c, false);
 }

@@ -159,14 +159,14 @@ TEST(NnRobotStep, FixedOrderEqualsBatched) {
 
 TEST(NnRobotStep, RandomOrderEqualsBatched) {
   StepCase sc{stepConfig()};
-  sc.config.order = "random";
+  sc.config.order = MessageOrder::kRandom;
   compareRobotStep(sc);
 }
 
 TEST(NnRobotStep, MessageLossEqualsBatched) {
   StepCase sc{stepConfig()};
   sc.config.loss_prob = 0.3;
-  sc.config.order = "random";
+  sc.config.order = MessageOrder::kRandom;
   sc.loss = true;
   compareRobotStep(sc);
 }
@@ -186,13 +186,13 @@ TEST(NnRobotStep, FourierInputEqualsBatched) {
   sc.config.input_fourier = 3;
   compareRobotStep(sc);
   sc.config.bits = 20;
-  sc.config.binarizer = "stochastic";
+  sc.config.binarizer = Binarizer::kStochastic;
   sc.stochastic = true;
   compareRobotStep(sc);
 }
 
 TEST(NnRobotStep, Nocomm) {
-  compareRobotStep({test::smallConfig("nocomm", 4)});
+  compareRobotStep({test::smallConfig(Variant::kNocomm, 4)});
 }
 
 /// TeamForward with the cells split over two threads against one thread: bitwise the same.
@@ -222,7 +222,7 @@ void compareTwoThreads(const StepCase& sc, double spin_us) {
 TEST(NnTeamForward, TwoThreadsBitwiseOneThread) {
   compareTwoThreads({stepConfig()}, 200);
   StepCase sc{stepConfig()};
-  sc.config.order = "random";
+  sc.config.order = MessageOrder::kRandom;
   sc.config.loss_prob = 0.3;
   sc.loss = true;
   compareTwoThreads(sc, 200);
@@ -234,7 +234,8 @@ TEST(NnTeamForward, TwoThreadsBitwiseOneThread) {
     m.config.num_agents = n;
     compareTwoThreads(m, 200);
   }
-  compareTwoThreads({test::smallConfig("nocomm", 4)}, 200);  // not split: runs as one thread
+  compareTwoThreads({test::smallConfig(Variant::kNocomm, 4)},
+                    200);                // not split: runs as one thread
   compareTwoThreads({stepConfig()}, 0);  // the helper sleeps between steps: woken every step
   const ActorModel model = makeActor(stepConfig(), 1);
   EXPECT_THROW(TeamForward(model, 3), std::invalid_argument);
@@ -277,8 +278,8 @@ TEST(NnRobotStep, PackBits) {
 /// Changing robot j's observation changes robot k's channel-c output iff j precedes k in chain c
 /// (or j == k); the self-memory output iff j == k.
 void checkInformationFlow(bool random) {
-  ModelConfig c = test::smallConfig("fcmnet", 5);
-  c.order = random ? "random" : "fixed";
+  ModelConfig c = test::smallConfig(Variant::kFcmnet, 5);
+  c.order = random ? MessageOrder::kRandom : MessageOrder::kFixed;
   const NetworkSpec spec = actorSpec(c);
   Network<double> net(spec);
   Workspace<double> ws(spec, 1);
@@ -395,7 +396,7 @@ TEST(NnBitDropout, ProbabilityOneIsTheCutModel) {
 
 TEST(NnBatch, DeterministicAndThreaded) {
   ModelConfig c;
-  c.order = "random";
+  c.order = MessageOrder::kRandom;
   c.loss_prob = 0.1;
   c.bits = 20;
   const NetworkSpec spec = actorSpec(c);
@@ -454,7 +455,7 @@ TEST(NnBatch, DeterministicAndThreaded) {
 /// key-derived ones bitwise; a different mask changes the output.
 TEST(NnBatch, ExplicitPlanEqualsKeyPlan) {
   ModelConfig c;
-  c.order = "random";
+  c.order = MessageOrder::kRandom;
   c.loss_prob = 0.3;
   const NetworkSpec spec = actorSpec(c);
   Network<float> net(spec);
@@ -498,7 +499,7 @@ TEST(NnBatch, ExplicitPlanEqualsKeyPlan) {
 
 TEST(NnBatch, RejectsBadArguments) {
   ModelConfig c;
-  c.order = "random";
+  c.order = MessageOrder::kRandom;
   const NetworkSpec spec = actorSpec(c);
   Network<float> net(spec);
   Workspace<float> ws(spec, 2);
@@ -529,20 +530,14 @@ TEST(NnConfig, Validate) {
     }
     return std::string();
   };
-  ModelConfig b = c;
-  b.variant = "lstm";
-  EXPECT_NE(msg(b).find("variant"), std::string::npos);
-  b = c;
+  ModelConfig b = c;  // (unknown words for the enums: NnWeights.EnumWordsRoundTrip)
   b.num_agents = 0;
   EXPECT_NE(msg(b).find("num_agents = 0"), std::string::npos);
   b = c;
   b.loss_prob = 1.0;
   EXPECT_NE(msg(b).find("loss_prob"), std::string::npos);
   b = c;
-  b.order = "sorted";
-  EXPECT_NE(msg(b).find("order"), std::string::npos);
-  b = c;
-  b.variant = "nocomm";
+  b.variant = Variant::kNocomm;
   b.bits = 20;
   EXPECT_NE(msg(b).find("bits"), std::string::npos);
   b = c;

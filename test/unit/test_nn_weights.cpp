@@ -98,15 +98,15 @@ void toVersion1(nlohmann::json& h) {
 }
 
 TEST(NnWeights, RoundTripEveryVariant) {
-  for (const char* v : {"fcmnet", "nocomm", "commnet"}) {
+  for (const Variant v : {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet}) {
     ModelConfig c;
     c.variant = v;
-    if (c.variant == "fcmnet") {
+    if (c.variant == Variant::kFcmnet) {
       c.bits = 20;
-      c.order = "random";
+      c.order = MessageOrder::kRandom;
       c.loss_prob = 0.03;
     }
-    if (c.variant == "commnet") c.commnet_rounds = 2;
+    if (c.variant == Variant::kCommnet) c.commnet_rounds = 2;
     const Fixture f = make(c);
     const WeightsFile w = loadWeightsFromBytes(f.bytes, &c);
     EXPECT_EQ(w.config, c);
@@ -118,15 +118,15 @@ TEST(NnWeights, RoundTripEveryVariant) {
 }
 
 TEST(NnWeights, ActorOnlyRoundTripEveryVariant) {
-  for (const char* v : {"fcmnet", "nocomm", "commnet"}) {
+  for (const Variant v : {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet}) {
     ModelConfig c;
     c.variant = v;
-    if (c.variant == "fcmnet") {
+    if (c.variant == Variant::kFcmnet) {
       c.bits = 20;
-      c.order = "random";
+      c.order = MessageOrder::kRandom;
       c.loss_prob = 0.03;
     }
-    if (c.variant == "commnet") c.commnet_rounds = 2;
+    if (c.variant == Variant::kCommnet) c.commnet_rounds = 2;
     const Fixture f = make(c);
     const WeightsFile w = loadWeightsFromBytes(f.actor_only, &c);
     EXPECT_EQ(w.config, c);
@@ -274,7 +274,7 @@ TEST(NnWeights, FilesWithoutTheCriticKeyLoadAsBefore) {
 /// A byte-exact file as written before the `critic` key existed (the old saver's layout: JSON
 /// header padded with spaces to 8 bytes), rebuilt here from the old format's rules.
 TEST(NnWeights, OldFormatBytesLoad) {
-  const ModelConfig c = test::smallConfig("nocomm", 2);
+  const ModelConfig c = test::smallConfig(Variant::kNocomm, 2);
   const Fixture f = make(c);
   auto [h, data] = split(f.bytes);
   toVersion1(h);
@@ -296,16 +296,16 @@ TEST(NnWeights, OldFormatBytesLoad) {
 TEST(NnWeights, BinarizerRoundTripsAndDefaultsToSign) {
   ModelConfig c = test::smallConfig();
   c.bits = 6;
-  c.binarizer = "stochastic";
+  c.binarizer = Binarizer::kStochastic;
   const Fixture f = make(c);
-  EXPECT_EQ(loadWeightsFromBytes(f.bytes, &c).config.binarizer, "stochastic");
+  EXPECT_EQ(loadWeightsFromBytes(f.bytes, &c).config.binarizer, Binarizer::kStochastic);
   ModelConfig want_sign = c;
-  want_sign.binarizer = "sign";
+  want_sign.binarizer = Binarizer::kSign;
   EXPECT_NE(errorOf(f.bytes, &want_sign).find("binarizer is stochastic, expected sign"),
             std::string::npos);
   auto [h, data] = split(f.bytes);
   h["__metadata__"].erase("binarizer");
-  EXPECT_EQ(loadWeightsFromBytes(join(h, data)).config.binarizer, "sign");
+  EXPECT_EQ(loadWeightsFromBytes(join(h, data)).config.binarizer, Binarizer::kSign);
   h["__metadata__"]["binarizer"] = "dither";
   EXPECT_NE(errorOf(join(h, data)).find("binarizer = 'dither'"), std::string::npos);
   // a real-valued model has nothing to binarize
@@ -342,21 +342,21 @@ TEST(NnWeights, InputFourierRoundTripsAndDefaultsToNone) {
 // loads as one (its encoder is stateDim wide); files without the key are robot policies.
 TEST(NnWeights, ActorInputRoundTripsAndDefaultsToObservation) {
   ModelConfig c = test::smallConfig();
-  c.variant = "nocomm";
-  c.actor_input = "state";
+  c.variant = Variant::kNocomm;
+  c.actor_input = ActorInput::kState;
   const Fixture f = make(c);
   const WeightsFile w = loadWeightsFromBytes(f.actor_only, &c);
-  EXPECT_EQ(w.config.actor_input, "state");
+  EXPECT_EQ(w.config.actor_input, ActorInput::kState);
   EXPECT_EQ(actorSpec(w.config).in_dim, c.stateDim());
   EXPECT_EQ(w.actor.tensors()[0].shape[1], c.stateDim());  // encoder.weight [E][stateDim]
   ModelConfig robot = c;
-  robot.actor_input = "observation";
+  robot.actor_input = ActorInput::kObservation;
   EXPECT_NE(errorOf(f.bytes, &robot).find("actor_input is state, expected observation"),
             std::string::npos);
   const Fixture r = make(test::smallConfig());
   auto [hr, dr] = split(r.bytes);
   EXPECT_FALSE(hr["__metadata__"].contains("actor_input"));
-  EXPECT_EQ(loadWeightsFromBytes(r.bytes).config.actor_input, "observation");
+  EXPECT_EQ(loadWeightsFromBytes(r.bytes).config.actor_input, ActorInput::kObservation);
   auto [h, data] = split(f.bytes);
   h["__metadata__"]["actor_input"] = "goal";
   EXPECT_NE(errorOf(join(h, data)).find("actor_input = 'goal'"), std::string::npos);
@@ -506,7 +506,7 @@ TEST(NnWeights, Rejections) {
             std::string::npos);
   // wrong variant / mismatching expected config, naming the field
   ModelConfig other = c;
-  other.variant = "nocomm";
+  other.variant = Variant::kNocomm;
   EXPECT_NE(errorOf(b, &other).find("variant is fcmnet, expected nocomm"), std::string::npos);
   other = c;
   other.num_agents = 4;
@@ -589,7 +589,7 @@ TEST(NnWeights, Rejections) {
 // commnet_rounds or critic_embed. Every single-bit flip anywhere in a new file's 8-byte length
 // and header (metadata included), full and actor-only, is rejected.
 TEST(NnWeights, MetadataBitFlipsAreRejected) {
-  ModelConfig c = test::smallConfig("commnet", 3);
+  ModelConfig c = test::smallConfig(Variant::kCommnet, 3);
   const Fixture f = make(c);
   for (const std::string* base : {&f.bytes, &f.actor_only}) {
     SCOPED_TRACE(base == &f.bytes ? "full file" : "actor-only file");

@@ -219,8 +219,8 @@ TEST_F(ToolsCli, BinarizerIsStoredAndUsedByEval) {
                  " --binarizer stochastic");
   ASSERT_EQ(r.status, 0) << r.err;
   const WeightsFile sign = loadWeights(path("b8.st")), sto = loadWeights(path("b8s.st"));
-  EXPECT_EQ(sign.config.binarizer, "sign");
-  EXPECT_EQ(sto.config.binarizer, "stochastic");
+  EXPECT_EQ(sign.config.binarizer, Binarizer::kSign);
+  EXPECT_EQ(sto.config.binarizer, Binarizer::kStochastic);
   ASSERT_EQ(sto.actor.size(), sign.actor.size());
   EXPECT_EQ(0, std::memcmp(sto.actor.data(), sign.actor.data(), sign.actor.size() * 4));
   r = run("info --weights " + path("b8s.st") + " --json");

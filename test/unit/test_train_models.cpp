@@ -185,17 +185,17 @@ TEST(ShippedModels, ExpertFreeRecordsCountEveryStage) {
     EXPECT_FALSE(rec.at("scripted_expert").get<bool>());
     EXPECT_FALSE(rec.at("commands").empty());
     // No oracle labels at any stage: the options name a learned teacher or none.
-    EXPECT_NE(o.ppo.teacher, "oracle");
+    EXPECT_NE(o.ppo.teacher, fcmnet::train::Teacher::kOracle);
     const int64_t steps = rec.at("env_steps").get<int64_t>();
     EXPECT_GE(steps, o.run.total_steps);
     EXPECT_LT(steps, o.run.total_steps + int64_t(o.ppo.num_arenas) * o.ppo.rollout_steps);
     int64_t total = steps;
     double wall = rec.at("wall_time_s").get<double>();
     if (name == "teacher_noexpert") {
-      EXPECT_EQ(o.ppo.teacher, "none");
+      EXPECT_EQ(o.ppo.teacher, fcmnet::train::Teacher::kNone);
       EXPECT_TRUE(w.config.privileged());
       EXPECT_FALSE(rec.contains("teacher"));
-    } else if (o.ppo.teacher == "none") {
+    } else if (o.ppo.teacher == fcmnet::train::Teacher::kNone) {
       // Plain MAPPO: no teacher of any kind and no auxiliary that names a goal.
       EXPECT_EQ(o.ppo.teacher_coef, 0.0);
       EXPECT_EQ(o.ppo.goal_aux_coef, 0.0);
@@ -204,7 +204,7 @@ TEST(ShippedModels, ExpertFreeRecordsCountEveryStage) {
     } else {
       // A student: it learned from the shipped teacher, whose budget its totals include, and it
       // is a robot policy (its actor reads observations).
-      EXPECT_EQ(o.ppo.teacher, "learned");
+      EXPECT_EQ(o.ppo.teacher, fcmnet::train::Teacher::kLearned);
       EXPECT_EQ(o.ppo.teacher_weights, "models/teacher_noexpert.safetensors");
       EXPECT_FALSE(w.config.privileged());
       EXPECT_EQ(rec.at("teacher").at("env_steps"), teacher.at("env_steps"));

@@ -47,12 +47,12 @@ TEST(TrainOptions, EveryShippedConfigParses) {
   // The expert-free recipe names no scripted expert: a privileged teacher learned by plain
   // MAPPO (stage 1), whose weights label stage 2.
   const TrainOptions teacher = loadTrainOptions("config/noexpert_teacher.yaml");
-  EXPECT_EQ(teacher.ppo.teacher, "none");
-  EXPECT_EQ(teacher.model.actor_input, "own_state");
+  EXPECT_EQ(teacher.ppo.teacher, fcmnet::train::Teacher::kNone);
+  EXPECT_EQ(teacher.model.actor_input, fcmnet::ActorInput::kOwnState);
   const TrainOptions student = loadTrainOptions("config/noexpert.yaml");
-  EXPECT_EQ(student.ppo.teacher, "learned");
+  EXPECT_EQ(student.ppo.teacher, fcmnet::train::Teacher::kLearned);
   EXPECT_EQ(student.ppo.teacher_weights, "models/teacher_noexpert.safetensors");
-  EXPECT_EQ(student.model.actor_input, "observation");
+  EXPECT_EQ(student.model.actor_input, fcmnet::ActorInput::kObservation);
 }
 
 TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {
@@ -82,10 +82,10 @@ TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {
   EXPECT_EQ(o.run.total_steps, 100000000);
   EXPECT_EQ(o.run.eval_interval_steps, 100000);
   EXPECT_EQ(o.run.eval_episodes, 16);
-  EXPECT_EQ(o.model.variant, "fcmnet");
+  EXPECT_EQ(o.model.variant, fcmnet::Variant::kFcmnet);
   EXPECT_EQ(o.model.num_agents, 5);
   EXPECT_EQ(o.model.hidden, 64);
-  EXPECT_EQ(o.model.order, "fixed");
+  EXPECT_EQ(o.model.order, fcmnet::MessageOrder::kFixed);
   EXPECT_DOUBLE_EQ(o.model.loss_prob, 0.0);
   EXPECT_EQ(o.model.bits, 0);
   EXPECT_EQ(o.arena.preset, "reference");
@@ -112,7 +112,7 @@ TEST(TrainOptions, OverridesUseDottedKeys) {
                         "ppo.value_normalization=true", "run.seed=42", "ppo.clip_ratio=0.15"});
   EXPECT_DOUBLE_EQ(o.ppo.clip_ratio, 0.15);  // the last one wins
   EXPECT_EQ(o.run.total_steps, 2500000);
-  EXPECT_EQ(o.model.order, "random");
+  EXPECT_EQ(o.model.order, fcmnet::MessageOrder::kRandom);
   EXPECT_TRUE(o.ppo.value_normalization);
   EXPECT_EQ(o.run.seed, 42);
 }
@@ -175,7 +175,7 @@ TEST(TrainOptions, OutOfRangeIsAnError) {
       },
       {"model.binarizer", "random", "sign", "stochastic"});
   EXPECT_EQ(loadTrainOptions("", {"model.bits=20", "model.binarizer=stochastic"}).model.binarizer,
-            "stochastic");
+            fcmnet::Binarizer::kStochastic);
   expectError(
       [] {
         loadTrainOptions("", {"ppo.num_arenas=2", "ppo.rollout_steps=3", "ppo.minibatches=7"});
@@ -241,7 +241,7 @@ TEST(TrainOptions, ToYamlRoundTrips) {
   EXPECT_EQ(back.ppo.critic_lr, 1.234567890123e-4);  // exact
   EXPECT_EQ(back.ppo.actor_lr, 0.0003);
   EXPECT_EQ(back.run.seed, 123456789012);
-  EXPECT_EQ(back.model.variant, "commnet");
+  EXPECT_EQ(back.model.variant, fcmnet::Variant::kCommnet);
   EXPECT_TRUE(back.ppo.bootstrap_timeouts);
   EXPECT_EQ(back.curriculum.start_radius_m, 0.3);
   EXPECT_EQ(back.run.total_steps, 123456789);

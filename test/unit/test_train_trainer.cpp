@@ -233,7 +233,7 @@ TEST(Trainer, TrainOrderRandomTrainsPermutedButKeepsTheFixedModel) {
     differ |= ta.actorParams().data()[i] != tb.actorParams().data()[i];
   EXPECT_TRUE(differ);
   const fcmnet::WeightsFile w = fcmnet::loadWeights(b + "/weights.safetensors");
-  EXPECT_EQ(w.config.order, "fixed");
+  EXPECT_EQ(w.config.order, fcmnet::MessageOrder::kFixed);
   EXPECT_FALSE(w.config.randomOrder());
   EXPECT_THROW(tiny({"model.train_order=random", "model.variant=nocomm"}),
                fcmnet::train::ConfigError);
@@ -522,7 +522,7 @@ TEST(Trainer, InitFromCopiesTheTensorsWithTheSameNameAndShape) {
 TEST(Evaluate, TheModelsBinarizerDecidesTheBits) {
   const TrainOptions o = tiny({"model.bits=6"});
   const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
-  ASSERT_EQ(cfg.binarizer, "sign");
+  ASSERT_EQ(cfg.binarizer, fcmnet::Binarizer::kSign);
   fcmnet::Parameters<float> actor(fcmnet::actorSpec(cfg).layout());
   fcmnet::initParameters(fcmnet::actorSpec(cfg), actor, 3);
   const auto arena = fcmnet::train::arenaOptionsFrom(o, 0.1);
@@ -838,8 +838,8 @@ TEST(Trainer, OwnStateTeacherServesAnotherTeamSize) {
   fcmnet::train::RolloutStorage& st = one.storage;
   // Step 0 (zero memory): the 2-robot network's greedy action on each row's first 6 state values.
   fcmnet::ModelConfig tcfg = fcmnet::train::modelConfigFrom(o);
-  tcfg.variant = "nocomm";
-  tcfg.actor_input = "own_state";
+  tcfg.variant = fcmnet::Variant::kNocomm;
+  tcfg.actor_input = fcmnet::ActorInput::kOwnState;
   const fcmnet::NetworkSpec ts = fcmnet::actorSpec(tcfg);
   ASSERT_EQ(ts.layout().size(), own.size());
   fcmnet::Network<float> net(ts);

@@ -42,6 +42,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
 #include <vector>
 
@@ -58,16 +59,16 @@
 namespace fcmnet::bridge {
 
 struct PolicyNodeOptions {
-  int index = 0;                    ///< this robot, i in robot_<i>
-  int robots = 5;                   ///< team size n (must match the weights)
-  std::string weights;              ///< weight file, full or actor-only; empty: init_seed (testing)
-  int64_t init_seed = -1;           ///< with no weights file: initialise from this seed
-  std::string variant = "fcmnet";   ///< init only: fcmnet | nocomm
-  int bits = 0;                     ///< init only: 0 or 20 (binarized messages)
-  std::string order;                ///< "" keeps the weights' order; fixed | random overrides it
-  double loss_prob = -1.0;          ///< < 0 keeps the weights' loss_prob; else overrides it
-  std::string binarizer;            ///< "" keeps the weights'; sign | stochastic overrides it
-  double drop_outgoing_prob = 0.0;  ///< fault injection: this robot fails to send a message
+  int index = 0;           ///< this robot, i in robot_<i>
+  int robots = 5;          ///< team size n (must match the weights)
+  std::string weights;     ///< weight file, full or actor-only; empty: init_seed (testing)
+  int64_t init_seed = -1;  ///< with no weights file: initialise from this seed
+  Variant variant = Variant::kFcmnet;  ///< init only: fcmnet | nocomm
+  int bits = 0;                        ///< init only: 0 or 20 (binarized messages)
+  std::optional<MessageOrder> order;   ///< unset keeps the weights' order; fixed | random overrides
+  double loss_prob = -1.0;             ///< < 0 keeps the weights' loss_prob; else overrides it
+  std::optional<Binarizer> binarizer;  ///< unset keeps the weights'; sign | stochastic overrides
+  double drop_outgoing_prob = 0.0;     ///< fault injection: this robot fails to send a message
   uint64_t seed = 0;  ///< step-key seed (random order, loss, sampling); same on all robots
   double message_deadline_s = 0.02;  ///< per chain position [s]
   double wait_for_peers_s = 10.0;    ///< at start, wait for the peers' inboxes to connect [s]

@@ -4,27 +4,51 @@
 /// settings. Stored in the weight file's metadata.
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace fcmnet {
 
+/// The choices of a model are enums in code; files, parameters, the CLI and messages spell them
+/// as the words below (toString), and parseX is the one way back: it throws
+/// std::invalid_argument "<field> = '<value>': must be one of <a|b|c>".
+
+/// The network variant (docs/design.md §2): fcmnet | nocomm | commnet.
+enum class Variant { kFcmnet, kNocomm, kCommnet };
+/// The robot order of the message chains: fixed | random (a permutation per step).
+enum class MessageOrder { kFixed, kRandom };
+/// How an encoder's outputs become message bits: sign | stochastic.
+enum class Binarizer { kSign, kStochastic };
+/// What the actor reads: observation | state | own_state.
+enum class ActorInput { kObservation, kState, kOwnState };
+
+std::string toString(Variant v);
+std::string toString(MessageOrder o);
+std::string toString(Binarizer b);
+std::string toString(ActorInput a);
+/// The value spelled `s`; `field` names the setting in the error ("ModelConfig.variant", "~order").
+Variant parseVariant(std::string_view field, const std::string& s);
+MessageOrder parseMessageOrder(std::string_view field, const std::string& s);
+Binarizer parseBinarizer(std::string_view field, const std::string& s);
+ActorInput parseActorInput(std::string_view field, const std::string& s);
+
 /// Model configuration. Defaults are the reference settings for n = 5.
 struct ModelConfig {
-  std::string variant = "fcmnet";  ///< fcmnet | nocomm | commnet
-  int num_agents = 5;              ///< n, [1, 64]
-  int hidden = 64;                 ///< H of every LSTM cell, [1, 1024]
-  int actor_embed = 128;           ///< actor encoder width, [1, 4096]
-  int critic_embed = 256;          ///< critic encoder width, [1, 4096]
-  int num_actions = 5;             ///< categorical actions, [2, 64]
-  std::string order = "fixed";     ///< fixed | random (one permutation per (seed, episode, step))
-  double loss_prob = 0.0;          ///< probability that an actor message is lost, [0, 1)
-  int bits = 0;                    ///< 0: real-valued messages; 1..64: binarized actor messages
-  int commnet_rounds = 1;          ///< commnet only: communication rounds per step, [1, 16]
+  Variant variant = Variant::kFcmnet;
+  int num_agents = 5;                         ///< n, [1, 64]
+  int hidden = 64;                            ///< H of every LSTM cell, [1, 1024]
+  int actor_embed = 128;                      ///< actor encoder width, [1, 4096]
+  int critic_embed = 256;                     ///< critic encoder width, [1, 4096]
+  int num_actions = 5;                        ///< categorical actions, [2, 64]
+  MessageOrder order = MessageOrder::kFixed;  ///< random: one permutation per (seed, episode, step)
+  double loss_prob = 0.0;                     ///< probability that an actor message is lost, [0, 1)
+  int bits = 0;            ///< 0: real-valued messages; 1..64: binarized actor messages
+  int commnet_rounds = 1;  ///< commnet only: communication rounds per step, [1, 16]
   /// Binarized models: how a robot turns its encoder's outputs into bits when it acts (evaluation,
   /// the ROS team): `sign` (docs/design.md §2) or `stochastic` (*ours*: it samples them as the
   /// training binarizer does, from the step key; every sender draws its own bits, nothing extra is
   /// sent). Real-valued models: `sign`.
-  std::string binarizer = "sign";
+  Binarizer binarizer = Binarizer::kSign;
   /// *(ours)* Fourier input features of the actor, [0, 8]: with K > 0 the actor's encoder also
   /// sees sin(2^k·π·o_j) and cos(2^k·π·o_j) of every observation value o_j for k < K, through
   /// its own weight `actor.encoder_fourier.weight` [actor_embed][2K·obsDim()] (zero-initialised:
@@ -38,7 +62,7 @@ struct ModelConfig {
   /// velocity; a network of the same shape for every n). `state` and `own_state` make a
   /// *privileged* actor: a learned teacher for training (ppo.teacher = learned), never a robot's
   /// policy: RobotStep and the ROS nodes refuse it.
-  std::string actor_input = "observation";
+  ActorInput actor_input = ActorInput::kObservation;
 
   /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).
   int obsDim() const { return 4 + 2 * (num_agents - 1); }
@@ -47,15 +71,17 @@ struct ModelConfig {
   int stateDim() const { return 6 + 6 * num_agents; }
   /// Size of one robot's actor input: obsDim() or, for a privileged actor, stateDim().
   int actorInDim() const {
-    return actor_input == "state"       ? stateDim()
-           : actor_input == "own_state" ? kOwnStateDim
-                                        : obsDim();
+    return actor_input == ActorInput::kState      ? stateDim()
+           : actor_input == ActorInput::kOwnState ? kOwnStateDim
+                                                  : obsDim();
   }
   /// Whether the actor's layout is the same for every team size (a nocomm actor that reads its own
   /// state alone), so that one trained on n robots acts for any other number (num_agents set).
-  bool actorServesAnyTeamSize() const { return variant == "nocomm" && actor_input == "own_state"; }
+  bool actorServesAnyTeamSize() const {
+    return variant == Variant::kNocomm && actor_input == ActorInput::kOwnState;
+  }
   /// Whether the actor reads (part of) the centralized state (actor_input = state | own_state).
-  bool privileged() const { return actor_input != "observation"; }
+  bool privileged() const { return actor_input != ActorInput::kObservation; }
   /// The actor's input for `rows` robots, [rows][actorInDim()], given their observations
   /// [rows][obsDim()] and raw critic states [rows][stateDim()]: `obs`, `states` or, for
   /// own_state, the states' first kOwnStateDim columns copied into `scratch`.
@@ -64,9 +90,9 @@ struct ModelConfig {
 
   /// Values of a critic state that are the robot's own: position (2), goal (2), velocity (2).
   static constexpr int kOwnStateDim = 6;
-  bool randomOrder() const { return order == "random"; }
+  bool randomOrder() const { return order == MessageOrder::kRandom; }
   /// Whether acting samples the message bits (binarized model with binarizer `stochastic`).
-  bool stochasticBits() const { return bits > 0 && binarizer == "stochastic"; }
+  bool stochasticBits() const { return bits > 0 && binarizer == Binarizer::kStochastic; }
 
   /// @throw std::invalid_argument naming the field, its value and what is allowed.
   void validate() const;

@@ -41,9 +41,6 @@
 
 namespace fcmnet {
 
-enum class Variant { kFcmnet, kNocomm, kCommnet };
-Variant parseVariant(const std::string& name);
-
 /// The shape of one network, derived from a ModelConfig.
 struct NetworkSpec {
   std::string prefix;  ///< "actor" or "critic" (tensor name prefix)

@@ -17,9 +17,24 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include "fcmnet/core/model_config.h"
+
 namespace fcmnet::train {
+
+/// Channel order while training (ModelSection::train_order): same (= order) | random.
+enum class TrainOrder { kSame, kRandom };
+/// Who labels the visited states for imitation (PpoSection::teacher): oracle | learned | none.
+enum class Teacher { kOracle, kLearned, kNone };
+
+/// The words of these choices in files and messages, and back (as in core/model_config.h: the
+/// parse functions throw std::invalid_argument naming `field`, the value and what is allowed).
+std::string toString(TrainOrder o);
+std::string toString(Teacher t);
+TrainOrder parseTrainOrder(std::string_view field, const std::string& s);
+Teacher parseTeacher(std::string_view field, const std::string& s);
 
 /// Thrown for a bad configuration; the message names the source, the key and the value.
 struct ConfigError : std::runtime_error {
@@ -28,24 +43,24 @@ struct ConfigError : std::runtime_error {
 
 /// The network (docs/design.md §2).
 struct ModelSection {
-  std::string variant = "fcmnet";  ///< fcmnet | nocomm | commnet
-  int num_agents = 5;              ///< robots per team, n (2..16)
-  int hidden = 64;                 ///< LSTM size H of every channel and self-memory cell
-  std::string order = "fixed";     ///< channel order: fixed (ref, §2) | random (per step)
+  Variant variant = Variant::kFcmnet;         ///< fcmnet | nocomm | commnet
+  int num_agents = 5;                         ///< robots per team, n (2..16)
+  int hidden = 64;                            ///< LSTM size H of every channel and self-memory cell
+  MessageOrder order = MessageOrder::kFixed;  ///< channel order: fixed (ref, §2) | random
   /// *(ours)* Channel order while training only (rollouts and updates): `same` (= order) or
   /// `random` (a permutation per step, as order = random). Evaluation, the weight file and the
   /// deployed robots keep `order`, so a fixed-order model can be trained on permuted chains.
-  std::string train_order = "same";
+  TrainOrder train_order = TrainOrder::kSame;
   double loss_prob = 0.0;  ///< probability that an actor message is dropped [0, 1)
   int bits = 0;            ///< 0: real-valued messages; >0: binarized, that many bits (20)
   /// *(ours)* The binarizer while training (rollouts and updates): `stochastic` (docs/design.md §2,
   /// b(x) = ±1 with probability (1±x)/2) or `sign` (sign(x), the evaluation binarizer, with the
   /// same straight-through gradient). Acting greedily (evaluation, the robots) uses `binarizer`.
-  std::string train_binarizer = "stochastic";
+  Binarizer train_binarizer = Binarizer::kStochastic;
   /// *(ours)* The binarizer the model acts with, stored in its weight file
   /// (ModelConfig::binarizer): `sign` (docs/design.md §2) or `stochastic` (sampled from the step
   /// key, as in training).
-  std::string binarizer = "sign";
+  Binarizer binarizer = Binarizer::kSign;
   /// *(ours)* Fourier input features of the actor, K octaves (ModelConfig::input_fourier; 0 =
   /// off, docs/design.md §2).
   int input_fourier = 0;
@@ -53,7 +68,7 @@ struct ModelSection {
   /// centralized critic state without the time input) or `own_state` (its own position, goal and
   /// velocity alone, the same network for every n): a privileged actor, trained by MAPPO as a
   /// learned teacher (ppo.teacher = learned) and never deployed on robots.
-  std::string actor_input = "observation";
+  ActorInput actor_input = ActorInput::kObservation;
   int commnet_rounds = 1;  ///< commnet only: communication rounds per step
   int actor_embed = 128;   ///< actor encoder width (ref 128)
   int critic_embed = 256;  ///< critic encoder width (ref 256)
@@ -109,7 +124,7 @@ struct PpoSection {
   /// the centralized state of every visited step with its own memory) or `none` (no labels;
   /// the oracle is never called, teacher_agreement is NaN). A recipe with `learned` or `none`
   /// uses no scripted expert at any stage.
-  std::string teacher = "oracle";
+  Teacher teacher = Teacher::kOracle;
   /// Weight file of the learned teacher (ppo.teacher = learned): a model of the run's num_agents
   /// with actor_input = state. Resolved against the working directory.
   std::string teacher_weights;
