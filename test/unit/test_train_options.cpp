@@ -29,6 +29,49 @@ void expectError(F f, std::initializer_list<const char*> parts) {
 }
 }  // namespace
 
+// The training-only enums: every value is written as its word in the options file and read back
+// as itself; any other word is refused naming the field, the word and the words allowed.
+template <typename E>
+void expectWords(E (*parse)(std::string_view, const std::string&),
+                 std::initializer_list<std::pair<E, const char*>> words,
+                 const std::string& allowed) {
+  for (const auto& [e, word] : words) {
+    EXPECT_EQ(toString(e), word);
+    EXPECT_EQ(parse("ppo.x", toString(e)), e) << word;
+  }
+  for (const std::string& bad :
+       {std::string("bogus"), std::string(), std::string(words.begin()->second) + " "}) {
+    try {
+      parse("ppo.x", bad);
+      ADD_FAILURE() << "'" << bad << "' accepted";
+    } catch (const std::invalid_argument& ex) {
+      EXPECT_EQ(std::string(ex.what()), "ppo.x = '" + bad + "': must be one of " + allowed);
+    }
+  }
+}
+
+TEST(TrainOptions, EnumWordsRoundTrip) {
+  using fcmnet::train::Teacher;
+  using fcmnet::train::TrainOrder;
+  expectWords(
+      fcmnet::train::parseTeacher,
+      {{Teacher::kOracle, "oracle"}, {Teacher::kLearned, "learned"}, {Teacher::kNone, "none"}},
+      "oracle|learned|none");
+  expectWords(fcmnet::train::parseTrainOrder,
+              {{TrainOrder::kSame, "same"}, {TrainOrder::kRandom, "random"}}, "same|random");
+  // Each enum key of the options file reads every word of its enum and writes it back the same.
+  for (const char* kv :
+       {"model.variant=nocomm", "model.order=random", "model.train_order=random",
+        "model.train_binarizer=sign", "ppo.teacher=none", "model.actor_input=own_state"}) {
+    const TrainOptions o = loadTrainOptions("", {kv});
+    const std::string key = std::string(kv).substr(std::string(kv).find('.') + 1);
+    const std::string yaml = fcmnet::train::toYaml(o);
+    const std::string want = key.substr(0, key.find('=')) + ": " + key.substr(key.find('=') + 1);
+    EXPECT_NE(yaml.find("  " + want + " "), std::string::npos) << kv << "\n" << yaml;
+    EXPECT_EQ(fcmnet::train::toYaml(parseTrainOptions(yaml, "back")), yaml) << kv;
+  }
+}
+
 TEST(TrainOptions, EveryShippedConfigParses) {
   int n = 0;
   for (const auto& entry : std::filesystem::directory_iterator("config")) {
