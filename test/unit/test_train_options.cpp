@@ -29,6 +29,49 @@ void expectError(F f, std::initializer_list<const char*> parts) {
 }
 }  // namespace
 
+// The training-only enums: every value is written as its word in the options file and read back
+// as itself; any other word is refused naming the field, the word and the words allowed.
+template <typename E>
+void expectWords(E (*parse)(std::string_view, const std::string&),
+                 std::initializer_list<std::pair<E, const char*>> words,
+                 const std::string& allowed) {
+  for (const auto& [e, word] : words) {
+    EXPECT_EQ(toString(e), word);
+    EXPECT_EQ(parse("ppo.x", toString(e)), e) << word;
+  }
+  for (const std::string& bad :
+       {std::string("bogus"), std::string(), std::string(words.begin()->second) + " "}) {
+    try {
+      parse("ppo.x", bad);
+      ADD_FAILURE() << "'" << bad << "' accepted";
+    } catch (const std::invalid_argument& ex) {
+      EXPECT_EQ(std::string(ex.what()), "ppo.x = '" + bad + "': must be one of " + allowed);
+    }
+  }
+}
+
+TEST(TrainOptions, EnumWordsRoundTrip) {
+  using fcmnet::train::Teacher;
+  using fcmnet::train::TrainOrder;
+  expectWords(
+      fcmnet::train::parseTeacher,
+      {{Teacher::kOracle, "oracle"}, {Teacher::kLearned, "learned"}, {Teacher::kNone, "none"}},
+      "oracle|learned|none");
+  expectWords(fcmnet::train::parseTrainOrder,
+              {{TrainOrder::kSame, "same"}, {TrainOrder::kRandom, "random"}}, "same|random");
+  // Each enum key of the options file reads every word of its enum and writes it back the same.
+  for (const char* kv :
+       {"model.variant=nocomm", "model.order=random", "model.train_order=random",
+        "model.train_binarizer=sign", "ppo.teacher=none", "model.actor_input=own_state"}) {
+    const TrainOptions o = loadTrainOptions("", {kv});
+    const std::string key = std::string(kv).substr(std::string(kv).find('.') + 1);
+    const std::string yaml = fcmnet::train::toYaml(o);
+    const std::string want = key.substr(0, key.find('=')) + ": " + key.substr(key.find('=') + 1);
+    EXPECT_NE(yaml.find("  " + want + " "), std::string::npos) << kv << "\n" << yaml;
+    EXPECT_EQ(fcmnet::train::toYaml(parseTrainOptions(yaml, "back")), yaml) << kv;
+  }
+}
+
 TEST(TrainOptions, EveryShippedConfigParses) {
   int n = 0;
   for (const auto& entry : std::filesystem::directory_iterator("config")) {
@@ -47,12 +90,12 @@ TEST(TrainOptions, EveryShippedConfigParses) {
   // The expert-free recipe names no scripted expert: a privileged teacher learned by plain
   // MAPPO (stage 1), whose weights label stage 2.
   const TrainOptions teacher = loadTrainOptions("config/noexpert_teacher.yaml");
-  EXPECT_EQ(teacher.ppo.teacher, "none");
-  EXPECT_EQ(teacher.model.actor_input, "own_state");
+  EXPECT_EQ(teacher.ppo.teacher, fcmnet::train::Teacher::kNone);
+  EXPECT_EQ(teacher.model.actor_input, fcmnet::ActorInput::kOwnState);
   const TrainOptions student = loadTrainOptions("config/noexpert.yaml");
-  EXPECT_EQ(student.ppo.teacher, "learned");
+  EXPECT_EQ(student.ppo.teacher, fcmnet::train::Teacher::kLearned);
   EXPECT_EQ(student.ppo.teacher_weights, "models/teacher_noexpert.safetensors");
-  EXPECT_EQ(student.model.actor_input, "observation");
+  EXPECT_EQ(student.model.actor_input, fcmnet::ActorInput::kObservation);
 }
 
 TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {
@@ -82,10 +125,10 @@ TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {
   EXPECT_EQ(o.run.total_steps, 100000000);
   EXPECT_EQ(o.run.eval_interval_steps, 100000);
   EXPECT_EQ(o.run.eval_episodes, 16);
-  EXPECT_EQ(o.model.variant, "fcmnet");
+  EXPECT_EQ(o.model.variant, fcmnet::Variant::kFcmnet);
   EXPECT_EQ(o.model.num_agents, 5);
   EXPECT_EQ(o.model.hidden, 64);
-  EXPECT_EQ(o.model.order, "fixed");
+  EXPECT_EQ(o.model.order, fcmnet::MessageOrder::kFixed);
   EXPECT_DOUBLE_EQ(o.model.loss_prob, 0.0);
   EXPECT_EQ(o.model.bits, 0);
   EXPECT_EQ(o.arena.preset, "reference");
@@ -112,7 +155,7 @@ TEST(TrainOptions, OverridesUseDottedKeys) {
                         "ppo.value_normalization=true", "run.seed=42", "ppo.clip_ratio=0.15"});
   EXPECT_DOUBLE_EQ(o.ppo.clip_ratio, 0.15);  // the last one wins
   EXPECT_EQ(o.run.total_steps, 2500000);
-  EXPECT_EQ(o.model.order, "random");
+  EXPECT_EQ(o.model.order, fcmnet::MessageOrder::kRandom);
   EXPECT_TRUE(o.ppo.value_normalization);
   EXPECT_EQ(o.run.seed, 42);
 }
@@ -175,7 +218,7 @@ TEST(TrainOptions, OutOfRangeIsAnError) {
       },
       {"model.binarizer", "random", "sign", "stochastic"});
   EXPECT_EQ(loadTrainOptions("", {"model.bits=20", "model.binarizer=stochastic"}).model.binarizer,
-            "stochastic");
+            fcmnet::Binarizer::kStochastic);
   expectError(
       [] {
         loadTrainOptions("", {"ppo.num_arenas=2", "ppo.rollout_steps=3", "ppo.minibatches=7"});
@@ -241,7 +284,7 @@ TEST(TrainOptions, ToYamlRoundTrips) {
   EXPECT_EQ(back.ppo.critic_lr, 1.234567890123e-4);  // exact
   EXPECT_EQ(back.ppo.actor_lr, 0.0003);
   EXPECT_EQ(back.run.seed, 123456789012);
-  EXPECT_EQ(back.model.variant, "commnet");
+  EXPECT_EQ(back.model.variant, fcmnet::Variant::kCommnet);
   EXPECT_TRUE(back.ppo.bootstrap_timeouts);
   EXPECT_EQ(back.curriculum.start_radius_m, 0.3);
   EXPECT_EQ(back.run.total_steps, 123456789);
