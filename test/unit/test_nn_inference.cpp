@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstring>
 #include <set>
+#include <type_traits>
 
 #include "fcmnet/core/batch_runner.h"
 #include "fcmnet/core/init.h"
@@ -699,6 +700,55 @@ void checkSmallKernel() {
 TEST(NnKernels, SmallKernelMatchesReferenceAndIsBatchInvariant) {
   checkSmallKernel<float>();
   checkSmallKernel<double>();
+}
+
+/// gemmTN (G += D^T·X, the weight gradients) against a double reference for every row count of a
+/// register block, full and masked column blocks, depths across the kernel's k chunks and padded
+/// leading dimensions (nothing written past a row's n columns), and narrow products with many
+/// rows (which the kernel runs transposed). The float SIMD kernel promises
+/// more: every element is one chain of FMAs in k order from G's value, so it equals, bit for bit,
+/// that chain written out with std::fma.
+template <typename T>
+void checkTNKernel() {
+  const bool fmaChain =
+      std::is_same_v<T, float> && std::strcmp(kernels::kKernelIsa, "generic") != 0;
+  for (int n : {1, 5, 8, 16, 17, 24, 47, 48, 49, 97})
+    for (int k : {1, 7, 255, 256, 257, 600})
+      for (int m : {1, 3, 4, 5, 7, 8, 9, 17, 33, 40}) {  // 33, 40: the transposed narrow case
+        const int ldd = m + 3, ldx = n + 5, ldg = n + 2;
+        const T sentinel = T(12345);
+        std::vector<T> D(size_t(k) * ldd), X(size_t(k) * ldx), G0(size_t(m) * ldg, sentinel);
+        fillUniform(D.data(), D.size(), 51 + m + k);
+        fillUniform(X.data(), X.size(), 52 + n * k);
+        for (int r = 0; r < m; ++r) fillUniform(G0.data() + size_t(r) * ldg, n, 53 + r + n);
+        std::vector<T> G(G0);
+        kernels::gemmTN<T>(m, n, k, D.data(), ldd, X.data(), ldx, G.data(), ldg);
+        for (int r = 0; r < m; ++r) {
+          for (int j = 0; j < n; ++j) {
+            double ref = double(G0[size_t(r) * ldg + j]), mag = 1.0;
+            T chain = G0[size_t(r) * ldg + j];
+            for (int q = 0; q < k; ++q) {
+              const T d = D[size_t(q) * ldd + r], x = X[size_t(q) * ldx + j];
+              ref += double(d) * double(x);
+              mag += std::abs(double(d) * double(x));
+              chain = std::fma(d, x, chain);
+            }
+            const T got = G[size_t(r) * ldg + j];
+            ASSERT_NEAR(double(got), ref, 1e-5 * mag) << "n " << n << " k " << k << " m " << m;
+            if (fmaChain) {
+              ASSERT_EQ(got, chain) << "not the k-ordered FMA chain: n " << n << " k " << k << " m "
+                                    << m << " row " << r << " col " << j;
+            }
+          }
+          for (int j = n; j < ldg; ++j)
+            ASSERT_EQ(G[size_t(r) * ldg + j], sentinel) << "written past n: n " << n << " m " << m;
+        }
+      }
+}
+
+TEST(NnKernels, WeightGradientKernelMatchesReference) {
+  checkTNKernel<float>();
+  checkTNKernel<double>();
 }
 
 /// The fused float row kernels (H a multiple of 8 on AVX2, 16 on AVX-512; other H the array
