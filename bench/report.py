@@ -168,7 +168,10 @@ def main():
                      "x of Eigen's", "-"))
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     sc = results(os.path.join(raw, "scaling.txt"))  # bench_scaling: the rollout row, the scaling rows
-    rollout5 = sc.get("scaling_5_rollout_us")
+    # bench_scaling's rollout row (n = 5, 16 arenas) at the loop's thread count: 2 threads in
+    # scaling.txt, 1 in scaling_t1.txt.
+    rollout5 = {"2": sc.get("scaling_5_rollout_us"),
+                "1": results(os.path.join(raw, "scaling_t1.txt")).get("scaling_5_rollout_us")}
 
     # Training loops: every recipe bench/run trained, at 1 and 2 threads (train_<recipe>_t<T>_metrics.csv).
     for mpath in sorted(glob.glob(os.path.join(raw, "train_*_t*_metrics.csv"))):
@@ -193,10 +196,11 @@ def main():
                      f"arena {steps / arena:.0f}, rollout inference {steps / infer:.0f}, "
                      f"update {steps / learn:.0f}", "-", "-"))
         per_step_ms = infer / (T * len(recs)) * 1e3
+        ro = rollout5.get(threads)
         rows.append(("  rollout inference per step, 16 arenas (actor + critic + sampling + labels) "
-                     "/ bench_scaling's rollout row (n=5, 16 arenas, actor + critic)",
-                     f"{per_step_ms:.3f} ms",
-                     f"{per_step_ms * 1e3 / rollout5:.2f}" if rollout5 else "-", "<= 1.2"))
+                     f"/ bench_scaling's rollout row (n=5, 16 arenas, actor + critic, {threads} "
+                     "thread(s))", f"{per_step_ms:.3f} ms",
+                     f"{per_step_ms * 1e3 / ro:.2f}" if ro else "-", "<= 1.2"))
         cfg_path = os.path.join(repo, "config", recipe + ".yaml")
         if fb and fw and blas_rate and os.path.exists(cfg_path):
             text = open(cfg_path).read()
