@@ -154,8 +154,10 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
 
 }  // namespace
 
-std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor,
-                               const Parameters<float>* critic) {
+namespace {
+std::string saveImpl(const ModelConfig& config, const Parameters<float>& actor,
+                     const Parameters<float>* critic, const uint32_t* signed_version,
+                     const WeightsSigner* signer) {
   config.validate();
   const ParameterLayout la = actorSpec(config).layout(), lc = criticSpec(config).layout();
   if (actor.size() != la.size() || (critic && critic->size() != lc.size()))
@@ -210,6 +212,10 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
   meta[kWeightsFileCrcKey] = "00000000";  // sealed below, once the file's bytes are known
+  if (signed_version) {
+    meta[kWeightsSignedVersionKey] = std::to_string(*signed_version);
+    meta[kWeightsSignatureKey] = std::string(kWeightsSignatureHexDigits, '0');  // signed below
+  }
   header["__metadata__"] = meta;
   size_t base = 0;
   for (const ParameterLayout* l : layouts) {
@@ -230,10 +236,33 @@ std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float
   for (int i = 0; i < 8; ++i) out[i] = static_cast<char>((n >> (8 * i)) & 0xff);
   out += h;
   out += data;
+  if (signer) {
+    const std::string key = std::string("\"") + kWeightsSignatureKey + "\":\"";
+    const size_t at = 8 + h.find(key) + key.size();
+    const std::array<uint8_t, 64> sig = (*signer)(out);
+    std::string hex;
+    for (const uint8_t b : sig) {
+      char buf[3];
+      std::snprintf(buf, sizeof buf, "%02x", b);
+      hex += buf;
+    }
+    out.replace(at, kWeightsSignatureHexDigits, hex);
+  }
   const size_t digits = 8 + h.find(fileCrcPrefix()) + fileCrcPrefix().size();
   const std::string crc = hex8(fileCrc(out.data(), out.size(), digits));
   out.replace(digits, 8, crc);
   return out;
+}
+}  // namespace
+
+std::string saveWeightsToBytes(const ModelConfig& config, const Parameters<float>& actor,
+                               const Parameters<float>* critic) {
+  return saveImpl(config, actor, critic, nullptr, nullptr);
+}
+
+std::string saveSignedWeightsToBytes(const WeightsFile& w, uint32_t signed_version,
+                                     const WeightsSigner& signer) {
+  return saveImpl(w.config, w.actor, w.has_critic ? &w.critic : nullptr, &signed_version, &signer);
 }
 
 void saveWeights(const std::string& path, const ModelConfig& config, const Parameters<float>& actor,
@@ -304,6 +333,25 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   const uint32_t crc_file = static_cast<uint32_t>(std::strtoul(crc_s.c_str(), nullptr, 16));
   for (auto it = meta.begin(); it != meta.end(); ++it)
     if (!it->is_string()) fail("metadata '" + it.key() + "' must be a string");
+  // A signed file: the signature's form here; whether it verifies, verifyWeightsSignature.
+  if (meta.contains(kWeightsSignatureKey) || meta.contains(kWeightsSignedVersionKey)) {
+    if (wf.format_version < 2) fail("metadata: a version 1 file cannot be signed");
+    const std::string& sig = metaStr(meta, kWeightsSignatureKey);
+    if (sig.size() != kWeightsSignatureHexDigits ||
+        sig.find_first_not_of("0123456789abcdef") != std::string::npos)
+      fail(std::string("metadata ") + kWeightsSignatureKey + " is not " +
+           std::to_string(kWeightsSignatureHexDigits) + " lowercase hex digits");
+    const std::string& v = metaStr(meta, kWeightsSignedVersionKey);
+    errno = 0;
+    char* end = nullptr;
+    const unsigned long long sv = std::strtoull(v.c_str(), &end, 10);
+    if (v.empty() || v.size() > 10 || v.find_first_not_of("0123456789") != std::string::npos ||
+        *end != '\0' || errno == ERANGE || sv > 0xffffffffULL)
+      fail(std::string("metadata ") + kWeightsSignedVersionKey + " = '" + v +
+           "' is not a version (0..4294967295)");
+    wf.is_signed = true;
+    wf.signed_version = static_cast<uint32_t>(sv);
+  }
   // No `critic` key: a file written before actor-only files existed, which always holds a critic.
   if (meta.contains(kWeightsCriticKey)) {
     const std::string& v = metaStr(meta, kWeightsCriticKey);

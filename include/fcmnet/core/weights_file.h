@@ -12,8 +12,14 @@
 /// say so in the metadata: `critic` = `none`; a full file says `critic` = `included`. Files
 /// written before this key existed have no `critic` key and hold a critic: they load as full
 /// files.
+///
+/// Signed files (weights_signing.h) also hold `signed_version` and `signature` in the metadata;
+/// loading one here checks their form, not the signature.
 
+#include <array>
 #include <cstddef>
+#include <cstdint>
+#include <functional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -42,6 +48,10 @@ struct WeightsFile {
   int format_version = kWeightsVersion;  ///< metadata `version` of the file read
   /// Empty for a current file; for an older one, what its integrity check does not cover.
   std::string integrity_note;
+  /// A signed file (metadata `signature`; weights_signing.h): the weights version it was signed
+  /// with. Not verified by the loader: verifyWeightsSignature does that.
+  bool is_signed = false;
+  uint32_t signed_version = 0;
 };
 
 /// Largest accepted JSON header [bytes].
@@ -52,6 +62,11 @@ constexpr const char* kWeightsFileCrcKey = "file_crc32";
 constexpr const char* kWeightsCriticKey = "critic";
 constexpr const char* kWeightsCriticIncluded = "included";
 constexpr const char* kWeightsCriticNone = "none";
+/// Metadata keys of a signed file (weights_signing.h): the signature (128 lowercase hex digits)
+/// and the weights version signed with it (decimal, 0..4294967295).
+constexpr const char* kWeightsSignatureKey = "signature";
+constexpr const char* kWeightsSignedVersionKey = "signed_version";
+constexpr size_t kWeightsSignatureHexDigits = 128;
 
 /// Serializes to the bytes of a weight file: actor and critic, or the actor alone when `critic`
 /// is null (an actor-only file). @throw std::invalid_argument when the parameters do not match the
@@ -70,6 +85,13 @@ inline std::string saveWeightsToBytes(const ModelConfig& config, const Parameter
 inline std::string saveWeightsToBytes(const WeightsFile& w) {
   return saveWeightsToBytes(w.config, w.actor, w.has_critic ? &w.critic : nullptr);
 }
+/// Given the bytes of a file whose `signature` and `file_crc32` digits are still zeros, returns its
+/// 64-byte signature (weights_signing.h's signWeights passes one).
+using WeightsSigner = std::function<std::array<uint8_t, 64>(const std::string& bytes)>;
+/// The bytes of `w` as a signed file: metadata `signed_version` = `signed_version`, `signature` =
+/// what `signer` returns for the file with those digits zero; the file CRC is sealed last.
+std::string saveSignedWeightsToBytes(const WeightsFile& w, uint32_t signed_version,
+                                     const WeightsSigner& signer);
 /// Writes atomically (temporary file, fsync, rename); actor-only when `critic` is null.
 /// @throw std::invalid_argument (see saveWeightsToBytes), std::runtime_error (I/O).
 void saveWeights(const std::string& path, const ModelConfig& config, const Parameters<float>& actor,
