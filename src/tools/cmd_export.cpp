@@ -1,7 +1,9 @@
-// `fcmnet export --weights IN --out OUT [--actor-only] [--keep-bits K]`: rewrites a weight file
-// after full validation, optionally without its critic (an actor-only file, what robots need) or
-// with its binarized messages cut to their first K bits.
+// `fcmnet export --weights IN --out OUT [--actor-only] [--keep-bits K] [--sign KEY
+// --signed-version N]`: rewrites a weight file after full validation, optionally without its critic
+// (an actor-only file, what robots need), with its binarized messages cut to their first K bits,
+// or signed for robots that check signatures (docs/security.md).
 #include <iostream>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -9,6 +11,7 @@
 #include "fcmnet/core/io.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/weights_file.h"
+#include "fcmnet/core/weights_signing.h"
 #include "run_weights.h"
 
 namespace fcmnet::tools {
@@ -21,7 +24,17 @@ int runExport(Args& args) {
   const int keep = int(args.integer("keep-bits", 0, 0, 64));
   const bool has_binarizer = args.has("binarizer");
   const std::string binarizer = args.choice("binarizer", "sign", {"sign", "stochastic"});
+  const std::string sign = args.str("sign", "");
+  const bool has_version = args.has("signed-version");
+  const int64_t signed_version = args.integer("signed-version", 1, 0, 4294967295LL);
   args.finish();
+  if (sign.empty() && has_version)
+    throw UsageError("--signed-version " + std::to_string(signed_version) +
+                     " is the version of a signed file: give --sign SECRET_KEY_FILE too");
+  if (!sign.empty() && !has_version)
+    throw UsageError("--sign " + sign +
+                     ": give --signed-version N, the weights version robots compare (a robot "
+                     "takes a signed file only when N is newer than the version it runs)");
   if (!args.positional().empty())
     throw UsageError("unexpected argument '" + args.positional()[0] + "'");
   WeightsFile w = loadWeightsOrRun(in).weights;
@@ -34,14 +47,23 @@ int runExport(Args& args) {
     w.config.bits = keep;
   }
   if (has_binarizer) replaceBinarizer(w.config, binarizer, in);
-  std::cout << "wrote " << out << ": " << writeWeightsReport(out, w, actor_only) << "\n";
+  std::unique_ptr<WeightsSecretKey> key;
+  if (!sign.empty()) {
+    try {
+      key = std::make_unique<WeightsSecretKey>(loadWeightsSecretKey(sign));
+    } catch (const WeightsKeyError& e) {
+      throw UsageError(std::string("--sign: ") + e.what());
+    }
+  }
+  std::cout << "wrote " << out << ": "
+            << writeWeightsReport(out, w, actor_only, key.get(), uint32_t(signed_version)) << "\n";
   return 0;
 }
 
 FCMNET_COMMAND({"export",
                 "validate and rewrite a weight file, optionally actor-only",
                 "--weights IN|RUN_DIR --out OUT [--actor-only] [--keep-bits K]\n"
-                "  [--binarizer sign|stochastic]\n"
+                "  [--binarizer sign|stochastic] [--sign SECRET_KEY --signed-version N]\n"
                 "  Loads IN with every check, writes OUT atomically (OUT may be IN).\n"
                 "  RUN_DIR: the newest checkpoint of an `fcmnet train` run (actor and critic).\n"
                 "  --actor-only: leave the critic out (robots run only the actor).\n"
@@ -49,7 +71,9 @@ FCMNET_COMMAND({"export",
                 "  (the codecs' last encoder and first decoder layers sliced): the model\n"
                 "  with bits K.. of every message at 0, as a K-bit model.\n"
                 "  --binarizer: how the binarized model acts (evaluation, robots): sign(x) or\n"
-                "  bits sampled from the step key as in training; stored in the file.",
+                "  bits sampled from the step key as in training; stored in the file.\n"
+                "  --sign: sign OUT with this secret key file (fcmnet signkey) as weights\n"
+                "  version N (--signed-version), for robots with ~weights_public_key.",
                 &runExport,
                 {"actor-only"}});
 

@@ -44,6 +44,8 @@ int runInfo(Args& args) {
     j["critic"] = w.has_critic ? kWeightsCriticIncluded : kWeightsCriticNone;
     j["format_version"] = w.format_version;
     j["integrity_note"] = w.integrity_note;  // "" for a current file
+    // Signed files (weights_signing.h): the version signed with, not verified here (no key).
+    if (w.is_signed) j["signed_version"] = w.signed_version;
     j["actor_parameters"] = w.actor.size();
     j["critic_parameters"] = w.critic.size();  // 0 in an actor-only file
     if (tensors) {
@@ -60,6 +62,9 @@ int runInfo(Args& args) {
   else
     std::cout << "none (actor-only file)\n";
   if (!w.integrity_note.empty()) std::cout << "  note: " << w.integrity_note << "\n";
+  if (w.is_signed)
+    std::cout << "  signed as weights version " << w.signed_version
+              << " (not verified here: robots check it with ~weights_public_key)\n";
   if (tensors)
     for (const Parameters<float>* p : {&w.actor, &w.critic})
       for (const TensorInfo& t : p->tensors()) {

@@ -28,20 +28,22 @@ void copyBlob(const train::CheckpointDir::Loaded& c, const std::string& key, Par
 
 }  // namespace
 
-std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only) {
+std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only,
+                               const WeightsSecretKey* sign, uint32_t signed_version) {
   const bool had_critic = w.has_critic;
   if (actor_only) {
     w.has_critic = false;
     w.critic = Parameters<float>();
   }
   // Validated in full before the atomic write: OUT may be an input.
-  const std::string bytes = saveWeightsToBytes(w);
+  const std::string bytes = sign ? signWeights(w, signed_version, *sign) : saveWeightsToBytes(w);
   writeFileAtomic(out, bytes);
   return w.config.describe() + ", " + std::to_string(w.actor.size()) + " actor parameters, " +
          (w.has_critic ? std::to_string(w.critic.size()) + " critic parameters"
                        : std::string(had_critic ? "critic removed (actor-only file)"
                                                 : "no critic (actor-only file)")) +
-         ", " + std::to_string(bytes.size()) + " bytes";
+         ", " + std::to_string(bytes.size()) + " bytes" +
+         (sign ? ", signed as weights version " + std::to_string(signed_version) : std::string());
 }
 
 RunWeights loadWeightsOrRun(const std::string& path) {

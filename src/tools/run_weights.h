@@ -5,6 +5,7 @@
 #include <string>
 
 #include "fcmnet/core/weights_file.h"
+#include "fcmnet/core/weights_signing.h"
 
 namespace fcmnet::tools {
 
@@ -24,7 +25,9 @@ RunWeights loadWeightsOrRun(const std::string& path);
 /// `--actor-only` of `fcmnet export` / `fcmnet average`: leaves the critic out (when `actor_only`),
 /// writes `w` to `out` atomically and returns what was written, for the command's summary line:
 /// "<config>, N actor parameters, <critic>, B bytes" (the critic "removed" when `w` held one).
-std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only);
+/// With `sign`: the file is signed (signWeights) with weights version `signed_version`.
+std::string writeWeightsReport(const std::string& out, WeightsFile w, bool actor_only,
+                               const WeightsSecretKey* sign = nullptr, uint32_t signed_version = 0);
 
 /// The `--binarizer` option of `fcmnet eval` / `fcmnet export`: `config` acts with `binarizer`
 /// from now on. Checked by ModelConfig::validate (a real-valued model has nothing to binarize).

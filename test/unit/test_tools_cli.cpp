@@ -1,7 +1,7 @@
 // The `fcmnet` command-line tool with actor-only weight files, run as a subprocess: `init
 // --actor-only`, `info` (text and JSON say whether there is a critic), `export --actor-only`,
 // `forward` (no values without a critic), `eval` (needs only the actor); `keygen` (a team key
-// file that loadTeamKey reads, never overwritten).
+// file that loadTeamKey reads, never overwritten); `signkey` and `export --sign` (signed weights).
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -15,6 +15,7 @@
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/team_auth.h"
 #include "fcmnet/core/weights_file.h"
+#include "fcmnet/core/weights_signing.h"
 
 namespace fcmnet {
 namespace {
@@ -72,6 +73,54 @@ TEST_F(ToolsCli, KeygenWritesATeamKey) {
   EXPECT_NE(r.err.find("exists"), std::string::npos) << r.err;
   EXPECT_EQ(std::memcmp(a.data(), loadTeamKey(path("team.key")).data(), kTeamKeyBytes), 0);
   EXPECT_EQ(run("keygen").status, 2);  // --out is required
+}
+
+// `signkey` writes a key pair (secret 0600, public 0644, never overwritten); `export --sign`
+// writes a file signed as the given version under it; `info` says so.
+TEST_F(ToolsCli, SignkeyAndExportSign) {
+  Result r = run("signkey --secret " + path("w.sign") + " --public " + path("w.pub"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  using std::filesystem::perms;
+  EXPECT_EQ(std::filesystem::status(path("w.sign")).permissions(),
+            perms::owner_read | perms::owner_write);
+  EXPECT_EQ(std::filesystem::status(path("w.pub")).permissions(),
+            perms::owner_read | perms::owner_write | perms::group_read | perms::others_read);
+  const WeightsPublicKey pub = loadWeightsPublicKey(path("w.pub"));
+  EXPECT_EQ(publicKeyOf(loadWeightsSecretKey(path("w.sign"))), pub);
+  r = run("signkey --secret " + path("w.sign") + " --public " + path("w2.pub"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("exists"), std::string::npos) << r.err;
+  EXPECT_EQ(run("signkey --secret " + path("x.sign")).status, 2);  // --public is required
+
+  ASSERT_EQ(run(std::string("init ") + kSmall + " --out " + path("full.st")).status, 0);
+  r = run("export --weights " + path("full.st") + " --out " + path("s.st") + " --sign " +
+          path("w.sign") + " --signed-version 12");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("signed as weights version 12"), std::string::npos) << r.out;
+  const std::string signed_bytes = readFile(path("s.st"));
+  EXPECT_EQ(verifyWeightsSignature(signed_bytes, pub), 12u);
+  const WeightsFile a = loadWeights(path("full.st")), b = loadWeights(path("s.st"));
+  ASSERT_EQ(a.actor.size(), b.actor.size());
+  EXPECT_EQ(0, std::memcmp(a.actor.data(), b.actor.data(), a.actor.size() * 4));
+  EXPECT_NE(run("info " + path("s.st")).out.find("signed as weights version 12"),
+            std::string::npos);
+  EXPECT_EQ(nlohmann::json::parse(run("info --json " + path("s.st")).out)["signed_version"], 12);
+  EXPECT_EQ(run("info " + path("full.st")).out.find("signed"), std::string::npos);
+  // --sign and --signed-version go together; a bad key file is a usage error naming it.
+  r = run("export --weights " + path("full.st") + " --out " + path("t.st") + " --sign " +
+          path("w.sign"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("--signed-version"), std::string::npos) << r.err;
+  EXPECT_EQ(
+      run("export --weights " + path("full.st") + " --out " + path("t.st") + " --signed-version 3")
+          .status,
+      2);
+  std::filesystem::permissions(path("w.pub"), perms::owner_read | perms::owner_write);
+  r = run("export --weights " + path("full.st") + " --out " + path("t.st") + " --sign " +
+          path("w.pub") + " --signed-version 3");  // the public key by mistake
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("32 bytes, expected exactly 64"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(path("t.st")));
 }
 
 TEST_F(ToolsCli, InitActorOnlyHasTheSameActor) {
