@@ -9,6 +9,7 @@
   <arg name="weights" default=""/>
   <arg name="init_seed" default="-1"/>
   <arg name="weights_topic" default=""/>
+  <arg name="weights_public_key" default="" doc="policy: check the signature of weights from weights_topic with this public key file (docs/security.md); empty: unchecked, with a warning"/>
   <arg name="variant" default="fcmnet"/>
   <arg name="bits" default="0"/>
   <arg name="order" default=""/>
@@ -38,6 +39,8 @@
            their defaults), since the node refuses them beside a weight file. -->
       <param if="$(eval int(init_seed) &gt;= 0)" name="init_seed" value="$(arg init_seed)"/>
       <param name="weights_topic" value="$(arg weights_topic)"/>
+      <param if="$(eval weights_public_key != '')" name="weights_public_key"
+             value="$(arg weights_public_key)"/>
       <param if="$(eval int(init_seed) &gt;= 0 or variant != 'fcmnet')" name="variant"
              value="$(arg variant)"/>
       <param if="$(eval int(init_seed) &gt;= 0 or int(bits) != 0)" name="bits" value="$(arg bits)"/>
@@ -64,6 +67,7 @@
     <arg name="weights" value="$(arg weights)"/>
     <arg name="init_seed" value="$(arg init_seed)"/>
     <arg name="weights_topic" value="$(arg weights_topic)"/>
+    <arg name="weights_public_key" value="$(arg weights_public_key)"/>
     <arg name="variant" value="$(arg variant)"/>
     <arg name="bits" value="$(arg bits)"/>
     <arg name="order" value="$(arg order)"/>

@@ -10,6 +10,7 @@
   <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm (an error beside weights)"/>
   <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages; an error beside weights)"/>
   <arg name="weights_topic" default="" doc="policy: follow this fcmnet/Weights topic (true: fcmnet/weights, the trainer's); without weights and init_seed the robots wait for it"/>
+  <arg name="weights_public_key" default="" doc="policy with weights_topic: the trainer's weights public key file (fcmnet signkey; docs/security.md): unsigned or badly signed weights are dropped; empty: not checked, with a warning"/>
   <arg name="order" default="" doc="policy: fixed | random (empty: as in the weights)"/>
   <arg name="loss" default="-1" doc="policy: message loss probability (negative: as in the weights)"/>
   <arg name="binarizer" default="" doc="policy, binarized models: sign | stochastic (empty: as in the weights)"/>
@@ -61,6 +62,7 @@
     <arg name="weights" value="$(arg default_weights)"/>
     <arg name="init_seed" value="$(arg init_seed)"/>
     <arg name="weights_topic" value="$(arg weights_topic)"/>
+    <arg name="weights_public_key" value="$(arg weights_public_key)"/>
     <arg name="variant" value="$(arg variant)"/>
     <arg name="bits" value="$(arg bits)"/>
     <arg name="order" value="$(arg order)"/>

@@ -25,6 +25,8 @@
   <arg name="max_policy_lag" default="0" doc="aggregate: oldest usable chunk version = current - this"/>
   <arg name="local_envs" default="0" doc="aggregate: the trainer also collects with this many arenas itself"/>
   <arg name="local_wait_s" default="1.0" doc="aggregate with local_envs: wait this long for workers before collecting more of an update itself"/>
+  <arg name="weights_secret_key_file" default="" doc="sign the published weights with this secret key file (fcmnet signkey; docs/security.md); empty: unsigned, with a warning"/>
+  <arg name="weights_public_key" default="" doc="team: the robots check the weights' signature with this public key file (the secret key's pair)"/>
   <arg name="status_period_s" default="5.0" doc="republish fcmnet/trainer_status when none went out for this long (0: off) [s]"/>
 
   <node pkg="fcmnet" type="trainer_node" name="trainer" output="screen" required="true">
@@ -38,6 +40,8 @@
     <param name="local_envs" value="$(arg local_envs)"/>
     <param name="local_wait_s" value="$(arg local_wait_s)"/>
     <param name="status_period_s" value="$(arg status_period_s)"/>
+    <param if="$(eval weights_secret_key_file != '')" name="weights_secret_key_file"
+           value="$(arg weights_secret_key_file)"/>
   </node>
 
   <include if="$(eval workers > 0)" file="$(find fcmnet)/launch/workers.launch">
@@ -50,6 +54,7 @@
     <arg name="robots" value="$(arg robots)"/>
     <arg name="controller" value="policy"/>
     <arg name="weights_topic" value="true"/>
+    <arg name="weights_public_key" value="$(arg weights_public_key)"/>
     <arg name="message_deadline_s" value="$(arg message_deadline_s)"/>
     <arg name="required" value="false"/>
   </include>

@@ -31,4 +31,5 @@ uint64 steps_abandoned     # a newer observation came before this step finished
 uint64 bytes_sent          # payload bytes of channel messages (h, c or bits)
 uint64 weights_received    # fcmnet/Weights messages received (~weights_topic)
 uint64 weights_rejected    # of those: malformed (CRC, weight file) or for another model config
+uint64 weights_unsigned    # of the rejected: no valid signature (~weights_public_key)
 uint64 weights_switches    # switches from one weights version to a newer one (at step boundaries)

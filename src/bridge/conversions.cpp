@@ -134,6 +134,7 @@ void fillPolicyStep(const ChainProtocol::FinishedStep& f, int robot, const ros::
   s.bytes_sent = c.bytes_sent;
   s.weights_received = c.weights_received;
   s.weights_rejected = c.weights_rejected;
+  s.weights_unsigned = c.weights_unsigned;
   s.weights_switches = c.weights_switches;
 }
 
@@ -191,6 +192,15 @@ void fillWeightsMessage(uint32_t version, const std::string& bytes, fcmnet::Weig
   msg.version = version;
   msg.data.assign(bytes.begin(), bytes.end());
   msg.crc32 = crc32(msg.data.data(), msg.data.size());
+}
+
+uint32_t verifySignedWeightsMessage(const fcmnet::Weights& msg, const WeightsPublicKey& key) {
+  const uint32_t signed_version = verifyWeightsSignature(msg.data.data(), msg.data.size(), key);
+  if (signed_version != msg.version)
+    throw WeightsSignatureError("weights message version " + std::to_string(msg.version) +
+                                " is not the version its file was signed with (" +
+                                std::to_string(signed_version) + ")");
+  return signed_version;
 }
 
 WeightsFile weightsFromMessage(const fcmnet::Weights& msg, const ModelConfig* expected) {

@@ -9,6 +9,7 @@
 #include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/weights_file.h"
+#include "fcmnet/core/weights_signing.h"
 
 namespace fcmnet::bridge {
 
@@ -99,6 +100,20 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
     p.fail("peer_node_name", "'" + o.peer_node_name + "'",
            "the peers' node name under /robot_<j>/ (default policy): letters, digits and _, "
            "starting with a letter; '/' only between parts");
+  // Signed weights (docs/security.md): weights from ~weights_topic must be signed under this key.
+  o.weights_public_key = p.str("weights_public_key", "");
+  if (!o.weights_public_key.empty()) {
+    if (o.weights_topic.empty())
+      p.fail("weights_public_key", "'" + o.weights_public_key + "'",
+             "checks the weights from ~weights_topic, which is off: set ~weights_topic, or "
+             "remove ~weights_public_key");
+    try {
+      o.weights_key =
+          std::make_shared<const WeightsPublicKey>(loadWeightsPublicKey(o.weights_public_key));
+    } catch (const WeightsKeyError& e) {
+      p.fail("weights_public_key", "'" + o.weights_public_key + "'", e.what());
+    }
+  }
   o.team_key_file = p.str("team_key_file", "");
   o.require_auth = p.boolean("require_auth", !o.team_key_file.empty());
   if (o.require_auth && o.team_key_file.empty())
@@ -148,6 +163,8 @@ ActorModel loadActorModel(const PolicyNodeOptions& o) {
   Parameters<float> actor;
   if (!o.weights.empty()) {
     WeightsFile w = loadWeights(o.weights);
+    if (!w.integrity_note.empty())
+      ROS_INFO("policy: %s: %s", o.weights.c_str(), w.integrity_note.c_str());
     config = w.config;
     actor = std::move(w.actor);
   } else {
@@ -196,6 +213,14 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     weights_sub_ = root.subscribe(topic, 2, &PolicyNode::onWeights, this);
     weights_spinner_ = std::make_unique<ros::AsyncSpinner>(1, &weights_queue_);
     weights_spinner_->start();
+    if (!opt_.weights_key)
+      ROS_WARN(
+          "policy %d: NO WEIGHTS PUBLIC KEY (~weights_public_key): weights on %s are not "
+          "signature-checked; any node on the ROS graph can install its own (docs/security.md)",
+          opt_.index, weights_sub_.getTopic().c_str());
+    else
+      ROS_INFO("policy %d: weights on %s must be signed (public key %s)", opt_.index,
+               weights_sub_.getTopic().c_str(), opt_.weights_public_key.c_str());
   }
   if (!opt_.weights.empty() || opt_.init_seed >= 0) {
     ActorModel m = loadActorModel(opt_);
@@ -298,6 +323,21 @@ void PolicyNode::waitForPeers() {
 void PolicyNode::onWeights(const fcmnet::Weights::ConstPtr& msg) {
   // Own callback thread: validating and packing the weights does not delay the steps.
   try {
+    if (opt_.weights_key) {
+      // The signature first, on every message (so that each forged one is counted), before the
+      // version decides anything: only a signed version can be newer.
+      try {
+        verifySignedWeightsMessage(*msg, *opt_.weights_key);
+      } catch (const WeightsSignatureError& e) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        protocol_.weightsOffered(msg->version);  // counted as received
+        protocol_.weightsUnsigned();
+        ROS_WARN_THROTTLE(5.0, "policy %d: dropped weights (keeping version %u): %s", opt_.index,
+                          protocol_.weightsVersion(),
+                          clipUntrusted(e.what(), kMaxUntrustedErrorChars).c_str());
+        return;
+      }
+    }
     {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!protocol_.weightsOffered(msg->version)) return;  // not newer (e.g. a latched repeat)

@@ -76,6 +76,15 @@ TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
   o.experience_queue_size = static_cast<int>(p.integer("experience_queue_size", 16, 1, 10000));
   o.local_envs = static_cast<int>(p.integer("local_envs", 0, 0, 1024));
   o.local_wait_s = p.real("local_wait_s", 1.0, 0.0, 3600.0);
+  o.weights_secret_key_file = p.str("weights_secret_key_file", "");
+  if (!o.weights_secret_key_file.empty()) {
+    try {
+      o.weights_secret_key =
+          std::make_shared<const WeightsSecretKey>(loadWeightsSecretKey(o.weights_secret_key_file));
+    } catch (const WeightsKeyError& e) {
+      p.fail("weights_secret_key_file", "'" + o.weights_secret_key_file + "'", e.what());
+    }
+  }
   o.status_period_s = p.real("status_period_s", 5.0, 0.0, 3600.0);
   if (o.status_period_s > 0 && o.status_period_s < 0.1) {
     std::ostringstream os;
@@ -95,6 +104,13 @@ bool statusDue(double last_s, double now_s, double period_s) {
 train::TrainOptions trainOptionsFor(const TrainerNodeOptions& o) {
   return (o.resume && o.config.empty()) ? train::Trainer::resumeOptions(o.run_dir, o.overrides)
                                         : train::loadTrainOptions(o.config, o.overrides);
+}
+
+std::string trainerWeightsBytes(const train::Trainer& trainer, uint32_t version,
+                                const WeightsSecretKey* key) {
+  if (!key) return trainerWeightsBytes(trainer);
+  const std::string bytes = trainerWeightsBytes(trainer);
+  return signWeights(loadWeightsFromBytes(bytes), version, *key);
 }
 
 std::string trainerWeightsBytes(const train::Trainer& trainer) {
@@ -154,6 +170,13 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
            trainer_->modelConfig().describe().c_str(), opt_.run_dir.c_str(),
            opt_.resume ? "resumed at" : "starting at", static_cast<long>(trainer_->updates()),
            version_, weights_bytes_);
+  if (opt_.weights_secret_key)
+    ROS_INFO("trainer: weights signed with %s (docs/security.md)",
+             opt_.weights_secret_key_file.c_str());
+  else
+    ROS_WARN(
+        "trainer: NO WEIGHTS SECRET KEY (~weights_secret_key_file): the weights are published "
+        "unsigned; robots with ~weights_public_key drop them (docs/security.md)");
   thread_ = std::thread([this] { trainLoop(); });
 }
 
@@ -390,7 +413,8 @@ void TrainerNode::onUpdate(const train::UpdateStats& st) {
 void TrainerNode::publishWeights() {
   auto msg = boost::make_shared<fcmnet::Weights>();
   const uint32_t version = static_cast<uint32_t>(trainer_->updates() + 1);
-  fillWeightsMessage(version, trainerWeightsBytes(*trainer_), *msg);
+  fillWeightsMessage(version,
+                     trainerWeightsBytes(*trainer_, version, opt_.weights_secret_key.get()), *msg);
   if (aggregate_) {
     // What the workers need to collect exactly as the embedded trainer would.
     msg->train_options = train::toYaml(trainer_->options());

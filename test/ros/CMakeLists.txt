@@ -30,10 +30,26 @@ execute_process(COMMAND chmod 600 ${FCMNET_TEST_TEAM_KEY})
 add_rostest(policy_n3_auth.test ARGS team_key_file:=${FCMNET_TEST_TEAM_KEY}
             DEPENDENCIES test_policy_team)
 
-# trainer_node (embedded) and policy nodes following its weights topic.
-add_rostest_gtest(test_trainer_node trainer_team.test test_trainer_node.cpp)
+# trainer_node (embedded) and policy nodes following its weights topic, the weights signed with a
+# test key pair that `fcmnet signkey` makes here (docs/security.md, "Signed weights").
+set(FCMNET_TEST_WEIGHTS_KEY ${CMAKE_BINARY_DIR}/test_weights)
+add_custom_command(
+  OUTPUT ${FCMNET_TEST_WEIGHTS_KEY}.secret ${FCMNET_TEST_WEIGHTS_KEY}.pub
+  COMMAND ${CMAKE_COMMAND} -E rm -f ${FCMNET_TEST_WEIGHTS_KEY}.secret ${FCMNET_TEST_WEIGHTS_KEY}.pub
+  COMMAND fcmnet signkey --secret ${FCMNET_TEST_WEIGHTS_KEY}.secret
+          --public ${FCMNET_TEST_WEIGHTS_KEY}.pub
+  DEPENDS fcmnet)
+add_custom_target(fcmnet_test_weights_key
+                  DEPENDS ${FCMNET_TEST_WEIGHTS_KEY}.secret ${FCMNET_TEST_WEIGHTS_KEY}.pub)
+# (add_rostest_gtest passes no launch arguments: its steps, with ARGS.)
+include_directories(${GTEST_INCLUDE_DIRS})
+add_executable(test_trainer_node EXCLUDE_FROM_ALL test_trainer_node.cpp)
 target_compile_options(test_trainer_node PRIVATE ${FCMNET_WARNINGS})
-target_link_libraries(test_trainer_node fcmnet_bridge ${catkin_LIBRARIES})
+target_link_libraries(test_trainer_node ${GTEST_LIBRARIES} fcmnet_bridge ${catkin_LIBRARIES})
+add_dependencies(test_trainer_node fcmnet_test_weights_key)
+add_dependencies(tests test_trainer_node)
+add_rostest(trainer_team.test ARGS weights_key:=${FCMNET_TEST_WEIGHTS_KEY}
+            DEPENDENCIES test_trainer_node)
 
 # trainer_node in aggregate mode with rollout workers (one killed and respawned mid-run).
 add_rostest_gtest(test_trainer_workers trainer_workers.test test_trainer_workers.cpp)

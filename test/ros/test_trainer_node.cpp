@@ -6,11 +6,16 @@
 //   ends on the newest; its actions carry the same version as its step reports.
 // - The node's final weights are byte-for-byte those of an in-process fcmnet::train::Trainer run
 //   with the same options (what `fcmnet train` runs), and its run directory holds them too.
-// - Malformed weights published on the same topic (bad CRC, truncated, another model) are rejected
-//   and counted by every robot, which keeps its version and keeps acting.
+// - The trainer signs every weights message (~weights_secret_key_file); the robots check them
+//   (~weights_public_key).
+// - Malformed weights published on the same topic (bad CRC, truncated, another model) and unsigned,
+//   foreign-signed or version-forged ones at the largest version are rejected and counted by every
+//   robot (the signature failures also as weights_unsigned), which keeps its version and keeps
+//   acting, and then still switches to a newer signed version.
 //
 // Private parameters: ~config, ~set (the trainer's), ~run_dir (the trainer's), ~robots,
-// ~timeout_s (bound on every wait, wall time).
+// ~timeout_s (bound on every wait, wall time), ~weights_secret_key_file and ~weights_public_key
+// (the trainer's key pair).
 #include <gtest/gtest.h>
 #include <ros/ros.h>
 #include <unistd.h>
@@ -36,6 +41,7 @@
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/weights_file.h"
+#include "fcmnet/core/weights_signing.h"
 
 #include "ros_test_util.h"
 
@@ -55,6 +61,8 @@ struct Recorder {
     robots = static_cast<int>(params.integer("robots", 2, 2, 16));
     seed = static_cast<uint64_t>(params.integer("seed", 0, 0, INT32_MAX));
     timeout_s = params.real("timeout_s", 60.0, 1.0, 600.0);
+    secret = fcmnet::loadWeightsSecretKey(params.requiredStr("weights_secret_key_file"));
+    pub = fcmnet::loadWeightsPublicKey(params.requiredStr("weights_public_key"));
     params.finish();
     subs.push_back(nh.subscribe("fcmnet/trainer_status", 10, &Recorder::onStatus, this));
     last_step.resize(robots);
@@ -123,6 +131,8 @@ struct Recorder {
   int robots = 2;
   uint64_t seed = 0;  // the team's step-key seed
   double timeout_s = 60;
+  fcmnet::WeightsSecretKey secret;  ///< the trainer's (the test signs with it too)
+  fcmnet::WeightsPublicKey pub{};
 
   std::mutex mutex;
   std::vector<fcmnet::Weights::ConstPtr> weights;  // from the trainer, in arrival order
@@ -170,8 +180,11 @@ TEST(TrainerNode, VersionsIncreaseAndTheTeamFollows) {
     EXPECT_EQ(r.weights.front()->version, 1u) << "the initial weights were not published first";
     for (size_t k = 1; k < r.weights.size(); ++k)
       EXPECT_GT(r.weights[k]->version, r.weights[k - 1]->version);
-    for (const auto& w : r.weights)
+    for (const auto& w : r.weights) {
       EXPECT_NO_THROW(fcmnet::bridge::weightsFromMessage(*w)) << "version " << w->version;
+      // Signed by the trainer, with the message's version.
+      EXPECT_EQ(fcmnet::bridge::verifySignedWeightsMessage(*w, r.pub), w->version);
+    }
     EXPECT_GE(r.weights.size(), 3u) << "the test saw too few versions";
     EXPECT_EQ(r.weights.back()->data.size(), st.weights_bytes);
     std::vector<double> l(r.latency_s.begin() + 1, r.latency_s.end());  // [0]: latched, old
@@ -281,7 +294,9 @@ TEST(TrainerNode, SameWeightsAsAnInProcessTrainer) {
   std::filesystem::remove_all(dir);
   fcmnet::train::Trainer tr(fcmnet::train::loadTrainOptions(r.config, r.sets), dir, false);
   tr.run();
-  const std::string mine = fcmnet::bridge::trainerWeightsBytes(tr);
+  // The node signs what it publishes (deterministic Ed25519: the same bytes for the same key).
+  const uint32_t final_version = static_cast<uint32_t>(tr.updates() + 1);
+  const std::string mine = fcmnet::bridge::trainerWeightsBytes(tr, final_version, &r.secret);
   ASSERT_EQ(mine.size(), node_bytes.size());
   if (mine != node_bytes) {
     const auto a = fcmnet::loadWeightsFromBytes(mine), b = fcmnet::loadWeightsFromBytes(node_bytes);
@@ -299,7 +314,8 @@ TEST(TrainerNode, SameWeightsAsAnInProcessTrainer) {
   std::ifstream f(r.run_dir + "/weights.safetensors", std::ios::binary);
   std::stringstream ss;
   ss << f.rdbuf();
-  EXPECT_EQ(ss.str(), node_bytes) << r.run_dir << "/weights.safetensors";
+  EXPECT_EQ(ss.str(), fcmnet::bridge::trainerWeightsBytes(tr))  // the file is not signed
+      << r.run_dir << "/weights.safetensors";
   EXPECT_TRUE(std::filesystem::exists(r.run_dir + "/metrics.csv"));
   EXPECT_FALSE(std::filesystem::is_empty(r.run_dir + "/checkpoints"));
   std::filesystem::remove_all(dir);
@@ -324,31 +340,59 @@ TEST(TrainerNode, RobotsRejectMalformedWeights) {
   ASSERT_TRUE(waitFor([&] { return int(pub.getNumSubscribers()) >= r.robots; }, r.timeout_s));
   ros::WallDuration(0.5).sleep();  // every robot connected
 
+  // Each is rejected and counted; `unsigned_` of them for their signature, before any other
+  // check (the others are signed with the trainer's key and fail a later check).
   std::vector<fcmnet::Weights> bad;
-  fcmnet::Weights m = good;  // 1: the CRC does not match
-  m.version = good.version + 10;
+  size_t unsigned_ = 0;
+  const fcmnet::WeightsFile good_file =
+      fcmnet::loadWeightsFromBytes(std::string(good.data.begin(), good.data.end()));
+  auto signedMessage = [&](const fcmnet::WeightsFile& w, uint32_t version) {
+    fcmnet::Weights out;
+    fcmnet::bridge::fillWeightsMessage(version, fcmnet::signWeights(w, version, r.secret), out);
+    return out;
+  };
+  fcmnet::Weights m = signedMessage(good_file, good.version + 10);  // 1: the CRC does not match
   m.crc32 ^= 1u;
   bad.push_back(m);
-  m = good;  // 2: truncated (with a matching CRC)
-  m.version = good.version + 11;
+  m = signedMessage(good_file, good.version + 11);  // 2: truncated (with a matching CRC)
   m.data.resize(m.data.size() / 2);
   fcmnet::bridge::fillWeightsMessage(m.version, std::string(m.data.begin(), m.data.end()), m);
   bad.push_back(m);
-  {  // 3: a valid weight file for another model (hidden 32)
-    fcmnet::ModelConfig c =
-        fcmnet::loadWeightsFromBytes(std::string(good.data.begin(), good.data.end())).config;
-    c.hidden = 32;
-    fcmnet::Parameters<float> a(fcmnet::actorSpec(c).layout()), cr(fcmnet::criticSpec(c).layout());
-    fcmnet::initParameters(fcmnet::actorSpec(c), a, 1);
-    fcmnet::initParameters(fcmnet::criticSpec(c), cr, 2);
-    fcmnet::bridge::fillWeightsMessage(good.version + 12, fcmnet::saveWeightsToBytes(c, a, cr), m);
-    bad.push_back(m);
-    c.hidden = 64;  // 4: for 3 robots
-    c.num_agents = 3;
-    fcmnet::Parameters<float> a3(fcmnet::actorSpec(c).layout()), c3(fcmnet::criticSpec(c).layout());
-    fcmnet::bridge::fillWeightsMessage(good.version + 13, fcmnet::saveWeightsToBytes(c, a3, c3), m);
-    bad.push_back(m);
+  ++unsigned_;
+  {  // 3: a valid, signed weight file for another model (hidden 32)
+    fcmnet::WeightsFile w;
+    w.config = good_file.config;
+    w.config.hidden = 32;
+    w.actor = fcmnet::Parameters<float>(fcmnet::actorSpec(w.config).layout());
+    w.critic = fcmnet::Parameters<float>(fcmnet::criticSpec(w.config).layout());
+    fcmnet::initParameters(fcmnet::actorSpec(w.config), w.actor, 1);
+    fcmnet::initParameters(fcmnet::criticSpec(w.config), w.critic, 2);
+    bad.push_back(signedMessage(w, good.version + 12));
+    w.config.hidden = 64;  // 4: for 3 robots
+    w.config.num_agents = 3;
+    w.actor = fcmnet::Parameters<float>(fcmnet::actorSpec(w.config).layout());
+    w.critic = fcmnet::Parameters<float>(fcmnet::criticSpec(w.config).layout());
+    bad.push_back(signedMessage(w, good.version + 13));
   }
+  {  // 5: poisoned weights of this model, unsigned, at the largest version (which once blocked
+     // every robot until restarted)
+    fcmnet::WeightsFile w = good_file;
+    for (size_t k = 0; k < w.actor.size(); ++k) w.actor.data()[k] = -w.actor.data()[k];
+    fcmnet::bridge::fillWeightsMessage(4294967295u, fcmnet::saveWeightsToBytes(w), m);
+    bad.push_back(m);
+    ++unsigned_;
+    // 6: the same, signed with another key
+    fcmnet::WeightsSecretKey other;
+    fcmnet::WeightsPublicKey other_pub;
+    fcmnet::randomWeightsKeyPair(other, other_pub);
+    fcmnet::bridge::fillWeightsMessage(4294967295u, fcmnet::signWeights(w, 4294967295u, other), m);
+    bad.push_back(m);
+    ++unsigned_;
+  }
+  m = good;  // 7: the trainer's genuine signed file under a forged message version
+  m.version = 4294967295u;
+  bad.push_back(m);
+  ++unsigned_;
   // One at a time: a robot keeps only the newest weights message in its queue, so on a stalled
   // machine a burst could reach it as fewer messages than were sent.
   for (size_t j = 0; j < bad.size(); ++j) {
@@ -370,12 +414,28 @@ TEST(TrainerNode, RobotsRejectMalformedWeights) {
         return true;
       },
       r.timeout_s);
-  std::lock_guard<std::mutex> lock(r.mutex);
-  for (int i = 0; i < r.robots; ++i) {
-    EXPECT_EQ(r.last_step[i]->weights_rejected, bad.size()) << "robot " << i;
-    EXPECT_EQ(r.last_step[i]->weights_version, before_version) << "robot " << i;
+  {
+    std::lock_guard<std::mutex> lock(r.mutex);
+    for (int i = 0; i < r.robots; ++i) {
+      EXPECT_EQ(r.last_step[i]->weights_rejected, bad.size()) << "robot " << i;
+      EXPECT_EQ(r.last_step[i]->weights_unsigned, unsigned_) << "robot " << i;
+      EXPECT_EQ(r.last_step[i]->weights_version, before_version) << "robot " << i;
+    }
   }
   ASSERT_TRUE(rejected) << "the robots did not reject every malformed message, or stopped acting";
+  // Not blocked by the forged largest version: a newer signed version is still installed.
+  const uint32_t next = good.version + 20;
+  pub.publish(signedMessage(good_file, next));
+  const bool switched = waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(r.mutex);
+        for (const auto& s : r.last_step)
+          if (!s || s->weights_version != next) return false;
+        return true;
+      },
+      r.timeout_s);
+  EXPECT_TRUE(switched) << "a robot did not switch to signed version " << next
+                        << " after the forged ones";
 }
 
 }  // namespace

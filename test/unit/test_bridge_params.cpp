@@ -14,6 +14,7 @@
 #include "fcmnet/bridge/policy_node.h"
 #include "fcmnet/bridge/world_node.h"
 #include "fcmnet/core/team_auth.h"
+#include "fcmnet/core/weights_signing.h"
 
 using fcmnet::bridge::ParamReader;
 
@@ -215,6 +216,45 @@ TEST(PolicyParams, TeamKeyFile) {
   EXPECT_TRUE(contains(e, "~team_key_file")) << e;
   std::remove(key.c_str());
   std::remove(open_key.c_str());
+  ::rmdir(dir.c_str());
+}
+
+// ~weights_public_key is read and checked at start-up, and only with ~weights_topic (without it
+// there is nothing to check: an ignored parameter is an error).
+TEST(PolicyParams, WeightsPublicKey) {
+  char tmpl[] = "/tmp/fcmnet_params_wkey_XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl, sk = dir + "/t.sign", pk = dir + "/t.pub";
+  const fcmnet::WeightsPublicKey made = fcmnet::makeWeightsKeyPair(sk, pk);
+  XmlRpc::XmlRpcValue v = policyParams();
+  v["weights_topic"] = true;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).weights_key, nullptr);
+  }
+  v["weights_public_key"] = pk;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    const auto o = fcmnet::bridge::PolicyNodeOptions::fromParams(p);
+    ASSERT_NE(o.weights_key, nullptr);
+    EXPECT_EQ(*o.weights_key, made);
+  }
+  v["weights_public_key"] = sk;  // the secret key by mistake
+  std::string e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/weights_public_key = '" + sk + "' is invalid")) << e;
+  EXPECT_TRUE(contains(e, "expected exactly 32")) << e;
+  ::chmod(pk.c_str(), 0666);
+  v["weights_public_key"] = pk;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "group or others write")) << e;
+  ::chmod(pk.c_str(), 0644);
+  v["weights_topic"] = false;
+  v["init_seed"] = 1;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "weights_public_key = '" + pk + "' is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights_topic, which is off")) << e;
+  std::remove(sk.c_str());
+  std::remove(pk.c_str());
   ::rmdir(dir.c_str());
 }
 

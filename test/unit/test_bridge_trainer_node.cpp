@@ -2,6 +2,7 @@
 // policy_node's ~weights_topic, list and topic-or-flag parameters), the weights message round trip
 // and its rejection of corrupted data, and the trainer's weight bytes.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -76,6 +77,38 @@ TEST(TrainerNodeParams, ErrorsNameTheParameter) {
   EXPECT_TRUE(contains(errorOf(w), "~config is not set")) << errorOf(w);
   w["resume"] = true;
   EXPECT_EQ(errorOf(w), "");  // continue with the run's own options
+}
+
+// ~weights_secret_key_file is read and checked at start-up (a bad file stops the node, named).
+TEST(TrainerNodeParams, WeightsSecretKeyFile) {
+  const std::string dir = ::testing::TempDir() + "fcmnet_trainer_key_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string sk = dir + "/t.sign", pk = dir + "/t.pub";
+  fcmnet::makeWeightsKeyPair(sk, pk);
+  XmlRpc::XmlRpcValue v;
+  v["config"] = std::string("c.yaml");
+  v["run_dir"] = std::string("/tmp/x");
+  {
+    ParamReader p(v, "/trainer");
+    EXPECT_EQ(TrainerNodeOptions::fromParams(p).weights_secret_key, nullptr);  // unsigned
+  }
+  v["weights_secret_key_file"] = sk;
+  {
+    ParamReader p(v, "/trainer");
+    const TrainerNodeOptions o = TrainerNodeOptions::fromParams(p);
+    ASSERT_NE(o.weights_secret_key, nullptr);
+    EXPECT_EQ(fcmnet::publicKeyOf(*o.weights_secret_key), fcmnet::loadWeightsPublicKey(pk));
+  }
+  ::chmod(pk.c_str(), 0600);
+  v["weights_secret_key_file"] = pk;  // the public key by mistake
+  EXPECT_TRUE(contains(errorOf(v), "/trainer/weights_secret_key_file = '" + pk + "' is invalid"))
+      << errorOf(v);
+  EXPECT_TRUE(contains(errorOf(v), "expected exactly 64")) << errorOf(v);
+  ::chmod(sk.c_str(), 0644);
+  v["weights_secret_key_file"] = sk;
+  EXPECT_TRUE(contains(errorOf(v), "group or others")) << errorOf(v);
+  std::filesystem::remove_all(dir);
 }
 
 // trainer_status used to come only at start and after updates: a trainer starved of chunks showed
@@ -244,6 +277,52 @@ TEST(WeightsMessage, RoundTripAndCorruption) {
   fcmnet::ModelConfig other = c;
   other.hidden = 16;
   EXPECT_THROW(fcmnet::bridge::weightsFromMessage(m, &other), fcmnet::WeightsError);
+}
+
+// Signed weights (docs/security.md): a message passes verifySignedWeightsMessage only when its
+// file is signed under the key with the message's version; its other checks still apply after.
+TEST(WeightsMessage, SignatureAndVersionAreChecked) {
+  fcmnet::WeightsFile w;
+  w.config.num_agents = 2;
+  w.config.hidden = 8;
+  w.config.actor_embed = 16;
+  w.config.critic_embed = 16;
+  w.config.validate();
+  w.actor = fcmnet::Parameters<float>(fcmnet::actorSpec(w.config).layout());
+  w.has_critic = false;
+  fcmnet::initParameters(fcmnet::actorSpec(w.config), w.actor, 5);
+  fcmnet::WeightsSecretKey sk, other;
+  fcmnet::WeightsPublicKey pk, other_pk;
+  fcmnet::randomWeightsKeyPair(sk, pk);
+  fcmnet::randomWeightsKeyPair(other, other_pk);
+  auto sigError = [&](const fcmnet::Weights& m) -> std::string {
+    try {
+      fcmnet::bridge::verifySignedWeightsMessage(m, pk);
+    } catch (const fcmnet::WeightsSignatureError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  fcmnet::Weights m;
+  fcmnet::bridge::fillWeightsMessage(7, fcmnet::signWeights(w, 7, sk), m);
+  EXPECT_EQ(fcmnet::bridge::verifySignedWeightsMessage(m, pk), 7u);
+  EXPECT_EQ(fcmnet::bridge::weightsFromMessage(m, &w.config).signed_version, 7u);
+  // The genuine file under another (larger) message version.
+  fcmnet::Weights forged = m;
+  forged.version = 4294967295u;
+  EXPECT_TRUE(contains(sigError(forged), "not the version its file was signed with (7)"))
+      << sigError(forged);
+  // Unsigned; signed with another key.
+  fcmnet::bridge::fillWeightsMessage(8, fcmnet::saveWeightsToBytes(w), forged);
+  EXPECT_TRUE(contains(sigError(forged), "unsigned weights")) << sigError(forged);
+  fcmnet::bridge::fillWeightsMessage(8, fcmnet::signWeights(w, 8, other), forged);
+  EXPECT_TRUE(contains(sigError(forged), "does not verify")) << sigError(forged);
+  // The message CRC is not signed: a signed message with a bad CRC passes the signature and is
+  // rejected by the CRC check after it.
+  forged = m;
+  forged.crc32 ^= 1u;
+  EXPECT_EQ(sigError(forged), "");
+  EXPECT_THROW(fcmnet::bridge::weightsFromMessage(forged), fcmnet::WeightsError);
 }
 
 TEST(WeightsMessage, ActorOnlyFilesAreAccepted) {

@@ -20,6 +20,7 @@
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/weights_file.h"
+#include "fcmnet/core/weights_signing.h"
 #include "fcmnet/sim/arena.h"
 
 namespace fcmnet::bridge {
@@ -80,6 +81,12 @@ void fillWeightsMessage(uint32_t version, const std::string& bytes, fcmnet::Weig
 /// actor-only weight files are both accepted (`has_critic` says which); robots use only the actor.
 /// @throw fcmnet::WeightsError naming what is wrong.
 WeightsFile weightsFromMessage(const fcmnet::Weights& msg, const ModelConfig* expected = nullptr);
+
+/// Signed weights (docs/security.md): checks, before anything else of the message is looked at,
+/// that its data is a weight file signed under `key` (verifyWeightsSignature) with the message's
+/// `version`, and returns that version. @throw fcmnet::WeightsSignatureError: unsigned, signed
+/// with another key, altered, or the message's version not the signed one.
+uint32_t verifySignedWeightsMessage(const fcmnet::Weights& msg, const WeightsPublicKey& key);
 
 /// A planar transform (z = 0, identity rotation) of `child` in `parent`, REP 105 / REP 103.
 geometry_msgs::TransformStamped makeTransform(const std::string& parent, const std::string& child,

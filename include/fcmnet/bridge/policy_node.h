@@ -54,6 +54,7 @@
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/team_auth.h"
+#include "fcmnet/core/weights_signing.h"
 
 namespace fcmnet::bridge {
 
@@ -84,6 +85,11 @@ struct PolicyNodeOptions {
   /// (the parent of robot_<i>). Without weights / init_seed the node waits for its first message.
   std::string weights_topic;
   double wait_for_weights_s = 60.0;  ///< at start without weights / init_seed [s]
+  /// The weights public key file (docs/security.md, "Signed weights"; "" = weights from the topic
+  /// are not signature-checked) and the key read from it at start-up: every message on
+  /// weights_topic must carry a file signed under it with the message's version.
+  std::string weights_public_key;
+  std::shared_ptr<const WeightsPublicKey> weights_key;
   /// The team key file (docs/security.md; "" = an unauthenticated team) and the key read from it
   /// at start-up (fromParams): channel messages are tagged with it, and incoming ones checked.
   std::string team_key_file;

@@ -37,6 +37,7 @@
 #include "fcmnet/TrainerStatus.h"
 #include "fcmnet/bridge/experience.h"
 #include "fcmnet/bridge/params.h"
+#include "fcmnet/core/weights_signing.h"
 #include "fcmnet/train/trainer.h"
 
 namespace fcmnet::bridge {
@@ -67,6 +68,10 @@ struct TrainerNodeOptions {
   /// of chunks, a long update), so that its counters stay visible; 0: only at start, after
   /// updates and at the end [s].
   double status_period_s = 5.0;
+  /// Signed weights (docs/security.md): the secret key file (fcmnet signkey) every published
+  /// weights message is signed with, and the key read from it at start-up; "" = unsigned.
+  std::string weights_secret_key_file;
+  std::shared_ptr<const WeightsSecretKey> weights_secret_key;
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static TrainerNodeOptions fromParams(ParamReader& params);
@@ -81,6 +86,10 @@ train::TrainOptions trainOptionsFor(const TrainerNodeOptions& options);
 /// critic time input, whose layout the weight format does not have, the critic is a fixed fresh
 /// one; robots run the actor only).
 std::string trainerWeightsBytes(const train::Trainer& trainer);
+/// The same, signed under `key` with weights version `version` (signWeights); unsigned when `key`
+/// is null.
+std::string trainerWeightsBytes(const train::Trainer& trainer, uint32_t version,
+                                const WeightsSecretKey* key);
 
 /// Whether a periodic trainer_status is due at `now_s`: `period_s` > 0 and at least `period_s`
 /// since the last status of any kind, published at `last_s` (seconds of one steady clock).

@@ -139,6 +139,7 @@ class ChainProtocol {
     uint64_t bytes_sent = 0;
     uint64_t weights_received = 0;
     uint64_t weights_rejected = 0;
+    uint64_t weights_unsigned = 0;  ///< of the rejected: no valid signature (weights public key)
     uint64_t weights_switches = 0;
   };
 
@@ -202,6 +203,12 @@ class ChainProtocol {
   Offer offerModel(std::unique_ptr<ActorModel> model, uint32_t version, std::string* why = nullptr);
   /// A weights message that failed its checks (counted).
   void weightsRejected() { ++counters_.weights_rejected; }
+  /// A weights message without a valid signature under the weights public key (counted as
+  /// rejected and as unsigned).
+  void weightsUnsigned() {
+    ++counters_.weights_rejected;
+    ++counters_.weights_unsigned;
+  }
 
   /// This robot's observation of step (episode, step) at `now` (obs_dim floats, already
   /// validated). A repeat of the current or an older step is ignored. A newer one abandons a step
