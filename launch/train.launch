@@ -36,9 +36,10 @@
     <param name="set" value="$(arg set)"/>
     <param name="exit_when_done" value="$(arg exit_when_done)"/>
     <param name="mode" value="$(arg mode)"/>
-    <param name="max_policy_lag" value="$(arg max_policy_lag)"/>
-    <param name="local_envs" value="$(arg local_envs)"/>
-    <param name="local_wait_s" value="$(arg local_wait_s)"/>
+    <!-- aggregate mode's own parameters: set only there (an embedded trainer refuses them) -->
+    <param if="$(eval mode == 'aggregate')" name="max_policy_lag" value="$(arg max_policy_lag)"/>
+    <param if="$(eval mode == 'aggregate')" name="local_envs" value="$(arg local_envs)"/>
+    <param if="$(eval mode == 'aggregate')" name="local_wait_s" value="$(arg local_wait_s)"/>
     <param name="status_period_s" value="$(arg status_period_s)"/>
     <param if="$(eval weights_secret_key_file != '')" name="weights_secret_key_file"
            value="$(arg weights_secret_key_file)"/>

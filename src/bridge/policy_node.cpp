@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 
 #include "fcmnet/Action.h"
 #include "fcmnet/bridge/conversions.h"
@@ -83,6 +84,19 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
         "~weights_topic have their own (remove it, or set ~init_seed >= 0)";
     if (p.has("variant")) p.fail("variant", "'" + o.variant + "'", "~variant" + why);
     if (p.has("bits")) p.fail("bits", std::to_string(o.bits), "~bits" + why);
+  }
+  // The wait for the first weights happens only when the topic is the one source of weights.
+  if (p.has("wait_for_weights_s") &&
+      (!o.weights.empty() || o.init_seed >= 0 || o.weights_topic.empty())) {
+    std::ostringstream value;
+    value << o.wait_for_weights_s;
+    p.fail("wait_for_weights_s", value.str(),
+           std::string("bounds the wait for the first weights from ~weights_topic, which happens "
+                       "only without ~weights and ~init_seed; here ") +
+               (!o.weights.empty() ? "~weights gives them"
+                : o.init_seed >= 0 ? "~init_seed gives them"
+                                   : "~weights_topic is off") +
+               " (remove ~wait_for_weights_s)");
   }
   o.order = p.str("order", "", {"", "fixed", "random"});
   o.loss_prob = p.real("loss_prob", -1.0, -1.0, 1.0);

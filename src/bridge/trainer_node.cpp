@@ -76,6 +76,22 @@ TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
   o.experience_queue_size = static_cast<int>(p.integer("experience_queue_size", 16, 1, 10000));
   o.local_envs = static_cast<int>(p.integer("local_envs", 0, 0, 1024));
   o.local_wait_s = p.real("local_wait_s", 1.0, 0.0, 3600.0);
+  // Parameters of aggregate mode would be ignored by an embedded trainer: an error, not silence.
+  if (o.mode != "aggregate")
+    for (const char* name : {"max_policy_lag", "worker_timeout_s", "warn_period_s",
+                             "experience_queue_size", "local_envs", "local_wait_s"})
+      if (p.has(name)) {
+        std::ostringstream value;
+        if (std::string(name) == "max_policy_lag") value << o.max_policy_lag;
+        if (std::string(name) == "worker_timeout_s") value << o.worker_timeout_s;
+        if (std::string(name) == "warn_period_s") value << o.warn_period_s;
+        if (std::string(name) == "experience_queue_size") value << o.experience_queue_size;
+        if (std::string(name) == "local_envs") value << o.local_envs;
+        if (std::string(name) == "local_wait_s") value << o.local_wait_s;
+        p.fail(name, value.str(),
+               "applies to aggregate mode only, and ~mode = " + o.mode +
+                   " (set ~mode: aggregate, or remove ~" + name + ")");
+      }
   o.weights_secret_key_file = p.str("weights_secret_key_file", "");
   if (!o.weights_secret_key_file.empty()) {
     try {

@@ -219,6 +219,28 @@ TEST(PolicyParams, TeamKeyFile) {
   ::rmdir(dir.c_str());
 }
 
+// ~wait_for_weights_s bounds the wait for the first weights from ~weights_topic, which only
+// happens without ~weights and ~init_seed: given otherwise it would be ignored, so it is an error.
+TEST(PolicyParams, WaitForWeightsOnlyWhenWaiting) {
+  XmlRpc::XmlRpcValue v = policyParams();
+  v["weights_topic"] = true;
+  v["wait_for_weights_s"] = 5.0;
+  {
+    ParamReader p(v, "/robot_0/policy");
+    EXPECT_DOUBLE_EQ(fcmnet::bridge::PolicyNodeOptions::fromParams(p).wait_for_weights_s, 5.0);
+  }
+  v["init_seed"] = 1;
+  std::string e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "/robot_0/policy/wait_for_weights_s = 5 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~init_seed")) << e;
+  v = policyParams();
+  v["weights"] = std::string("models/fcmnet_fixed.safetensors");
+  v["wait_for_weights_s"] = 5.0;
+  e = policyErrorOf(v);
+  EXPECT_TRUE(contains(e, "wait_for_weights_s = 5 is invalid")) << e;
+  EXPECT_TRUE(contains(e, "~weights")) << e;
+}
+
 // ~weights_public_key is read and checked at start-up, and only with ~weights_topic (without it
 // there is nothing to check: an ignored parameter is an error).
 TEST(PolicyParams, WeightsPublicKey) {

@@ -79,6 +79,28 @@ TEST(TrainerNodeParams, ErrorsNameTheParameter) {
   EXPECT_EQ(errorOf(w), "");  // continue with the run's own options
 }
 
+// The aggregate-mode parameters have no effect on an embedded trainer: given there they used to
+// be ignored without a word; they are an error naming the parameter and ~mode.
+TEST(TrainerNodeParams, AggregateParametersNeedAggregateMode) {
+  XmlRpc::XmlRpcValue base;
+  base["config"] = std::string("c.yaml");
+  base["run_dir"] = std::string("/tmp/x");
+  for (const char* name : {"max_policy_lag", "worker_timeout_s", "warn_period_s",
+                           "experience_queue_size", "local_envs", "local_wait_s"}) {
+    XmlRpc::XmlRpcValue v = base;
+    if (std::string(name) == "max_policy_lag" || std::string(name) == "experience_queue_size" ||
+        std::string(name) == "local_envs")
+      v[name] = 2;
+    else
+      v[name] = 2.0;
+    const std::string e = errorOf(v);
+    EXPECT_TRUE(contains(e, std::string("/trainer/") + name + " = 2 is invalid")) << name << e;
+    EXPECT_TRUE(contains(e, "~mode = embedded")) << name << e;
+    v["mode"] = std::string("aggregate");
+    EXPECT_EQ(errorOf(v), "") << name;
+  }
+}
+
 // ~weights_secret_key_file is read and checked at start-up (a bad file stops the node, named).
 TEST(TrainerNodeParams, WeightsSecretKeyFile) {
   const std::string dir = ::testing::TempDir() + "fcmnet_trainer_key_" + std::to_string(::getpid());
