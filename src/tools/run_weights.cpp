@@ -51,6 +51,9 @@ RunWeights loadWeightsOrRun(const std::string& path) {
   if (!std::filesystem::is_directory(path)) {
     r.weights = loadWeights(path);
     r.source = path;
+    // An older file (the shipped models): what its integrity check does not cover.
+    if (!r.weights.integrity_note.empty())
+      std::cerr << "note: " << path << ": " << r.weights.integrity_note << "\n";
     return r;
   }
   const std::string dir = path + "/checkpoints";

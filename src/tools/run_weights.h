@@ -18,7 +18,8 @@ struct RunWeights {
 /// newest loadable one, actor and critic as trained, the model config from its options; the
 /// critic is left out, with a note, when trained with ppo.critic_time_input, whose layout a
 /// weight file cannot hold).
-/// Warnings about skipped checkpoints go to std::cerr. @throw std::runtime_error naming what
+/// Warnings about skipped checkpoints, and a weight file's integrity note (an older format), go to
+/// std::cerr. @throw std::runtime_error naming what
 /// is wrong.
 RunWeights loadWeightsOrRun(const std::string& path);
 

@@ -172,8 +172,13 @@ TEST_F(ToolsCli, InfoNotesAnOlderFormat) {
   const nlohmann::json j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["format_version"], 1);
   EXPECT_NE(j["integrity_note"].get<std::string>().find("data only"), std::string::npos);
-  ASSERT_EQ(run("export --weights models/fcmnet_fixed.safetensors --out " + path("v2.st")).status,
-            0);
+  // Commands that read a weight file (export, eval, average) say so on stderr.
+  r = run("export --weights models/fcmnet_fixed.safetensors --out " + path("v2.st"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("note: models/fcmnet_fixed.safetensors: format version 1"),
+            std::string::npos)
+      << r.err;
+  EXPECT_EQ(run("export --weights " + path("v2.st") + " --out " + path("v2b.st")).err, "");
   r = run("info --json " + path("v2.st"));
   EXPECT_EQ(nlohmann::json::parse(r.out)["format_version"], 2);
   EXPECT_EQ(nlohmann::json::parse(r.out)["integrity_note"], "");
