@@ -3,12 +3,16 @@
        odometry or tf, goals of the others from robot_<j>/goal, geometry_msgs/Twist on
        robot_<i>/cmd_vel). sim:=true adds base_sim_node (simulated holonomic bases, goal sets,
        /clock); sim:=false starts only the robots, for real bases (README "Run it on robots").
+       relay:=true (default) adds goal_relay_node: rviz's per-robot goal tools (robot_<i>/goal_tool)
+       become whole goal sets with one stamp, and robot -> goal markers on /goal_relay/markers.
        Example: roslaunch fcmnet deploy.launch sim:=true rviz:=true -->
   <arg name="robots" default="5" doc="team size n, 2..16 (the weights' team size)"/>
   <arg name="weights" default="$(find fcmnet)/models/fcmnet_fixed.safetensors" doc="weight file (the shipped n = 5 fixed-order team)"/>
-  <arg name="goals" default="" doc="sim: YAML file of goal sets in arena units (e.g. config/deploy_goals.yaml); empty: random sets from seed"/>
+  <arg name="goals" default="" doc="YAML file of goal sets in arena units (e.g. config/deploy_goals.yaml); sim: base_sim's sets (empty: random from seed); sim:=false: the relay's initial set (its first)"/>
   <arg name="sim" default="true" doc="true: base_sim_node + robots on simulated time; false: only the robots"/>
   <arg name="rviz" default="false" doc="start rviz with rviz/deploy.rviz"/>
+  <arg name="rviz_config" default="$(find fcmnet)/rviz/deploy.rviz" doc="rviz configuration (deploy.rviz has goal tools for 5 robots; docs/ros_api.md#rviz for other sizes)"/>
+  <arg name="relay" default="true" doc="goal_relay_node: per-robot goal tools (robot_i/goal_tool) and robot -> goal markers"/>
   <arg name="seed" default="0" doc="sim: seed of the random goal sets and the noise; robots: step-key seed"/>
   <arg name="episodes" default="0" doc="sim: goal sets to run (0: forever)"/>
   <arg name="max_steps" default="1024" doc="sim: a set not solved in this many periods is a failure"/>
@@ -17,6 +21,7 @@
   <arg name="velocity_noise" default="0.0" doc="sim: relative velocity noise (0.05: 5 %)"/>
   <arg name="latency_s" default="0.0" doc="sim: command latency [s] (whole periods)"/>
   <arg name="yaw_rad" default="0.0" doc="sim: every base's yaw at the start of a set"/>
+  <arg name="goal_rate_hz" default="1.0" doc="sim and relay: re-publish the goal set this often [Hz] (0: once)"/>
   <arg name="freeze_robot" default="-1" doc="sim, fault injection: this robot's odom and tf stop ..."/>
   <arg name="freeze_at_s" default="0.0" doc="... at this simulated time [s]"/>
   <arg name="lockstep" default="true" doc="sim: advance a period only when every robot's command is in"/>
@@ -49,11 +54,25 @@
     <param name="velocity_noise" value="$(arg velocity_noise)"/>
     <param name="latency_s" value="$(arg latency_s)"/>
     <param name="yaw_rad" value="$(arg yaw_rad)"/>
+    <param name="goal_rate_hz" value="$(arg goal_rate_hz)"/>
     <param name="freeze_robot" value="$(arg freeze_robot)"/>
     <param name="freeze_at_s" value="$(arg freeze_at_s)"/>
     <param name="lockstep" value="$(arg lockstep)"/>
     <param name="lockstep_timeout_s" value="$(arg lockstep_timeout_s)"/>
     <param name="publish_clock" value="$(arg use_sim_time)"/>
+    <param name="world_frame" value="$(arg world_frame)"/>
+    <param name="scale_m" value="$(arg scale_m)"/>
+    <param name="origin_x_m" value="$(arg origin_x_m)"/>
+    <param name="origin_y_m" value="$(arg origin_y_m)"/>
+    <param name="origin_yaw_rad" value="$(arg origin_yaw_rad)"/>
+    <param name="rate_hz" value="$(arg rate_hz)"/>
+  </node>
+
+  <node if="$(arg relay)" pkg="fcmnet" type="goal_relay_node" name="goal_relay" output="screen">
+    <param name="robots" value="$(arg robots)"/>
+    <param unless="$(arg sim)" name="goals" value="$(arg goals)"/>
+    <param name="success_radius" value="$(arg success_radius)"/>
+    <param name="goal_rate_hz" value="$(arg goal_rate_hz)"/>
     <param name="world_frame" value="$(arg world_frame)"/>
     <param name="scale_m" value="$(arg scale_m)"/>
     <param name="origin_x_m" value="$(arg origin_x_m)"/>
@@ -82,5 +101,5 @@
     <arg name="drop_robot" value="$(arg drop_robot)"/>
   </include>
 
-  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/deploy.rviz"/>
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(arg rviz_config)"/>
 </launch>

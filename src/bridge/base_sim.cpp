@@ -101,6 +101,7 @@ BaseSimOptions BaseSimOptions::fromParams(ParamReader& p) {
   o.lockstep = p.boolean("lockstep", true);
   o.lockstep_timeout_s = p.real("lockstep_timeout_s", 1.0, 1e-3, 60.0);
   o.wait_for_robots_s = p.real("wait_for_robots_s", 30.0, 0.0, 600.0);
+  o.follow_goals = p.boolean("follow_goals", true);
   o.freeze_robot = static_cast<int>(p.integer("freeze_robot", -1, -1, 15));
   o.freeze_at_s = p.real("freeze_at_s", 0.0, 0.0, 1e6);
   p.finish();
@@ -114,6 +115,7 @@ BaseSimNode::BaseSimNode(ros::NodeHandle nh, ros::NodeHandle pnh, const BaseSimO
       n_(options.bases.robots),
       cmd_(n_),
       got_(n_, false),
+      tracker_(n_),
       goals_world_(n_, sim::Vec2::Zero()) {
   if (!opt_.goals.empty()) {
     sets_ = loadGoalSets(opt_.goals, n_);
@@ -130,6 +132,11 @@ BaseSimNode::BaseSimNode(ros::NodeHandle nh, ros::NodeHandle pnh, const BaseSimO
         [this, i](const geometry_msgs::Twist::ConstPtr& m) { onCmd(i, m); };
     cmd_sub_.push_back(nh.subscribe<geometry_msgs::Twist>(
         robot + "/cmd_vel", 10, cb, ros::VoidConstPtr(), ros::TransportHints().tcpNoDelay()));
+    if (opt_.follow_goals) {
+      const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_goal =
+          [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) { onGoal(i, m); };
+      goal_sub_.push_back(nh.subscribe<geometry_msgs::PoseStamped>(robot + "/goal", 10, on_goal));
+    }
   }
   status_pub_ = pnh.advertise<fcmnet::BaseSimStatus>("status", 100);
   if (opt_.publish_clock) clock_pub_ = nh.advertise<rosgraph_msgs::Clock>("/clock", 10);
@@ -158,6 +165,17 @@ void BaseSimNode::onCmd(int i, const geometry_msgs::Twist::ConstPtr& msg) {
   cv_.notify_all();
 }
 
+void BaseSimNode::onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg) {
+  if (!msg->header.frame_id.empty() && msg->header.frame_id != opt_.world_frame) {
+    ROS_WARN_THROTTLE(5.0, "base_sim: robot %d's goal in '%s' not followed (only '%s')", j,
+                      msg->header.frame_id.c_str(), opt_.world_frame.c_str());
+    return;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  tracker_.observe(j, msg->header.stamp.toSec(),
+                   sim::Vec2(msg->pose.position.x, msg->pose.position.y));
+}
+
 GoalSet BaseSimNode::nextSet() {
   if (!sets_.empty()) return sets_[drawn_++ % sets_.size()];
   // Set e: the first episode of an arena of seed + 100 e, as `fcmnet eval --seed` draws its
@@ -176,7 +194,8 @@ void BaseSimNode::waitForRobots() {
   auto ready = [&] {
     for (int i = 0; i < n_; ++i)
       if (cmd_sub_[i].getNumPublishers() == 0 ||
-          static_cast<int>(goal_pub_[i].getNumSubscribers()) < n_ - 1)
+          static_cast<int>(goal_pub_[i].getNumSubscribers()) <
+              n_ - 1 + (opt_.follow_goals ? 1 : 0))  // the robots (and this node)
         return false;
     return true;
   };
@@ -248,6 +267,8 @@ void BaseSimNode::loop() {
   uint64_t last_goals = 0;  // when the goals were last published
   uint32_t episode = 0, done_count = 0, successes = 0, last_steps = 0;
   bool last_success = false, finished = false;
+  bool holding = false;   // no set in progress: the last one ended and none follows (yet)
+  bool external = false;  // the set in progress came from another issuer (~follow_goals)
   GoalSet next = nextSet();
   for (int i = 0; i < n_; ++i) goals_world_[i] = map_.arenaToWorld(next.goals[i]);
   if (wall_clock) {
@@ -276,6 +297,32 @@ void BaseSimNode::loop() {
         }
       k0 = k;
       last_goals = k;
+      external = false;
+    }
+    if (opt_.follow_goals) {
+      // A newer complete set from another issuer (goal_relay_node) whose first tick has come:
+      // the robots are on it now, so it is the set in progress (the robots stay where they are).
+      sim::StampedGoalSet ext;
+      bool adopt = false;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (tracker_.haveSet() && tracker_.current().stamp_s > goals_stamp_.toSec() + 1e-9 &&
+            sim::tickAtOrAfter(tracker_.current().stamp_s, period) <= k) {
+          ext = tracker_.current();
+          adopt = true;
+        }
+      }
+      if (adopt) {
+        ++episode;
+        k0 = sim::tickAtOrAfter(ext.stamp_s, period);
+        goals_world_ = ext.goals;
+        goals_stamp_ = ros::Time(ext.stamp_s);
+        last_goals = k;
+        holding = false;
+        external = true;
+        ROS_INFO("base_sim: set %u from another issuer (stamp %.3f s), from period %lu on", episode,
+                 ext.stamp_s, static_cast<unsigned long>(k0));
+      }
     }
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -295,7 +342,7 @@ void BaseSimNode::loop() {
       st.distances.push_back(static_cast<float>(d));
       st.all_at_goal = st.all_at_goal && d < opt_.success_radius;
     }
-    if (!finished && (st.all_at_goal || st.steps >= uint32_t(opt_.max_steps))) {
+    if (!holding && (st.all_at_goal || st.steps >= uint32_t(opt_.max_steps))) {
       st.done = true;
       ++done_count;
       last_steps = st.steps;
@@ -303,8 +350,10 @@ void BaseSimNode::loop() {
       if (last_success) ++successes;
       ROS_INFO("base_sim: set %u %s in %u periods (%u of %u solved)", episode,
                last_success ? "solved" : "not solved", last_steps, successes, done_count);
-      finished = opt_.episodes > 0 && done_count >= uint64_t(opt_.episodes);
-      if (!finished) {
+      finished = finished || (opt_.episodes > 0 && done_count >= uint64_t(opt_.episodes));
+      // After ~episodes sets, or after another issuer's set, hold the goals.
+      holding = finished || external;
+      if (!holding) {
         ++episode;
         next = nextSet();
         start_at = k + 1;

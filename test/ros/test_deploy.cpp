@@ -6,13 +6,21 @@
 //                    ~freeze_at_s) and shutdown must give a zero Twist;
 //                    deadline: ~drop_robot sends no messages, so its successors' steps lose
 //                    messages to their deadline: zero Twists after ~max_missed_steps
+//                    goal_stale: the sim publishes its goals once, the robots have ~goal_stale_s:
+//                    zero Twists once the goals are that old, steps again when they are re-sent
+//                    relay: after the sim's one set is solved, one tool goal to goal_relay_node
+//                    (robot ~tool_robot, in a frame offset from the world's by ~tool_frame_dx,
+//                    ~tool_frame_dy) puts one new set, one stamp, on every goal topic; solved
 //   ~robots, ~episodes, ~max_steps_allowed, ~stale_s, ~period_s, ~freeze_robot, ~freeze_at_s
 //   ~timeout_s       bound on every wait (wall time)
+#include <geometry_msgs/PoseStamped.h>
 #include <geometry_msgs/Twist.h>
 #include <gtest/gtest.h>
 #include <nav_msgs/Odometry.h>
 #include <ros/ros.h>
 #include <std_srvs/SetBool.h>
+#include <tf2_ros/static_transform_broadcaster.h>
+#include <visualization_msgs/MarkerArray.h>
 
 #include <algorithm>
 #include <cmath>
@@ -39,6 +47,9 @@ struct Params {
   int robots = 5, episodes = 20, max_steps_allowed = 45, freeze_robot = 0, drop_robot = -1;
   int max_missed_steps = 3;
   double stale_s = 0.5, period_s = 0.1, freeze_at_s = 8.0, timeout_s = 240.0;
+  double goal_stale_s = 0.5, scale_m = 1.0, success_radius = 0.1;
+  int tool_robot = 2;
+  double tool_x = 0.3, tool_y = -0.2, tool_frame_dx = 0.1, tool_frame_dy = 0.05;
 };
 
 Params readParams() {
@@ -55,6 +66,14 @@ Params readParams() {
   p.param("period_s", q.period_s, q.period_s);
   p.param("freeze_at_s", q.freeze_at_s, q.freeze_at_s);
   p.param("timeout_s", q.timeout_s, q.timeout_s);
+  p.param("goal_stale_s", q.goal_stale_s, q.goal_stale_s);
+  p.param("scale_m", q.scale_m, q.scale_m);
+  p.param("success_radius", q.success_radius, q.success_radius);
+  p.param("tool_robot", q.tool_robot, q.tool_robot);
+  p.param("tool_x", q.tool_x, q.tool_x);
+  p.param("tool_y", q.tool_y, q.tool_y);
+  p.param("tool_frame_dx", q.tool_frame_dx, q.tool_frame_dx);
+  p.param("tool_frame_dy", q.tool_frame_dy, q.tool_frame_dy);
   return q;
 }
 
@@ -68,7 +87,12 @@ struct Cmd {
 class Monitor {
  public:
   explicit Monitor(const Params& p)
-      : p_(p), cmds_(p.robots), last_odom_(p.robots, -1.0), latency_(p.robots) {
+      : p_(p),
+        cmds_(p.robots),
+        last_odom_(p.robots, -1.0),
+        last_pos_(p.robots, {0.0, 0.0}),
+        goals_(p.robots),
+        latency_(p.robots) {
     status_sub_ = nh_.subscribe("base_sim/status", 10000, &Monitor::onStatus, this);
     for (int i = 0; i < p_.robots; ++i) {
       const std::string r = "robot_" + std::to_string(i);
@@ -82,6 +106,7 @@ class Monitor {
           [this, i](const nav_msgs::Odometry::ConstPtr& m) {
             std::lock_guard<std::mutex> lock(mutex_);
             last_odom_[i] = m->header.stamp.toSec();
+            last_pos_[i] = {m->pose.pose.position.x, m->pose.pose.position.y};
           };
       odom_subs_.push_back(nh_.subscribe<nav_msgs::Odometry>(r + "/odom", 100, on_odom));
       const boost::function<void(const fcmnet::DeployLatency::ConstPtr&)> on_latency =
@@ -91,7 +116,18 @@ class Monitor {
           };
       latency_subs_.push_back(
           nh_.subscribe<fcmnet::DeployLatency>(r + "/deploy/latency", 1000, on_latency));
+      const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_goal =
+          [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) {
+            std::lock_guard<std::mutex> lock(mutex_);
+            goals_[i].push_back(*m);
+          };
+      goal_subs_.push_back(nh_.subscribe<geometry_msgs::PoseStamped>(r + "/goal", 100, on_goal));
     }
+    marker_sub_ = nh_.subscribe<visualization_msgs::MarkerArray>(
+        "goal_relay/markers", 10, [this](const visualization_msgs::MarkerArray::ConstPtr& m) {
+          std::lock_guard<std::mutex> lock(mutex_);
+          markers_ = m;
+        });
   }
   void onStatus(const fcmnet::BaseSimStatus::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -103,13 +139,17 @@ class Monitor {
   const Params p_;
   ros::NodeHandle nh_;
   ros::Subscriber status_sub_;
-  std::vector<ros::Subscriber> cmd_subs_, odom_subs_, latency_subs_;
+  std::vector<ros::Subscriber> cmd_subs_, odom_subs_, latency_subs_, goal_subs_;
+  ros::Subscriber marker_sub_;
   std::mutex mutex_;
   std::vector<fcmnet::BaseSimStatus> done_;
   bool finished_ = false;
   fcmnet::BaseSimStatus::ConstPtr last_status_;
   std::vector<std::vector<Cmd>> cmds_;
   std::vector<double> last_odom_;
+  std::vector<std::pair<double, double>> last_pos_;             ///< [i]: the newest odom position
+  std::vector<std::vector<geometry_msgs::PoseStamped>> goals_;  ///< [i]: robot_<i>/goal as seen
+  visualization_msgs::MarkerArray::ConstPtr markers_;
   std::vector<std::vector<fcmnet::DeployLatency>> latency_;
 };
 
@@ -339,6 +379,188 @@ TEST(Deploy, RepeatedDeadlineFailuresStopTheRobots) {
     else
       EXPECT_GT(moving, 0) << "robot " << i << " receives its messages: it should act";
   }
+}
+
+/// Robot i's steps (its ~latency messages: one per step whose action went out) with tick times in
+/// [from, to).
+int stepsBetween(Monitor& m, int i, double from, double to) {
+  std::lock_guard<std::mutex> lock(m.mutex_);
+  int k = 0;
+  for (const auto& l : m.latency_[i]) {
+    const double t = l.header.stamp.toSec();
+    k += (t >= from && t < to) ? 1 : 0;
+  }
+  return k;
+}
+
+// ~goal_stale_s: the sim publishes its goals once (goal_rate_hz 0), before its clock starts (the
+// robots receive them at time 0); the robots step until the goals are goal_stale_s old, then
+// skip their steps and send zero Twists; re-sent with the same stamp, the goals are fresh again.
+// A step is seen by its ~latency message (one per step whose action went out).
+TEST(Deploy, StaleGoalsGiveAZeroTwistUntilReceivedAgain) {
+  Monitor& m = *g_monitor;
+  if (m.p_.mode != "goal_stale") GTEST_SKIP() << "mode " << m.p_.mode;
+  const double T = m.p_.period_s, stale = m.p_.goal_stale_s;
+  const int n = m.p_.robots;
+  const double t_check = stale + 1.5;
+  ASSERT_TRUE(waitSimTime(t_check, m.p_.timeout_s)) << "simulated time did not reach " << t_check;
+  // The goals the robots got (latched) arrived before the clock started: at time 0.
+  std::vector<geometry_msgs::PoseStamped> set(n);
+  {
+    std::lock_guard<std::mutex> lock(m.mutex_);
+    for (int j = 0; j < n; ++j) {
+      ASSERT_FALSE(m.goals_[j].empty()) << "robot " << j << "'s goal";
+      EXPECT_EQ(m.goals_[j].size(), 1u) << "robot " << j << "'s goal was published again";
+      set[j] = m.goals_[j].back();
+    }
+  }
+  for (int i = 0; i < n; ++i) {
+    EXPECT_GT(stepsBetween(m, i, 0, stale), 0)
+        << "robot " << i << " took no step while its goals were fresh";
+    // Stale from `stale` on (the tick after it); one more period for the receipt's race with
+    // /clock.
+    EXPECT_EQ(stepsBetween(m, i, stale + 2 * T, t_check), 0)
+        << "robot " << i << " stepped on stale goals";
+    const std::vector<Cmd> after = cmdsBetween(m, i, stale + 2 * T, t_check);
+    EXPECT_GE(after.size(), 5u) << "robot " << i;
+    for (const Cmd& c : after) EXPECT_TRUE(c.zero()) << "robot " << i << " at " << c.t;
+  }
+  // The same goals again (same stamps): every robot steps again, until they are stale once more.
+  ros::NodeHandle nh;
+  std::vector<ros::Publisher> pubs;
+  for (int j = 0; j < n; ++j)
+    pubs.push_back(
+        nh.advertise<geometry_msgs::PoseStamped>("robot_" + std::to_string(j) + "/goal", 1, true));
+  // Connected to every subscriber first (the n - 1 robots, base_sim_node, this node's monitor):
+  // the sim runs ahead fast while every robot sends zeros.
+  ASSERT_TRUE(waitFor(
+      [&] {
+        for (const auto& p : pubs)
+          if (p.getNumSubscribers() < static_cast<uint32_t>(n + 1)) return false;
+        return true;
+      },
+      m.p_.timeout_s));
+  const double t_resend = ros::Time::now().toSec();
+  for (int j = 0; j < n; ++j) pubs[j].publish(set[j]);
+  // Received within a few periods of t_resend (the sim runs ahead while they travel): fresh for
+  // `stale` from there.
+  const double t_end = t_resend + stale + 1.5;
+  ASSERT_TRUE(waitSimTime(t_end, m.p_.timeout_s));
+  for (int i = 0; i < n; ++i) {
+    EXPECT_GT(stepsBetween(m, i, t_resend, t_end), 0)
+        << "robot " << i << " took no step after its goals were re-sent";
+    // The last step: at most `stale` (and a period or two of the receipt's delay) after t_resend.
+    double last = 0;
+    {
+      std::lock_guard<std::mutex> lock(m.mutex_);
+      for (const auto& l : m.latency_[i]) last = std::max(last, l.header.stamp.toSec());
+    }
+    EXPECT_LT(last, t_resend + stale + 0.5) << "robot " << i << " stepped on stale goals";
+    const std::vector<Cmd> after = cmdsBetween(m, i, t_end - 0.5, t_end);
+    EXPECT_GE(after.size(), 3u) << "robot " << i;
+    for (const Cmd& c : after) EXPECT_TRUE(c.zero()) << "robot " << i << " at " << c.t;
+  }
+}
+
+// goal_relay_node: one tool goal (robot r, in a frame tf offsets from the world) becomes a new
+// set on every robot's goal topic, one stamp, the others' goals unchanged; the sim follows it and
+// the team solves it; the relay's markers draw robot r's line to its new goal.
+TEST(Deploy, AToolGoalBecomesAWholeSetThatTheTeamSolves) {
+  Monitor& m = *g_monitor;
+  if (m.p_.mode != "relay") GTEST_SKIP() << "mode " << m.p_.mode;
+  const int n = m.p_.robots, r = m.p_.tool_robot;
+  tf2_ros::StaticTransformBroadcaster static_tf;
+  geometry_msgs::TransformStamped map;
+  map.header.frame_id = "world";
+  map.child_frame_id = "test_map";
+  map.transform.translation.x = m.p_.tool_frame_dx;
+  map.transform.translation.y = m.p_.tool_frame_dy;
+  map.transform.rotation.w = 1.0;
+  static_tf.sendTransform(map);
+  // The sim's one set is solved, then held.
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(m.mutex_);
+        return m.finished_;
+      },
+      m.p_.timeout_s))
+      << "the sim's first set was not solved";
+  std::vector<geometry_msgs::PoseStamped> before(n);
+  uint32_t episode_before;
+  {
+    std::lock_guard<std::mutex> lock(m.mutex_);
+    ASSERT_EQ(m.done_.size(), 1u);
+    ASSERT_TRUE(m.done_[0].last_success);
+    episode_before = m.done_[0].episode;
+    for (int j = 0; j < n; ++j) {
+      ASSERT_FALSE(m.goals_[j].empty());
+      before[j] = m.goals_[j].back();
+      EXPECT_EQ(before[j].header.stamp, before[0].header.stamp) << "robot " << j;
+    }
+  }
+  ros::NodeHandle nh;
+  ros::Publisher tool = nh.advertise<geometry_msgs::PoseStamped>(
+      "robot_" + std::to_string(r) + "/goal_tool", 1, true);
+  // As rviz's tool sends it: a pose in some frame, stamped now.
+  geometry_msgs::PoseStamped goal;
+  goal.header.frame_id = "test_map";
+  goal.header.stamp = ros::Time::now();
+  goal.pose.position.x = m.p_.tool_x;
+  goal.pose.position.y = m.p_.tool_y;
+  goal.pose.orientation.w = 1.0;
+  ros::WallDuration(0.5).sleep();  // the static transform reaches the relay
+  tool.publish(goal);
+  const double gx = m.p_.tool_x + m.p_.tool_frame_dx, gy = m.p_.tool_y + m.p_.tool_frame_dy;
+  // Every goal topic carries the new set: one stamp, newer than the old set's.
+  std::vector<geometry_msgs::PoseStamped> after(n);
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(m.mutex_);
+        for (int j = 0; j < n; ++j)
+          if (m.goals_[j].back().header.stamp <= before[j].header.stamp) return false;
+        for (int j = 0; j < n; ++j) after[j] = m.goals_[j].back();
+        return true;
+      },
+      m.p_.timeout_s))
+      << "not every goal topic got a new set";
+  for (int j = 0; j < n; ++j) {
+    EXPECT_EQ(after[j].header.stamp, after[0].header.stamp) << "robot " << j;
+    EXPECT_EQ(after[j].header.frame_id, "world") << "robot " << j;
+    if (j == r) {
+      EXPECT_NEAR(after[j].pose.position.x, gx, 1e-9);
+      EXPECT_NEAR(after[j].pose.position.y, gy, 1e-9);
+    } else {
+      EXPECT_EQ(after[j].pose.position.x, before[j].pose.position.x) << "robot " << j;
+      EXPECT_EQ(after[j].pose.position.y, before[j].pose.position.y) << "robot " << j;
+    }
+  }
+  // The sim takes it as its next set, and the team solves it: robot r at its new goal.
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(m.mutex_);
+        return m.done_.size() >= 2;
+      },
+      m.p_.timeout_s))
+      << "the relayed set did not end";
+  std::lock_guard<std::mutex> lock(m.mutex_);
+  const fcmnet::BaseSimStatus& s = m.done_[1];
+  EXPECT_EQ(s.episode, episode_before + 1);
+  EXPECT_TRUE(s.last_success) << "the relayed set was not solved in " << s.last_steps;
+  std::printf("deploy (relay): the relayed set (stamp %.3f s) solved in %u periods\n",
+              after[0].header.stamp.toSec(), s.last_steps);
+  const double dx = m.last_pos_[r].first - gx, dy = m.last_pos_[r].second - gy;
+  EXPECT_LT(std::hypot(dx, dy), m.p_.success_radius * m.p_.scale_m)
+      << "robot " << r << " is not at its tool goal";
+  // The markers: robot r's line ends at its new goal.
+  ASSERT_TRUE(m.markers_);
+  bool line = false;
+  for (const auto& k : m.markers_->markers)
+    if (k.ns == "line" && k.id == r && k.points.size() == 2) {
+      line = true;
+      EXPECT_NEAR(k.points[1].x, gx, 1e-9);
+      EXPECT_NEAR(k.points[1].y, gy, 1e-9);
+    }
+  EXPECT_TRUE(line) << "no line marker for robot " << r;
 }
 
 }  // namespace

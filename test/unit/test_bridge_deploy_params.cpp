@@ -9,6 +9,7 @@
 
 #include "fcmnet/bridge/base_sim.h"
 #include "fcmnet/bridge/deploy_adapter.h"
+#include "fcmnet/bridge/goal_relay.h"
 #include "fcmnet/bridge/params.h"
 
 using fcmnet::bridge::ParamReader;
@@ -77,6 +78,36 @@ TEST(DeployParams, ErrorsNameParameterValueAndAllowed) {
   u["scale"] = 2.0;  // a typo: unknown parameters are errors
   EXPECT_NE(deployError(u).find("scale"), std::string::npos) << deployError(u);
   EXPECT_FALSE(deployError(robot0()).size());
+}
+
+TEST(GoalRelayParams, DefaultsAndErrors) {
+  XmlRpc::XmlRpcValue v;
+  v["robots"] = 3;
+  v["rate_hz"] = 20.0;
+  ParamReader p(v, "/goal_relay");
+  const auto o = fcmnet::bridge::GoalRelayNodeOptions::fromParams(p);
+  EXPECT_EQ(o.relay.robots, 3);
+  EXPECT_DOUBLE_EQ(o.relay.period_s, 0.05);
+  EXPECT_EQ(o.tool_topic, "goal_tool");
+  const auto relayError = [](XmlRpc::XmlRpcValue x) -> std::string {
+    try {
+      ParamReader q(x, "/goal_relay");
+      fcmnet::bridge::GoalRelayNodeOptions::fromParams(q);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  XmlRpc::XmlRpcValue a;
+  a["tool_topic"] = std::string("goal");  // would feed the relay its own output
+  EXPECT_NE(relayError(a).find("/goal_relay/tool_topic = 'goal'"), std::string::npos)
+      << relayError(a);
+  XmlRpc::XmlRpcValue b;
+  b["lead_s"] = -0.1;
+  EXPECT_NE(relayError(b).find("lead_s"), std::string::npos) << relayError(b);
+  XmlRpc::XmlRpcValue c;
+  c["robots"] = 1;
+  EXPECT_NE(relayError(c).find("robots"), std::string::npos) << relayError(c);
 }
 
 TEST(BaseSimParams, DefaultsAndErrors) {

@@ -16,6 +16,7 @@
 
 #include "fcmnet/bridge/base_sim.h"
 #include "fcmnet/bridge/deploy_adapter.h"
+#include "fcmnet/bridge/goal_relay.h"
 #include "fcmnet/bridge/oracle_robot.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/bridge/policy_node.h"
@@ -182,6 +183,10 @@ TEST(RosApiDoc, EveryNodeParameterIsDocumentedWithItsDefaultAndRange) {
   compared += compare(
       "base_sim_node",
       specsOf([](ParamReader& p) { fcmnet::bridge::BaseSimOptions::fromParams(p); }, params({})));
+  compared +=
+      compare("goal_relay_node",
+              specsOf([](ParamReader& p) { fcmnet::bridge::GoalRelayNodeOptions::fromParams(p); },
+                      params({})));
   compared +=
       compare("trainer_node",
               specsOf([](ParamReader& p) { fcmnet::bridge::TrainerNodeOptions::fromParams(p); },

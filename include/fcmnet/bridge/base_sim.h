@@ -10,12 +10,15 @@
 /// (whose goals may also teleport; here they do not); each set's goals are published
 /// latched on `robot_<i>/goal` with one stamp, the period where the set begins (deploy_adapter.h),
 /// one period ahead. `~status` says when every robot is within the success radius and how many
-/// periods it took.
+/// periods it took. With ~follow_goals it also listens on `robot_<i>/goal`: a complete set with a
+/// newer stamp from another issuer (goal_relay_node) becomes the set in progress from its first
+/// tick on (no teleport), and once it ends the sim holds it instead of drawing its next set.
 ///
 /// Lockstep (default): after publishing a period the node waits (wall clock, at most
 /// ~lockstep_timeout_s) until every robot has sent a command, then advances the simulated clock:
 /// with use_sim_time the team runs as fast as it computes, on a loaded machine as well.
 
+#include <geometry_msgs/PoseStamped.h>
 #include <geometry_msgs/Twist.h>
 #include <ros/ros.h>
 #include <tf2_ros/transform_broadcaster.h>
@@ -32,6 +35,7 @@
 #include "fcmnet/sim/arena.h"
 #include "fcmnet/sim/base_team.h"
 #include "fcmnet/sim/deploy_mapping.h"
+#include "fcmnet/sim/goal_relay.h"
 
 namespace fcmnet::bridge {
 
@@ -61,6 +65,7 @@ struct BaseSimOptions {
   bool lockstep = true;
   double lockstep_timeout_s = 1.0;
   double wait_for_robots_s = 30.0;
+  bool follow_goals = true;  ///< adopt newer complete sets others publish on robot_<i>/goal
   int freeze_robot = -1;     ///< fault injection: this robot's odom and tf stop ...
   double freeze_at_s = 0.0;  ///< ... from this simulated time on
 
@@ -76,6 +81,7 @@ class BaseSimNode {
 
  private:
   void onCmd(int i, const geometry_msgs::Twist::ConstPtr& msg);
+  void onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg);
   void loop();
   void waitForRobots();
   GoalSet nextSet();
@@ -91,7 +97,7 @@ class BaseSimNode {
   uint64_t drawn_ = 0;
 
   std::vector<ros::Publisher> odom_pub_, goal_pub_;
-  std::vector<ros::Subscriber> cmd_sub_;
+  std::vector<ros::Subscriber> cmd_sub_, goal_sub_;
   ros::Publisher clock_pub_, status_pub_;
   tf2_ros::TransformBroadcaster tf_pub_;
 
@@ -99,6 +105,7 @@ class BaseSimNode {
   std::condition_variable cv_;
   std::vector<geometry_msgs::Twist> cmd_;
   std::vector<bool> got_;
+  sim::GoalSetTracker tracker_;  ///< the newest complete set on robot_<i>/goal (~follow_goals)
   std::atomic<bool> quit_{false};
   std::thread thread_;
 

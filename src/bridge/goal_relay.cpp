@@ -1,0 +1,225 @@
+#include "fcmnet/bridge/goal_relay.h"
+
+#include <geometry_msgs/TransformStamped.h>
+#include <tf2/exceptions.h>
+#include <visualization_msgs/MarkerArray.h>
+
+#include <cmath>
+#include <string>
+
+#include "fcmnet/bridge/base_sim.h"
+
+namespace fcmnet::bridge {
+
+GoalRelayNodeOptions GoalRelayNodeOptions::fromParams(ParamReader& p) {
+  GoalRelayNodeOptions o;
+  o.relay.robots = static_cast<int>(p.integer("robots", 5, 2, 16));
+  sim::DeployMappingOptions& m = o.mapping;
+  m.rate_hz = p.real("rate_hz", 10.0, 0.1, 1000.0);
+  o.relay.period_s = 1.0 / m.rate_hz;
+  o.relay.lead_s = p.real("lead_s", 0.3, 0.0, 60.0);
+  m.scale_m = p.real("scale_m", 1.0, 1e-6, 1e4);
+  m.origin_x_m = p.real("origin_x_m", 0.0, -1e7, 1e7);
+  m.origin_y_m = p.real("origin_y_m", 0.0, -1e7, 1e7);
+  m.origin_yaw_rad = p.real("origin_yaw_rad", 0.0, -M_PI, M_PI);
+  o.world_frame = p.str("world_frame", "world");
+  if (o.world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
+  o.tool_topic = p.str("tool_topic", "goal_tool");
+  if (o.tool_topic.empty() || o.tool_topic == "goal")
+    p.fail("tool_topic", "'" + o.tool_topic + "'", "a topic name other than '' and 'goal'");
+  o.goals = p.str("goals", "");
+  o.goal_rate_hz = p.real("goal_rate_hz", 1.0, 0.0, 100.0);
+  o.marker_rate_hz = p.real("marker_rate_hz", 5.0, 0.0, 100.0);
+  o.success_radius = p.real("success_radius", 0.1, 1e-3, 10.0);
+  p.finish();
+  return o;
+}
+
+void deployColor(int i, float* r, float* g, float* b) {
+  // rviz/deploy.rviz's colours for robots 0..4, then more of the same kind.
+  static const float kColors[16][3] = {
+      {230, 80, 80},  {80, 200, 80},   {80, 120, 230},  {230, 200, 60},
+      {200, 80, 220}, {60, 200, 200},  {240, 140, 40},  {150, 150, 150},
+      {140, 90, 40},  {250, 150, 190}, {120, 230, 160}, {110, 60, 170},
+      {190, 230, 60}, {40, 90, 120},   {230, 230, 230}, {170, 40, 80}};
+  const float* c = kColors[((i % 16) + 16) % 16];
+  *r = c[0] / 255.0f;
+  *g = c[1] / 255.0f;
+  *b = c[2] / 255.0f;
+}
+
+GoalRelayNode::GoalRelayNode(ros::NodeHandle nh, ros::NodeHandle pnh,
+                             const GoalRelayNodeOptions& options)
+    : opt_(options), map_(options.mapping), n_(options.relay.robots), relay_(options.relay) {
+  if (!opt_.goals.empty())
+    for (const sim::Vec2& g : loadGoalSets(opt_.goals, n_).front().goals)
+      initial_.push_back(map_.arenaToWorld(g));
+  tf_listener_ = std::make_unique<tf2_ros::TransformListener>(tf_);
+  for (int i = 0; i < n_; ++i) {
+    const std::string robot = "robot_" + std::to_string(i);
+    goal_pub_.push_back(nh.advertise<geometry_msgs::PoseStamped>(robot + "/goal", 1, true));
+    const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_goal =
+        [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) { onGoal(i, m); };
+    goal_sub_.push_back(nh.subscribe<geometry_msgs::PoseStamped>(robot + "/goal", 10, on_goal));
+    const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_tool =
+        [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) { onTool(i, m); };
+    tool_sub_.push_back(
+        nh.subscribe<geometry_msgs::PoseStamped>(robot + "/" + opt_.tool_topic, 10, on_tool));
+  }
+  if (opt_.marker_rate_hz > 0)
+    marker_pub_ = pnh.advertise<visualization_msgs::MarkerArray>("markers", 1, true);
+  timer_ = nh.createTimer(ros::Duration(0.05), &GoalRelayNode::onTimer, this);
+  ROS_INFO("goal_relay: %d robots, tool goals on robot_<i>/%s, sets on robot_<j>/goal (%s)%s", n_,
+           opt_.tool_topic.c_str(), opt_.world_frame.c_str(),
+           initial_.empty() ? "" : ", an initial set from ~goals");
+}
+
+bool GoalRelayNode::toWorld(const geometry_msgs::PoseStamped& msg, sim::Vec2* out) const {
+  const sim::Vec2 p(msg.pose.position.x, msg.pose.position.y);
+  if (msg.header.frame_id.empty() || msg.header.frame_id == opt_.world_frame) {
+    *out = p;
+    return out->allFinite();
+  }
+  try {
+    const geometry_msgs::TransformStamped t =
+        tf_.lookupTransform(opt_.world_frame, msg.header.frame_id, ros::Time(0));
+    const auto& q = t.transform.rotation;
+    const double yaw =
+        std::atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+    const double c = std::cos(yaw), s = std::sin(yaw);
+    *out = sim::Vec2(t.transform.translation.x + c * p.x() - s * p.y(),
+                     t.transform.translation.y + s * p.x() + c * p.y());
+    return out->allFinite();
+  } catch (const tf2::TransformException& e) {
+    ROS_WARN_THROTTLE(2.0, "goal_relay: no transform '%s' -> '%s': %s", msg.header.frame_id.c_str(),
+                      opt_.world_frame.c_str(), e.what());
+    return false;
+  }
+}
+
+void GoalRelayNode::onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg) {
+  sim::Vec2 g;
+  if (!toWorld(*msg, &g)) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (relay_.observe(j, msg->header.stamp.toSec(), g)) own_ = false;  // someone else's set
+}
+
+void GoalRelayNode::onTool(int i, const geometry_msgs::PoseStamped::ConstPtr& msg) {
+  sim::Vec2 g;
+  if (!toWorld(*msg, &g)) {
+    ROS_WARN("goal_relay: robot %d's tool goal in '%s' ignored (no transform to '%s')", i,
+             msg->header.frame_id.c_str(), opt_.world_frame.c_str());
+    return;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto set = relay_.toolGoal(i, g, ros::Time::now().toSec());
+  if (!set) {
+    std::string missing;
+    for (int j : relay_.missing()) missing += " " + std::to_string(j);
+    ROS_WARN("goal_relay: robot %d's goal kept; no goal set yet: waiting for a goal of robot(s)%s",
+             i, missing.c_str());
+    return;
+  }
+  ROS_INFO("goal_relay: robot %d's goal -> (%.3f, %.3f); the set goes out stamped %.3f s", i, g.x(),
+           g.y(), set->stamp_s);
+  own_ = true;
+  publishSet(*set);
+}
+
+void GoalRelayNode::publishSet(const sim::StampedGoalSet& set) {
+  for (int j = 0; j < n_; ++j) {
+    geometry_msgs::PoseStamped g;
+    g.header.stamp = ros::Time(set.stamp_s);
+    g.header.frame_id = opt_.world_frame;
+    g.pose.position.x = set.goals[j].x();
+    g.pose.position.y = set.goals[j].y();
+    g.pose.orientation.w = 1.0;
+    goal_pub_[j].publish(g);
+  }
+  last_publish_s_ = ros::Time::now().toSec();
+}
+
+void GoalRelayNode::onTimer(const ros::TimerEvent&) {
+  const double now = ros::Time::now().toSec();
+  if (now <= 0) return;  // simulated time: no clock yet
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!initial_.empty()) {
+    sim::StampedGoalSet s{relay_.nextStamp(now), initial_};
+    relay_.adopt(s);
+    ROS_INFO("goal_relay: the initial set from ~goals goes out stamped %.3f s", s.stamp_s);
+    own_ = true;
+    publishSet(s);
+    initial_.clear();
+  } else if (own_ && opt_.goal_rate_hz > 0 && now - last_publish_s_ >= 1.0 / opt_.goal_rate_hz) {
+    publishSet(relay_.current());  // heartbeat, same stamp
+  }
+  if (marker_pub_ && now - last_markers_s_ >= 1.0 / opt_.marker_rate_hz) {
+    last_markers_s_ = now;
+    publishMarkers();
+  }
+}
+
+void GoalRelayNode::publishMarkers() {
+  if (!relay_.haveSet()) return;
+  const sim::StampedGoalSet& set = relay_.current();
+  visualization_msgs::MarkerArray arr;
+  const double scale = opt_.mapping.scale_m;
+  for (int i = 0; i < n_; ++i) {
+    std_msgs::ColorRGBA c;
+    deployColor(i, &c.r, &c.g, &c.b);
+    visualization_msgs::Marker m;
+    m.header.frame_id = opt_.world_frame;
+    m.header.stamp = ros::Time(0);
+    m.id = i;
+    m.pose.orientation.w = 1.0;
+    m.action = visualization_msgs::Marker::ADD;
+    // The goal: a disc of the success radius.
+    visualization_msgs::Marker goal = m;
+    goal.ns = "goal";
+    goal.type = visualization_msgs::Marker::CYLINDER;
+    goal.pose.position.x = set.goals[i].x();
+    goal.pose.position.y = set.goals[i].y();
+    goal.scale.x = goal.scale.y = 2.0 * opt_.success_radius * scale;
+    goal.scale.z = 0.01 * scale;
+    goal.color = c;
+    goal.color.a = 0.4;
+    arr.markers.push_back(goal);
+    // Its label.
+    visualization_msgs::Marker label = goal;
+    label.ns = "label";
+    label.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
+    label.text = "goal " + std::to_string(i);
+    label.pose.position.y += 1.6 * opt_.success_radius * scale;
+    label.pose.position.z = 0.05 * scale;
+    label.scale.x = label.scale.y = 0;
+    label.scale.z = 0.08 * scale;
+    label.color.a = 1.0;
+    arr.markers.push_back(label);
+    // The robot -> goal line, where tf has the robot.
+    visualization_msgs::Marker line = m;
+    line.ns = "line";
+    line.type = visualization_msgs::Marker::LINE_STRIP;
+    line.scale.x = 0.015 * scale;
+    line.color = c;
+    line.color.a = 0.8;
+    geometry_msgs::PoseStamped base;
+    base.header.frame_id = "robot_" + std::to_string(i) + "/base_link";
+    base.pose.orientation.w = 1.0;
+    sim::Vec2 p;
+    if (tf_.canTransform(opt_.world_frame, base.header.frame_id, ros::Time(0)) &&
+        toWorld(base, &p)) {
+      geometry_msgs::Point a, b;
+      a.x = p.x();
+      a.y = p.y();
+      b.x = set.goals[i].x();
+      b.y = set.goals[i].y();
+      line.points = {a, b};
+    } else {
+      line.action = visualization_msgs::Marker::DELETE;
+    }
+    arr.markers.push_back(line);
+  }
+  marker_pub_.publish(arr);
+}
+
+}  // namespace fcmnet::bridge
