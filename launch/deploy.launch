@@ -40,6 +40,8 @@
   <arg name="max_missed_steps" default="3" doc="zero Twist after this many degraded steps in a row"/>
   <arg name="message_deadline_s" default="0.02" doc="policy: deadline per chain position [s]"/>
   <arg name="drop_robot" default="-1" doc="fault injection: this robot drops all its outgoing messages"/>
+  <arg name="drive" default="holonomic" doc="holonomic (linear.x, linear.y) | diff (differential drive steered by a look-ahead point)"/>
+  <arg name="lookahead_m" default="0.2" doc="drive:=diff: the look-ahead point's distance ahead of the base [m]"/>
 
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
@@ -99,6 +101,8 @@
     <arg name="goal_stale_s" value="$(arg goal_stale_s)"/>
     <arg name="max_missed_steps" value="$(arg max_missed_steps)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
+    <arg name="drive" value="$(arg drive)"/>
+    <arg name="lookahead_m" value="$(arg lookahead_m)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(arg rviz_config)"/>

@@ -19,6 +19,8 @@
   <arg name="goal_stale_s" default="0.0"/>
   <arg name="max_missed_steps" default="3"/>
   <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages (fault injection)"/>
+  <arg name="drive" default="holonomic"/>
+  <arg name="lookahead_m" default="0.2"/>
 
   <group ns="robot_$(arg i)">
     <node pkg="fcmnet" type="deploy_node" name="deploy" output="log">
@@ -39,6 +41,8 @@
       <param name="stale_s" value="$(arg stale_s)"/>
       <param name="goal_stale_s" value="$(arg goal_stale_s)"/>
       <param name="max_missed_steps" value="$(arg max_missed_steps)"/>
+      <param name="drive" value="$(arg drive)"/>
+      <param name="lookahead_m" value="$(arg lookahead_m)"/>
       <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
     </node>
   </group>
@@ -62,5 +66,7 @@
     <arg name="goal_stale_s" value="$(arg goal_stale_s)"/>
     <arg name="max_missed_steps" value="$(arg max_missed_steps)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
+    <arg name="drive" value="$(arg drive)"/>
+    <arg name="lookahead_m" value="$(arg lookahead_m)"/>
   </include>
 </launch>

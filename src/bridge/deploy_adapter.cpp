@@ -8,6 +8,7 @@
 
 #include "fcmnet/DeployLatency.h"
 #include "fcmnet/Observation.h"
+#include "fcmnet/sim/diff_drive.h"
 
 namespace fcmnet::bridge {
 
@@ -69,6 +70,8 @@ DeployAdapterOptions DeployAdapterOptions::fromParams(ParamReader& p) {
   m.stale_s = p.real("stale_s", 0.5, 1e-3, 60.0);
   m.goal_stale_s = p.real("goal_stale_s", 0.0, 0.0, 3600.0);
   o.max_missed_steps = static_cast<int>(p.integer("max_missed_steps", 3, 1, 1000));
+  o.drive = p.str("drive", "holonomic", {"holonomic", "diff"});
+  o.lookahead_m = p.real("lookahead_m", 0.2, 1e-3, 100.0);
   return o;
 }
 
@@ -170,8 +173,14 @@ void DeployAdapter::logLatencySummary() const {
 
 void DeployAdapter::publish(const sim::Vec2& v_base) {
   geometry_msgs::Twist t;
-  t.linear.x = v_base.x();
-  t.linear.y = v_base.y();
+  if (opt_.drive == "diff") {  // v_base is the look-ahead point's
+    const sim::DiffDriveCommand c = sim::diffDriveCommand(v_base, opt_.lookahead_m);
+    t.linear.x = c.v;
+    t.angular.z = c.omega;
+  } else {
+    t.linear.x = v_base.x();
+    t.linear.y = v_base.y();
+  }
   cmd_pub_.publish(t);
 }
 
@@ -260,8 +269,14 @@ bool DeployAdapter::ownState(double t, SteadyTime since, sim::Pose2* pose, doubl
                         "one %.3f s old",
                         index_, t - *stamp);
     // REP 105: the twist is in the child frame (the base).
-    *v_world = sim::DeployMapping::baseToWorld(
-        sim::Vec2(odom->twist.twist.linear.x, odom->twist.twist.linear.y), pose->yaw);
+    const sim::Vec2 v_base(odom->twist.twist.linear.x, odom->twist.twist.linear.y);
+    if (opt_.drive == "diff") {  // the look-ahead point stands in for the robot
+      *v_world =
+          sim::lookaheadVelocity(pose->yaw, v_base, odom->twist.twist.angular.z, opt_.lookahead_m);
+      *pose = sim::lookaheadPoint(*pose, opt_.lookahead_m);
+    } else {
+      *v_world = sim::DeployMapping::baseToWorld(v_base, pose->yaw);
+    }
     return true;
   }
   const ros::Time at(t);
@@ -282,6 +297,8 @@ bool DeployAdapter::ownState(double t, SteadyTime since, sim::Pose2* pose, doubl
   }
   pose->p = sim::Vec2(tr.transform.translation.x, tr.transform.translation.y);
   pose->yaw = yawOf(tr.transform.rotation);
+  // Differential drive: the look-ahead point (its velocity from its successive positions).
+  if (opt_.drive == "diff") *pose = sim::lookaheadPoint(*pose, opt_.lookahead_m);
   *stamp = tr.header.stamp.toSec();
   if (*stamp < t - 1e-6)
     ROS_WARN_THROTTLE(5.0,

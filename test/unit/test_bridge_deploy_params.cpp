@@ -77,6 +77,15 @@ TEST(DeployParams, ErrorsNameParameterValueAndAllowed) {
   XmlRpc::XmlRpcValue u = robot0();
   u["scale"] = 2.0;  // a typo: unknown parameters are errors
   EXPECT_NE(deployError(u).find("scale"), std::string::npos) << deployError(u);
+  XmlRpc::XmlRpcValue w = robot0();
+  w["drive"] = std::string("ackermann");
+  e = deployError(w);
+  EXPECT_NE(e.find("/robot_0/deploy/drive = 'ackermann'"), std::string::npos) << e;
+  EXPECT_NE(e.find("diff"), std::string::npos) << e;
+  XmlRpc::XmlRpcValue l = robot0();
+  l["drive"] = std::string("diff");
+  l["lookahead_m"] = 0.0;
+  EXPECT_NE(deployError(l).find("lookahead_m = 0"), std::string::npos) << deployError(l);
   EXPECT_FALSE(deployError(robot0()).size());
 }
 

@@ -63,6 +63,10 @@ struct DeployAdapterOptions {
   std::string base_frame;  ///< "" : robot_<i>/base_link
   sim::DeployMappingOptions mapping;
   int max_missed_steps = 3;  ///< consecutive degraded or missing steps before a zero Twist
+  /// holonomic: linear.x, linear.y; diff: the team steers the point lookahead_m ahead of the
+  /// base (sim/diff_drive.h), commands linear.x and angular.z.
+  std::string drive = "holonomic";
+  double lookahead_m = 0.2;
 
   /// Reads the deploy parameters (not finish(): deploy_node reads the policy's after these).
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
