@@ -444,18 +444,24 @@ TEST(Deploy, StaleGoalsGiveAZeroTwistUntilReceivedAgain) {
   for (int j = 0; j < n; ++j) pubs[j].publish(set[j]);
   // Received within a few periods of t_resend (the sim runs ahead while they travel): fresh for
   // `stale` from there.
-  const double t_end = t_resend + stale + 1.5;
+  const double t_end = t_resend + stale + 3.0;
   ASSERT_TRUE(waitSimTime(t_end, m.p_.timeout_s));
   for (int i = 0; i < n; ++i) {
     EXPECT_GT(stepsBetween(m, i, t_resend, t_end), 0)
         << "robot " << i << " took no step after its goals were re-sent";
-    // The last step: at most `stale` (and a period or two of the receipt's delay) after t_resend.
-    double last = 0;
+    // The steps go on for at most `stale` after the goals' receipt, which is at or before the
+    // first of them: the last one is at most `stale` and a period after the first (whatever the
+    // delivery's delay in simulated time).
+    double first = 1e9, last = 0;
     {
       std::lock_guard<std::mutex> lock(m.mutex_);
-      for (const auto& l : m.latency_[i]) last = std::max(last, l.header.stamp.toSec());
+      for (const auto& l : m.latency_[i]) {
+        const double t = l.header.stamp.toSec();
+        if (t >= t_resend) first = std::min(first, t);
+        last = std::max(last, t);
+      }
     }
-    EXPECT_LT(last, t_resend + stale + 0.5) << "robot " << i << " stepped on stale goals";
+    EXPECT_LE(last, first + stale + T + 1e-6) << "robot " << i << " stepped on stale goals";
     const std::vector<Cmd> after = cmdsBetween(m, i, t_end - 0.5, t_end);
     EXPECT_GE(after.size(), 3u) << "robot " << i;
     for (const Cmd& c : after) EXPECT_TRUE(c.zero()) << "robot " << i << " at " << c.t;
