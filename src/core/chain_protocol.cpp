@@ -105,7 +105,8 @@ ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uin
     c.why = "sender " + std::to_string(m.sender) + " but published by " + m.caller_id;
     return c;
   }
-  if (team_key && (require_auth || !m.mac.empty()) && !verifyChainMessage(*team_key, m)) {
+  if (team_key && !m.tag_verified && (require_auth || !m.mac.empty()) &&
+      !verifyChainMessage(*team_key, m)) {
     c.verdict = ChainCheck::kUnauthenticated;
     c.why = m.mac.empty() ? "no authentication tag (the team requires one)"
                           : "invalid authentication tag from sender " + std::to_string(m.sender);
@@ -231,7 +232,10 @@ void ChainProtocol::observe(uint64_t episode, uint32_t step, const float* obs, T
   if (!model_) throw std::logic_error("chain protocol: an observation before any weights");
   const StepId id{episode, step};
   if (active_) {
-    if (!(current_ < id)) return;  // a repeat of the current step
+    if (!(current_ < id)) {  // a repeat of the current step or an older one
+      ++counters_.observations_stale;
+      return;
+    }
     // The world moved on without this robot's action: complete the old step with zeros so the
     // self-memory stays consistent, but do not act on it.
     ++counters_.steps_abandoned;
@@ -239,9 +243,28 @@ void ChainProtocol::observe(uint64_t episode, uint32_t step, const float* obs, T
       if (channelPending(k)) runChannel(k, nullptr, kLostDeadline, out);
     finishStep(false, out);
   } else if (have_finished_ && !(finished_ < id)) {
+    ++counters_.observations_stale;
     return;
   }
   startStep(episode, step, obs, now, out);
+}
+
+void ChainProtocol::messageDropped(ChainCheck::Verdict verdict, uint64_t count) {
+  counters_.messages_received += count;
+  switch (verdict) {
+    case ChainCheck::kMalformed:
+      counters_.dropped_malformed += count;
+      break;
+    case ChainCheck::kSpoofed:
+      counters_.dropped_spoofed += count;
+      break;
+    case ChainCheck::kUnauthenticated:
+      counters_.dropped_unauthenticated += count;
+      break;
+    case ChainCheck::kAccepted:
+      counters_.dropped_stale += count;
+      break;
+  }
 }
 
 void ChainProtocol::startStep(uint64_t episode, uint32_t step, const float* obs, TimePoint now,

@@ -127,6 +127,27 @@ TeamKey makeTeamKey(const std::string& path) {
   return k;
 }
 
+TeamKey loadOrMakeTeamKey(const std::string& path, bool* made) {
+  if (made) *made = false;
+  if (path.empty()) throw TeamAuthError("team key file: no path given");
+  struct stat st;
+  if (::lstat(path.c_str(), &st) == 0 || errno != ENOENT) return loadTeamKey(path);
+  // A key of our own in a temporary file beside it, then link()ed into place: link never replaces
+  // an existing file, so when several nodes start at once one key wins and everybody reads it.
+  const size_t slash = path.find_last_of('/');
+  if (slash != std::string::npos && slash > 0)  // e.g. a fresh $ROS_HOME
+    ::mkdir(path.substr(0, slash).c_str(), 0700);
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  ::unlink(tmp.c_str());  // a leftover of a killed process of the same pid
+  makeTeamKey(tmp);
+  const int rc = ::link(tmp.c_str(), path.c_str());
+  const int err = errno;
+  ::unlink(tmp.c_str());
+  if (rc != 0 && err != EEXIST) throw TeamAuthError(sysError("cannot create", path, err));
+  if (made) *made = rc == 0;
+  return loadTeamKey(path);
+}
+
 AuthEncoder::AuthEncoder(const char* domain) {
   const size_t n = std::strlen(domain);
   bytes(reinterpret_cast<const uint8_t*>(domain), n);
@@ -205,6 +226,13 @@ std::vector<uint8_t> encodeAction(uint64_t episode, uint32_t step, uint16_t robo
                                   const float* logits, size_t n, uint32_t weights_version) {
   AuthEncoder e("fcmnet/Action/1");
   e.u64(episode).u32(step).u16(robot).u8(action).floats(logits, n).u32(weights_version);
+  return e.data();
+}
+
+std::vector<uint8_t> encodeCriticState(uint64_t episode, uint32_t step, uint16_t robot,
+                                       uint16_t robots, const float* data, size_t n) {
+  AuthEncoder e("fcmnet/CriticState/1");
+  e.u64(episode).u32(step).u16(robot).u16(robots).floats(data, n);
   return e.data();
 }
 

@@ -576,6 +576,34 @@ TEST(CoreChainProtocol, ReplayedMessagesAreRefused) {
   EXPECT_EQ(team[2].buffered(), 0u);
 }
 
+// A transport that verified a tag itself (the policy node's inbox gate) marks the message: the
+// protocol does not check it again; unmarked, a forgery is still caught. What the transport
+// dropped is counted as the protocol would have counted it.
+TEST(CoreChainProtocol, TransportVerifiedTagsAndTransportDrops) {
+  const auto key = teamKey();
+  Team team(smallConfig(3), 3, key);
+  auto ms = messagesForRobot2(team, 1, 0, t(0));
+  team.observe(2, 1, 0, t(0));
+  ChainMessage forged = onChannel(ms, 0);
+  forged.mac[0] ^= 1;
+  EXPECT_EQ(team.deliver(forged).verdict, ChainCheck::kUnauthenticated);
+  forged.tag_verified = true;
+  EXPECT_TRUE(team.deliver(forged).accepted());
+  const auto before = team[2].counters();
+  team[2].messageDropped(ChainCheck::kUnauthenticated, 3);
+  team[2].messageDropped(ChainCheck::kAccepted, 2);
+  team[2].overflowed(4, 1);
+  team[2].observationUnauthenticated(5);
+  team[2].observationStale(6);
+  const auto& c = team[2].counters();
+  EXPECT_EQ(c.messages_received, before.messages_received + 3 + 2 + 4);
+  EXPECT_EQ(c.dropped_unauthenticated, before.dropped_unauthenticated + 3);
+  EXPECT_EQ(c.dropped_stale, before.dropped_stale + 2);
+  EXPECT_EQ(c.dropped_overflow, before.dropped_overflow + 5);
+  EXPECT_EQ(c.observations_unauthenticated, before.observations_unauthenticated + 5);
+  EXPECT_EQ(c.observations_stale, before.observations_stale + 6);
+}
+
 TEST(CoreChainProtocol, AuthNotRequiredAcceptsUntaggedButNotForged) {
   const auto key = teamKey();
   Team team(smallConfig(3), 3, key, /*require_auth=*/false);
@@ -711,6 +739,8 @@ TEST(CoreChainProtocol, ANewerObservationAbandonsTheStep) {
   EXPECT_EQ(team[2].counters().dropped_stale, 1u);
   team.observe(2, 1, 0, t(11));
   EXPECT_EQ(team.finished[2].size(), 1u);
+  // Each repeated or older observation was counted (a replay of the world's).
+  EXPECT_EQ(team[2].counters().observations_stale, 2u);
   // Step 1 goes on with the memory the abandoned step left (as if robot 2 had acted).
   auto ms1 = messagesForRobot2(team, 1, 1, t(10));
   for (auto& m : ms1) team.deliver(m);

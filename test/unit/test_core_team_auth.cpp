@@ -2,8 +2,10 @@
 // observations and actions verify, and fail for any one-bit change of any field or of the tag and
 // under another key; replays and steps outside the window are refused (ReplayGuard, stepWindow);
 // the key file's errors (missing, wrong size, group/world access, a link, an existing file).
+#include <dirent.h>
 #include <gtest/gtest.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -220,9 +222,10 @@ class KeyFileTest : public ::testing::Test {
     dir_ = tmpl;
   }
   void TearDown() override {
-    for (const char* f : {"key", "short", "open", "link", "dir/x"})
+    for (const char* f : {"key", "short", "open", "link", "dir/x", "made/key", "auto"})
       std::remove((dir_ + "/" + f).c_str());
     ::rmdir((dir_ + "/dir").c_str());
+    ::rmdir((dir_ + "/made").c_str());
     ::rmdir(dir_.c_str());
   }
   std::string path(const char* f) const { return dir_ + "/" + f; }
@@ -256,6 +259,67 @@ TEST_F(KeyFileTest, MakeThenLoad) {
   EXPECT_EQ(std::memcmp(loadTeamKey(path("key")).data(), made.data(), kTeamKeyBytes), 0);
   // Two keys differ.
   EXPECT_NE(std::memcmp(randomTeamKey().data(), made.data(), kTeamKeyBytes), 0);
+}
+
+// The launch files' default key: made once (mode 0600, its folder too), then read by every
+// node; many processes starting at once all end up with the same key.
+TEST_F(KeyFileTest, LoadOrMakeMakesOnceAndEveryoneReadsTheSameKey) {
+  bool made = false;
+  const TeamKey k = loadOrMakeTeamKey(path("made/key"), &made);
+  EXPECT_TRUE(made);
+  struct stat st;
+  ASSERT_EQ(::stat(path("made/key").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 07777, 0600u);
+  const TeamKey again = loadOrMakeTeamKey(path("made/key"), &made);
+  EXPECT_FALSE(made);
+  EXPECT_EQ(std::memcmp(k.data(), again.data(), kTeamKeyBytes), 0);
+  // Racing processes: each makes and links its own; one wins, all read the winner's.
+  constexpr int kProcs = 6;
+  int fds[kProcs][2];
+  pid_t pids[kProcs];
+  for (int i = 0; i < kProcs; ++i) {
+    ASSERT_EQ(::pipe(fds[i]), 0);
+    pids[i] = ::fork();
+    ASSERT_GE(pids[i], 0);
+    if (pids[i] == 0) {
+      int code = 0;
+      try {
+        bool m = false;
+        const TeamKey key = loadOrMakeTeamKey(path("auto"), &m);
+        if (::write(fds[i][1], key.data(), kTeamKeyBytes) != static_cast<ssize_t>(kTeamKeyBytes))
+          code = 2;
+      } catch (...) {
+        code = 1;
+      }
+      ::_exit(code);
+    }
+    ::close(fds[i][1]);
+  }
+  const TeamKey winner = loadOrMakeTeamKey(path("auto"));
+  for (int i = 0; i < kProcs; ++i) {
+    uint8_t got[kTeamKeyBytes];
+    ASSERT_EQ(::read(fds[i][0], got, kTeamKeyBytes), static_cast<ssize_t>(kTeamKeyBytes));
+    ::close(fds[i][0]);
+    int status = 0;
+    ASSERT_EQ(::waitpid(pids[i], &status, 0), pids[i]);
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    EXPECT_EQ(std::memcmp(got, winner.data(), kTeamKeyBytes), 0) << "process " << i;
+  }
+  // No temporary file left beside it.
+  DIR* d = ::opendir(dir_.c_str());
+  ASSERT_NE(d, nullptr);
+  int leftovers = 0;
+  while (const dirent* ent = ::readdir(d))
+    if (std::strstr(ent->d_name, ".tmp.")) ++leftovers;
+  ::closedir(d);
+  EXPECT_EQ(leftovers, 0);
+  const std::string e = errorOf([&] { loadOrMakeTeamKey(""); });
+  EXPECT_NE(e.find("no path"), std::string::npos) << e;
+}
+
+TEST(TeamAuth, CriticStateAndObservationEncodingsDiffer) {
+  const float data[3] = {1.0f, 2.0f, 3.0f};
+  EXPECT_NE(encodeObservation(1, 2, 0, 3, data, 3), encodeCriticState(1, 2, 0, 3, data, 3));
 }
 
 TEST_F(KeyFileTest, Errors) {

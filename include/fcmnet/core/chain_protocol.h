@@ -49,6 +49,10 @@ struct ChainMessage {
   /// Who sent it, as the transport saw it (ROS: the publishing node's name, its caller id).
   /// Outgoing messages leave it empty.
   std::string caller_id;
+  /// Set by a transport that has already checked `mac` under the protocol's own team key (the
+  /// policy node's inbox gate, ~callbacks spinner / team): the acceptance rule does not check it
+  /// again.
+  bool tag_verified = false;
 };
 
 /// The shape of a channel message for a team of `robots`, cells of `hidden` floats and `bits`
@@ -140,6 +144,9 @@ class ChainProtocol {
     uint64_t weights_received = 0;
     uint64_t weights_rejected = 0;
     uint64_t weights_switches = 0;
+    uint64_t observations_unauthenticated = 0;  ///< no valid tag under the team key
+    uint64_t observations_stale = 0;  ///< a repeat of the current or an older step (a replay)
+    uint64_t dropped_overflow = 0;    ///< a sender's share of the hand-off queue was full
   };
 
   /// A cell this robot ran: channel, and what came in (the message, or zeros and why).
@@ -204,12 +211,28 @@ class ChainProtocol {
   void weightsRejected() { ++counters_.weights_rejected; }
 
   /// This robot's observation of step (episode, step) at `now` (obs_dim floats, already
-  /// validated). A repeat of the current or an older step is ignored. A newer one abandons a step
-  /// in progress (its pending cells run with zeros, its memory is kept, its action is not
-  /// published). Starts the step: first cells, injected losses and buffered messages run at once.
+  /// validated). A repeat of the current or an older step is ignored (counted stale). A newer one
+  /// abandons a step in progress (its pending cells run with zeros, its memory is kept, its action
+  /// is not published). Starts the step: first cells, injected losses and buffered messages run at
+  /// once.
   void observe(uint64_t episode, uint32_t step, const float* obs, TimePoint now, Decisions& out);
   /// An observation that failed validation (counted as malformed).
   void observationMalformed() { ++counters_.dropped_malformed; }
+  /// An observation without a valid tag under the team key (counted).
+  void observationUnauthenticated(uint64_t count = 1) {
+    counters_.observations_unauthenticated += count;
+  }
+  /// Observations dropped before they reached observe() as repeats of older steps (counted).
+  void observationStale(uint64_t count = 1) { counters_.observations_stale += count; }
+  /// Messages the transport dropped before receive() (the inbox gate: counted as received and by
+  /// `verdict`; kAccepted stands for a duplicate or an old step, counted stale).
+  void messageDropped(ChainCheck::Verdict verdict, uint64_t count = 1);
+  /// Messages (`messages`) and observations the transport dropped because their sender's share
+  /// of the hand-off queue was full (counted).
+  void overflowed(uint64_t messages, uint64_t observations) {
+    counters_.messages_received += messages;
+    counters_.dropped_overflow += messages + observations;
+  }
 
   /// An incoming message (checkChainMessage; then used at once, buffered for a future step, or
   /// dropped and counted). A message is late only once expire() has passed its deadline.
@@ -222,6 +245,13 @@ class ChainProtocol {
   TimePoint nextDeadline() const;
 
   bool active() const { return active_; }
+  /// The step this robot is in, else the last one it finished; false when none yet.
+  bool referenceStep(uint64_t* episode, uint32_t* step) const {
+    const StepId& r = active_ ? current_ : finished_;
+    *episode = r.episode;
+    *step = static_cast<uint32_t>(r.step);
+    return active_ || have_finished_;
+  }
   const Counters& counters() const { return counters_; }
   int channels() const { return channels_; }
   int robots() const { return n_; }

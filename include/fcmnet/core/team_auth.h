@@ -65,6 +65,12 @@ TeamKey loadTeamKey(const std::string& path);
 /// Writes a fresh random key to `path` with mode 0600 (created; an existing file is never
 /// overwritten). @throw TeamAuthError naming the path.
 TeamKey makeTeamKey(const std::string& path);
+/// The key in `path`, made first (as makeTeamKey, mode 0600) when there is no such file: for the
+/// launch files' default key of a one-machine team. Safe when several processes start at once: the
+/// key is written to a temporary file of this process and linked into place (link() never
+/// replaces a file), so every process reads the same complete key. `made`: whether this call made
+/// it. @throw TeamAuthError naming the path (as loadTeamKey, or the file cannot be made).
+TeamKey loadOrMakeTeamKey(const std::string& path, bool* made = nullptr);
 
 using AuthTag = std::array<uint8_t, kAuthTagBytes>;
 
@@ -106,6 +112,10 @@ std::vector<uint8_t> encodeObservation(uint64_t episode, uint32_t step, uint16_t
                                        uint16_t robots, const float* data, size_t n);
 std::vector<uint8_t> encodeAction(uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
                                   const float* logits, size_t n, uint32_t weights_version);
+/// A critic state's (fcmnet/CriticState, world to robot i: the oracle robots' input), as an
+/// observation's but of its own type.
+std::vector<uint8_t> encodeCriticState(uint64_t episode, uint32_t step, uint16_t robot,
+                                       uint16_t robots, const float* data, size_t n);
 
 /// Replay protection for a stream of tagged messages keyed by (sender, episode, step, channel):
 /// accepts each key once, and only within the step window of the newest step it has been told
