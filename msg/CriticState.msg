@@ -8,3 +8,5 @@ uint32 step
 uint16 robot
 uint16 robots
 float32[] data
+# Authentication tag (docs/security.md): as Observation's (team_auth.h encodeCriticState).
+uint8[] mac

@@ -32,3 +32,6 @@ uint64 bytes_sent          # payload bytes of channel messages (h, c or bits)
 uint64 weights_received    # fcmnet/Weights messages received (~weights_topic)
 uint64 weights_rejected    # of those: malformed (CRC, weight file) or for another model config
 uint64 weights_switches    # switches from one weights version to a newer one (at step boundaries)
+uint64 observations_unauthenticated  # observations without a valid tag under the team key
+uint64 observations_stale  # observations of the current or an older step again (replays)
+uint64 dropped_overflow    # a sender's share of the hand-off queue full (~callbacks spinner/team)

@@ -6,5 +6,6 @@ uint64 total_steps
 uint64 episodes_done
 uint64 successes
 uint32[] missed_actions        # per robot: deadline passed without an action (applied as a no-op)
-uint32[] rejected_actions      # per robot: malformed or for another step (dropped)
+uint32[] rejected_actions      # per robot: malformed, for another step or a repeat (dropped)
+uint32[] unauthenticated_actions  # per robot: no valid tag under the team key (dropped)
 float64 last_step_wait_s       # wall time from publishing observations to the last action (or deadline)

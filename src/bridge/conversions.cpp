@@ -135,6 +135,9 @@ void fillPolicyStep(const ChainProtocol::FinishedStep& f, int robot, const ros::
   s.weights_received = c.weights_received;
   s.weights_rejected = c.weights_rejected;
   s.weights_switches = c.weights_switches;
+  s.observations_unauthenticated = c.observations_unauthenticated;
+  s.observations_stale = c.observations_stale;
+  s.dropped_overflow = c.dropped_overflow;
 }
 
 std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,

@@ -16,6 +16,7 @@ OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
                                 " is invalid: must be < ~robots = " + std::to_string(o.robots));
   o.arena.num_agents = o.robots;
   o.arena.preset = p.str("preset", "reference", {"reference", "bullet_contacts"});
+  o.auth = TeamAuthOptions::fromParams(p);
   p.finish();
   o.arena.validate();
   return o;
@@ -23,9 +24,13 @@ OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
 
 OracleRobot::OracleRobot(ros::NodeHandle nh, const OracleRobotOptions& options) : opt_(options) {
   // Advertise the action last: the world starts stepping once it sees it (see WorldNode).
-  state_sub_ = nh.subscribe("critic_state", 10, &OracleRobot::onState, this,
-                            ros::TransportHints().tcpNoDelay());
+  ros::NodeHandle inh(nh);
+  inh.setCallbackQueue(&inline_queue_);
+  state_sub_ = inh.subscribe("critic_state", 10, &OracleRobot::onState, this,
+                             ros::TransportHints().tcpNoDelay());
   action_pub_ = nh.advertise<fcmnet::Action>("action", 10);
+  opt_.auth.logStartup("oracle robot " + std::to_string(opt_.index),
+                       "critic states and actions are");
   ROS_INFO("oracle robot %d of %d ready", opt_.index, opt_.robots);
 }
 
@@ -39,6 +44,25 @@ void OracleRobot::onState(const fcmnet::CriticState::ConstPtr& msg) {
                         err.c_str(), static_cast<unsigned long>(dropped_));
       return;
     }
+    if (!authenticCriticState(opt_.auth, *msg)) {
+      ++unauthenticated_;
+      ROS_WARN_THROTTLE(5.0, "oracle robot %d: dropped unauthenticated critic state (%lu dropped)",
+                        opt_.index, static_cast<unsigned long>(unauthenticated_));
+      return;
+    }
+    if (opt_.auth.team_key && !msg->mac.empty()) {
+      // Authentic critic states come one a step, in order: an older step's is a replay.
+      if (have_step_ &&
+          (msg->episode < episode_ || (msg->episode == episode_ && msg->step <= step_))) {
+        ++stale_;
+        ROS_WARN_THROTTLE(5.0, "oracle robot %d: dropped a repeated critic state (%lu dropped)",
+                          opt_.index, static_cast<unsigned long>(stale_));
+        return;
+      }
+      have_step_ = true;
+      episode_ = msg->episode;
+      step_ = msg->step;
+    }
     const OwnState s = ownStateFromCriticState(*msg);
     fcmnet::Action a;
     a.header.stamp = msg->header.stamp;
@@ -47,6 +71,7 @@ void OracleRobot::onState(const fcmnet::CriticState::ConstPtr& msg) {
     a.step = msg->step;
     a.robot = static_cast<uint16_t>(opt_.index);
     a.action = static_cast<uint8_t>(sim::oracleAction(s.position, s.velocity, s.goal, opt_.arena));
+    if (opt_.auth.team_key) tagAction(*opt_.auth.team_key, a);
     action_pub_.publish(a);
     ++sent_;
   } catch (const std::exception& e) {

@@ -99,21 +99,22 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
     p.fail("peer_node_name", "'" + o.peer_node_name + "'",
            "the peers' node name under /robot_<j>/ (default policy): letters, digits and _, "
            "starting with a letter; '/' only between parts");
-  o.team_key_file = p.str("team_key_file", "");
-  o.require_auth = p.boolean("require_auth", !o.team_key_file.empty());
-  if (o.require_auth && o.team_key_file.empty())
-    p.fail("require_auth", "true",
-           "authentication needs the team key: set ~team_key_file (or require_auth false for an "
-           "unauthenticated team)");
-  if (!o.team_key_file.empty()) {
-    try {
-      o.team_key = std::make_shared<const TeamKey>(loadTeamKey(o.team_key_file));
-    } catch (const TeamAuthError& e) {
-      p.fail("team_key_file", "'" + o.team_key_file + "'", e.what());
-    }
-  }
+  const TeamAuthOptions auth = TeamAuthOptions::fromParams(p);
+  o.team_key_file = auth.team_key_file;
+  o.make_team_key = auth.make_team_key;
+  o.require_auth = auth.require_auth;
+  o.team_key = auth.team_key;
   p.finish();
   return o;
+}
+
+TeamAuthOptions PolicyNodeOptions::auth() const {
+  TeamAuthOptions a;
+  a.team_key_file = team_key_file;
+  a.make_team_key = make_team_key;
+  a.require_auth = require_auth;
+  a.team_key = team_key;
+  return a;
 }
 
 ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& o) {
@@ -185,7 +186,14 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
     : nh_(nh),
       opt_(options),
       n_(options.robots),
+      auth_(options.auth()),
+      // Per sender: a step's n - 1 messages into this robot (in team_node all come from one
+      // caller id) for the steps the protocol may buffer ahead, with room to spare; observations:
+      // one a step.
+      message_shares_(static_cast<size_t>(8 * options.robots)),
+      observation_shares_(4),
       protocol_(policyProtocolOptions(nh.getNamespace(), ros::this_node::getName(), options)) {
+  for (const std::string& id : protocol_.peerCallerIds()) message_shares_.reserve(id);
   const std::string ns_prefix = teamPrefix(nh_.getNamespace(), opt_.index);
   if (!opt_.weights_topic.empty()) {
     // Relative names resolve in the team's namespace (where the trainer's fcmnet/weights is).
@@ -215,16 +223,8 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
                                std::to_string(opt_.wait_for_weights_s) +
                                " s (~wait_for_weights_s)");
   }
-  if (!opt_.team_key)
-    ROS_WARN(
-        "policy %d: NO TEAM KEY (~team_key_file): this robot's channel messages are not "
-        "authenticated; any node on the ROS graph can forge them (docs/security.md)",
-        opt_.index);
-  else if (!opt_.require_auth)
-    ROS_WARN("policy %d: ~require_auth false: untagged channel messages are accepted", opt_.index);
-  else
-    ROS_INFO("policy %d: channel messages authenticated (team key %s)", opt_.index,
-             opt_.team_key_file.c_str());
+  auth_.logStartup("policy " + std::to_string(opt_.index),
+                   "channel messages, observations and actions are");
   ros::NodeHandle root("/");
   for (int j = 0; j < n_; ++j) {
     const std::string robot = ns_prefix + "robot_" + std::to_string(j);
@@ -237,15 +237,25 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   ros::TransportHints fast = ros::TransportHints().tcpNoDelay();
   // Observations and channel messages are on the critical path: by default they are handled in
   // roscpp's poll thread as they are read, without a hand-off to a spinner thread (~callbacks).
+  // The subscriptions always run in the receiving thread (no roscpp queue that a flood could
+  // fill): inline, they do all the work there; with ~callbacks spinner / team a gate hands each
+  // sender's messages to that queue within the sender's share (handoff.h).
   ros::NodeHandle fast_nh(nh_);
-  if (opt_.callbacks == "inline") fast_nh.setCallbackQueue(&inline_queue_);
-  if (opt_.callbacks == "team") fast_nh.setCallbackQueue(teamCallbackQueue());
-  inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::onMessage, this, fast);
+  fast_nh.setCallbackQueue(&inline_queue_);
+  if (opt_.callbacks == "spinner") handoff_queue_ = ros::getGlobalCallbackQueue();
+  if (opt_.callbacks == "team") handoff_queue_ = teamCallbackQueue();
+  if (handoff_queue_)
+    inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::gateMessage, this, fast);
+  else
+    inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::onMessage, this, fast);
   step_pub_ = nh_.advertise<fcmnet::PolicyStep>("fcmnet/step", 1000);  // lockstep bursts
   waitForPeers();
   // The action topic is advertised last: the world starts stepping once it sees it, so by then
   // this robot's links to its peers are up and its observation subscription is registered.
-  obs_sub_ = fast_nh.subscribe("observation", 10, &PolicyNode::onObservation, this, fast);
+  if (handoff_queue_)
+    obs_sub_ = fast_nh.subscribe("observation", 10, &PolicyNode::gateObservation, this, fast);
+  else
+    obs_sub_ = fast_nh.subscribe("observation", 10, &PolicyNode::onObservationTopic, this, fast);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     action_pub_ = nh_.advertise<fcmnet::Action>("action", 10);
@@ -268,8 +278,135 @@ PolicyNode::~PolicyNode() {
     std::lock_guard<std::mutex> lock(mutex_);
     stop_ = true;
   }
+  // Handed-over messages not yet run (waits for one that is running).
+  if (handoff_queue_) handoff_queue_->removeByID(reinterpret_cast<uint64_t>(this));
   cv_.notify_all();
   if (deadline_thread_.joinable()) deadline_thread_.join();
+}
+
+void PolicyNode::flushGateCounters() {
+  if (!handoff_queue_) return;
+  if (const uint64_t k = gate_unauthenticated_.exchange(0))
+    protocol_.messageDropped(ChainCheck::kUnauthenticated, k);
+  if (const uint64_t k = gate_stale_.exchange(0))
+    protocol_.messageDropped(ChainCheck::kAccepted, k);
+  const uint64_t om = gate_overflow_msgs_.exchange(0), oo = gate_overflow_obs_.exchange(0);
+  if (om + oo) protocol_.overflowed(om, oo);
+  if (const uint64_t k = gate_obs_unauthenticated_.exchange(0))
+    protocol_.observationUnauthenticated(k);
+  if (const uint64_t k = gate_obs_stale_.exchange(0)) protocol_.observationStale(k);
+}
+
+void PolicyNode::gateMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event) {
+  // roscpp's receiving thread (in team_node: a peer's publish, with its lock held): only this
+  // gate's own lock; the protocol runs where the message is handed over.
+  try {
+    ChainMessage m = chainFromChannelMessage(*event.getConstMessage(), event.getPublisherName());
+    const auto& peers = protocol_.peerCallerIds();  // fixed at construction
+    const bool claims_peer = m.sender < peers.size() && m.caller_id == peers[m.sender];
+    if (claims_peer && opt_.team_key) {
+      // From a peer's caller id (which anyone can claim): its tag decides, here, so that a flood
+      // of forgeries or replays never takes the peer's share.
+      const bool tagged = !m.mac.empty();
+      const bool valid = tagged && verifyChainMessage(*opt_.team_key, m);
+      if (!auth_.accepts(tagged, valid)) {
+        ++gate_unauthenticated_;
+        return;
+      }
+      m.tag_verified = valid;
+      if (valid) {
+        std::lock_guard<std::mutex> lock(gate_mutex_);
+        if (!gate_replay_.accept(m.sender, m.episode, m.step, m.channel)) {
+          ++gate_stale_;  // a repeat, or for a step before this robot's
+          return;
+        }
+      }
+    }
+    // Messages from other caller ids go to the protocol too (it counts them as spoofed or
+    // malformed), within their own senders' shares.
+    std::string share;
+    if (!message_shares_.take(m.caller_id, &share)) {
+      ++gate_overflow_msgs_;
+      return;
+    }
+    auto held = std::make_shared<ChainMessage>(std::move(m));
+    postCallback(
+        handoff_queue_, [this, held, share] { handleMessage(std::move(*held), share); },
+        reinterpret_cast<uint64_t>(this));
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(5.0, "policy %d: error handling a message: %s", opt_.index, e.what());
+  }
+}
+
+void PolicyNode::handleMessage(ChainMessage&& m, const std::string& share) {
+  message_shares_.give(share);
+  try {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (stop_) return;
+    flushGateCounters();
+    const std::string caller = m.caller_id;
+    const uint16_t sender = m.sender;
+    const ChainCheck check = protocol_.receive(std::move(m), decisions_);
+    if (check.verdict != ChainCheck::kAccepted)
+      ROS_WARN_THROTTLE(5.0, "policy %d: dropped message (sender %u, %s): %s", opt_.index, sender,
+                        clipUntrusted(caller).c_str(), check.why.c_str());
+    carryOut(decisions_);
+  } catch (const std::exception& e) {
+    decisions_.clear();
+    ROS_ERROR_THROTTLE(5.0, "policy %d: error handling a message: %s", opt_.index, e.what());
+  }
+}
+
+void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observation>& event) {
+  try {
+    const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
+    if (opt_.team_key) {
+      if (!authenticObservation(auth_, *msg)) {
+        ++gate_obs_unauthenticated_;
+        return;
+      }
+      if (!msg->mac.empty()) {
+        // Authentic observations are the world's, one per step in order: hand over only a newer
+        // one (a replay is an older step's).
+        std::lock_guard<std::mutex> lock(gate_mutex_);
+        const bool newer = !gate_have_obs_ || msg->episode > gate_obs_episode_ ||
+                           (msg->episode == gate_obs_episode_ && msg->step > gate_obs_step_);
+        if (!newer) {
+          ++gate_obs_stale_;
+          return;
+        }
+        gate_have_obs_ = true;
+        gate_obs_episode_ = msg->episode;
+        gate_obs_step_ = msg->step;
+      }
+    }
+    std::string share;
+    if (!observation_shares_.take(event.getPublisherName(), &share)) {
+      ++gate_overflow_obs_;
+      return;
+    }
+    postCallback(
+        handoff_queue_,
+        [this, msg, share] {
+          observation_shares_.give(share);
+          onObservation(msg);
+        },
+        reinterpret_cast<uint64_t>(this));
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(5.0, "policy %d: error handling an observation: %s", opt_.index, e.what());
+  }
+}
+
+void PolicyNode::onObservationTopic(const ros::MessageEvent<const fcmnet::Observation>& event) {
+  const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
+  if (!authenticObservation(auth_, *msg)) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    protocol_.observationUnauthenticated();
+    ROS_WARN_THROTTLE(5.0, "policy %d: dropped unauthenticated observation (%s, step %u)",
+                      opt_.index, clipUntrusted(event.getPublisherName()).c_str(), msg->step);
+    return;
+  }
+  onObservation(msg);
 }
 
 void PolicyNode::waitForPeers() {
@@ -358,12 +495,22 @@ void PolicyNode::onObservation(const fcmnet::Observation::ConstPtr& msg) {
     const std::string why = validateObservation(*msg, n_, opt_.index);
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_ || !action_pub_) return;  // shutting down, or still starting up
+    flushGateCounters();
     if (!why.empty()) {
       protocol_.observationMalformed();
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped observation: %s", opt_.index, why.c_str());
       return;
     }
     protocol_.observe(msg->episode, msg->step, msg->data.data(), Clock::now(), decisions_);
+    if (handoff_queue_ && opt_.team_key) {
+      // The inbox gate's replay window follows this robot's steps.
+      uint64_t e = 0;
+      uint32_t st = 0;
+      if (protocol_.referenceStep(&e, &st)) {
+        std::lock_guard<std::mutex> gate(gate_mutex_);
+        gate_replay_.advance(e, st);
+      }
+    }
     carryOut(decisions_);
     // The deadline thread sleeps until the earliest deadline it knew of, which is earlier than
     // this step's unless it had none (then it sleeps long): wake it only then, not on every step
@@ -400,6 +547,7 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
       a->action = static_cast<uint8_t>(f.action);
       a->logits.assign(f.logits.begin(), f.logits.end());
       a->weights_version = f.weights_version;
+      if (opt_.team_key) tagAction(*opt_.team_key, *a);
       action_pub_.publish(a);
     }
     auto s = boost::make_shared<fcmnet::PolicyStep>();
@@ -422,6 +570,7 @@ void PolicyNode::deadlineLoop() {
     armed_until_ = Clock::time_point::min();  // awake: it looks at the deadlines before sleeping
     if (stop_) break;
     try {
+      flushGateCounters();
       protocol_.expire(Clock::now(), decisions_);
       carryOut(decisions_);
     } catch (const std::exception& e) {

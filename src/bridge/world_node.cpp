@@ -15,6 +15,7 @@
 #include "fcmnet/WorldStats.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/team_queue.h"
+#include "fcmnet/bridge/untrusted_text.h"
 
 namespace fcmnet::bridge {
 
@@ -37,6 +38,8 @@ WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
     throw std::invalid_argument("parameter ~world_frame must not be empty");
   o.publish_markers = p.boolean("publish_markers", true);
   o.marker_rate_hz = p.real("marker_rate_hz", 30.0, 0.0, 10000.0);
+  o.auth = TeamAuthOptions::fromParams(p);
+  o.enable_services = p.boolean("enable_services", false);
   p.finish();
   if (o.rate_hz > 0 && o.max_rate_hz > 0) {
     std::ostringstream v;
@@ -63,6 +66,7 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
       actions_(n_, -1),
       missed_(n_, 0),
       rejected_(n_, 0),
+      unauthenticated_(n_, 0),
       policy_steps_(n_),
       returns_(n_, 0.0) {
   ros::NodeHandle pnh("~");
@@ -78,15 +82,23 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
     // One handler for every robot, bound to its index (no copy-pasted callbacks).
     boost::function<void(const ros::MessageEvent<const fcmnet::Action>&)> cb =
         [this, i](const ros::MessageEvent<const fcmnet::Action>& ev) { onAction(i, ev); };
-    action_sub_.push_back(rnh.subscribe<fcmnet::Action>("action", 10, cb, ros::VoidConstPtr(),
+    ros::NodeHandle anh(rnh);
+    anh.setCallbackQueue(&inline_queue_);
+    action_sub_.push_back(anh.subscribe<fcmnet::Action>("action", 10, cb, ros::VoidConstPtr(),
                                                         ros::TransportHints().tcpNoDelay()));
     // Policy nodes report which messages flowed into their cells: drawn as links in rviz.
     boost::function<void(const fcmnet::PolicyStep::ConstPtr&)> scb =
         [this, i](const fcmnet::PolicyStep::ConstPtr& m) { onPolicyStep(i, m); };
     policy_step_sub_.push_back(rnh.subscribe<fcmnet::PolicyStep>("fcmnet/step", 10, scb));
   }
-  reset_srv_ = pnh.advertiseService("reset", &WorldNode::onReset, this);
-  pause_srv_ = pnh.advertiseService("pause", &WorldNode::onPause, this);
+  if (opt_.enable_services) {
+    reset_srv_ = pnh.advertiseService("reset", &WorldNode::onReset, this);
+    pause_srv_ = pnh.advertiseService("pause", &WorldNode::onPause, this);
+    ROS_WARN(
+        "world: ~enable_services: ~pause and ~reset answer any node on the ROS graph "
+        "(docs/security.md)");
+  }
+  opt_.auth.logStartup("world", "observations, critic states and actions are");
   std::ostringstream pace;
   if (opt_.rate_hz > 0)
     pace << "rate " << opt_.rate_hz << " Hz";
@@ -103,17 +115,29 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
   try {
     const fcmnet::Action& a = *event.getConstMessage();
     std::lock_guard<std::mutex> lock(mutex_);
-    if (a.robot != robot || a.action > 4 || a.episode != wait_episode_ || a.step != wait_step_) {
+    const ActionVerdict v =
+        checkWorldAction(a, robot, wait_episode_, wait_step_, actions_[robot] >= 0, opt_.auth);
+    if (v == ActionVerdict::kUnauthenticated) {
+      ++unauthenticated_[robot];
+      ROS_WARN_THROTTLE(5.0,
+                        "world: dropped unauthenticated action on robot_%d/action (from %s, "
+                        "episode %lu step %u)",
+                        robot, clipUntrusted(event.getPublisherName()).c_str(),
+                        static_cast<unsigned long>(a.episode), a.step);
+      return;
+    }
+    if (v != ActionVerdict::kAccepted) {
       ++rejected_[robot];
       ROS_WARN_THROTTLE(
           5.0,
           "world: dropped action on robot_%d/action (robot %u, action %u, episode %lu "
-          "step %u; waiting for episode %lu step %u)",
+          "step %u; waiting for episode %lu step %u%s)",
           robot, a.robot, a.action, static_cast<unsigned long>(a.episode), a.step,
-          static_cast<unsigned long>(wait_episode_), wait_step_);
+          static_cast<unsigned long>(wait_episode_), wait_step_,
+          v == ActionVerdict::kRepeat ? "; a repeat" : "");
       return;
     }
-    if (actions_[robot] < 0) ++received_;
+    ++received_;
     actions_[robot] = a.action;
     if (received_ == n_) cv_.notify_all();
   } catch (const std::exception& e) {
@@ -200,11 +224,13 @@ void WorldNode::publishStep() {
   for (int i = 0; i < n_; ++i) {
     auto obs = boost::make_shared<fcmnet::Observation>();
     fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
+    if (opt_.auth.team_key) tagObservation(*opt_.auth.team_key, *obs);
     obs_pub_[i].publish(obs);
   }
   for (int i = 0; i < n_; ++i) {
     auto st = boost::make_shared<fcmnet::CriticState>();
     fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
+    if (opt_.auth.team_key) tagCriticState(*opt_.auth.team_key, *st);
     state_pub_[i].publish(st);
   }
 }
@@ -437,6 +463,7 @@ void WorldNode::run() {
       std::lock_guard<std::mutex> lock(mutex_);
       stats.missed_actions = missed_;
       stats.rejected_actions = rejected_;
+      stats.unauthenticated_actions = unauthenticated_;
     }
     stats.last_step_wait_s = last_wait_s_;
 
@@ -469,15 +496,19 @@ std::string WorldNode::summaryJson() const {
   const double mean = n > 0 ? sum_lengths_ / n : 0.0;
   const double var = n > 1 ? (sum_sq_lengths_ - n * mean * mean) / (n - 1) : 0.0;
   const double ci95 = n > 1 ? 1.96 * std::sqrt(std::max(var, 0.0) / n) : 0.0;
-  uint64_t missed = 0;
+  uint64_t missed = 0, rejected = 0, unauthenticated = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto m : missed_) missed += m;
+    for (auto m : rejected_) rejected += m;
+    for (auto m : unauthenticated_) unauthenticated += m;
   }
   os << "{\"robots\": " << n_ << ", \"episodes\": " << episodes_done_
      << ", \"mean_episode_length\": " << mean << ", \"ci95\": " << ci95
      << ", \"success_rate\": " << (n > 0 ? successes_ / n : 0.0)
-     << ", \"total_steps\": " << total_steps_ << ", \"missed_actions\": " << missed << "}";
+     << ", \"total_steps\": " << total_steps_ << ", \"missed_actions\": " << missed
+     << ", \"rejected_actions\": " << rejected
+     << ", \"unauthenticated_actions\": " << unauthenticated << "}";
   return os.str();
 }
 

@@ -7,6 +7,8 @@
 #include <ros/ros.h>
 
 #include "fcmnet/CriticState.h"
+#include "fcmnet/bridge/inline_callback_queue.h"
+#include "fcmnet/bridge/message_auth.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/sim/arena.h"
 
@@ -16,6 +18,7 @@ struct OracleRobotOptions {
   int index = 0;            ///< this robot's index i (namespace robot_<i>)
   int robots = 5;           ///< team size n
   sim::ArenaOptions arena;  ///< dynamics the oracle plans with
+  TeamAuthOptions auth;     ///< critic states checked, actions tagged (message_auth.h)
   static OracleRobotOptions fromParams(ParamReader& params);
 };
 
@@ -27,9 +30,13 @@ class OracleRobot {
  private:
   void onState(const fcmnet::CriticState::ConstPtr& msg);
   OracleRobotOptions opt_;
+  InlineCallbackQueue inline_queue_;  ///< critic states handled as read: no queue to flood
   ros::Publisher action_pub_;
   ros::Subscriber state_sub_;
-  uint64_t sent_ = 0, dropped_ = 0;
+  uint64_t sent_ = 0, dropped_ = 0, unauthenticated_ = 0, stale_ = 0;
+  bool have_step_ = false;  ///< the newest authenticated step (older ones are replays)
+  uint64_t episode_ = 0;
+  uint32_t step_ = 0;
 };
 
 }  // namespace fcmnet::bridge

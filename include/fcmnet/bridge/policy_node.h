@@ -37,6 +37,7 @@
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <functional>
@@ -49,7 +50,9 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/Weights.h"
+#include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/inline_callback_queue.h"
+#include "fcmnet/bridge/message_auth.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/robot_step.h"
@@ -91,6 +94,10 @@ struct PolicyNodeOptions {
   /// With a key: refuse untagged messages (default); false also accepts them (a team part-way
   /// through adopting keys). Without a key it must be false.
   bool require_auth = false;
+  /// Make the key file when it does not exist (the launch files' default key; message_auth.h).
+  bool make_team_key = false;
+  /// The key parameters as the world's and the oracle's (message_auth.h).
+  TeamAuthOptions auth() const;
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static PolicyNodeOptions fromParams(ParamReader& params);
@@ -119,7 +126,7 @@ class PolicyNode {
   PolicyNode& operator=(const PolicyNode&) = delete;
 
   /// Deploy mode (deploy_adapter.h): an adapter in this process hands in observations directly,
-  /// as the `observation` topic would.
+  /// as the `observation` topic would (from this process: not checked for a tag).
   void observe(const fcmnet::Observation::ConstPtr& msg) { onObservation(msg); }
   /// Called with the report of every step that acts (its action, its channels' statuses), after
   /// the action is published; with the node's lock held, so it must not call into the node. Set
@@ -133,7 +140,17 @@ class PolicyNode {
   using Clock = ChainProtocol::Clock;
 
   void onObservation(const fcmnet::Observation::ConstPtr& msg);
+  /// The observation topic: the tag (team key), then onObservation.
+  void onObservationTopic(const ros::MessageEvent<const fcmnet::Observation>& event);
   void onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event);
+  /// ~callbacks spinner / team: the gates in roscpp's receiving thread (handoff.h) that
+  /// authenticate, drop replays and hand a sender's messages over within its share.
+  void gateMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event);
+  void gateObservation(const ros::MessageEvent<const fcmnet::Observation>& event);
+  /// A message the inbox gate handed over (mutex_ not held).
+  void handleMessage(ChainMessage&& m, const std::string& share);
+  /// Adds what the gates dropped to the protocol's counters (mutex_ held).
+  void flushGateCounters();
   void deadlineLoop();
   void waitForPeers();
   void onWeights(const fcmnet::Weights::ConstPtr& msg);
@@ -146,6 +163,19 @@ class PolicyNode {
   int n_;
 
   InlineCallbackQueue inline_queue_;  ///< outlives the subscriptions that use it
+  TeamAuthOptions auth_;              ///< the key, for observations and actions
+  // The gates (~callbacks spinner / team): where accepted messages go, each sender's share of
+  // that queue, the replay guard of authenticated messages and the newest observation handed
+  // over, and what they dropped (until flushGateCounters).
+  ros::CallbackQueueInterface* handoff_queue_ = nullptr;
+  HandoffShares message_shares_, observation_shares_;
+  std::mutex gate_mutex_;  ///< a leaf: nothing else is locked while it is held
+  ReplayGuard gate_replay_;
+  bool gate_have_obs_ = false;
+  uint64_t gate_obs_episode_ = 0;
+  uint32_t gate_obs_step_ = 0;
+  std::atomic<uint64_t> gate_unauthenticated_{0}, gate_stale_{0}, gate_overflow_msgs_{0},
+      gate_overflow_obs_{0}, gate_obs_unauthenticated_{0}, gate_obs_stale_{0};
   ros::Subscriber obs_sub_, inbox_sub_;
   ros::Publisher action_pub_, step_pub_;
   std::vector<ros::Publisher> inbox_pub_;  ///< [j]: robot_<j>/fcmnet/inbox (unused for j = i)

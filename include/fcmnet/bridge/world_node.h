@@ -21,6 +21,8 @@
 
 #include "fcmnet/Action.h"
 #include "fcmnet/PolicyStep.h"
+#include "fcmnet/bridge/inline_callback_queue.h"
+#include "fcmnet/bridge/message_auth.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/sim/arena.h"
 
@@ -42,6 +44,11 @@ struct WorldNodeOptions {
   double marker_rate_hz = 30.0;  ///< markers at most this often (wall time) [Hz]; 0 = every step
   /// Actions and policy steps on the process's team queue (team_queue.h): set by team_node.
   bool team_queue = false;
+  /// The team key (message_auth.h): observations and critic states are tagged with it, and a
+  /// robot's action is accepted only with a valid tag (docs/security.md).
+  TeamAuthOptions auth;
+  /// Offer ~pause and ~reset (std_srvs: they cannot carry a tag, so they are off by default).
+  bool enable_services = false;
 
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static WorldNodeOptions fromParams(ParamReader& params);
@@ -70,6 +77,9 @@ class WorldNode {
 
   ros::NodeHandle nh_;
   WorldNodeOptions opt_;
+  /// The action subscriptions run in roscpp's receiving thread: no queue that a flood could fill
+  /// and empty of the robot's own action; every message is checked and counted as it is read.
+  InlineCallbackQueue inline_queue_;
   int n_;
   sim::Arena arena_;
 
@@ -88,7 +98,7 @@ class WorldNode {
   int received_ = 0;
   bool reset_requested_ = false;
   bool paused_ = false;
-  std::vector<uint32_t> missed_, rejected_;
+  std::vector<uint32_t> missed_, rejected_, unauthenticated_;
   std::vector<fcmnet::PolicyStep::ConstPtr> policy_steps_;  ///< latest report of each robot
 
   // Owned by the loop thread.

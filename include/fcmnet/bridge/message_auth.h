@@ -1,0 +1,68 @@
+#pragma once
+/// @file message_auth.h
+/// Team authentication of the messages between the world and the robots over ROS
+/// (docs/security.md): the team-key parameters every team node reads (~team_key_file,
+/// ~make_team_key, ~require_auth), the tags of fcmnet/Observation and fcmnet/CriticState (world ->
+/// robot i) and fcmnet/Action (robot i -> world) over their canonical encodings
+/// (fcmnet/core/team_auth.h: a type tag of their own each, so a tag of one kind is never valid for
+/// another), and the world's acceptance rule for an action. Channel messages are tagged by the
+/// chain protocol itself (fcmnet/core/chain_protocol.h).
+
+#include <memory>
+#include <string>
+
+#include "fcmnet/Action.h"
+#include "fcmnet/CriticState.h"
+#include "fcmnet/Observation.h"
+#include "fcmnet/bridge/params.h"
+#include "fcmnet/core/team_auth.h"
+
+namespace fcmnet::bridge {
+
+/// A team node's key parameters, read (and the key loaded) at start-up.
+struct TeamAuthOptions {
+  /// The team key file ("" = an unauthenticated node: nothing tagged, nothing checked).
+  std::string team_key_file;
+  /// Make the key file (mode 0600) when it does not exist: the launch files' default key of a
+  /// one-machine team ($ROS_HOME/fcmnet_team.key). Never for a key given by the user: robots on
+  /// other machines must get the same file.
+  bool make_team_key = false;
+  /// With a key: refuse untagged messages (default); false also accepts them (tagged ones must
+  /// still verify). Without a key it must be false.
+  bool require_auth = false;
+  std::shared_ptr<const TeamKey> team_key;
+
+  /// @throw std::invalid_argument naming the parameter, its value and what is wrong.
+  static TeamAuthOptions fromParams(ParamReader& params);
+  /// Whether a message with tag `mac` (`valid`: it verified) passes: no key, or a valid tag, or
+  /// (require_auth false) no tag at all.
+  bool accepts(bool has_tag, bool valid) const {
+    return !team_key || valid || (!has_tag && !require_auth);
+  }
+  /// Logs at start-up what `who` (e.g. "world", "policy 2") authenticates: a ROS_WARN when it
+  /// runs without a key or with require_auth false.
+  void logStartup(const std::string& who, const std::string& what) const;
+};
+
+/// Tags (mac) and checks of the world's and the robots' messages under `key`.
+void tagObservation(const TeamKey& key, fcmnet::Observation& msg);
+bool verifyObservation(const TeamKey& key, const fcmnet::Observation& msg);
+void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg);
+bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg);
+void tagAction(const TeamKey& key, fcmnet::Action& msg);
+bool verifyAction(const TeamKey& key, const fcmnet::Action& msg);
+
+/// Whether an incoming observation / critic state / action passes `auth` (verifies the tag only
+/// when there is a key and a tag).
+bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg);
+bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState& msg);
+
+/// The world's acceptance rule for a message on robot_<robot>/action while it waits for step
+/// (wait_episode, wait_step), in this order: malformed (another robot's index, an action outside
+/// 0..4), unauthenticated (auth), for another step (late, early or a replay of an old step), a
+/// repeat (this robot's action for the step is already in: the first one counts).
+enum class ActionVerdict { kAccepted, kMalformed, kUnauthenticated, kOtherStep, kRepeat };
+ActionVerdict checkWorldAction(const fcmnet::Action& msg, int robot, uint64_t wait_episode,
+                               uint32_t wait_step, bool have_action, const TeamAuthOptions& auth);
+
+}  // namespace fcmnet::bridge

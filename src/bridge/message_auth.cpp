@@ -1,0 +1,100 @@
+#include "fcmnet/bridge/message_auth.h"
+
+#include <ros/console.h>
+
+namespace fcmnet::bridge {
+
+TeamAuthOptions TeamAuthOptions::fromParams(ParamReader& p) {
+  TeamAuthOptions o;
+  o.team_key_file = p.str("team_key_file", "");
+  o.make_team_key = p.boolean("make_team_key", false);
+  o.require_auth = p.boolean("require_auth", !o.team_key_file.empty());
+  if (o.require_auth && o.team_key_file.empty())
+    p.fail("require_auth", "true",
+           "authentication needs the team key: set ~team_key_file (or require_auth false for an "
+           "unauthenticated team)");
+  if (o.make_team_key && o.team_key_file.empty())
+    p.fail("make_team_key", "true", "a key file to make needs its path: set ~team_key_file");
+  if (!o.team_key_file.empty()) {
+    try {
+      o.team_key = std::make_shared<const TeamKey>(
+          o.make_team_key ? loadOrMakeTeamKey(o.team_key_file) : loadTeamKey(o.team_key_file));
+    } catch (const TeamAuthError& e) {
+      p.fail("team_key_file", "'" + o.team_key_file + "'", e.what());
+    }
+  }
+  return o;
+}
+
+void TeamAuthOptions::logStartup(const std::string& who, const std::string& what) const {
+  if (!team_key)
+    ROS_WARN(
+        "%s: NO TEAM KEY (~team_key_file): %s not authenticated; any node on the ROS graph can "
+        "forge them (docs/security.md)",
+        who.c_str(), what.c_str());
+  else if (!require_auth)
+    ROS_WARN("%s: ~require_auth false: untagged %s are accepted (docs/security.md)", who.c_str(),
+             what.c_str());
+  else
+    ROS_INFO("%s: %s authenticated (team key %s)", who.c_str(), what.c_str(),
+             team_key_file.c_str());
+}
+
+namespace {
+template <class Msg>
+std::vector<uint8_t> encodeStateLike(const Msg& m, bool critic) {
+  return critic
+             ? encodeCriticState(m.episode, m.step, m.robot, m.robots, m.data.data(), m.data.size())
+             : encodeObservation(m.episode, m.step, m.robot, m.robots, m.data.data(),
+                                 m.data.size());
+}
+std::vector<uint8_t> encode(const fcmnet::Action& a) {
+  return encodeAction(a.episode, a.step, a.robot, a.action, a.logits.data(), a.logits.size(),
+                      a.weights_version);
+}
+template <class Msg>
+void setTag(const AuthTag& t, Msg& m) {
+  m.mac.assign(t.begin(), t.end());
+}
+}  // namespace
+
+void tagObservation(const TeamKey& key, fcmnet::Observation& msg) {
+  setTag(authTag(key, encodeStateLike(msg, false)), msg);
+}
+bool verifyObservation(const TeamKey& key, const fcmnet::Observation& msg) {
+  return authVerify(key, encodeStateLike(msg, false), msg.mac.data(), msg.mac.size());
+}
+void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg) {
+  setTag(authTag(key, encodeStateLike(msg, true)), msg);
+}
+bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg) {
+  return authVerify(key, encodeStateLike(msg, true), msg.mac.data(), msg.mac.size());
+}
+void tagAction(const TeamKey& key, fcmnet::Action& msg) {
+  setTag(authTag(key, encode(msg)), msg);
+}
+bool verifyAction(const TeamKey& key, const fcmnet::Action& msg) {
+  return authVerify(key, encode(msg), msg.mac.data(), msg.mac.size());
+}
+
+bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg) {
+  const bool tagged = !msg.mac.empty();
+  return auth.accepts(tagged, auth.team_key && tagged && verifyObservation(*auth.team_key, msg));
+}
+bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState& msg) {
+  const bool tagged = !msg.mac.empty();
+  return auth.accepts(tagged, auth.team_key && tagged && verifyCriticState(*auth.team_key, msg));
+}
+
+ActionVerdict checkWorldAction(const fcmnet::Action& a, int robot, uint64_t wait_episode,
+                               uint32_t wait_step, bool have_action, const TeamAuthOptions& auth) {
+  if (a.robot != robot || a.action > 4) return ActionVerdict::kMalformed;
+  const bool tagged = !a.mac.empty();
+  if (!auth.accepts(tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a)))
+    return ActionVerdict::kUnauthenticated;
+  if (a.episode != wait_episode || a.step != wait_step) return ActionVerdict::kOtherStep;
+  if (have_action) return ActionVerdict::kRepeat;
+  return ActionVerdict::kAccepted;
+}
+
+}  // namespace fcmnet::bridge
