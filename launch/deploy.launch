@@ -36,6 +36,11 @@
   <arg name="message_deadline_s" default="0.02" doc="policy: deadline per chain position [s]"/>
   <arg name="drop_robot" default="-1" doc="fault injection: this robot drops all its outgoing messages"/>
 
+  <arg name="team_key_file" default="" doc="the team key file, the same file on every robot's machine (docs/security.md); empty: $ROS_HOME/fcmnet_team.key, made (0600) when missing"/>
+  <arg name="require_auth" default="true" doc="false: unauthenticated robots (a warning at start-up)"/>
+  <arg name="key_file" value="$(eval team_key_file if team_key_file != '' else ((optenv('ROS_HOME', env('HOME') + '/.ros') + '/fcmnet_team.key') if require_auth else ''))"/>
+  <arg name="make_key" value="$(eval team_key_file == '' and require_auth)"/>
+
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
   <node if="$(arg sim)" pkg="fcmnet" type="base_sim_node" name="base_sim" output="screen" required="true">
@@ -80,6 +85,9 @@
     <arg name="goal_stale_s" value="$(arg goal_stale_s)"/>
     <arg name="max_missed_steps" value="$(arg max_missed_steps)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
+    <arg name="team_key_file" value="$(arg key_file)"/>
+    <arg name="make_team_key" value="$(arg make_key)"/>
+    <arg name="require_auth" value="$(arg require_auth)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/deploy.rviz"/>

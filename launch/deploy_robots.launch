@@ -19,6 +19,9 @@
   <arg name="goal_stale_s" default="0.0"/>
   <arg name="max_missed_steps" default="3"/>
   <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages (fault injection)"/>
+  <arg name="team_key_file" default="" doc="the team key file (docs/security.md); empty: unauthenticated"/>
+  <arg name="make_team_key" default="false" doc="make the key file when it is missing"/>
+  <arg name="require_auth" default="$(eval team_key_file != '')"/>
 
   <group ns="robot_$(arg i)">
     <node pkg="fcmnet" type="deploy_node" name="deploy" output="log">
@@ -40,6 +43,9 @@
       <param name="goal_stale_s" value="$(arg goal_stale_s)"/>
       <param name="max_missed_steps" value="$(arg max_missed_steps)"/>
       <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
+      <param if="$(eval team_key_file != '')" name="team_key_file" value="$(arg team_key_file)"/>
+      <param name="make_team_key" value="$(arg make_team_key)"/>
+      <param name="require_auth" value="$(arg require_auth)"/>
     </node>
   </group>
 
@@ -62,5 +68,8 @@
     <arg name="goal_stale_s" value="$(arg goal_stale_s)"/>
     <arg name="max_missed_steps" value="$(arg max_missed_steps)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
+    <arg name="team_key_file" value="$(arg team_key_file)"/>
+    <arg name="make_team_key" value="$(arg make_team_key)"/>
+    <arg name="require_auth" value="$(arg require_auth)"/>
   </include>
 </launch>

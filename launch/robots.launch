@@ -19,7 +19,9 @@
   <arg name="greedy" default="true"/>
   <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages"/>
   <arg name="single_process" default="false" doc="policy: only the parameters; team_node runs the robots"/>
-  <arg name="team_key_file" default="" doc="policy: the team key file (docs/security.md); empty: unauthenticated"/>
+  <arg name="team_key_file" default="" doc="the team key file (docs/security.md); empty: unauthenticated"/>
+  <arg name="make_team_key" default="false" doc="make the key file when it is missing (team.launch's default key)"/>
+  <arg name="require_auth" default="$(eval team_key_file != '')" doc="false: untagged messages are accepted too"/>
 
   <group ns="robot_$(arg i)" if="$(eval i != skip)">
     <node if="$(eval controller == 'oracle')" pkg="fcmnet" type="oracle_robot_node" name="oracle"
@@ -27,6 +29,9 @@
       <param name="index" value="$(arg i)"/>
       <param name="robots" value="$(arg robots)"/>
       <param name="preset" value="$(arg preset)"/>
+      <param if="$(eval team_key_file != '')" name="team_key_file" value="$(arg team_key_file)"/>
+      <param name="make_team_key" value="$(arg make_team_key)"/>
+      <param name="require_auth" value="$(arg require_auth)"/>
     </node>
     <!-- The policy's parameters are set in its namespace, where policy_node reads them as ~ and
          team_node (single_process) reads them for robot i. -->
@@ -50,6 +55,8 @@
       <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
       <!-- The key file's path only: the key itself never goes on the parameter server. -->
       <param if="$(eval team_key_file != '')" name="team_key_file" value="$(arg team_key_file)"/>
+      <param name="make_team_key" value="$(arg make_team_key)"/>
+      <param name="require_auth" value="$(arg require_auth)"/>
     </group>
     <node if="$(eval controller == 'policy' and not single_process)" pkg="fcmnet" type="policy_node"
           name="policy" respawn="true" respawn_delay="1"/>
@@ -75,5 +82,7 @@
     <arg name="drop_robot" value="$(arg drop_robot)"/>
     <arg name="single_process" value="$(arg single_process)"/>
     <arg name="team_key_file" value="$(arg team_key_file)"/>
+    <arg name="make_team_key" value="$(arg make_team_key)"/>
+    <arg name="require_auth" value="$(arg require_auth)"/>
   </include>
 </launch>

@@ -27,7 +27,12 @@
   <arg name="wait_for_robots_s" default="10.0" doc="at start, wait this long for the robots to connect [s]"/>
   <arg name="required" default="true" doc="end the whole launch when the world node exits"/>
   <arg name="skip" default="-1" doc="leave robot i's controller out (a robot that never answers)"/>
-  <arg name="team_key_file" default="" doc="policy: the team key file, the same file on every machine (mode 0600, fcmnet keygen --out FILE; docs/security.md); empty: the robots run unauthenticated, with a warning"/>
+  <arg name="team_key_file" default="" doc="the team key file, the same file on every machine (mode 0600, fcmnet keygen --out FILE; docs/security.md); empty: $ROS_HOME/fcmnet_team.key, made (0600) when missing: a key for a team on this machine"/>
+  <arg name="require_auth" default="true" doc="false: an unauthenticated team (every node warns at start-up): no key unless team_key_file is given, and then untagged messages are accepted too"/>
+  <arg name="services" default="false" doc="the world offers ~pause and ~reset (std_srvs: any node can call them; docs/security.md)"/>
+  <!-- The key's path (never the key: the parameter server is readable by every node). -->
+  <arg name="key_file" value="$(eval team_key_file if team_key_file != '' else ((optenv('ROS_HOME', env('HOME') + '/.ros') + '/fcmnet_team.key') if require_auth else ''))"/>
+  <arg name="make_key" value="$(eval team_key_file == '' and require_auth)"/>
   <arg name="single_process" default="false" doc="policy: the world and all robots in one process (team_node): in-process hops, no TCPROS between them; no per-robot respawn"/>
 
   <!-- The shipped n = 5 fixed-order team is the default policy; other team sizes need weights
@@ -50,6 +55,10 @@
     <param name="world_frame" value="$(arg world_frame)"/>
     <param name="walls" value="$(arg walls)"/>
     <param name="wait_for_robots_s" value="$(arg wait_for_robots_s)"/>
+    <param name="enable_services" value="$(arg services)"/>
+    <param if="$(eval key_file != '')" name="team_key_file" value="$(arg key_file)"/>
+    <param name="make_team_key" value="$(arg make_key)"/>
+    <param name="require_auth" value="$(arg require_auth)"/>
   </node>
 
   <include file="$(find fcmnet)/launch/robots.launch">
@@ -71,7 +80,9 @@
     <arg name="greedy" value="$(arg greedy)"/>
     <arg name="drop_robot" value="$(arg drop_robot)"/>
     <arg name="single_process" value="$(eval single_process and controller == 'policy')"/>
-    <arg name="team_key_file" value="$(arg team_key_file)"/>
+    <arg name="team_key_file" value="$(arg key_file)"/>
+    <arg name="make_team_key" value="$(arg make_key)"/>
+    <arg name="require_auth" value="$(arg require_auth)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find fcmnet)/rviz/team.rviz"/>

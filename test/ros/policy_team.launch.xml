@@ -24,7 +24,7 @@
   <arg name="test_name"/>
   <arg name="record_bag" default=""/>
   <arg name="single_process" default="false" doc="the team in one team_node process"/>
-  <arg name="team_key_file" default="" doc="the team key file; empty: an unauthenticated team"/>
+  <arg name="team_key_file" default="" doc="the team key file; empty: team.launch's default key"/>
   <include file="$(find fcmnet)/launch/team.launch">
     <arg name="robots" value="$(arg robots)"/>
     <arg name="controller" value="policy"/>
@@ -43,6 +43,7 @@
     <arg name="required" value="false"/>
     <arg name="single_process" value="$(arg single_process)"/>
     <arg name="team_key_file" value="$(arg team_key_file)"/>
+    <arg name="services" value="true"/>
   </include>
   <test test-name="$(arg test_name)" pkg="fcmnet" type="test_policy_team" time-limit="150">
     <param name="robots" value="$(arg robots)"/>
