@@ -58,3 +58,11 @@ add_rostest(deploy_safety.test DEPENDENCIES test_deploy)
 add_rostest(deploy_tf_goals.test DEPENDENCIES test_deploy)
 add_rostest(deploy_deadline.test DEPENDENCIES test_deploy)
 add_rostest(deploy_wall_clock.test DEPENDENCIES test_deploy)
+
+# The attack suite (test/attack/README.md): a 5-robot team.launch team, clean and under four
+# attacks (spoofed channel messages, injected actions, an action flood, replays), ~1-2 min. Named
+# as a rostest so that scripts/test reruns it alone when it fails beside another test.
+add_test(NAME _ctest_fcmnet_rostest_attack_suite
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_attacks)
+set_tests_properties(_ctest_fcmnet_rostest_attack_suite PROPERTIES TIMEOUT 500)
