@@ -36,6 +36,9 @@ def main():
     ap.add_argument("--episodes", type=int, required=True)
     ap.add_argument("--stop-after", type=int, required=True)
     ap.add_argument("--timeout", type=float, default=120.0)
+    ap.add_argument("--peer-callerid", default="/robot_%d/policy",
+                    help="the caller id a robot's channel messages come from (%%d: the robot); "
+                         "/world for team_node (single_process:=true)")
     args = ap.parse_args(rospy.myargv()[1:])
     n = args.robots
     rospy.init_node("attacker", disable_signals=True)
@@ -58,7 +61,8 @@ def main():
         if receiver not in inbox_pub:
             inbox_pub[receiver] = rospy.Publisher(
                 "/robot_%d/fcmnet/inbox" % receiver, ChannelMessage, queue_size=None,
-                tcp_nodelay=True, headers={"callerid": "/robot_%d/policy" % sender})
+                tcp_nodelay=True,
+                headers={"callerid": args.peer_callerid.replace("%d", str(sender))})
         return inbox_pub[receiver]
 
     def setup_publishers():
@@ -79,9 +83,16 @@ def main():
     # A fixed-order team: robot r's predecessor is the same robot on every channel.
     inbox_sender = {r: (r - 1) % n for r in range(n)}
 
+    me = rospy.get_name()
+
+    def reaches_team(pub):
+        # A connection to a subscriber other than this node's own sniffers.
+        return any(getattr(c, "endpoint_id", me) != me for c in list(pub.impl.connections))
+
     def publish(pub, msg, kind):
-        # (lock held) Counted only when it goes somewhere (rospy drops it without connections).
-        if pub.get_num_connections() > 0:
+        # (lock held) Counted only when it reaches the team (rospy sends nothing without
+        # connections, and this node's own sniffers of the topic are not the team).
+        if reaches_team(pub):
             pub.publish(msg)
             count(kind)
 
@@ -169,14 +180,18 @@ def main():
         if args.mode in ("spoof", "replay"):
             rospy.Subscriber("/robot_%d/fcmnet/inbox" % i, ChannelMessage, on_inbox,
                              queue_size=1000, tcp_nodelay=True)
-    time.sleep(0.5)  # connections up
+    # Until every attack publisher reaches the team (at most 5 s).
+    pubs = list(inbox_pub.values()) + list(action_pub.values()) + list(obs_pub.values())
+    t_conn = time.time() + 5.0
+    while time.time() < t_conn and not all(reaches_team(p) for p in pubs):
+        time.sleep(0.05)
     with lock:
         state["attacking"] = state["episodes_done"] < args.stop_after
 
     if args.mode == "flood":
         # Once the world's subscription is connected: actions for the current step, nonstop.
         pub = action_pub[1]
-        while not rospy.is_shutdown() and pub.get_num_connections() == 0:
+        while not rospy.is_shutdown() and not reaches_team(pub):
             time.sleep(0.01)
         a = Action()
         a.header.frame_id = MARK
@@ -219,6 +234,11 @@ def main():
                   "dropped_stale", "dropped_future", "lost_deadline", "steps_abandoned",
                   "observations_unauthenticated", "observations_stale", "dropped_overflow"):
             out[f] = total(f)
+        out["per_robot"] = {str(r): {"dropped_stale": s.dropped_stale,
+                                     "observations_stale": s.observations_stale,
+                                     "messages_received": s.messages_received,
+                                     "steps": s.steps}
+                            for r, s in sorted(steps.items())}
     print("attacker: result " + json.dumps(out), flush=True)
     rospy.signal_shutdown("done")
     return 0
