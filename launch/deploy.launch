@@ -43,6 +43,11 @@
   <arg name="drive" default="holonomic" doc="holonomic (linear.x, linear.y) | diff (differential drive steered by a look-ahead point)"/>
   <arg name="lookahead_m" default="0.2" doc="drive:=diff: the look-ahead point's distance ahead of the base [m]"/>
 
+  <arg name="team_key_file" default="" doc="the team key file, the same file on every robot's machine (docs/security.md); empty: $ROS_HOME/fcmnet_team.key, made (0600) when missing"/>
+  <arg name="require_auth" default="true" doc="false: unauthenticated robots (a warning at start-up)"/>
+  <arg name="key_file" value="$(eval team_key_file if team_key_file != '' else ((optenv('ROS_HOME', env('HOME') + '/.ros') + '/fcmnet_team.key') if require_auth else ''))"/>
+  <arg name="make_key" value="$(eval team_key_file == '' and require_auth)"/>
+
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
   <node if="$(arg sim)" pkg="fcmnet" type="base_sim_node" name="base_sim" output="screen" required="true">
@@ -103,6 +108,9 @@
     <arg name="drop_robot" value="$(arg drop_robot)"/>
     <arg name="drive" value="$(arg drive)"/>
     <arg name="lookahead_m" value="$(arg lookahead_m)"/>
+    <arg name="team_key_file" value="$(arg key_file)"/>
+    <arg name="make_team_key" value="$(arg make_key)"/>
+    <arg name="require_auth" value="$(arg require_auth)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(arg rviz_config)"/>

@@ -21,6 +21,9 @@
   <arg name="drop_robot" default="-1" doc="this robot drops all its outgoing messages (fault injection)"/>
   <arg name="drive" default="holonomic"/>
   <arg name="lookahead_m" default="0.2"/>
+  <arg name="team_key_file" default="" doc="the team key file (docs/security.md); empty: unauthenticated"/>
+  <arg name="make_team_key" default="false" doc="make the key file when it is missing"/>
+  <arg name="require_auth" default="$(eval team_key_file != '')"/>
 
   <group ns="robot_$(arg i)">
     <node pkg="fcmnet" type="deploy_node" name="deploy" output="log">
@@ -44,6 +47,9 @@
       <param name="drive" value="$(arg drive)"/>
       <param name="lookahead_m" value="$(arg lookahead_m)"/>
       <param name="drop_outgoing_prob" value="$(eval 1.0 if i == drop_robot else 0.0)"/>
+      <param if="$(eval team_key_file != '')" name="team_key_file" value="$(arg team_key_file)"/>
+      <param name="make_team_key" value="$(arg make_team_key)"/>
+      <param name="require_auth" value="$(arg require_auth)"/>
     </node>
   </group>
 
@@ -68,5 +74,8 @@
     <arg name="drop_robot" value="$(arg drop_robot)"/>
     <arg name="drive" value="$(arg drive)"/>
     <arg name="lookahead_m" value="$(arg lookahead_m)"/>
+    <arg name="team_key_file" value="$(arg team_key_file)"/>
+    <arg name="make_team_key" value="$(arg make_team_key)"/>
+    <arg name="require_auth" value="$(arg require_auth)"/>
   </include>
 </launch>
