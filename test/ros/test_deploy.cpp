@@ -91,6 +91,7 @@ class Monitor {
         cmds_(p.robots),
         last_odom_(p.robots, -1.0),
         last_pos_(p.robots, {0.0, 0.0}),
+        pos_at_(p.robots),
         goals_(p.robots),
         latency_(p.robots) {
     status_sub_ = nh_.subscribe("base_sim/status", 10000, &Monitor::onStatus, this);
@@ -107,6 +108,8 @@ class Monitor {
             std::lock_guard<std::mutex> lock(mutex_);
             last_odom_[i] = m->header.stamp.toSec();
             last_pos_[i] = {m->pose.pose.position.x, m->pose.pose.position.y};
+            pos_at_[i][m->header.stamp] = last_pos_[i];
+            if (pos_at_[i].size() > 4096) pos_at_[i].erase(pos_at_[i].begin());
           };
       odom_subs_.push_back(nh_.subscribe<nav_msgs::Odometry>(r + "/odom", 100, on_odom));
       const boost::function<void(const fcmnet::DeployLatency::ConstPtr&)> on_latency =
@@ -147,7 +150,10 @@ class Monitor {
   fcmnet::BaseSimStatus::ConstPtr last_status_;
   std::vector<std::vector<Cmd>> cmds_;
   std::vector<double> last_odom_;
-  std::vector<std::pair<double, double>> last_pos_;             ///< [i]: the newest odom position
+  std::vector<std::pair<double, double>> last_pos_;  ///< [i]: the newest odom position
+  /// [i]: odom positions by stamp (the newest 4096): a position at a given period, whatever the
+  /// order in which the status and odometry callbacks ran.
+  std::vector<std::map<ros::Time, std::pair<double, double>>> pos_at_;
   std::vector<std::vector<geometry_msgs::PoseStamped>> goals_;  ///< [i]: robot_<i>/goal as seen
   visualization_msgs::MarkerArray::ConstPtr markers_;
   std::vector<std::vector<fcmnet::DeployLatency>> latency_;
@@ -548,13 +554,30 @@ TEST(Deploy, AToolGoalBecomesAWholeSetThatTheTeamSolves) {
       },
       m.p_.timeout_s))
       << "the relayed set did not end";
-  std::lock_guard<std::mutex> lock(m.mutex_);
-  const fcmnet::BaseSimStatus& s = m.done_[1];
+  fcmnet::BaseSimStatus s;
+  {
+    std::lock_guard<std::mutex> lock(m.mutex_);
+    s = m.done_[1];
+  }
   EXPECT_EQ(s.episode, episode_before + 1);
   EXPECT_TRUE(s.last_success) << "the relayed set was not solved in " << s.last_steps;
+  // Robot r's position at the period the set ended (the sim runs on afterwards, and its status
+  // and odometry are separate topics: the newest odometry can be of a later period, or not in).
+  std::pair<double, double> at_end;
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(m.mutex_);
+        const auto it = m.pos_at_[r].find(s.header.stamp);
+        if (it == m.pos_at_[r].end()) return false;
+        at_end = it->second;
+        return true;
+      },
+      m.p_.timeout_s))
+      << "no odometry of robot " << r << " at the period the set ended (" << s.header.stamp << ")";
+  std::lock_guard<std::mutex> lock(m.mutex_);
   std::printf("deploy (relay): the relayed set (stamp %.3f s) solved in %u periods\n",
               after[0].header.stamp.toSec(), s.last_steps);
-  const double dx = m.last_pos_[r].first - gx, dy = m.last_pos_[r].second - gy;
+  const double dx = at_end.first - gx, dy = at_end.second - gy;
   EXPECT_LT(std::hypot(dx, dy), m.p_.success_radius * m.p_.scale_m)
       << "robot " << r << " is not at its tool goal";
   // The markers: robot r's line ends at its new goal.
