@@ -501,7 +501,7 @@ constexpr int kTnRows = 4, kTnVecs = 3, kTnLanes = 8;
 using Vec = __m256;
 using Mask = __m256i;
 inline Mask laneMaskOf(int w) {
-  return _mm256_cmpgt_epi32(_mm256_set1_epi32(w), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  return avx2::laneMask(w);
 }
 inline Vec load(const float* p, Mask m, bool masked) {
   return masked ? _mm256_maskload_ps(p, m) : _mm256_loadu_ps(p);
