@@ -77,7 +77,8 @@ bool verifyAction(const TeamKey& key, const fcmnet::Action& msg) {
   return authVerify(key, encode(msg), msg.mac.data(), msg.mac.size());
 }
 
-bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg) {
+bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg, bool own) {
+  if (own) return true;
   const bool tagged = !msg.mac.empty();
   return auth.accepts(tagged, auth.team_key && tagged && verifyObservation(*auth.team_key, msg));
 }
@@ -87,10 +88,11 @@ bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState
 }
 
 ActionVerdict checkWorldAction(const fcmnet::Action& a, int robot, uint64_t wait_episode,
-                               uint32_t wait_step, bool have_action, const TeamAuthOptions& auth) {
+                               uint32_t wait_step, bool have_action, const TeamAuthOptions& auth,
+                               bool own) {
   if (a.robot != robot || a.action > 4) return ActionVerdict::kMalformed;
   const bool tagged = !a.mac.empty();
-  if (!auth.accepts(tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a)))
+  if (!own && !auth.accepts(tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a)))
     return ActionVerdict::kUnauthenticated;
   if (a.episode != wait_episode || a.step != wait_step) return ActionVerdict::kOtherStep;
   if (have_action) return ActionVerdict::kRepeat;

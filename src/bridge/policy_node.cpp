@@ -6,6 +6,7 @@
 
 #include "fcmnet/Action.h"
 #include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/team_queue.h"
 #include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/init.h"
@@ -207,6 +208,8 @@ ChainProtocolOptions policyProtocolOptions(const std::string& ns, const std::str
   c.greedy = o.greedy;
   c.team_key = o.team_key;
   c.require_auth = o.require_auth;
+  // In team_node the node tags a channel message itself, only when it leaves the process.
+  c.tag_outgoing = !o.peers_in_process;
   // Peers live beside this robot's namespace: /robot_<i>/policy -> /robot_<j>/policy.
   const std::string prefix = teamPrefix(ns, o.index);
   for (int j = 0; j < o.robots; ++j)
@@ -342,15 +345,18 @@ void PolicyNode::gateMessage(const ros::MessageEvent<const fcmnet::ChannelMessag
   // roscpp's receiving thread (in team_node: a peer's publish, with its lock held): only this
   // gate's own lock; the protocol runs where the message is handed over.
   try {
-    ChainMessage m = chainFromChannelMessage(*event.getConstMessage(), event.getPublisherName());
+    const fcmnet::ChannelMessage::ConstPtr in = event.getConstMessage();
+    ChainMessage m = chainFromChannelMessage(*in, event.getPublisherName());
     const auto& peers = protocol_.peerCallerIds();  // fixed at construction
     const bool claims_peer = m.sender < peers.size() && m.caller_id == peers[m.sender];
     if (claims_peer && opt_.team_key) {
       // From a peer's caller id (which anyone can claim): its tag decides, here, so that a flood
-      // of forgeries or replays never takes the peer's share.
+      // of forgeries or replays never takes the peer's share. A peer's object handed over
+      // in-process (team_node: own_messages.h) is authentic without a check.
+      const bool own = opt_.peers_in_process && isOwn(in);
       const bool tagged = !m.mac.empty();
-      const bool valid = tagged && verifyChainMessage(*opt_.team_key, m);
-      if (!auth_.accepts(tagged, valid)) {
+      const bool valid = own || (tagged && verifyChainMessage(*opt_.team_key, m));
+      if (!own && !auth_.accepts(tagged, valid)) {
         ++gate_unauthenticated_;
         return;
       }
@@ -402,11 +408,12 @@ void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observati
   try {
     const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
     if (opt_.team_key) {
-      if (!authenticObservation(auth_, *msg)) {
+      const bool own = opt_.peers_in_process && isOwn(msg);  // the world's, in-process
+      if (!authenticObservation(auth_, *msg, own)) {
         ++gate_obs_unauthenticated_;
         return;
       }
-      if (!msg->mac.empty()) {
+      if (own || !msg->mac.empty()) {
         // Authentic observations are the world's, one per step in order: hand over only a newer
         // one (a replay is an older step's).
         std::lock_guard<std::mutex> lock(gate_mutex_);
@@ -440,7 +447,7 @@ void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observati
 
 void PolicyNode::onObservationTopic(const ros::MessageEvent<const fcmnet::Observation>& event) {
   const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
-  if (!authenticObservation(auth_, *msg)) {
+  if (!authenticObservation(auth_, *msg, opt_.peers_in_process && isOwn(msg))) {
     std::lock_guard<std::mutex> lock(mutex_);
     protocol_.observationUnauthenticated();
     ROS_WARN_THROTTLE(5.0, "policy %d: dropped unauthenticated observation (%s, step %u)",
@@ -525,10 +532,11 @@ void PolicyNode::onWeights(const fcmnet::Weights::ConstPtr& msg) {
 void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event) {
   try {
     const fcmnet::ChannelMessage::ConstPtr m = event.getConstMessage();
+    ChainMessage c = chainFromChannelMessage(*m, event.getPublisherName());
+    c.tag_verified = opt_.peers_in_process && isOwn(m);  // a peer's object, in-process
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_) return;
-    const ChainCheck check =
-        protocol_.receive(chainFromChannelMessage(*m, event.getPublisherName()), decisions_);
+    const ChainCheck check = protocol_.receive(std::move(c), decisions_);
     if (check.verdict == ChainCheck::kMalformed)
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped malformed message from %s: %s", opt_.index,
                         clipUntrusted(event.getPublisherName()).c_str(), check.why.c_str());
@@ -585,7 +593,16 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
       ChainMessage& c = d.sends[sent];
       const int to = c.receiver;
       auto msg = boost::make_shared<fcmnet::ChannelMessage>();
-      fillChannelMessage(std::move(c), ros::Time::now(), *msg);
+      if (opt_.peers_in_process) {
+        // team_node: the protocol leaves the tag to us; only a reader outside the process needs
+        // it. The receiver recognises the object itself (own_messages.h).
+        if (opt_.team_key && readOutsideProcess(inbox_pub_[to], typeid(fcmnet::ChannelMessage)))
+          tagChainMessage(*opt_.team_key, c);
+        fillChannelMessage(std::move(c), ros::Time::now(), *msg);
+        registerOwn(msg);
+      } else {
+        fillChannelMessage(std::move(c), ros::Time::now(), *msg);
+      }
       inbox_pub_[to].publish(msg);
     }
   };
@@ -603,7 +620,10 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
       a->action = static_cast<uint8_t>(f.action);
       a->logits.assign(f.logits.begin(), f.logits.end());
       a->weights_version = f.weights_version;
-      if (opt_.team_key) tagAction(*opt_.team_key, *a);
+      if (opt_.team_key &&
+          (!opt_.peers_in_process || readOutsideProcess(action_pub_, typeid(fcmnet::Action))))
+        tagAction(*opt_.team_key, *a);
+      if (opt_.peers_in_process) registerOwn(a);  // the world in team_node skips its check
       action_pub_.publish(a);
     }
     auto s = boost::make_shared<fcmnet::PolicyStep>();

@@ -14,6 +14,7 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/WorldStats.h"
 #include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/team_queue.h"
 #include "fcmnet/bridge/untrusted_text.h"
 
@@ -113,10 +114,13 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
 
 void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action>& event) {
   try {
-    const fcmnet::Action& a = *event.getConstMessage();
+    const fcmnet::Action::ConstPtr msg = event.getConstMessage();
+    const fcmnet::Action& a = *msg;
+    // team_node: a robot's action object handed over in-process is authentic (own_messages.h).
+    const bool own = opt_.team_queue && isOwn(msg);
     std::lock_guard<std::mutex> lock(mutex_);
     const ActionVerdict v =
-        checkWorldAction(a, robot, wait_episode_, wait_step_, actions_[robot] >= 0, opt_.auth);
+        checkWorldAction(a, robot, wait_episode_, wait_step_, actions_[robot] >= 0, opt_.auth, own);
     if (v == ActionVerdict::kUnauthenticated) {
       ++unauthenticated_[robot];
       ROS_WARN_THROTTLE(5.0,
@@ -224,13 +228,20 @@ void WorldNode::publishStep() {
   for (int i = 0; i < n_; ++i) {
     auto obs = boost::make_shared<fcmnet::Observation>();
     fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
-    if (opt_.auth.team_key) tagObservation(*opt_.auth.team_key, *obs);
+    // team_node: tagged only for a reader outside the process; the robots in it recognise the
+    // object itself (own_messages.h).
+    if (opt_.auth.team_key &&
+        (!opt_.team_queue || readOutsideProcess(obs_pub_[i], typeid(fcmnet::Observation))))
+      tagObservation(*opt_.auth.team_key, *obs);
+    if (opt_.team_queue) registerOwn(obs);
     obs_pub_[i].publish(obs);
   }
   for (int i = 0; i < n_; ++i) {
     auto st = boost::make_shared<fcmnet::CriticState>();
     fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
-    if (opt_.auth.team_key) tagCriticState(*opt_.auth.team_key, *st);
+    if (opt_.auth.team_key &&
+        (!opt_.team_queue || readOutsideProcess(state_pub_[i], typeid(fcmnet::CriticState))))
+      tagCriticState(*opt_.auth.team_key, *st);
     state_pub_[i].publish(st);
   }
 }

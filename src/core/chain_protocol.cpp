@@ -325,7 +325,7 @@ void ChainProtocol::runChannel(int k, const WireMessage* in, Status status, Deci
   msg.receiver = static_cast<uint16_t>(succ);
   msg.position = static_cast<uint8_t>(step_->position(k) + 1);
   msg.payload = std::move(wire);
-  if (opt_.team_key) tagChainMessage(*opt_.team_key, msg);
+  if (opt_.team_key && opt_.tag_outgoing) tagChainMessage(*opt_.team_key, msg);
   ++counters_.messages_sent;
   counters_.bytes_sent +=
       4 * (msg.payload.h.size() + msg.payload.c.size()) + msg.payload.bits.size();

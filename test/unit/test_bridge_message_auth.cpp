@@ -10,6 +10,7 @@
 
 #include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/message_auth.h"
+#include "fcmnet/bridge/own_messages.h"
 
 using fcmnet::TeamKey;
 using fcmnet::bridge::ActionVerdict;
@@ -141,6 +142,53 @@ TEST(MessageAuth, WorldAcceptsARobotsActionOnlyWithItsTagForTheStepItWaitsFor) {
   EXPECT_EQ(checkWorldAction(other, 1, 7, 3, false, lax), ActionVerdict::kUnauthenticated);
   // Without a key, nothing is checked.
   EXPECT_EQ(checkWorldAction(other, 1, 7, 3, false, TeamAuthOptions{}), ActionVerdict::kAccepted);
+}
+
+TEST(MessageAuth, AnOwnActionSkipsOnlyTheTagCheck) {
+  // team_node: an action object this process published itself (own_messages.h) needs no tag;
+  // every other rule applies as to any action.
+  const TeamAuthOptions auth = keyed();
+  const fcmnet::Action untagged = action(1);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 3, false, auth, true), ActionVerdict::kAccepted);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 3, false, auth, false),
+            ActionVerdict::kUnauthenticated);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 3, true, auth, true), ActionVerdict::kRepeat);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 4, false, auth, true), ActionVerdict::kOtherStep);
+  EXPECT_EQ(checkWorldAction(untagged, 2, 7, 3, false, auth, true), ActionVerdict::kMalformed);
+  fcmnet::Action bad = untagged;
+  bad.action = 5;
+  EXPECT_EQ(checkWorldAction(bad, 1, 7, 3, false, auth, true), ActionVerdict::kMalformed);
+  // Observations likewise.
+  EXPECT_TRUE(fcmnet::bridge::authenticObservation(auth, observation(), true));
+  EXPECT_FALSE(fcmnet::bridge::authenticObservation(auth, observation(), false));
+}
+
+TEST(OwnMessages, ARegisteredMessageIsOwnACopyIsNot) {
+  using fcmnet::bridge::isOwn;
+  using fcmnet::bridge::registerOwn;
+  auto a = boost::make_shared<fcmnet::Action>(action(1));
+  fcmnet::Action::ConstPtr as_received = a;  // what the intra-process link hands over
+  EXPECT_FALSE(isOwn(as_received));
+  registerOwn(a);
+  EXPECT_TRUE(isOwn(as_received));
+  // The same content deserialized from TCPROS is a fresh object: checked as any other.
+  const fcmnet::Action::ConstPtr copy = boost::make_shared<fcmnet::Action>(*a);
+  EXPECT_FALSE(isOwn(copy));
+  // Another message type is not own at a registered address (the registry keys on the type).
+  {
+    const auto obs_alias = boost::shared_ptr<const fcmnet::Observation>(
+        as_received, reinterpret_cast<const fcmnet::Observation*>(as_received.get()));
+    EXPECT_FALSE(isOwn(obs_alias));
+  }
+  // Bounded: after kOwnMessagesKept later registrations it is forgotten (and released).
+  boost::weak_ptr<fcmnet::Action> weak = a;
+  a.reset();
+  for (size_t i = 0; i < fcmnet::bridge::kOwnMessagesKept; ++i)
+    registerOwn(boost::make_shared<fcmnet::Action>());
+  EXPECT_FALSE(isOwn(as_received));
+  EXPECT_EQ(fcmnet::bridge::ownMessages().size(), fcmnet::bridge::kOwnMessagesKept);
+  as_received.reset();
+  EXPECT_TRUE(weak.expired());
 }
 
 TEST(MessageAuth, AuthenticObservationFollowsRequireAuth) {

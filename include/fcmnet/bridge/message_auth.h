@@ -53,16 +53,21 @@ void tagAction(const TeamKey& key, fcmnet::Action& msg);
 bool verifyAction(const TeamKey& key, const fcmnet::Action& msg);
 
 /// Whether an incoming observation / critic state / action passes `auth` (verifies the tag only
-/// when there is a key and a tag).
-bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg);
+/// when there is a key and a tag). `own`: the message is one this process published itself
+/// (own_messages.h: team_node's intra-process link), which passes without a check.
+bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg,
+                          bool own = false);
 bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState& msg);
 
 /// The world's acceptance rule for a message on robot_<robot>/action while it waits for step
 /// (wait_episode, wait_step), in this order: malformed (another robot's index, an action outside
 /// 0..4), unauthenticated (auth), for another step (late, early or a replay of an old step), a
-/// repeat (this robot's action for the step is already in: the first one counts).
+/// repeat (this robot's action for the step is already in: the first one counts). `own`: an action
+/// this process published itself (own_messages.h), authentic without a check; the other rules
+/// apply as to any action.
 enum class ActionVerdict { kAccepted, kMalformed, kUnauthenticated, kOtherStep, kRepeat };
 ActionVerdict checkWorldAction(const fcmnet::Action& msg, int robot, uint64_t wait_episode,
-                               uint32_t wait_step, bool have_action, const TeamAuthOptions& auth);
+                               uint32_t wait_step, bool have_action, const TeamAuthOptions& auth,
+                               bool own = false);
 
 }  // namespace fcmnet::bridge

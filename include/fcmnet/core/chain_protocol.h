@@ -117,6 +117,9 @@ struct ChainProtocolOptions {
   /// With a team key: false also accepts untagged messages (a team part-way through adopting
   /// keys); a message with a tag must still carry a valid one.
   bool require_auth = true;
+  /// With a team key: false leaves outgoing messages untagged for the transport to tag where
+  /// needed (team_node: only messages someone outside the process may read; own_messages.h).
+  bool tag_outgoing = true;
 };
 
 class ChainProtocol {
