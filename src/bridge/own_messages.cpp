@@ -36,7 +36,11 @@ ros::PublicationPtr publication(const std::string& topic) {
 }  // namespace
 
 bool readOutsideProcess(const ros::Publisher& pub, const std::type_info& type) {
-  if (!pub) return true;
+  // Off: with the test below team_node crashed at exit (a segfault, a heap error) in about one
+  // launch in ten of the attack suite, and over-counted replays; always tagging, it did not
+  // (docs/security.md). roscpp makes this test only under TopicManager's lock, after its
+  // shutdown check; calling Publication::getPublishTypes() from outside may race with it.
+  if (!kTagOnlyForOutsideReaders || !pub) return true;
   const ros::PublicationPtr p = publication(pub.getTopic());
   if (!p) return true;  // not known: assume the worst
   if (p->isLatched()) return true;

@@ -43,6 +43,8 @@ bool isOwn(const boost::shared_ptr<const M>& msg) {
 /// late joiners. False only when every subscriber gets the published object itself (roscpp's
 /// nocopy path) or there is none. A subscriber that connects between this check and the
 /// publish gets that one message untagged (and refuses it); the next one is tagged.
+/// Off for now (kTagOnlyForOutsideReaders false: always true), see own_messages.cpp.
+constexpr bool kTagOnlyForOutsideReaders = false;
 bool readOutsideProcess(const ros::Publisher& pub, const std::type_info& type);
 
 }  // namespace fcmnet::bridge
