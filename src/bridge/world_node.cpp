@@ -112,6 +112,14 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
            opt_.deadline_s);
 }
 
+WorldNode::~WorldNode() {
+  // Subscriber::shutdown() waits for a callback of it that is running and drops queued ones.
+  for (ros::Subscriber& s : action_sub_) s.shutdown();
+  for (ros::Subscriber& s : policy_step_sub_) s.shutdown();
+  reset_srv_.shutdown();
+  pause_srv_.shutdown();
+}
+
 void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action>& event) {
   try {
     const fcmnet::Action::ConstPtr msg = event.getConstMessage();

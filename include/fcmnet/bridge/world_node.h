@@ -57,6 +57,12 @@ struct WorldNodeOptions {
 class WorldNode {
  public:
   WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options);
+  /// Shuts the subscriptions and services down first: their callbacks (roscpp's threads, the
+  /// team queue's in team_node) may still run while the node goes, and they use the members
+  /// declared after them.
+  ~WorldNode();
+  WorldNode(const WorldNode&) = delete;
+  WorldNode& operator=(const WorldNode&) = delete;
   /// Runs the simulation loop until ROS shuts down or max_episodes episodes are done.
   /// Needs a spinner running (main() starts an AsyncSpinner).
   void run();
