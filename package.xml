@@ -41,5 +41,6 @@
 
   <test_depend>gtest</test_depend>
   <test_depend>rostest</test_depend>
+  <test_depend>topic_tools</test_depend>
   <test_depend>benchmark</test_depend>
 </package>

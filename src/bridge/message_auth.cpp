@@ -2,6 +2,8 @@
 
 #include <ros/console.h>
 
+#include "fcmnet/bridge/conversions.h"
+
 namespace fcmnet::bridge {
 
 TeamAuthOptions TeamAuthOptions::fromParams(ParamReader& p) {
@@ -75,6 +77,12 @@ void tagAction(const TeamKey& key, fcmnet::Action& msg) {
 }
 bool verifyAction(const TeamKey& key, const fcmnet::Action& msg) {
   return authVerify(key, encode(msg), msg.mac.data(), msg.mac.size());
+}
+
+void tagChannelMessage(const TeamKey& key, fcmnet::ChannelMessage& msg) {
+  ChainMessage m = chainFromChannelMessage(msg, "");
+  tagChainMessage(key, m);
+  msg.mac = std::move(m.mac);
 }
 
 bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg, bool own) {

@@ -447,7 +447,7 @@ void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observati
 
 void PolicyNode::onObservationTopic(const ros::MessageEvent<const fcmnet::Observation>& event) {
   const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
-  if (!authenticObservation(auth_, *msg, opt_.peers_in_process && isOwn(msg))) {
+  if (!authenticObservation(auth_, *msg, opt_.team_key && opt_.peers_in_process && isOwn(msg))) {
     std::lock_guard<std::mutex> lock(mutex_);
     protocol_.observationUnauthenticated();
     ROS_WARN_THROTTLE(5.0, "policy %d: dropped unauthenticated observation (%s, step %u)",
@@ -533,7 +533,8 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
   try {
     const fcmnet::ChannelMessage::ConstPtr m = event.getConstMessage();
     ChainMessage c = chainFromChannelMessage(*m, event.getPublisherName());
-    c.tag_verified = opt_.peers_in_process && isOwn(m);  // a peer's object, in-process
+    c.tag_verified =
+        opt_.team_key && opt_.peers_in_process && isOwn(m);  // a peer's object, in-process
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_) return;
     const ChainCheck check = protocol_.receive(std::move(c), decisions_);
@@ -592,18 +593,19 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
     for (; sent < end; ++sent) {
       ChainMessage& c = d.sends[sent];
       const int to = c.receiver;
-      auto msg = boost::make_shared<fcmnet::ChannelMessage>();
-      if (opt_.peers_in_process) {
-        // team_node: the protocol leaves the tag to us; only a reader outside the process needs
-        // it. The receiver recognises the object itself (own_messages.h).
-        if (opt_.team_key && readOutsideProcess(inbox_pub_[to], typeid(fcmnet::ChannelMessage)))
-          tagChainMessage(*opt_.team_key, c);
+      if (opt_.peers_in_process && opt_.team_key) {
+        // team_node: the receiver recognises the object itself; the protocol leaves the tag to
+        // us, for a reader outside the process (own_messages.h).
+        auto msg = makeOwn<fcmnet::ChannelMessage>();
         fillChannelMessage(std::move(c), ros::Time::now(), *msg);
-        registerOwn(msg);
+        publishTaggedWhenSerialized(
+            inbox_pub_[to], msg,
+            [key = opt_.team_key](fcmnet::ChannelMessage& m) { tagChannelMessage(*key, m); });
       } else {
+        auto msg = boost::make_shared<fcmnet::ChannelMessage>();
         fillChannelMessage(std::move(c), ros::Time::now(), *msg);
+        inbox_pub_[to].publish(msg);
       }
-      inbox_pub_[to].publish(msg);
     }
   };
   for (const ChainProtocol::FinishedStep& f : d.finished) {
@@ -612,7 +614,8 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
     if (f.publish_action) {
       // Shared pointers throughout: a subscriber in this process (team_node) gets it without a
       // copy.
-      auto a = boost::make_shared<fcmnet::Action>();
+      const bool own = opt_.peers_in_process && opt_.team_key;  // team_node (own_messages.h)
+      auto a = own ? makeOwn<fcmnet::Action>() : boost::make_shared<fcmnet::Action>();
       a->header.stamp = stamp;
       a->episode = f.episode;
       a->step = f.step;
@@ -620,11 +623,15 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
       a->action = static_cast<uint8_t>(f.action);
       a->logits.assign(f.logits.begin(), f.logits.end());
       a->weights_version = f.weights_version;
-      if (opt_.team_key &&
-          (!opt_.peers_in_process || readOutsideProcess(action_pub_, typeid(fcmnet::Action))))
-        tagAction(*opt_.team_key, *a);
-      if (opt_.peers_in_process) registerOwn(a);  // the world in team_node skips its check
-      action_pub_.publish(a);
+      if (own) {
+        // The world recognises the object and skips its check; tagged only for a reader outside
+        // the process.
+        publishTaggedWhenSerialized(
+            action_pub_, a, [key = opt_.team_key](fcmnet::Action& m) { tagAction(*key, m); });
+      } else {
+        if (opt_.team_key) tagAction(*opt_.team_key, *a);
+        action_pub_.publish(a);
+      }
     }
     auto s = boost::make_shared<fcmnet::PolicyStep>();
     fillPolicyStep(f, opt_.index, stamp,

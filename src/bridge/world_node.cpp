@@ -125,7 +125,7 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
     const fcmnet::Action::ConstPtr msg = event.getConstMessage();
     const fcmnet::Action& a = *msg;
     // team_node: a robot's action object handed over in-process is authentic (own_messages.h).
-    const bool own = opt_.team_queue && isOwn(msg);
+    const bool own = opt_.auth.team_key && opt_.team_queue && isOwn(msg);
     std::lock_guard<std::mutex> lock(mutex_);
     const ActionVerdict v =
         checkWorldAction(a, robot, wait_episode_, wait_step_, actions_[robot] >= 0, opt_.auth, own);
@@ -234,23 +234,34 @@ void WorldNode::publishStep() {
   // robots on the latter); what only observers read (clock, tf, markers) follows in
   // publishForObservers(), once the actions are in: it is off the step's critical path.
   for (int i = 0; i < n_; ++i) {
-    auto obs = boost::make_shared<fcmnet::Observation>();
+    // team_node: the robots in it recognise the object itself; tagged only for a reader outside
+    // the process (own_messages.h).
+    const bool own = opt_.team_queue && opt_.auth.team_key;
+    auto obs = own ? makeOwn<fcmnet::Observation>() : boost::make_shared<fcmnet::Observation>();
     fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
-    // team_node: tagged only for a reader outside the process; the robots in it recognise the
-    // object itself (own_messages.h).
-    if (opt_.auth.team_key &&
-        (!opt_.team_queue || readOutsideProcess(obs_pub_[i], typeid(fcmnet::Observation))))
-      tagObservation(*opt_.auth.team_key, *obs);
-    if (opt_.team_queue) registerOwn(obs);
-    obs_pub_[i].publish(obs);
+    if (own) {
+      publishTaggedWhenSerialized(
+          obs_pub_[i], obs,
+          [key = opt_.auth.team_key](fcmnet::Observation& m) { tagObservation(*key, m); });
+    } else {
+      if (opt_.auth.team_key) tagObservation(*opt_.auth.team_key, *obs);
+      obs_pub_[i].publish(obs);
+    }
   }
   for (int i = 0; i < n_; ++i) {
     auto st = boost::make_shared<fcmnet::CriticState>();
     fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
-    if (opt_.auth.team_key &&
-        (!opt_.team_queue || readOutsideProcess(state_pub_[i], typeid(fcmnet::CriticState))))
-      tagCriticState(*opt_.auth.team_key, *st);
-    state_pub_[i].publish(st);
+    if (opt_.team_queue && opt_.auth.team_key) {
+      // Read by oracle robots, in processes of their own (team_node has none): tagged when
+      // serialized, as above. An in-process reader of another kind would get it untagged and
+      // must recognise it as the process's own (isOwn) to take it.
+      publishTaggedWhenSerialized(
+          state_pub_[i], st,
+          [key = opt_.auth.team_key](fcmnet::CriticState& m) { tagCriticState(*key, m); });
+    } else {
+      if (opt_.auth.team_key) tagCriticState(*opt_.auth.team_key, *st);
+      state_pub_[i].publish(st);
+    }
   }
 }
 

@@ -30,6 +30,11 @@ execute_process(COMMAND chmod 600 ${FCMNET_TEST_TEAM_KEY})
 add_rostest(policy_n3_auth.test ARGS team_key_file:=${FCMNET_TEST_TEAM_KEY}
             DEPENDENCIES test_policy_team)
 
+# team_node's lazy tags: a message is tagged exactly when roscpp serializes it (own_messages.h).
+add_rostest_gtest(test_own_messages own_messages.test test_own_messages.cpp)
+target_compile_options(test_own_messages PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_own_messages fcmnet_bridge ${catkin_LIBRARIES})
+
 # trainer_node (embedded) and policy nodes following its weights topic, the weights signed with a
 # test key pair that `fcmnet signkey` makes here (docs/security.md, "Signed weights").
 set(FCMNET_TEST_WEIGHTS_KEY ${CMAKE_BINARY_DIR}/test_weights)

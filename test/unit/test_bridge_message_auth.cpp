@@ -7,6 +7,7 @@
 
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/message_auth.h"
@@ -163,14 +164,18 @@ TEST(MessageAuth, AnOwnActionSkipsOnlyTheTagCheck) {
   EXPECT_FALSE(fcmnet::bridge::authenticObservation(auth, observation(), false));
 }
 
-TEST(OwnMessages, ARegisteredMessageIsOwnACopyIsNot) {
+TEST(OwnMessages, AMessageMadeOwnIsOwnWhileItLivesACopyIsNot) {
   using fcmnet::bridge::isOwn;
-  using fcmnet::bridge::registerOwn;
-  auto a = boost::make_shared<fcmnet::Action>(action(1));
+  using fcmnet::bridge::makeOwn;
+  using fcmnet::bridge::ownMessages;
+  const size_t before = ownMessages().size();
+  const fcmnet::Action::ConstPtr plain = boost::make_shared<fcmnet::Action>(action(1));
+  EXPECT_FALSE(isOwn(plain));
+  auto a = makeOwn<fcmnet::Action>();
+  *a = action(1);
   fcmnet::Action::ConstPtr as_received = a;  // what the intra-process link hands over
-  EXPECT_FALSE(isOwn(as_received));
-  registerOwn(a);
   EXPECT_TRUE(isOwn(as_received));
+  EXPECT_EQ(ownMessages().size(), before + 1);
   // The same content deserialized from TCPROS is a fresh object: checked as any other.
   const fcmnet::Action::ConstPtr copy = boost::make_shared<fcmnet::Action>(*a);
   EXPECT_FALSE(isOwn(copy));
@@ -180,15 +185,21 @@ TEST(OwnMessages, ARegisteredMessageIsOwnACopyIsNot) {
         as_received, reinterpret_cast<const fcmnet::Observation*>(as_received.get()));
     EXPECT_FALSE(isOwn(obs_alias));
   }
-  // Bounded: after kOwnMessagesKept later registrations it is forgotten (and released).
-  boost::weak_ptr<fcmnet::Action> weak = a;
+  // Registered while any reference lives: the publisher letting go changes nothing.
   a.reset();
-  for (size_t i = 0; i < fcmnet::bridge::kOwnMessagesKept; ++i)
-    registerOwn(boost::make_shared<fcmnet::Action>());
-  EXPECT_FALSE(isOwn(as_received));
-  EXPECT_EQ(fcmnet::bridge::ownMessages().size(), fcmnet::bridge::kOwnMessagesKept);
+  EXPECT_TRUE(isOwn(as_received));
+  // Unregistered when the last reference goes, before the memory is freed.
+  const void* address = as_received.get();
   as_received.reset();
-  EXPECT_TRUE(weak.expired());
+  EXPECT_EQ(ownMessages().size(), before);
+  // A message that later takes that address (made by anyone, e.g. a deserialized one) is not own.
+  std::vector<fcmnet::Action::ConstPtr> fresh;
+  for (int k = 0; k < 64; ++k) {
+    fresh.push_back(boost::make_shared<fcmnet::Action>());
+    if (fresh.back().get() == address) {
+      EXPECT_FALSE(isOwn(fresh.back()));
+    }
+  }
 }
 
 TEST(MessageAuth, AuthenticObservationFollowsRequireAuth) {

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "fcmnet/Action.h"
+#include "fcmnet/ChannelMessage.h"
 #include "fcmnet/CriticState.h"
 #include "fcmnet/Observation.h"
 #include "fcmnet/bridge/params.h"
@@ -51,6 +52,9 @@ void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg);
 bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg);
 void tagAction(const TeamKey& key, fcmnet::Action& msg);
 bool verifyAction(const TeamKey& key, const fcmnet::Action& msg);
+/// The chain protocol's tag (tagChainMessage) written into a ROS channel message: for team_node,
+/// whose robots leave the tag to the moment roscpp serializes the message (own_messages.h).
+void tagChannelMessage(const TeamKey& key, fcmnet::ChannelMessage& msg);
 
 /// Whether an incoming observation / critic state / action passes `auth` (verifies the tag only
 /// when there is a key and a tag). `own`: the message is one this process published itself

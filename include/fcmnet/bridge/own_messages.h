@@ -2,14 +2,17 @@
 /// @file own_messages.h
 /// In one process (team_node) the team's messages skip the team key's work where it protects
 /// nothing (docs/security.md, "Messages a process published itself"):
-/// - a message this process published itself (registerOwn() before publish(); roscpp's
+/// - a message this process made for publishing (makeOwn(); roscpp's
 ///   intra-process link hands the subscriber that very object) is not checked again: isOwn();
 ///   anything that came over TCPROS is a fresh object and is checked as before;
-/// - a message is tagged only when someone outside the process may read it: readOutsideProcess().
+/// - a message is tagged only when roscpp serializes it, i.e. when someone outside the process may
+///   read it: publishTaggedWhenSerialized().
 /// Used only by the node objects of team_node (PolicyNodeOptions::peers_in_process,
 /// WorldNodeOptions::team_queue); a process per robot registers nothing and tags everything.
 
 #include <ros/publisher.h>
+#include <ros/serialization.h>
+#include <ros/topic_manager.h>
 
 #include <boost/shared_ptr.hpp>
 
@@ -20,15 +23,22 @@
 
 namespace fcmnet::bridge {
 
-/// The process's registry: the last kOwnMessagesKept messages published on team topics.
-constexpr size_t kOwnMessagesKept = 4096;
+/// The process's registry of its own live team messages.
 PublishedRegistry& ownMessages();
 
-/// Registers `msg` as this process's own; it must not change afterwards.
+/// A new message of type M, registered as this process's own for as long as it lives: its
+/// deleter unregisters it before freeing it, so no other object can take its address while it is
+/// registered. It must not change after it is published, apart from the tag
+/// publishTaggedWhenSerialized() writes before any reader has it.
 template <class M>
-void registerOwn(const boost::shared_ptr<M>& msg) {
-  boost::shared_ptr<const M> held(msg);
-  ownMessages().add<M>(std::shared_ptr<const M>(held.get(), [held](const M*) {}));
+boost::shared_ptr<M> makeOwn() {
+  std::unique_ptr<M> obj(new M());
+  ownMessages().add<M>(obj.get());
+  // (boost::shared_ptr calls the deleter if it throws.)
+  return boost::shared_ptr<M>(obj.release(), [](M* m) {
+    ownMessages().remove<M>(m);
+    delete m;
+  });
 }
 
 /// Whether `msg` is an object this process registered (came over the intra-process link).
@@ -37,14 +47,29 @@ bool isOwn(const boost::shared_ptr<const M>& msg) {
   return ownMessages().contains<M>(msg.get());
 }
 
-/// Whether a message of type `type` published on `pub` now is serialized for anyone: a
-/// subscriber in another process (a TCPROS link: rosbag, rviz, a robot elsewhere, an attacker),
-/// an in-process one of another type (e.g. a topic_tools::ShapeShifter), or a latched topic's
-/// late joiners. False only when every subscriber gets the published object itself (roscpp's
-/// nocopy path) or there is none. A subscriber that connects between this check and the
-/// publish gets that one message untagged (and refuses it); the next one is tagged.
-/// Off for now (kTagOnlyForOutsideReaders false: always true), see own_messages.cpp.
-constexpr bool kTagOnlyForOutsideReaders = false;
-bool readOutsideProcess(const ros::Publisher& pub, const std::type_info& type);
+/// Publishes `msg` on `pub` as `pub.publish(msg)` does, with one difference: `tag(*msg)` runs
+/// exactly when roscpp serializes the message, and before it does. roscpp serializes a message
+/// for a subscriber in another process (a TCPROS link: rosbag, rviz, a robot elsewhere, an
+/// attacker's sniffer), for an in-process subscriber of another C++ type (e.g. a
+/// topic_tools::ShapeShifter) and for a latched topic's late joiners; a subscriber of the same
+/// type in this process gets the published object itself (roscpp's nocopy path) and needs no tag
+/// (it recognises the object: isOwn()). The decision and the serialization happen inside
+/// ros::TopicManager::publish, under roscpp's own lock and after its shutdown check, in the
+/// publishing thread and before any subscriber is handed the object, so no reader can see the
+/// message while `tag` writes it and no subscriber connecting meanwhile gets it untagged. (A
+/// publisher's own publish() calls the same TopicManager::publish with a plain serializer.)
+template <class M, class Tag>
+void publishTaggedWhenSerialized(const ros::Publisher& pub, const boost::shared_ptr<M>& msg,
+                                 Tag tag) {
+  if (!pub || !msg) return;  // as Publisher::publish on an invalid publisher (minus the assert)
+  ros::SerializedMessage m;
+  m.type_info = &typeid(M);
+  m.message = msg;
+  const boost::function<ros::SerializedMessage(void)> serialize = [msg, tag]() {
+    tag(*msg);
+    return ros::serialization::serializeMessage(*msg);
+  };
+  ros::TopicManager::instance()->publish(pub.getTopic(), serialize, m);
+}
 
 }  // namespace fcmnet::bridge
