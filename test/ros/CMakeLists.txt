@@ -89,4 +89,10 @@ add_rostest(deploy_diff_drive.test DEPENDENCIES test_deploy)
 add_test(NAME _ctest_fcmnet_rostest_attack_suite
          COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
                  ${PROJECT_SOURCE_DIR}/test/attack/run_attacks)
-set_tests_properties(_ctest_fcmnet_rostest_attack_suite PROPERTIES TIMEOUT 500)
+# The same team in one team_node process (the robots' gates, the lazy tags of own_messages.h).
+# Each run is a loaded 2-core machine's worth of flood: one after the other.
+add_test(NAME _ctest_fcmnet_rostest_attack_suite_single_process
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_attacks --single-process)
+set_tests_properties(_ctest_fcmnet_rostest_attack_suite _ctest_fcmnet_rostest_attack_suite_single_process
+                     PROPERTIES TIMEOUT 500 RESOURCE_LOCK fcmnet_attack_suite)
