@@ -30,6 +30,11 @@ execute_process(COMMAND chmod 600 ${FCMNET_TEST_TEAM_KEY})
 add_rostest(policy_n3_auth.test ARGS team_key_file:=${FCMNET_TEST_TEAM_KEY}
             DEPENDENCIES test_policy_team)
 
+# team_node's lazy tags: a message is tagged exactly when roscpp serializes it (own_messages.h).
+add_rostest_gtest(test_own_messages own_messages.test test_own_messages.cpp)
+target_compile_options(test_own_messages PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_own_messages fcmnet_bridge ${catkin_LIBRARIES})
+
 # trainer_node (embedded) and policy nodes following its weights topic, the weights signed with a
 # test key pair that `fcmnet signkey` makes here (docs/security.md, "Signed weights").
 set(FCMNET_TEST_WEIGHTS_KEY ${CMAKE_BINARY_DIR}/test_weights)
@@ -84,4 +89,10 @@ add_rostest(deploy_diff_drive.test DEPENDENCIES test_deploy)
 add_test(NAME _ctest_fcmnet_rostest_attack_suite
          COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
                  ${PROJECT_SOURCE_DIR}/test/attack/run_attacks)
-set_tests_properties(_ctest_fcmnet_rostest_attack_suite PROPERTIES TIMEOUT 500)
+# The same team in one team_node process (the robots' gates, the lazy tags of own_messages.h).
+# Each run is a loaded 2-core machine's worth of flood: one after the other.
+add_test(NAME _ctest_fcmnet_rostest_attack_suite_single_process
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_attacks --single-process)
+set_tests_properties(_ctest_fcmnet_rostest_attack_suite _ctest_fcmnet_rostest_attack_suite_single_process
+                     PROPERTIES TIMEOUT 500 RESOURCE_LOCK fcmnet_attack_suite)

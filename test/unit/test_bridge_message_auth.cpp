@@ -7,9 +7,11 @@
 
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/message_auth.h"
+#include "fcmnet/bridge/own_messages.h"
 
 using fcmnet::TeamKey;
 using fcmnet::bridge::ActionVerdict;
@@ -141,6 +143,63 @@ TEST(MessageAuth, WorldAcceptsARobotsActionOnlyWithItsTagForTheStepItWaitsFor) {
   EXPECT_EQ(checkWorldAction(other, 1, 7, 3, false, lax), ActionVerdict::kUnauthenticated);
   // Without a key, nothing is checked.
   EXPECT_EQ(checkWorldAction(other, 1, 7, 3, false, TeamAuthOptions{}), ActionVerdict::kAccepted);
+}
+
+TEST(MessageAuth, AnOwnActionSkipsOnlyTheTagCheck) {
+  // team_node: an action object this process published itself (own_messages.h) needs no tag;
+  // every other rule applies as to any action.
+  const TeamAuthOptions auth = keyed();
+  const fcmnet::Action untagged = action(1);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 3, false, auth, true), ActionVerdict::kAccepted);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 3, false, auth, false),
+            ActionVerdict::kUnauthenticated);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 3, true, auth, true), ActionVerdict::kRepeat);
+  EXPECT_EQ(checkWorldAction(untagged, 1, 7, 4, false, auth, true), ActionVerdict::kOtherStep);
+  EXPECT_EQ(checkWorldAction(untagged, 2, 7, 3, false, auth, true), ActionVerdict::kMalformed);
+  fcmnet::Action bad = untagged;
+  bad.action = 5;
+  EXPECT_EQ(checkWorldAction(bad, 1, 7, 3, false, auth, true), ActionVerdict::kMalformed);
+  // Observations likewise.
+  EXPECT_TRUE(fcmnet::bridge::authenticObservation(auth, observation(), true));
+  EXPECT_FALSE(fcmnet::bridge::authenticObservation(auth, observation(), false));
+}
+
+TEST(OwnMessages, AMessageMadeOwnIsOwnWhileItLivesACopyIsNot) {
+  using fcmnet::bridge::isOwn;
+  using fcmnet::bridge::makeOwn;
+  using fcmnet::bridge::ownMessages;
+  const size_t before = ownMessages().size();
+  const fcmnet::Action::ConstPtr plain = boost::make_shared<fcmnet::Action>(action(1));
+  EXPECT_FALSE(isOwn(plain));
+  auto a = makeOwn<fcmnet::Action>();
+  *a = action(1);
+  fcmnet::Action::ConstPtr as_received = a;  // what the intra-process link hands over
+  EXPECT_TRUE(isOwn(as_received));
+  EXPECT_EQ(ownMessages().size(), before + 1);
+  // The same content deserialized from TCPROS is a fresh object: checked as any other.
+  const fcmnet::Action::ConstPtr copy = boost::make_shared<fcmnet::Action>(*a);
+  EXPECT_FALSE(isOwn(copy));
+  // Another message type is not own at a registered address (the registry keys on the type).
+  {
+    const auto obs_alias = boost::shared_ptr<const fcmnet::Observation>(
+        as_received, reinterpret_cast<const fcmnet::Observation*>(as_received.get()));
+    EXPECT_FALSE(isOwn(obs_alias));
+  }
+  // Registered while any reference lives: the publisher letting go changes nothing.
+  a.reset();
+  EXPECT_TRUE(isOwn(as_received));
+  // Unregistered when the last reference goes, before the memory is freed.
+  const void* address = as_received.get();
+  as_received.reset();
+  EXPECT_EQ(ownMessages().size(), before);
+  // A message that later takes that address (made by anyone, e.g. a deserialized one) is not own.
+  std::vector<fcmnet::Action::ConstPtr> fresh;
+  for (int k = 0; k < 64; ++k) {
+    fresh.push_back(boost::make_shared<fcmnet::Action>());
+    if (fresh.back().get() == address) {
+      EXPECT_FALSE(isOwn(fresh.back()));
+    }
+  }
 }
 
 TEST(MessageAuth, AuthenticObservationFollowsRequireAuth) {
