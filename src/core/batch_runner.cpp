@@ -185,11 +185,30 @@ void BatchRunner<T>::backward(const T* params, const BackwardArgs<T>& args) {
   if (args.codec_noise_sum)
     for (int t = 0; t < T_; ++t) *args.codec_noise_sum += noise_sums_[t];
   if (T_ == 1) return;  // chunk 0 accumulated into args.grad itself
+  // args.grad[i] += grads_[0][i], += grads_[1][i], ... in chunk order for every i, the
+  // parameters split over the threads: the same sums as one thread adding them.
   const size_t P = net_.layout().size();
-  for (int t = 0; t < T_; ++t) {
-    const T* g = grads_[t].data();
-    for (size_t i = 0; i < P; ++i) args.grad[i] += g[i];
+  T* out = args.grad;
+  parallelRanges(chunkRunner(), P, T_, 16, [&](size_t i0, size_t i1) {
+    for (int t = 0; t < T_; ++t) {
+      const T* g = grads_[t].data();
+      for (size_t i = i0; i < i1; ++i) out[i] += g[i];
+    }
+  });
+}
+
+template <typename T>
+void BatchRunner<T>::runChunks(int chunks, const std::function<void(int)>& body) {
+  if (chunks <= 0) return;
+  const int T_ = std::min(threads_, chunks);
+  if (T_ <= 1) {
+    for (int c = 0; c < chunks; ++c) body(c);
+    return;
   }
+  pool_->run(T_, [&](int t) {
+    const int c0 = int(int64_t(chunks) * t / T_), c1 = int(int64_t(chunks) * (t + 1) / T_);
+    for (int c = c0; c < c1; ++c) body(c);
+  });
 }
 
 template class BatchRunner<float>;

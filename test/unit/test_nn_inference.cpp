@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <cstring>
 #include <set>
+#include <stdexcept>
+#include <thread>
 #include <type_traits>
 
 #include "fcmnet/core/batch_runner.h"
@@ -450,6 +452,96 @@ TEST(NnBatch, DeterministicAndThreaded) {
   for (size_t i = 0; i < g1.size(); ++i) ASSERT_NEAR(g1[i], g2[i], 1e-4 * gmax) << i;
   for (size_t i = 0; i < d1.size(); ++i) ASSERT_NEAR(d1[i], d2[i], 1e-5f) << i;
   for (float v : h1) ASSERT_TRUE(std::isfinite(v));
+}
+
+// The threaded backward's gradient reduction (split by parameter range over the runner's
+// threads) adds the chunks' gradients to the caller's in chunk order, element by element: the
+// chunks recomputed one by one on 1-thread runners and summed so give the same bits. B = 37 at 3
+// threads: chunks of 12, 12 and 13 samples; the parameter count is no multiple of the ranges.
+TEST(NnBatch, GradientReductionSumsChunksInOrder) {
+  ModelConfig c;
+  c.order = MessageOrder::kRandom;
+  c.loss_prob = 0.1;
+  const NetworkSpec spec = actorSpec(c);
+  const int B = 37, n = 5, R = B * n, H = 64, A = 5, I = spec.in_dim, threads = 3;
+  Parameters<float> params(spec.layout());
+  initParameters(spec, params, 5);
+  ASSERT_NE(params.size() % 16, 0u);
+  std::vector<float> in(R * I), mh(R * H), mc(R * H), dy(R * A), init(params.size());
+  fillUniform(in.data(), in.size(), 11);
+  fillUniform(mh.data(), mh.size(), 12, -0.3, 0.3);
+  fillUniform(mc.data(), mc.size(), 13, -0.3, 0.3);
+  fillUniform(dy.data(), dy.size(), 14);
+  fillUniform(init.data(), init.size(), 15);  // backward adds to what the caller holds
+  std::vector<StepKey> keys(B);
+  for (int b = 0; b < B; ++b) keys[b] = {2, uint64_t(b / 3), uint64_t(b)};
+  auto pass = [&](BatchRunner<float>& r, int b0, int nb, float* grad) {
+    std::vector<float> head(size_t(nb) * n * A);
+    ForwardArgs<float> fa;
+    fa.batch = nb;
+    fa.input = in.data() + size_t(b0) * n * I;
+    fa.mem_h = mh.data() + size_t(b0) * n * H;
+    fa.mem_c = mc.data() + size_t(b0) * n * H;
+    fa.keys = keys.data() + b0;
+    fa.apply_loss = true;
+    fa.head = head.data();
+    r.forward(params.data(), fa);
+    BackwardArgs<float> ba;
+    ba.d_head = dy.data() + size_t(b0) * n * A;
+    ba.grad = grad;
+    ba.codec_recon_batch = B;
+    r.backward(params.data(), ba);
+  };
+  std::vector<float> got = init;
+  BatchRunner<float> runner(spec, B, threads);
+  pass(runner, 0, B, got.data());
+  std::vector<float> want = init, chunk(params.size());
+  for (int t = 0; t < threads; ++t) {
+    const int b0 = B * t / threads, b1 = B * (t + 1) / threads;
+    BatchRunner<float> one(spec, b1 - b0, 1);
+    std::fill(chunk.begin(), chunk.end(), 0.0f);
+    pass(one, b0, b1 - b0, chunk.data());
+    for (size_t i = 0; i < want.size(); ++i) want[i] += chunk[i];
+  }
+  ASSERT_EQ(got.size(), want.size());
+  size_t differ = 0;
+  for (size_t i = 0; i < got.size(); ++i) differ += std::memcmp(&got[i], &want[i], 4) != 0;
+  EXPECT_EQ(differ, 0u) << "of " << got.size() << " gradient entries";
+}
+
+// runChunks runs every chunk once, thread t the contiguous chunks [t·C/T, (t+1)·C/T) (C chunks on
+// T = min(threads, C) threads), and rethrows a chunk's exception.
+TEST(NnBatch, RunChunksRunsEachChunkOnceInContiguousRanges) {
+  ModelConfig c;
+  const NetworkSpec spec = actorSpec(c);
+  for (int threads : {1, 2, 3}) {
+    BatchRunner<float> runner(spec, 8, threads);
+    for (int chunks : {1, 2, 5, 8, 13}) {
+      std::vector<int> runs(chunks, 0);
+      std::vector<std::thread::id> who(chunks);
+      runner.runChunks(chunks, [&](int k) {
+        ++runs[k];
+        who[k] = std::this_thread::get_id();
+      });
+      const int T = std::min(threads, chunks);
+      std::set<std::thread::id> ids;
+      for (int k = 0; k < chunks; ++k) {
+        EXPECT_EQ(runs[k], 1) << threads << " threads, chunk " << k << " of " << chunks;
+        ids.insert(who[k]);
+      }
+      EXPECT_EQ(int(ids.size()), T) << threads << " threads, " << chunks << " chunks";
+      for (int t = 0; t < T; ++t) {
+        const int k0 = chunks * t / T, k1 = chunks * (t + 1) / T;
+        for (int k = k0; k < k1; ++k) EXPECT_EQ(who[k], who[k0]) << "chunk " << k;
+      }
+      EXPECT_EQ(who[0], std::this_thread::get_id());  // chunk 0 on the calling thread
+    }
+    EXPECT_THROW(runner.runChunks(4,
+                                  [](int k) {
+                                    if (k == 3) throw std::runtime_error("chunk 3");
+                                  }),
+                 std::runtime_error);
+  }
 }
 
 /// Explicit order / loss-mask overrides (as the CLI and a rollout store them) reproduce the
