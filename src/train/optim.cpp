@@ -9,27 +9,53 @@ namespace fcmnet::train {
 Adam::Adam(size_t num_params, const AdamOptions& opts)
     : opts_(opts), m_(num_params, 0.0f), v_(num_params, 0.0f) {}
 
-void Adam::step(float* params, const float* grads, double lr) {
+Adam::StepConstants Adam::beginStep(double lr) {
   ++t_;
   // As PyTorch: the scalars β and 1-β are computed in double, then used as float.
-  const float b1 = static_cast<float>(opts_.beta1), b2 = static_cast<float>(opts_.beta2);
-  const float omb1 = static_cast<float>(1.0 - opts_.beta1);
-  const float omb2 = static_cast<float>(1.0 - opts_.beta2);
+  StepConstants k;
+  k.b1 = static_cast<float>(opts_.beta1);
+  k.b2 = static_cast<float>(opts_.beta2);
+  k.omb1 = static_cast<float>(1.0 - opts_.beta1);
+  k.omb2 = static_cast<float>(1.0 - opts_.beta2);
   const double bc1 = 1.0 - std::pow(opts_.beta1, double(t_));
   const double bc2 = 1.0 - std::pow(opts_.beta2, double(t_));
-  const float step_size = static_cast<float>(lr / bc1);
-  const float inv_bc2_sqrt = static_cast<float>(1.0 / std::sqrt(bc2));
-  const float eps = static_cast<float>(opts_.eps);
-  const size_t n = m_.size();
+  k.step_size = static_cast<float>(lr / bc1);
+  k.inv_bc2_sqrt = static_cast<float>(1.0 / std::sqrt(bc2));
+  k.eps = static_cast<float>(opts_.eps);
+  return k;
+}
+
+void Adam::applyStep(const StepConstants& k, float* params, const float* grads, size_t i0,
+                     size_t i1) {
+  const float b1 = k.b1, b2 = k.b2, omb1 = k.omb1, omb2 = k.omb2;
+  const float step_size = k.step_size, inv_bc2_sqrt = k.inv_bc2_sqrt, eps = k.eps;
   float* m = m_.data();
   float* v = v_.data();
-  for (size_t i = 0; i < n; ++i) {
+  for (size_t i = i0; i < i1; ++i) {
     const float g = grads[i];
     m[i] = b1 * m[i] + omb1 * g;
     v[i] = b2 * v[i] + omb2 * g * g;
     const float denom = std::sqrt(v[i]) * inv_bc2_sqrt + eps;
     params[i] -= step_size * m[i] / denom;
   }
+}
+
+void Adam::step(float* params, const float* grads, double lr) {
+  const StepConstants k = beginStep(lr);
+  applyStep(k, params, grads, 0, m_.size());
+}
+
+void Adam::step(float* params, float* grads, double lr, const ParallelFor& pf,
+                const float* grad_scale) {
+  const StepConstants k = beginStep(lr);
+  // 8 ranges of whole cache lines: 4 per thread at 2 threads.
+  parallelRanges(pf, m_.size(), 8, 16, [&](size_t i0, size_t i1) {
+    if (grad_scale) {
+      const float scale = *grad_scale;
+      for (size_t i = i0; i < i1; ++i) grads[i] *= scale;
+    }
+    applyStep(k, params, grads, i0, i1);
+  });
 }
 
 namespace {
@@ -96,12 +122,17 @@ double clipGradNorm(const std::vector<std::pair<float*, size_t>>& arrays, double
   c.reserve(arrays.size());
   for (const auto& [p, n] : arrays) c.emplace_back(p, n);
   const double norm = globalNorm(c);
-  if (max_norm > 0 && std::isfinite(norm) && norm > max_norm) {
-    const float scale = static_cast<float>(max_norm / (norm + 1e-6));
+  bool clips = false;
+  const float scale = clipScale(norm, max_norm, &clips);
+  if (clips)
     for (const auto& [p, n] : arrays)
       for (size_t i = 0; i < n; ++i) p[i] *= scale;
-  }
   return norm;
+}
+
+float clipScale(double norm, double max_norm, bool* clips) {
+  *clips = max_norm > 0 && std::isfinite(norm) && norm > max_norm;
+  return *clips ? static_cast<float>(max_norm / (norm + 1e-6)) : 1.0f;
 }
 
 double linearSchedule(double start, double end, int64_t step, int64_t total) {

@@ -18,6 +18,11 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 /// The goal probe's learning rate (constant: it measures through every schedule).
 constexpr double kGoalProbeLr = 1e-3;
+
+/// x[0..n) = 0 in ranges over pf's threads.
+void fillZero(const ParallelFor& pf, float* x, size_t n) {
+  parallelRanges(pf, n, 8, 16, [x](size_t i0, size_t i1) { std::fill(x + i0, x + i1, 0.0f); });
+}
 }  // namespace
 
 UpdateSchedule updateSchedule(const TrainOptions& o, int64_t env_steps, double bit_drop_prob) {
@@ -56,10 +61,15 @@ void UpdateSchedule::writeTo(UpdateStats& st) const {
 }
 
 double stepNetwork(double loss, std::vector<float>& grad, Parameters<float>& params, Adam& adam,
-                   double lr, double max_norm) {
-  if (!std::isfinite(loss) || !allFinite(grad.data(), grad.size())) return kNaN;
-  const double norm = clipGradNorm(grad.data(), grad.size(), max_norm);
-  adam.step(params.data(), grad.data(), lr);
+                   double lr, double max_norm, const ParallelFor& pf) {
+  if (!std::isfinite(loss)) return kNaN;
+  // A finite norm <=> every gradient is finite (the squares of floats, summed in double, do not
+  // overflow): one pass over the gradient instead of allFinite's and the norm's.
+  const double norm = globalNorm({{grad.data(), grad.size()}});
+  if (!std::isfinite(norm)) return kNaN;
+  bool clips = false;
+  const float scale = clipScale(norm, max_norm, &clips);
+  adam.step(params.data(), grad.data(), lr, pf, clips ? &scale : nullptr);
   return norm;
 }
 
@@ -116,7 +126,7 @@ void Trainer::learn(UpdateStats& st) {
   for (int epoch = 0; epoch < opts_.ppo.epochs; ++epoch) {
     for (const auto& idx :
          shuffledMinibatches(storage_.numSamples(), opts_.ppo.minibatches, rng_)) {
-      gatherMinibatch(storage_, idx.data(), int(idx.size()), &mb_);
+      gatherMinibatch(storage_, idx.data(), int(idx.size()), &mb_, pfor_);
       actorStep(sched, first, sums, st);
       criticStep(sched, sums, st);
       first = false;
@@ -159,13 +169,13 @@ void Trainer::actorStep(const UpdateSchedule& sched, bool first, UpdateSums& sum
     st.first_ratio_deviation = dev;
   }
   // The goal probe: each robot's own goal (criticState's values 2, 3) read from its features.
-  if (goal_coef > 0) std::fill(t_dfeat_.begin(), t_dfeat_.begin() + size_t(R) * F, 0.0f);
+  if (goal_coef > 0) fillZero(pfor_, t_dfeat_.data(), size_t(R) * F);
   const float* W = goal_probe_.data();
   const auto gs = goalProbeLoss<float>(
       R, n_, F, W, W + size_t(2) * F, t_feat_.data(), mb_.states.data() + 2, state_dim_, goal_coef,
       goal_probe_grad_.data(), goal_probe_grad_.data() + size_t(2) * F,
-      goal_coef > 0 ? t_dfeat_.data() : nullptr);
-  std::fill(actor_grad_.begin(), actor_grad_.end(), 0.0f);
+      goal_coef > 0 ? t_dfeat_.data() : nullptr, pfor_, t_goal_err_);
+  fillZero(pfor_, actor_grad_.data(), actor_grad_.size());
   BackwardArgs<float> ba;
   ba.d_head = t_dlogits_.data();
   if (goal_coef > 0) ba.d_features = t_dfeat_.data();
@@ -179,7 +189,7 @@ void Trainer::actorStep(const UpdateSchedule& sched, bool first, UpdateSums& sum
   }
   train_actor_->backward(actor_.data(), ba);
   const double norm = stepNetwork(ps.loss, actor_grad_, actor_, adam_actor_, sched.actor_lr,
-                                  opts_.ppo.max_grad_norm);
+                                  opts_.ppo.max_grad_norm, pfor_);
   if (std::isnan(norm)) {
     ++st.skipped_minibatches;
   } else {
@@ -206,13 +216,13 @@ void Trainer::criticStep(const UpdateSchedule& sched, UpdateSums& sums, UpdateSt
   }
   const auto vs = valueLoss<float>(R, t_values_.data(), t_old_.data(), t_ret_.data(),
                                    float(opts_.ppo.clip_value), t_dvalues_.data());
-  std::fill(critic_grad_.begin(), critic_grad_.end(), 0.0f);
+  fillZero(pfor_, critic_grad_.data(), critic_grad_.size());
   BackwardArgs<float> bc;
   bc.d_head = t_dvalues_.data();
   bc.grad = critic_grad_.data();
   train_critic_->backward(critic_.data(), bc);
   const double norm = stepNetwork(vs.loss, critic_grad_, critic_, adam_critic_, sched.critic_lr,
-                                  opts_.ppo.max_grad_norm);
+                                  opts_.ppo.max_grad_norm, pfor_);
   if (std::isnan(norm))
     ++st.skipped_minibatches;
   else

@@ -5,6 +5,7 @@
 #include <numeric>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 
 namespace fcmnet::train {
 
@@ -64,17 +65,28 @@ std::vector<std::vector<int32_t>> shuffledMinibatches(int num_samples, int num_m
 }
 
 namespace {
+/// One field's rows: dst [count][row] from src's rows indices[b]; resize() sizes dst, copy(b0, b1)
+/// copies the samples [b0, b1).
 template <typename T>
-void gatherRows(const std::vector<T>& src, size_t row, const int32_t* idx, int count,
-                std::vector<T>& dst) {
-  dst.resize(size_t(count) * row);
-  if (row == 0) return;
-  for (int b = 0; b < count; ++b)
-    std::memcpy(dst.data() + size_t(b) * row, src.data() + size_t(idx[b]) * row, row * sizeof(T));
+struct RowGather {
+  const std::vector<T>& src;
+  size_t row;
+  std::vector<T>& dst;
+  void resize(int count) const { dst.resize(size_t(count) * row); }
+  void copy(const int32_t* idx, int b0, int b1) const {
+    if (row == 0) return;
+    for (int b = b0; b < b1; ++b)
+      std::memcpy(dst.data() + size_t(b) * row, src.data() + size_t(idx[b]) * row, row * sizeof(T));
+  }
+};
+template <typename T>
+RowGather<T> rows(const std::vector<T>& src, size_t row, std::vector<T>& dst) {
+  return {src, row, dst};
 }
 }  // namespace
 
-void gatherMinibatch(const RolloutStorage& r, const int32_t* indices, int count, Minibatch* out) {
+void gatherMinibatch(const RolloutStorage& r, const int32_t* indices, int count, Minibatch* out,
+                     const ParallelFor& pf) {
   const RolloutShape& s = r.shape();
   const int total = r.numSamples();
   for (int b = 0; b < count; ++b)
@@ -87,19 +99,20 @@ void gatherMinibatch(const RolloutStorage& r, const int32_t* indices, int count,
   out->arena.resize(count);
   for (int b = 0; b < count; ++b) out->arena[b] = indices[b] % s.arenas;
   const size_t n = s.agents;
-  gatherRows(r.obs, n * s.obs_dim, indices, count, out->obs);
-  gatherRows(r.states, n * s.state_dim, indices, count, out->states);
-  gatherRows(r.actions, n, indices, count, out->actions);
-  gatherRows(r.teacher_actions, n, indices, count, out->teacher_actions);
-  gatherRows(r.logp, n, indices, count, out->logp);
-  gatherRows(r.values, n, indices, count, out->values);
-  gatherRows(r.advantages, n, indices, count, out->advantages);
-  gatherRows(r.returns, n, indices, count, out->returns);
-  gatherRows(r.actor_h, n * s.actor_hidden, indices, count, out->actor_h);
-  gatherRows(r.actor_c, n * s.actor_hidden, indices, count, out->actor_c);
-  gatherRows(r.critic_h, n * s.critic_hidden, indices, count, out->critic_h);
-  gatherRows(r.critic_c, n * s.critic_hidden, indices, count, out->critic_c);
-  gatherRows(r.keys, 1, indices, count, out->keys);
+  const auto fields = std::make_tuple(
+      rows(r.obs, n * s.obs_dim, out->obs), rows(r.states, n * s.state_dim, out->states),
+      rows(r.actions, n, out->actions), rows(r.teacher_actions, n, out->teacher_actions),
+      rows(r.logp, n, out->logp), rows(r.values, n, out->values),
+      rows(r.advantages, n, out->advantages), rows(r.returns, n, out->returns),
+      rows(r.actor_h, n * s.actor_hidden, out->actor_h),
+      rows(r.actor_c, n * s.actor_hidden, out->actor_c),
+      rows(r.critic_h, n * s.critic_hidden, out->critic_h),
+      rows(r.critic_c, n * s.critic_hidden, out->critic_c), rows(r.keys, 1, out->keys));
+  std::apply([&](const auto&... f) { (f.resize(count), ...); }, fields);
+  // The samples cut into 8 ranges (4 per thread at 2 threads); each copies its rows of every field.
+  parallelRanges(pf, size_t(count), 8, 1, [&](size_t b0, size_t b1) {
+    std::apply([&](const auto&... f) { (f.copy(indices, int(b0), int(b1)), ...); }, fields);
+  });
 }
 
 }  // namespace fcmnet::train

@@ -272,6 +272,7 @@ Trainer::Trainer(const TrainOptions& opts, const std::string& run_dir, bool resu
   train_actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, mb_max_, std::min(th, mb_max_));
   train_critic_ =
       std::make_unique<BatchRunner<float>>(critic_spec_, mb_max_, std::min(th, mb_max_));
+  pfor_ = train_actor_->chunkRunner();
 
   storage_ = RolloutStorage(rolloutShapeFor(opts_, E_));
 

@@ -9,9 +9,14 @@
 #include "fcmnet/train/numeric_guard.h"
 #include "fcmnet/train/optim.h"
 #include "fcmnet/train/value_norm.h"
+#include "parallel_test_util.h"
 
 using fcmnet::train::Adam;
 using fcmnet::train::AdamOptions;
+
+namespace {
+const float kHalfScale = 0.5f;
+}  // namespace
 
 TEST(Adam, FirstStepIsLrTimesSign) {
   // Step 1 with bias correction: m̂ = g, v̂ = g², so Δ = -lr·g / (|g| + eps).
@@ -138,4 +143,32 @@ TEST(NumericGuard, DetectsNonFiniteAndStopsAfterKInARow) {
   guard.record(false);
   EXPECT_TRUE(guard.shouldStop());
   EXPECT_EQ(guard.total(), 5);
+}
+
+// Adam over ranges on threads (the trainer's path), with the clipping scale applied in the same
+// pass, gives the serial step's parameters, moments and scaled gradients bit for bit. 1013
+// parameters: no multiple of the 8 ranges of 16-float blocks.
+TEST(Adam, ParallelStepMatchesSerialBitwise) {
+  const size_t n = 1013;
+  for (const float* scale : {static_cast<const float*>(nullptr), &kHalfScale}) {
+    Adam a(n, AdamOptions{0.9, 0.999, 1e-5}), b(n, AdamOptions{0.9, 0.999, 1e-5});
+    std::vector<float> pa(n), pb;
+    for (size_t i = 0; i < n; ++i) pa[i] = std::sin(0.37f * float(i));
+    pb = pa;
+    for (int step = 0; step < 3; ++step) {
+      std::vector<float> ga(n);
+      for (size_t i = 0; i < n; ++i) ga[i] = std::cos(1.3f * float(i) + float(step)) * 3.0f;
+      std::vector<float> gb = ga;
+      if (scale)
+        for (float& g : ga) g *= *scale;  // as clipGradNorm does before Adam
+      a.step(pa.data(), ga.data(), 0.01);
+      b.step(pb.data(), gb.data(), 0.01, fcmnet::test::threadedFor(2), scale);
+      EXPECT_EQ(ga, gb) << "step " << step;
+    }
+    EXPECT_EQ(b.stepCount(), 3);
+    EXPECT_EQ(pa, pb);
+    EXPECT_EQ(a.firstMoment(), b.firstMoment());
+    EXPECT_EQ(a.secondMoment(), b.secondMoment());
+    EXPECT_NE(pa[5], std::sin(0.37f * 5.0f));  // it moved
+  }
 }

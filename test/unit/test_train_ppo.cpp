@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "fcmnet/core/random.h"
 #include "fcmnet/train/ppo_loss.h"
+#include "parallel_test_util.h"
 
 using fcmnet::train::normalizeAdvantages;
 using fcmnet::train::policyLoss;
@@ -368,4 +370,41 @@ TEST(GoalProbeLoss, GradientsMatchFiniteDifferences) {
       fcmnet::train::goalProbeLoss<double>(N - 1, n, F, W.data(), b.data(), f.data(), g.data(),
                                            stride, coef, dW2.data(), db2.data(), nullptr),
       std::invalid_argument);
+}
+
+// The goal probe with its rows and W's columns over threads (the trainer's path at run.threads
+// > 1) gives the serial function's result bit for bit: the stats, dW, db and the added d_feat.
+// Sizes that are no multiple of the chunks (8 row ranges, 16-column blocks).
+TEST(GoalProbeLoss, ParallelMatchesSerialBitwise) {
+  fcmnet::Rng rng(31);
+  const int n = 5, N = 41 * n, F = 37, stride = 6;
+  const float coef = 0.3f;
+  std::vector<float> W(2 * F + 2), f(size_t(N) * F), g(size_t(N) * stride);
+  for (float& v : W) v = float(rng.normal());
+  for (float& v : f) v = float(rng.uniform(-1, 1));
+  for (float& v : g) v = float(rng.uniform(-2, 2));
+  const float* b = W.data() + 2 * F;
+  std::vector<float> dW(2 * F), db(2), df(size_t(N) * F, 0.25f);
+  const auto st = fcmnet::train::goalProbeLoss<float>(
+      N, n, F, W.data(), b, f.data(), g.data(), stride, coef, dW.data(), db.data(), df.data());
+  std::vector<float> scratch;
+  for (const auto& pf : {fcmnet::test::threadedFor(2), fcmnet::test::threadedFor(3),
+                         fcmnet::test::reversedFor(), fcmnet::ParallelFor()}) {
+    std::vector<float> dW2(2 * F, 9.0f), db2(2, 9.0f), df2(size_t(N) * F, 0.25f);
+    const auto st2 =
+        fcmnet::train::goalProbeLoss<float>(N, n, F, W.data(), b, f.data(), g.data(), stride, coef,
+                                            dW2.data(), db2.data(), df2.data(), pf, scratch);
+    EXPECT_EQ(std::memcmp(&st.mse, &st2.mse, sizeof(float)), 0) << st.mse << " vs " << st2.mse;
+    EXPECT_EQ(std::memcmp(&st.worst_mse, &st2.worst_mse, sizeof(float)), 0);
+    EXPECT_EQ(std::memcmp(dW.data(), dW2.data(), dW.size() * sizeof(float)), 0);
+    EXPECT_EQ(std::memcmp(db.data(), db2.data(), db.size() * sizeof(float)), 0);
+    EXPECT_EQ(std::memcmp(df.data(), df2.data(), df.size() * sizeof(float)), 0);
+  }
+  // Without d_feat (coef 0: the probe only measures) likewise.
+  std::vector<float> dW3(2 * F), db3(2);
+  const auto st3 = fcmnet::train::goalProbeLoss<float>(
+      N, n, F, W.data(), b, f.data(), g.data(), stride, 0.0f, dW3.data(), db3.data(), nullptr,
+      fcmnet::test::threadedFor(2), scratch);
+  EXPECT_EQ(std::memcmp(&st.mse, &st3.mse, sizeof(float)), 0);
+  EXPECT_EQ(std::memcmp(dW.data(), dW3.data(), dW.size() * sizeof(float)), 0);
 }

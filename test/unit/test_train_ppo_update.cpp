@@ -11,6 +11,7 @@
 #include "fcmnet/core/parameters.h"
 #include "fcmnet/train/ppo_update.h"
 #include "fcmnet/train/trainer.h"
+#include "parallel_test_util.h"
 
 using namespace fcmnet::train;
 
@@ -133,4 +134,42 @@ TEST(UpdateSums, MeansOverTakenStepsNaNWhereNothingMeasured) {
   EXPECT_TRUE(std::isnan(st.teacher_agreement));
   EXPECT_TRUE(std::isnan(st.codec_mse));
   EXPECT_TRUE(std::isnan(st.bit_noise));
+}
+
+// stepNetwork over threads (its finite check folded into the norm, the clipping into Adam's
+// pass) against the serial sequence it replaces: allFinite, clipGradNorm, Adam::step. The same
+// norm, gradients, parameters and moments bit for bit, with and without clipping, and the same
+// skip for a non-finite gradient. 1013 parameters: no multiple of the ranges.
+TEST(StepNetwork, ParallelMatchesTheSerialSequence) {
+  const size_t n = 1013;
+  fcmnet::ParameterLayout layout;
+  layout.add("w", {int(n)});
+  for (double max_norm : {0.0, 5.0, 1e6}) {
+    fcmnet::Parameters<float> pa(layout), pb(layout);
+    for (size_t i = 0; i < n; ++i) pa.data()[i] = pb.data()[i] = std::sin(0.1f * float(i));
+    Adam a(n), b(n);
+    for (int step = 0; step < 3; ++step) {
+      std::vector<float> ga(n);
+      for (size_t i = 0; i < n; ++i) ga[i] = std::cos(0.7f * float(i) + float(step));
+      std::vector<float> gb = ga;
+      ASSERT_TRUE(allFinite(ga.data(), n));
+      const double na = clipGradNorm(ga.data(), n, max_norm);
+      a.step(pa.data(), ga.data(), 0.05);
+      const double nb = stepNetwork(0.5, gb, pb, b, 0.05, max_norm, fcmnet::test::threadedFor(2));
+      EXPECT_EQ(na, nb);
+      EXPECT_EQ(ga, gb) << "max_norm " << max_norm << ", step " << step;
+    }
+    EXPECT_GT(a.stepCount(), 0);
+    for (size_t i = 0; i < n; ++i) ASSERT_EQ(pa.data()[i], pb.data()[i]) << i;
+    EXPECT_EQ(a.firstMoment(), b.firstMoment());
+    EXPECT_EQ(a.secondMoment(), b.secondMoment());
+  }
+  fcmnet::Parameters<float> p(layout);
+  Adam adam(n);
+  std::vector<float> bad(n, 1.0f);
+  bad[n - 1] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_TRUE(std::isnan(stepNetwork(0.5, bad, p, adam, 0.1, 1.0, fcmnet::test::threadedFor(2))));
+  bad[n - 1] = -std::numeric_limits<float>::infinity();
+  EXPECT_TRUE(std::isnan(stepNetwork(0.5, bad, p, adam, 0.1, 0.0, fcmnet::test::threadedFor(2))));
+  EXPECT_EQ(adam.stepCount(), 0);
 }

@@ -5,6 +5,7 @@
 #include <set>
 
 #include "fcmnet/train/rollout.h"
+#include "parallel_test_util.h"
 
 using fcmnet::train::RolloutShape;
 using fcmnet::train::RolloutStorage;
@@ -130,4 +131,59 @@ TEST(Rollout, ComputeAdvantagesUsesTheStoredArrays) {
   r.dones = {1, 0};
   r.computeAdvantages({0.5, 1.0, false});
   EXPECT_NEAR(r.advantages[0], 1.0, 1e-6);
+}
+
+// The gather with its rows over threads (the trainer's path) fills every field as the serial one:
+// 37 samples (no multiple of the 8 ranges) out of 16 x 5.
+TEST(Rollout, ParallelGatherMatchesSerial) {
+  RolloutShape s = smallShape();
+  s.steps = 16;
+  s.arenas = 5;
+  RolloutStorage r(s);
+  auto fill = [](auto& v, float base) {
+    for (size_t i = 0; i < v.size(); ++i) v[i] = decltype(v[0] + 0)(base + float(i % 977));
+  };
+  fill(r.obs, 1);
+  fill(r.states, 2);
+  fill(r.actions, 3);
+  fill(r.teacher_actions, 4);
+  fill(r.logp, 5);
+  fill(r.values, 6);
+  fill(r.advantages, 7);
+  fill(r.returns, 8);
+  fill(r.actor_h, 9);
+  fill(r.actor_c, 10);
+  fill(r.critic_h, 11);
+  fill(r.critic_c, 12);
+  for (size_t k = 0; k < r.keys.size(); ++k) r.keys[k] = {5, uint64_t(k), uint64_t(3 * k)};
+  fcmnet::Rng rng(4);
+  const auto mbs = fcmnet::train::shuffledMinibatches(r.numSamples(), 2, rng);
+  const std::vector<int32_t>& idx = mbs[1];
+  ASSERT_EQ(idx.size(), 40u);
+  const int count = 37;
+  fcmnet::train::Minibatch a, b;
+  fcmnet::train::gatherMinibatch(r, idx.data(), count, &a);
+  fcmnet::train::gatherMinibatch(r, idx.data(), count, &b, fcmnet::test::threadedFor(3));
+  EXPECT_EQ(b.size, count);
+  EXPECT_EQ(a.sample, b.sample);
+  EXPECT_EQ(a.arena, b.arena);
+  EXPECT_EQ(a.obs, b.obs);
+  EXPECT_EQ(a.states, b.states);
+  EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.teacher_actions, b.teacher_actions);
+  EXPECT_EQ(a.logp, b.logp);
+  EXPECT_EQ(a.values, b.values);
+  EXPECT_EQ(a.advantages, b.advantages);
+  EXPECT_EQ(a.returns, b.returns);
+  EXPECT_EQ(a.actor_h, b.actor_h);
+  EXPECT_EQ(a.actor_c, b.actor_c);
+  EXPECT_EQ(a.critic_h, b.critic_h);
+  EXPECT_EQ(a.critic_c, b.critic_c);
+  ASSERT_EQ(a.keys.size(), b.keys.size());
+  for (size_t k = 0; k < a.keys.size(); ++k) {
+    EXPECT_EQ(a.keys[k].episode, b.keys[k].episode) << k;
+    EXPECT_EQ(a.keys[k].step, b.keys[k].step) << k;
+  }
+  EXPECT_EQ(b.obs[size_t(count - 1) * s.agents * s.obs_dim],
+            r.obs[size_t(idx[count - 1]) * s.agents * s.obs_dim]);  // the last row too
 }

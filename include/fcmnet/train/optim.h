@@ -9,6 +9,8 @@
 #include <utility>
 #include <vector>
 
+#include "fcmnet/core/parallel_for.h"
+
 namespace fcmnet::train {
 
 struct AdamOptions {
@@ -27,6 +29,19 @@ class Adam {
 
   /// One update of `params` [size()] with `grads` [size()] at learning rate `lr`.
   void step(float* params, const float* grads, double lr);
+  /// The same update with the parameters cut into ranges that `pf` runs (each entry is computed
+  /// as step() computes it: the result does not depend on pf's threads). When `grad_scale` is
+  /// not null, grads[i] is first multiplied by *grad_scale in place (global-norm clipping).
+  void step(float* params, float* grads, double lr, const ParallelFor& pf,
+            const float* grad_scale = nullptr);
+
+  /// step() in two parts: beginStep advances t and returns the step's constants, applyStep
+  /// updates entries [i0, i1) with them (exactly as step() does).
+  struct StepConstants {
+    float b1, b2, omb1, omb2, step_size, inv_bc2_sqrt, eps;
+  };
+  StepConstants beginStep(double lr);
+  void applyStep(const StepConstants& k, float* params, const float* grads, size_t i0, size_t i1);
 
   size_t size() const { return m_.size(); }
   int64_t stepCount() const { return t_; }
@@ -57,6 +72,9 @@ double clipGradNorm(const std::vector<std::pair<float*, size_t>>& arrays, double
 inline double clipGradNorm(float* grads, size_t n, double max_norm) {
   return clipGradNorm({{grads, n}}, max_norm);
 }
+/// The factor clipGradNorm scales the gradients by for this pre-clip `norm`, or 1 when it leaves
+/// them alone (norm not above max_norm, max_norm <= 0, or a non-finite norm); `clips` says which.
+float clipScale(double norm, double max_norm, bool* clips);
 
 /// Linear interpolation from `start` (step 0) to `end` (step >= total), clamped.
 double linearSchedule(double start, double end, int64_t step, int64_t total);

@@ -27,6 +27,8 @@
 #include <string>
 #include <vector>
 
+#include "fcmnet/core/parallel_for.h"
+
 namespace fcmnet::train {
 
 template <typename S>
@@ -231,6 +233,74 @@ GoalProbeStats<S> goalProbeLoss(int N, int n, int F, const S* W, const S* b, con
       for (int k = 0; k < F; ++k) g[k] += coef * two * (W[k] * e[0] + W[size_t(F) + k] * e[1]);
     }
   }
+  const S rows = S(N / n);
+  for (S v : per_robot) st.worst_mse = std::max(st.worst_mse, v / rows);
+  return st;
+}
+
+/// goalProbeLoss with its per-row work (the rows' errors e_j, d_feat) over `pf`'s threads in
+/// ranges of rows and ∂L_G/∂W in ranges of W's columns. Every sum over rows (the means, ∂L_G/∂b
+/// and each entry of ∂L_G/∂W) still runs in row order with goalProbeLoss's expressions: the
+/// result is the serial one bit for bit, whatever pf's threads. `scratch` (resized to 2N) holds
+/// the errors between the phases.
+template <typename S>
+GoalProbeStats<S> goalProbeLoss(int N, int n, int F, const S* W, const S* b, const S* feat,
+                                const S* goals, int stride, S coef, S* dW, S* db, S* d_feat,
+                                const ParallelFor& pf, std::vector<S>& scratch) {
+  if (N < 1 || n < 1 || N % n != 0 || F < 1)
+    throw std::invalid_argument(
+        "goalProbeLoss: need N >= 1 a multiple of n >= 1 and F >= 1 (N=" + std::to_string(N) +
+        ", n=" + std::to_string(n) + ", F=" + std::to_string(F) + ")");
+  GoalProbeStats<S> st;
+  scratch.resize(size_t(2) * N);
+  S* err = scratch.data();
+  const S inv = S(1) / S(N), two = S(2) * inv;
+  // Rows: the probe's outputs, their errors and the rows' feature gradients.
+  parallelRanges(pf, size_t(N), 8, 1, [&](size_t j0, size_t j1) {
+    for (size_t j = j0; j < j1; ++j) {
+      const S* f = feat + j * F;
+      S e[2];
+      for (int d = 0; d < 2; ++d) {
+        S y = b[d];
+        const S* w = W + size_t(d) * F;
+        for (int k = 0; k < F; ++k) y += w[k] * f[k];
+        e[d] = y - goals[j * stride + d];
+      }
+      err[2 * j] = e[0];
+      err[2 * j + 1] = e[1];
+      if (d_feat) {
+        S* g = d_feat + j * F;
+        for (int k = 0; k < F; ++k) g[k] += coef * two * (W[k] * e[0] + W[size_t(F) + k] * e[1]);
+      }
+    }
+  });
+  // The means and ∂L_G/∂b: sums over the rows in order.
+  std::vector<S> per_robot(size_t(n), S(0));
+  db[0] = db[1] = S(0);
+  for (int j = 0; j < N; ++j) {
+    const S* e = err + size_t(2) * j;
+    const S sq = e[0] * e[0] + e[1] * e[1];
+    st.mse += sq * inv;
+    per_robot[size_t(j % n)] += sq;
+    for (int d = 0; d < 2; ++d) {
+      // goalProbeLoss shares the product 2e/N with its dW loop, so the compiler does not fuse
+      // it into db's sum (no FMA); volatile keeps this sum unfused too.
+      const volatile S t = two * e[d];
+      db[d] += t;
+    }
+  }
+  // ∂L_G/∂W: each entry a sum over the rows in order, the columns split over the threads.
+  parallelRanges(pf, size_t(F), 8, 16, [&](size_t k0, size_t k1) {
+    for (int d = 0; d < 2; ++d) std::fill(dW + size_t(d) * F + k0, dW + size_t(d) * F + k1, S(0));
+    for (int j = 0; j < N; ++j) {
+      const S* f = feat + size_t(j) * F;
+      const S* e = err + size_t(2) * j;
+      for (int d = 0; d < 2; ++d) {
+        S* gw = dW + size_t(d) * F;
+        for (size_t k = k0; k < k1; ++k) gw[k] += two * e[d] * f[k];
+      }
+    }
+  });
   const S rows = S(N / n);
   for (S v : per_robot) st.worst_mse = std::max(st.worst_mse, v / rows);
   return st;

@@ -31,8 +31,10 @@ UpdateSchedule updateSchedule(const TrainOptions& o, int64_t env_steps, double b
 /// One network's optimiser step after a minibatch: skipped when the loss or a gradient is not
 /// finite (NaN returned: the caller counts the skip), else the gradient's global norm is clipped
 /// to `max_norm` (0 = off) and Adam steps with learning rate `lr`. Returns the pre-clip norm.
+/// The clipping and Adam run over `pf`'s threads (elementwise: the same result on any number);
+/// the norm's sum stays one sequential sum.
 double stepNetwork(double loss, std::vector<float>& grad, Parameters<float>& params, Adam& adam,
-                   double lr, double max_norm);
+                   double lr, double max_norm, const ParallelFor& pf = {});
 
 /// Sums over an update's minibatches (only those whose step was taken) and their means.
 struct UpdateSums {

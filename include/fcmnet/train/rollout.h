@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "fcmnet/core/parallel_for.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/step_key.h"
 #include "fcmnet/train/gae.h"
@@ -108,6 +109,8 @@ struct Minibatch {
 
 /// Copies samples `indices[0..count)` of `r` into `out`, resizing its vectors (capacity is kept,
 /// so a reused Minibatch does not allocate again). @throw std::out_of_range for a bad index.
-void gatherMinibatch(const RolloutStorage& r, const int32_t* indices, int count, Minibatch* out);
+/// With `pf`, the rows are copied in ranges over its threads (the same bytes as without).
+void gatherMinibatch(const RolloutStorage& r, const int32_t* indices, int count, Minibatch* out,
+                     const ParallelFor& pf = {});
 
 }  // namespace fcmnet::train

@@ -229,8 +229,11 @@ class Trainer {
       t_newlogp_;
   // The goal probe (ppo.goal_aux_coef): W [2][F] then b [2], its gradient and optimiser, and the
   // actor's features [B·n][F] with their gradient.
-  std::vector<float> goal_probe_, goal_probe_grad_, t_feat_, t_dfeat_;
+  std::vector<float> goal_probe_, goal_probe_grad_, t_feat_, t_dfeat_, t_goal_err_;
   Adam adam_goal_probe_;
+  // The update's elementwise and per-row work (gather, fills, goal probe, Adam) over the threads
+  // of train_actor_ (BatchRunner::chunkRunner): no threads of its own.
+  ParallelFor pfor_;
 
   Rng rng_;
   ValueNormalizer vnorm_;
