@@ -353,7 +353,7 @@ void PolicyNode::gateMessage(const ros::MessageEvent<const fcmnet::ChannelMessag
       // From a peer's caller id (which anyone can claim): its tag decides, here, so that a flood
       // of forgeries or replays never takes the peer's share. A peer's object handed over
       // in-process (team_node: own_messages.h) is authentic without a check.
-      const bool own = opt_.peers_in_process && isOwn(in);
+      const bool own = ownMessage(in);
       const bool tagged = !m.mac.empty();
       const bool valid = own || (tagged && verifyChainMessage(*opt_.team_key, m));
       if (!own && !auth_.accepts(tagged, valid)) {
@@ -408,7 +408,7 @@ void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observati
   try {
     const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
     if (opt_.team_key) {
-      const bool own = opt_.peers_in_process && isOwn(msg);  // the world's, in-process
+      const bool own = ownMessage(msg);  // the world's, in-process
       if (!authenticObservation(auth_, *msg, own)) {
         ++gate_obs_unauthenticated_;
         return;
@@ -447,7 +447,7 @@ void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observati
 
 void PolicyNode::onObservationTopic(const ros::MessageEvent<const fcmnet::Observation>& event) {
   const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
-  if (!authenticObservation(auth_, *msg, opt_.team_key && opt_.peers_in_process && isOwn(msg))) {
+  if (!authenticObservation(auth_, *msg, ownMessage(msg))) {
     std::lock_guard<std::mutex> lock(mutex_);
     protocol_.observationUnauthenticated();
     ROS_WARN_THROTTLE(5.0, "policy %d: dropped unauthenticated observation (%s, step %u)",
@@ -533,8 +533,7 @@ void PolicyNode::onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>
   try {
     const fcmnet::ChannelMessage::ConstPtr m = event.getConstMessage();
     ChainMessage c = chainFromChannelMessage(*m, event.getPublisherName());
-    c.tag_verified =
-        opt_.team_key && opt_.peers_in_process && isOwn(m);  // a peer's object, in-process
+    c.tag_verified = ownMessage(m);  // a peer's object, in-process
     std::lock_guard<std::mutex> lock(mutex_);
     if (stop_) return;
     const ChainCheck check = protocol_.receive(std::move(c), decisions_);
@@ -593,19 +592,16 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
     for (; sent < end; ++sent) {
       ChainMessage& c = d.sends[sent];
       const int to = c.receiver;
-      if (opt_.peers_in_process && opt_.team_key) {
-        // team_node: the receiver recognises the object itself; the protocol leaves the tag to
-        // us, for a reader outside the process (own_messages.h).
-        auto msg = makeOwn<fcmnet::ChannelMessage>();
-        fillChannelMessage(std::move(c), ros::Time::now(), *msg);
+      // team_node: the receiver recognises the object itself; the protocol leaves the tag to us,
+      // for a reader outside the process (own_messages.h).
+      auto msg = makeMessage<fcmnet::ChannelMessage>(ownHops());
+      fillChannelMessage(std::move(c), ros::Time::now(), *msg);
+      if (ownHops())
         publishTaggedWhenSerialized(
             inbox_pub_[to], msg,
             [key = opt_.team_key](fcmnet::ChannelMessage& m) { tagChannelMessage(*key, m); });
-      } else {
-        auto msg = boost::make_shared<fcmnet::ChannelMessage>();
-        fillChannelMessage(std::move(c), ros::Time::now(), *msg);
-        inbox_pub_[to].publish(msg);
-      }
+      else
+        inbox_pub_[to].publish(msg);  // tagged by the protocol (with a key)
     }
   };
   for (const ChainProtocol::FinishedStep& f : d.finished) {
@@ -613,9 +609,8 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
     const ros::Time stamp = ros::Time::now();
     if (f.publish_action) {
       // Shared pointers throughout: a subscriber in this process (team_node) gets it without a
-      // copy.
-      const bool own = opt_.peers_in_process && opt_.team_key;  // team_node (own_messages.h)
-      auto a = own ? makeOwn<fcmnet::Action>() : boost::make_shared<fcmnet::Action>();
+      // copy, and the world there recognises the object and skips its check (own_messages.h).
+      auto a = makeMessage<fcmnet::Action>(ownHops());
       a->header.stamp = stamp;
       a->episode = f.episode;
       a->step = f.step;
@@ -623,15 +618,7 @@ void PolicyNode::carryOut(ChainProtocol::Decisions& d) {
       a->action = static_cast<uint8_t>(f.action);
       a->logits.assign(f.logits.begin(), f.logits.end());
       a->weights_version = f.weights_version;
-      if (own) {
-        // The world recognises the object and skips its check; tagged only for a reader outside
-        // the process.
-        publishTaggedWhenSerialized(
-            action_pub_, a, [key = opt_.team_key](fcmnet::Action& m) { tagAction(*key, m); });
-      } else {
-        if (opt_.team_key) tagAction(*opt_.team_key, *a);
-        action_pub_.publish(a);
-      }
+      publishTeamMessage(action_pub_, a, opt_.team_key, ownHops(), tagAction);
     }
     auto s = boost::make_shared<fcmnet::PolicyStep>();
     fillPolicyStep(f, opt_.index, stamp,

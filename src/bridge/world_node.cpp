@@ -233,35 +233,20 @@ void WorldNode::publishStep() {
   // Observations and critic states start the step (the policies act on the former, the oracle
   // robots on the latter); what only observers read (clock, tf, markers) follows in
   // publishForObservers(), once the actions are in: it is off the step's critical path.
+  // team_node: the robots in it recognise the world's objects; tags only for a reader outside
+  // the process (own_messages.h). Critic states are read by oracle robots, in processes of their
+  // own (team_node has none): an in-process reader would get them untagged and would have to
+  // recognise them (isOwn) to take them.
+  const bool own = opt_.team_queue && opt_.auth.team_key;
   for (int i = 0; i < n_; ++i) {
-    // team_node: the robots in it recognise the object itself; tagged only for a reader outside
-    // the process (own_messages.h).
-    const bool own = opt_.team_queue && opt_.auth.team_key;
-    auto obs = own ? makeOwn<fcmnet::Observation>() : boost::make_shared<fcmnet::Observation>();
+    auto obs = makeMessage<fcmnet::Observation>(own);
     fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
-    if (own) {
-      publishTaggedWhenSerialized(
-          obs_pub_[i], obs,
-          [key = opt_.auth.team_key](fcmnet::Observation& m) { tagObservation(*key, m); });
-    } else {
-      if (opt_.auth.team_key) tagObservation(*opt_.auth.team_key, *obs);
-      obs_pub_[i].publish(obs);
-    }
+    publishTeamMessage(obs_pub_[i], obs, opt_.auth.team_key, own, tagObservation);
   }
   for (int i = 0; i < n_; ++i) {
     auto st = boost::make_shared<fcmnet::CriticState>();
     fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
-    if (opt_.team_queue && opt_.auth.team_key) {
-      // Read by oracle robots, in processes of their own (team_node has none): tagged when
-      // serialized, as above. An in-process reader of another kind would get it untagged and
-      // must recognise it as the process's own (isOwn) to take it.
-      publishTaggedWhenSerialized(
-          state_pub_[i], st,
-          [key = opt_.auth.team_key](fcmnet::CriticState& m) { tagCriticState(*key, m); });
-    } else {
-      if (opt_.auth.team_key) tagCriticState(*opt_.auth.team_key, *st);
-      state_pub_[i].publish(st);
-    }
+    publishTeamMessage(state_pub_[i], st, opt_.auth.team_key, own, tagCriticState);
   }
 }
 

@@ -14,12 +14,14 @@
 #include <ros/serialization.h>
 #include <ros/topic_manager.h>
 
+#include <boost/make_shared.hpp>
 #include <boost/shared_ptr.hpp>
 
 #include <memory>
 #include <typeinfo>
 
 #include "fcmnet/core/published_registry.h"
+#include "fcmnet/core/team_auth.h"
 
 namespace fcmnet::bridge {
 
@@ -39,6 +41,13 @@ boost::shared_ptr<M> makeOwn() {
     ownMessages().remove<M>(m);
     delete m;
   });
+}
+
+/// A new message to publish: makeOwn() where `own` (team_node's node objects with a team key),
+/// else a plain shared one.
+template <class M>
+boost::shared_ptr<M> makeMessage(bool own) {
+  return own ? makeOwn<M>() : boost::make_shared<M>();
 }
 
 /// Whether `msg` is an object this process registered (came over the intra-process link).
@@ -70,6 +79,20 @@ void publishTaggedWhenSerialized(const ros::Publisher& pub, const boost::shared_
     return ros::serialization::serializeMessage(*msg);
   };
   ros::TopicManager::instance()->publish(pub.getTopic(), serialize, m);
+}
+
+/// Publishes `msg` tagged with `tag` under `key` (untagged without a key): with `lazy` (team_node)
+/// only when roscpp serializes it (publishTaggedWhenSerialized), else at once.
+template <class M>
+void publishTeamMessage(const ros::Publisher& pub, const boost::shared_ptr<M>& msg,
+                        const std::shared_ptr<const TeamKey>& key, bool lazy,
+                        void (*tag)(const TeamKey&, M&)) {
+  if (key && lazy) {
+    publishTaggedWhenSerialized(pub, msg, [key, tag](M& m) { tag(*key, m); });
+    return;
+  }
+  if (key) tag(*key, *msg);
+  pub.publish(msg);
 }
 
 }  // namespace fcmnet::bridge

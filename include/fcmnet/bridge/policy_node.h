@@ -54,6 +54,7 @@
 #include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/inline_callback_queue.h"
 #include "fcmnet/bridge/message_auth.h"
+#include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/robot_step.h"
@@ -145,6 +146,15 @@ class PolicyNode {
 
  private:
   using Clock = ChainProtocol::Clock;
+
+  /// team_node with a team key: the robots' hops stay in the process and skip the key's work
+  /// where it protects nothing (own_messages.h).
+  bool ownHops() const { return opt_.peers_in_process && opt_.team_key; }
+  /// A message this process made (a peer's or the world's object, handed over in-process).
+  template <class M>
+  bool ownMessage(const boost::shared_ptr<const M>& msg) const {
+    return ownHops() && isOwn(msg);
+  }
 
   void onObservation(const fcmnet::Observation::ConstPtr& msg);
   /// The observation topic: the tag (team key), then onObservation.
