@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "enum_test_util.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/io.h"
 #include "fcmnet/core/random.h"
@@ -117,41 +118,23 @@ TEST(NnWeights, RoundTripEveryVariant) {
   }
 }
 
-/// Every value of a model enum is written as the word the weight file and the configs use and
-/// read back as itself; any other word is refused naming the field, the word and the words allowed.
-template <typename E>
-void expectWords(E (*parse)(std::string_view, const std::string&),
-                 std::initializer_list<std::pair<E, const char*>> words,
-                 const std::string& allowed) {
-  for (const auto& [e, word] : words) {
-    EXPECT_EQ(toString(e), word);
-    EXPECT_EQ(parse("ModelConfig.x", toString(e)), e) << word;
-  }
-  for (const std::string& bad :
-       {std::string("bogus"), std::string(), std::string(words.begin()->second) + " "}) {
-    try {
-      parse("ModelConfig.x", bad);
-      ADD_FAILURE() << "'" << bad << "' accepted";
-    } catch (const std::invalid_argument& ex) {
-      EXPECT_EQ(std::string(ex.what()), "ModelConfig.x = '" + bad + "': must be one of " + allowed);
-    }
-  }
-}
-
 TEST(NnWeights, EnumWordsRoundTrip) {
-  expectWords(
-      parseVariant,
+  using test::expectEnumWords;
+  expectEnumWords(
+      "ModelConfig.x", parseVariant,
       {{Variant::kFcmnet, "fcmnet"}, {Variant::kNocomm, "nocomm"}, {Variant::kCommnet, "commnet"}},
       "fcmnet|nocomm|commnet");
-  expectWords(parseMessageOrder,
-              {{MessageOrder::kFixed, "fixed"}, {MessageOrder::kRandom, "random"}}, "fixed|random");
-  expectWords(parseBinarizer, {{Binarizer::kSign, "sign"}, {Binarizer::kStochastic, "stochastic"}},
-              "sign|stochastic");
-  expectWords(parseActorInput,
-              {{ActorInput::kObservation, "observation"},
-               {ActorInput::kState, "state"},
-               {ActorInput::kOwnState, "own_state"}},
-              "observation|state|own_state");
+  expectEnumWords("ModelConfig.x", parseMessageOrder,
+                  {{MessageOrder::kFixed, "fixed"}, {MessageOrder::kRandom, "random"}},
+                  "fixed|random");
+  expectEnumWords("ModelConfig.x", parseBinarizer,
+                  {{Binarizer::kSign, "sign"}, {Binarizer::kStochastic, "stochastic"}},
+                  "sign|stochastic");
+  expectEnumWords("ModelConfig.x", parseActorInput,
+                  {{ActorInput::kObservation, "observation"},
+                   {ActorInput::kState, "state"},
+                   {ActorInput::kOwnState, "own_state"}},
+                  "observation|state|own_state");
 }
 
 TEST(NnWeights, ActorOnlyRoundTripEveryVariant) {

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <string>
 
+#include "enum_test_util.h"
 #include "fcmnet/core/io.h"
 #include "fcmnet/train/train_options.h"
 
@@ -29,36 +30,16 @@ void expectError(F f, std::initializer_list<const char*> parts) {
 }
 }  // namespace
 
-// The training-only enums: every value is written as its word in the options file and read back
-// as itself; any other word is refused naming the field, the word and the words allowed.
-template <typename E>
-void expectWords(E (*parse)(std::string_view, const std::string&),
-                 std::initializer_list<std::pair<E, const char*>> words,
-                 const std::string& allowed) {
-  for (const auto& [e, word] : words) {
-    EXPECT_EQ(toString(e), word);
-    EXPECT_EQ(parse("ppo.x", toString(e)), e) << word;
-  }
-  for (const std::string& bad :
-       {std::string("bogus"), std::string(), std::string(words.begin()->second) + " "}) {
-    try {
-      parse("ppo.x", bad);
-      ADD_FAILURE() << "'" << bad << "' accepted";
-    } catch (const std::invalid_argument& ex) {
-      EXPECT_EQ(std::string(ex.what()), "ppo.x = '" + bad + "': must be one of " + allowed);
-    }
-  }
-}
-
 TEST(TrainOptions, EnumWordsRoundTrip) {
+  using fcmnet::test::expectEnumWords;
   using fcmnet::train::Teacher;
   using fcmnet::train::TrainOrder;
-  expectWords(
-      fcmnet::train::parseTeacher,
+  expectEnumWords(
+      "ppo.x", fcmnet::train::parseTeacher,
       {{Teacher::kOracle, "oracle"}, {Teacher::kLearned, "learned"}, {Teacher::kNone, "none"}},
       "oracle|learned|none");
-  expectWords(fcmnet::train::parseTrainOrder,
-              {{TrainOrder::kSame, "same"}, {TrainOrder::kRandom, "random"}}, "same|random");
+  expectEnumWords("ppo.x", fcmnet::train::parseTrainOrder,
+                  {{TrainOrder::kSame, "same"}, {TrainOrder::kRandom, "random"}}, "same|random");
   // Each enum key of the options file reads every word of its enum and writes it back the same.
   for (const char* kv :
        {"model.variant=nocomm", "model.order=random", "model.train_order=random",
