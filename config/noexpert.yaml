@@ -68,6 +68,7 @@ curriculum:
 run:
   seed: 1
   threads: 1
+  pool_spin_us: 100                       # idle worker threads poll this long before sleeping [us] (0 = sleep at once)
   total_steps: 3000000
   eval_interval_steps: 100000
   eval_episodes: 16

@@ -69,6 +69,7 @@ curriculum:
 run:
   seed: 1
   threads: 1
+  pool_spin_us: 100                       # idle worker threads poll this long before sleeping [us] (0 = sleep at once)
   total_steps: 1000000
   eval_interval_steps: 250000
   eval_episodes: 32

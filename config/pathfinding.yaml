@@ -74,6 +74,7 @@ curriculum:
 run:
   seed: 1
   threads: 2
+  pool_spin_us: 100                       # idle worker threads poll this long before sleeping [us] (0 = sleep at once)
   total_steps: 1500000
   eval_interval_steps: 100000
   eval_episodes: 16

@@ -1,5 +1,7 @@
 #include "fcmnet/train/train_options.h"
 
+#include "fcmnet/core/batch_runner.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -273,6 +275,9 @@ const std::vector<Field>& fields() {
     // run
     f.push_back(intField("run.seed", FCMNET_GET(run, seed), 0, INT64_MAX / 2, "master seed"));
     f.push_back(intField("run.threads", FCMNET_GET(run, threads), 1, 256, "worker threads"));
+    f.push_back(intField("run.pool_spin_us", FCMNET_GET(run, pool_spin_us), 0,
+                         kMaxPoolSpinMicroseconds,
+                         "idle worker threads poll this long before sleeping [us] (0 = sleep)"));
     f.push_back(intField("run.total_steps", FCMNET_GET(run, total_steps), 1, int64_t(1) << 50,
                          "arena steps of the run"));
     f.push_back(intField("run.eval_interval_steps", FCMNET_GET(run, eval_interval_steps), 1,

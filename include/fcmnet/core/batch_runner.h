@@ -13,8 +13,19 @@
 namespace fcmnet {
 
 namespace detail {
-class WorkerPool;  // persistent worker threads of one BatchRunner (batch_runner.cpp)
+class WorkerPool;  // persistent worker threads shared by the BatchRunners (batch_runner.cpp)
 }
+
+/// How long (microseconds) an idle pool thread polls for its next chunk before it sleeps, and
+/// the caller for the pool's last chunk before it sleeps on it. A wake-up from sleep cost
+/// 40-75 us on the 2-core VM this was measured on, and the rollout hands work over once per
+/// step (docs/performance.md); spinning trades that for CPU time while the pool idles. 0 sleeps
+/// at once. Process-wide (the trainer sets it from run.pool_spin_us).
+inline constexpr int kDefaultPoolSpinMicroseconds = 100;
+inline constexpr int kMaxPoolSpinMicroseconds = 100000;
+/// Throws std::invalid_argument outside [0, kMaxPoolSpinMicroseconds].
+void setPoolSpinMicroseconds(int us);
+int poolSpinMicroseconds();
 
 /// A batched forward/backward split over a fixed number of threads: samples are cut into
 /// `threads` contiguous chunks; each chunk has its own workspace and gradient buffer; gradients are
@@ -32,6 +43,12 @@ class BatchRunner {
   int threads() const { return threads_; }
   const Network<T>& network() const { return net_; }
   void forward(const T* params, const ForwardArgs<T>& args);
+  /// The forward of samples [b0, b0 + nb) of `args` (whose batch is args.batch) on this calling
+  /// thread, with slot `slot`'s workspace (0 <= slot < threads(), nb <= the slot's share of
+  /// max_batch): what forward() runs as chunk `slot`. Lets one runChunks run do several
+  /// networks' forwards per chunk (the rollout's actor, critic and teacher: one hand-off per step
+  /// instead of one per network). Each slot is to be used by one thread at a time.
+  void forwardSlice(const T* params, const ForwardArgs<T>& args, int b0, int nb, int slot);
   void backward(const T* params, const BackwardArgs<T>& args);
 
   /// Runs body(c) for c = 0..chunks-1 on this runner's threads and returns when all have run:
@@ -51,9 +68,9 @@ class BatchRunner {
   std::vector<std::unique_ptr<Workspace<T>>> ws_;
   std::vector<std::vector<T>> grads_;
   std::vector<int> begin_;
-  std::vector<T> recon_sums_;  // per chunk: BackwardArgs::codec_recon_sum
-  std::vector<T> noise_sums_;  // per chunk: BackwardArgs::codec_noise_sum
-  std::unique_ptr<detail::WorkerPool> pool_;
+  std::vector<T> recon_sums_;                 // per chunk: BackwardArgs::codec_recon_sum
+  std::vector<T> noise_sums_;                 // per chunk: BackwardArgs::codec_noise_sum
+  std::shared_ptr<detail::WorkerPool> pool_;  // shared by the runners of one thread count
 };
 
 extern template class BatchRunner<float>;

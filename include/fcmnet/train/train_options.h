@@ -194,6 +194,11 @@ struct RunSection {
   /// Every this many updates, write the actor to snapshots/update_NNNNNN.safetensors (actor-only,
   /// kept; 0 = off): the inputs of weight averaging (`fcmnet average`).
   int snapshot_every_updates = 0;
+  /// With threads > 1: how long an idle worker thread (and the trainer's thread waiting for one)
+  /// polls for its next piece of work before it sleeps [us]; 0 = sleep at once. A wake-up from
+  /// sleep took 40-75 us on the 2-core VM it was measured on, and a rollout step hands work over
+  /// once per step (docs/performance.md). Speed only: the results do not depend on it.
+  int pool_spin_us = 100;
 };
 
 /// All options of a training run. Defaults: the reference recipe (config/reference.yaml).
