@@ -98,6 +98,9 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
   obs_dim_ = cfg_.actorInDim();
   raw_state_dim_ = cfg_.stateDim();
   state_dim_ = critic_spec_.in_dim;
+  // Process-wide (the pools are shared by every runner of a thread count): a trainer's, a
+  // rollout worker's and an evaluation's runners all poll as run.pool_spin_us says.
+  setPoolSpinMicroseconds(opts_.run.pool_spin_us);
   actor_ = std::make_unique<BatchRunner<float>>(actor_spec_, E_, std::min(threads, E_));
   critic_ = std::make_unique<BatchRunner<float>>(critic_spec_, E_, std::min(threads, E_));
   const size_t rows = size_t(E_) * n_;
@@ -110,7 +113,6 @@ RolloutCollector::RolloutCollector(const TrainOptions& opts, int arenas, int thr
   term_states_.assign(rows * state_dim_, 0.0f);
   term_values_.assign(rows, 0.0f);
   actions_.assign(rows, 0);
-  oracle_.assign(n_, 0);
   keys_.assign(E_, StepKey{});
   next_keys_.assign(E_, StepKey{});
   if (opts_.ppo.teacher == Teacher::kLearned) {
@@ -168,7 +170,7 @@ std::vector<const std::vector<float>*> RolloutCollector::memories() const {
   return memoriesOf(*this);
 }
 
-void RolloutCollector::teacherLabels(int32_t* out) {
+ForwardArgs<float> RolloutCollector::teacherArgs() {
   ForwardArgs<float> f = deployedActorArgs(teacher_cfg_);
   f.batch = E_;
   f.input = teacher_cfg_.actorInput(E_ * n_, vec_->observations(), vec_->states(), input_scratch_);
@@ -180,11 +182,7 @@ void RolloutCollector::teacherLabels(int32_t* out) {
   f.new_mem_c = teacher_c2_.data();
   f.packed = teacher_packed_.data();
   f.packed_batch_invariant = true;
-  teacher_->forward(teacher_params_.data(), f);
-  const size_t rows = size_t(E_) * n_;
-  for (size_t r = 0; r < rows; ++r) out[r] = argmaxAction(teacher_logits_.data() + r * A_, A_);
-  teacher_h_.swap(teacher_h2_);
-  teacher_c_.swap(teacher_c2_);
+  return f;
 }
 
 RolloutCollector::~RolloutCollector() = default;
@@ -352,7 +350,6 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     fa.new_mem_c = actor_c_.data();
     fa.packed = actor_packed_.data();
     fa.packed_batch_invariant = true;
-    actor_->forward(actor.data(), fa);
 
     ForwardArgs<float> fc;
     fc.batch = E_;
@@ -365,34 +362,45 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     fc.new_mem_c = critic_c_.data();
     fc.packed = critic_packed_.data();
     fc.packed_batch_invariant = true;
-    critic_->forward(critic.data(), fc);
-    if (vn) vnorm.denormalize(values_.data(), rows);
-    std::memcpy(st.valuesAt(t), values_.data(), sizeof(float) * rows);
-
-    int32_t* act = st.actionsAt(t);
-    float* lp = st.logpAt(t);
-    for (int e = 0; e < E_; ++e)
-      for (int i = 0; i < n_; ++i) {
-        const size_t r = size_t(e) * n_ + i;
-        const float* z = logits_.data() + r * A_;
-        const int a = sampleAction(z, A_, actionUniform(keys_[e], i));
-        actions_[r] = a;
-        act[r] = a;
-        lp[r] = logProb(z, A_, a);
-      }
 
     // The teacher's labels for this state (ppo.teacher), recorded whatever teacher_coef is: the
     // agreement with the teacher is a metric. The scripted oracle (a 3-step look-ahead per
     // robot) only with ppo.teacher = oracle; `none` labels nothing (-1).
+    ForwardArgs<float> ft;
+    if (teacher_) ft = teacherArgs();
+    const bool oracle = !teacher_ && opts_.ppo.teacher == Teacher::kOracle;
+    int32_t* act = st.actionsAt(t);
+    float* lp = st.logpAt(t);
     int32_t* teach = st.teacherActionsAt(t);
-    if (teacher_) {
-      teacherLabels(teach);
-    } else if (opts_.ppo.teacher == Teacher::kOracle) {
-      for (int e = 0; e < E_; ++e) {
-        sim::oracleActions(vec_->arena(e), oracle_.data());
-        for (int i = 0; i < n_; ++i) teach[size_t(e) * n_ + i] = oracle_[i];
+    // One hand-off per step: chunk c does the actor's, the critic's and the teacher's forward of
+    // its arenas (the split each runner's forward() would use, so the values are the same),
+    // then their actions, log-probabilities and labels. Every arena's result depends on that
+    // arena alone (packed_batch_invariant), so the rollout does not depend on the thread count.
+    const int chunks = actor_->threads();
+    actor_->runChunks(chunks, [&](int c) {
+      const int e0 = int(int64_t(E_) * c / chunks), e1 = int(int64_t(E_) * (c + 1) / chunks);
+      actor_->forwardSlice(actor.data(), fa, e0, e1 - e0, c);
+      critic_->forwardSlice(critic.data(), fc, e0, e1 - e0, c);
+      if (teacher_) teacher_->forwardSlice(teacher_params_.data(), ft, e0, e1 - e0, c);
+      for (int e = e0; e < e1; ++e) {
+        for (int i = 0; i < n_; ++i) {
+          const size_t r = size_t(e) * n_ + i;
+          const float* z = logits_.data() + r * A_;
+          const int a = sampleAction(z, A_, actionUniform(keys_[e], i));
+          actions_[r] = a;
+          act[r] = a;
+          lp[r] = logProb(z, A_, a);
+          if (teacher_) teach[r] = argmaxAction(teacher_logits_.data() + r * A_, A_);
+        }
+        if (oracle) sim::oracleActions(vec_->arena(e), teach + size_t(e) * n_);
       }
-    } else {
+    });
+    if (vn) vnorm.denormalize(values_.data(), rows);
+    std::memcpy(st.valuesAt(t), values_.data(), sizeof(float) * rows);
+    if (teacher_) {
+      teacher_h_.swap(teacher_h2_);
+      teacher_c_.swap(teacher_c2_);
+    } else if (!oracle) {
       std::fill_n(teach, rows, -1);
     }
 

@@ -645,13 +645,13 @@ TEST(Trainer, TeacherImitationRaisesAgreementWithTheOracle) {
 
 namespace {
 /// One rollout of `E` arenas by a fresh collector of `o` (radius 0.1, arena and key seeds 5),
-/// acting with freshly initialised networks (actor seed 1, critic seed 2).
+/// acting with freshly initialised networks (actor seed 1, critic seed 2), on `threads` threads.
 struct OneRollout {
   fcmnet::Parameters<float> actor;
   fcmnet::train::RolloutStorage storage;
 };
-OneRollout collectOnce(const TrainOptions& o, int E) {
-  fcmnet::train::RolloutCollector col(o, E, 1);
+OneRollout collectOnce(const TrainOptions& o, int E, int threads = 1) {
+  fcmnet::train::RolloutCollector col(o, E, threads);
   col.reset(0.1, 5, 5);
   const fcmnet::NetworkSpec as = fcmnet::train::trainingActorSpec(o);
   const fcmnet::NetworkSpec cs = fcmnet::train::trainingCriticSpec(o);
@@ -680,6 +680,50 @@ std::pair<fcmnet::ModelConfig, fcmnet::Parameters<float>> writePrivilegedTeacher
   return {cfg, p};
 }
 }  // namespace
+
+// The collector runs each step's actor, critic and teacher forwards, sampling and labels as one
+// chunk per thread over the arenas: the rollout is the same, bit for bit, on 1, 2 or 3 threads
+// (5 arenas: uneven chunks), with the scripted oracle, a learned teacher and no teacher.
+TEST(Trainer, RolloutIsTheSameOnAnyThreadCount) {
+  const std::string dir = tempDir("rollout_threads");
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/teacher.safetensors";
+  writePrivilegedTeacher(path);
+  const std::vector<std::vector<std::string>> cases = {
+      {"ppo.teacher=oracle"},
+      {"ppo.teacher=learned", "ppo.teacher_weights=" + path, "ppo.teacher_coef=1"},
+      {"ppo.teacher=none", "ppo.teacher_coef=0"}};
+  const int E = 5;
+  for (const auto& extra : cases) {
+    SCOPED_TRACE(extra[0]);
+    const TrainOptions o = tiny(extra);
+    const OneRollout one = collectOnce(o, E, 1);
+    const fcmnet::train::RolloutStorage& a = one.storage;
+    int labelled = 0;
+    for (int32_t l : a.teacher_actions) labelled += l >= 0;
+    EXPECT_EQ(labelled, extra[0] == "ppo.teacher=none" ? 0 : int(a.teacher_actions.size()));
+    for (int threads : {2, 3}) {
+      SCOPED_TRACE("threads " + std::to_string(threads));
+      const OneRollout other = collectOnce(o, E, threads);
+      const fcmnet::train::RolloutStorage& b = other.storage;
+      EXPECT_EQ(a.obs, b.obs);
+      EXPECT_EQ(a.states, b.states);
+      EXPECT_EQ(a.actions, b.actions);
+      EXPECT_EQ(a.teacher_actions, b.teacher_actions);
+      EXPECT_EQ(a.logp, b.logp);
+      EXPECT_EQ(a.values, b.values);
+      EXPECT_EQ(a.rewards, b.rewards);
+      EXPECT_EQ(a.dones, b.dones);
+      EXPECT_EQ(a.terminal_values, b.terminal_values);
+      EXPECT_EQ(a.actor_h, b.actor_h);
+      EXPECT_EQ(a.actor_c, b.actor_c);
+      EXPECT_EQ(a.critic_h, b.critic_h);
+      EXPECT_EQ(a.critic_c, b.critic_c);
+      EXPECT_EQ(a.last_values, b.last_values);
+    }
+  }
+  std::filesystem::remove_all(dir);
+}
 
 // ppo.teacher = learned: the labels of every visited state are the greedy actions of the
 // privileged actor in the weight file, run on the robots' centralized states with its own memory

@@ -138,11 +138,12 @@ class RolloutCollector {
   std::vector<float> actor_h_, actor_c_, critic_h_, critic_c_;
   std::vector<float> logits_, values_, term_states_, term_values_;
   std::vector<float> input_scratch_;  // ModelConfig::actorInput's (own_state)
-  std::vector<int> actions_, oracle_;
+  std::vector<int> actions_;
   std::vector<StepKey> keys_, next_keys_;
   /// The learned teacher (ppo.teacher = learned): a privileged actor of its own weight file, run
   /// greedily on the centralized states with its own memory [E][n][H]; null otherwise.
-  void teacherLabels(int32_t* out);
+  /// The learned teacher's forward of the current state (its input in input_scratch_).
+  ForwardArgs<float> teacherArgs();
   std::unique_ptr<BatchRunner<float>> teacher_;
   ModelConfig teacher_cfg_;
   std::vector<float> teacher_params_, teacher_packed_;
