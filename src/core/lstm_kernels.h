@@ -520,6 +520,17 @@ inline Vec fma(Vec a, Vec b, Vec c) {
 }
 #endif
 
+/// Keeps a loaded X register a register: without it GCC folds the load into each of the
+/// block's R FMAs that use it (AVX2: 16 loads per 12 FMAs, load-port bound, ~70 instead of
+/// ~100 GFLOP/s at the gates' weight gradient). No instruction; the values are the same.
+inline void keepInRegister(Vec& v) {
+#if defined(__GNUC__) && !defined(__AVX512F__)
+  __asm__("" : "+x"(v));
+#else
+  (void)v;
+#endif
+}
+
 /// G[R][NV registers] += D[kc][R]^T · X[kc][NV registers], the last register under `last` when
 /// Masked. (`#pragma GCC unroll` keeps the accumulators in registers; see namespace avx2.)
 template <int R, int NV, bool Masked>
@@ -537,7 +548,10 @@ inline void block(int kc, const float* D, int ldd, const float* X, int ldx, floa
     const float* d = D + size_t(q) * ldd;
     Vec xv[NV];
 #pragma GCC unroll 16
-    for (int j = 0; j < NV; ++j) xv[j] = load(x + kTnLanes * j, last, Masked && j == NV - 1);
+    for (int j = 0; j < NV; ++j) {
+      xv[j] = load(x + kTnLanes * j, last, Masked && j == NV - 1);
+      keepInRegister(xv[j]);
+    }
 #pragma GCC unroll 16
     for (int i = 0; i < R; ++i) {
       const Vec dv = bcast(d + i);
