@@ -8,6 +8,7 @@
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/team_queue.h"
+#include "fcmnet/bridge/topic_setup.h"
 #include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/weights_file.h"
@@ -269,6 +270,9 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   }
   auth_.logStartup("policy " + std::to_string(opt_.index),
                    "channel messages, observations and actions are");
+  // In team_node the robots start side by side, each advertising its peers' inboxes while they
+  // subscribe to their own: one lock keeps roscpp from linking an inbox twice (topic_setup.h).
+  std::unique_lock<std::mutex> topics(topicSetupMutex());
   ros::NodeHandle root("/");
   for (int j = 0; j < n_; ++j) {
     const std::string robot = ns_prefix + "robot_" + std::to_string(j);
@@ -293,6 +297,7 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   else
     inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::onMessage, this, fast);
   step_pub_ = nh_.advertise<fcmnet::PolicyStep>("fcmnet/step", 1000);  // lockstep bursts
+  topics.unlock();
   waitForPeers();
   // The action topic is advertised last: the world starts stepping once it sees it, so by then
   // this robot's links to its peers are up and its observation subscription is registered.

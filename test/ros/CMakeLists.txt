@@ -35,6 +35,12 @@ add_rostest_gtest(test_own_messages own_messages.test test_own_messages.cpp)
 target_compile_options(test_own_messages PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_own_messages fcmnet_bridge ${catkin_LIBRARIES})
 
+# The lock that keeps roscpp from linking a subscription twice when one thread advertises its
+# topic while another subscribes to it (topic_setup.h; team_node's robots start side by side).
+add_rostest_gtest(test_topic_setup topic_setup.test test_topic_setup.cpp)
+target_compile_options(test_topic_setup PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_topic_setup fcmnet_bridge ${catkin_LIBRARIES})
+
 # trainer_node (embedded) and policy nodes following its weights topic, the weights signed with a
 # test key pair that `fcmnet signkey` makes here (docs/security.md, "Signed weights").
 set(FCMNET_TEST_WEIGHTS_KEY ${CMAKE_BINARY_DIR}/test_weights)
