@@ -99,6 +99,17 @@ inline void gemmSmallPanel(int k, const T* A, int lda, const T* P, T* C, int ldc
     for (int j = 0; j < W; ++j) C[size_t(r) * ldc + j] = s[r][j];
 }
 
+// AVX2 (16 registers): a loaded register used by several FMAs stays a register. Without the
+// empty asm GCC folds the load into every FMA that uses it, and the kernel becomes load-port
+// bound: ~40 % slower for the panel kernel's weights at the training shapes, ~70 instead of
+// ~100 GFLOP/s for the weight gradient's X. No instruction; the values are the same. AVX-512
+// (32 registers) does not need it.
+#if defined(__GNUC__) && !defined(__AVX512F__)
+#define FCMNET_IN_REGISTER(x) __asm__("" : "+x"(x))
+#else
+#define FCMNET_IN_REGISTER(x) (void)(x)
+#endif
+
 #if defined(__AVX512F__)
 /// float, AVX-512: a panel of 32 columns in two registers per row, M rows; for M < 4 (unless
 /// Invariant) the k loop is split into S interleaved partial sums so that the FMA latency is
@@ -188,13 +199,7 @@ namespace avx2 {
 
 // The register-block loops carry `#pragma GCC unroll`: unrolled that early, the accumulators
 // stay in registers (without it GCC kept them as a stack array, stored on every k step).
-// A weight register used by several FMAs stays a register: GCC would fold its load into every
-// FMA instead (3 loads per FMA row, load-port bound: ~40 % slower at the training shapes).
-#if defined(__GNUC__)
-#define FCMNET_IN_REGISTER(x) __asm__("" : "+x"(x))
-#else
-#define FCMNET_IN_REGISTER(x)
-#endif
+// A weight register used by several FMAs stays a register (FCMNET_IN_REGISTER, above).
 
 /// Lanes 0..w-1 set (w in 1..8), for the masked loads and stores of a narrow panel.
 inline __m256i laneMask(int w) {
@@ -298,7 +303,6 @@ inline void panelGroups(int k, const float* A, int lda, const float* P, int w, _
                                                C + size_t(Rg) * ldc, ldc, acc, bias);
 }
 
-#undef FCMNET_IN_REGISTER
 }  // namespace avx2
 
 /// The AVX2 panel kernel, with the AVX-512 one's signature (w <= 32 columns).
@@ -520,17 +524,6 @@ inline Vec fma(Vec a, Vec b, Vec c) {
 }
 #endif
 
-/// Keeps a loaded X register a register: without it GCC folds the load into each of the
-/// block's R FMAs that use it (AVX2: 16 loads per 12 FMAs, load-port bound, ~70 instead of
-/// ~100 GFLOP/s at the gates' weight gradient). No instruction; the values are the same.
-inline void keepInRegister(Vec& v) {
-#if defined(__GNUC__) && !defined(__AVX512F__)
-  __asm__("" : "+x"(v));
-#else
-  (void)v;
-#endif
-}
-
 /// G[R][NV registers] += D[kc][R]^T · X[kc][NV registers], the last register under `last` when
 /// Masked. (`#pragma GCC unroll` keeps the accumulators in registers; see namespace avx2.)
 template <int R, int NV, bool Masked>
@@ -550,7 +543,7 @@ inline void block(int kc, const float* D, int ldd, const float* X, int ldx, floa
 #pragma GCC unroll 16
     for (int j = 0; j < NV; ++j) {
       xv[j] = load(x + kTnLanes * j, last, Masked && j == NV - 1);
-      keepInRegister(xv[j]);
+      FCMNET_IN_REGISTER(xv[j]);
     }
 #pragma GCC unroll 16
     for (int i = 0; i < R; ++i) {
@@ -628,6 +621,7 @@ inline void gemmTNF(int m, int n, int k, const float* D, int ldd, const float* X
   }
 }
 #endif
+#undef FCMNET_IN_REGISTER
 
 /// G[m][n] += D[k][m]^T · X[k][n]  (weight gradients: dW += dY^T · X over k rows).
 template <typename T>
