@@ -111,11 +111,11 @@ class WorkerPool {
       done_.wait(lock, done);
       main_sleeping_.store(false);
     }
-    std::vector<std::exception_ptr> errors;
-    errors.swap(errors_);
+    std::exception_ptr first;  // taken before the pool is free for the next run
+    for (const auto& e : errors_)
+      if (e && !first) first = e;
     busy_.store(false, std::memory_order_release);
-    for (auto& e : errors)
-      if (e) std::rethrow_exception(e);
+    if (first) std::rethrow_exception(first);
   }
 
  private:

@@ -30,9 +30,10 @@ int poolSpinMicroseconds();
 /// A batched forward/backward split over a fixed number of threads: samples are cut into
 /// `threads` contiguous chunks; each chunk has its own workspace and gradient buffer; gradients are
 /// reduced in chunk order (split by parameter range over the same threads). Deterministic for a
-/// fixed thread count. The `threads - 1` helper threads are started once, in the constructor, and
-/// wait for work between calls (starting threads on every call cost milliseconds per rollout step
-/// on a loaded machine); runChunks lends them to other work between forward and backward calls.
+/// fixed thread count. The `threads - 1` helper threads are started once per thread count and
+/// shared by every runner of that count in the process; they wait for work between calls
+/// (starting threads on every call cost milliseconds per rollout step on a loaded machine), and
+/// runChunks lends them to other work between forward and backward calls.
 template <typename T>
 class BatchRunner {
  public:
@@ -54,7 +55,8 @@ class BatchRunner {
   /// Runs body(c) for c = 0..chunks-1 on this runner's threads and returns when all have run:
   /// with T = min(threads, chunks), thread t (the calling thread is t = 0) runs chunks
   /// [t·chunks/T, (t+1)·chunks/T) in increasing order; the first exception in thread order is
-  /// rethrown. Not to be called from inside a chunk, nor from two threads at once.
+  /// rethrown. Called from inside a chunk, or while another thread's run holds the shared
+  /// helpers, it runs all its chunks in order on the calling thread instead.
   void runChunks(int chunks, const std::function<void(int)>& body);
   /// runChunks as a ParallelFor (it refers to this runner: keep the runner where it is).
   ParallelFor chunkRunner() {

@@ -2,7 +2,7 @@
 /// @file parallel_for.h
 /// A handle on a set of threads that runs numbered chunks of work: the update's serial parts
 /// (Adam, the gradient reduction and fills, the minibatch gather, the goal probe) run over the
-/// threads of the trainer's BatchRunner (BatchRunner::parallelFor) with it. Every use cuts its
+/// threads of the trainer's BatchRunner (BatchRunner::chunkRunner) with it. Every use cuts its
 /// work into chunks that write disjoint data and computes each element exactly as the serial code
 /// does, so the result does not depend on how many threads ran the chunks.
 
