@@ -6,6 +6,7 @@
 
 #include "fcmnet/train/rollout.h"
 #include "parallel_test_util.h"
+#include "rollout_test_util.h"
 
 using fcmnet::train::RolloutShape;
 using fcmnet::train::RolloutStorage;
@@ -167,18 +168,9 @@ TEST(Rollout, ParallelGatherMatchesSerial) {
   EXPECT_EQ(b.size, count);
   EXPECT_EQ(a.sample, b.sample);
   EXPECT_EQ(a.arena, b.arena);
-  EXPECT_EQ(a.obs, b.obs);
-  EXPECT_EQ(a.states, b.states);
-  EXPECT_EQ(a.actions, b.actions);
-  EXPECT_EQ(a.teacher_actions, b.teacher_actions);
-  EXPECT_EQ(a.logp, b.logp);
-  EXPECT_EQ(a.values, b.values);
+  fcmnet::test::expectSameSampleArrays(a, b);
   EXPECT_EQ(a.advantages, b.advantages);
   EXPECT_EQ(a.returns, b.returns);
-  EXPECT_EQ(a.actor_h, b.actor_h);
-  EXPECT_EQ(a.actor_c, b.actor_c);
-  EXPECT_EQ(a.critic_h, b.critic_h);
-  EXPECT_EQ(a.critic_c, b.critic_c);
   ASSERT_EQ(a.keys.size(), b.keys.size());
   for (size_t k = 0; k < a.keys.size(); ++k) {
     EXPECT_EQ(a.keys[k].episode, b.keys[k].episode) << k;

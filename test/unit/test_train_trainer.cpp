@@ -23,6 +23,7 @@
 #include "fcmnet/train/metrics.h"
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/trainer.h"
+#include "rollout_test_util.h"
 
 using fcmnet::train::Trainer;
 using fcmnet::train::TrainOptions;
@@ -706,19 +707,10 @@ TEST(Trainer, RolloutIsTheSameOnAnyThreadCount) {
       SCOPED_TRACE("threads " + std::to_string(threads));
       const OneRollout other = collectOnce(o, E, threads);
       const fcmnet::train::RolloutStorage& b = other.storage;
-      EXPECT_EQ(a.obs, b.obs);
-      EXPECT_EQ(a.states, b.states);
-      EXPECT_EQ(a.actions, b.actions);
-      EXPECT_EQ(a.teacher_actions, b.teacher_actions);
-      EXPECT_EQ(a.logp, b.logp);
-      EXPECT_EQ(a.values, b.values);
+      fcmnet::test::expectSameSampleArrays(a, b);
       EXPECT_EQ(a.rewards, b.rewards);
       EXPECT_EQ(a.dones, b.dones);
       EXPECT_EQ(a.terminal_values, b.terminal_values);
-      EXPECT_EQ(a.actor_h, b.actor_h);
-      EXPECT_EQ(a.actor_c, b.actor_c);
-      EXPECT_EQ(a.critic_h, b.critic_h);
-      EXPECT_EQ(a.critic_c, b.critic_c);
       EXPECT_EQ(a.last_values, b.last_values);
     }
   }
