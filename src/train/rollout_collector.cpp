@@ -10,7 +10,7 @@
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/oracle.h"
 #include "fcmnet/sim/vec_arena.h"
-#include "fcmnet/train/trainer.h"
+#include "fcmnet/train/run_config.h"
 
 namespace fcmnet::train {
 

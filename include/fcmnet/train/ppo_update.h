@@ -1,7 +1,7 @@
 #pragma once
 /// @file ppo_update.h
-/// The pieces of one PPO update (docs/design.md §4) that `Trainer::learn`
-/// (src/train/ppo_update.cpp) reads as the algorithm: the coefficients of this update from the
+/// The pieces of one PPO update (docs/design.md §4) that `PpoLearner::learn`
+/// (src/train/learner.cpp) reads as the algorithm: the coefficients of this update from the
 /// schedules, one network's optimiser step (finite -> clip -> Adam), and the means over the
 /// minibatches that the metrics report.
 

@@ -41,7 +41,7 @@ NetworkSpec trainingCriticSpec(const TrainOptions& o);
 /// stochastic) instead of taking the sign: both sides ask here, so a fresh sample's ratio is 1.
 bool trainingSamplesBits(const TrainOptions& o);
 /// The settings of a training actor forward that acting (RolloutCollector::collect) and the PPO
-/// update (Trainer::learn) must share for a fresh sample's PPO ratio to be exactly 1: the
+/// update (PpoLearner) must share for a fresh sample's PPO ratio to be exactly 1: the
 /// binarizer samples or takes the sign (trainingSamplesBits), message loss is drawn from the
 /// keys (model.loss_prob), bits `bit_drop_from`.. are dropped with `bit_drop_prob`. The caller
 /// adds the batch, the inputs, the memory, the keys and the outputs.
