@@ -5,7 +5,7 @@
   <arg name="seed" default="0" doc="arena seed"/>
   <arg name="rviz" default="false" doc="start rviz with rviz/team.rviz"/>
   <arg name="controller" default="policy" doc="policy: FCMNet policy nodes; oracle: scripted robots that know their own goal"/>
-  <arg name="weights" default="" doc="policy: weight file (safetensors); empty with robots:=5, no init_seed and no weights_topic: the shipped models/fcmnet_fixed.safetensors"/>
+  <arg name="weights" default="" doc="policy: weight file (safetensors); empty, with no init_seed and no weights_topic: the shipped team of this size (n = 5: models/fcmnet_fixed.safetensors; others: models/fcmnet_n&lt;N&gt;_noexpert.safetensors, where shipped)"/>
   <arg name="init_seed" default="-1" doc="policy without weights: fresh weights from this seed (testing)"/>
   <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm (an error beside weights)"/>
   <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages; an error beside weights)"/>
@@ -36,9 +36,13 @@
   <arg name="make_key" value="$(eval team_key_file == '' and require_auth)"/>
   <arg name="single_process" default="false" doc="policy: the world and all robots in one process (team_node): in-process hops, no TCPROS between them; no per-robot respawn"/>
 
-  <!-- The shipped n = 5 fixed-order team is the default policy; other team sizes need weights
-       (or init_seed / weights_topic), or controller:=oracle. -->
-  <arg name="default_weights" value="$(eval find('fcmnet') + '/models/fcmnet_fixed.safetensors' if (controller == 'policy' and weights == '' and int(init_seed) &lt; 0 and weights_topic == '' and int(robots) == 5) else weights)"/>
+  <!-- The shipped trained teams are the default policy: n = 5 is models/fcmnet_fixed.safetensors,
+       every other size in shipped_sizes models/fcmnet_n<N>_noexpert.safetensors (the gtest
+       ShippedModels.TheLaunchFilesKnowEveryShippedTeamSize keeps the list equal to models/).
+       Other team sizes need weights (or init_seed / weights_topic), or controller:=oracle. -->
+  <arg name="shipped_sizes" value="5 2 3"/>
+  <arg name="shipped_weights" value="$(eval (find('fcmnet') + ('/models/fcmnet_fixed.safetensors' if int(robots) == 5 else '/models/fcmnet_n' + str(robots) + '_noexpert.safetensors')) if str(robots) in str(shipped_sizes).split() else '')"/>
+  <arg name="default_weights" value="$(eval shipped_weights if (controller == 'policy' and weights == '' and int(init_seed) &lt; 0 and weights_topic == '') else weights)"/>
 
   <param name="/use_sim_time" value="true"/>
 

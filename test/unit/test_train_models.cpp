@@ -157,9 +157,27 @@ TEST(ShippedModels, ArrivalStepsEndTheSolvedEpisodes) {
 namespace {
 // The expert-free models (scripts/train_noexpert): a learned privileged teacher and the students
 // that learned from it; no scripted expert at any stage.
-const std::vector<std::string> kExpertFree = {
-    "teacher_noexpert", "fcmnet_fixed_noexpert", "fcmnet_random_noexpert", "commnet_noexpert",
-    "nocomm_noexpert",  "commnet_plain",         "fcmnet_fixed_plain"};
+/// The shipped team sizes other than 5: models/fcmnet_n<N>_noexpert.safetensors, ascending.
+std::vector<int> shippedSizes() {
+  std::vector<int> sizes;
+  for (int n = 2; n <= 16; ++n)
+    if (std::filesystem::exists("models/fcmnet_n" + std::to_string(n) + "_noexpert.safetensors"))
+      sizes.push_back(n);
+  return sizes;
+}
+
+std::string sizeModel(int n) {
+  return "fcmnet_n" + std::to_string(n) + "_noexpert";
+}
+
+/// Every expert-free model: the n = 5 rows and every shipped team size.
+std::vector<std::string> expertFree() {
+  std::vector<std::string> names = {
+      "teacher_noexpert", "fcmnet_fixed_noexpert", "fcmnet_random_noexpert", "commnet_noexpert",
+      "nocomm_noexpert",  "commnet_plain",         "fcmnet_fixed_plain"};
+  for (int n : shippedSizes()) names.push_back(sizeModel(n));
+  return names;
+}
 
 nlohmann::json record(const std::string& name) {
   std::ifstream js("models/" + name + ".json");
@@ -171,7 +189,7 @@ nlohmann::json record(const std::string& name) {
 TEST(ShippedModels, ExpertFreeRecordsCountEveryStage) {
   const nlohmann::json teacher = record("teacher_noexpert");
   ASSERT_FALSE(teacher.is_null()) << "models/teacher_noexpert.json is missing";
-  for (const std::string& name : kExpertFree) {
+  for (const std::string& name : expertFree()) {
     SCOPED_TRACE(name);
     const std::string base = "models/" + name;
     ASSERT_TRUE(std::filesystem::exists(base + ".safetensors"));
@@ -232,4 +250,39 @@ TEST(ShippedModels, ExpertFreeFcmnetSolvesEveryEpisodeAndNeedsItsMessages) {
   EXPECT_LT(sa.mean, 1.5 * sb.mean);
   EXPECT_LT(sa.mean, 0.5 * sc.mean);
   EXPECT_GT(a.success_rate, c.success_rate);
+}
+
+TEST(ShippedModels, EveryTeamSizeSolvesItsEpisodesNearTheOracle) {
+  // Each shipped size's record holds its 500-episode greedy evaluation and the oracle's mean on
+  // the same episodes: within the 1.15x target. On 32 other seeded episodes the team solves
+  // every one, within 1.3x the oracle's recorded mean (a smaller sample: a wider bar).
+  for (int n : shippedSizes()) {
+    SCOPED_TRACE(sizeModel(n));
+    const nlohmann::json rec = record(sizeModel(n));
+    ASSERT_FALSE(rec.is_null());
+    EXPECT_EQ(rec.at("num_agents").get<int>(), n);
+    const double oracle = rec.at("oracle_mean_episode_length").get<double>();
+    const double greedy = rec.at("greedy_eval").at("mean_episode_length").get<double>();
+    EXPECT_LE(greedy, 1.15 * oracle);
+    const auto r = evalModel(sizeModel(n), 32, 515151);
+    EXPECT_EQ(r.success_rate, 1.0);
+    EXPECT_LT(lengthStats(r).mean, 1.3 * oracle);
+  }
+}
+
+TEST(ShippedModels, TheLaunchFilesKnowEveryShippedTeamSize) {
+  // team.launch and deploy.launch pick models/fcmnet_n<N>_noexpert.safetensors for the sizes
+  // they list in their `shipped_sizes` argument: the list must be the models present (and 5).
+  std::string want = "5";
+  for (int n : shippedSizes()) want += " " + std::to_string(n);
+  for (const char* f : {"launch/team.launch", "launch/deploy.launch"}) {
+    std::ifstream in(f);
+    ASSERT_TRUE(in) << f;
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string key = "<arg name=\"shipped_sizes\" value=\"";
+    const size_t at = text.find(key);
+    ASSERT_NE(at, std::string::npos) << f << " has no shipped_sizes argument";
+    const size_t end = text.find('"', at + key.size());
+    EXPECT_EQ(text.substr(at + key.size(), end - at - key.size()), want) << f;
+  }
 }
