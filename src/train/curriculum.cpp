@@ -50,7 +50,9 @@ void RecentEpisodes::restore(const std::string& window, int64_t total) {
 }
 
 Curriculum::Curriculum(const CurriculumSection& c, double final_radius_m)
-    : c_(c), final_radius_(final_radius_m), radius_(c.enabled ? c.start_radius_m : final_radius_m) {}
+    : c_(c),
+      final_radius_(final_radius_m),
+      radius_(c.enabled ? c.start_radius_m : final_radius_m) {}
 
 void Curriculum::record(bool success) {
   window_.push_back(success);

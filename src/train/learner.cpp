@@ -44,7 +44,8 @@ PpoLearner::PpoLearner(const TrainOptions& opts, const NetworkSpec& actor_spec,
       A_(actor_spec.out),
       bits_(opts.model.bits),
       state_dim_(critic_spec.in_dim) {
-  actor_ = std::make_unique<BatchRunner<float>>(actor_spec, max_batch, std::min(threads, max_batch));
+  actor_ =
+      std::make_unique<BatchRunner<float>>(actor_spec, max_batch, std::min(threads, max_batch));
   critic_ =
       std::make_unique<BatchRunner<float>>(critic_spec, max_batch, std::min(threads, max_batch));
   pfor_ = actor_->chunkRunner();
@@ -102,10 +103,10 @@ void PpoLearner::actorStep(const UpdateSchedule& sched, bool first, TrainedNetwo
   actor_->forward(actor.params.data(), fa);
   std::copy(mb_.advantages.begin(), mb_.advantages.end(), s_.adv.begin());
   if (opts_.ppo.normalize_advantages) normalizeAdvantages(s_.adv.data(), size_t(R));
-  const auto ps = policyLoss<float>(R, A_, s_.logits.data(), mb_.actions.data(), mb_.logp.data(),
-                                    s_.adv.data(), float(opts_.ppo.clip_ratio),
-                                    float(sched.entropy_coef), s_.dlogits.data(),
-                                    s_.new_logp.data());
+  const auto ps =
+      policyLoss<float>(R, A_, s_.logits.data(), mb_.actions.data(), mb_.logp.data(), s_.adv.data(),
+                        float(opts_.ppo.clip_ratio), float(sched.entropy_coef), s_.dlogits.data(),
+                        s_.new_logp.data());
   // The imitation term: measured always (cross-entropy, agreement), and its gradient
   // teach·∂CE/∂z added to the policy gradient when the teacher is on.
   const auto is =
@@ -173,8 +174,8 @@ void PpoLearner::criticStep(const UpdateSchedule& sched, const ValueNormalizer& 
   bc.d_head = s_.dvalues.data();
   bc.grad = critic.grad.data();
   critic_->backward(critic.params.data(), bc);
-  const double norm = stepNetwork(vs.loss, critic.grad, critic.params, critic.adam,
-                                  sched.critic_lr, opts_.ppo.max_grad_norm, pfor_);
+  const double norm = stepNetwork(vs.loss, critic.grad, critic.params, critic.adam, sched.critic_lr,
+                                  opts_.ppo.max_grad_norm, pfor_);
   if (std::isnan(norm))
     ++st.skipped_minibatches;
   else

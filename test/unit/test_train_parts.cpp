@@ -197,9 +197,9 @@ TEST(RunDirectory, RemovesTemporariesOfDeadWritersAndWritesItsFiles) {
     fcmnet::writeFileAtomic(d + f, std::string("partial"));
   std::ostringstream log;
   RunDirectory dir(d, 2, &log);
-  for (const std::string f : {"/weights.safetensors.tmp.999999999",
-                              "/snapshots/update_000001.safetensors.tmp.999999999",
-                              "/checkpoints/ckpt_000001.bin.tmp.999999999"}) {
+  for (const std::string f :
+       {"/weights.safetensors.tmp.999999999", "/snapshots/update_000001.safetensors.tmp.999999999",
+        "/checkpoints/ckpt_000001.bin.tmp.999999999"}) {
     EXPECT_FALSE(std::filesystem::exists(d + f)) << f;
     EXPECT_NE(log.str().find(f.substr(f.rfind('/') + 1)), std::string::npos) << log.str();
   }

@@ -71,8 +71,8 @@ class PpoLearner {
   void actorStep(const UpdateSchedule& sched, bool first, TrainedNetwork& actor, GoalProbe& probe,
                  UpdateSums& sums, UpdateStats& st);
   /// One minibatch's critic step (mb_).
-  void criticStep(const UpdateSchedule& sched, const ValueNormalizer& vnorm,
-                  TrainedNetwork& critic, UpdateSums& sums, UpdateStats& st);
+  void criticStep(const UpdateSchedule& sched, const ValueNormalizer& vnorm, TrainedNetwork& critic,
+                  UpdateSums& sums, UpdateStats& st);
 
   TrainOptions opts_;
   NetworkSpec actor_spec_;

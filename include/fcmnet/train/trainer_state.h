@@ -73,8 +73,7 @@ class RunDirectory {
   void writeWeights(const ModelConfig& cfg, const Parameters<float>& actor,
                     const Parameters<float>* critic);
   /// snapshots/update_NNNNNN.safetensors: the actor. Returns its path.
-  std::string writeSnapshot(const ModelConfig& cfg, const Parameters<float>& actor,
-                            int64_t update);
+  std::string writeSnapshot(const ModelConfig& cfg, const Parameters<float>& actor, int64_t update);
 
  private:
   std::string dir_;
