@@ -7,6 +7,7 @@ model:
   hidden: 64
   order: fixed
   train_order: same
+  critic_variant: same                    # (ours) the critic's network: same (= variant, ref) | nocomm (cost grows as n, not n^2)
   loss_prob: 0.0
   bits: 0
   train_binarizer: stochastic

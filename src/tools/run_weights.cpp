@@ -72,11 +72,12 @@ RunWeights loadWeightsOrRun(const std::string& path) {
   w.config = train::modelConfigFrom(o);
   w.actor = Parameters<float>(actorSpec(w.config).layout());
   copyBlob(*c, "actor_params", w.actor);
-  if (o.ppo.critic_time_input) {
-    // that critic reads one more input than a weight file's critic (docs/design.md §2 layout)
-    std::cerr << "note: " << c->path
-              << ": critic left out (trained with ppo.critic_time_input: not the weight file's "
-                 "critic layout)\n";
+  if (o.ppo.critic_time_input || o.model.critic_variant != train::CriticVariant::kSame) {
+    // that critic reads one more input than a weight file's critic, or is another network
+    // (docs/design.md §2 layout)
+    std::cerr << "note: " << c->path << ": critic left out (trained with "
+              << (o.ppo.critic_time_input ? "ppo.critic_time_input" : "model.critic_variant")
+              << ": not the weight file's critic layout)\n";
     w.has_critic = false;
   } else {
     w.critic = Parameters<float>(criticSpec(w.config).layout());

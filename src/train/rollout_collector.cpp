@@ -32,7 +32,9 @@ NetworkSpec trainingActorSpec(const TrainOptions& o) {
 NetworkSpec trainingCriticSpec(const TrainOptions& o) {
   const ModelConfig cfg = modelConfigFrom(o);
   NetworkSpec s = criticSpec(cfg);
-  if (o.model.train_order == TrainOrder::kRandom) s.random_order = true;
+  if (o.model.critic_variant == CriticVariant::kNocomm) s.variant = Variant::kNocomm;
+  if (o.model.train_order == TrainOrder::kRandom && s.variant == Variant::kFcmnet)
+    s.random_order = true;
   s.in_dim = cfg.stateDim() + (o.ppo.critic_time_input ? 1 : 0);
   return s;
 }

@@ -145,6 +145,10 @@ const std::vector<Field>& fields() {
                           {TrainOrder::kSame, TrainOrder::kRandom},
                           "channel order while training only: same (= model.order) or random; "
                           "evaluation and weights keep model.order"));
+    f.push_back(enumField("model.critic_variant", FCMNET_GET(model, critic_variant),
+                          parseCriticVariant, {CriticVariant::kSame, CriticVariant::kNocomm},
+                          "the critic's network: same (= model.variant, ref) or nocomm (one LSTM "
+                          "per robot on the centralized state; its cost grows as n, not n^2)"));
     f.push_back(realField("model.loss_prob", FCMNET_GET(model, loss_prob), 0.0, 0.999,
                           "probability that an actor message is dropped"));
     f.push_back(intField("model.bits", FCMNET_GET(model, bits), 0, 64,
@@ -523,6 +527,16 @@ std::string toString(Teacher t) {
   throw std::invalid_argument("not a Teacher value: " + std::to_string(static_cast<int>(t)));
 }
 
+std::string toString(CriticVariant v) {
+  switch (v) {
+    case CriticVariant::kSame:
+      return "same";
+    case CriticVariant::kNocomm:
+      return "nocomm";
+  }
+  throw std::invalid_argument("not a CriticVariant value: " + std::to_string(static_cast<int>(v)));
+}
+
 namespace {
 template <typename E>
 E parseEnum(std::string_view field, const std::string& s, std::initializer_list<E> values) {
@@ -541,6 +555,10 @@ TrainOrder parseTrainOrder(std::string_view field, const std::string& s) {
 
 Teacher parseTeacher(std::string_view field, const std::string& s) {
   return parseEnum(field, s, {Teacher::kOracle, Teacher::kLearned, Teacher::kNone});
+}
+
+CriticVariant parseCriticVariant(std::string_view field, const std::string& s) {
+  return parseEnum(field, s, {CriticVariant::kSame, CriticVariant::kNocomm});
 }
 
 void applyOverride(TrainOptions& opts, const std::string& assignment) {

@@ -305,11 +305,12 @@ void Trainer::finish() {
 std::string Trainer::saveCheckpoint() {
   const std::string path = dir_->saveCheckpoint(
       checkpointOf(opts_, state_, elapsed(), source_->saveState()), state_.update);
-  if (critic_spec_.in_dim == cfg_.stateDim()) {
+  if (critic_spec_.in_dim == cfg_.stateDim() && critic_spec_.variant == cfg_.variant) {
     dir_->writeWeights(cfg_, state_.actor.params, &state_.critic.params);
   } else {
-    // The weight-file format has no critic with a time input: an actor-only file (robots run the
-    // actor alone; the checkpoint above keeps the critic for --resume).
+    // The weight-file format has no critic with a time input or of another variant: an
+    // actor-only file (robots run the actor alone; the checkpoint above keeps the critic for
+    // --resume).
     dir_->writeWeights(cfg_, state_.actor.params, nullptr);
   }
   return path;

@@ -73,9 +73,12 @@ std::string restoreState(const Checkpoint& c, const TrainOptions& opts, TrainerS
   const ModelConfig cfg = modelConfigFrom(opts);
   ModelConfig saved_cfg = modelConfigFrom(saved);
   saved_cfg.binarizer = cfg.binarizer;
-  if (saved_cfg != cfg || saved.ppo.critic_time_input != opts.ppo.critic_time_input)
+  if (saved_cfg != cfg || saved.ppo.critic_time_input != opts.ppo.critic_time_input ||
+      saved.model.critic_variant != opts.model.critic_variant)
     throw ConfigError("--resume: the checkpoint's model (" + modelConfigFrom(saved).describe() +
-                      ") differs from the configured one (" + cfg.describe() + ")");
+                      ", critic " + toString(saved.model.critic_variant) +
+                      ") differs from the configured one (" + cfg.describe() + ", critic " +
+                      toString(opts.model.critic_variant) + ")");
   bytesToFloats(c.get("actor_params"), s.actor.params.data(), s.actor.params.size(),
                 "actor_params");
   bytesToFloats(c.get("critic_params"), s.critic.params.data(), s.critic.params.size(),

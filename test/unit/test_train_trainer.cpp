@@ -361,6 +361,49 @@ TEST(Trainer, TimeInputAndTimeoutBootstrappingRun) {
   std::filesystem::remove_all(dir);
 }
 
+// model.critic_variant = nocomm: the critic is one LSTM per robot on its state (no channels), so
+// it has far fewer parameters than the FCMNet critic; the run trains, keeps that critic in its
+// checkpoints (resumable, bitwise as if uninterrupted) and writes an actor-only weight file; a
+// resume with the other critic is refused, naming both.
+TEST(Trainer, NocommCriticTrainsAndStaysInItsCheckpoints) {
+  const TrainOptions o = tiny({"model.critic_variant=nocomm", "ppo.critic_time_input=false"});
+  const fcmnet::NetworkSpec fc = fcmnet::train::trainingCriticSpec(tiny());
+  const fcmnet::NetworkSpec nc = fcmnet::train::trainingCriticSpec(o);
+  EXPECT_EQ(nc.variant, fcmnet::Variant::kNocomm);
+  EXPECT_EQ(nc.numCells(), 1);
+  EXPECT_EQ(fc.numCells(), 4);  // n = 3 channels and the memory
+  EXPECT_LT(nc.layout().size(), fc.layout().size() / 2);
+
+  const std::string a = tempDir("nocomm_critic_a"), b = tempDir("nocomm_critic_b");
+  Trainer full(o, a, false);
+  full.run();
+  EXPECT_EQ(full.criticParams().size(), nc.layout().size());
+  EXPECT_TRUE(std::isfinite(full.lastStats().value_loss));
+  const fcmnet::WeightsFile w = fcmnet::loadWeights(a + "/weights.safetensors");
+  EXPECT_FALSE(w.has_critic);
+  {
+    Trainer first(tiny({"model.critic_variant=nocomm", "ppo.critic_time_input=false",
+                        "run.stop_at_update=2"}),
+                  b, false);
+    first.run();
+  }
+  Trainer resumed(tiny({"model.critic_variant=nocomm", "ppo.critic_time_input=false",
+                        "run.stop_at_update=0"}),
+                  b, true);
+  resumed.run();
+  for (size_t i = 0; i < full.criticParams().size(); ++i)
+    ASSERT_EQ(resumed.criticParams().data()[i], full.criticParams().data()[i]) << i;
+  try {
+    Trainer other(tiny({"ppo.critic_time_input=false"}), b, true);
+    FAIL() << "a checkpoint with the nocomm critic resumed with the FCMNet one";
+  } catch (const fcmnet::train::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("critic nocomm"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("critic same"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(a);
+  std::filesystem::remove_all(b);
+}
+
 TEST(Evaluate, GreedyEpisodesAreRecorded) {
   const TrainOptions o = tiny();
   const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);

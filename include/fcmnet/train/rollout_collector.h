@@ -34,7 +34,8 @@ class VecArena;
 namespace fcmnet::train {
 
 /// The actor / critic network specs a run trains (model.train_order = random permutes the chains;
-/// the critic's input gains the time input with ppo.critic_time_input).
+/// the critic's input gains the time input with ppo.critic_time_input; model.critic_variant =
+/// nocomm makes the critic one LSTM per robot).
 NetworkSpec trainingActorSpec(const TrainOptions& o);
 NetworkSpec trainingCriticSpec(const TrainOptions& o);
 /// Whether a run's rollouts and its PPO updates sample the binarizer (model.train_binarizer =

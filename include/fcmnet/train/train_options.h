@@ -28,13 +28,17 @@ namespace fcmnet::train {
 enum class TrainOrder { kSame, kRandom };
 /// Who labels the visited states for imitation (PpoSection::teacher): oracle | learned | none.
 enum class Teacher { kOracle, kLearned, kNone };
+/// The critic's network (ModelSection::critic_variant): same (= model.variant) | nocomm.
+enum class CriticVariant { kSame, kNocomm };
 
 /// The words of these choices in files and messages, and back (as in core/model_config.h: the
 /// parse functions throw std::invalid_argument naming `field`, the value and what is allowed).
 std::string toString(TrainOrder o);
 std::string toString(Teacher t);
+std::string toString(CriticVariant v);
 TrainOrder parseTrainOrder(std::string_view field, const std::string& s);
 Teacher parseTeacher(std::string_view field, const std::string& s);
+CriticVariant parseCriticVariant(std::string_view field, const std::string& s);
 
 /// Thrown for a bad configuration; the message names the source, the key and the value.
 struct ConfigError : std::runtime_error {
@@ -51,6 +55,13 @@ struct ModelSection {
   /// `random` (a permutation per step, as order = random). Evaluation, the weight file and the
   /// deployed robots keep `order`, so a fixed-order model can be trained on permuted chains.
   TrainOrder train_order = TrainOrder::kSame;
+  /// *(ours)* The centralized critic's network: `same` (ref: the actor's variant, an FCMNet of
+  /// n channels through n robots on the critic states) or `nocomm` (one LSTM per robot on its
+  /// critic state, which already holds every robot's position, goal and velocity: its cost grows
+  /// as n, not n², the lever that makes large teams affordable). Training only: robots run the
+  /// actor alone; a run with it keeps its critic in the checkpoints (weights.safetensors is then
+  /// actor-only).
+  CriticVariant critic_variant = CriticVariant::kSame;
   double loss_prob = 0.0;  ///< probability that an actor message is dropped [0, 1)
   int bits = 0;            ///< 0: real-valued messages; >0: binarized, that many bits (20)
   /// *(ours)* The binarizer while training (rollouts and updates): `stochastic` (docs/design.md §2,
