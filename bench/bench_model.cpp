@@ -10,6 +10,7 @@
 //      forward+backward (the minibatch's rows), 1 thread: the measurement behind the choice of
 //      kernel for large batches (lstm_kernels.h).
 // Usage: bench_model [--quick] [--fwdbwd-only] [--kernels] [--batch B] [--threads T]
+//        bench_model --flops N [--critic same|nocomm]   (the FLOPs per sample at n = N, and exit)
 //   --fwdbwd-only: only the roofline and section 3 (for profiling the training kernels).
 //   --kernels: only section 5.  --batch: the minibatch of sections 3 and 5 (default 4096).
 //   --threads: the largest thread count of sections 1 and 3 (default 2; 1: single thread only).
@@ -207,6 +208,8 @@ const char* simdPath() {
 int main(int argc, char** argv) {
   bool quick = false, fwdbwd_only = false, kernels_only = false;
   int batch = 4096, max_threads = 2;
+  int flops_robots = 0;          // --flops N: only the FLOPs per sample of a team of N robots
+  std::string critic = "same";   // --critic same|nocomm (with --flops): model.critic_variant
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--quick") {
@@ -217,13 +220,42 @@ int main(int argc, char** argv) {
       kernels_only = true;
     } else if ((a == "--batch" || a == "--threads") && i + 1 < argc) {
       (a == "--batch" ? batch : max_threads) = std::atoi(argv[++i]);
+    } else if (a == "--flops" && i + 1 < argc) {
+      flops_robots = std::atoi(argv[++i]);
+    } else if (a == "--critic" && i + 1 < argc) {
+      critic = argv[++i];
     } else {
       std::fprintf(stderr,
                    "bench_model: unknown argument '%s' (known: --quick, --fwdbwd-only, --kernels, "
-                   "--batch B, --threads T)\n",
+                   "--batch B, --threads T, --flops N, --critic same|nocomm)\n",
                    a.c_str());
       return 2;
     }
+  }
+  if (critic != "same" && critic != "nocomm") {
+    std::fprintf(stderr, "bench_model: --critic '%s': must be same or nocomm\n", critic.c_str());
+    return 2;
+  }
+  if (flops_robots != 0) {
+    // The training loop's FLOPs per sample (one team step) at another team size, for bench/run's
+    // FLOP limit of its n = 8 and n = 16 rows; the critic as model.critic_variant makes it.
+    if (flops_robots < 2 || flops_robots > 16) {
+      std::fprintf(stderr, "bench_model: --flops %d: the team size must be 2..16\n", flops_robots);
+      return 2;
+    }
+    ModelConfig c;
+    c.num_agents = flops_robots;
+    c.validate();
+    NetworkSpec as = actorSpec(c), cs = criticSpec(c);
+    if (critic == "nocomm") cs.variant = Variant::kNocomm;
+    double fa, ba, fc, bc;
+    countFlops(as, 1, fa, ba);
+    countFlops(cs, 1, fc, bc);
+    std::printf("n=%d critic=%s: FLOPs per sample: fwd %.0f, fwd+bwd %.0f\n", flops_robots,
+                critic.c_str(), fa + fc, fa + ba + fc + bc);
+    std::printf("RESULT fwd_flop_per_sample %.1f\nRESULT fwdbwd_flop_per_sample %.1f\n", fa + fc,
+                fa + ba + fc + bc);
+    return 0;
   }
   if (batch < 1 || max_threads < 1 || max_threads > 2) {
     std::fprintf(stderr, "bench_model: --batch must be >= 1 and --threads 1 or 2\n");

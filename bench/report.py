@@ -187,7 +187,11 @@ def main():
         infer = col_s - arena
         other = tot - col_s - learn
         T = steps / 16.0 / len(recs)  # rollout steps per update (16 arenas)
-        rows.append((f"training loop ({recipe}.yaml, {threads} thread(s), {len(recs)} update(s), "
+        m_size = re.match(r"(\w+?)_n(\d+)(_ncritic)?$", recipe)
+        what = (f"{m_size.group(1)}.yaml, n = {m_size.group(2)}, "
+                f"{'per-robot critic' if m_size.group(3) else 'FCMNet critic'}" if m_size
+                else f"{recipe}.yaml")
+        rows.append((f"training loop ({what}, {threads} thread(s), {len(recs)} update(s), "
                      f"{int(steps)} env steps): env steps/s",
                      f"{steps / tot:.0f} steps/s",
                      f"arena {arena / tot:.2f}, rollout inference {infer / tot:.2f}, "
@@ -196,17 +200,24 @@ def main():
                      f"arena {steps / arena:.0f}, rollout inference {steps / infer:.0f}, "
                      f"update {steps / learn:.0f}", "-", "-"))
         per_step_ms = infer / (T * len(recs)) * 1e3
-        ro = rollout5.get(threads)
+        ro = None if m_size else rollout5.get(threads)  # bench_scaling's row is n = 5
         rows.append(("  rollout inference per step, 16 arenas (actor + critic + sampling + labels) "
                      f"/ bench_scaling's rollout row (n=5, 16 arenas, actor + critic, {threads} "
                      "thread(s))", f"{per_step_ms:.3f} ms",
                      f"{per_step_ms * 1e3 / ro:.2f}" if ro else "-", "<= 1.2"))
         cfg_path = os.path.join(repo, "config", recipe + ".yaml")
-        if fb and fw and blas_rate and os.path.exists(cfg_path):
+        fb_row, fw_row = fb, fw
+        size = re.match(r"(\w+?)_n(\d+)(_ncritic)?$", recipe)
+        if size:  # a team-size row: its own config and its own FLOPs per sample
+            cfg_path = os.path.join(repo, "config", size.group(1) + ".yaml")
+            fl = results(os.path.join(raw, "flops_n%s%s.txt" % (size.group(2),
+                                                                size.group(3) or "")))
+            fb_row, fw_row = fl.get("fwdbwd_flop_per_sample"), fl.get("fwd_flop_per_sample")
+        if fb_row and fw_row and blas_rate and os.path.exists(cfg_path):
             text = open(cfg_path).read()
             g = lambda k: int(re.search(r"^  " + k + r": (\d+)", text, re.M).group(1))
             samples = g("num_arenas") * g("rollout_steps")  # per update; epochs pass each once
-            flop_step = (g("epochs") * fb + fw) * samples / (steps / len(recs))
+            flop_step = (g("epochs") * fb_row + fw_row) * samples / (steps / len(recs))
             limit = blas_rate * 1e9 * int(threads) / flop_step
             rows.append((f"  FLOP limit: {flop_step / 1e6:.1f} MFLOP per env step ({g('epochs')} "
                          f"epochs fwd+bwd + the rollout's fwd, actor + critic) at {blas_rate:.0f} "
