@@ -113,6 +113,7 @@ fcmnet_core_part(fcmnet_sim src/sim ${BULLET_LIBRARIES})
 fcmnet_core_part(fcmnet_train src/train fcmnet_nn fcmnet_sim yaml-cpp)
 add_library(fcmnet_core INTERFACE)
 target_link_libraries(fcmnet_core INTERFACE fcmnet_train fcmnet_nn fcmnet_sim)
+include(cmake/smac.cmake)
 
 # The `fcmnet` command-line tool (no ROS master needed). Each subcommand lives in its own
 # src/tools/cmd_*.cpp and registers itself (src/tools/command.h).
