@@ -14,7 +14,7 @@ option(FCMNET_NATIVE "Compile with -march=native (Eigen falls back to SSE2 witho
 if(FCMNET_NATIVE)
   add_compile_options(-march=native)
 endif()
-# The model's kernels have an AVX-512 path and an AVX2 + FMA path (src/core/lstm_kernels.h). OFF: -mno-avx512f after -march=native, the AVX2 path on an AVX-512 machine
+# The model's kernels have an AVX-512 path and an AVX2 + FMA path (src/model/lstm_kernels.h). OFF: -mno-avx512f after -march=native, the AVX2 path on an AVX-512 machine
 # (for measuring it; the tests build both paths anyway, see FCMNET_NOAVX512_TESTS below).
 option(FCMNET_AVX512 "Use AVX-512 where -march=native has it (OFF: the AVX2 + FMA path)" ON)
 include(CheckCXXCompilerFlag)
@@ -29,7 +29,7 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   # kernels are inlined into our code (avx512fintrin.h, `__Y`); it is not about our code.
   list(APPEND FCMNET_WARNINGS -Wno-maybe-uninitialized)
 endif()
-# The targets that include src/core/lstm_kernels.h (the model's library, its tests, bench_model):
+# The targets that include src/model/lstm_kernels.h (the model's library, its tests, bench_model):
 # GCC 12's false positives inside Eigen's inlined AVX-512 intrinsics (see that header).
 set(FCMNET_KERNEL_WARNINGS)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
@@ -74,10 +74,24 @@ catkin_package(
   DEPENDS EIGEN3 BULLET)
 
 # ---------------------------------------------------------------------------------------------------
-# fcmnet_core: ROS-free. Three parts (so each can be built and tested on its own), one target.
-#   fcmnet_nn    include/fcmnet/core  src/core   tensors, layers, the FCMNet model, weight files
-#   fcmnet_sim   include/fcmnet/sim   src/sim    the Bullet arena, vectorized arenas, the oracle
-#   fcmnet_train include/fcmnet/train src/train  rollouts, GAE, PPO, Adam, evaluation, checkpoints
+# fcmnet_core: ROS-free, the INTERFACE target that links the five libraries below. Each library is
+# built from one folder of sources (so each can be built and tested on its own); the headers of
+# the first three are in include/fcmnet/core:
+#   fcmnet_model    src/model     the model: tensors and parameters (parameters, io, init,
+#                                 model_config, network, lstm_kernels.h), the batch runner and
+#                                 its worker pool (batch_runner, parallel_for.h), weight files
+#                                 (weights_file), the actor and its policy (actor_model, policy.h),
+#                                 per-robot inference and the team forward (robot_step), step keys
+#                                 (step_key, random.h: the order, chains and loss the network draws)
+#   fcmnet_auth     src/auth      libsodium: the team key and message tags (team_auth), signed
+#                                 weight files (weights_signing); links fcmnet_model
+#   fcmnet_protocol src/protocol  the robots' chain protocol (chain_protocol) and the registry of
+#                                 a process's own messages (published_registry.h, header only);
+#                                 links fcmnet_auth
+#   fcmnet_sim      src/sim       include/fcmnet/sim: the Bullet arena, vectorized arenas, oracle
+#   fcmnet_train    src/train     include/fcmnet/train: rollouts, GAE, PPO, Adam, evaluation,
+#                                 checkpoints; links fcmnet_model and fcmnet_sim
+# scripts/check_core_ros_free keeps all of them (and src/tools) free of ROS headers.
 # ---------------------------------------------------------------------------------------------------
 function(fcmnet_core_part name dir)
   file(GLOB_RECURSE srcs CONFIGURE_DEPENDS ${dir}/*.cpp)
@@ -93,26 +107,28 @@ function(fcmnet_core_part name dir)
   target_include_directories(${name} SYSTEM ${vis} ${EIGEN3_INCLUDE_DIRS} ${BULLET_INCLUDE_DIRS})
   target_link_libraries(${name} ${vis} nlohmann_json::nlohmann_json Threads::Threads ${ARGN})
 endfunction()
-fcmnet_core_part(fcmnet_nn src/core PkgConfig::SODIUM)
-target_compile_options(fcmnet_nn PRIVATE ${FCMNET_KERNEL_WARNINGS})
-# The same sources without AVX-512 (the AVX2 + FMA kernels where -march=native has them), for the
-# model's tests of that path (test_nn_*_noavx512 below); built by the `tests` target only.
+fcmnet_core_part(fcmnet_model src/model)
+target_compile_options(fcmnet_model PRIVATE ${FCMNET_KERNEL_WARNINGS})
+# The model's sources without AVX-512 (the AVX2 + FMA kernels where -march=native has them), for
+# the model's tests of that path (test_model_*_noavx512 below); built by the `tests` target only.
 set(FCMNET_NOAVX512_TESTS OFF)
 if(CATKIN_ENABLE_TESTING AND FCMNET_AVX512 AND FCMNET_HAVE_MNO_AVX512F)
   set(FCMNET_NOAVX512_TESTS ON)
-  file(GLOB_RECURSE FCMNET_NN_SRC CONFIGURE_DEPENDS src/core/*.cpp)
-  add_library(fcmnet_nn_noavx512 STATIC EXCLUDE_FROM_ALL ${FCMNET_NN_SRC})
-  target_compile_options(fcmnet_nn_noavx512 PRIVATE ${FCMNET_WARNINGS} ${FCMNET_KERNEL_WARNINGS})
-  target_compile_options(fcmnet_nn_noavx512 PUBLIC -mno-avx512f)
-  target_include_directories(fcmnet_nn_noavx512 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-  target_include_directories(fcmnet_nn_noavx512 SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS})
-  target_link_libraries(fcmnet_nn_noavx512 PUBLIC nlohmann_json::nlohmann_json Threads::Threads
-                        PkgConfig::SODIUM)
+  file(GLOB_RECURSE FCMNET_MODEL_SRC CONFIGURE_DEPENDS src/model/*.cpp)
+  add_library(fcmnet_model_noavx512 STATIC EXCLUDE_FROM_ALL ${FCMNET_MODEL_SRC})
+  target_compile_options(fcmnet_model_noavx512 PRIVATE ${FCMNET_WARNINGS} ${FCMNET_KERNEL_WARNINGS})
+  target_compile_options(fcmnet_model_noavx512 PUBLIC -mno-avx512f)
+  target_include_directories(fcmnet_model_noavx512 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_include_directories(fcmnet_model_noavx512 SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS})
+  target_link_libraries(fcmnet_model_noavx512 PUBLIC nlohmann_json::nlohmann_json Threads::Threads)
 endif()
+fcmnet_core_part(fcmnet_auth src/auth fcmnet_model PkgConfig::SODIUM)
+fcmnet_core_part(fcmnet_protocol src/protocol fcmnet_auth fcmnet_model)
 fcmnet_core_part(fcmnet_sim src/sim ${BULLET_LIBRARIES})
-fcmnet_core_part(fcmnet_train src/train fcmnet_nn fcmnet_sim yaml-cpp)
+fcmnet_core_part(fcmnet_train src/train fcmnet_model fcmnet_sim yaml-cpp)
 add_library(fcmnet_core INTERFACE)
-target_link_libraries(fcmnet_core INTERFACE fcmnet_train fcmnet_nn fcmnet_sim)
+target_link_libraries(fcmnet_core INTERFACE fcmnet_train fcmnet_protocol fcmnet_auth fcmnet_model
+                      fcmnet_sim)
 include(cmake/smac.cmake)
 
 # The `fcmnet` command-line tool (no ROS master needed). Each subcommand lives in its own
@@ -153,10 +169,11 @@ foreach(src ${FCMNET_NODE_SRC})
 endforeach()
 
 # ---------------------------------------------------------------------------------------------------
-# Tests. test/unit/test_<part>_*.cpp: gtest without a master, linking only the part it tests
-# (nn and core: fcmnet_nn, sim, train; bridge tests link fcmnet_bridge). test/ros/: rostests (see test/ros/CMakeLists.txt).
-# Test executables are built by the `tests` target. The model's tests (test_nn_*) also run on the
-# AVX2 kernels as test_nn_*_noavx512 (see fcmnet_nn_noavx512) when the build has AVX-512 on.
+# Tests. test/unit/test_<library>_*.cpp: gtest without a master, linking only the library it tests
+# (model, auth, protocol, sim, train, bridge; tools: the `fcmnet` tool as a subprocess). test/ros/:
+# rostests (see test/ros/CMakeLists.txt). Test executables are built by the `tests` target. The
+# model's tests of its kernels (a test_model_*.cpp that includes lstm_kernels.h) also run on the
+# AVX2 kernels as test_model_*_noavx512 (see fcmnet_model_noavx512) when the build has AVX-512 on.
 # ---------------------------------------------------------------------------------------------------
 if(CATKIN_ENABLE_TESTING)
   file(GLOB FCMNET_UNIT_TESTS CONFIGURE_DEPENDS test/unit/test_*.cpp)
@@ -171,27 +188,29 @@ if(CATKIN_ENABLE_TESTING)
     elseif(GTEST_MAIN_LIBRARIES)
       target_link_libraries(${t} ${GTEST_MAIN_LIBRARIES})
     endif()
-    if(t MATCHES "^test_nn_")
-      target_link_libraries(${t} fcmnet_nn)
+    if(t MATCHES "^test_model_")
+      target_link_libraries(${t} fcmnet_model)
       target_compile_options(${t} PRIVATE ${FCMNET_KERNEL_WARNINGS})
-      target_include_directories(${t} PRIVATE src/core)  # lstm_kernels.h
-      if(FCMNET_NOAVX512_TESTS)
+      target_include_directories(${t} PRIVATE src/model)  # lstm_kernels.h
+      file(READ ${src} test_text)
+      if(FCMNET_NOAVX512_TESTS AND test_text MATCHES "#include \"lstm_kernels.h\"")
         # The same test on the AVX2 path: test and library compiled with -mno-avx512f (the
         # library's PUBLIC option), so every inline kernel of the program is the AVX2 one.
         catkin_add_gtest(${t}_noavx512 ${src} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
         target_compile_options(${t}_noavx512 PRIVATE ${FCMNET_WARNINGS} ${FCMNET_KERNEL_WARNINGS})
-        target_include_directories(${t}_noavx512 PRIVATE test/unit src/core)
+        target_include_directories(${t}_noavx512 PRIVATE test/unit src/model)
         if(TARGET gtest_main)
           target_link_libraries(${t}_noavx512 gtest_main)
         elseif(GTEST_MAIN_LIBRARIES)
           target_link_libraries(${t}_noavx512 ${GTEST_MAIN_LIBRARIES})
         endif()
-        target_link_libraries(${t}_noavx512 fcmnet_nn_noavx512)
+        target_link_libraries(${t}_noavx512 fcmnet_model_noavx512)
         target_compile_definitions(${t}_noavx512 PRIVATE FCMNET_EXPECT_NO_AVX512=1)
       endif()
-    elseif(t MATCHES "^test_core_")
-      # ROS-free protocol code in fcmnet_nn (src/core), e.g. the chain protocol.
-      target_link_libraries(${t} fcmnet_nn)
+    elseif(t MATCHES "^test_auth_")
+      target_link_libraries(${t} fcmnet_auth)
+    elseif(t MATCHES "^test_protocol_")
+      target_link_libraries(${t} fcmnet_protocol)
     elseif(t MATCHES "^test_sim_")
       target_link_libraries(${t} fcmnet_sim)
     elseif(t MATCHES "^test_bridge_")
@@ -223,7 +242,7 @@ foreach(src ${FCMNET_BENCH_SRC})
   target_link_libraries(${b} PRIVATE fcmnet_core)
   if(b STREQUAL "bench_model")  # times the model's kernels themselves
     target_compile_options(${b} PRIVATE ${FCMNET_KERNEL_WARNINGS})
-    target_include_directories(${b} PRIVATE src/core)
+    target_include_directories(${b} PRIVATE src/model)
   endif()
   file(READ ${src} bench_text)
   if(bench_text MATCHES "benchmark/benchmark.h")

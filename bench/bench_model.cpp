@@ -31,7 +31,7 @@
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/train/optim.h"
-#include "lstm_kernels.h"  // src/core: the model's internal kernels
+#include "lstm_kernels.h"  // src/model: the model's internal kernels
 
 using namespace fcmnet;
 using bench::Clock;
@@ -208,8 +208,8 @@ const char* simdPath() {
 int main(int argc, char** argv) {
   bool quick = false, fwdbwd_only = false, kernels_only = false;
   int batch = 4096, max_threads = 2;
-  int flops_robots = 0;          // --flops N: only the FLOPs per sample of a team of N robots
-  std::string critic = "same";   // --critic same|nocomm (with --flops): model.critic_variant
+  int flops_robots = 0;         // --flops N: only the FLOPs per sample of a team of N robots
+  std::string critic = "same";  // --critic same|nocomm (with --flops): model.critic_variant
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--quick") {

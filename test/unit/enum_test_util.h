@@ -1,5 +1,5 @@
 #pragma once
-// The round trip of an enum's words, shared by the tests of the model's enums (test_nn_weights)
+// The round trip of an enum's words, shared by the tests of the model's enums (test_model_weights)
 // and the training-only ones (test_train_options).
 #include <gtest/gtest.h>
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Independent plain-Python reference of one LSTM cell step (PyTorch gate order i, f, g, o).
 
-Prints h' and c' for the fixed inputs below; test_nn_weights.cpp (NnLstmReference) pastes these
+Prints h' and c' for the fixed inputs below; test_model_weights.cpp (NnLstmReference) pastes these
 values. Run: python3 test/unit/lstm_reference.py
 """
 import math

@@ -9,7 +9,7 @@
 /// self-memory are done it publishes its action.
 ///
 /// The step state machine is not here: it is fcmnet::ChainProtocol (fcmnet/core/chain_protocol.h,
-/// ROS-free, tested with a fake clock in test/unit/test_core_chain_protocol.cpp): step ids, which
+/// ROS-free, tested with a fake clock in test/unit/test_protocol_chain.cpp): step ids, which
 /// messages a step needs and from whom, the early-message buffer, the deadlines, the acceptance
 /// rule (sizes, NaN/Inf, channel, receiver, chain slot, step window, and the sender against the
 /// publishing node's caller id, with the team's namespace prefix and, in team_node, the one

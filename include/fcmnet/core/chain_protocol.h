@@ -16,7 +16,7 @@
 /// the same acceptance rule (checkChainMessage). With a team key (ChainProtocolOptions::team_key,
 /// fcmnet/core/team_auth.h) it tags the messages it sends and the acceptance rule checks the tags
 /// of those it receives (docs/security.md). Tested with a fake clock in
-/// test/unit/test_core_chain_protocol.cpp.
+/// test/unit/test_protocol_chain.cpp.
 
 #include <chrono>
 #include <cstdint>
@@ -74,15 +74,6 @@ std::string teamPrefix(const std::string& robot_namespace, int index);
 /// (team_node: every robot is an object in one node), that node's own name `process_caller_id`.
 std::string peerCallerId(const std::string& team_prefix, int j, const std::string& peer_node_name,
                          bool peers_in_process, const std::string& process_caller_id);
-
-/// Where step (episode, step) stands against a receiver's reference step (its current step, else
-/// the last one it finished; `have_ref` false: none yet, everything is kAhead): before it, it, at
-/// most `max_ahead` steps ahead in the same episode or among the first `max_ahead` steps of the
-/// next episode, or further. The chain protocol's step window (ChainProtocol::receive) and
-/// ReplayGuard's (team_auth.h).
-enum class StepWindow { kPast, kCurrent, kAhead, kTooFar };
-StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
-                      uint64_t step, uint64_t max_ahead);
 
 /// What the acceptance rule says about an incoming message.
 struct ChainCheck {

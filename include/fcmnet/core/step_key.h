@@ -59,4 +59,13 @@ inline T binarize(T x, double u, bool stochastic) {
 /// The uniform used to sample robot `robot`'s action at a step (training / non-greedy execution).
 double actionUniform(const StepKey& key, int robot);
 
+/// Where step (episode, step) stands against a receiver's reference step (its current step, else
+/// the last one it finished; `have_ref` false: none yet, everything is kAhead): before it, it, at
+/// most `max_ahead` steps ahead in the same episode or among the first `max_ahead` steps of the
+/// next episode, or further. The chain protocol's step window (ChainProtocol::receive) and
+/// ReplayGuard's (team_auth.h).
+enum class StepWindow { kPast, kCurrent, kAhead, kTooFar };
+StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
+                      uint64_t step, uint64_t max_ahead);
+
 }  // namespace fcmnet

@@ -16,13 +16,13 @@
 #include "fcmnet/core/io.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/weights_file.h"
-#include "lstm_kernels.h"  // src/core: the model's internal kernels
-#include "nn_test_util.h"
+#include "lstm_kernels.h"  // src/model: the model's internal kernels
+#include "model_test_util.h"
 
 namespace fcmnet {
 namespace {
 
-/// A temporary file name of this process alone: ctest runs test_nn_weights and its
+/// A temporary file name of this process alone: ctest runs test_model_weights and its
 /// _noavx512 twin at the same time, and a shared name let one remove the other's file.
 std::string uniqueTempPath(const std::string& name) {
   return ::testing::TempDir() + "/" + std::to_string(::getpid()) + "_" + name;

@@ -1,5 +1,5 @@
 #pragma once
-// Helpers shared by the test_nn_* tests.
+// Helpers shared by the model's tests (test_model_*) and test_auth_weights_signing.
 #include <cmath>
 #include <vector>
 
@@ -33,7 +33,7 @@ inline double relErr(double a, double b, double floor = 1e-3) {
 
 }  // namespace fcmnet::test
 
-/// Each test_nn_*.cpp is its own executable (catkin_add_gtest links gtest without gtest_main).
+/// Each test_model_*.cpp is its own executable (catkin_add_gtest links gtest without gtest_main).
 #define FCMNET_GTEST_MAIN                   \
   int main(int argc, char** argv) {         \
     ::testing::InitGoogleTest(&argc, argv); \

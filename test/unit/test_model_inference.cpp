@@ -16,8 +16,8 @@
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/policy.h"
 #include "fcmnet/core/robot_step.h"
-#include "lstm_kernels.h"  // src/core: the model's internal kernels
-#include "nn_test_util.h"
+#include "lstm_kernels.h"  // src/model: the model's internal kernels
+#include "model_test_util.h"
 
 namespace fcmnet {
 namespace {
@@ -807,7 +807,7 @@ TEST(NnInit, ForgetBiasAndOrthogonal) {
   EXPECT_TRUE(std::equal(p.data(), p.data() + p.size(), q.data()));
 }
 
-/// The kernel path this test program runs (test_nn_*_noavx512: never the AVX-512 one).
+/// The kernel path this test program runs (test_model_*_noavx512: never the AVX-512 one).
 TEST(NnKernels, IsaPath) {
   std::printf("kernels: %s\n", kernels::kKernelIsa);
 #if defined(FCMNET_EXPECT_NO_AVX512)

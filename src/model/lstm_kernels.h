@@ -1,8 +1,8 @@
 #pragma once
 /// @file lstm_kernels.h
 /// Row kernels and GEMM wrappers shared by the batched network and the per-robot step, so both
-/// compute the same arithmetic. Private to fcmnet_nn (src/core, not installed); the model's tests
-/// and bench_model include it to test and time the kernels themselves.
+/// compute the same arithmetic. Private to fcmnet_model (src/model, not installed); the model's
+/// tests and bench_model include it to test and time the kernels themselves.
 ///
 /// GCC 12 reports false -Wmaybe-uninitialized, -Warray-bounds and -Wstringop-overflow inside
 /// Eigen's AVX-512 intrinsics once they are inlined into these kernels (so the SYSTEM include does

@@ -17,7 +17,7 @@
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/weights_signing.h"
-#include "nn_test_util.h"
+#include "model_test_util.h"
 
 namespace fcmnet {
 namespace {

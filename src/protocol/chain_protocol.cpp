@@ -67,17 +67,6 @@ std::string peerCallerId(const std::string& team_prefix, int j, const std::strin
   return team_prefix + "robot_" + std::to_string(j) + "/" + peer_node_name;
 }
 
-StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
-                      uint64_t step, uint64_t max_ahead) {
-  if (!have_ref) return StepWindow::kAhead;
-  if (episode < ref_episode || (episode == ref_episode && step < ref_step))
-    return StepWindow::kPast;
-  if (episode == ref_episode && step == ref_step) return StepWindow::kCurrent;
-  const bool near = (episode == ref_episode && step <= ref_step + max_ahead) ||
-                    (episode == ref_episode + 1 && step < max_ahead);
-  return near ? StepWindow::kAhead : StepWindow::kTooFar;
-}
-
 ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uint64_t seed,
                              int receiver, const std::vector<std::string>& peer_caller_ids,
                              const TeamKey* team_key, bool require_auth) {

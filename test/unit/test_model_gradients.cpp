@@ -5,8 +5,8 @@
 
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/policy.h"
-#include "lstm_kernels.h"  // src/core: the model's internal kernels
-#include "nn_test_util.h"
+#include "lstm_kernels.h"  // src/model: the model's internal kernels
+#include "model_test_util.h"
 
 namespace fcmnet {
 namespace {

@@ -66,4 +66,15 @@ double actionUniform(const StepKey& key, int robot) {
                         static_cast<uint64_t>(robot));
 }
 
+StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
+                      uint64_t step, uint64_t max_ahead) {
+  if (!have_ref) return StepWindow::kAhead;
+  if (episode < ref_episode || (episode == ref_episode && step < ref_step))
+    return StepWindow::kPast;
+  if (episode == ref_episode && step == ref_step) return StepWindow::kCurrent;
+  const bool near = (episode == ref_episode && step <= ref_step + max_ahead) ||
+                    (episode == ref_episode + 1 && step < max_ahead);
+  return near ? StepWindow::kAhead : StepWindow::kTooFar;
+}
+
 }  // namespace fcmnet
