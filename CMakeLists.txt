@@ -75,22 +75,25 @@ catkin_package(
 
 # ---------------------------------------------------------------------------------------------------
 # fcmnet_core: ROS-free, the INTERFACE target that links the five libraries below. Each library is
-# built from one folder of sources (so each can be built and tested on its own); the headers of
-# the first three are in include/fcmnet/core:
-#   fcmnet_model    src/model     the model: tensors and parameters (parameters, io, init,
-#                                 model_config, network, lstm_kernels.h), the batch runner and
-#                                 its worker pool (batch_runner, parallel_for.h), weight files
-#                                 (weights_file), the actor and its policy (actor_model, policy.h),
-#                                 per-robot inference and the team forward (robot_step), step keys
-#                                 (step_key, random.h: the order, chains and loss the network draws)
-#   fcmnet_auth     src/auth      libsodium: the team key and message tags (team_auth), signed
-#                                 weight files (weights_signing); links fcmnet_model
-#   fcmnet_protocol src/protocol  the robots' chain protocol (chain_protocol) and the registry of
-#                                 a process's own messages (published_registry.h, header only);
-#                                 links fcmnet_auth
+# built from the sources of one folder, so that each can be built and tested on its own. A name X
+# below is include/fcmnet/core/X.h with src/<folder>/X.cpp; X.h a header alone; src/X.h a private
+# header of the folder.
+#   fcmnet_model    src/model     the model: parameters, io (CRC, atomic writes), init, model_config,
+#                                 network, src/lstm_kernels.h (the layers' kernels), random.h,
+#                                 step_key (the order, chains and loss a step draws, the step
+#                                 window), batch_runner, parallel_for.h, worker_pool,
+#                                 src/cpu_relax.h (the batched runs' threads), weights_file,
+#                                 actor_model, policy.h, robot_step (per-robot inference, the team
+#                                 forward)
+#   fcmnet_auth     src/auth      libsodium (linked here alone): team_auth (the team key, message
+#                                 tags, ReplayGuard), weights_signing (signed weight files); links
+#                                 fcmnet_model
+#   fcmnet_protocol src/protocol  chain_protocol (the robots' chain protocol), published_registry.h
+#                                 (a process's own messages); links fcmnet_auth
 #   fcmnet_sim      src/sim       include/fcmnet/sim: the Bullet arena, vectorized arenas, oracle
 #   fcmnet_train    src/train     include/fcmnet/train: rollouts, GAE, PPO, Adam, evaluation,
 #                                 checkpoints; links fcmnet_model and fcmnet_sim
+# team_auth.h tags the protocol's ChainMessage (chain_protocol.h: a struct, nothing to link).
 # scripts/check_core_ros_free keeps all of them (and src/tools) free of ROS headers.
 # ---------------------------------------------------------------------------------------------------
 function(fcmnet_core_part name dir)

@@ -1,189 +1,12 @@
 #include "fcmnet/core/batch_runner.h"
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
-#include <condition_variable>
 #include <cstdint>
-#include <exception>
 #include <functional>
-#include <map>
-#include <memory>
-#include <mutex>
 #include <stdexcept>
 #include <string>
-#include <thread>
 
 namespace fcmnet {
-
-namespace {
-
-std::atomic<int> g_spin_us{kDefaultPoolSpinMicroseconds};
-
-inline void cpuRelax() {
-#if defined(__x86_64__) || defined(__i386__)
-  __builtin_ia32_pause();
-#elif defined(__aarch64__)
-  asm volatile("yield");
-#endif
-}
-
-/// true once ready() holds, polling it for up to `us` microseconds (yielding the core now and
-/// then, so that a runnable thread of another process is not kept waiting); false if it did not.
-template <typename Ready>
-bool spinUntil(const Ready& ready, int us) {
-  if (ready()) return true;
-  if (us <= 0) return false;
-  const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(us);
-  for (unsigned i = 1;; ++i) {
-    cpuRelax();
-    if (ready()) return true;
-    if ((i & 63) == 0) {
-      if (std::chrono::steady_clock::now() >= until) return ready();
-      std::this_thread::yield();
-    }
-  }
-}
-
-}  // namespace
-
-void setPoolSpinMicroseconds(int us) {
-  if (us < 0 || us > kMaxPoolSpinMicroseconds)
-    throw std::invalid_argument("pool spin " + std::to_string(us) + " us outside [0, " +
-                                std::to_string(kMaxPoolSpinMicroseconds) + "]");
-  g_spin_us.store(us, std::memory_order_relaxed);
-}
-
-int poolSpinMicroseconds() {
-  return g_spin_us.load(std::memory_order_relaxed);
-}
-
-namespace detail {
-
-/// `workers` threads started once; run(count, fn) calls fn(t) for t = 1..count-1 on worker t-1
-/// and fn(0) on the calling thread, waits for all of them and rethrows the first exception in
-/// chunk order. Chunk t always runs as fn(t), so results do not depend on which thread ran it:
-/// a run that finds the pool busy (another thread's run, or a run from inside a chunk) runs its
-/// chunks in order on its own thread instead. One pool serves every BatchRunner of the process
-/// with the same thread count (sharedWorkerPool), so that its workers can spin between runs
-/// (poolSpinMicroseconds) without taking the cores of another runner's workers.
-class WorkerPool {
- public:
-  explicit WorkerPool(int workers) : slots_(size_t(workers)) {
-    for (int w = 0; w < workers; ++w) threads_.emplace_back([this, w] { loop(w); });
-  }
-  ~WorkerPool() {
-    stop_.store(true);
-    for (auto& s : slots_) s.go.fetch_add(1);
-    { std::lock_guard<std::mutex> lock(mu_); }
-    wake_.notify_all();
-    for (auto& th : threads_) th.join();
-  }
-  WorkerPool(const WorkerPool&) = delete;
-  WorkerPool& operator=(const WorkerPool&) = delete;
-  int workers() const { return int(threads_.size()); }
-
-  void run(int count, const std::function<void(int)>& fn) {
-    count = std::min(count, workers() + 1);
-    if (count <= 1 || busy_.exchange(true, std::memory_order_acquire)) {
-      runHere(count, fn);
-      return;
-    }
-    errors_.assign(size_t(count), nullptr);
-    pending_.store(count - 1);
-    for (int t = 1; t < count; ++t) {
-      slots_[size_t(t - 1)].fn = &fn;
-      slots_[size_t(t - 1)].go.fetch_add(1);  // seq_cst: ordered before the sleepers_ read below
-    }
-    if (sleepers_.load() > 0) {
-      std::lock_guard<std::mutex> lock(mu_);
-      wake_.notify_all();
-    }
-    try {
-      fn(0);
-    } catch (...) {
-      errors_[0] = std::current_exception();
-    }
-    auto done = [this] { return pending_.load() == 0; };
-    if (!spinUntil(done, poolSpinMicroseconds())) {
-      std::unique_lock<std::mutex> lock(mu_);
-      main_sleeping_.store(true);
-      done_.wait(lock, done);
-      main_sleeping_.store(false);
-    }
-    std::exception_ptr first;  // taken before the pool is free for the next run
-    for (const auto& e : errors_)
-      if (e && !first) first = e;
-    busy_.store(false, std::memory_order_release);
-    if (first) std::rethrow_exception(first);
-  }
-
- private:
-  struct alignas(64) Slot {
-    std::atomic<uint64_t> go{0};  // bumped once per run that worker takes part in (and at stop)
-    const std::function<void(int)>* fn = nullptr;  // that run's chunks, set before the bump
-  };
-
-  static void runHere(int count, const std::function<void(int)>& fn) {
-    std::exception_ptr first;
-    for (int t = 0; t < std::max(count, 1); ++t) {
-      try {
-        fn(t);
-      } catch (...) {
-        if (!first) first = std::current_exception();
-      }
-    }
-    if (first) std::rethrow_exception(first);
-  }
-
-  void loop(int w) {
-    Slot& slot = slots_[size_t(w)];
-    uint64_t seen = 0;
-    for (;;) {
-      auto ready = [&] { return slot.go.load() != seen; };
-      if (!spinUntil(ready, poolSpinMicroseconds())) {
-        std::unique_lock<std::mutex> lock(mu_);
-        sleepers_.fetch_add(1);  // seq_cst: ordered before ready()'s read of go
-        wake_.wait(lock, ready);
-        sleepers_.fetch_sub(1);
-      }
-      seen = slot.go.load();
-      if (stop_.load()) return;
-      try {
-        (*slot.fn)(w + 1);
-      } catch (...) {
-        errors_[size_t(w + 1)] = std::current_exception();
-      }
-      if (pending_.fetch_sub(1) == 1 && main_sleeping_.load()) {
-        std::lock_guard<std::mutex> lock(mu_);
-        done_.notify_one();
-      }
-    }
-  }
-
-  std::vector<Slot> slots_;
-  std::vector<std::thread> threads_;
-  std::mutex mu_;  // only for sleeping: the hand-off itself is the atomics
-  std::condition_variable wake_, done_;
-  std::atomic<int> sleepers_{0}, pending_{0};
-  std::atomic<bool> main_sleeping_{false}, stop_{false}, busy_{false};
-  std::vector<std::exception_ptr> errors_;
-};
-
-std::shared_ptr<WorkerPool> sharedWorkerPool(int workers) {
-  static std::mutex mu;
-  static std::map<int, std::weak_ptr<WorkerPool>> pools;
-  std::lock_guard<std::mutex> lock(mu);
-  std::weak_ptr<WorkerPool>& slot = pools[workers];
-  std::shared_ptr<WorkerPool> pool = slot.lock();
-  if (!pool) {
-    pool = std::make_shared<WorkerPool>(workers);
-    slot = pool;
-  }
-  return pool;
-}
-
-}  // namespace detail
 
 template <typename T>
 BatchRunner<T>::~BatchRunner() = default;
@@ -204,7 +27,7 @@ BatchRunner<T>::BatchRunner(const NetworkSpec& spec, int max_batch, int threads)
     if (threads > 1) grads_.emplace_back(net_.layout().size(), T(0));
   }
   begin_.resize(threads + 1);
-  if (threads > 1) pool_ = detail::sharedWorkerPool(threads - 1);
+  if (threads > 1) pool_ = sharedWorkerPool(threads - 1);
 }
 
 template <typename T>

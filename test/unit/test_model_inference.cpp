@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -543,104 +542,6 @@ TEST(NnBatch, RunChunksRunsEachChunkOnceInContiguousRanges) {
                                   }),
                  std::runtime_error);
   }
-}
-
-// The runners of one thread count share one pool of worker threads (so that its workers may
-// spin between runs without competing with another runner's): chunk t > 0 of either runner runs
-// on the same worker.
-TEST(NnBatch, RunnersOfOneThreadCountShareTheirWorkers) {
-  const NetworkSpec spec = actorSpec(ModelConfig{});
-  BatchRunner<float> a(spec, 8, 3), b(spec, 8, 3), other(spec, 8, 2);
-  auto workers = [](BatchRunner<float>& r) {
-    std::vector<std::thread::id> who(3);
-    r.runChunks(3, [&](int k) { who[size_t(k)] = std::this_thread::get_id(); });
-    return who;
-  };
-  const auto wa = workers(a), wb = workers(b);
-  EXPECT_EQ(wa[1], wb[1]);
-  EXPECT_EQ(wa[2], wb[2]);
-  EXPECT_NE(wa[1], wa[2]);
-  EXPECT_NE(wa[1], std::this_thread::get_id());
-  std::thread::id wo;
-  other.runChunks(2, [&](int k) {
-    if (k == 1) wo = std::this_thread::get_id();
-  });
-  EXPECT_NE(wo, wa[1]);  // another thread count, another pool
-  EXPECT_NE(wo, wa[2]);
-}
-
-// A run that finds the shared pool busy (started from inside a chunk, or from another thread at
-// the same time) runs its chunks in order on its own thread: every chunk runs once, nothing
-// deadlocks, and exceptions still reach the caller.
-TEST(NnBatch, BusyPoolRunsTheChunksOnTheCaller) {
-  const NetworkSpec spec = actorSpec(ModelConfig{});
-  BatchRunner<float> outer(spec, 8, 2), inner(spec, 8, 2);
-  std::vector<std::vector<int>> runs(2, std::vector<int>(5, 0));
-  std::vector<int> inner_elsewhere(2, 0);
-  outer.runChunks(2, [&](int k) {
-    const std::thread::id me = std::this_thread::get_id();
-    inner.runChunks(5, [&](int j) {
-      ++runs[size_t(k)][size_t(j)];
-      inner_elsewhere[size_t(k)] += std::this_thread::get_id() != me;
-    });
-  });
-  for (int k = 0; k < 2; ++k) {
-    for (int j = 0; j < 5; ++j) EXPECT_EQ(runs[size_t(k)][size_t(j)], 1) << k << " " << j;
-    EXPECT_EQ(inner_elsewhere[size_t(k)], 0) << "outer chunk " << k;
-  }
-  // Two threads running their own runners (one pool) many times at once.
-  const int reps = 300, chunks = 4;
-  std::vector<std::vector<int>> count(2, std::vector<int>(chunks, 0));
-  auto hammer = [&](int i) {
-    BatchRunner<float> r(spec, 8, 2);
-    for (int rep = 0; rep < reps; ++rep)
-      r.runChunks(chunks, [&](int k) { ++count[size_t(i)][size_t(k)]; });
-  };
-  std::thread t1(hammer, 1);
-  hammer(0);
-  t1.join();
-  for (int i = 0; i < 2; ++i)
-    for (int k = 0; k < chunks; ++k) EXPECT_EQ(count[size_t(i)][size_t(k)], reps) << i << " " << k;
-  EXPECT_THROW(outer.runChunks(2,
-                               [&](int) {
-                                 inner.runChunks(3, [](int j) {
-                                   if (j == 2) throw std::runtime_error("inner chunk 2");
-                                 });
-                               }),
-               std::runtime_error);
-}
-
-// The hand-over between the caller and the workers, polling (run.pool_spin_us) or sleeping at
-// once (0), and with pauses longer than the polling so that the workers fall asleep between
-// runs: every chunk of every run runs once (a lost wake-up would hang here), results do not
-// depend on it, and out-of-range settings are refused.
-TEST(NnBatch, PoolHandsOverWhetherItSpinsOrSleeps) {
-  const NetworkSpec spec = actorSpec(ModelConfig{});
-  const int saved = fcmnet::poolSpinMicroseconds();
-  for (int spin : {0, 20, 2000}) {
-    fcmnet::setPoolSpinMicroseconds(spin);
-    EXPECT_EQ(fcmnet::poolSpinMicroseconds(), spin);
-    BatchRunner<float> r(spec, 8, 3);
-    std::vector<int> count(3, 0);
-    const int reps = 3000;
-    for (int rep = 0; rep < reps; ++rep) {
-      r.runChunks(3, [&](int k) { ++count[size_t(k)]; });
-      if (rep % 500 == 499) std::this_thread::sleep_for(std::chrono::microseconds(3000));
-    }
-    for (int k = 0; k < 3; ++k) EXPECT_EQ(count[size_t(k)], reps) << "spin " << spin;
-    EXPECT_THROW(r.runChunks(3,
-                             [](int k) {
-                               if (k == 2) throw std::runtime_error("worker chunk");
-                             }),
-                 std::runtime_error);
-    int after = 0;
-    r.runChunks(3, [&](int k) { after += k == 2; });  // still usable
-    EXPECT_EQ(after, 1);
-  }
-  EXPECT_THROW(fcmnet::setPoolSpinMicroseconds(-1), std::invalid_argument);
-  EXPECT_THROW(fcmnet::setPoolSpinMicroseconds(fcmnet::kMaxPoolSpinMicroseconds + 1),
-               std::invalid_argument);
-  fcmnet::setPoolSpinMicroseconds(saved);
 }
 
 /// Explicit order / loss-mask overrides (as the CLI and a rollout store them) reproduce the

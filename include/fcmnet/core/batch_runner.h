@@ -1,7 +1,7 @@
 #pragma once
 /// @file batch_runner.h
 /// A batched forward/backward of one Network split over a fixed number of threads (training,
-/// rollout collection, evaluation), with a pool of worker threads started once.
+/// rollout collection, evaluation), with a pool of worker threads started once (worker_pool.h).
 
 #include <functional>
 #include <memory>
@@ -9,23 +9,9 @@
 
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/parallel_for.h"
+#include "fcmnet/core/worker_pool.h"
 
 namespace fcmnet {
-
-namespace detail {
-class WorkerPool;  // persistent worker threads shared by the BatchRunners (batch_runner.cpp)
-}
-
-/// How long (microseconds) an idle pool thread polls for its next chunk before it sleeps, and
-/// the caller for the pool's last chunk before it sleeps on it. A wake-up from sleep cost
-/// 40-75 us on the 2-core VM this was measured on, and the rollout hands work over once per
-/// step (docs/performance.md); spinning trades that for CPU time while the pool idles. 0 sleeps
-/// at once. Process-wide (the trainer sets it from run.pool_spin_us).
-inline constexpr int kDefaultPoolSpinMicroseconds = 100;
-inline constexpr int kMaxPoolSpinMicroseconds = 100000;
-/// Throws std::invalid_argument outside [0, kMaxPoolSpinMicroseconds].
-void setPoolSpinMicroseconds(int us);
-int poolSpinMicroseconds();
 
 /// A batched forward/backward split over a fixed number of threads: samples are cut into
 /// `threads` contiguous chunks; each chunk has its own workspace and gradient buffer; gradients are
@@ -70,9 +56,9 @@ class BatchRunner {
   std::vector<std::unique_ptr<Workspace<T>>> ws_;
   std::vector<std::vector<T>> grads_;
   std::vector<int> begin_;
-  std::vector<T> recon_sums_;                 // per chunk: BackwardArgs::codec_recon_sum
-  std::vector<T> noise_sums_;                 // per chunk: BackwardArgs::codec_noise_sum
-  std::shared_ptr<detail::WorkerPool> pool_;  // shared by the runners of one thread count
+  std::vector<T> recon_sums_;         // per chunk: BackwardArgs::codec_recon_sum
+  std::vector<T> noise_sums_;         // per chunk: BackwardArgs::codec_noise_sum
+  std::shared_ptr<WorkerPool> pool_;  // shared by the runners of one thread count
 };
 
 extern template class BatchRunner<float>;
