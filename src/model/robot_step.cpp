@@ -1,21 +1,15 @@
 #include "fcmnet/core/robot_step.h"
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <cstring>
-#include <exception>
-#include <mutex>
+#include <functional>
+#include <memory>
 #include <stdexcept>
 #include <string>
-#include <thread>
-#if defined(__x86_64__)
-#include <immintrin.h>
-#endif
 
 #include "fcmnet/core/policy.h"
+#include "fcmnet/core/spin_pair.h"
 
 namespace fcmnet {
 
@@ -189,105 +183,6 @@ RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
   return r;
 }
 
-namespace detail {
-
-inline void cpuRelax() {
-#if defined(__x86_64__)
-  _mm_pause();
-#endif
-}
-
-/// One helper thread for jobs of a few microseconds: run(fn) runs fn(1) on the helper and fn(0)
-/// on the caller and returns when both are done (rethrowing either's exception, part 0's first).
-/// The handoff is a shared counter the helper spins on (a condition variable's wake-up would
-/// cost more than the job); after spin_us without a job the helper sleeps on a condition
-/// variable until the next one.
-class SpinPair {
- public:
-  explicit SpinPair(double spin_us) : spin_(std::chrono::duration<double, std::micro>(spin_us)) {
-    thread_ = std::thread([this] { loop(); });
-  }
-  ~SpinPair() {
-    stop_.store(true);
-    post();
-    thread_.join();
-  }
-  SpinPair(const SpinPair&) = delete;
-  SpinPair& operator=(const SpinPair&) = delete;
-
-  void run(const std::function<void(int)>& fn) {
-    fn_ = &fn;
-    error_ = nullptr;
-    const uint64_t g = post();
-    std::exception_ptr mine;
-    try {
-      fn(0);
-    } catch (...) {
-      mine = std::current_exception();
-    }
-    // The helper's half takes about as long as ours: spin, then yield if it was descheduled.
-    for (int i = 0; done_.load(std::memory_order_acquire) != g; ++i) {
-      if (i < 100000)
-        cpuRelax();
-      else
-        std::this_thread::yield();
-    }
-    fn_ = nullptr;
-    if (mine) std::rethrow_exception(mine);
-    if (error_) std::rethrow_exception(error_);
-  }
-
- private:
-  uint64_t post() {
-    const uint64_t g = gen_.fetch_add(1) + 1;  // seq_cst: ordered before the load of sleeping_
-    if (sleeping_.load()) {
-      std::lock_guard<std::mutex> lock(mu_);
-      cv_.notify_one();
-    }
-    return g;
-  }
-
-  void loop() {
-    uint64_t seen = 0;
-    for (;;) {
-      uint64_t g = gen_.load(std::memory_order_acquire);
-      if (g == seen) {
-        const auto until = std::chrono::steady_clock::now() + spin_;
-        for (int i = 0; (g = gen_.load(std::memory_order_acquire)) == seen; ++i) {
-          cpuRelax();
-          if ((i & 63) == 63 && std::chrono::steady_clock::now() > until) break;
-        }
-        if (g == seen) {
-          std::unique_lock<std::mutex> lock(mu_);
-          sleeping_.store(true);  // seq_cst: ordered before the load of gen_ in the predicate
-          cv_.wait(lock, [&] { return gen_.load() != seen; });
-          sleeping_.store(false);
-          g = gen_.load(std::memory_order_acquire);
-        }
-      }
-      seen = g;
-      if (stop_.load()) return;
-      try {
-        (*fn_)(1);
-      } catch (...) {
-        error_ = std::current_exception();
-      }
-      done_.store(g, std::memory_order_release);
-    }
-  }
-
-  std::chrono::duration<double, std::micro> spin_;
-  std::atomic<uint64_t> gen_{0}, done_{0};
-  std::atomic<bool> sleeping_{false}, stop_{false};
-  std::mutex mu_;
-  std::condition_variable cv_;
-  const std::function<void(int)>* fn_ = nullptr;
-  std::exception_ptr error_;
-  std::thread thread_;
-};
-
-}  // namespace detail
-
 TeamForward::TeamForward(const ActorModel& model, int threads, double spin_us)
     : model_(model), ws_(model.spec(), 1) {
   if (threads < 1 || threads > 2)
@@ -296,7 +191,7 @@ TeamForward::TeamForward(const ActorModel& model, int threads, double spin_us)
   if (!(spin_us >= 0))
     throw std::invalid_argument("TeamForward: spin_us " + std::to_string(spin_us) + " < 0");
   if (threads == 2) {
-    pair_ = std::make_unique<detail::SpinPair>(spin_us);
+    pair_ = std::make_unique<SpinPair>(spin_us);
     runner_ = [p = pair_.get()](const std::function<void(int)>& fn) { p->run(fn); };
   }
 }

@@ -97,9 +97,7 @@ class RobotStep {
   std::vector<float> x_, gates_, head_in_, hh_, cout_, msg_, e1_, e2_, d1_, d2_;
 };
 
-namespace detail {
-class SpinPair;  // robot_step.cpp
-}
+class SpinPair;  // spin_pair.h: TeamForward's helper thread
 
 /// The centralized one-sample team forward (all n robots, actor only), reusing one workspace.
 class TeamForward {
@@ -125,7 +123,7 @@ class TeamForward {
  private:
   const ActorModel& model_;
   Workspace<float> ws_;
-  std::unique_ptr<detail::SpinPair> pair_;
+  std::unique_ptr<SpinPair> pair_;
   Network<float>::PairRunner runner_;
 };
 
