@@ -84,7 +84,8 @@ catkin_package(
 #                                 window), batch_runner, parallel_for.h, worker_pool,
 #                                 src/cpu_relax.h (the batched runs' threads), weights_file,
 #                                 actor_model, policy.h, robot_step (per-robot inference, the team
-#                                 forward), spin_pair (the team forward's helper thread)
+#                                 forward), spin_pair (the team forward's helper thread),
+#                                 wire_message (a channel message's payload and its one check)
 #   fcmnet_auth     src/auth      libsodium (linked here alone): team_auth (the team key, message
 #                                 tags, ReplayGuard), weights_signing (signed weight files); links
 #                                 fcmnet_model

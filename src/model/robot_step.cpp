@@ -1,7 +1,6 @@
 #include "fcmnet/core/robot_step.h"
 
 #include <algorithm>
-#include <cmath>
 #include <cstring>
 #include <functional>
 #include <memory>
@@ -12,16 +11,6 @@
 #include "fcmnet/core/spin_pair.h"
 
 namespace fcmnet {
-
-void packBits(const float* pm1, int n, uint8_t* out) {
-  for (int i = 0; i < (n + 7) / 8; ++i) out[i] = 0;
-  for (int j = 0; j < n; ++j)
-    if (pm1[j] >= 0.f) out[j / 8] = static_cast<uint8_t>(out[j / 8] | (1u << (j % 8)));
-}
-
-void unpackBits(const uint8_t* in, int n, float* pm1_out) {
-  for (int j = 0; j < n; ++j) pm1_out[j] = (in[j / 8] >> (j % 8)) & 1u ? 1.f : -1.f;
-}
 
 RobotStep::RobotStep(const ActorModel& model, int robot)
     : model_(model), net_(model.network()), robot_(robot) {
@@ -125,22 +114,16 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   const float* hin = nullptr;
   const float* cin = nullptr;
   if (in) {
+    const std::string why = wireMessageError(*in, H_, nb);
+    if (!why.empty())
+      throw std::invalid_argument("RobotStep: message on channel " + std::to_string(k) + ": " +
+                                  why);
     if (nb > 0) {
-      if (in->bits.size() != size_t((nb + 7) / 8) || !in->h.empty())
-        throw std::invalid_argument("RobotStep: binarized message on channel " + std::to_string(k) +
-                                    " must carry " + std::to_string((nb + 7) / 8) + " bytes");
       unpackBits(in->bits.data(), nb, e2_.data());
       net_.codecDecode(P, kn_, k, 1, e2_.data(), d1_.data(), d2_.data());
       hin = d2_.data();
       cin = d2_.data() + H_;
     } else {
-      if (in->h.size() != size_t(H_) || in->c.size() != size_t(H_) || in->binary())
-        throw std::invalid_argument("RobotStep: message on channel " + std::to_string(k) +
-                                    " must carry h and c of " + std::to_string(H_) + " floats");
-      for (int j = 0; j < H_; ++j)
-        if (!std::isfinite(in->h[j]) || !std::isfinite(in->c[j]))
-          throw std::invalid_argument("RobotStep: non-finite message on channel " +
-                                      std::to_string(k));
       hin = in->h.data();
       cin = in->c.data();
     }

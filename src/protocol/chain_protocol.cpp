@@ -22,22 +22,9 @@ std::string validateChainMessage(const ChainMessage& msg, int robots, int hidden
     return "invalid sender " + std::to_string(msg.sender);
   if (msg.position < 1 || msg.position >= robots)
     return "invalid chain position " + std::to_string(msg.position);
-  if (bits > 0) {
-    const size_t bytes = static_cast<size_t>((bits + 7) / 8);
-    if (w.bits.size() != bytes || !w.h.empty() || !w.c.empty())
-      return "binarized message needs " + std::to_string(bytes) +
-             " bytes of bits and no h/c (got " + std::to_string(w.bits.size()) + " bytes, " +
-             std::to_string(w.h.size()) + "+" + std::to_string(w.c.size()) + " floats)";
-    return "";
-  }
-  if (w.h.size() != static_cast<size_t>(hidden) || w.c.size() != static_cast<size_t>(hidden) ||
-      !w.bits.empty())
-    return "h and c need " + std::to_string(hidden) + " floats each (got " +
-           std::to_string(w.h.size()) + " and " + std::to_string(w.c.size()) + ", " +
-           std::to_string(w.bits.size()) + " bytes of bits)";
-  for (size_t k = 0; k < w.h.size(); ++k)
-    if (!std::isfinite(w.h[k]) || !std::isfinite(w.c[k]))
-      return "non-finite value at index " + std::to_string(k);
+  // sizes and finite values: the check RobotStep::runChannel applies
+  const std::string payload = wireMessageError(w, hidden, bits);
+  if (!payload.empty() || bits > 0) return payload;
   // Finite but beyond what an LSTM cell can send (kMaxChannelH / kMaxChannelC).
   auto outside = [](const char* name, size_t k, float v, float bound) {
     std::ostringstream os;

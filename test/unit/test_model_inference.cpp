@@ -268,16 +268,6 @@ TEST(NnRobotStep, RejectsMisuse) {
   EXPECT_THROW(r.position(7), std::invalid_argument);
 }
 
-TEST(NnRobotStep, PackBits) {
-  float v[20], w[20];
-  for (int j = 0; j < 20; ++j) v[j] = (j * 7 % 3 == 0) ? 1.f : -1.f;
-  uint8_t b[3];
-  packBits(v, 20, b);
-  unpackBits(b, 20, w);
-  for (int j = 0; j < 20; ++j) EXPECT_EQ(v[j], w[j]);
-  EXPECT_EQ(b[0] & 1, 1);  // v[0] = +1 is bit 0 of byte 0
-}
-
 /// Changing robot j's observation changes robot k's channel-c output iff j precedes k in chain c
 /// (or j == k); the self-memory output iff j == k.
 void checkInformationFlow(bool random) {

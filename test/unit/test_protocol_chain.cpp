@@ -17,6 +17,7 @@
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/team_auth.h"
+#include "fcmnet/core/wire_message.h"
 
 namespace fcmnet {
 namespace {
@@ -695,6 +696,49 @@ TEST(CoreChainProtocol, MalformedMessagesAreDropped) {
   // A malformed observation is counted too.
   team[2].observationMalformed();
   EXPECT_EQ(team[2].counters().dropped_malformed, bad.size() + 1);
+}
+
+// The payload part of validateChainMessage is wireMessageError, the check RobotStep::runChannel
+// applies (test_model_wire_message), word for word; then the bounds of a cell's values.
+TEST(CoreChainProtocol, PayloadCheckIsTheWireMessageCheck) {
+  const int n = 3, H = 4;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int bits : {0, 20}) {
+    WireMessage real, binary;
+    real.h.assign(H, 0.5f);
+    real.c.assign(H, -3.f);
+    binary.bits.assign(3, 0x0f);
+    std::vector<WireMessage> payloads(8, real);
+    payloads[1].h.pop_back();
+    payloads[2].bits = {1};
+    payloads[3].c[3] = nan;
+    payloads[4] = binary;
+    payloads[5] = binary;
+    payloads[5].bits.pop_back();
+    payloads[6] = binary;
+    payloads[6].c.assign(H, 0.f);
+    payloads[7] = WireMessage{};
+    for (size_t i = 0; i < payloads.size(); ++i) {
+      ChainMessage m;
+      m.channel = 0;
+      m.sender = 1;
+      m.receiver = 2;
+      m.position = 1;
+      m.payload = payloads[i];
+      EXPECT_EQ(validateChainMessage(m, n, H, bits, 2), wireMessageError(payloads[i], H, bits))
+          << "bits " << bits << ", payload " << i;
+    }
+  }
+  ChainMessage m;
+  m.channel = 0;
+  m.sender = 1;
+  m.receiver = 2;
+  m.position = 1;
+  m.payload.h.assign(H, 0.f);
+  m.payload.c.assign(H, 0.f);
+  m.payload.h[2] = 1.5f;  // finite, so well-formed for wireMessageError, but not an LSTM's h
+  EXPECT_EQ(wireMessageError(m.payload, H, 0), "");
+  EXPECT_NE(validateChainMessage(m, n, H, 0, 2).find("outside [-1, 1]"), std::string::npos);
 }
 
 TEST(CoreChainProtocol, ModelsWithoutChannelsAcceptNoMessage) {

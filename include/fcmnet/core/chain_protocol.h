@@ -57,8 +57,9 @@ struct ChainMessage {
 
 /// The shape of a channel message for a team of `robots`, cells of `hidden` floats and `bits`
 /// encoded bits (0: real-valued), addressed to `receiver`: channel and position in range, the
-/// receiver, a sender other than the receiver, payload sizes, finite values within kMaxChannelH /
-/// kMaxChannelC. Empty when valid, else what is wrong.
+/// receiver, a sender other than the receiver, payload sizes and finite values (wireMessageError,
+/// the check RobotStep applies), values within kMaxChannelH / kMaxChannelC. Empty when valid,
+/// else what is wrong.
 std::string validateChainMessage(const ChainMessage& msg, int robots, int hidden, int bits,
                                  int receiver);
 /// Bounds of a real-valued message's payload: an LSTM cell's |h| <= 1 and, after T <= 15 cells

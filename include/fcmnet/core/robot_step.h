@@ -20,21 +20,9 @@
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/parameters.h"
 #include "fcmnet/core/step_key.h"
+#include "fcmnet/core/wire_message.h"
 
 namespace fcmnet {
-
-/// One message between two cells of a channel: the (h, c) of the sender's cell, H floats each,
-/// or, for binarized models, the encoded bits packed LSB-first (bit j in byte j/8, 1 = +1).
-struct WireMessage {
-  std::vector<float> h, c;
-  std::vector<uint8_t> bits;
-  bool binary() const { return !bits.empty(); }
-  bool empty() const { return h.empty() && bits.empty(); }
-};
-
-/// Packs ±1 values (x >= 0 -> 1) into ceil(n/8) bytes; unpacks to ±1.
-void packBits(const float* pm1, int n, uint8_t* out);
-void unpackBits(const uint8_t* in, int n, float* pm1_out);
 
 /// Step-wise inference of one robot. Per step: begin(), then runChannel() for every channel, in
 /// any order, each as soon as its incoming message is there (or known lost), then finish(). A
@@ -66,7 +54,8 @@ class RobotStep {
   bool incomingLost(int channel) const;
   /// Runs this robot's cell of `channel`. `in`: the predecessor's message; nullptr = first cell
   /// or lost (zero state). Returns the message for the successor (empty if this robot is last).
-  /// @throw std::invalid_argument on a malformed message, std::logic_error out of sequence.
+  /// @throw std::invalid_argument on a malformed message (wireMessageError), std::logic_error out
+  /// of sequence.
   WireMessage runChannel(int channel, const WireMessage* in);
   bool channelDone(int channel) const { return done_[channel] != 0; }
 
