@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "lstm_kernels.h"
+#include "network_index.h"
 
 namespace fcmnet {
 
@@ -419,8 +420,9 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
                            (spec_.bits > 0 && args.bit_drop_prob > 0 && !args.reuse_noise);
     if (need_keys && !args.keys)
       throw std::invalid_argument("Network::forward: keys needed (random order, loss or bits)");
+    const index::Plan plan{n};
     for (int b = 0; b < B; ++b) {
-      int* ord = ws.order_.data() + size_t(b) * n;
+      int* ord = ws.order_.data() + size_t(b) * n;  // [B][n]
       if (args.order) {
         uint64_t seen = 0;  // n <= 64 (ModelConfig::validate)
         for (int i = 0; i < n; ++i) {
@@ -434,19 +436,17 @@ void Network<T>::forwardImpl(const T* params, const ForwardArgs<T>& args, Worksp
       } else {
         robotOrder(args.keys ? args.keys[b] : StepKey{}, n, spec_.random_order, ord);
       }
-      for (int k = 0; k < n; ++k)
-        channelChain(k, ord, n, ws.chain_.data() + (size_t(b) * n + k) * n);
-      uint8_t* lost = ws.lost_.data() + size_t(b) * n * n;
+      for (int k = 0; k < n; ++k) channelChain(k, ord, n, ws.chain_.data() + plan(b, k, 0));
       for (int k = 0; k < n; ++k)
         for (int p = 0; p < n; ++p) {
           uint8_t l = 0;
           if (p > 0) {
             if (args.lost)
-              l = args.lost[(size_t(b) * n + k) * n + p] ? 1 : 0;
+              l = args.lost[plan(b, k, p)] ? 1 : 0;
             else if (args.apply_loss && spec_.loss_prob > 0)
               l = messageLost(args.keys[b], k, p, spec_.loss_prob) ? 1 : 0;
           }
-          lost[k * n + p] = l;
+          ws.lost_[plan(b, k, p)] = l;
         }
     }
   }
@@ -509,46 +509,43 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
                                  Workspace<T>& ws, int k0, int k1, T* hh, T* d2) const {
   const int B = ws.batch_, n = spec_.n, H = spec_.hidden, F = spec_.headIn();
   const int G = 4 * H, ldg = spec_.numCells() * G, nb = spec_.bits;
-  const size_t BH = size_t(B) * H;
   const StageKernel<T> kn = kernelOf(tp, ws);
-  auto st = [&](auto& v, int k, int p) {  // per (k, p) compact [B][H] block
-    return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
-  };
-  (void)BH;
+  const index::Plan plan{n};
+  const index::Hops hops{n, ws.max_batch_};
+  const index::RowBlocks gate{size_t(ldg), size_t(G)}, head{size_t(F), size_t(H)};
   for (int kk = k0; kk < k1; ++kk) {
     const int k = ws.flip_ ? k1 - 1 - (kk - k0) : kk;
     for (int p = 0; p < n; ++p) {
-      T* hin = st(ws.hin_, k, p);
-      T* cin = st(ws.cin_, k, p);
-      T* cout = st(ws.cout_, k, p);
+      T* hin = ws.hin_.data() + hops.first(k, p) * H;
+      T* cin = ws.cin_.data() + hops.first(k, p) * H;
+      T* cout = ws.cout_.data() + hops.first(k, p) * H;
       // channelCell() gathered over the batch: one W_hh·h product for the position, then the
       // cell's row kernel for every sample (a lost message is the zero state in hin/cin)
       if (p > 0) linear(params, kn, whh_ + size_t(k) * G * H, B, G, H, hin, H, hh, G, false);
       for (int b = 0; b < B; ++b) {
-        const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
-        lstmRow<T>(ws.gates_.data() + size_t(row) * ldg + size_t(k) * G,
-                   p > 0 ? hh + size_t(b) * G : nullptr, p > 0 ? cin + size_t(b) * H : nullptr,
-                   cout + size_t(b) * H, ws.head_in_.data() + size_t(row) * F + size_t(k) * H, H);
+        const int row = index::chainRow(plan, ws.chain_.data(), b, k, p);
+        lstmRow<T>(ws.gates_.data() + gate(row, k), p > 0 ? hh + size_t(b) * G : nullptr,
+                   p > 0 ? cin + size_t(b) * H : nullptr, cout + size_t(b) * H,
+                   ws.head_in_.data() + head(row, k), H);
       }
       if (p == n - 1) break;
-      T* hnext = st(ws.hin_, k, p + 1);
-      T* cnext = st(ws.cin_, k, p + 1);
+      T* hnext = ws.hin_.data() + hops.first(k, p + 1) * H;
+      T* cnext = ws.cin_.data() + hops.first(k, p + 1) * H;
       if (nb == 0) {
         for (int b = 0; b < B; ++b) {
-          const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
-          if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
+          const int row = index::chainRow(plan, ws.chain_.data(), b, k, p);
+          if (ws.lost_[plan(b, k, p + 1)]) {
             std::fill_n(hnext + size_t(b) * H, H, T(0));
             std::fill_n(cnext + size_t(b) * H, H, T(0));
           } else {
-            std::memcpy(hnext + size_t(b) * H, ws.head_in_.data() + size_t(row) * F + size_t(k) * H,
-                        sizeof(T) * H);
+            std::memcpy(hnext + size_t(b) * H, ws.head_in_.data() + head(row, k), sizeof(T) * H);
             std::memcpy(cnext + size_t(b) * H, cout + size_t(b) * H, sizeof(T) * H);
           }
         }
         continue;
       }
       // binarized message: enc1 -> enc2 -> b(x) -> dec1 -> dec2
-      const size_t blk = (size_t(k) * n + p) * size_t(ws.max_batch_);
+      const size_t blk = hops.first(k, p);
       T* msg = ws.msg_.data() + blk * 2 * H;
       T* e1 = ws.e1_.data() + blk * H;
       T* e2 = ws.e2_.data() + blk * nb;
@@ -557,9 +554,8 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
       uint8_t* dropped = ws.dropped_.data() + blk * nb;
       T* d1 = ws.d1_.data() + blk * H;
       for (int b = 0; b < B; ++b) {
-        const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
-        std::memcpy(msg + size_t(b) * 2 * H, ws.head_in_.data() + size_t(row) * F + size_t(k) * H,
-                    sizeof(T) * H);
+        const int row = index::chainRow(plan, ws.chain_.data(), b, k, p);
+        std::memcpy(msg + size_t(b) * 2 * H, ws.head_in_.data() + head(row, k), sizeof(T) * H);
         std::memcpy(msg + size_t(b) * 2 * H + H, cout + size_t(b) * H, sizeof(T) * H);
       }
       codecEncode(params, kn, k, B, msg, e1, e2);
@@ -583,7 +579,7 @@ void Network<T>::channelsForward(const T* params, const T* tp, const ForwardArgs
       }
       codecDecode(params, kn, k, B, bits, d1, d2);
       for (int b = 0; b < B; ++b) {
-        if (ws.lost_[(size_t(b) * n + k) * n + p + 1]) {
+        if (ws.lost_[plan(b, k, p + 1)]) {
           std::fill_n(hnext + size_t(b) * H, H, T(0));
           std::fill_n(cnext + size_t(b) * H, H, T(0));
         } else {
@@ -609,9 +605,9 @@ void Network<T>::commnetForward(const T* params, const T* tp, Workspace<T>& ws, 
       // sum of the team's states, then mean of the others = (sum - own) / (n - 1)
       ArrMap<T> sum(ws.row_scratch_.data(), H);
       sum.setZero();
-      for (int i = 0; i < n; ++i) sum += CArrMap<T>(prev + size_t(b * n + i) * ldp, H);
+      for (int i = 0; i < n; ++i) sum += CArrMap<T>(prev + size_t(index::row(n, b, i)) * ldp, H);
       for (int i = 0; i < n; ++i) {
-        const int row = b * n + i;
+        const int row = index::row(n, b, i);
         std::memcpy(z + size_t(row) * Z, ws.x_.data() + size_t(row) * E, sizeof(T) * E);
         ArrMap<T>(z + size_t(row) * Z + E, H) =
             (sum - CArrMap<T>(prev + size_t(row) * ldp, H)) * inv;
@@ -656,10 +652,11 @@ void Network<T>::backward(const T* params, const BackwardArgs<T>& args, Workspac
   // --- self-memory cell ---
   {
     const int mo = spec_.memCell() * G, hoff = memOffset();
+    const index::RowBlocks gate{size_t(ldg), size_t(G)};
     T* scratch = ws.row_scratch_.data();
     T* dg = scratch + 2 * H;  // [4H]
     for (int r = 0; r < R; ++r) {
-      T* a = ws.gates_.data() + size_t(r) * ldg + mo;
+      T* a = ws.gates_.data() + gate(r, spec_.memCell());
       lstmBackRow2<T>(a, ws.has_mem_c_ ? ws.mem_c0_.data() + size_t(r) * H : nullptr,
                       ws.mem_c1_.data() + size_t(r) * H,
                       ws.d_head_in_.data() + size_t(r) * F + hoff,
@@ -720,9 +717,9 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
   const T per_bit = nb > 0 ? T(1) / (T(nb) * T(n) * T(n - 1)) : T(0);
   const T noise_scale = T(2) * args.codec_noise_coef * per_bit / loss_batch;
   T noise_sum = 0;
-  auto st = [&](auto& v, int k, int p) {
-    return v.data() + (size_t(k) * n + p) * size_t(ws.max_batch_) * H;
-  };
+  const index::Plan plan{n};
+  const index::Hops hops{n, ws.max_batch_};
+  const index::RowBlocks gate{size_t(ldg), size_t(G)}, head{size_t(F), size_t(H)};
   T* scratch = ws.row_scratch_.data();
   T* dh = ws.dh_.data();
   T* dc = ws.dc_.data();
@@ -731,28 +728,29 @@ void Network<T>::channelsBackward(const T* params, const BackwardArgs<T>& args, 
     T* colsum = ws.colsum_.data() + size_t(k) * G;
     for (int p = n - 1; p >= 0; --p) {
       const bool last = p == n - 1;
+      const T* cin = ws.cin_.data() + hops.first(k, p) * H;
+      const T* cout = ws.cout_.data() + hops.first(k, p) * H;
       for (int b = 0; b < B; ++b) {
-        const int row = b * n + ws.chain_[(size_t(b) * n + k) * n + p];
-        T* a = ws.gates_.data() + size_t(row) * ldg + size_t(k) * G;
+        const int row = index::chainRow(plan, ws.chain_.data(), b, k, p);
+        T* a = ws.gates_.data() + gate(row, k);
         T* dg = ws.dgate_.data() + size_t(b) * G;
-        lstmBackRow2<T>(a, p > 0 ? st(ws.cin_, k, p) + size_t(b) * H : nullptr,
-                        st(ws.cout_, k, p) + size_t(b) * H,
-                        ws.d_head_in_.data() + size_t(row) * F + size_t(k) * H,
-                        last ? nullptr : dh + size_t(b) * H, last ? nullptr : dc + size_t(b) * H,
-                        dg, a, colsum, p > 0 ? dc + size_t(b) * H : nullptr, scratch, H);
+        lstmBackRow2<T>(a, p > 0 ? cin + size_t(b) * H : nullptr, cout + size_t(b) * H,
+                        ws.d_head_in_.data() + head(row, k), last ? nullptr : dh + size_t(b) * H,
+                        last ? nullptr : dc + size_t(b) * H, dg, a, colsum,
+                        p > 0 ? dc + size_t(b) * H : nullptr, scratch, H);
       }
       if (p == 0) break;
-      gemmTN<T>(G, H, B, ws.dgate_.data(), G, st(ws.hin_, k, p), H, grad + whh_ + size_t(k) * G * H,
-                H);
+      gemmTN<T>(G, H, B, ws.dgate_.data(), G, ws.hin_.data() + hops.first(k, p) * H, H,
+                grad + whh_ + size_t(k) * G * H, H);
       gemmNN<T>(B, H, G, ws.dgate_.data(), G, whh, H, dh, H, false);
       for (int b = 0; b < B; ++b)
-        if (ws.lost_[(size_t(b) * n + k) * n + p]) {
+        if (ws.lost_[plan(b, k, p)]) {
           std::fill_n(dh + size_t(b) * H, H, T(0));
           std::fill_n(dc + size_t(b) * H, H, T(0));
         }
       if (nb == 0) continue;
       // codec backward for the message from p-1 to p
-      const size_t blk = (size_t(k) * n + (p - 1)) * size_t(ws.max_batch_);
+      const size_t blk = hops.first(k, p - 1);
       const T* msg = ws.msg_.data() + blk * 2 * H;
       const T* e1 = ws.e1_.data() + blk * H;
       const T* e2 = ws.e2_.data() + blk * nb;
@@ -837,9 +835,9 @@ void Network<T>::commnetBackward(const T* params, Workspace<T>& ws, T* grad, int
     for (int b = 0; b < B; ++b) {
       ArrMap<T> sum(ws.row_scratch_.data(), H);
       sum.setZero();
-      for (int i = 0; i < n; ++i) sum += CArrMap<T>(dzin + size_t(b * n + i) * Z + E, H);
+      for (int i = 0; i < n; ++i) sum += CArrMap<T>(dzin + size_t(index::row(n, b, i)) * Z + E, H);
       for (int i = 0; i < n; ++i) {
-        const int row = b * n + i;
+        const int row = index::row(n, b, i);
         ArrMap<T>(ws.dx_.data() + size_t(row) * E, E) += CArrMap<T>(dzin + size_t(row) * Z, E);
         ArrMap<T>(dprev + size_t(row) * H, H) =
             (sum - CArrMap<T>(dzin + size_t(row) * Z + E, H)) * inv;
