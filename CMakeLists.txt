@@ -79,7 +79,9 @@ catkin_package(
 # below is include/fcmnet/core/X.h with src/<folder>/X.cpp; X.h a header alone; src/X.h a private
 # header of the folder.
 #   fcmnet_model    src/model     the model: parameters, io (CRC, atomic writes), init, model_config,
-#                                 network, src/network_index.h (its arrays' flat indices),
+#                                 network (network.h with network_layout.cpp: spec, layout,
+#                                 workspace; network_forward.cpp; network_backward.cpp),
+#                                 src/network_index.h (its arrays' flat indices),
 #                                 src/lstm_kernels.h (the layers' kernels), random.h,
 #                                 step_key (the order, chains and loss a step draws, the step
 #                                 window), batch_runner, parallel_for.h, worker_pool,
