@@ -510,7 +510,12 @@ std::string WorldNode::summaryJson() const {
   const double n = static_cast<double>(episodes_done_);
   const double mean = n > 0 ? sum_lengths_ / n : 0.0;
   const double var = n > 1 ? (sum_sq_lengths_ - n * mean * mean) / (n - 1) : 0.0;
-  const double ci95 = n > 1 ? 1.96 * std::sqrt(std::max(var, 0.0) / n) : 0.0;
+  // The keys of docs/training.md, "Episode summaries" (as `fcmnet eval` and `fcmnet oracle`).
+  std::ostringstream ci95;  // null without two episodes, as theirs
+  if (n > 1)
+    ci95 << 1.96 * std::sqrt(std::max(var, 0.0) / n);
+  else
+    ci95 << "null";
   uint64_t missed = 0, rejected = 0, unauthenticated = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -519,7 +524,7 @@ std::string WorldNode::summaryJson() const {
     for (auto m : unauthenticated_) unauthenticated += m;
   }
   os << "{\"robots\": " << n_ << ", \"episodes\": " << episodes_done_
-     << ", \"mean_episode_length\": " << mean << ", \"ci95\": " << ci95
+     << ", \"mean_episode_length\": " << mean << ", \"episode_length_ci95\": " << ci95.str()
      << ", \"success_rate\": " << (n > 0 ? successes_ / n : 0.0)
      << ", \"total_steps\": " << total_steps_ << ", \"missed_actions\": " << missed
      << ", \"rejected_actions\": " << rejected

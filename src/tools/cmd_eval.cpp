@@ -1,6 +1,5 @@
 // `fcmnet eval`: greedy evaluation of a weight file; prints a JSON summary.
 #include <algorithm>
-#include <cmath>
 #include <iostream>
 #include <limits>
 #include <string>
@@ -8,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "command.h"
+#include "episode_summary.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
 #include "fcmnet/train/trainer.h"
@@ -15,17 +15,6 @@
 
 namespace fcmnet::tools {
 namespace {
-
-// Normal-approximation 95% half-width of a mean (sample standard deviation).
-double ci95(const std::vector<double>& x) {
-  if (x.size() < 2) return std::numeric_limits<double>::quiet_NaN();
-  double m = 0;
-  for (double v : x) m += v;
-  m /= double(x.size());
-  double s = 0;
-  for (double v : x) s += (v - m) * (v - m);
-  return 1.96 * std::sqrt(s / double(x.size() - 1) / double(x.size()));
-}
 
 int runEval(Args& args) {
   const std::string path = args.requiredStr("weights");
@@ -72,26 +61,16 @@ int runEval(Args& args) {
   arena.validate();
   const train::EvalResult r =
       train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads);
-  std::vector<double> lengths(r.lengths.begin(), r.lengths.end()), succ;
-  for (bool ok : r.success) succ.push_back(ok ? 1.0 : 0.0);
   nlohmann::ordered_json j;
+  j["command"] = "eval";
   j["weights"] = path;
   j["source"] = rw.source;
   j["model"] = trained.describe();
   j["loss_prob"] = w.config.loss_prob;
   j["order"] = toString(w.config.order);
   j["binarizer"] = w.config.bits > 0 ? toString(w.config.binarizer) : "none";
-  j["episodes"] = episodes;
-  j["seed"] = seed;
-  j["preset"] = arena.preset;
-  j["max_steps"] = arena.max_steps;
-  j["success_radius_m"] = arena.success_radius_m;
-  j["goal_teleport_prob"] = arena.goal_teleport_prob;
-  j["mean_episode_length"] = r.mean_length;
-  j["episode_length_ci95"] = ci95(lengths);
-  j["success_rate"] = r.success_rate;
-  j["success_rate_ci95"] = ci95(succ);
-  j["mean_return"] = r.mean_return;
+  addArenaSettings(j, arena, seed);
+  addEpisodeStats(j, r.lengths, r.success, r.returns);  // the schema of episode_summary.h
   // Per robot, over the solved episodes: when it entered its success radius for the last time,
   // and how often it was (one of) the last to arrive (a tie shares the episode).
   const int n = w.config.num_agents;
@@ -149,7 +128,8 @@ FCMNET_COMMAND({"eval",
                 "  own binarizer unless --binarizer replaces it: sign(x), or bits sampled as in\n"
                 "  training)\n"
                 "  and prints mean episode length (with a 95% confidence half-width), success\n"
-                "  rate, mean return, per robot the mean step at which it reached its goal and\n"
+                "  rate, mean return (the keys of docs/training.md, \"Episode summaries\"), per\n"
+                "  robot the mean step at which it reached its goal and\n"
                 "  its share of being the last to (over solved episodes), and every episode\n"
                 "  (with each robot's arrival step; not with --brief). RUN_DIR: the newest\n"
                 "  checkpoint of an `fcmnet train` run. Message loss is the model's own unless\n"

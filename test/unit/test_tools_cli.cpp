@@ -1,15 +1,20 @@
 // The `fcmnet` command-line tool with actor-only weight files, run as a subprocess: `init
 // --actor-only`, `info` (text and JSON say whether there is a critic), `export --actor-only`,
 // `forward` (no values without a critic), `eval` (needs only the actor); `keygen` (a team key
-// file that loadTeamKey reads, never overwritten); `signkey` and `export --sign` (signed weights).
+// file that loadTeamKey reads, never overwritten); `signkey` and `export --sign` (signed weights);
+// `eval` and `oracle` print the same episode summary keys.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "fcmnet/core/io.h"
 #include "fcmnet/core/network.h"
@@ -397,6 +402,80 @@ TEST_F(ToolsCli, EvalTeleportProbability) {
   EXPECT_EQ(eval("")["goal_teleport_prob"].get<double>(), 0.005);
   EXPECT_GT(still["success_rate"].get<double>(), jumping["success_rate"].get<double>());
   EXPECT_NE(run("eval --weights models/fcmnet_fixed.safetensors --teleport-prob 1.5").status, 0);
+}
+
+// `fcmnet eval` and `fcmnet oracle` print their episode statistics under the same keys, of the
+// same kinds and in the same order (docs/training.md, "Episode summaries"), and the statistics
+// are those of the episodes they list; none of the oracle's old names is left.
+TEST_F(ToolsCli, EvalAndOracleSummariesShareTheirKeys) {
+  const std::string arena = " --episodes 6 --seed 3 --max-steps 40";
+  const Result e = run("eval --weights models/fcmnet_fixed.safetensors --threads 1" + arena);
+  ASSERT_EQ(e.status, 0) << e.err;
+  const Result o = run("oracle --lengths" + arena);
+  ASSERT_EQ(o.status, 0) << o.err;
+  const nlohmann::ordered_json je = nlohmann::ordered_json::parse(e.out);
+  const nlohmann::ordered_json jo = nlohmann::ordered_json::parse(o.out);
+  std::vector<std::string> schema;  // the keys of both, in the order both print them
+  std::istringstream words(
+      "command robots seed preset max_steps success_radius_m goal_teleport_prob episodes "
+      "mean_episode_length episode_length_ci95 episode_length_std min_episode_length "
+      "max_episode_length success_rate success_rate_ci95 timeouts mean_return total_steps");
+  for (std::string w; words >> w;) schema.push_back(w);
+  auto order = [&](const nlohmann::ordered_json& j) {
+    std::vector<std::string> keys;  // the schema's keys as they appear in j
+    for (const auto& item : j.items())
+      if (std::find(schema.begin(), schema.end(), item.key()) != schema.end())
+        keys.push_back(item.key());
+    return keys;
+  };
+  EXPECT_EQ(order(je), schema);
+  EXPECT_EQ(order(jo), schema);
+  for (const std::string& k : schema) {
+    ASSERT_TRUE(je.contains(k) && jo.contains(k)) << k;
+    EXPECT_EQ(je[k].type(), jo[k].type()) << k << ": " << je[k] << " and " << jo[k];
+  }
+  for (const char* old : {"mean_length", "ci95_half_width", "std_length", "min_length",
+                          "max_length", "steps", "ci95"}) {
+    EXPECT_FALSE(je.contains(old)) << old;
+    EXPECT_FALSE(jo.contains(old)) << old;
+  }
+  EXPECT_EQ(je["command"], "eval");
+  EXPECT_EQ(jo["command"], "oracle");
+  for (const auto* j : {&je, &jo}) {
+    EXPECT_EQ((*j)["episodes"], 6);
+    EXPECT_EQ((*j)["robots"], 5);
+    EXPECT_EQ((*j)["seed"], 3);
+    EXPECT_EQ((*j)["max_steps"], 40);
+  }
+  // The statistics are the listed episodes': eval's per_episode, the oracle's lengths.
+  auto check = [](const nlohmann::ordered_json& j, const std::vector<int>& lengths) {
+    ASSERT_EQ(lengths.size(), 6u);
+    double sum = 0;
+    for (int l : lengths) sum += l;
+    const double mean = sum / 6;
+    double ss = 0;
+    for (int l : lengths) ss += (l - mean) * (l - mean);
+    EXPECT_DOUBLE_EQ(j["mean_episode_length"].get<double>(), mean);
+    EXPECT_NEAR(j["episode_length_std"].get<double>(), std::sqrt(ss / 5), 1e-12);
+    EXPECT_NEAR(j["episode_length_ci95"].get<double>(), 1.96 * std::sqrt(ss / 5 / 6), 1e-12);
+    EXPECT_EQ(j["min_episode_length"], *std::min_element(lengths.begin(), lengths.end()));
+    EXPECT_EQ(j["max_episode_length"], *std::max_element(lengths.begin(), lengths.end()));
+    EXPECT_EQ(j["total_steps"], int(sum));
+    const long solved = std::lround(j["success_rate"].get<double>() * 6);
+    EXPECT_EQ(j["timeouts"].get<long>(), 6 - solved);
+  };
+  std::vector<int> eval_lengths;
+  for (const auto& ep : je["per_episode"]) eval_lengths.push_back(ep["length"].get<int>());
+  check(je, eval_lengths);
+  check(jo, jo["lengths"].get<std::vector<int>>());
+  // One episode: no spread to estimate, null in both.
+  const nlohmann::json e1 = nlohmann::json::parse(
+      run("eval --weights models/fcmnet_fixed.safetensors --threads 1 --brief --episodes 1").out);
+  const nlohmann::json o1 = nlohmann::json::parse(run("oracle --episodes 1").out);
+  for (const char* k : {"episode_length_ci95", "episode_length_std", "success_rate_ci95"}) {
+    EXPECT_TRUE(e1[k].is_null()) << k;
+    EXPECT_TRUE(o1[k].is_null()) << k;
+  }
 }
 
 // eval --robots N: the shipped expert-free teacher (a nocomm actor on its own state, trained on
