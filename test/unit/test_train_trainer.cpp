@@ -387,9 +387,9 @@ TEST(Trainer, NocommCriticTrainsAndStaysInItsCheckpoints) {
                   b, false);
     first.run();
   }
-  Trainer resumed(tiny({"model.critic_variant=nocomm", "ppo.critic_time_input=false",
-                        "run.stop_at_update=0"}),
-                  b, true);
+  Trainer resumed(
+      tiny({"model.critic_variant=nocomm", "ppo.critic_time_input=false", "run.stop_at_update=0"}),
+      b, true);
   resumed.run();
   for (size_t i = 0; i < full.criticParams().size(); ++i)
     ASSERT_EQ(resumed.criticParams().data()[i], full.criticParams().data()[i]) << i;
