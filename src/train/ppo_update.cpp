@@ -17,13 +17,13 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 UpdateSchedule updateSchedule(const TrainOptions& o, int64_t env_steps, double bit_drop_prob) {
   const PpoSection& p = o.ppo;
   const int64_t total = int64_t(double(o.run.total_steps));
-  const bool lin = p.lr_schedule == "linear";
+  const bool lin = p.lr_schedule == Schedule::kLinear;
   const double fin = p.lr_final_fraction;
   UpdateSchedule s;
   s.actor_lr = lin ? linearSchedule(p.actor_lr, p.actor_lr * fin, env_steps, total) : p.actor_lr;
   s.critic_lr =
       lin ? linearSchedule(p.critic_lr, p.critic_lr * fin, env_steps, total) : p.critic_lr;
-  s.entropy_coef = p.entropy_schedule == "linear"
+  s.entropy_coef = p.entropy_schedule == Schedule::kLinear
                        ? linearSchedule(p.entropy_coef, p.entropy_coef_final, env_steps, total)
                        : p.entropy_coef;
   const int64_t tdecay = p.teacher_decay_steps;

@@ -194,8 +194,9 @@ const std::vector<Field>& fields() {
                           "initial actor learning rate", true));
     f.push_back(realField("ppo.critic_lr", FCMNET_GET(ppo, critic_lr), 0.0, 1.0,
                           "initial critic learning rate", true));
-    f.push_back(choiceField("ppo.lr_schedule", FCMNET_GET(ppo, lr_schedule), {"linear", "constant"},
-                            "learning-rate schedule over total_steps"));
+    f.push_back(enumField("ppo.lr_schedule", FCMNET_GET(ppo, lr_schedule), parseSchedule,
+                          {Schedule::kLinear, Schedule::kConstant},
+                          "learning-rate schedule over total_steps"));
     f.push_back(realField("ppo.lr_final_fraction", FCMNET_GET(ppo, lr_final_fraction), 0.0, 1.0,
                           "final learning rate / initial (linear schedule)"));
     f.push_back(
@@ -212,8 +213,9 @@ const std::vector<Field>& fields() {
                           "global gradient-norm clip per network (0 = off)"));
     f.push_back(realField("ppo.entropy_coef", FCMNET_GET(ppo, entropy_coef), 0.0, 10.0,
                           "entropy bonus coefficient"));
-    f.push_back(choiceField("ppo.entropy_schedule", FCMNET_GET(ppo, entropy_schedule),
-                            {"constant", "linear"}, "entropy coefficient schedule"));
+    f.push_back(enumField("ppo.entropy_schedule", FCMNET_GET(ppo, entropy_schedule), parseSchedule,
+                          {Schedule::kConstant, Schedule::kLinear},
+                          "entropy coefficient schedule"));
     f.push_back(realField("ppo.entropy_coef_final", FCMNET_GET(ppo, entropy_coef_final), 0.0, 10.0,
                           "entropy coefficient at the end (linear schedule)"));
     f.push_back(realField("ppo.gamma", FCMNET_GET(ppo, gamma), 0.0, 1.0, "discount"));
@@ -684,6 +686,20 @@ std::vector<std::string> trainOptionKeys() {
   std::vector<std::string> keys;
   for (const auto& f : fields()) keys.push_back(f.key);
   return keys;
+}
+
+std::string toString(Schedule s) {
+  switch (s) {
+    case Schedule::kConstant:
+      return "constant";
+    case Schedule::kLinear:
+      return "linear";
+  }
+  throw std::invalid_argument("not a Schedule value: " + std::to_string(static_cast<int>(s)));
+}
+
+Schedule parseSchedule(std::string_view field, const std::string& s) {
+  return parseEnum(field, s, {Schedule::kConstant, Schedule::kLinear});
 }
 
 }  // namespace fcmnet::train

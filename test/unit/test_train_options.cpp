@@ -40,10 +40,15 @@ TEST(TrainOptions, EnumWordsRoundTrip) {
       "oracle|learned|none");
   expectEnumWords("ppo.x", fcmnet::train::parseTrainOrder,
                   {{TrainOrder::kSame, "same"}, {TrainOrder::kRandom, "random"}}, "same|random");
+  using fcmnet::train::Schedule;
+  expectEnumWords("ppo.x", fcmnet::train::parseSchedule,
+                  {{Schedule::kConstant, "constant"}, {Schedule::kLinear, "linear"}},
+                  "constant|linear");
   // Each enum key of the options file reads every word of its enum and writes it back the same.
   for (const char* kv :
        {"model.variant=nocomm", "model.order=random", "model.train_order=random",
-        "model.train_binarizer=sign", "ppo.teacher=none", "model.actor_input=own_state"}) {
+        "model.train_binarizer=sign", "ppo.teacher=none", "model.actor_input=own_state",
+        "ppo.lr_schedule=constant", "ppo.entropy_schedule=linear"}) {
     const TrainOptions o = loadTrainOptions("", {kv});
     const std::string key = std::string(kv).substr(std::string(kv).find('.') + 1);
     const std::string yaml = fcmnet::train::toYaml(o);
@@ -51,6 +56,21 @@ TEST(TrainOptions, EnumWordsRoundTrip) {
     EXPECT_NE(yaml.find("  " + want + " "), std::string::npos) << kv << "\n" << yaml;
     EXPECT_EQ(fcmnet::train::toYaml(parseTrainOptions(yaml, "back")), yaml) << kv;
   }
+}
+
+// The schedules are enums; the words in files and the errors for others are those they had as
+// strings.
+TEST(TrainOptions, ScheduleWordsAndErrors) {
+  using fcmnet::train::Schedule;
+  EXPECT_EQ(loadTrainOptions("", {"ppo.lr_schedule=constant"}).ppo.lr_schedule,
+            Schedule::kConstant);
+  EXPECT_EQ(loadTrainOptions("", {"ppo.entropy_schedule=linear"}).ppo.entropy_schedule,
+            Schedule::kLinear);
+  expectError([] { loadTrainOptions("", {"ppo.lr_schedule=cosine"}); },
+              {"override 'ppo.lr_schedule=cosine': ppo.lr_schedule = 'cosine': expected one of "
+               "linear | constant"});
+  expectError([] { loadTrainOptions("", {"ppo.entropy_schedule=Linear"}); },
+              {"ppo.entropy_schedule = 'Linear': expected one of constant | linear"});
 }
 
 TEST(TrainOptions, EveryShippedConfigParses) {
@@ -87,14 +107,14 @@ TEST(TrainOptions, ReferenceConfigIsTheReferenceRecipe) {
   EXPECT_EQ(o.ppo.minibatches, 8);
   EXPECT_DOUBLE_EQ(o.ppo.actor_lr, 4e-4);
   EXPECT_DOUBLE_EQ(o.ppo.critic_lr, 4e-4);
-  EXPECT_EQ(o.ppo.lr_schedule, "linear");
+  EXPECT_EQ(o.ppo.lr_schedule, fcmnet::train::Schedule::kLinear);
   EXPECT_DOUBLE_EQ(o.ppo.lr_final_fraction, 0.0);
   EXPECT_DOUBLE_EQ(o.ppo.adam_eps, 1e-5);
   EXPECT_DOUBLE_EQ(o.ppo.clip_ratio, 0.2);
   EXPECT_DOUBLE_EQ(o.ppo.clip_value, 0.2);
   EXPECT_DOUBLE_EQ(o.ppo.max_grad_norm, 15.0);
   EXPECT_DOUBLE_EQ(o.ppo.entropy_coef, 0.01);
-  EXPECT_EQ(o.ppo.entropy_schedule, "constant");
+  EXPECT_EQ(o.ppo.entropy_schedule, fcmnet::train::Schedule::kConstant);
   EXPECT_DOUBLE_EQ(o.ppo.gamma, 0.99);
   EXPECT_DOUBLE_EQ(o.ppo.gae_lambda, 0.95);
   EXPECT_TRUE(o.ppo.normalize_advantages);

@@ -33,16 +33,16 @@ TrainOptions options() {
 
 TEST(UpdateSchedule, ConstantByDefaultLinearWhenAsked) {
   TrainOptions o = options();
-  o.ppo.lr_schedule = "constant";
-  o.ppo.entropy_schedule = "constant";
+  o.ppo.lr_schedule = Schedule::kConstant;
+  o.ppo.entropy_schedule = Schedule::kConstant;
   UpdateSchedule s = updateSchedule(o, 500, 0.25);
   EXPECT_DOUBLE_EQ(s.actor_lr, 1e-3);
   EXPECT_DOUBLE_EQ(s.critic_lr, 2e-3);
   EXPECT_DOUBLE_EQ(s.entropy_coef, 0.02);
   EXPECT_DOUBLE_EQ(s.teacher_coef, 1.0);
   EXPECT_DOUBLE_EQ(s.bit_drop_prob, 0.25);
-  o.ppo.lr_schedule = "linear";
-  o.ppo.entropy_schedule = "linear";
+  o.ppo.lr_schedule = Schedule::kLinear;
+  o.ppo.entropy_schedule = Schedule::kLinear;
   s = updateSchedule(o, 500, 0.0);
   // Halfway from lr to 0.1 lr: 0.55 lr; entropy halfway from 0.02 to 0.
   EXPECT_NEAR(s.actor_lr, 0.55e-3, 1e-15);

@@ -92,6 +92,12 @@ struct ArenaSection {
   double success_radius_m = 0.1;     ///< all robots within this distance of their goals -> done [m]
 };
 
+/// How a coefficient moves over the run (PpoSection::lr_schedule, entropy_schedule): constant |
+/// linear (from its initial to its final value at run.total_steps).
+enum class Schedule { kConstant, kLinear };
+std::string toString(Schedule s);
+Schedule parseSchedule(std::string_view field, const std::string& s);
+
 /// One MAPPO update and its optimisers (docs/design.md §4).
 struct PpoSection {
   int num_arenas = 16;       ///< arenas stepped together, E
@@ -100,8 +106,7 @@ struct PpoSection {
   int minibatches = 8;       ///< minibatches per epoch (batch / minibatches team steps each)
   double actor_lr = 4e-4;    ///< initial Adam learning rate of the actor
   double critic_lr = 4e-4;   ///< initial Adam learning rate of the critic
-  std::string lr_schedule =
-      "linear";                    ///< linear (to lr·lr_final_fraction at total_steps) | constant
+  Schedule lr_schedule = Schedule::kLinear;  ///< linear (to lr·lr_final_fraction) | constant
   double lr_final_fraction = 0.0;  ///< learning rate at the end, as a fraction of the initial one
   double adam_eps = 1e-5;          ///< Adam epsilon (PyTorch placement: outside the sqrt)
   double adam_beta1 = 0.9;         ///< Adam first-moment decay
@@ -110,11 +115,11 @@ struct PpoSection {
   double clip_value = 0.2;         ///< value clip: |V - V_old| <= clip_value in the loss (0 = off)
   double max_grad_norm = 15.0;     ///< global-norm gradient clipping per network (0 = off)
   double entropy_coef = 0.01;      ///< entropy bonus coefficient (at the start, when annealed)
-  std::string entropy_schedule = "constant";  ///< constant (ref) | linear (to entropy_coef_final)
-  double entropy_coef_final = 0.01;           ///< entropy coefficient at total_steps (linear only)
-  double gamma = 0.99;                        ///< discount per step
-  double gae_lambda = 0.95;                   ///< GAE λ
-  bool normalize_advantages = true;           ///< (A - mean) / (std + 1e-8) per minibatch (ref: on)
+  Schedule entropy_schedule = Schedule::kConstant;  ///< constant (ref) | linear (to ..._final)
+  double entropy_coef_final = 0.01;  ///< entropy coefficient at total_steps (linear only)
+  double gamma = 0.99;               ///< discount per step
+  double gae_lambda = 0.95;          ///< GAE λ
+  bool normalize_advantages = true;  ///< (A - mean) / (std + 1e-8) per minibatch (ref: on)
   /// *(ours)* Critic learns normalised returns (running mean / variance, MAPPO's ValueNorm).
   bool value_normalization = false;
   double value_norm_beta = 0.99999;  ///< decay of the value normaliser's running moments
