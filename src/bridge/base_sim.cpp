@@ -70,40 +70,84 @@ std::vector<GoalSet> loadGoalSets(const std::string& path, int robots) {
   return sets;
 }
 
+const ParamTable<BaseSimOptions>& BaseSimOptions::paramTable() {
+  static const ParamTable<BaseSimOptions> table = [] {
+    ParamTable<BaseSimOptions> t;
+    t.integer("robots", FCMNET_PARAM_FIELD(bases.robots), 2, 16, "number of bases");
+    t.real("rate_hz", FCMNET_PARAM_FIELD(mapping.rate_hz), 0.1, 1000.0,
+           "control rate (the robots' ~rate_hz) [Hz]");
+    t.real("scale_m", FCMNET_PARAM_FIELD(mapping.scale_m), 1e-6, 1e4,
+           "metres per arena unit (as the robots')");
+    t.real("origin_x_m", FCMNET_PARAM_FIELD(mapping.origin_x_m), -1e7, 1e7,
+           "the arena's origin in the world frame [m]");
+    t.real("origin_y_m", FCMNET_PARAM_FIELD(mapping.origin_y_m), -1e7, 1e7,
+           "the arena's origin in the world frame [m]");
+    t.real("origin_yaw_rad", FCMNET_PARAM_FIELD(mapping.origin_yaw_rad), -M_PI, M_PI,
+           "the arena's x axis in the world frame [rad]");
+    t.real("tau_s", FCMNET_PARAM_FIELD(bases.tau_s), 0.0, 10.0,
+           "velocity lag time constant (0: the command at once) [s]");
+    t.real("velocity_noise", FCMNET_PARAM_FIELD(bases.velocity_noise), 0.0, 1.0,
+           "relative velocity noise sigma");
+    t.real("latency_s", FCMNET_PARAM_FIELD(latency_s), 0.0, 10.0,
+           "command latency, rounded to whole periods (at most 100) [s]");
+    t.integer("seed", FCMNET_PARAM_FIELD(seed), 0, INT32_MAX, "random goal sets and the noise");
+    t.string("world_frame", FCMNET_PARAM_FIELD(world_frame), "fixed frame (not empty)");
+    t.string("goals", FCMNET_PARAM_FIELD(goals),
+             "goal sets in arena units, a YAML file (\"\": random sets from ~seed)");
+    t.integer("episodes", FCMNET_PARAM_FIELD(episodes), 0, INT32_MAX,
+              "goal sets to run, then hold the last goals (0: forever)");
+    t.integer("max_steps", FCMNET_PARAM_FIELD(max_steps), 1, 1000000,
+              "a set not solved in this many periods fails");
+    t.real("success_radius", FCMNET_PARAM_FIELD(success_radius), 1e-3, 10.0,
+           "success radius [arena units]");
+    t.real("spawn_half_extent", FCMNET_PARAM_FIELD(spawn_half_extent), 1e-3, 100.0,
+           "random sets: starts and goals uniform in [-h, h]^2 [arena units]");
+    t.real("goal_rate_hz", FCMNET_PARAM_FIELD(goal_rate_hz), 0.0, 100.0,
+           "re-publish the goals this often, simulated time (0: once) [Hz]");
+    t.real("yaw_rad", FCMNET_PARAM_FIELD(yaw_rad), -M_PI, M_PI,
+           "the bases' yaw at the start of a set [rad]");
+    t.boolean("publish_clock", FCMNET_PARAM_FIELD(publish_clock), "publish /clock");
+    t.boolean("lockstep", FCMNET_PARAM_FIELD(lockstep),
+              "wait for every robot's command before advancing a period");
+    t.real("lockstep_timeout_s", FCMNET_PARAM_FIELD(lockstep_timeout_s), 1e-3, 60.0,
+           "lockstep: wait at most this long, wall clock [s]");
+    t.real("wait_for_robots_s", FCMNET_PARAM_FIELD(wait_for_robots_s), 0.0, 600.0,
+           "at start, wait this long for every robot's subscriptions [s]");
+    t.boolean("follow_goals", FCMNET_PARAM_FIELD(follow_goals),
+              "follow newer complete sets others publish on robot_<i>/goal");
+    t.integer("freeze_robot", FCMNET_PARAM_FIELD(freeze_robot), -1, 15,
+              "fault injection: this robot's odometry and tf stop ...");
+    t.real("freeze_at_s", FCMNET_PARAM_FIELD(freeze_at_s), 0.0, 1e6,
+           "... from this simulated time on [s]");
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+/// The bases' options that follow from the parameters: period, latency in periods, noise seed.
+void deriveBases(BaseSimOptions& o) {
+  o.bases.period_s = 1.0 / o.mapping.rate_hz;
+  o.bases.latency_steps = static_cast<int>(std::lround(o.latency_s * o.mapping.rate_hz));
+  o.bases.seed = static_cast<uint64_t>(o.seed);
+}
+
+void checkLatency(ParamReader& p, const BaseSimOptions& o) {
+  if (o.bases.latency_steps > 100)
+    p.fail("latency_s", std::to_string(o.latency_s), "at most 100 control periods");
+}
+
+void checkWorldFrame(ParamReader& p, const BaseSimOptions& o) {
+  if (o.world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
+}
+}  // namespace
+
 BaseSimOptions BaseSimOptions::fromParams(ParamReader& p) {
   BaseSimOptions o;
-  o.bases.robots = static_cast<int>(p.integer("robots", 5, 2, 16));
-  sim::DeployMappingOptions& m = o.mapping;
-  m.rate_hz = p.real("rate_hz", 10.0, 0.1, 1000.0);
-  m.scale_m = p.real("scale_m", 1.0, 1e-6, 1e4);
-  m.origin_x_m = p.real("origin_x_m", 0.0, -1e7, 1e7);
-  m.origin_y_m = p.real("origin_y_m", 0.0, -1e7, 1e7);
-  m.origin_yaw_rad = p.real("origin_yaw_rad", 0.0, -M_PI, M_PI);
-  o.bases.period_s = 1.0 / m.rate_hz;
-  o.bases.tau_s = p.real("tau_s", 0.05, 0.0, 10.0);
-  o.bases.velocity_noise = p.real("velocity_noise", 0.0, 0.0, 1.0);
-  const double latency_s = p.real("latency_s", 0.0, 0.0, 10.0);
-  o.bases.latency_steps = static_cast<int>(std::lround(latency_s * m.rate_hz));
-  if (o.bases.latency_steps > 100)
-    p.fail("latency_s", std::to_string(latency_s), "at most 100 control periods");
-  o.seed = p.integer("seed", 0, 0, INT32_MAX);
-  o.bases.seed = static_cast<uint64_t>(o.seed);
-  o.world_frame = p.str("world_frame", "world");
-  if (o.world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
-  o.goals = p.str("goals", "");
-  o.episodes = p.integer("episodes", 0, 0, INT32_MAX);
-  o.max_steps = static_cast<int>(p.integer("max_steps", 1024, 1, 1000000));
-  o.success_radius = p.real("success_radius", 0.1, 1e-3, 10.0);
-  o.spawn_half_extent = p.real("spawn_half_extent", 1.0, 1e-3, 100.0);
-  o.goal_rate_hz = p.real("goal_rate_hz", 1.0, 0.0, 100.0);
-  o.yaw_rad = p.real("yaw_rad", 0.0, -M_PI, M_PI);
-  o.publish_clock = p.boolean("publish_clock", false);
-  o.lockstep = p.boolean("lockstep", true);
-  o.lockstep_timeout_s = p.real("lockstep_timeout_s", 1.0, 1e-3, 60.0);
-  o.wait_for_robots_s = p.real("wait_for_robots_s", 30.0, 0.0, 600.0);
-  o.follow_goals = p.boolean("follow_goals", true);
-  o.freeze_robot = static_cast<int>(p.integer("freeze_robot", -1, -1, 15));
-  o.freeze_at_s = p.real("freeze_at_s", 0.0, 0.0, 1e6);
+  paramTable().read(p, o);
+  deriveBases(o);
+  checkLatency(p, o);
+  checkWorldFrame(p, o);
   p.finish();
   return o;
 }

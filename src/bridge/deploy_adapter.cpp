@@ -54,24 +54,79 @@ double quantile(std::vector<double> v, double q) {
 
 }  // namespace
 
+std::string toString(PoseSource s) {
+  switch (s) {
+    case PoseSource::kOdom:
+      return "odom";
+    case PoseSource::kTf:
+      return "tf";
+  }
+  throw std::invalid_argument("not a PoseSource value: " + std::to_string(static_cast<int>(s)));
+}
+
+std::string toString(Drive d) {
+  switch (d) {
+    case Drive::kHolonomic:
+      return "holonomic";
+    case Drive::kDiff:
+      return "diff";
+  }
+  throw std::invalid_argument("not a Drive value: " + std::to_string(static_cast<int>(d)));
+}
+
+PoseSource parsePoseSource(std::string_view field, const std::string& s) {
+  return parseEnumWord(field, s, {PoseSource::kOdom, PoseSource::kTf});
+}
+
+Drive parseDrive(std::string_view field, const std::string& s) {
+  return parseEnumWord(field, s, {Drive::kHolonomic, Drive::kDiff});
+}
+
+const ParamTable<DeployAdapterOptions>& DeployAdapterOptions::paramTable() {
+  static const ParamTable<DeployAdapterOptions> table = [] {
+    ParamTable<DeployAdapterOptions> t;
+    t.enumChoice("pose_source", FCMNET_PARAM_FIELD(pose_source),
+                 {PoseSource::kOdom, PoseSource::kTf}, "where the own pose and velocity come from");
+    t.string("world_frame", FCMNET_PARAM_FIELD(world_frame),
+             "the fixed frame poses and goals are taken in (not empty)");
+    t.string("base_frame", FCMNET_PARAM_FIELD(base_frame),
+             "the robot's base frame (\"\": robot_<i>/base_link)");
+    t.real("scale_m", FCMNET_PARAM_FIELD(mapping.scale_m), 1e-6, 1e4, "metres per arena unit");
+    t.real("origin_x_m", FCMNET_PARAM_FIELD(mapping.origin_x_m), -1e7, 1e7,
+           "the arena's origin in the world frame [m]");
+    t.real("origin_y_m", FCMNET_PARAM_FIELD(mapping.origin_y_m), -1e7, 1e7,
+           "the arena's origin in the world frame [m]");
+    t.real("origin_yaw_rad", FCMNET_PARAM_FIELD(mapping.origin_yaw_rad), -M_PI, M_PI,
+           "the arena's x axis in the world frame [rad]");
+    t.real("rate_hz", FCMNET_PARAM_FIELD(mapping.rate_hz), 0.1, 1000.0,
+           "control rate; one period is one arena step [Hz]");
+    t.real("max_speed_mps", FCMNET_PARAM_FIELD(mapping.max_speed_mps), 1e-3, 100.0,
+           "command speed limit [m/s]");
+    t.real("stale_s", FCMNET_PARAM_FIELD(mapping.stale_s), 1e-3, 60.0,
+           "zero Twist when the own pose is older than this [s]");
+    t.real("goal_stale_s", FCMNET_PARAM_FIELD(mapping.goal_stale_s), 0.0, 3600.0,
+           "zero Twist when a goal was not re-received within this (0: never stale) [s]");
+    t.integer("max_missed_steps", FCMNET_PARAM_FIELD(max_missed_steps), 1, 1000,
+              "zero Twist after this many degraded steps in a row");
+    t.enumChoice("drive", FCMNET_PARAM_FIELD(drive), {Drive::kHolonomic, Drive::kDiff},
+                 "holonomic, or a differential-drive base steered by its look-ahead point");
+    t.real("lookahead_m", FCMNET_PARAM_FIELD(lookahead_m), 1e-3, 100.0,
+           "diff: the look-ahead point's distance ahead of the base [m]");
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+void checkFixedFrame(ParamReader& p, const std::string& world_frame) {
+  if (world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
+}
+}  // namespace
+
 DeployAdapterOptions DeployAdapterOptions::fromParams(ParamReader& p) {
   DeployAdapterOptions o;
-  o.pose_source = p.str("pose_source", "odom", {"odom", "tf"});
-  o.world_frame = p.str("world_frame", "world");
-  if (o.world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
-  o.base_frame = p.str("base_frame", "");
-  sim::DeployMappingOptions& m = o.mapping;
-  m.scale_m = p.real("scale_m", 1.0, 1e-6, 1e4);
-  m.origin_x_m = p.real("origin_x_m", 0.0, -1e7, 1e7);
-  m.origin_y_m = p.real("origin_y_m", 0.0, -1e7, 1e7);
-  m.origin_yaw_rad = p.real("origin_yaw_rad", 0.0, -M_PI, M_PI);
-  m.rate_hz = p.real("rate_hz", 10.0, 0.1, 1000.0);
-  m.max_speed_mps = p.real("max_speed_mps", 2.0, 1e-3, 100.0);
-  m.stale_s = p.real("stale_s", 0.5, 1e-3, 60.0);
-  m.goal_stale_s = p.real("goal_stale_s", 0.0, 0.0, 3600.0);
-  o.max_missed_steps = static_cast<int>(p.integer("max_missed_steps", 3, 1, 1000));
-  o.drive = p.str("drive", "holonomic", {"holonomic", "diff"});
-  o.lookahead_m = p.real("lookahead_m", 0.2, 1e-3, 100.0);
+  paramTable().read(p, o);
+  checkFixedFrame(p, o.world_frame);
   return o;
 }
 
@@ -112,7 +167,7 @@ DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
     goal_subs_.push_back(root.subscribe<geometry_msgs::PoseStamped>(
         prefix + "robot_" + std::to_string(j) + "/goal", 2, cb));
   }
-  if (opt_.pose_source == "odom")
+  if (opt_.pose_source == PoseSource::kOdom)
     odom_sub_ =
         nh.subscribe("odom", 10, &DeployAdapter::onOdom, this, ros::TransportHints().tcpNoDelay());
   stop_srv_ = pnh.advertiseService("stop", &DeployAdapter::onStop, this);
@@ -123,7 +178,7 @@ DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
   ROS_INFO(
       "deploy %d/%d: pose from %s (%s -> %s), %.1f Hz, scale %.3f m per arena unit, max %.2f "
       "m/s, stale after %.2f s",
-      index_, n_, opt_.pose_source.c_str(), opt_.world_frame.c_str(), base_frame_.c_str(),
+      index_, n_, toString(opt_.pose_source).c_str(), opt_.world_frame.c_str(), base_frame_.c_str(),
       opt_.mapping.rate_hz, opt_.mapping.scale_m, opt_.mapping.max_speed_mps, opt_.mapping.stale_s);
 }
 
@@ -173,7 +228,7 @@ void DeployAdapter::logLatencySummary() const {
 
 void DeployAdapter::publish(const sim::Vec2& v_base) {
   geometry_msgs::Twist t;
-  if (opt_.drive == "diff") {  // v_base is the look-ahead point's
+  if (opt_.drive == Drive::kDiff) {  // v_base is the look-ahead point's
     const sim::DiffDriveCommand c = sim::diffDriveCommand(v_base, opt_.lookahead_m);
     t.linear.x = c.v;
     t.angular.z = c.omega;
@@ -238,7 +293,7 @@ bool DeployAdapter::ownState(double t, SteadyTime since, sim::Pose2* pose, doubl
   // Wait (wall clock, at most half a period) for data of this tick: a base publishes the state
   // of a tick about when the clock reaches it.
   const ros::WallTime until = ros::WallTime::now() + ros::WallDuration(0.5 * map_.period());
-  if (opt_.pose_source == "odom") {
+  if (opt_.pose_source == PoseSource::kOdom) {
     nav_msgs::Odometry::ConstPtr odom;
     while (true) {
       {
@@ -270,7 +325,7 @@ bool DeployAdapter::ownState(double t, SteadyTime since, sim::Pose2* pose, doubl
                         index_, t - *stamp);
     // REP 105: the twist is in the child frame (the base).
     const sim::Vec2 v_base(odom->twist.twist.linear.x, odom->twist.twist.linear.y);
-    if (opt_.drive == "diff") {  // the look-ahead point stands in for the robot
+    if (opt_.drive == Drive::kDiff) {  // the look-ahead point stands in for the robot
       *v_world =
           sim::lookaheadVelocity(pose->yaw, v_base, odom->twist.twist.angular.z, opt_.lookahead_m);
       *pose = sim::lookaheadPoint(*pose, opt_.lookahead_m);
@@ -298,7 +353,7 @@ bool DeployAdapter::ownState(double t, SteadyTime since, sim::Pose2* pose, doubl
   pose->p = sim::Vec2(tr.transform.translation.x, tr.transform.translation.y);
   pose->yaw = yawOf(tr.transform.rotation);
   // Differential drive: the look-ahead point (its velocity from its successive positions).
-  if (opt_.drive == "diff") *pose = sim::lookaheadPoint(*pose, opt_.lookahead_m);
+  if (opt_.drive == Drive::kDiff) *pose = sim::lookaheadPoint(*pose, opt_.lookahead_m);
   *stamp = tr.header.stamp.toSec();
   if (*stamp < t - 1e-6)
     ROS_WARN_THROTTLE(5.0,

@@ -11,26 +11,58 @@
 
 namespace fcmnet::bridge {
 
-GoalRelayNodeOptions GoalRelayNodeOptions::fromParams(ParamReader& p) {
-  GoalRelayNodeOptions o;
-  o.relay.robots = static_cast<int>(p.integer("robots", 5, 2, 16));
-  sim::DeployMappingOptions& m = o.mapping;
-  m.rate_hz = p.real("rate_hz", 10.0, 0.1, 1000.0);
-  o.relay.period_s = 1.0 / m.rate_hz;
-  o.relay.lead_s = p.real("lead_s", 0.3, 0.0, 60.0);
-  m.scale_m = p.real("scale_m", 1.0, 1e-6, 1e4);
-  m.origin_x_m = p.real("origin_x_m", 0.0, -1e7, 1e7);
-  m.origin_y_m = p.real("origin_y_m", 0.0, -1e7, 1e7);
-  m.origin_yaw_rad = p.real("origin_yaw_rad", 0.0, -M_PI, M_PI);
-  o.world_frame = p.str("world_frame", "world");
+const ParamTable<GoalRelayNodeOptions>& GoalRelayNodeOptions::paramTable() {
+  static const ParamTable<GoalRelayNodeOptions> table = [] {
+    ParamTable<GoalRelayNodeOptions> t;
+    t.integer("robots", FCMNET_PARAM_FIELD(relay.robots), 2, 16, "team size");
+    t.real("rate_hz", FCMNET_PARAM_FIELD(mapping.rate_hz), 0.1, 1000.0,
+           "the robots' control rate (a set's stamp is placed on its ticks) [Hz]");
+    t.real("lead_s", FCMNET_PARAM_FIELD(relay.lead_s), 0.0, 60.0,
+           "a tool set begins at the first tick at least this far ahead [s]");
+    t.real("scale_m", FCMNET_PARAM_FIELD(mapping.scale_m), 1e-6, 1e4,
+           "metres per arena unit (~goals, marker sizes)");
+    t.real("origin_x_m", FCMNET_PARAM_FIELD(mapping.origin_x_m), -1e7, 1e7,
+           "the arena's origin in the world frame (~goals) [m]");
+    t.real("origin_y_m", FCMNET_PARAM_FIELD(mapping.origin_y_m), -1e7, 1e7,
+           "the arena's origin in the world frame (~goals) [m]");
+    t.real("origin_yaw_rad", FCMNET_PARAM_FIELD(mapping.origin_yaw_rad), -M_PI, M_PI,
+           "the arena's x axis in the world frame [rad]");
+    t.string("world_frame", FCMNET_PARAM_FIELD(world_frame),
+             "the frame goals are published in (not empty)");
+    t.string("tool_topic", FCMNET_PARAM_FIELD(tool_topic),
+             "the tool topic in each robot's namespace (not goal)");
+    t.string("goals", FCMNET_PARAM_FIELD(goals),
+             "publish this YAML file's first set at start (\"\": start from the goal topics)");
+    t.real("goal_rate_hz", FCMNET_PARAM_FIELD(goal_rate_hz), 0.0, 100.0,
+           "re-publish the relay's own set this often (0: once) [Hz]");
+    t.real("marker_rate_hz", FCMNET_PARAM_FIELD(marker_rate_hz), 0.0, 100.0,
+           "markers this often (0: none) [Hz]");
+    t.real("success_radius", FCMNET_PARAM_FIELD(success_radius), 1e-3, 10.0,
+           "the goal discs' radius [arena units]");
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+void checkWorldFrame(ParamReader& p, const GoalRelayNodeOptions& o) {
   if (o.world_frame.empty()) p.fail("world_frame", "''", "the fixed frame's name, not empty");
-  o.tool_topic = p.str("tool_topic", "goal_tool");
+}
+
+/// The relay reads robot_<i>/<tool_topic> and publishes robot_<i>/goal: the same topic would feed
+/// it its own output.
+void checkToolTopic(ParamReader& p, const GoalRelayNodeOptions& o) {
   if (o.tool_topic.empty() || o.tool_topic == "goal")
     p.fail("tool_topic", "'" + o.tool_topic + "'", "a topic name other than '' and 'goal'");
-  o.goals = p.str("goals", "");
-  o.goal_rate_hz = p.real("goal_rate_hz", 1.0, 0.0, 100.0);
-  o.marker_rate_hz = p.real("marker_rate_hz", 5.0, 0.0, 100.0);
-  o.success_radius = p.real("success_radius", 0.1, 1e-3, 10.0);
+}
+}  // namespace
+
+GoalRelayNodeOptions GoalRelayNodeOptions::fromParams(ParamReader& p) {
+  GoalRelayNodeOptions o;
+  paramTable().read(p, o);
+  o.relay.period_s = 1.0 / o.mapping.rate_hz;
+  checkWorldFrame(p, o);
+  checkToolTopic(p, o);
   p.finish();
   return o;
 }

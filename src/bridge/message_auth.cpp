@@ -6,26 +6,37 @@
 
 namespace fcmnet::bridge {
 
+const ParamTable<TeamAuthOptions>& TeamAuthOptions::paramTable() {
+  static const ParamTable<TeamAuthOptions> table = [] {
+    ParamTable<TeamAuthOptions> t;
+    teamAuthParamRows(t, FCMNET_PARAM_SELF);
+    return t;
+  }();
+  return table;
+}
+
 TeamAuthOptions TeamAuthOptions::fromParams(ParamReader& p) {
   TeamAuthOptions o;
-  o.team_key_file = p.str("team_key_file", "");
-  o.make_team_key = p.boolean("make_team_key", false);
-  o.require_auth = p.boolean("require_auth", !o.team_key_file.empty());
-  if (o.require_auth && o.team_key_file.empty())
+  paramTable().read(p, o);
+  o.check(p);
+  return o;
+}
+
+void TeamAuthOptions::check(ParamReader& p) {
+  if (require_auth && team_key_file.empty())
     p.fail("require_auth", "true",
            "authentication needs the team key: set ~team_key_file (or require_auth false for an "
            "unauthenticated team)");
-  if (o.make_team_key && o.team_key_file.empty())
+  if (make_team_key && team_key_file.empty())
     p.fail("make_team_key", "true", "a key file to make needs its path: set ~team_key_file");
-  if (!o.team_key_file.empty()) {
+  if (!team_key_file.empty()) {
     try {
-      o.team_key = std::make_shared<const TeamKey>(
-          o.make_team_key ? loadOrMakeTeamKey(o.team_key_file) : loadTeamKey(o.team_key_file));
+      team_key = std::make_shared<const TeamKey>(make_team_key ? loadOrMakeTeamKey(team_key_file)
+                                                               : loadTeamKey(team_key_file));
     } catch (const TeamAuthError& e) {
-      p.fail("team_key_file", "'" + o.team_key_file + "'", e.what());
+      p.fail("team_key_file", "'" + team_key_file + "'", e.what());
     }
   }
-  return o;
 }
 
 void TeamAuthOptions::logStartup(const std::string& who, const std::string& what) const {

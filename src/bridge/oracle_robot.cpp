@@ -6,17 +6,33 @@
 
 namespace fcmnet::bridge {
 
-OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
-  OracleRobotOptions o;
-  o.robots = static_cast<int>(p.integer("robots", 5, 2, 16));
-  o.index = static_cast<int>(p.integer("index", -1, 0, 15));
-  if (!p.has("index")) p.requiredStr("index");  // throws: ~index must be given
+const ParamTable<OracleRobotOptions>& OracleRobotOptions::paramTable() {
+  static const ParamTable<OracleRobotOptions> table = [] {
+    ParamTable<OracleRobotOptions> t;
+    t.integer("robots", FCMNET_PARAM_FIELD(robots), 2, 16, "team size n");
+    t.integer("index", FCMNET_PARAM_FIELD(index), 0, 15, "this robot (< ~robots)").required();
+    t.choice("preset", FCMNET_PARAM_FIELD(arena.preset), {"reference", "bullet_contacts"},
+             "the dynamics the oracle plans with");
+    teamAuthParamRows(t, FCMNET_PARAM_FIELD(auth));
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+void checkIndexInTeam(const OracleRobotOptions& o) {
   if (o.index >= o.robots)
     throw std::invalid_argument("parameter ~index = " + std::to_string(o.index) +
                                 " is invalid: must be < ~robots = " + std::to_string(o.robots));
+}
+}  // namespace
+
+OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
+  OracleRobotOptions o;
+  paramTable().read(p, o);
+  checkIndexInTeam(o);
   o.arena.num_agents = o.robots;
-  o.arena.preset = p.str("preset", "reference", {"reference", "bullet_contacts"});
-  o.auth = TeamAuthOptions::fromParams(p);
+  o.auth.check(p);
   p.finish();
   o.arena.validate();
   return o;

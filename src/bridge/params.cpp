@@ -47,6 +47,50 @@ void ParamReader::fail(const std::string& name, const std::string& value,
   throw std::invalid_argument("parameter " + ns + name + " = " + value + " is invalid: " + allowed);
 }
 
+namespace {
+ParamSpec makeSpec(const std::string& name, const std::string& type, std::string def,
+                   bool has_range = false, double min = 0, double max = 0,
+                   std::vector<std::string> allowed = {}) {
+  ParamSpec s;
+  s.name = name;
+  s.type = type;
+  s.def = std::move(def);
+  s.has_range = has_range;
+  s.min = min;
+  s.max = max;
+  s.allowed = std::move(allowed);
+  return s;
+}
+
+std::string rangeText(const ParamSpec& s) {
+  const auto num = [&](double v) {
+    if (s.type == "int" && v == 2147483647.0) return std::string("2^31 - 1");
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  };
+  return "[" + num(s.min) + ", " + num(s.max) + "]";
+}
+}  // namespace
+
+std::string markdownRow(const ParamSpec& s) {
+  std::string type = s.type;
+  if (type == "topic") type = "bool or string";
+  if (type == "list") type = "list of strings, or one string";
+  std::string def = s.required ? "required" : s.def;
+  if (!s.required && (s.type == "string" || s.type == "topic" || s.type == "list")) {
+    if (def.empty())
+      def = s.type == "list" ? "[]" : "\"\"";
+    else
+      def = "`" + def + "`";
+  }
+  std::string allowed;
+  if (s.has_range) allowed = rangeText(s);
+  for (const std::string& a : s.allowed)
+    allowed += (allowed.empty() ? "" : ", ") + (a.empty() ? std::string("\"\"") : a);
+  return "| `~" + s.name + "` | " + type + " | " + def + " | " + allowed + " | " + s.doc + " |";
+}
+
 void ParamReader::record(ParamSpec spec) {
   for (const ParamSpec& s : specs_)
     if (s.name == spec.name) return;  // asked again (e.g. a cross-check): the first ask counts
@@ -55,7 +99,7 @@ void ParamReader::record(ParamSpec spec) {
 
 int64_t ParamReader::integer(const std::string& name, int64_t def, int64_t min, int64_t max) {
   used_.insert(name);
-  record({name, "int", std::to_string(def), true, double(min), double(max), {}, false});
+  record(makeSpec(name, "int", std::to_string(def), true, double(min), double(max)));
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   if (x.getType() != XmlRpc::XmlRpcValue::TypeInt)
@@ -72,7 +116,7 @@ double ParamReader::real(const std::string& name, double def, double min, double
   {
     std::ostringstream d;
     d << def;
-    record({name, "double", d.str(), true, min, max, {}, false});
+    record(makeSpec(name, "double", d.str(), true, min, max));
   }
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
@@ -93,7 +137,7 @@ double ParamReader::real(const std::string& name, double def, double min, double
 
 bool ParamReader::boolean(const std::string& name, bool def) {
   used_.insert(name);
-  record({name, "bool", def ? "true" : "false", false, 0, 0, {}, false});
+  record(makeSpec(name, "bool", def ? "true" : "false"));
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   if (x.getType() != XmlRpc::XmlRpcValue::TypeBoolean)
@@ -104,7 +148,7 @@ bool ParamReader::boolean(const std::string& name, bool def) {
 std::string ParamReader::str(const std::string& name, const std::string& def,
                              const std::vector<std::string>& allowed) {
   used_.insert(name);
-  record({name, "string", def, false, 0, 0, allowed, false});
+  record(makeSpec(name, "string", def, false, 0, 0, allowed));
   std::string v = def;
   if (has(name)) {
     XmlRpc::XmlRpcValue& x = params_[name];
@@ -123,7 +167,7 @@ std::string ParamReader::str(const std::string& name, const std::string& def,
 std::vector<std::string> ParamReader::strList(const std::string& name,
                                               const std::vector<std::string>& def) {
   used_.insert(name);
-  record({name, "list", "", false, 0, 0, {}, false});
+  record(makeSpec(name, "list", ""));
   if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   std::vector<std::string> out;
@@ -143,10 +187,11 @@ std::vector<std::string> ParamReader::strList(const std::string& name,
   return out;
 }
 
-std::string ParamReader::topicOrFlag(const std::string& name, const std::string& on_value) {
+std::string ParamReader::topicOrFlag(const std::string& name, const std::string& on_value,
+                                     const std::string& def) {
   used_.insert(name);
-  record({name, "topic", "", false, 0, 0, {}, false});
-  if (!has(name)) return "";
+  record(makeSpec(name, "topic", def));
+  if (!has(name)) return def;
   XmlRpc::XmlRpcValue& x = params_[name];
   if (x.getType() == XmlRpc::XmlRpcValue::TypeBoolean) return static_cast<bool>(x) ? on_value : "";
   if (x.getType() == XmlRpc::XmlRpcValue::TypeString) return static_cast<std::string>(x);

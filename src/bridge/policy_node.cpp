@@ -42,27 +42,89 @@ bool isRelativeNodeName(const std::string& s) {
 }
 }  // namespace
 
-PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
-  PolicyNodeOptions o;
-  o.robots = static_cast<int>(p.integer("robots", 5, 2, 16));
-  if (!p.has("index")) p.requiredStr("index");
-  o.index = static_cast<int>(p.integer("index", 0, 0, 15));
+std::string toString(CallbackMode m) {
+  switch (m) {
+    case CallbackMode::kInline:
+      return "inline";
+    case CallbackMode::kSpinner:
+      return "spinner";
+    case CallbackMode::kTeam:
+      return "team";
+  }
+  throw std::invalid_argument("not a CallbackMode value: " + std::to_string(static_cast<int>(m)));
+}
+
+CallbackMode parseCallbackMode(std::string_view field, const std::string& s) {
+  return parseEnumWord(field, s,
+                       {CallbackMode::kInline, CallbackMode::kSpinner, CallbackMode::kTeam});
+}
+
+const ParamTable<PolicyNodeOptions>& PolicyNodeOptions::paramTable() {
+  static const ParamTable<PolicyNodeOptions> table = [] {
+    ParamTable<PolicyNodeOptions> t;
+    t.integer("robots", FCMNET_PARAM_FIELD(robots), 2, 16, "team size (must match the weights)");
+    t.integer("index", FCMNET_PARAM_FIELD(index), 0, 15, "this robot (< ~robots)").required();
+    t.string("weights", FCMNET_PARAM_FIELD(weights), "weight file, full or actor-only");
+    t.integer("init_seed", FCMNET_PARAM_FIELD(init_seed), -1, INT32_MAX,
+              "without ~weights: freshly initialised weights from this seed (testing); -1: none");
+    t.topicOrFlag("weights_topic", FCMNET_PARAM_FIELD(weights_topic), "fcmnet/weights",
+                  "follow the trainer's weights on this topic (true: fcmnet/weights)");
+    t.real("wait_for_weights_s", FCMNET_PARAM_FIELD(wait_for_weights_s), 0.0, 3600.0,
+           "with only ~weights_topic: wait this long for the first weights [s]");
+    t.enumChoice("variant", FCMNET_PARAM_FIELD(variant), {Variant::kFcmnet, Variant::kNocomm},
+                 "with ~init_seed: the variant of the initialised weights");
+    t.integer("bits", FCMNET_PARAM_FIELD(bits), 0, 64,
+              "with ~init_seed: the message bits of the initialised weights (0: real-valued)");
+    t.enumChoice("order", FCMNET_PARAM_FIELD(order), {MessageOrder::kFixed, MessageOrder::kRandom},
+                 "override the weights' channel order (\"\": keep it)");
+    t.real("loss_prob", FCMNET_PARAM_FIELD(loss_prob), -1.0, 1.0,
+           "override the weights' message-loss probability (< 0: keep it)");
+    t.enumChoice("binarizer", FCMNET_PARAM_FIELD(binarizer),
+                 {Binarizer::kSign, Binarizer::kStochastic},
+                 "binarized weights: override their binarizer (\"\": keep it)");
+    t.real("drop_outgoing_prob", FCMNET_PARAM_FIELD(drop_outgoing_prob), 0.0, 1.0,
+           "fault injection: fail to send each message with this probability");
+    t.integer("seed", FCMNET_PARAM_FIELD(seed), 0, INT32_MAX,
+              "step-key seed (random order, loss, sampling): the same on every robot");
+    t.real("message_deadline_s", FCMNET_PARAM_FIELD(message_deadline_s), 1e-5, 10.0,
+           "deadline per chain position [s]");
+    t.real("wait_for_peers_s", FCMNET_PARAM_FIELD(wait_for_peers_s), 0.0, 600.0,
+           "at start, wait for the peers' inboxes [s]");
+    t.enumChoice("callbacks", FCMNET_PARAM_FIELD(callbacks),
+                 {CallbackMode::kInline, CallbackMode::kSpinner, CallbackMode::kTeam},
+                 "where observations and channel messages are handled");
+    t.boolean("greedy", FCMNET_PARAM_FIELD(greedy), "argmax actions; false samples");
+    t.string("peer_node_name", FCMNET_PARAM_FIELD(peer_node_name),
+             "peers are /robot_<j>/<name> (the spoof check)");
+    t.string("weights_public_key", FCMNET_PARAM_FIELD(weights_public_key),
+             "with ~weights_topic: weights must be signed under this public key file");
+    teamAuthParamRows(t, FCMNET_PARAM_SELF);
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+// The rules across policy_node's parameters, in the order fromParams checks them.
+
+void checkIndexInTeam(const PolicyNodeOptions& o) {
   if (o.index >= o.robots)
     throw std::invalid_argument("parameter ~index = " + std::to_string(o.index) +
                                 " is invalid: must be < ~robots = " + std::to_string(o.robots));
-  o.weights = p.str("weights", "");
-  o.init_seed = p.integer("init_seed", -1, -1, INT32_MAX);
-  o.weights_topic = p.topicOrFlag("weights_topic", "fcmnet/weights");
-  o.wait_for_weights_s = p.real("wait_for_weights_s", 60.0, 0.0, 3600.0);
+}
+
+/// One of ~weights, ~init_seed >= 0 and ~weights_topic gives the weights.
+void checkWeightsSource(const PolicyNodeOptions& o) {
   if (o.weights.empty() && o.init_seed < 0 && o.weights_topic.empty())
     throw std::invalid_argument(
         "parameter ~weights is not set: give a weight file (~weights), ~weights_topic to follow "
         "the trainer, or ~init_seed >= 0 for freshly initialised weights (testing)");
-  o.variant = parseVariant("~variant", p.str("variant", "fcmnet", {"fcmnet", "nocomm"}));
-  o.bits = static_cast<int>(p.integer("bits", 0, 0, 64));
-  // ~init_seed, ~variant and ~bits describe freshly initialised weights: given with a weight file
-  // (which brings its own model) they would be ignored, so they are an error ("given" = set on
-  // the parameter server, whatever the value).
+}
+
+/// ~init_seed, ~variant and ~bits describe freshly initialised weights: given with a weight file
+/// (which brings its own model), or ~variant and ~bits without ~init_seed, they would be ignored,
+/// so they are an error ("given" = set on the parameter server, whatever the value).
+void checkInitParameters(ParamReader& p, const PolicyNodeOptions& o) {
   if (!o.weights.empty()) {
     const std::string file = "conflicts with ~weights = '" + o.weights + "': ";
     if (p.has("init_seed"))
@@ -87,55 +149,58 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
     if (p.has("variant")) p.fail("variant", "'" + toString(o.variant) + "'", "~variant" + why);
     if (p.has("bits")) p.fail("bits", std::to_string(o.bits), "~bits" + why);
   }
-  // The wait for the first weights happens only when the topic is the one source of weights.
+}
+
+/// The wait for the first weights happens only when the topic is the one source of weights.
+void checkWaitForWeights(ParamReader& p, const PolicyNodeOptions& o) {
   if (p.has("wait_for_weights_s") &&
-      (!o.weights.empty() || o.init_seed >= 0 || o.weights_topic.empty())) {
-    std::ostringstream value;
-    value << o.wait_for_weights_s;
-    p.fail("wait_for_weights_s", value.str(),
+      (!o.weights.empty() || o.init_seed >= 0 || o.weights_topic.empty()))
+    p.fail("wait_for_weights_s", PolicyNodeOptions::paramTable().row("wait_for_weights_s").value(o),
            std::string("bounds the wait for the first weights from ~weights_topic, which happens "
                        "only without ~weights and ~init_seed; here ") +
                (!o.weights.empty() ? "~weights gives them"
                 : o.init_seed >= 0 ? "~init_seed gives them"
                                    : "~weights_topic is off") +
                " (remove ~wait_for_weights_s)");
-  }
-  if (const std::string s = p.str("order", "", {"", "fixed", "random"}); !s.empty())
-    o.order = parseMessageOrder("~order", s);
-  o.loss_prob = p.real("loss_prob", -1.0, -1.0, 1.0);
-  if (const std::string s = p.str("binarizer", "", {"", "sign", "stochastic"}); !s.empty())
-    o.binarizer = parseBinarizer("~binarizer", s);
-  o.drop_outgoing_prob = p.real("drop_outgoing_prob", 0.0, 0.0, 1.0);
-  o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
-  o.message_deadline_s = p.real("message_deadline_s", 0.02, 1e-5, 10.0);
-  o.wait_for_peers_s = p.real("wait_for_peers_s", 10.0, 0.0, 600.0);
-  o.callbacks = p.str("callbacks", o.callbacks, {"inline", "spinner", "team"});
-  o.greedy = p.boolean("greedy", true);
-  o.peer_node_name = p.str("peer_node_name", "policy");
-  // The spoof check expects each peer's caller id to be /robot_<j>/<name>: a malformed name would
-  // make this robot drop every legitimate message.
+}
+
+/// The spoof check expects each peer's caller id to be /robot_<j>/<name>: a malformed name would
+/// make this robot drop every legitimate message.
+void checkPeerNodeName(ParamReader& p, const PolicyNodeOptions& o) {
   if (!isRelativeNodeName(o.peer_node_name))
     p.fail("peer_node_name", "'" + o.peer_node_name + "'",
            "the peers' node name under /robot_<j>/ (default policy): letters, digits and _, "
            "starting with a letter; '/' only between parts");
-  // Signed weights (docs/security.md): weights from ~weights_topic must be signed under this key.
-  o.weights_public_key = p.str("weights_public_key", "");
-  if (!o.weights_public_key.empty()) {
-    if (o.weights_topic.empty())
-      p.fail("weights_public_key", "'" + o.weights_public_key + "'",
-             "checks the weights from ~weights_topic, which is off: set ~weights_topic, or "
-             "remove ~weights_public_key");
-    try {
-      o.weights_key =
-          std::make_shared<const WeightsPublicKey>(loadWeightsPublicKey(o.weights_public_key));
-    } catch (const WeightsKeyError& e) {
-      p.fail("weights_public_key", "'" + o.weights_public_key + "'", e.what());
-    }
+}
+
+/// Signed weights (docs/security.md): weights from ~weights_topic must be signed under this key,
+/// read here.
+void readWeightsPublicKey(ParamReader& p, PolicyNodeOptions& o) {
+  if (o.weights_public_key.empty()) return;
+  if (o.weights_topic.empty())
+    p.fail("weights_public_key", "'" + o.weights_public_key + "'",
+           "checks the weights from ~weights_topic, which is off: set ~weights_topic, or "
+           "remove ~weights_public_key");
+  try {
+    o.weights_key =
+        std::make_shared<const WeightsPublicKey>(loadWeightsPublicKey(o.weights_public_key));
+  } catch (const WeightsKeyError& e) {
+    p.fail("weights_public_key", "'" + o.weights_public_key + "'", e.what());
   }
-  const TeamAuthOptions auth = TeamAuthOptions::fromParams(p);
-  o.team_key_file = auth.team_key_file;
-  o.make_team_key = auth.make_team_key;
-  o.require_auth = auth.require_auth;
+}
+}  // namespace
+
+PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
+  PolicyNodeOptions o;
+  paramTable().read(p, o);
+  checkIndexInTeam(o);
+  checkWeightsSource(o);
+  checkInitParameters(p, o);
+  checkWaitForWeights(p, o);
+  checkPeerNodeName(p, o);
+  readWeightsPublicKey(p, o);
+  TeamAuthOptions auth = o.auth();
+  auth.check(p);
   o.team_key = auth.team_key;
   p.finish();
   return o;
@@ -290,8 +355,8 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
   // sender's messages to that queue within the sender's share (handoff.h).
   ros::NodeHandle fast_nh(nh_);
   fast_nh.setCallbackQueue(&inline_queue_);
-  if (opt_.callbacks == "spinner") handoff_queue_ = ros::getGlobalCallbackQueue();
-  if (opt_.callbacks == "team") handoff_queue_ = teamCallbackQueue();
+  if (opt_.callbacks == CallbackMode::kSpinner) handoff_queue_ = ros::getGlobalCallbackQueue();
+  if (opt_.callbacks == CallbackMode::kTeam) handoff_queue_ = teamCallbackQueue();
   if (handoff_queue_)
     inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_, &PolicyNode::gateMessage, this, fast);
   else

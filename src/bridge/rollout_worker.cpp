@@ -33,19 +33,41 @@ uint64_t drawSession() {
 
 }  // namespace
 
-RolloutWorkerOptions RolloutWorkerOptions::fromParams(ParamReader& p) {
-  RolloutWorkerOptions o;
-  o.worker_id = p.str("worker_id", "");
+const ParamTable<RolloutWorkerOptions>& RolloutWorkerOptions::paramTable() {
+  static const ParamTable<RolloutWorkerOptions> table = [] {
+    ParamTable<RolloutWorkerOptions> t;
+    t.string("worker_id", FCMNET_PARAM_FIELD(worker_id),
+             "id in the chunks, at most 256 bytes (\"\": the node's name)");
+    t.integer("envs", FCMNET_PARAM_FIELD(envs), 1, 1024,
+              "K arenas; must divide the trainer's ppo.num_arenas");
+    t.integer("threads", FCMNET_PARAM_FIELD(threads), 1, 64, "threads of the batched forwards");
+    t.integer("seed", FCMNET_PARAM_FIELD(seed), -1, INT32_MAX,
+              "arena and step-key seed (-1: drawn from run seed, worker id, session)");
+    t.boolean("abandon_stale", FCMNET_PARAM_FIELD(abandon_stale),
+              "drop the chunk in progress when newer weights arrive");
+    t.boolean("pause_while_learning", FCMNET_PARAM_FIELD(pause_while_learning),
+              "collect nothing the trainer cannot use");
+    t.integer("max_chunks", FCMNET_PARAM_FIELD(max_chunks), 0, INT32_MAX,
+              "exit after sending this many chunks (0: never)");
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+/// The trainer refuses longer ids: say so at start-up.
+void checkWorkerId(ParamReader& p, const RolloutWorkerOptions& o) {
   if (o.worker_id.size() > kMaxWorkerIdBytes)
     p.fail(
         "worker_id", "'" + clipUntrusted(o.worker_id) + "'",
         "at most " + std::to_string(kMaxWorkerIdBytes) + " bytes (the trainer refuses longer ids)");
-  o.envs = static_cast<int>(p.integer("envs", 4, 1, 1024));
-  o.threads = static_cast<int>(p.integer("threads", 1, 1, 64));
-  o.seed = p.integer("seed", -1, -1, INT32_MAX);
-  o.abandon_stale = p.boolean("abandon_stale", true);
-  o.pause_while_learning = p.boolean("pause_while_learning", true);
-  o.max_chunks = p.integer("max_chunks", 0, 0, INT32_MAX);
+}
+}  // namespace
+
+RolloutWorkerOptions RolloutWorkerOptions::fromParams(ParamReader& p) {
+  RolloutWorkerOptions o;
+  paramTable().read(p, o);
+  checkWorkerId(p, o);
   p.finish();
   return o;
 }

@@ -54,61 +54,112 @@ class RosLineBuf : public std::streambuf {
 
 }  // namespace
 
-TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
-  TrainerNodeOptions o;
-  o.config = p.str("config", "");
-  o.overrides = p.strList("set");
-  o.run_dir = p.requiredStr("run_dir");
+std::string toString(TrainerMode m) {
+  switch (m) {
+    case TrainerMode::kEmbedded:
+      return "embedded";
+    case TrainerMode::kAggregate:
+      return "aggregate";
+  }
+  throw std::invalid_argument("not a TrainerMode value: " + std::to_string(static_cast<int>(m)));
+}
+
+TrainerMode parseTrainerMode(std::string_view field, const std::string& s) {
+  return parseEnumWord(field, s, {TrainerMode::kEmbedded, TrainerMode::kAggregate});
+}
+
+const ParamTable<TrainerNodeOptions>& TrainerNodeOptions::paramTable() {
+  static const ParamTable<TrainerNodeOptions> table = [] {
+    ParamTable<TrainerNodeOptions> t;
+    t.string("config", FCMNET_PARAM_FIELD(config),
+             "training options, a YAML file; required unless ~resume");
+    t.list("set", FCMNET_PARAM_FIELD(overrides),
+           "section.key=value overrides applied after the file, in order");
+    t.string("run_dir", FCMNET_PARAM_FIELD(run_dir), "the run directory").required();
+    t.boolean("resume", FCMNET_PARAM_FIELD(resume), "continue the run in ~run_dir");
+    t.integer("wait_for_subscribers", FCMNET_PARAM_FIELD(wait_for_subscribers), 0, 1000,
+              "start updating once this many subscribers are connected to fcmnet/weights");
+    t.real("wait_for_subscribers_s", FCMNET_PARAM_FIELD(wait_for_subscribers_s), 0.0, 3600.0,
+           "... waiting at most this long [s]");
+    t.boolean("exit_when_done", FCMNET_PARAM_FIELD(exit_when_done),
+              "exit (status 0) at run.total_steps");
+    t.enumChoice("mode", FCMNET_PARAM_FIELD(mode),
+                 {TrainerMode::kEmbedded, TrainerMode::kAggregate},
+                 "own vectorized arenas, or experience from rollout_worker nodes");
+    t.integer("max_policy_lag", FCMNET_PARAM_FIELD(max_policy_lag), 0, 1000,
+              "aggregate: use chunks of at most this many versions before the current one");
+    t.real("worker_timeout_s", FCMNET_PARAM_FIELD(worker_timeout_s), 0.1, 3600.0,
+           "aggregate: a worker session silent this long is not counted [s]");
+    t.real("warn_period_s", FCMNET_PARAM_FIELD(warn_period_s), 0.0, 3600.0,
+           "aggregate: at most one warning about rejected chunks per period [s]");
+    t.integer("experience_queue_size", FCMNET_PARAM_FIELD(experience_queue_size), 1, 10000,
+              "aggregate: subscriber queue of fcmnet/experience [chunks]");
+    t.integer("local_envs", FCMNET_PARAM_FIELD(local_envs), 0, 1024,
+              "aggregate: the trainer also collects chunks of this many arenas (0: none)");
+    t.real("local_wait_s", FCMNET_PARAM_FIELD(local_wait_s), 0.0, 3600.0,
+           "aggregate with ~local_envs: collect more only after this long without chunks [s]");
+    t.string("weights_secret_key_file", FCMNET_PARAM_FIELD(weights_secret_key_file),
+             "sign every published weights message with this key (\"\": unsigned)");
+    t.real("status_period_s", FCMNET_PARAM_FIELD(status_period_s), 0.0, 3600.0,
+           "republish the status when none went out for this long (0: off) [s]");
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+// The rules across trainer_node's parameters, in the order fromParams checks them.
+
+void checkRunDir(const TrainerNodeOptions& o) {
   if (o.run_dir.empty())
     throw std::invalid_argument("parameter ~run_dir = '' is invalid: give a run directory");
-  o.resume = p.boolean("resume", false);
+}
+
+void checkConfigOrResume(const TrainerNodeOptions& o) {
   if (o.config.empty() && !o.resume)
     throw std::invalid_argument(
         "parameter ~config is not set: give a training options file (config/pathfinding.yaml, "
         "config/reference.yaml), or ~resume: true to continue the run in ~run_dir");
-  o.wait_for_subscribers = static_cast<int>(p.integer("wait_for_subscribers", 0, 0, 1000));
-  o.wait_for_subscribers_s = p.real("wait_for_subscribers_s", 30.0, 0.0, 3600.0);
-  o.exit_when_done = p.boolean("exit_when_done", false);
-  o.mode = p.str("mode", "embedded", {"embedded", "aggregate"});
-  o.max_policy_lag = static_cast<int>(p.integer("max_policy_lag", 0, 0, 1000));
-  o.worker_timeout_s = p.real("worker_timeout_s", 10.0, 0.1, 3600.0);
-  o.warn_period_s = p.real("warn_period_s", 10.0, 0.0, 3600.0);
-  o.experience_queue_size = static_cast<int>(p.integer("experience_queue_size", 16, 1, 10000));
-  o.local_envs = static_cast<int>(p.integer("local_envs", 0, 0, 1024));
-  o.local_wait_s = p.real("local_wait_s", 1.0, 0.0, 3600.0);
-  // Parameters of aggregate mode would be ignored by an embedded trainer: an error, not silence.
-  if (o.mode != "aggregate")
-    for (const char* name : {"max_policy_lag", "worker_timeout_s", "warn_period_s",
-                             "experience_queue_size", "local_envs", "local_wait_s"})
-      if (p.has(name)) {
-        std::ostringstream value;
-        if (std::string(name) == "max_policy_lag") value << o.max_policy_lag;
-        if (std::string(name) == "worker_timeout_s") value << o.worker_timeout_s;
-        if (std::string(name) == "warn_period_s") value << o.warn_period_s;
-        if (std::string(name) == "experience_queue_size") value << o.experience_queue_size;
-        if (std::string(name) == "local_envs") value << o.local_envs;
-        if (std::string(name) == "local_wait_s") value << o.local_wait_s;
-        p.fail(name, value.str(),
-               "applies to aggregate mode only, and ~mode = " + o.mode +
-                   " (set ~mode: aggregate, or remove ~" + name + ")");
-      }
-  o.weights_secret_key_file = p.str("weights_secret_key_file", "");
-  if (!o.weights_secret_key_file.empty()) {
-    try {
-      o.weights_secret_key =
-          std::make_shared<const WeightsSecretKey>(loadWeightsSecretKey(o.weights_secret_key_file));
-    } catch (const WeightsKeyError& e) {
-      p.fail("weights_secret_key_file", "'" + o.weights_secret_key_file + "'", e.what());
-    }
+}
+
+/// Parameters of aggregate mode would be ignored by an embedded trainer: an error, not silence.
+void checkAggregateOnly(ParamReader& p, const TrainerNodeOptions& o) {
+  if (o.mode == TrainerMode::kAggregate) return;
+  for (const char* name : {"max_policy_lag", "worker_timeout_s", "warn_period_s",
+                           "experience_queue_size", "local_envs", "local_wait_s"})
+    if (p.has(name))
+      p.fail(name, TrainerNodeOptions::paramTable().row(name).value(o),
+             "applies to aggregate mode only, and ~mode = " + toString(o.mode) +
+                 " (set ~mode: aggregate, or remove ~" + name + ")");
+}
+
+void readWeightsSecretKey(ParamReader& p, TrainerNodeOptions& o) {
+  if (o.weights_secret_key_file.empty()) return;
+  try {
+    o.weights_secret_key =
+        std::make_shared<const WeightsSecretKey>(loadWeightsSecretKey(o.weights_secret_key_file));
+  } catch (const WeightsKeyError& e) {
+    p.fail("weights_secret_key_file", "'" + o.weights_secret_key_file + "'", e.what());
   }
-  o.status_period_s = p.real("status_period_s", 5.0, 0.0, 3600.0);
-  if (o.status_period_s > 0 && o.status_period_s < 0.1) {
-    std::ostringstream os;
-    os << o.status_period_s;
-    p.fail("status_period_s", os.str(),
+}
+
+/// A status every few ms floods the topic.
+void checkStatusPeriod(ParamReader& p, const TrainerNodeOptions& o) {
+  if (o.status_period_s > 0 && o.status_period_s < 0.1)
+    p.fail("status_period_s", TrainerNodeOptions::paramTable().row("status_period_s").value(o),
            "0 (off) or [0.1, 3600] s (a status every few ms floods "
            "the topic)");
-  }
+}
+}  // namespace
+
+TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
+  TrainerNodeOptions o;
+  paramTable().read(p, o);
+  checkRunDir(o);
+  checkConfigOrResume(o);
+  checkAggregateOnly(p, o);
+  readWeightsSecretKey(p, o);
+  checkStatusPeriod(p, o);
   p.finish();
   return o;
 }
@@ -156,7 +207,7 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
   // versions only when it is 4 behind; the newest is what counts.
   weights_pub_ = nh_.advertise<fcmnet::Weights>("fcmnet/weights", 4, true);
   status_pub_ = nh_.advertise<fcmnet::TrainerStatus>("fcmnet/trainer_status", 1, true);
-  aggregate_ = opt_.mode == "aggregate";
+  aggregate_ = opt_.mode == TrainerMode::kAggregate;
   publishWeights();
   if (aggregate_ && opt_.local_envs > 0) {
     const int E = trainer_->rolloutShape().arenas;
@@ -482,7 +533,7 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     const bool have_eval = last_eval_length_ > 0;
     s->eval_episode_length = have_eval ? last_eval_length_ : kNaN;
     s->eval_success_rate = have_eval ? last_eval_success_ : kNaN;
-    s->mode = opt_.mode;
+    s->mode = toString(opt_.mode);
     s->max_policy_lag = uint32_t(opt_.max_policy_lag);
     s->learning_version = learning_version_;
     s->chunks_used = chunks_used_;

@@ -20,35 +20,66 @@
 
 namespace fcmnet::bridge {
 
-WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
-  WorldNodeOptions o;
-  o.arena.num_agents = static_cast<int>(p.integer("robots", 5, 2, 16));
-  o.arena.preset = p.str("preset", "reference", {"reference", "bullet_contacts"});
-  o.arena.max_steps = static_cast<int>(p.integer("max_steps", 1024, 1, 1000000));
-  o.arena.success_radius_m = p.real("success_radius_m", 0.1, 1e-3, 10.0);
-  o.arena.goal_teleport_prob = p.real("goal_teleport_prob", 0.005, 0.0, 1.0);
-  o.arena.walls = p.boolean("walls", false);
-  o.seed = static_cast<uint64_t>(p.integer("seed", 0, 0, INT32_MAX));
-  o.rate_hz = p.real("rate_hz", 0.0, 0.0, 10000.0);
-  o.max_rate_hz = p.real("max_rate_hz", 0.0, 0.0, 100000.0);
-  o.deadline_s = p.real("deadline_s", 1.0, 1e-4, 60.0);
-  o.wait_for_robots_s = p.real("wait_for_robots_s", 10.0, 0.0, 600.0);
-  o.max_episodes = p.integer("max_episodes", 0, 0, INT32_MAX);
-  o.world_frame = p.str("world_frame", "world");
+const ParamTable<WorldNodeOptions>& WorldNodeOptions::paramTable() {
+  static const ParamTable<WorldNodeOptions> table = [] {
+    ParamTable<WorldNodeOptions> t;
+    t.integer("robots", FCMNET_PARAM_FIELD(arena.num_agents), 2, 16, "team size n");
+    t.choice("preset", FCMNET_PARAM_FIELD(arena.preset), {"reference", "bullet_contacts"},
+             "arena preset");
+    t.integer("max_steps", FCMNET_PARAM_FIELD(arena.max_steps), 1, 1000000,
+              "episode time limit [steps]");
+    t.real("success_radius_m", FCMNET_PARAM_FIELD(arena.success_radius_m), 1e-3, 10.0,
+           "success when every robot is this close to its goal [m]");
+    t.real("goal_teleport_prob", FCMNET_PARAM_FIELD(arena.goal_teleport_prob), 0.0, 1.0,
+           "per goal and step");
+    t.boolean("walls", FCMNET_PARAM_FIELD(arena.walls), "bullet_contacts only: static walls");
+    t.integer("seed", FCMNET_PARAM_FIELD(seed), 0, INT32_MAX, "arena seed");
+    t.real("rate_hz", FCMNET_PARAM_FIELD(rate_hz), 0.0, 10000.0,
+           "0: lockstep; else a fixed control rate [Hz]");
+    t.real("max_rate_hz", FCMNET_PARAM_FIELD(max_rate_hz), 0.0, 100000.0,
+           "lockstep only: start a step at most this often, wall clock (0: no cap) [Hz]");
+    t.real("deadline_s", FCMNET_PARAM_FIELD(deadline_s), 1e-4, 60.0,
+           "wait at most this long for a step's actions [s]");
+    t.real("wait_for_robots_s", FCMNET_PARAM_FIELD(wait_for_robots_s), 0.0, 600.0,
+           "at start, wait this long for all robots to connect [s]");
+    t.integer("max_episodes", FCMNET_PARAM_FIELD(max_episodes), 0, INT32_MAX,
+              "exit after this many episodes (0: forever)");
+    t.string("world_frame", FCMNET_PARAM_FIELD(world_frame), "fixed frame (not empty)");
+    t.boolean("publish_markers", FCMNET_PARAM_FIELD(publish_markers), "markers for rviz");
+    t.real("marker_rate_hz", FCMNET_PARAM_FIELD(marker_rate_hz), 0.0, 10000.0,
+           "markers at most this often, wall clock (0: every step) [Hz]");
+    teamAuthParamRows(t, FCMNET_PARAM_FIELD(auth));
+    t.boolean("enable_services", FCMNET_PARAM_FIELD(enable_services),
+              "offer ~pause and ~reset (unauthenticated)");
+    return t;
+  }();
+  return table;
+}
+
+namespace {
+// The rules across world_node's parameters.
+
+void checkWorldFrame(const WorldNodeOptions& o) {
   if (o.world_frame.empty())
     throw std::invalid_argument("parameter ~world_frame must not be empty");
-  o.publish_markers = p.boolean("publish_markers", true);
-  o.marker_rate_hz = p.real("marker_rate_hz", 30.0, 0.0, 10000.0);
-  o.auth = TeamAuthOptions::fromParams(p);
-  o.enable_services = p.boolean("enable_services", false);
-  p.finish();
-  if (o.rate_hz > 0 && o.max_rate_hz > 0) {
-    std::ostringstream v;
-    v << o.max_rate_hz;
+}
+
+/// A fixed rate already paces the world; the cap is for lockstep.
+void checkRateCap(ParamReader& p, const WorldNodeOptions& o) {
+  if (o.rate_hz > 0 && o.max_rate_hz > 0)
     p.fail(
-        "max_rate_hz", v.str(),
+        "max_rate_hz", WorldNodeOptions::paramTable().row("max_rate_hz").value(o),
         "0 when ~rate_hz is set (a fixed rate already paces the world; the cap is for lockstep)");
-  }
+}
+}  // namespace
+
+WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
+  WorldNodeOptions o;
+  paramTable().read(p, o);
+  checkWorldFrame(o);
+  o.auth.check(p);
+  p.finish();
+  checkRateCap(p, o);
   o.arena.validate();
   return o;
 }

@@ -48,7 +48,9 @@ TEST(DeployParams, DefaultsAreValid) {
   v["message_deadline_s"] = 0.05;  // a policy parameter, read beside the adapter's
   ParamReader p(v, "/robot_0/deploy");
   const auto o = fcmnet::bridge::DeployNodeOptions::fromParams(p);
-  EXPECT_EQ(o.deploy.pose_source, "odom");
+  EXPECT_EQ(o.deploy.pose_source, fcmnet::bridge::PoseSource::kOdom);
+  EXPECT_EQ(o.deploy.drive, fcmnet::bridge::Drive::kHolonomic);
+  EXPECT_EQ(o.policy.callbacks, fcmnet::bridge::CallbackMode::kInline);
   EXPECT_EQ(o.deploy.world_frame, "world");
   EXPECT_DOUBLE_EQ(o.deploy.mapping.rate_hz, 10.0);
   EXPECT_DOUBLE_EQ(o.deploy.mapping.scale_m, 1.0);

@@ -403,7 +403,7 @@ TEST(AggregateParams, TrainerModeLagAndWorkerParameters) {
   {
     ParamReader p(v, "/trainer");
     const auto o = fcmnet::bridge::TrainerNodeOptions::fromParams(p);
-    EXPECT_EQ(o.mode, "embedded");
+    EXPECT_EQ(o.mode, fcmnet::bridge::TrainerMode::kEmbedded);
     EXPECT_EQ(o.max_policy_lag, 0);
     EXPECT_EQ(o.local_envs, 0);
   }
@@ -413,7 +413,7 @@ TEST(AggregateParams, TrainerModeLagAndWorkerParameters) {
   {
     ParamReader p(v, "/trainer");
     const auto o = fcmnet::bridge::TrainerNodeOptions::fromParams(p);
-    EXPECT_EQ(o.mode, "aggregate");
+    EXPECT_EQ(o.mode, fcmnet::bridge::TrainerMode::kAggregate);
     EXPECT_EQ(o.max_policy_lag, 2);
     EXPECT_EQ(o.local_envs, 4);
   }

@@ -1,10 +1,12 @@
-// docs/ros_api.md against the code: every private parameter a node reads (ParamReader::specs, the
-// node's own options table, read from its fromParams) is documented in that node's section, and
-// where the page gives a plain default or a plain range, it is the code's. So defaults and ranges
-// cannot drift between the page and the nodes.
+// docs/ros_api.md against the nodes' parameter tables (ParamTable, fcmnet/bridge/params.h: what
+// the nodes read, with their defaults, ranges and choices): every table row is documented in its
+// node's section with the table's type, default, range and choices (a row shared by several
+// parameters: their names), and every parameter the page documents is in a table. So the page
+// and the nodes cannot drift.
 #include <gtest/gtest-spi.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <functional>
@@ -42,7 +44,8 @@ std::string trim(std::string s) {
   return a == std::string::npos ? "" : s.substr(a, b - a + 1);
 }
 
-/// The parameter rows (`| `~name` | ...`) of the section `## <node>` of docs/ros_api.md.
+/// The parameter rows (`| `~name` | ...` in a table headed `| Parameter |`) of the section
+/// `## <node>` of docs/ros_api.md.
 std::vector<DocRow> docRows(const std::string& node) {
   const std::string text = fcmnet::readFile("docs/ros_api.md");
   const auto start = text.find("\n## " + node + "\n");
@@ -53,8 +56,14 @@ std::vector<DocRow> docRows(const std::string& node) {
       text.substr(start, end == std::string::npos ? std::string::npos : end - start));
   std::vector<DocRow> rows;
   std::string line;
+  bool parameters = false;  // in a table whose first column is "Parameter" (not "Topic")
   while (std::getline(in, line)) {
-    if (line.rfind("| `~", 0) != 0) continue;
+    if (line.empty() || line[0] != '|') {  // not a table line: the table ended
+      parameters = false;
+      continue;
+    }
+    if (line.rfind("| Parameter |", 0) == 0) parameters = true;
+    if (!parameters || line.rfind("| `~", 0) != 0) continue;
     DocRow r;
     std::string cell;
     std::istringstream cs(line.substr(1));
@@ -67,13 +76,17 @@ std::vector<DocRow> docRows(const std::string& node) {
   return rows;
 }
 
-/// A number as the page writes it: 1e-3, 0.1, 2^31, 2^31 - 1.
+/// A number as the page writes it: 1e-3, 0.1, 2^31, 2^31 - 1, pi, -pi.
 bool docNumber(std::string s, double* out) {
   s = trim(s);
   static const std::regex pow_re("^2\\^([0-9]+)( *- *1)?$");
   std::smatch m;
   if (std::regex_match(s, m, pow_re)) {
     *out = std::ldexp(1.0, std::atoi(m[1].str().c_str())) - (m[2].matched ? 1 : 0);
+    return true;
+  }
+  if (s == "pi" || s == "-pi") {
+    *out = s[0] == '-' ? -M_PI : M_PI;
     return true;
   }
   char* end = nullptr;
@@ -83,15 +96,69 @@ bool docNumber(std::string s, double* out) {
   return true;
 }
 
-/// The specs of a node's options read from `params`.
-std::vector<ParamSpec> specsOf(const std::function<void(ParamReader&)>& from_params,
-                               XmlRpc::XmlRpcValue params) {
-  ParamReader p(params, "/node");
-  from_params(p);
-  return p.specs();
+/// A cell as plain text: without backticks, `""` as the empty string, and without a remark in
+/// parentheses after the value ("inline (`team` in `team_node`)" -> "inline").
+std::string plain(std::string cell) {
+  cell.erase(std::remove(cell.begin(), cell.end(), '`'), cell.end());
+  if (const auto p = cell.find(" ("); p != std::string::npos && cell.back() == ')')
+    cell = cell.substr(0, p);
+  cell = trim(cell);
+  if (cell == "\"\"" || cell == "[]") cell.clear();
+  return cell;
 }
 
-/// Compares a node's specs with its documented rows; returns how many values were compared.
+/// The Type column's word for a row of type `type`.
+std::string docType(const std::string& type) {
+  if (type == "topic") return "bool or string";
+  if (type == "list") return "list of strings, or one string";
+  return type;
+}
+
+/// The words of an Allowed cell that is a plain list of choices (`a`, `b` or "", a, b); false
+/// when it is not one.
+bool docWords(const std::string& cell, std::vector<std::string>* out) {
+  out->clear();
+  std::istringstream in(cell);
+  static const std::regex word("^[a-z_]*$");
+  for (std::string item; std::getline(in, item, ',');) {
+    item = plain(item);
+    if (!std::regex_match(item, word)) return false;
+    out->push_back(item);
+  }
+  return !out->empty();
+}
+
+/// A node's section of the page and the tables of the options it reads its parameters into.
+struct Section {
+  std::string node;
+  std::vector<ParamSpec> specs;
+};
+
+std::vector<ParamSpec> concat(std::vector<ParamSpec> a, const std::vector<ParamSpec>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+/// Every section with parameter rows. team_node's robots and replay_bag_node take policy_node's
+/// parameters, team_node's own are world_node's: their sections say so and have no rows.
+std::vector<Section> sections() {
+  using namespace fcmnet::bridge;
+  return {
+      {"world_node", WorldNodeOptions::paramTable().specs()},
+      {"oracle_robot_node", OracleRobotOptions::paramTable().specs()},
+      {"policy_node", PolicyNodeOptions::paramTable().specs()},
+      {"deploy_node",
+       concat(DeployAdapterOptions::paramTable().specs(), PolicyNodeOptions::paramTable().specs())},
+      {"base_sim_node", BaseSimOptions::paramTable().specs()},
+      {"goal_relay_node", GoalRelayNodeOptions::paramTable().specs()},
+      {"trainer_node", TrainerNodeOptions::paramTable().specs()},
+      {"rollout_worker", RolloutWorkerOptions::paramTable().specs()},
+  };
+}
+
+/// Compares the table rows `specs` with their rows in the node's section: each is documented,
+/// and a row of its own on the page gives its type, default, range and choices as the table
+/// does. Returns how many values were compared.
 int compare(const std::string& node, const std::vector<ParamSpec>& specs) {
   const std::vector<DocRow> rows = docRows(node);
   int compared = 0;
@@ -101,111 +168,112 @@ int compare(const std::string& node, const std::vector<ParamSpec>& specs) {
       for (const std::string& n : r.names)
         if (n == s.name) row = &r;
     if (!row) {
-      ADD_FAILURE() << node << ": ~" << s.name << " is read by the code but not documented in "
-                    << "docs/ros_api.md";
+      ADD_FAILURE() << node << ": ~" << s.name << " is in the table (" << s.member
+                    << ") but not documented in docs/ros_api.md; its row:\n"
+                    << fcmnet::bridge::markdownRow(s);
       continue;
     }
-    if (row->names.size() != 1 || row->cells.size() < 4) continue;  // a shared row: names only
-    const std::string def = row->cells[2], range = row->cells[3];
-    // The default, where the page gives a plain one.
-    double dv = 0;
-    if (s.type == "int" || s.type == "double") {
-      if (docNumber(def, &dv)) {
-        EXPECT_DOUBLE_EQ(dv, std::strtod(s.def.c_str(), nullptr))
-            << node << ": ~" << s.name << " defaults to " << s.def << ", the page says " << def;
-        ++compared;
-      }
-    } else if (s.type == "bool") {
-      if (def == "true" || def == "false") {
-        EXPECT_EQ(def, s.def) << node << ": ~" << s.name;
-        ++compared;
-      }
-    } else if (s.type == "string" && !s.required) {
-      std::string d = def;
-      if (d == "\"\"") d = "";
-      if (d.size() >= 2 && d.front() == '`' && d.back() == '`') d = d.substr(1, d.size() - 2);
-      if (d.find(' ') == std::string::npos && d.find('`') == std::string::npos) {
-        EXPECT_EQ(d, s.def) << node << ": ~" << s.name << " defaults to '" << s.def
-                            << "', the page says " << def;
-        ++compared;
-      }
+    if (row->names.size() != 1) continue;  // a shared row: names only
+    if (row->cells.size() < 4) {
+      ADD_FAILURE() << node << ": ~" << s.name << "'s row has no type, default or range";
+      continue;
     }
-    // The range, where the page gives a plain [a, b], [a, b) or a..b.
-    if (s.has_range && range.find(" or ") == std::string::npos) {
+    const std::string type = row->cells[1], def = row->cells[2], range = row->cells[3];
+    const std::string what = node + ": ~" + s.name + " (" + s.member + ")";
+    EXPECT_EQ(type, docType(s.type)) << what;
+    ++compared;
+    // The default.
+    if (s.required) {
+      EXPECT_EQ(def, "required") << what << " is required";
+    } else if (s.type == "int" || s.type == "double") {
+      double dv = 0;
+      EXPECT_TRUE(docNumber(plain(def), &dv)) << what << ": default '" << def << "'";
+      EXPECT_DOUBLE_EQ(dv, std::strtod(s.def.c_str(), nullptr))
+          << what << " defaults to " << s.def << ", the page says " << def;
+    } else {
+      EXPECT_EQ(plain(def), s.def)
+          << what << " defaults to '" << s.def << "', the page says " << def;
+    }
+    ++compared;
+    // The range: [a, b], [a, b) or a..b at the start of the cell. Not a range of its own: a
+    // required index (0..robots-1) or a range with an exception ("0 (off) or [0.1, 3600]").
+    if (s.has_range && !s.required && range.find(" or ") == std::string::npos) {
       static const std::regex br("^[\\[(]([^,\\]]+),([^\\])]+)[\\])]"),
           dots("^([0-9.e-]+)\\.\\.([0-9.e-]+)$");
       std::smatch m;
       double lo = 0, hi = 0;
       if ((std::regex_search(range, m, br) || std::regex_match(range, m, dots)) &&
           docNumber(m[1].str(), &lo) && docNumber(m[2].str(), &hi)) {
-        EXPECT_DOUBLE_EQ(lo, s.min) << node << ": ~" << s.name << " range " << range;
+        EXPECT_DOUBLE_EQ(lo, s.min) << what << " range " << range;
         // An integer range open at the top, [a, b), ends at b - 1.
         const bool open_int = s.type == "int" && range[0] == '[' &&
                               range.find(')') != std::string::npos &&
                               range.find(')') < range.find(']');
-        EXPECT_DOUBLE_EQ(open_int ? hi - 1 : hi, s.max)
-            << node << ": ~" << s.name << " range " << range;
+        EXPECT_DOUBLE_EQ(open_int ? hi - 1 : hi, s.max) << what << " range " << range;
         ++compared;
+      } else {
+        ADD_FAILURE() << what << ": the page gives no range, '" << range << "'; the table's: ["
+                      << s.min << ", " << s.max << "]";
       }
+    }
+    // The choices, in the table's order.
+    if (!s.allowed.empty()) {
+      std::vector<std::string> words;
+      EXPECT_TRUE(docWords(range, &words))
+          << what << ": the page lists no choices, '" << range << "'";
+      EXPECT_EQ(words, s.allowed) << what << ": choices '" << range << "'";
+      ++compared;
     }
   }
   return compared;
 }
 
-XmlRpc::XmlRpcValue params(const std::map<std::string, XmlRpc::XmlRpcValue>& kv) {
-  XmlRpc::XmlRpcValue v;
-  v["_"] = 0;  // make it a struct
-  v.clear();
-  XmlRpc::XmlRpcValue s;
-  for (const auto& [k, x] : kv) s[k] = x;
-  return s;
+/// Every parameter the node's section documents is in one of its tables.
+void expectDocumentedRowsInTables(const std::string& node, const std::vector<ParamSpec>& specs) {
+  for (const DocRow& r : docRows(node))
+    for (const std::string& n : r.names) {
+      bool found = false;
+      for (const ParamSpec& s : specs) found = found || s.name == n;
+      EXPECT_TRUE(found) << node << ": docs/ros_api.md documents ~" << n
+                         << ", which no table of the node has";
+    }
 }
 
 }  // namespace
 
-TEST(RosApiDoc, EveryNodeParameterIsDocumentedWithItsDefaultAndRange) {
+TEST(RosApiDoc, EveryTableRowIsDocumentedWithItsTypeDefaultAndRange) {
   int compared = 0;
-  compared += compare(
-      "world_node", specsOf([](ParamReader& p) { fcmnet::bridge::WorldNodeOptions::fromParams(p); },
-                            params({{"robots", 5}})));
-  compared +=
-      compare("oracle_robot_node",
-              specsOf([](ParamReader& p) { fcmnet::bridge::OracleRobotOptions::fromParams(p); },
-                      params({{"index", 0}})));
-  compared +=
-      compare("policy_node",
-              specsOf([](ParamReader& p) { fcmnet::bridge::PolicyNodeOptions::fromParams(p); },
-                      params({{"index", 0}, {"init_seed", 1}})));
-  compared +=
-      compare("deploy_node",
-              specsOf([](ParamReader& p) { fcmnet::bridge::DeployNodeOptions::fromParams(p); },
-                      params({{"index", 0}, {"init_seed", 1}})));
-  compared += compare(
-      "base_sim_node",
-      specsOf([](ParamReader& p) { fcmnet::bridge::BaseSimOptions::fromParams(p); }, params({})));
-  compared +=
-      compare("goal_relay_node",
-              specsOf([](ParamReader& p) { fcmnet::bridge::GoalRelayNodeOptions::fromParams(p); },
-                      params({})));
-  compared +=
-      compare("trainer_node",
-              specsOf([](ParamReader& p) { fcmnet::bridge::TrainerNodeOptions::fromParams(p); },
-                      params({{"run_dir", std::string("/tmp/fcmnet_doc_test")},
-                              {"config", std::string("config/pathfinding.yaml")}})));
-  compared +=
-      compare("rollout_worker",
-              specsOf([](ParamReader& p) { fcmnet::bridge::RolloutWorkerOptions::fromParams(p); },
-                      params({})));
-  std::printf("docs/ros_api.md: %d defaults and ranges compared with the code\n", compared);
-  EXPECT_GT(compared, 60);
+  for (const Section& s : sections()) compared += compare(s.node, s.specs);
+  std::printf("docs/ros_api.md: %d types, defaults, ranges and choices compared with the tables\n",
+              compared);
+  EXPECT_GT(compared, 300);
 }
 
-// The comparison can fail: a parameter the page lacks, a default or a range the page misstates.
+TEST(RosApiDoc, EveryDocumentedParameterIsInATable) {
+  for (const Section& s : sections()) expectDocumentedRowsInTables(s.node, s.specs);
+}
+
+// The comparison can fail: a parameter the page lacks, a type, default, range or choices the page
+// misstates, a documented parameter no table has.
 TEST(RosApiDoc, TheComparisonCatchesDrift) {
-  ParamSpec undocumented{"no_such_parameter", "int", "1", true, 0, 10, {}, false};
-  ParamSpec wrong_default{"deadline_s", "double", "2", true, 1e-4, 60, {}, false};
-  ParamSpec wrong_range{"success_radius_m", "double", "0.1", true, 0.0, 10, {}, false};
-  for (const ParamSpec& s : {undocumented, wrong_default, wrong_range}) {
+  const auto spec = [](std::string name, std::string type, std::string def, double min,
+                       double max) {
+    ParamSpec s;
+    s.name = std::move(name);
+    s.type = std::move(type);
+    s.def = std::move(def);
+    s.has_range = s.type != "bool" && s.type != "string";
+    s.min = min;
+    s.max = max;
+    return s;
+  };
+  ParamSpec wrong_choices = spec("preset", "string", "reference", 0, 0);
+  wrong_choices.has_range = false;
+  wrong_choices.allowed = {"reference", "mujoco"};
+  ParamSpec wrong_type = spec("walls", "int", "0", 0, 1);
+  for (const ParamSpec& s :
+       {spec("no_such_parameter", "int", "1", 0, 10), spec("deadline_s", "double", "2", 1e-4, 60),
+        spec("success_radius_m", "double", "0.1", 0.0, 10), wrong_choices, wrong_type}) {
     ::testing::TestPartResultArray failures;
     {
       ::testing::ScopedFakeTestPartResultReporter reporter(
@@ -214,4 +282,16 @@ TEST(RosApiDoc, TheComparisonCatchesDrift) {
     }
     EXPECT_GE(failures.size(), 1) << s.name;
   }
+  // A table without ~deadline_s: the page's row for it is in no table.
+  std::vector<ParamSpec> without = fcmnet::bridge::WorldNodeOptions::paramTable().specs();
+  without.erase(std::remove_if(without.begin(), without.end(),
+                               [](const ParamSpec& s) { return s.name == "deadline_s"; }),
+                without.end());
+  ::testing::TestPartResultArray failures;
+  {
+    ::testing::ScopedFakeTestPartResultReporter reporter(
+        ::testing::ScopedFakeTestPartResultReporter::INTERCEPT_ONLY_CURRENT_THREAD, &failures);
+    expectDocumentedRowsInTables("world_node", without);
+  }
+  EXPECT_EQ(failures.size(), 1);
 }

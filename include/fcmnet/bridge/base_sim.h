@@ -50,8 +50,11 @@ struct GoalSet {
 std::vector<GoalSet> loadGoalSets(const std::string& path, int robots);
 
 struct BaseSimOptions {
+  /// The bases; their period_s is 1 / mapping.rate_hz, latency_steps latency_s in whole periods
+  /// and seed `seed` (fromParams sets them).
   sim::BaseTeamOptions bases;
   sim::DeployMappingOptions mapping;  ///< scale, origin, rate (its period is the bases')
+  double latency_s = 0.0;             ///< command latency [s], rounded to whole periods
   std::string world_frame = "world";
   std::string goals;  ///< YAML file; "": random sets from an arena of `seed`
   int64_t seed = 0;
@@ -69,6 +72,11 @@ struct BaseSimOptions {
   int freeze_robot = -1;     ///< fault injection: this robot's odom and tf stop ...
   double freeze_at_s = 0.0;  ///< ... from this simulated time on
 
+  /// The node's parameters (base_sim.cpp; the defaults are the initialisers above and those of
+  /// sim::BaseTeamOptions and sim::DeployMappingOptions).
+  static const ParamTable<BaseSimOptions>& paramTable();
+  /// Reads the table, derives the bases' period, latency and seed, checks, then finish().
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static BaseSimOptions fromParams(ParamReader& params);
 };
 

@@ -47,6 +47,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -57,19 +58,33 @@
 
 namespace fcmnet::bridge {
 
+/// Where a deployed robot's own pose and velocity come from (~pose_source): odom | tf.
+enum class PoseSource { kOdom, kTf };
+/// The base's drive (~drive): holonomic (linear.x, linear.y) | diff (linear.x, angular.z).
+enum class Drive { kHolonomic, kDiff };
+std::string toString(PoseSource s);
+std::string toString(Drive d);
+/// The value spelled `s`; else std::invalid_argument naming `field`, `s` and the words allowed.
+PoseSource parsePoseSource(std::string_view field, const std::string& s);
+Drive parseDrive(std::string_view field, const std::string& s);
+
 struct DeployAdapterOptions {
-  std::string pose_source = "odom";  ///< odom | tf
+  PoseSource pose_source = PoseSource::kOdom;
   std::string world_frame = "world";
   std::string base_frame;  ///< "" : robot_<i>/base_link
   sim::DeployMappingOptions mapping;
   int max_missed_steps = 3;  ///< consecutive degraded or missing steps before a zero Twist
   /// holonomic: linear.x, linear.y; diff: the team steers the point lookahead_m ahead of the
   /// base (sim/diff_drive.h), commands linear.x and angular.z.
-  std::string drive = "holonomic";
+  Drive drive = Drive::kHolonomic;
   double lookahead_m = 0.2;
 
-  /// Reads the deploy parameters (not finish(): deploy_node reads the policy's after these).
-  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
+  /// The adapter's parameters (deploy_adapter.cpp; the defaults are the initialisers above and
+  /// sim::DeployMappingOptions').
+  static const ParamTable<DeployAdapterOptions>& paramTable();
+  /// Reads the deploy parameters and checks them (not finish(): deploy_node reads the policy's
+  /// after these). @throw std::invalid_argument naming the parameter, its value and what is
+  /// allowed.
   static DeployAdapterOptions fromParams(ParamReader& params);
 };
 

@@ -27,7 +27,7 @@
 namespace fcmnet::bridge {
 
 struct GoalRelayNodeOptions {
-  sim::GoalRelayOptions relay;        ///< robots, period (1 / rate_hz), lead
+  sim::GoalRelayOptions relay;        ///< robots, period (1 / mapping.rate_hz: fromParams), lead
   sim::DeployMappingOptions mapping;  ///< scale and origin: ~goals and the marker sizes
   std::string world_frame = "world";
   std::string tool_topic = "goal_tool";  ///< robot_<i>/<tool_topic>
@@ -36,6 +36,11 @@ struct GoalRelayNodeOptions {
   double marker_rate_hz = 5.0;           ///< 0: no markers
   double success_radius = 0.1;           ///< arena units: the goal spheres' radius
 
+  /// The node's parameters (goal_relay.cpp; the defaults are the initialisers above and those of
+  /// sim::GoalRelayOptions and sim::DeployMappingOptions).
+  static const ParamTable<GoalRelayNodeOptions>& paramTable();
+  /// Reads the table, derives the relay's period, checks, then finish().
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static GoalRelayNodeOptions fromParams(ParamReader& params);
 };
 

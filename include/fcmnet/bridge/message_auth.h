@@ -33,8 +33,15 @@ struct TeamAuthOptions {
   bool require_auth = false;
   std::shared_ptr<const TeamKey> team_key;
 
-  /// @throw std::invalid_argument naming the parameter, its value and what is wrong.
+  /// The key parameters' rows (teamAuthParamRows), for a node whose table includes them.
+  static const ParamTable<TeamAuthOptions>& paramTable();
+  /// Reads the rows (not finish(): they belong to a node's parameters), then checks them and
+  /// loads the key (check). @throw std::invalid_argument naming the parameter, its value and what
+  /// is wrong.
   static TeamAuthOptions fromParams(ParamReader& params);
+  /// The rules across the key parameters (require_auth and make_team_key need a key file), then
+  /// the key read from the file (team_key). @throw std::invalid_argument as fromParams.
+  void check(ParamReader& params);
   /// Whether a message with tag `mac` (`valid`: it verified) passes: no key, or a valid tag, or
   /// (require_auth false) no tag at all.
   bool accepts(bool has_tag, bool valid) const {
@@ -44,6 +51,23 @@ struct TeamAuthOptions {
   /// runs without a key or with require_auth false.
   void logStartup(const std::string& who, const std::string& what) const;
 };
+
+/// The rows of the key parameters (~team_key_file, ~make_team_key, ~require_auth) in a node's
+/// table, filling the members of the same names of `auth` (a TeamAuthOptions, or the node's options
+/// themselves when they have those members: FCMNET_PARAM_SELF). The one declaration of these
+/// parameters for every node that has them.
+template <class O, class G>
+void teamAuthParamRows(ParamTable<O>& t, ParamField<G> auth) {
+  t.string("team_key_file", nestedField(auth, FCMNET_PARAM_FIELD(team_key_file)),
+           "the team key file (docs/security.md); \"\": an unauthenticated team");
+  t.boolean("make_team_key", nestedField(auth, FCMNET_PARAM_FIELD(make_team_key)),
+            "make the key file (mode 0600) when it does not exist");
+  t.boolean(
+      "require_auth", nestedField(auth, FCMNET_PARAM_FIELD(require_auth)),
+      [g = auth.get](const O& o) { return !g(o).team_key_file.empty(); },
+      "true with ~team_key_file, else false",
+      "with a key: refuse untagged messages; false also accepts them (a wrong tag never)");
+}
 
 /// Tags (mac) and checks of the world's and the robots' messages under `key`.
 void tagObservation(const TeamKey& key, fcmnet::Observation& msg);

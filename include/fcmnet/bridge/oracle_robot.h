@@ -19,6 +19,10 @@ struct OracleRobotOptions {
   int robots = 5;           ///< team size n
   sim::ArenaOptions arena;  ///< dynamics the oracle plans with
   TeamAuthOptions auth;     ///< critic states checked, actions tagged (message_auth.h)
+  /// The node's parameters (oracle_robot.cpp; the defaults are the initialisers above).
+  static const ParamTable<OracleRobotOptions>& paramTable();
+  /// Reads the table, checks the rules across parameters, loads the key, then finish().
+  /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static OracleRobotOptions fromParams(ParamReader& params);
 };
 

@@ -44,6 +44,8 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -63,6 +65,13 @@
 
 namespace fcmnet::bridge {
 
+/// Where a policy node handles observations and channel messages (~callbacks): inline | spinner |
+/// team.
+enum class CallbackMode { kInline, kSpinner, kTeam };
+std::string toString(CallbackMode m);
+/// The mode spelled `s`; else std::invalid_argument naming `field`, `s` and the words allowed.
+CallbackMode parseCallbackMode(std::string_view field, const std::string& s);
+
 struct PolicyNodeOptions {
   int index = 0;           ///< this robot, i in robot_<i>
   int robots = 5;          ///< team size n (must match the weights)
@@ -81,7 +90,7 @@ struct PolicyNodeOptions {
   /// Where observations and channel messages are handled: inline (roscpp's poll thread, as they
   /// are read: no thread hand-off), spinner (the node's own callback queue), team (the process's
   /// team queue: team_queue.h; the default in team_node).
-  std::string callbacks = "inline";
+  CallbackMode callbacks = CallbackMode::kInline;
   std::string peer_node_name = "policy";  ///< peers are /robot_<j>/<this name> (spoof check)
   /// The peers are node objects in this node's process (team_node): their messages come from
   /// this process's caller id, which the spoof check then expects.
@@ -107,6 +116,9 @@ struct PolicyNodeOptions {
   /// The key parameters as the world's and the oracle's (message_auth.h).
   TeamAuthOptions auth() const;
 
+  /// The node's parameters (policy_node.cpp; the defaults are the initialisers above).
+  static const ParamTable<PolicyNodeOptions>& paramTable();
+  /// Reads the table, checks the rules across parameters and loads the keys, then finish().
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static PolicyNodeOptions fromParams(ParamReader& params);
 };

@@ -47,6 +47,9 @@ struct RolloutWorkerOptions {
   bool pause_while_learning = true;
   int64_t max_chunks = 0;  ///< stop sending after this many chunks (0 = never; benchmarks)
 
+  /// The node's parameters (rollout_worker.cpp; the defaults are the initialisers above).
+  static const ParamTable<RolloutWorkerOptions>& paramTable();
+  /// Reads the table, checks, then finish().
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static RolloutWorkerOptions fromParams(ParamReader& params);
 };

@@ -30,6 +30,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -42,6 +43,13 @@
 
 namespace fcmnet::bridge {
 
+/// Where a trainer node's experience comes from (~mode): embedded (its own arenas) | aggregate
+/// (rollout workers).
+enum class TrainerMode { kEmbedded, kAggregate };
+std::string toString(TrainerMode m);
+/// The mode spelled `s`; else std::invalid_argument naming `field`, `s` and the words allowed.
+TrainerMode parseTrainerMode(std::string_view field, const std::string& s);
+
 struct TrainerNodeOptions {
   std::string config;                  ///< training options YAML; "" only with resume
   std::vector<std::string> overrides;  ///< `section.key=value`, applied in order after the file
@@ -51,9 +59,9 @@ struct TrainerNodeOptions {
   /// waiting at most wait_for_subscribers_s; the initial weights are published before.
   int wait_for_subscribers = 0;
   double wait_for_subscribers_s = 30.0;  ///< [s]
-  bool exit_when_done = false;     ///< exit (status 0) when total_steps is reached; else keep the
-                                   ///< latched weights available until shutdown
-  std::string mode = "embedded";   ///< embedded (own arenas) | aggregate (rollout workers)
+  bool exit_when_done = false;  ///< exit (status 0) when total_steps is reached; else keep the
+                                ///< latched weights available until shutdown
+  TrainerMode mode = TrainerMode::kEmbedded;
   int max_policy_lag = 0;          ///< aggregate: oldest usable chunk = current version - this
   double worker_timeout_s = 10.0;  ///< aggregate: a worker silent this long is not counted [s]
   double warn_period_s = 10.0;     ///< aggregate: at most one rejected-chunk warning per period
@@ -73,6 +81,9 @@ struct TrainerNodeOptions {
   std::string weights_secret_key_file;
   std::shared_ptr<const WeightsSecretKey> weights_secret_key;
 
+  /// The node's parameters (trainer_node.cpp; the defaults are the initialisers above).
+  static const ParamTable<TrainerNodeOptions>& paramTable();
+  /// Reads the table, checks the rules across parameters, loads the key, then finish().
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static TrainerNodeOptions fromParams(ParamReader& params);
 };

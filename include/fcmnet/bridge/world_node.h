@@ -50,6 +50,10 @@ struct WorldNodeOptions {
   /// Offer ~pause and ~reset (std_srvs: they cannot carry a tag, so they are off by default).
   bool enable_services = false;
 
+  /// The node's parameters (world_node.cpp; the defaults are the initialisers above and
+  /// sim::ArenaOptions').
+  static const ParamTable<WorldNodeOptions>& paramTable();
+  /// Reads the table, checks the rules across parameters, loads the key, then finish().
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static WorldNodeOptions fromParams(ParamReader& params);
 };
