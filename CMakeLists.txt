@@ -82,7 +82,8 @@ catkin_package(
 #                                 network (network.h with network_layout.cpp: spec, layout,
 #                                 workspace; network_forward.cpp; network_backward.cpp),
 #                                 src/network_index.h (its arrays' flat indices),
-#                                 src/lstm_kernels.h (the layers' kernels), random.h,
+#                                 src/lstm_kernels.h (the layers' kernels, over kernel_base.h,
+#                                 gemm_kernels.h, gemm_tn_kernels.h, lstm_row_kernels.h), random.h,
 #                                 step_key (the order, chains and loss a step draws, the step
 #                                 window), batch_runner, parallel_for.h, worker_pool,
 #                                 src/cpu_relax.h (the batched runs' threads), weights_file,
