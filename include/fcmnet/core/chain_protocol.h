@@ -11,12 +11,13 @@
 /// ChainProtocol owns no thread, clock or transport: the caller hands it observations, messages
 /// and the time (`now`, a time point of any clock it likes; tests pass a fake one), holds its own
 /// lock around every call, and carries out what it decides (Decisions: the cells it ran and why,
-/// the messages to send and the finished steps to report). fcmnet::bridge::PolicyNode is the ROS
-/// adapter (threads, mutex, publishers, the deadline thread); bridge::replayBag and the tests use
-/// the same acceptance rule (checkChainMessage). With a team key (ChainProtocolOptions::team_key,
-/// fcmnet/core/team_auth.h) it tags the messages it sends and the acceptance rule checks the tags
-/// of those it receives (docs/security.md). Tested with a fake clock in
-/// test/unit/test_protocol_chain.cpp.
+/// the messages to send and the finished steps to report). fcmnet::ChainRobot (chain_robot.h)
+/// runs it as a node does (its lock and clock, the deadline thread's loop, the order of the
+/// outputs, the inbox gate), and fcmnet::bridge::PolicyNode is their ROS adapter;
+/// bridge::replayBag and the tests use the same acceptance rule (checkChainMessage). With a team
+/// key (ChainProtocolOptions::team_key, fcmnet/core/team_auth.h) it tags the messages it sends and
+/// the acceptance rule checks the tags of those it receives (docs/security.md). Tested with a fake
+/// clock in test/unit/test_protocol_chain_{inbox,auth,team}.cpp.
 
 #include <chrono>
 #include <cstdint>
