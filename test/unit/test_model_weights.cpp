@@ -1,6 +1,6 @@
-// Weight files: round trip (full and actor-only), every rejection, files written before
-// actor-only files existed, a bounded random-mutation fuzz loop; the LSTM cell against
-// independently computed reference values.
+// Weight files: round trip (full and actor-only), the actor-only file's rejections, files written
+// before actor-only files existed, atomic saves; the LSTM cell against independently computed
+// reference values. The format's other checks are in test_model_weights_rejections.cpp.
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 
 #include "enum_test_util.h"
@@ -18,85 +19,20 @@
 #include "fcmnet/core/weights_file.h"
 #include "lstm_kernels.h"  // src/model: the model's internal kernels
 #include "model_test_util.h"
+#include "weights_test_util.h"
 
 namespace fcmnet {
 namespace {
 
-/// A temporary file name of this process alone: ctest runs test_model_weights and its
-/// _noavx512 twin at the same time, and a shared name let one remove the other's file.
-std::string uniqueTempPath(const std::string& name) {
-  return ::testing::TempDir() + "/" + std::to_string(::getpid()) + "_" + name;
-}
-
-struct Fixture {
-  ModelConfig config;
-  Parameters<float> actor, critic;
-  std::string bytes;       ///< actor + critic
-  std::string actor_only;  ///< the same actor, no critic
-};
-
-Fixture make(const ModelConfig& c) {
-  Fixture f{c,
-            Parameters<float>(actorSpec(c).layout()),
-            Parameters<float>(criticSpec(c).layout()),
-            {},
-            {}};
-  initParameters(actorSpec(c), f.actor, 1);
-  initParameters(criticSpec(c), f.critic, 2);
-  f.bytes = saveWeightsToBytes(c, f.actor, f.critic);
-  f.actor_only = saveWeightsToBytes(c, f.actor);
-  return f;
-}
-
-std::string errorOf(const std::string& bytes, const ModelConfig* expected = nullptr) {
-  try {
-    loadWeightsFromBytes(bytes, expected);
-  } catch (const WeightsError& e) {
-    return e.what();
-  }
-  return "";
-}
-
-/// Splits a file into (header JSON, data) and rebuilds one from them.
-std::pair<nlohmann::json, std::string> split(const std::string& b) {
-  uint64_t n = 0;
-  std::memcpy(&n, b.data(), 8);
-  return {nlohmann::json::parse(b.substr(8, n)), b.substr(8 + n)};
-}
-/// The file CRC of a version-2 file, by the format's rule: CRC-32 of every byte of the file with
-/// the 8 hex digits of metadata `file_crc32` read as "00000000" (written without spaces).
-uint32_t fileCrcBySpec(std::string b) {
-  const std::string key = "\"file_crc32\":\"";
-  const size_t at = b.find(key);
-  if (at == std::string::npos) return 0;
-  b.replace(at + key.size(), 8, "00000000");
-  return crc32(b.data(), b.size());
-}
-std::string hex8(uint32_t v) {
-  char buf[9];
-  std::snprintf(buf, sizeof buf, "%08x", v);
-  return buf;
-}
-/// Rebuilds a file from (header JSON, data). A header with `file_crc32` (version 2) is sealed
-/// again, so that an edit reaches the checks after the file CRC.
-std::string join(const nlohmann::json& h, const std::string& data) {
-  const std::string s = h.dump();
-  std::string out(8, '\0');
-  const uint64_t n = s.size();
-  std::memcpy(&out[0], &n, 8);
-  out += s + data;
-  const std::string key = "\"file_crc32\":\"";
-  const size_t at = out.find(key);
-  if (h.is_object() && h.contains("__metadata__") && h["__metadata__"].contains("file_crc32") &&
-      at != std::string::npos && at < 8 + n)
-    out.replace(at + key.size(), 8, hex8(fileCrcBySpec(out)));
-  return out;
-}
-/// What a file written before the file CRC existed looks like: version 1, no `file_crc32`.
-void toVersion1(nlohmann::json& h) {
-  h["__metadata__"]["version"] = "1";
-  h["__metadata__"].erase("file_crc32");
-}
+using test::errorOf;
+using test::fileCrcBySpec;
+using test::Fixture;
+using test::hex8;
+using test::join;
+using test::make;
+using test::split;
+using test::toVersion1;
+using test::uniqueTempPath;
 
 TEST(NnWeights, RoundTripEveryVariant) {
   for (const Variant v : {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet}) {
@@ -495,252 +431,6 @@ TEST(NnWeights, SaveIsAtomicAndLoadsFromDisk) {
     return std::string();
   }();
   EXPECT_NE(dir_err.find("is a directory"), std::string::npos) << dir_err;
-}
-
-TEST(NnWeights, Rejections) {
-  ModelConfig c;
-  const Fixture f = make(c);
-  const std::string& b = f.bytes;
-  // truncated anywhere
-  EXPECT_NE(errorOf(b.substr(0, 5)).find("too short"), std::string::npos);
-  EXPECT_NE(errorOf(b.substr(0, 100)).find("header length"), std::string::npos);
-  // (a version 2 file: its whole-file CRC, checked first, catches the truncation)
-  EXPECT_NE(errorOf(b.substr(0, b.size() - 4)).find("CRC-32 mismatch"), std::string::npos);
-  // a bit flipped in the data -> CRC
-  std::string flipped = b;
-  flipped[b.size() - 1000] ^= 0x10;
-  EXPECT_NE(errorOf(flipped).find("CRC-32 mismatch"), std::string::npos);
-  // oversized header length
-  std::string big = b;
-  const uint64_t huge = uint64_t(1) << 40;
-  std::memcpy(&big[0], &huge, 8);
-  EXPECT_NE(errorOf(big).find("out of bounds"), std::string::npos);
-  // garbage JSON
-  std::string garbage = b;
-  garbage[8] = '#';
-  EXPECT_NE(errorOf(garbage).find("not valid JSON"), std::string::npos);
-  EXPECT_NE(errorOf(join(nlohmann::json::array({1, 2}), "")).find("not an object"),
-            std::string::npos);
-  // deeply nested JSON
-  EXPECT_NE(errorOf(join(nlohmann::json::parse("[[[[[[[[[[[[1]]]]]]]]]]]]"), "")).find("deeply"),
-            std::string::npos);
-  // wrong variant / mismatching expected config, naming the field
-  ModelConfig other = c;
-  other.variant = Variant::kNocomm;
-  EXPECT_NE(errorOf(b, &other).find("variant is fcmnet, expected nocomm"), std::string::npos);
-  other = c;
-  other.num_agents = 4;
-  EXPECT_NE(errorOf(b, &other).find("num_agents is 5, expected 4"), std::string::npos);
-  other = c;
-  other.bits = 20;
-  EXPECT_NE(errorOf(b, &other).find("bits is 0, expected 20"), std::string::npos);
-
-  auto [h, data] = split(b);
-  auto with = [&](const std::function<void(nlohmann::json&, std::string&)>& edit) {
-    nlohmann::json h2 = h;
-    std::string d2 = data;
-    edit(h2, d2);
-    return errorOf(join(h2, d2));
-  };
-  EXPECT_NE(with([](auto& j, auto&) {
-              j["actor.head.weight"]["shape"] = {5, 383};
-            }).find("'actor.head.weight': shape [5,383], expected [5,384]"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["actor.head.bias"]["dtype"] = "F16"; }).find("dtype"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) {
-              j.erase("critic.memory.weight_hh");
-            }).find("missing tensor 'critic.memory.weight_hh'"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) {
-              j["actor.extra"] = j["actor.head.bias"];
-            }).find("unexpected tensor 'actor.extra'"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["format"] = "pytorch"; }).find("format"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) {
-              j["__metadata__"]["variant"] = "gru";
-            }).find("ModelConfig.variant = 'gru'"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) {
-              j["__metadata__"]["hidden"] = "6x4";
-            }).find("'hidden' = '6x4' is not an integer"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["obs_dim"] = "11"; }).find("obs_dim"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"]["version"] = "3"; }).find("version"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j["__metadata__"].erase("crc32"); }).find("crc32"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) {
-              j["__metadata__"].erase("file_crc32");
-            }).find("missing 'file_crc32'"),
-            std::string::npos);
-  std::string bad_hex = b;  // (join would seal it again)
-  bad_hex[bad_hex.find("\"file_crc32\":\"") + 20] = 'g';
-  EXPECT_NE(errorOf(bad_hex).find("file_crc32 '"), std::string::npos) << errorOf(bad_hex);
-  EXPECT_NE(errorOf(bad_hex).find("not 8 lowercase hex digits"), std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) { j.erase("__metadata__"); }).find("__metadata__"),
-            std::string::npos);
-  // overlapping ranges: swap two tensors' offsets of different sizes
-  EXPECT_NE(with([](auto& j, auto&) {
-              j["actor.head.bias"]["data_offsets"] = j["actor.encoder.bias"]["data_offsets"];
-            }).find("actor.head.bias"),
-            std::string::npos);
-  EXPECT_NE(with([](auto& j, auto&) {
-              j["actor.head.bias"]["data_offsets"] = {-4, 16};
-            }).find("data_offsets"),
-            std::string::npos);
-  // a NaN with a matching CRC
-  EXPECT_NE(with([](auto& j, std::string& d) {
-              const float nan = NAN;
-              std::memcpy(&d[4 * 10], &nan, 4);
-              char buf[9];
-              std::snprintf(buf, sizeof buf, "%08x", crc32(d.data(), d.size()));
-              j["__metadata__"]["crc32"] = buf;
-            }).find("non-finite"),
-            std::string::npos);
-  // extra data after the tensors
-  EXPECT_NE(with([](auto&, std::string& d) { d += "xxxx"; }).find("tensors cover"),
-            std::string::npos);
-}
-
-// The data CRC alone let single-bit flips in the metadata through: a file loaded with another
-// commnet_rounds or critic_embed. Every single-bit flip anywhere in a new file's 8-byte length
-// and header (metadata included), full and actor-only, is rejected.
-TEST(NnWeights, MetadataBitFlipsAreRejected) {
-  ModelConfig c = test::smallConfig(Variant::kCommnet, 3);
-  const Fixture f = make(c);
-  for (const std::string* base : {&f.bytes, &f.actor_only}) {
-    SCOPED_TRACE(base == &f.bytes ? "full file" : "actor-only file");
-    uint64_t hn = 0;
-    std::memcpy(&hn, base->data(), 8);
-    const size_t meta_at = base->find("\"__metadata__\"");
-    ASSERT_LT(meta_at, 8 + hn);
-    const size_t meta_end = base->find('}', meta_at);
-    int accepted = 0, accepted_in_metadata = 0, flips = 0;
-    std::string first;
-    for (size_t pos = 0; pos < 8 + hn; ++pos)
-      for (int bit = 0; bit < 8; ++bit) {
-        std::string m = *base;
-        m[pos] = static_cast<char>(m[pos] ^ (1u << bit));
-        ++flips;
-        try {
-          const WeightsFile w = loadWeightsFromBytes(m);
-          ++accepted;
-          if (pos > meta_at && pos < meta_end) ++accepted_in_metadata;
-          if (first.empty())
-            first = "byte " + std::to_string(pos) + " bit " + std::to_string(bit) + ": " +
-                    w.config.describe();
-        } catch (const WeightsError&) {
-        }
-      }
-    EXPECT_GT(flips, 8 * 200);
-    EXPECT_EQ(accepted, 0) << accepted_in_metadata << " in the metadata; first " << first;
-  }
-  // The issue's two: a flipped digit of commnet_rounds and of critic_embed.
-  for (const char* key : {"commnet_rounds", "critic_embed"}) {
-    std::string m = f.bytes;
-    const size_t at = m.find(std::string("\"") + key + "\":\"");
-    ASSERT_NE(at, std::string::npos) << key;
-    m[at + std::strlen(key) + 4] ^= 0x01;  // first digit of the value
-    EXPECT_NE(errorOf(m).find("CRC-32 mismatch"), std::string::npos) << key << ": " << errorOf(m);
-  }
-}
-
-// Files written before the file CRC (version 1: the CRC covers the data only) still load, with a
-// note saying so; every shipped model is one. New files carry no note.
-TEST(NnWeights, Version1FilesLoadWithANote) {
-  const ModelConfig c = test::smallConfig();
-  const Fixture f = make(c);
-  EXPECT_EQ(loadWeightsFromBytes(f.bytes).integrity_note, "");
-  auto [h, data] = split(f.bytes);
-  toVersion1(h);
-  const WeightsFile w = loadWeightsFromBytes(join(h, data), &c);
-  EXPECT_EQ(w.format_version, 1);
-  EXPECT_NE(w.integrity_note.find("version 1"), std::string::npos) << w.integrity_note;
-  EXPECT_NE(w.integrity_note.find("data only"), std::string::npos) << w.integrity_note;
-  EXPECT_EQ(0, std::memcmp(w.actor.data(), f.actor.data(), f.actor.size() * 4));
-  // Its data CRC is still checked.
-  std::string flipped = join(h, data);
-  flipped[flipped.size() - 5] ^= 0x04;
-  EXPECT_NE(errorOf(flipped).find("CRC-32 mismatch"), std::string::npos);
-  // A version 1 file re-saved is a version 2 file, byte for byte what a fresh save writes.
-  EXPECT_EQ(saveWeightsToBytes(w), f.bytes);
-  // The shipped models written before version 2 still load, each with the note; those written
-  // since are version 2, without one.
-  int shipped_v1 = 0;
-  for (const auto& entry : std::filesystem::directory_iterator("models")) {
-    if (entry.path().extension() != ".safetensors") continue;
-    SCOPED_TRACE(entry.path().string());
-    const WeightsFile m = loadWeights(entry.path().string());
-    if (m.format_version == 1) {
-      EXPECT_FALSE(m.integrity_note.empty());
-      ++shipped_v1;
-    } else {
-      EXPECT_EQ(m.format_version, 2);
-      EXPECT_TRUE(m.integrity_note.empty()) << m.integrity_note;
-    }
-  }
-  EXPECT_GE(shipped_v1, 8);
-}
-
-/// Random mutations of a valid file (byte flips, truncation, byte runs in the header) for a
-/// bounded time, full and actor-only files alike: every load either succeeds or throws
-/// WeightsError; nothing else escapes. A load that succeeds returns a consistent file.
-TEST(NnWeights, MutationFuzz) {
-  ModelConfig c = test::smallConfig();
-  c.bits = 3;
-  const Fixture f = make(c);
-  for (const std::string* base : {&f.bytes, &f.actor_only}) {
-    SCOPED_TRACE(base == &f.bytes ? "full file" : "actor-only file");
-    uint64_t hn = 0;
-    std::memcpy(&hn, base->data(), 8);
-    Rng rng(2024);
-    const auto t0 = std::chrono::steady_clock::now();
-    int runs = 0, ok = 0;
-    while (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(1500)) {
-      std::string m = *base;
-      const int kind = int(rng.uniformInt(5));
-      if (kind == 4) {
-        // Relabel the file: metadata critic "none" <-> "included" (header length fixed up), so
-        // the structure is valid and only the critic check can reject it.
-        const std::string none = "\"critic\":\"none\"", incl = "\"critic\":\"included\"";
-        std::string h = m.substr(8, hn);
-        size_t k = h.find(none);
-        if (k != std::string::npos)
-          h.replace(k, none.size(), incl);
-        else if ((k = h.find(incl)) != std::string::npos)
-          h.replace(k, incl.size(), none);
-        const uint64_t n2 = h.size();
-        std::memcpy(&m[0], &n2, 8);
-        m = m.substr(0, 8) + h + m.substr(8 + hn);
-      }
-      const int edits = kind == 4 ? int(rng.uniformInt(2)) : 1 + int(rng.uniformInt(4));
-      for (int e = 0; e < edits; ++e) {
-        const size_t limit = kind == 0 ? m.size() : std::min<size_t>(m.size(), 8 + hn);
-        const size_t pos = rng.uniformInt(limit);
-        if (kind == 3)
-          m.resize(rng.uniformInt(m.size() + 1));
-        else if (kind == 2)
-          m[pos] = "{}[]\",:0123456789-e. \\"[rng.uniformInt(22)];
-        else
-          m[pos] = static_cast<char>(m[pos] ^ (1u << rng.uniformInt(8)));
-        if (m.empty()) break;
-      }
-      try {
-        const WeightsFile w = loadWeightsFromBytes(m);
-        EXPECT_FALSE(kind == 4 && edits == 0) << "a relabelled file was accepted";
-        EXPECT_EQ(w.actor.size(), actorSpec(w.config).layout().size());
-        EXPECT_EQ(w.critic.size(), w.has_critic ? criticSpec(w.config).layout().size() : 0u);
-        ++ok;
-      } catch (const WeightsError&) {
-      }
-      ++runs;
-    }
-    EXPECT_GT(runs, 300);
-    EXPECT_LT(ok, runs);
-  }
 }
 
 // Reference values from test/unit/lstm_reference.py (plain Python, math module only):
