@@ -106,16 +106,26 @@ bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState
   return auth.accepts(tagged, auth.team_key && tagged && verifyCriticState(*auth.team_key, msg));
 }
 
+bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& a, bool own) {
+  if (own) return true;
+  const bool tagged = !a.mac.empty();
+  return auth.accepts(tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a));
+}
+
+sim::ActionOffer actionOffer(const fcmnet::Action& a) {
+  sim::ActionOffer o;
+  o.robot = a.robot;
+  o.action = a.action;
+  o.episode = a.episode;
+  o.step = a.step;
+  return o;
+}
+
 ActionVerdict checkWorldAction(const fcmnet::Action& a, int robot, uint64_t wait_episode,
                                uint32_t wait_step, bool have_action, const TeamAuthOptions& auth,
                                bool own) {
-  if (a.robot != robot || a.action > 4) return ActionVerdict::kMalformed;
-  const bool tagged = !a.mac.empty();
-  if (!own && !auth.accepts(tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a)))
-    return ActionVerdict::kUnauthenticated;
-  if (a.episode != wait_episode || a.step != wait_step) return ActionVerdict::kOtherStep;
-  if (have_action) return ActionVerdict::kRepeat;
-  return ActionVerdict::kAccepted;
+  return sim::checkAction(robot, actionOffer(a), true, wait_episode, wait_step, have_action,
+                          [&] { return authenticAction(auth, a, own); });
 }
 
 }  // namespace fcmnet::bridge

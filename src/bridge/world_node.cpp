@@ -5,9 +5,10 @@
 #include <rosgraph_msgs/Clock.h>
 #include <visualization_msgs/MarkerArray.h>
 
-#include <cmath>
+#include <iostream>
 #include <map>
 #include <sstream>
+#include <thread>
 
 #include "fcmnet/CriticState.h"
 #include "fcmnet/EpisodeResult.h"
@@ -17,6 +18,7 @@
 #include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/team_queue.h"
 #include "fcmnet/bridge/untrusted_text.h"
+#include "fcmnet/bridge/world_markers.h"
 
 namespace fcmnet::bridge {
 
@@ -84,9 +86,26 @@ WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
   return o;
 }
 
+sim::WorldStepperOptions WorldNodeOptions::stepper() const {
+  sim::WorldStepperOptions s;
+  s.arena = arena;
+  s.seed = seed;
+  s.rate_hz = rate_hz;
+  s.max_rate_hz = max_rate_hz;
+  s.deadline_s = deadline_s;
+  s.max_episodes = max_episodes;
+  return s;
+}
+
 namespace {
 std::string robotNs(int i) {
   return "robot_" + std::to_string(i);
+}
+
+/// Seconds from `a` to `b`.
+double secondsBetween(std::chrono::steady_clock::time_point a,
+                      std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
 }
 }  // namespace
 
@@ -94,13 +113,9 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
     : nh_(nh),
       opt_(options),
       n_(options.arena.num_agents),
-      arena_(options.arena, options.seed),
-      actions_(n_, -1),
-      missed_(n_, 0),
-      rejected_(n_, 0),
-      unauthenticated_(n_, 0),
-      policy_steps_(n_),
-      returns_(n_, 0.0) {
+      stepper_(options.stepper()),
+      gate_(n_),
+      policy_steps_(n_) {
   ros::NodeHandle pnh("~");
   clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", 1);
   result_pub_ = nh_.advertise<fcmnet::EpisodeResult>("episode_result", 100);
@@ -158,10 +173,9 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
     // team_node: a robot's action object handed over in-process is authentic (own_messages.h).
     const bool own = opt_.auth.team_key && opt_.team_queue && isOwn(msg);
     std::lock_guard<std::mutex> lock(mutex_);
-    const ActionVerdict v =
-        checkWorldAction(a, robot, wait_episode_, wait_step_, actions_[robot] >= 0, opt_.auth, own);
-    if (v == ActionVerdict::kUnauthenticated) {
-      ++unauthenticated_[robot];
+    const sim::ActionVerdict v =
+        gate_.offer(robot, actionOffer(a), [&] { return authenticAction(opt_.auth, a, own); });
+    if (v == sim::ActionVerdict::kUnauthenticated) {
       ROS_WARN_THROTTLE(5.0,
                         "world: dropped unauthenticated action on robot_%d/action (from %s, "
                         "episode %lu step %u)",
@@ -169,20 +183,19 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
                         static_cast<unsigned long>(a.episode), a.step);
       return;
     }
-    if (v != ActionVerdict::kAccepted) {
-      ++rejected_[robot];
-      ROS_WARN_THROTTLE(
-          5.0,
-          "world: dropped action on robot_%d/action (robot %u, action %u, episode %lu "
-          "step %u; waiting for episode %lu step %u%s)",
-          robot, a.robot, a.action, static_cast<unsigned long>(a.episode), a.step,
-          static_cast<unsigned long>(wait_episode_), wait_step_,
-          v == ActionVerdict::kRepeat ? "; a repeat" : "");
+    if (v != sim::ActionVerdict::kAccepted) {
+      ROS_WARN_THROTTLE(5.0,
+                        "world: dropped action on robot_%d/action (robot %u, action %u, episode "
+                        "%lu step %u; waiting for %s%s)",
+                        robot, a.robot, a.action, static_cast<unsigned long>(a.episode), a.step,
+                        gate_.isOpen() ? ("episode " + std::to_string(gate_.episode()) + " step " +
+                                          std::to_string(gate_.step()))
+                                             .c_str()
+                                       : "no step",
+                        v == sim::ActionVerdict::kRepeat ? "; a repeat" : "");
       return;
     }
-    ++received_;
-    actions_[robot] = a.action;
-    if (received_ == n_) cv_.notify_all();
+    if (gate_.complete()) cv_.notify_all();
   } catch (const std::exception& e) {
     ROS_ERROR_THROTTLE(5.0, "world: error handling an action of robot %d: %s", robot, e.what());
   }
@@ -257,7 +270,7 @@ void WorldNode::waitForRobots() {
 }
 
 void WorldNode::publishStep() {
-  const ros::Time stamp(static_cast<double>(total_steps_) * opt_.arena.dt_s);
+  const ros::Time stamp(stepper_.simTime());
   // In team_node the robots stamp their messages in this process: give them this step's time now,
   // not when roscpp's own /clock subscription gets round to it.
   if (opt_.team_queue && ros::Time::isSimTime()) ros::Time::setNow(stamp);
@@ -269,298 +282,157 @@ void WorldNode::publishStep() {
   // own (team_node has none): an in-process reader would get them untagged and would have to
   // recognise them (isOwn) to take them.
   const bool own = opt_.team_queue && opt_.auth.team_key;
+  const sim::Arena& arena = stepper_.arena();
   for (int i = 0; i < n_; ++i) {
     auto obs = makeMessage<fcmnet::Observation>(own);
-    fillObservation(arena_, i, stamp, opt_.world_frame, *obs);
+    fillObservation(arena, i, stamp, opt_.world_frame, *obs);
     publishTeamMessage(obs_pub_[i], obs, opt_.auth.team_key, own, tagObservation);
   }
   for (int i = 0; i < n_; ++i) {
     auto st = boost::make_shared<fcmnet::CriticState>();
-    fillCriticState(arena_, i, stamp, opt_.world_frame, *st);
+    fillCriticState(arena, i, stamp, opt_.world_frame, *st);
     publishTeamMessage(state_pub_[i], st, opt_.auth.team_key, own, tagCriticState);
   }
 }
 
 void WorldNode::publishForObservers() {
-  const ros::Time stamp(static_cast<double>(total_steps_) * opt_.arena.dt_s);
+  const ros::Time stamp(stepper_.simTime());
   rosgraph_msgs::Clock clock;
   clock.clock = stamp;
   clock_pub_.publish(clock);
+  const sim::Arena& arena = stepper_.arena();
   std::vector<geometry_msgs::TransformStamped> tfs;
   tfs.reserve(2 * n_);
   for (int i = 0; i < n_; ++i) {
     tfs.push_back(
-        makeTransform(opt_.world_frame, robotNs(i) + "/base_link", arena_.position(i), stamp));
-    tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/goal", arena_.goal(i), stamp));
+        makeTransform(opt_.world_frame, robotNs(i) + "/base_link", arena.position(i), stamp));
+    tfs.push_back(makeTransform(opt_.world_frame, robotNs(i) + "/goal", arena.goal(i), stamp));
   }
   tf_.sendTransform(tfs);
   if (opt_.publish_markers && marker_pub_.getNumSubscribers() > 0) {
     // rviz cannot draw thousands of frames a second (lockstep runs that fast): throttle markers.
-    const ros::WallTime now = ros::WallTime::now();
-    if (opt_.marker_rate_hz <= 0 || (now - last_markers_).toSec() >= 1.0 / opt_.marker_rate_hz) {
+    const Clock::time_point now = Clock::now();
+    if (opt_.marker_rate_hz <= 0 ||
+        secondsBetween(last_markers_, now) >= 1.0 / opt_.marker_rate_hz) {
       last_markers_ = now;
-      publishMarkers(stamp);
+      std::vector<fcmnet::PolicyStep::ConstPtr> reports;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        reports = policy_steps_;
+      }
+      marker_pub_.publish(worldMarkers(stepper_.snapshot(), reports, opt_.world_frame, stamp));
     }
   }
 }
 
-void WorldNode::publishMarkers(const ros::Time& stamp) {
-  visualization_msgs::MarkerArray arr;
-  for (int i = 0; i < n_; ++i) {
-    const std_msgs::ColorRGBA c = robotColor(i, n_);
-    visualization_msgs::Marker robot;
-    robot.header.frame_id = opt_.world_frame;
-    robot.header.stamp = stamp;
-    robot.ns = "robots";
-    robot.id = i;
-    robot.type = visualization_msgs::Marker::SPHERE;
-    robot.action = visualization_msgs::Marker::ADD;
-    robot.pose.position.x = arena_.position(i).x();
-    robot.pose.position.y = arena_.position(i).y();
-    robot.pose.orientation.w = 1.0;
-    const double d = 2.0 * std::max(opt_.arena.robot_radius_m, 0.05);
-    robot.scale.x = robot.scale.y = robot.scale.z = d;
-    robot.color = c;
-    arr.markers.push_back(robot);
+void WorldNode::publishEpisodeEnd(const sim::EpisodeEnd& e) {
+  fcmnet::EpisodeResult r;
+  r.header.stamp = ros::Time(e.sim_time_s);
+  r.header.frame_id = opt_.world_frame;
+  r.episode = e.episode;
+  r.length = e.length;
+  r.success = e.success;
+  r.returns.assign(e.returns.begin(), e.returns.end());
+  r.missed_actions = e.missed_actions;
+  r.wall_time_s = e.wall_time_s;
+  result_pub_.publish(r);
+  ROS_INFO("world: episode %lu %s after %u steps (missed actions %u)",
+           static_cast<unsigned long>(e.episode), e.success ? "solved" : "ended", e.length,
+           e.missed_actions);
+}
 
-    visualization_msgs::Marker goal = robot;
-    goal.ns = "goals";
-    goal.type = visualization_msgs::Marker::CYLINDER;
-    goal.pose.position.x = arena_.goal(i).x();
-    goal.pose.position.y = arena_.goal(i).y();
-    goal.scale.x = goal.scale.y = 2.0 * opt_.arena.success_radius_m;
-    goal.scale.z = 0.01;
-    goal.color.a = 0.5;
-    arr.markers.push_back(goal);
-
-    visualization_msgs::Marker line = robot;
-    line.ns = "to_goal";
-    line.type = visualization_msgs::Marker::LINE_LIST;
-    line.pose = geometry_msgs::Pose();
-    line.pose.orientation.w = 1.0;
-    line.scale.x = 0.005;
-    line.scale.y = line.scale.z = 0.0;
-    line.color.a = 0.35;
-    geometry_msgs::Point a, b;
-    a.x = arena_.position(i).x();
-    a.y = arena_.position(i).y();
-    b.x = arena_.goal(i).x();
-    b.y = arena_.goal(i).y();
-    line.points = {a, b};
-    arr.markers.push_back(line);
-  }
-  // Messages of the last step the policy nodes reported: a line from sender to receiver per
-  // channel (offset a little per channel so the chains can be told apart), green when it flowed,
-  // red when it was lost.
-  visualization_msgs::Marker links;
-  links.header.frame_id = opt_.world_frame;
-  links.header.stamp = stamp;
-  links.ns = "messages";
-  links.id = 0;
-  links.type = visualization_msgs::Marker::LINE_LIST;
-  links.pose.orientation.w = 1.0;
-  links.scale.x = 0.006;
+void WorldNode::publishStats(const sim::StepOutcome& step, double wait_s) {
+  fcmnet::WorldStats stats;
+  stats.header.stamp = ros::Time(step.sim_time_s);
+  stats.episode = step.episode;
+  stats.step = step.step;
+  stats.total_steps = step.total_steps;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (int i = 0; i < n_; ++i) {
-      const auto& s = policy_steps_[i];
-      if (!s) continue;
-      for (size_t k = 0; k < s->status.size(); ++k) {
-        const int from = s->predecessor[k];
-        if (from < 0 || from >= n_ || s->status[k] == fcmnet::PolicyStep::FIRST) continue;
-        const Eigen::Vector2d a = arena_.position(from), b = arena_.position(i);
-        Eigen::Vector2d d = b - a;
-        const double len = d.norm();
-        if (len < 1e-9) continue;
-        const Eigen::Vector2d off =
-            Eigen::Vector2d(-d.y(), d.x()) / len * 0.008 * (static_cast<double>(k) - 0.5 * n_);
-        geometry_msgs::Point p, q;
-        p.x = a.x() + off.x();
-        p.y = a.y() + off.y();
-        q.x = b.x() + off.x();
-        q.y = b.y() + off.y();
-        std_msgs::ColorRGBA c;
-        const bool ok = s->status[k] == fcmnet::PolicyStep::RECEIVED;
-        c.r = ok ? 0.2f : 1.0f;
-        c.g = ok ? 0.9f : 0.15f;
-        c.b = 0.2f;
-        c.a = ok ? 0.45f : 0.9f;
-        links.points.push_back(p);
-        links.points.push_back(q);
-        links.colors.push_back(c);
-        links.colors.push_back(c);
-      }
-    }
+    stats.missed_actions = gate_.counters().missed;
+    stats.rejected_actions = gate_.counters().rejected;
+    stats.unauthenticated_actions = gate_.counters().unauthenticated;
   }
-  if (links.points.empty()) links.action = visualization_msgs::Marker::DELETE;
-  arr.markers.push_back(links);
-
-  visualization_msgs::Marker text;
-  text.header.frame_id = opt_.world_frame;
-  text.header.stamp = stamp;
-  text.ns = "status";
-  text.id = 0;
-  text.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
-  text.pose.position.x = 0.0;
-  text.pose.position.y = 1.25;
-  text.pose.orientation.w = 1.0;
-  text.scale.z = 0.1;
-  text.color.r = text.color.g = text.color.b = text.color.a = 1.0;
-  std::ostringstream os;
-  os << "episode " << arena_.episode() << "  step " << arena_.stepCount() << "  done "
-     << episodes_done_ << " (" << successes_ << " solved)";
-  text.text = os.str();
-  arr.markers.push_back(text);
-  marker_pub_.publish(arr);
+  stats.last_step_wait_s = wait_s;
+  stats.episodes_done = stepper_.episodesDone();
+  stats.successes = stepper_.successes();
+  stats_pub_.publish(stats);
 }
 
-void WorldNode::finishEpisode(bool success) {
-  const int length = arena_.stepCount();
-  fcmnet::EpisodeResult r;
-  r.header.stamp = ros::Time(static_cast<double>(total_steps_) * opt_.arena.dt_s);
-  r.header.frame_id = opt_.world_frame;
-  r.episode = arena_.episode();
-  r.length = static_cast<uint32_t>(length);
-  r.success = success;
-  r.returns.assign(returns_.begin(), returns_.end());
-  r.missed_actions = episode_missed_;
-  r.wall_time_s = (ros::WallTime::now() - episode_start_).toSec();
-  result_pub_.publish(r);
-  ++episodes_done_;
-  if (success) ++successes_;
-  sum_lengths_ += length;
-  sum_sq_lengths_ += static_cast<double>(length) * length;
-  ROS_INFO("world: episode %lu %s after %d steps (missed actions %u)",
-           static_cast<unsigned long>(r.episode), success ? "solved" : "ended", length,
-           episode_missed_);
-  std::fill(returns_.begin(), returns_.end(), 0.0);
-  episode_missed_ = 0;
-  episode_start_ = ros::WallTime::now();
+bool WorldNode::prepareStep() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return !paused_ || !ros::ok(); });
+  if (paused_) return false;
+  if (reset_requested_) {
+    reset_requested_ = false;
+    lock.unlock();
+    if (auto e = stepper_.reset(Clock::now())) publishEpisodeEnd(*e);
+    lock.lock();
+  }
+  gate_.open(stepper_.currentEpisode(), stepper_.currentStep());
+  return true;
 }
 
 void WorldNode::run() {
   waitForRobots();
-  episode_start_ = ros::WallTime::now();
-  ros::WallTime next_tick = ros::WallTime::now();
-  const double period = opt_.rate_hz > 0 ? 1.0 / opt_.rate_hz : 0.0;
-  const double deadline = period > 0 ? std::min(opt_.deadline_s, period) : opt_.deadline_s;
-  const double min_period = opt_.max_rate_hz > 0 ? 1.0 / opt_.max_rate_hz : 0.0;
+  stepper_.start(Clock::now());
   std::unique_ptr<TeamQueueDriver> driver;
   if (opt_.team_queue) driver = std::make_unique<TeamQueueDriver>();
+  std::vector<int> actions;
   while (ros::ok()) {
-    {
-      std::unique_lock<std::mutex> lock(mutex_);
-      cv_.wait_for(lock, std::chrono::milliseconds(100), [&] { return !paused_ || !ros::ok(); });
-      if (paused_) continue;
-      if (reset_requested_) {
-        reset_requested_ = false;
-        lock.unlock();
-        if (arena_.stepCount() > 0) finishEpisode(false);
-        arena_.reset();
-        lock.lock();
-      }
-      wait_episode_ = arena_.episode();
-      wait_step_ = static_cast<uint32_t>(arena_.stepCount());
-      std::fill(actions_.begin(), actions_.end(), -1);
-      received_ = 0;
-    }
-    const ros::WallTime t0 = ros::WallTime::now();
+    if (!prepareStep()) continue;  // paused
+    const Clock::time_point t0 = Clock::now();
     publishStep();
-    std::vector<int> acts(n_, 0);
-    if (driver) {
-      // team_node: this thread runs the robots' callbacks itself until the actions are in.
-      driver->run(
-          [&] {
-            std::lock_guard<std::mutex> lock(mutex_);
-            return received_ == n_ || !ros::ok();
-          },
-          ros::WallDuration(deadline));
-    }
+    uint32_t missed = 0;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      if (!driver)
-        cv_.wait_for(lock, std::chrono::duration<double>(deadline),
-                     [&] { return received_ == n_ || !ros::ok(); });
-      for (int i = 0; i < n_; ++i) {
-        if (actions_[i] < 0) {
-          ++missed_[i];
-          ++episode_missed_;
-        } else {
-          acts[i] = actions_[i];
-        }
+      gate_.setDeadline(stepper_.actionDeadline(Clock::now()));
+      if (driver) {
+        // team_node: this thread runs the robots' callbacks itself until the actions are in.
+        lock.unlock();
+        driver->run(
+            [&] {
+              std::lock_guard<std::mutex> l(mutex_);
+              return gate_.due(Clock::now()) || !ros::ok();
+            },
+            ros::WallDuration(stepper_.actionWaitS()));
+        lock.lock();
+      } else {
+        cv_.wait_until(lock, gate_.deadline(), [&] { return gate_.complete() || !ros::ok(); });
       }
       // Anything arriving from now on is for a finished step.
-      wait_step_ = UINT32_MAX;
+      missed = gate_.close(actions);
     }
-    last_wait_s_ = (ros::WallTime::now() - t0).toSec();
+    const double wait_s = secondsBetween(t0, Clock::now());
     if (!ros::ok()) break;
     publishForObservers();  // this step's state, before the arena moves on
-
-    const sim::StepResult res = arena_.step(acts.data());
-    ++total_steps_;
-    for (int i = 0; i < n_; ++i) returns_[i] += arena_.rewards()[i];
-
-    fcmnet::WorldStats stats;
-    stats.header.stamp = ros::Time(static_cast<double>(total_steps_) * opt_.arena.dt_s);
-    stats.episode = arena_.episode();
-    stats.step = static_cast<uint32_t>(arena_.stepCount());
-    stats.total_steps = total_steps_;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stats.missed_actions = missed_;
-      stats.rejected_actions = rejected_;
-      stats.unauthenticated_actions = unauthenticated_;
-    }
-    stats.last_step_wait_s = last_wait_s_;
-
-    if (res.done) {
-      finishEpisode(res.success);
-      arena_.reset();
-    }
-    stats.episodes_done = episodes_done_;
-    stats.successes = successes_;
-    stats_pub_.publish(stats);
-    if (opt_.max_episodes > 0 && episodes_done_ >= static_cast<uint64_t>(opt_.max_episodes)) break;
-    if (period > 0) {
-      next_tick += ros::WallDuration(period);
-      const ros::WallTime now = ros::WallTime::now();
-      if (next_tick > now)
-        (next_tick - now).sleep();
-      else
-        next_tick = now;
-    } else if (min_period > 0) {  // lockstep, capped: the next step starts no earlier than this
-      const ros::WallTime earliest = t0 + ros::WallDuration(min_period);
-      const ros::WallTime now = ros::WallTime::now();
-      if (earliest > now) (earliest - now).sleep();
-    }
+    const sim::StepOutcome step = stepper_.step(actions, missed, Clock::now());
+    if (step.ended) publishEpisodeEnd(*step.ended);
+    publishStats(step, wait_s);
+    if (stepper_.finished()) break;
+    const Clock::time_point next = stepper_.nextStepAt(t0, Clock::now());
+    std::this_thread::sleep_until(next);
   }
 }
 
 std::string WorldNode::summaryJson() const {
-  std::ostringstream os;
-  const double n = static_cast<double>(episodes_done_);
-  const double mean = n > 0 ? sum_lengths_ / n : 0.0;
-  const double var = n > 1 ? (sum_sq_lengths_ - n * mean * mean) / (n - 1) : 0.0;
-  // The keys of docs/training.md, "Episode summaries" (as `fcmnet eval` and `fcmnet oracle`).
-  std::ostringstream ci95;  // null without two episodes, as theirs
-  if (n > 1)
-    ci95 << 1.96 * std::sqrt(std::max(var, 0.0) / n);
-  else
-    ci95 << "null";
-  uint64_t missed = 0, rejected = 0, unauthenticated = 0;
+  sim::ActionGate::Counters counters;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (auto m : missed_) missed += m;
-    for (auto m : rejected_) rejected += m;
-    for (auto m : unauthenticated_) unauthenticated += m;
+    counters = gate_.counters();
   }
-  os << "{\"robots\": " << n_ << ", \"episodes\": " << episodes_done_
-     << ", \"mean_episode_length\": " << mean << ", \"episode_length_ci95\": " << ci95.str()
-     << ", \"success_rate\": " << (n > 0 ? successes_ / n : 0.0)
-     << ", \"total_steps\": " << total_steps_ << ", \"missed_actions\": " << missed
-     << ", \"rejected_actions\": " << rejected
-     << ", \"unauthenticated_actions\": " << unauthenticated << "}";
-  return os.str();
+  return stepper_.summaryJson(counters);
+}
+
+int runWorldNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
+  ParamReader params(pnh);
+  WorldNode node(nh, WorldNodeOptions::fromParams(params));
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  node.run();
+  std::cout << "fcmnet world summary: " << node.summaryJson() << std::endl;
+  ROS_INFO("world: summary %s", node.summaryJson().c_str());
+  return 0;
 }
 
 }  // namespace fcmnet::bridge

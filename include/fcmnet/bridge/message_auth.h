@@ -17,6 +17,7 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/team_auth.h"
+#include "fcmnet/sim/world_stepper.h"
 
 namespace fcmnet::bridge {
 
@@ -87,13 +88,19 @@ bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation
                           bool own = false);
 bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState& msg);
 
-/// The world's acceptance rule for a message on robot_<robot>/action while it waits for step
-/// (wait_episode, wait_step), in this order: malformed (another robot's index, an action outside
-/// 0..4), unauthenticated (auth), for another step (late, early or a replay of an old step), a
-/// repeat (this robot's action for the step is already in: the first one counts). `own`: an action
-/// this process published itself (own_messages.h), authentic without a check; the other rules
-/// apply as to any action.
-enum class ActionVerdict { kAccepted, kMalformed, kUnauthenticated, kOtherStep, kRepeat };
+/// Whether an action passes `auth` (as authenticObservation; `own`: one this process published
+/// itself, own_messages.h, authentic without a check).
+bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& msg, bool own = false);
+/// An action's fields for the world's acceptance rule (fcmnet/sim/world_stepper.h).
+sim::ActionOffer actionOffer(const fcmnet::Action& msg);
+
+/// The world's acceptance rule (sim::checkAction) for a message on robot_<robot>/action while it
+/// waits for step (wait_episode, wait_step), in this order: malformed (another robot's index, an
+/// action outside 0..4), unauthenticated (authenticAction), for another step (late, early or a
+/// replay of an old step), a repeat (this robot's action for the step is already in: the first
+/// one counts). `own`: an action this process published itself (own_messages.h), authentic
+/// without a check; the other rules apply as to any action.
+using ActionVerdict = sim::ActionVerdict;
 ActionVerdict checkWorldAction(const fcmnet::Action& msg, int robot, uint64_t wait_episode,
                                uint32_t wait_step, bool have_action, const TeamAuthOptions& auth,
                                bool own = false);

@@ -1,11 +1,17 @@
 #pragma once
 /// @file world_node.h
-/// The world node: owns one arena (fcmnet::sim::Arena) and steps it in lockstep with the team.
+/// The world node: owns one arena and steps it in lockstep with the team (or at a fixed rate).
 ///
-/// Per step: publish /clock, each robot's observation and critic state, tf for every robot and
-/// goal, markers; then wait for every robot's action for this (episode, step) until the deadline
-/// (wall time). A missing action is applied as a no-op and counted. See README "world_node" for
-/// topics, services and parameters.
+/// Per step: publish each robot's observation and critic state; wait for every robot's action for
+/// this (episode, step) until the deadline (wall time); publish /clock, tf for every robot and
+/// goal, markers; step the arena; publish the step's stats and, at an episode's end, its result.
+/// A missing action is applied as a no-op and counted. Topics, services and parameters:
+/// docs/ros_api.md#world_node.
+///
+/// What the node decides is ROS-free (fcmnet/sim/world_stepper.h): sim::ActionGate accepts a
+/// step's actions and says when they are all in, sim::WorldStepper steps the arena, paces the
+/// steps and keeps the episodes' results and the summary; the markers are built by worldMarkers
+/// (world_markers.h). The node reads its parameters, converts messages, waits and publishes.
 
 #include <ros/ros.h>
 #include <tf2_ros/transform_broadcaster.h>
@@ -24,7 +30,7 @@
 #include "fcmnet/bridge/inline_callback_queue.h"
 #include "fcmnet/bridge/message_auth.h"
 #include "fcmnet/bridge/params.h"
-#include "fcmnet/sim/arena.h"
+#include "fcmnet/sim/world_stepper.h"
 
 namespace fcmnet::bridge {
 
@@ -56,6 +62,8 @@ struct WorldNodeOptions {
   /// Reads the table, checks the rules across parameters, loads the key, then finish().
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
   static WorldNodeOptions fromParams(ParamReader& params);
+  /// What the ROS-free stepper needs of them.
+  sim::WorldStepperOptions stepper() const;
 };
 
 class WorldNode {
@@ -75,15 +83,20 @@ class WorldNode {
   std::string summaryJson() const;
 
  private:
+  using Clock = sim::WorldStepper::Clock;
+
   void onAction(int robot, const ros::MessageEvent<const fcmnet::Action>& event);
   void onPolicyStep(int robot, const fcmnet::PolicyStep::ConstPtr& msg);
   bool onReset(std_srvs::Empty::Request&, std_srvs::Empty::Response&);
   bool onPause(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
   void waitForRobots();
+  /// Waits up to 0.1 s while paused (then false), carries out a reset request and opens the
+  /// gate for the arena's current step.
+  bool prepareStep();
   void publishStep();          ///< observations and critic states: starts a step
   void publishForObservers();  ///< clock, tf, markers of the current step
-  void publishMarkers(const ros::Time& stamp);
-  void finishEpisode(bool success);
+  void publishEpisodeEnd(const sim::EpisodeEnd& e);
+  void publishStats(const sim::StepOutcome& step, double wait_s);
 
   ros::NodeHandle nh_;
   WorldNodeOptions opt_;
@@ -91,7 +104,7 @@ class WorldNode {
   /// and empty of the robot's own action; every message is checked and counted as it is read.
   InlineCallbackQueue inline_queue_;
   int n_;
-  sim::Arena arena_;
+  sim::WorldStepper stepper_;  ///< the loop thread's
 
   ros::Publisher clock_pub_, result_pub_, stats_pub_, marker_pub_;
   std::vector<ros::Publisher> obs_pub_, state_pub_;
@@ -102,24 +115,16 @@ class WorldNode {
   // Shared with the callbacks (guarded by mutex_).
   mutable std::mutex mutex_;
   std::condition_variable cv_;
-  uint64_t wait_episode_ = 0;
-  uint32_t wait_step_ = 0;
-  std::vector<int> actions_;  ///< -1: not received for the current step
-  int received_ = 0;
+  sim::ActionGate gate_;
   bool reset_requested_ = false;
   bool paused_ = false;
-  std::vector<uint32_t> missed_, rejected_, unauthenticated_;
   std::vector<fcmnet::PolicyStep::ConstPtr> policy_steps_;  ///< latest report of each robot
 
-  // Owned by the loop thread.
-  uint64_t total_steps_ = 0;
-  uint64_t episodes_done_ = 0, successes_ = 0;
-  double sum_lengths_ = 0, sum_sq_lengths_ = 0;
-  uint32_t episode_missed_ = 0;
-  std::vector<double> returns_;
-  ros::WallTime episode_start_;
-  double last_wait_s_ = 0;
-  ros::WallTime last_markers_;
+  Clock::time_point last_markers_{};  ///< the loop thread's
 };
+
+/// world_node's body (node_main.h's runNode): the node from its `~` parameters, a spinner, the
+/// loop, then the summary on stdout ("fcmnet world summary: {...}") and in the log. Returns 0.
+int runWorldNode(ros::NodeHandle& nh, ros::NodeHandle& pnh);
 
 }  // namespace fcmnet::bridge
