@@ -12,6 +12,10 @@
 #include <cstdio>
 #include <deque>
 #include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "fcmnet/Action.h"
 #include "fcmnet/ChannelMessage.h"
@@ -69,12 +73,14 @@ PolicyNodeOptions teamOptions(int robots, int index) {
 /// nodes would and records it into `path`. In step 3 of every episode the messages into robot 1
 /// are held back until it has given up on them at their deadlines (they are recorded late, as
 /// rosbag would record them). Returns the number of step reports per robot.
-int recordTeam(const std::string& path, const Layout& layout, int n, int episodes, int steps) {
+int recordTeam(const std::string& path, const Layout& layout, int n, int episodes, int steps,
+               bool greedy = true) {
   const ActorModel model = loadActorModel(teamOptions(n, 0));
   std::vector<std::unique_ptr<ChainProtocol>> robots;
   for (int i = 0; i < n; ++i) {
     PolicyNodeOptions o = teamOptions(n, i);
     o.peers_in_process = layout.one_process;  // as team_node sets it
+    o.greedy = greedy;
     robots.push_back(std::make_unique<ChainProtocol>(
         policyProtocolOptions(layout.ns + "robot_" + std::to_string(i), robotNode(layout, i), o)));
     robots.back()->installModel(std::make_unique<ActorModel>(model.config(), model.params()), 0);
@@ -285,6 +291,77 @@ TEST(BridgeBagReplay, AcceptanceIsTheNodesRule) {
   // it is first, none).
   EXPECT_LE(accepted, 3);
   EXPECT_GE(accepted, 2);
+}
+
+TEST(BridgeBagReplay, TheCommandLine) {
+  const ReplayBagCommand c =
+      parseReplayBagCommand({"run.bag", "robots:=3", "init_seed:=11", "greedy:=false", "robot:=2"});
+  EXPECT_EQ(c.bag, "run.bag");
+  EXPECT_EQ(c.options.robots, 3);
+  EXPECT_EQ(c.options.init_seed, 11);
+  EXPECT_FALSE(c.options.greedy);
+  EXPECT_EQ(c.robot, 2);
+  EXPECT_EQ(parseReplayBagCommand({"run.bag", "init_seed:=1"}).robot, -1);  // every robot
+  auto error = [](const std::vector<std::string>& args) {
+    try {
+      parseReplayBagCommand(args);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(error({}).find("usage"), std::string::npos);
+  EXPECT_NE(error({"run.bag", "robots=3"}).find("robots=3"), std::string::npos);
+  EXPECT_NE(error({"run.bag", "init_seed:=1", "robots:=3", "robot:=3"}).find("robot:=3"),
+            std::string::npos);
+  EXPECT_NE(error({"run.bag", "init_seed:=1", "robot:=one"}).find("robot:=one"), std::string::npos);
+  EXPECT_NE(error({"run.bag", "init_seed:=1", "robot:=-1"}).find("robot:=-1"), std::string::npos);
+  EXPECT_NE(error({"run.bag", "init_seed:=1", "robotz:=1"}).find("robotz"), std::string::npos);
+}
+
+TEST(BridgeBagReplay, TheCommandPrintsALinePerRobotAndFailsOnAMismatch) {
+  const std::string path = tempBag("command");
+  recordTeam(path, {"/", false, "world", ""}, 3, 1, 4);
+  const std::vector<std::string> args{
+      path, "robots:=3", "init_seed:=11", "order:=random", "loss_prob:=0.2", "seed:=5"};
+  std::ostringstream all;
+  EXPECT_EQ(runReplayBag(parseReplayBagCommand(args), all), 0);
+  EXPECT_EQ(all.str(),
+            "{\"robot\": 0, \"steps\": 4, \"incomplete\": 0, \"action_mismatches\": 0, "
+            "\"max_abs_logit_error\": 0, \"team_prefix\": \"/\", \"peers_in_process\": false}\n"
+            "{\"robot\": 1, \"steps\": 4, \"incomplete\": 0, \"action_mismatches\": 0, "
+            "\"max_abs_logit_error\": 0, \"team_prefix\": \"/\", \"peers_in_process\": false}\n"
+            "{\"robot\": 2, \"steps\": 4, \"incomplete\": 0, \"action_mismatches\": 0, "
+            "\"max_abs_logit_error\": 0, \"team_prefix\": \"/\", \"peers_in_process\": false}\n");
+  std::vector<std::string> one = args;
+  one.push_back("robot:=1");
+  std::ostringstream single;
+  EXPECT_EQ(runReplayBag(parseReplayBagCommand(one), single), 0);
+  EXPECT_EQ(single.str().rfind("{\"robot\": 1, \"steps\": 4,", 0), 0u) << single.str();
+  // Other weights than the team's: the decisions differ.
+  std::vector<std::string> other = args;
+  other[2] = "init_seed:=12";
+  std::ostringstream mismatch;
+  EXPECT_EQ(runReplayBag(parseReplayBagCommand(other), mismatch), 3);
+  std::remove(path.c_str());
+}
+
+TEST(BridgeBagReplay, SampledActionsReplayWithTheTeamsOptions) {
+  // A team that samples its actions from the step key: the replay with the same options (greedy
+  // false) reproduces them.
+  const std::string path = tempBag("sampled");
+  recordTeam(path, {"/", false, "world", ""}, 3, 1, 6, /*greedy=*/false);
+  int mismatches_greedy = 0;
+  for (int i = 0; i < 3; ++i) {
+    PolicyNodeOptions o = teamOptions(3, 0);
+    o.greedy = false;
+    const ReplayReport r = replayBag(path, o, i);
+    EXPECT_EQ(r.steps, 6) << "robot " << i;
+    EXPECT_EQ(r.action_mismatches, 0) << "robot " << i;
+    mismatches_greedy += replayBag(path, teamOptions(3, 0), i).action_mismatches;
+  }
+  EXPECT_GT(mismatches_greedy, 0);  // argmax is not what the team did
+  std::remove(path.c_str());
 }
 
 }  // namespace

@@ -3,14 +3,17 @@
 /// Offline replay of a recorded team run: reads a rosbag holding the robots' observations
 /// (`robot_<i>/observation`), inboxes (`robot_<i>/fcmnet/inbox`) and step reports
 /// (`robot_<i>/fcmnet/step`), possibly under the team's namespace, recorded from policy nodes or
-/// from team_node; feeds each robot's observation and the messages it actually used through the
-/// same per-robot inference (fcmnet::RobotStep) and compares the decisions with the recorded
-/// ones. Which inbox messages the robot accepted is decided by the policy node's own rule
-/// (fcmnet::checkChainMessage). Needs no master. Tested in test/unit/test_bridge_bag_replay.cpp.
+/// from team_node; feeds each robot's observation and the inbox messages of the inputs its report
+/// says it received through the robot's own chain protocol (fcmnet::ChainProtocol, with the
+/// policy node's options and the peers' recorded caller ids: the node's acceptance rule,
+/// checkChainMessage, decides which messages count), gives up on its other inputs at their
+/// deadlines, and compares the decisions with the recorded ones. Needs no master. Tested in
+/// test/unit/test_bridge_bag_replay.cpp.
 ///
 ///   rosbag record -O run.bag -e '(/.*)?/robot_[0-9]+/(observation|fcmnet/(inbox|step)|action)'
 ///   rosrun fcmnet replay_bag_node run.bag weights:=models/fcmnet.safetensors robots:=5
 
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -50,11 +53,32 @@ bool acceptedInboxMessage(const fcmnet::ChannelMessage& msg, const std::string& 
                           const PolicyNodeOptions& options, const ActorModel& model, int robot,
                           const std::vector<std::string>& peer_caller_ids);
 
-/// Replays robot `robot` of the bag (the model and step-key options as given to the robot's policy
-/// node; only the model fields, seed, peer_node_name and peers_in_process are used). The team's
-/// topics may be under a namespace (the first robot_<robot>/ topic's prefix is the team's; other
-/// teams in the bag are ignored); inbox messages the node would not have accepted (malformed,
-/// spoofed) are ignored, as the node ignored them. @throw std::runtime_error on an unreadable bag.
+/// Replays robot `robot` of the bag (the options as given to the robot's policy node, whatever
+/// their index: the model fields, seed, greedy, peer_node_name, peers_in_process and the team key
+/// are used). The team's topics may be under a namespace (the first robot_<robot>/ topic's prefix
+/// is the team's; other teams in the bag are ignored); inbox messages the node would not have
+/// accepted (malformed, spoofed, without a valid tag under the options' team key) are ignored, as
+/// the node ignored them. A step is replayed when the robot's memory is known (from an episode's
+/// step 0 on, no step missing), its observation and report are in the bag and every input the
+/// report says was received is among the accepted messages; otherwise it counts as incomplete.
+/// @throw std::runtime_error on an unreadable bag.
 ReplayReport replayBag(const std::string& bag_path, const PolicyNodeOptions& options, int robot);
+
+/// One report as replay_bag_node prints it: a JSON line.
+std::string replayReportJson(const ReplayReport& report);
+
+/// replay_bag_node's command line: `BAG [key:=value ...]`, the policy node's parameters
+/// (validated as the node validates them) plus `robot` (default: every robot).
+struct ReplayBagCommand {
+  std::string bag;
+  PolicyNodeOptions options;
+  int robot = -1;  ///< -1: every robot
+};
+/// @throw std::invalid_argument naming the bad argument, its value and what is allowed.
+ReplayBagCommand parseReplayBagCommand(const std::vector<std::string>& args);
+/// Replays the command's robots, one JSON line each on `out`; returns the exit status: 0 when
+/// every replayed action matches and every robot replayed a step, else 3.
+/// @throw std::runtime_error on an unreadable bag.
+int runReplayBag(const ReplayBagCommand& command, std::ostream& out);
 
 }  // namespace fcmnet::bridge
