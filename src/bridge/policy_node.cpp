@@ -7,6 +7,7 @@
 #include "fcmnet/Action.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/own_messages.h"
+#include "fcmnet/bridge/settings_pin.h"
 #include "fcmnet/bridge/team_queue.h"
 #include "fcmnet/bridge/topic_setup.h"
 #include "fcmnet/bridge/untrusted_text.h"
@@ -295,6 +296,7 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
       message_shares_(static_cast<size_t>(8 * options.robots)),
       observation_shares_(4),
       protocol_(policyProtocolOptions(nh.getNamespace(), ros::this_node::getName(), options)) {
+  pinPolicySettings(nh.getNamespace(), opt_);  // a weakened setting after a respawn: refused
   for (const std::string& id : protocol_.peerCallerIds()) message_shares_.reserve(id);
   const std::string ns_prefix = teamPrefix(nh_.getNamespace(), opt_.index);
   if (!opt_.weights_topic.empty()) {
