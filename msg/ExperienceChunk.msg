@@ -3,7 +3,8 @@
 # Arrays are row-major as in fcmnet::train::RolloutStorage: [T][E][n][dim] per robot, [T][E] per
 # arena. The trainer rejects (and counts) chunks of another shape, with NaN/Inf, out-of-range
 # actions or an unknown version, duplicates and out-of-order chunks, and stale ones (older than
-# ~max_policy_lag versions).
+# ~max_policy_lag versions). With a training key (docs/security.md, "Authenticated training") it
+# also drops (and counts) untagged or forged chunks, chunks of another run and replays.
 std_msgs/Header header     # stamp: wall-clock time the chunk was finished
 string worker              # the worker's id (its node name by default)
 uint64 session             # drawn at the worker's start: a restarted worker is a new session
@@ -36,3 +37,7 @@ uint8[] episode_success    # ... and whether they succeeded (same length)
 float64 sq_dist_sum        # sum over steps, arenas and robots of |p_i - g_i|^2 [m^2]
 float64 arena_seconds      # time the worker spent stepping the arenas [s]
 float64 collect_seconds    # wall time of the chunk's collection [s]
+# Authenticated training (~training_key_file; 0 and empty without a key):
+uint64 run_nonce           # the run the chunk belongs to (the trainer's TrainerStatus.run_nonce)
+uint8[] mac                # tag over (run, team namespace, sequence, every field above but the
+                           # header; fcmnet::bridge::tagExperienceChunk), 32 bytes

@@ -35,6 +35,11 @@ uint64 chunks_duplicate       # sequence number already seen from that worker se
 uint64 chunks_out_of_order    # sequence number lower than one seen: discarded
 uint64 chunks_missing         # gaps in the sequence numbers (lost in transport)
 uint64 chunks_malformed       # wrong shape, NaN/Inf, bad action, unknown version
+uint64 chunks_oversized       # larger than any chunk of the run's shape can be (before any check)
+uint64 chunks_unauthenticated # training key: no tag, or a tag that does not verify (forged)
+uint64 chunks_other_run       # training key: tagged for another run (run_nonce not this run's)
+uint64 chunks_replayed        # training key: valid tag, but its sequence number is not newer than
+                              # its session's newest (or its session was replaced): a replay
 uint32 workers                # worker sessions that sent a chunk in the last ~worker_timeout_s
 uint32 worker_sessions        # worker sessions seen so far (a restarted worker is a new one)
 uint32 update_min_version     # policy versions of the chunks the last update used (0: none)
@@ -44,3 +49,8 @@ uint32 chunk_bytes            # serialized size of the newest chunk received [by
 float64 chunk_delay_s         # mean over the chunks received since the last update of (arrival -
                               # header.stamp) [s]: publication, transport and deserialisation;
                               # needs the machines' wall clocks synchronised (NaN: none)
+# Authenticated training (~training_key_file; false, 0 and empty without a key):
+bool authenticated            # chunks, statuses and the workers' weights are tagged and checked
+uint64 run_nonce              # this run's identity (drawn at the trainer's start): workers adopt it
+uint64 sequence               # 0, 1, 2, ... per run: a status is newer than the one before
+uint8[] mac                   # tag over (run, team namespace, sequence, every field but the header)

@@ -12,3 +12,5 @@ float64 success_radius_m   # the training arenas' success radius now (curriculum
 float32[] critic           # the trainer's exact critic parameters (with ppo.critic_time_input the
                            # weight file's critic is a stand-in)
 uint8[] value_norm         # the value normaliser's state (ValueNormalizer::saveState); empty: off
+uint8[] training_mac       # trainer with a training key: tag for the workers over (run, team
+                           # namespace, version, crc32, data and the four fields above); else empty

@@ -18,3 +18,8 @@ float64 steps_per_s        # env steps per second of the last chunk (collection 
 float64 publish_seconds    # time publish() took for the last chunk (serialisation) [s]
 uint32 chunk_bytes         # serialized size of the last chunk [bytes]
 float64 success_radius_m   # the arenas' success radius [m]
+uint32 trainer_status_ignored  # trainer statuses ignored: untagged, forged or replayed (training key)
+# Authenticated training (~training_key_file; 0 and empty without a key):
+uint64 run_nonce           # the run the worker follows (adopted from the trainer's status; 0: none)
+uint64 sequence            # 0, 1, 2, ... per session: a status is newer than the one before
+uint8[] mac                # tag over (run, team namespace, sequence, every field but the header)

@@ -12,8 +12,6 @@ namespace fcmnet::bridge {
 
 namespace {
 
-constexpr size_t kSeen = 1024;  // sequence numbers remembered per session
-
 template <typename T>
 bool allFinite(const std::vector<T>& v) {
   for (const T x : v)
@@ -103,6 +101,21 @@ std::string describeChunk(const fcmnet::ExperienceChunk& m) {
 
 std::string validateExperienceChunk(const fcmnet::ExperienceChunk& m, const ChunkShape& s,
                                     uint32_t newest_version) {
+  std::string err = checkChunkShape(m, s, newest_version);
+  return err.empty() ? checkChunkValues(m, s) : err;
+}
+
+uint64_t maxChunkBytes(const ChunkShape& s) {
+  const uint64_t te = uint64_t(s.steps) * uint64_t(s.update_arenas), ten = te * uint64_t(s.agents);
+  const uint64_t per_robot_step = 4 * (uint64_t(s.obs_dim) + uint64_t(s.state_dim) + 6 +
+                                       4 * uint64_t(s.hidden));  // 4 bytes each
+  const uint64_t per_arena_step = 2 + 24 + 5;  // done, time-out, key; an episode ended
+  return 4096 + kMaxWorkerIdBytes + ten * per_robot_step + te * per_arena_step +
+         4 * uint64_t(s.update_arenas) * uint64_t(s.agents);
+}
+
+std::string checkChunkShape(const fcmnet::ExperienceChunk& m, const ChunkShape& s,
+                            uint32_t newest_version) {
   // The worker id becomes a key of the trainer's ledger and a status field: bounded.
   if (m.worker.empty()) return "empty worker id";
   if (m.worker.size() > kMaxWorkerIdBytes)
@@ -149,6 +162,14 @@ std::string validateExperienceChunk(const fcmnet::ExperienceChunk& m, const Chun
   };
   for (const auto& z : sizes)
     if (z.got != z.want) return sizeError(z.name, z.got, z.want);
+  if (m.episode_lengths.size() > te)
+    return "episode_lengths has " + std::to_string(m.episode_lengths.size()) +
+           " elements, more than the chunk's steps x arenas " + std::to_string(te);
+  return "";
+}
+
+std::string checkChunkValues(const fcmnet::ExperienceChunk& m, const ChunkShape& s) {
+  const size_t te = size_t(m.steps) * m.arenas;
   const struct {
     const char* name;
     const std::vector<float>* v;
@@ -176,36 +197,6 @@ std::string validateExperienceChunk(const fcmnet::ExperienceChunk& m, const Chun
     if (m.timeouts[k] && !m.dones[k]) return "a time-out that is not a done";
   }
   return "";
-}
-
-ChunkLedger::Verdict ChunkLedger::record(const ChunkId& id, double now_s) {
-  auto it = workers_.find(id.worker);
-  if (it == workers_.end() || it->second.session != id.session) {
-    // A new worker, or a restarted one (new session): its numbering starts afresh.
-    Session s;
-    s.session = id.session;
-    s.last = id.sequence;
-    s.last_seen_s = now_s;
-    s.seen.insert(id.sequence);
-    workers_[id.worker] = s;
-    ++sessions_;
-    return Verdict::kFresh;
-  }
-  Session& s = it->second;
-  s.last_seen_s = now_s;
-  if (s.seen.count(id.sequence)) return Verdict::kDuplicate;
-  if (id.sequence < s.last) return Verdict::kOutOfOrder;
-  missing_ += id.sequence - s.last - 1;
-  s.last = id.sequence;
-  s.seen.insert(id.sequence);
-  while (s.seen.size() > kSeen) s.seen.erase(s.seen.begin());
-  return Verdict::kFresh;
-}
-
-int ChunkLedger::activeSessions(double now_s, double window_s) const {
-  int k = 0;
-  for (const auto& [name, s] : workers_) k += now_s - s.last_seen_s <= window_s ? 1 : 0;
-  return k;
 }
 
 ExperienceAssembler::ExperienceAssembler(const train::RolloutShape& shape)

@@ -49,6 +49,8 @@ const ParamTable<RolloutWorkerOptions>& RolloutWorkerOptions::paramTable() {
               "collect nothing the trainer cannot use");
     t.integer("max_chunks", FCMNET_PARAM_FIELD(max_chunks), 0, INT32_MAX,
               "exit after sending this many chunks (0: never)");
+    t.string("training_key_file", FCMNET_PARAM_FIELD(training_key_file),
+             "the trainer's training key: tag chunks, check its status and weights (\"\": off)");
     return t;
   }();
   return table;
@@ -68,6 +70,11 @@ RolloutWorkerOptions RolloutWorkerOptions::fromParams(ParamReader& p) {
   RolloutWorkerOptions o;
   paramTable().read(p, o);
   checkWorkerId(p, o);
+  try {
+    o.training_key = loadTrainingKey(o.training_key_file);
+  } catch (const TeamAuthError& e) {
+    p.fail("training_key_file", "'" + o.training_key_file + "'", e.what());
+  }
   p.finish();
   return o;
 }
@@ -109,7 +116,10 @@ WorkerWeights workerWeightsFromMessage(const fcmnet::Weights& msg) {
 }
 
 RolloutWorker::RolloutWorker(ros::NodeHandle nh, const RolloutWorkerOptions& options)
-    : nh_(nh), opt_(options) {
+    : nh_(nh),
+      opt_(options),
+      pacing_(options.envs, options.pause_while_learning),
+      filter_(options.training_key, nh.getNamespace()) {
   id_ = opt_.worker_id.empty() ? ros::this_node::getName() : opt_.worker_id;
   if (id_.size() > kMaxWorkerIdBytes)
     throw std::invalid_argument("worker id (the node name) '" + clipUntrusted(id_) + "' is over " +
@@ -122,12 +132,15 @@ RolloutWorker::RolloutWorker(ros::NodeHandle nh, const RolloutWorkerOptions& opt
   // The callback only stores the newest message; a few in the queue cover a busy spinner.
   weights_sub_ = nh_.subscribe("fcmnet/weights", 8, &RolloutWorker::onWeights, this,
                                ros::TransportHints().tcpNoDelay());
-  if (opt_.pause_while_learning)
+  if (opt_.pause_while_learning || opt_.training_key)  // the key: the run is in the status
     status_sub_ = nh_.subscribe("fcmnet/trainer_status", 4, &RolloutWorker::onTrainerStatus, this,
                                 ros::TransportHints().tcpNoDelay());
   ROS_INFO("rollout worker %s: %d arenas, %d thread(s), session %016llx; waiting for weights on %s",
            id_.c_str(), opt_.envs, opt_.threads, static_cast<unsigned long long>(session_),
            weights_sub_.getTopic().c_str());
+  if (opt_.training_key)
+    ROS_INFO("rollout worker %s: training authenticated with %s; waiting for the trainer's run",
+             id_.c_str(), opt_.training_key_file.c_str());
   publishStatus();
   thread_ = std::thread([this] { loop(); });
 }
@@ -151,12 +164,27 @@ void RolloutWorker::onWeights(const fcmnet::Weights::ConstPtr& msg) {
 }
 
 void RolloutWorker::onTrainerStatus(const fcmnet::TrainerStatus::ConstPtr& msg) {
-  trainer_learning_ = msg->max_policy_lag == 0 ? msg->learning_version : 0;
-  trainer_lag_ = msg->max_policy_lag;
-}
-
-bool RolloutWorker::learningFrom(uint32_t version) const {
-  return opt_.pause_while_learning && trainer_learning_.load() == version;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto v = filter_.offer(*msg);
+    statuses_ignored_ = uint32_t(filter_.ignored());
+    if (v == TrainerStatusFilter::Verdict::kIgnored) {
+      ROS_WARN_THROTTLE(10.0,
+                        "rollout worker %s: ignored a trainer status that is untagged, "
+                        "forged or replayed (%u so far)",
+                        id_.c_str(), statuses_ignored_.load());
+      return;
+    }
+    if (v == TrainerStatusFilter::Verdict::kAdopted) {
+      run_ = filter_.run();
+      ROS_INFO("rollout worker %s: following the trainer's run %016llx", id_.c_str(),
+               static_cast<unsigned long long>(run_.nonce));
+      // Weights that came before the status of their run can be checked now.
+      if (!newest_ && held_) newest_.swap(held_);
+      has_new_ = newest_ != nullptr;
+    }
+  }
+  pacing_.trainerStatus(msg->max_policy_lag, msg->learning_version);
 }
 
 bool RolloutWorker::installNewest() {
@@ -167,6 +195,24 @@ bool RolloutWorker::installNewest() {
     has_new_ = false;
   }
   if (!msg) return false;
+  if (opt_.training_key) {
+    RunIdentity run;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      run = run_;
+    }
+    if (!verifyWorkerWeights(*opt_.training_key, run, *msg)) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      held_ = msg;                     // perhaps of a run whose status has not come yet
+      if (!run.known()) return false;  // no run yet: not a rejection
+      ++weights_rejected_;
+      ROS_WARN_THROTTLE(10.0,
+                        "rollout worker %s: weights version %u rejected: no valid training "
+                        "tag for run %016llx",
+                        id_.c_str(), msg->version, static_cast<unsigned long long>(run.nonce));
+      return false;
+    }
+  }
   try {
     auto w = std::make_unique<WorkerWeights>(workerWeightsFromMessage(*msg));
     const int E = w->options.ppo.num_arenas;
@@ -182,15 +228,10 @@ bool RolloutWorker::installNewest() {
     }
     if (new_options || collector_->successRadius() != w->success_radius_m) {
       // New arenas (a new run, or the curriculum moved): fresh seeds for every rebuild.
-      uint64_t arena_seed, key_seed;
-      if (opt_.seed >= 0) {
-        arena_seed = resets_ == 0 ? uint64_t(opt_.seed) : counterHash(uint64_t(opt_.seed), resets_);
-        key_seed = uint64_t(opt_.seed);
-      } else {
-        arena_seed = key_seed = counterHash(uint64_t(w->options.run.seed),
-                                            std::hash<std::string>()(id_), session_, resets_);
-      }
-      collector_->reset(w->success_radius_m, arena_seed, key_seed);
+      const train::ArenaSeeds seeds =
+          train::workerArenaSeeds(opt_.seed, uint64_t(w->options.run.seed),
+                                  std::hash<std::string>()(id_), session_, resets_);
+      collector_->reset(w->success_radius_m, seeds.arena, seeds.key);
       ++resets_;
     }
     weights_ = std::move(w);
@@ -211,8 +252,7 @@ bool RolloutWorker::installNewest() {
 
 void RolloutWorker::loop() {
   uint64_t sequence = 0;
-  uint32_t counted_version = 0;
-  uint64_t sent_of_version = 0;  // chunks sent of counted_version
+  using Decision = train::WorkerPacing::Decision;
   while (!stop_ && ros::ok()) {
     // Any new message, also a lower version (a trainer restarted afresh), replaces the weights.
     if (has_new_) installNewest();
@@ -221,29 +261,21 @@ void RolloutWorker::loop() {
       continue;
     }
     const uint32_t version = weights_->version;
-    if (version != counted_version) {
-      counted_version = version;
-      sent_of_version = 0;
-    }
-    const uint64_t usable =
-        uint64_t(trainer_lag_.load() + 1) * uint64_t(weights_->options.ppo.num_arenas / opt_.envs);
-    if (opt_.pause_while_learning && sent_of_version >= usable) {
-      // The trainer can use no more chunks of this version: wait for the next one.
+    pacing_.actingWith(version);
+    const Decision d = pacing_.decide(version, weights_->options.ppo.num_arenas);
+    if (d != Decision::kCollect) {
+      // Used up: the trainer can use no more chunks of this version; learning: everything
+      // collected with it now would be stale. Either way: wait for the next one.
       ++pauses_;
-      while (!stop_ && ros::ok() && !has_new_) ros::WallDuration(0.002).sleep();
-      continue;
-    }
-    if (learningFrom(version)) {
-      // Everything collected with this version now would be stale: wait for the next one.
-      ++pauses_;
-      while (!stop_ && ros::ok() && !has_new_ && learningFrom(version))
+      while (!stop_ && ros::ok() && !has_new_ &&
+             (d == Decision::kUsedUp || pacing_.learningFrom(version)))
         ros::WallDuration(0.002).sleep();
       continue;
     }
     train::CollectInfo info;
     const auto abort = [&] {
       return stop_.load() || !ros::ok() || (opt_.abandon_stale && has_new_.load()) ||
-             learningFrom(version);
+             pacing_.learningFrom(version);
     };
     bool complete = false;
     try {
@@ -261,6 +293,23 @@ void RolloutWorker::loop() {
     steps_per_s_ = double(info.steps) * opt_.envs / std::max(info.seconds, 1e-9);
     auto msg = boost::make_shared<fcmnet::ExperienceChunk>();
     fillExperienceChunk(*storage_, info, ChunkId{id_, session_, sequence, version}, *msg);
+    if (opt_.training_key) {
+      RunIdentity run;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        run = run_;
+      }
+      tagExperienceChunk(*opt_.training_key, run, *msg);
+    }
+    // Nobody connected (a trainer that has not yet connected to this worker): TCPROS would drop
+    // the chunk, and a paced worker would then wait for weights that never come. Hold it.
+    while (!stop_ && ros::ok() && chunk_pub_.getNumSubscribers() == 0 &&
+           !(opt_.abandon_stale && has_new_.load()))
+      ros::WallDuration(0.01).sleep();
+    if (chunk_pub_.getNumSubscribers() == 0) {
+      if (!stop_ && ros::ok()) ++chunks_abandoned_;
+      continue;
+    }
     msg->header.stamp = wallStamp();
     chunk_bytes_ = ros::serialization::serializationLength(*msg);
     const double tp = ros::WallTime::now().toSec();
@@ -270,7 +319,7 @@ void RolloutWorker::loop() {
     collect_total_s_ += info.seconds;
     collected_steps_ += uint64_t(info.steps) * opt_.envs;
     ++sequence;
-    ++sent_of_version;
+    pacing_.sent();
     ++chunks_sent_;
     publishStatus();
     if (opt_.max_chunks > 0 && int64_t(chunks_sent_.load()) >= opt_.max_chunks) break;
@@ -305,6 +354,17 @@ void RolloutWorker::publishStatus() {
   s->success_radius_m = radius_m_;
   s->publish_seconds = publish_s_;
   s->chunk_bytes = chunk_bytes_;
+  s->trainer_status_ignored = statuses_ignored_;
+  std::lock_guard<std::mutex> status_lock(status_mutex_);  // sequence numbers in publication order
+  s->sequence = status_sequence_++;
+  if (opt_.training_key) {
+    RunIdentity run;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      run = run_;
+    }
+    tagWorkerStatus(*opt_.training_key, run, *s);
+  }
   status_pub_.publish(s);
 }
 

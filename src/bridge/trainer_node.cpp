@@ -10,6 +10,7 @@
 
 #include "fcmnet/Weights.h"
 #include "fcmnet/bridge/conversions.h"
+#include "fcmnet/bridge/training_auth.h"
 #include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/core/weights_file.h"
@@ -54,145 +55,9 @@ class RosLineBuf : public std::streambuf {
 
 }  // namespace
 
-std::string toString(TrainerMode m) {
-  switch (m) {
-    case TrainerMode::kEmbedded:
-      return "embedded";
-    case TrainerMode::kAggregate:
-      return "aggregate";
-  }
-  throw std::invalid_argument("not a TrainerMode value: " + std::to_string(static_cast<int>(m)));
-}
-
-TrainerMode parseTrainerMode(std::string_view field, const std::string& s) {
-  return parseEnumWord(field, s, {TrainerMode::kEmbedded, TrainerMode::kAggregate});
-}
-
-const ParamTable<TrainerNodeOptions>& TrainerNodeOptions::paramTable() {
-  static const ParamTable<TrainerNodeOptions> table = [] {
-    ParamTable<TrainerNodeOptions> t;
-    t.string("config", FCMNET_PARAM_FIELD(config),
-             "training options, a YAML file; required unless ~resume");
-    t.list("set", FCMNET_PARAM_FIELD(overrides),
-           "section.key=value overrides applied after the file, in order");
-    t.string("run_dir", FCMNET_PARAM_FIELD(run_dir), "the run directory").required();
-    t.boolean("resume", FCMNET_PARAM_FIELD(resume), "continue the run in ~run_dir");
-    t.integer("wait_for_subscribers", FCMNET_PARAM_FIELD(wait_for_subscribers), 0, 1000,
-              "start updating once this many subscribers are connected to fcmnet/weights");
-    t.real("wait_for_subscribers_s", FCMNET_PARAM_FIELD(wait_for_subscribers_s), 0.0, 3600.0,
-           "... waiting at most this long [s]");
-    t.boolean("exit_when_done", FCMNET_PARAM_FIELD(exit_when_done),
-              "exit (status 0) at run.total_steps");
-    t.enumChoice("mode", FCMNET_PARAM_FIELD(mode),
-                 {TrainerMode::kEmbedded, TrainerMode::kAggregate},
-                 "own vectorized arenas, or experience from rollout_worker nodes");
-    t.integer("max_policy_lag", FCMNET_PARAM_FIELD(max_policy_lag), 0, 1000,
-              "aggregate: use chunks of at most this many versions before the current one");
-    t.real("worker_timeout_s", FCMNET_PARAM_FIELD(worker_timeout_s), 0.1, 3600.0,
-           "aggregate: a worker session silent this long is not counted [s]");
-    t.real("warn_period_s", FCMNET_PARAM_FIELD(warn_period_s), 0.0, 3600.0,
-           "aggregate: at most one warning about rejected chunks per period [s]");
-    t.integer("experience_queue_size", FCMNET_PARAM_FIELD(experience_queue_size), 1, 10000,
-              "aggregate: subscriber queue of fcmnet/experience [chunks]");
-    t.integer("local_envs", FCMNET_PARAM_FIELD(local_envs), 0, 1024,
-              "aggregate: the trainer also collects chunks of this many arenas (0: none)");
-    t.real("local_wait_s", FCMNET_PARAM_FIELD(local_wait_s), 0.0, 3600.0,
-           "aggregate with ~local_envs: collect more only after this long without chunks [s]");
-    t.string("weights_secret_key_file", FCMNET_PARAM_FIELD(weights_secret_key_file),
-             "sign every published weights message with this key (\"\": unsigned)");
-    t.real("status_period_s", FCMNET_PARAM_FIELD(status_period_s), 0.0, 3600.0,
-           "republish the status when none went out for this long (0: off) [s]");
-    return t;
-  }();
-  return table;
-}
-
-namespace {
-// The rules across trainer_node's parameters, in the order fromParams checks them.
-
-void checkRunDir(const TrainerNodeOptions& o) {
-  if (o.run_dir.empty())
-    throw std::invalid_argument("parameter ~run_dir = '' is invalid: give a run directory");
-}
-
-void checkConfigOrResume(const TrainerNodeOptions& o) {
-  if (o.config.empty() && !o.resume)
-    throw std::invalid_argument(
-        "parameter ~config is not set: give a training options file (config/pathfinding.yaml, "
-        "config/reference.yaml), or ~resume: true to continue the run in ~run_dir");
-}
-
-/// Parameters of aggregate mode would be ignored by an embedded trainer: an error, not silence.
-void checkAggregateOnly(ParamReader& p, const TrainerNodeOptions& o) {
-  if (o.mode == TrainerMode::kAggregate) return;
-  for (const char* name : {"max_policy_lag", "worker_timeout_s", "warn_period_s",
-                           "experience_queue_size", "local_envs", "local_wait_s"})
-    if (p.has(name))
-      p.fail(name, TrainerNodeOptions::paramTable().row(name).value(o),
-             "applies to aggregate mode only, and ~mode = " + toString(o.mode) +
-                 " (set ~mode: aggregate, or remove ~" + name + ")");
-}
-
-void readWeightsSecretKey(ParamReader& p, TrainerNodeOptions& o) {
-  if (o.weights_secret_key_file.empty()) return;
-  try {
-    o.weights_secret_key =
-        std::make_shared<const WeightsSecretKey>(loadWeightsSecretKey(o.weights_secret_key_file));
-  } catch (const WeightsKeyError& e) {
-    p.fail("weights_secret_key_file", "'" + o.weights_secret_key_file + "'", e.what());
-  }
-}
-
-/// A status every few ms floods the topic.
-void checkStatusPeriod(ParamReader& p, const TrainerNodeOptions& o) {
-  if (o.status_period_s > 0 && o.status_period_s < 0.1)
-    p.fail("status_period_s", TrainerNodeOptions::paramTable().row("status_period_s").value(o),
-           "0 (off) or [0.1, 3600] s (a status every few ms floods "
-           "the topic)");
-}
-}  // namespace
-
-TrainerNodeOptions TrainerNodeOptions::fromParams(ParamReader& p) {
-  TrainerNodeOptions o;
-  paramTable().read(p, o);
-  checkRunDir(o);
-  checkConfigOrResume(o);
-  checkAggregateOnly(p, o);
-  readWeightsSecretKey(p, o);
-  checkStatusPeriod(p, o);
-  p.finish();
-  return o;
-}
-
-bool statusDue(double last_s, double now_s, double period_s) {
-  return period_s > 0 && now_s - last_s >= period_s;
-}
-
-train::TrainOptions trainOptionsFor(const TrainerNodeOptions& o) {
-  return (o.resume && o.config.empty()) ? train::Trainer::resumeOptions(o.run_dir, o.overrides)
-                                        : train::loadTrainOptions(o.config, o.overrides);
-}
-
-std::string trainerWeightsBytes(const train::Trainer& trainer, uint32_t version,
-                                const WeightsSecretKey* key) {
-  if (!key) return trainerWeightsBytes(trainer);
-  const std::string bytes = trainerWeightsBytes(trainer);
-  return signWeights(loadWeightsFromBytes(bytes), version, *key);
-}
-
-std::string trainerWeightsBytes(const train::Trainer& trainer) {
-  const ModelConfig& cfg = trainer.modelConfig();
-  const NetworkSpec cs = criticSpec(cfg);
-  if (trainer.criticParams().size() == cs.layout().size())
-    return saveWeightsToBytes(cfg, trainer.actorParams(), trainer.criticParams());
-  // Critic with a time input (not the weight file's layout): an actor-only file, as
-  // Trainer::saveCheckpoint's weights.safetensors (aggregate mode sends the exact critic in the
-  // message's own fields).
-  return saveWeightsToBytes(cfg, trainer.actorParams());
-}
-
 TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
     : nh_(nh), opt_(options) {
+  if (opt_.training_key) run_ = newRunIdentity(nh_.getNamespace());
   train::TrainOptions topts;
   try {
     topts = trainOptionsFor(opt_);
@@ -208,6 +73,14 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
   weights_pub_ = nh_.advertise<fcmnet::Weights>("fcmnet/weights", 4, true);
   status_pub_ = nh_.advertise<fcmnet::TrainerStatus>("fcmnet/trainer_status", 1, true);
   aggregate_ = opt_.mode == TrainerMode::kAggregate;
+  train::AggregatorOptions ao;
+  ao.update_arenas = trainer_->rolloutShape().arenas;
+  ao.max_policy_lag = opt_.max_policy_lag;
+  ao.local_envs = opt_.local_envs;
+  ao.local_wait_s = opt_.local_wait_s;
+  ao.worker_timeout_s = opt_.worker_timeout_s;
+  ao.authenticated = opt_.training_key != nullptr;
+  agg_ = std::make_unique<train::ExperienceAggregator>(ao);
   publishWeights();
   if (aggregate_ && opt_.local_envs > 0) {
     const int E = trainer_->rolloutShape().arenas;
@@ -221,7 +94,7 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
   }
   if (aggregate_) {
     chunk_shape_ = ChunkShape::of(trainer_->rolloutShape(), trainer_->modelConfig().num_actions);
-    // The callback moves each chunk to pending_ at once: the queue only fills while the spinner
+    // The callback moves each chunk to agg_ at once: this queue only fills while the spinner
     // thread is starved (then the oldest are dropped; counted as missing sequence numbers).
     experience_sub_ =
         nh_.subscribe("fcmnet/experience", uint32_t(opt_.experience_queue_size),
@@ -237,6 +110,13 @@ TrainerNode::TrainerNode(ros::NodeHandle nh, const TrainerNodeOptions& options)
            trainer_->modelConfig().describe().c_str(), opt_.run_dir.c_str(),
            opt_.resume ? "resumed at" : "starting at", static_cast<long>(trainer_->updates()),
            version_, weights_bytes_);
+  if (opt_.training_key)
+    ROS_INFO("trainer: training authenticated with %s, run %016llx (docs/security.md)",
+             opt_.training_key_file.c_str(), static_cast<unsigned long long>(run_.nonce));
+  else if (aggregate_)
+    ROS_WARN(
+        "trainer: NO TRAINING KEY (~training_key_file): experience chunks and statuses are not "
+        "authenticated; any node on the ROS graph can feed this trainer (docs/security.md)");
   if (opt_.weights_secret_key)
     ROS_INFO("trainer: weights signed with %s (docs/security.md)",
              opt_.weights_secret_key_file.c_str());
@@ -310,47 +190,28 @@ void TrainerNode::onChunk(const fcmnet::ExperienceChunk::ConstPtr& msg) {
   uint32_t newest = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    ++chunks_received_;
-    newest = version_;
-    chunk_bytes_ = bytes;
-    delay_sum_s_ += delay;
-    ++delay_count_;
-    delay_total_s_ += delay;
-    ++delay_total_n_;
+    agg_->arrived(bytes, delay);
+    newest = agg_->publishedVersion();
   }
-  const std::string err = validateExperienceChunk(*msg, chunk_shape_, newest);
-  const char* why = nullptr;
   std::string detail;
+  train::ChunkVerdict v =
+      checkIncomingChunk(*msg, bytes, chunk_shape_, newest, opt_.training_key.get(), run_, &detail);
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!err.empty()) {
-      ++chunks_malformed_;
-      why = "malformed";
-      detail = err;
+    if (v != train::ChunkVerdict::kQueued) {
+      agg_->rejected(v);
     } else {
       const ChunkId id{msg->worker, msg->session, msg->sequence, msg->policy_version};
-      const auto verdict = ledger_.record(id, ros::WallTime::now().toSec());
-      if (verdict == ChunkLedger::Verdict::kDuplicate) {
-        ++chunks_duplicate_;
-        why = "duplicate";
-      } else if (verdict == ChunkLedger::Verdict::kOutOfOrder) {
-        ++chunks_out_of_order_;
-        why = "out of order";
-      } else if (!withinLag(msg->policy_version, version_, opt_.max_policy_lag)) {
-        ++chunks_stale_;  // expected at lag 0: chunks finished while the trainer was learning
-      } else {
-        pending_.push_back(msg);
-        // Drop what has gone stale meanwhile (a worker faster than the updates).
-        while (!pending_.empty() &&
-               !withinLag(pending_.front()->policy_version, version_, opt_.max_policy_lag)) {
-          pending_.pop_front();
-          ++chunks_stale_;
-        }
-      }
+      // The payload: the message, kept alive by the queue's handle.
+      v = agg_->offer(id, int(msg->arenas),
+                      std::shared_ptr<const void>(msg.get(), [msg](const void*) {}),
+                      ros::WallTime::now().toSec());
     }
   }
-  if (why)  // the worker id is untrusted (any length): describeChunk clips it
-    ROS_WARN_THROTTLE(opt_.warn_period_s, "trainer: rejected a %s chunk %s%s%s", why,
+  // Stale chunks are expected at lag 0 (finished while the trainer was learning): no warning.
+  if (v != train::ChunkVerdict::kQueued && v != train::ChunkVerdict::kStale)
+    // the worker id is untrusted (any length): describeChunk clips it
+    ROS_WARN_THROTTLE(opt_.warn_period_s, "trainer: rejected a %s chunk %s%s%s", toString(v),
                       describeChunk(*msg).c_str(), detail.empty() ? "" : ": ",
                       clipUntrusted(detail, kMaxUntrustedErrorChars).c_str());
   cv_.notify_all();
@@ -377,97 +238,70 @@ fcmnet::ExperienceChunk::ConstPtr TrainerNode::collectLocal() {
 
 void TrainerNode::aggregateLoop() {
   ExperienceAssembler assembler(trainer_->rolloutShape());
-  std::deque<fcmnet::ExperienceChunk::ConstPtr> carry;  // did not fit the last update
-  const int lag = opt_.max_policy_lag;
+  using Step = train::ExperienceAggregator::Step;
   while (!stop_ && ros::ok() && trainer_->envSteps() < trainer_->options().run.total_steps) {
     assembler.clear();
     const double t0 = ros::WallTime::now().toSec();
     const uint32_t current = static_cast<uint32_t>(trainer_->updates() + 1);
-    std::deque<fcmnet::ExperienceChunk::ConstPtr> candidates;
-    candidates.swap(carry);
-    uint64_t stale = 0;
-    int local_arenas = 0;    // collected here for this update
-    double last_added = t0;  // when this update last got a chunk (or began)
-    while (!assembler.full() && !stop_ && ros::ok()) {
-      fcmnet::ExperienceChunk::ConstPtr c;
-      if (!candidates.empty()) {
-        c = candidates.front();
-        candidates.pop_front();
-      } else {
-        std::unique_lock<std::mutex> lock(mutex_);
-        if (pending_.empty()) {
-          const double now = ros::WallTime::now().toSec();
-          // No worker chunk waiting: the trainer collects its own share (one chunk of
-          // ~local_envs arenas) at once, and more only when the workers have sent nothing for
-          // ~local_wait_s (a worker's chunk of this version would otherwise come too late).
-          if (local_ && assembler.freeArenas() >= opt_.local_envs &&
-              (local_arenas < opt_.local_envs || now - last_added >= opt_.local_wait_s)) {
-            lock.unlock();
-            assembler.add(*collectLocal());
-            local_arenas += opt_.local_envs;
-            last_added = ros::WallTime::now().toSec();
-            std::lock_guard<std::mutex> relock(mutex_);
-            ++chunks_local_;
-            continue;
-          }
-          double wait_s = 0.1;
-          if (local_ && assembler.freeArenas() >= opt_.local_envs)
-            wait_s = std::clamp(last_added + opt_.local_wait_s - now, 1e-3, 0.1);
-          cv_.wait_for(lock, std::chrono::duration<double>(wait_s));
-          continue;
+    std::unique_lock<std::mutex> lock(mutex_);
+    agg_->beginUpdate(current, t0);
+    bool full = false;
+    while (!full && !stop_ && ros::ok()) {
+      Step step = agg_->next(ros::WallTime::now().toSec());
+      switch (step.kind) {
+        case Step::kAdd:
+          lock.unlock();  // the copy, outside the lock (the callback goes on)
+          assembler.add(*static_cast<const fcmnet::ExperienceChunk*>(step.payload.get()));
+          step.payload.reset();
+          lock.lock();
+          break;
+        case Step::kCollectLocal: {
+          lock.unlock();
+          const auto local = collectLocal();
+          assembler.add(*local);
+          lock.lock();
+          agg_->localAdded({local->worker, local->session, local->sequence, local->policy_version},
+                           ros::WallTime::now().toSec());
+          break;
         }
-        c = pending_.front();
-        pending_.pop_front();
+        case Step::kWait:
+          cv_.wait_for(lock, std::chrono::duration<double>(step.wait_s));
+          break;
+        case Step::kFull:
+          full = true;
+          break;
       }
-      if (!withinLag(c->policy_version, current, lag)) {
-        ++stale;
-        continue;
-      }
-      if (int(c->arenas) > assembler.freeArenas()) {
-        carry.push_back(c);  // workers of different ~envs: it may fit the next update
-        continue;
-      }
-      assembler.add(*c);
-      last_added = ros::WallTime::now().toSec();
     }
-    if (!assembler.full()) break;  // stopping
+    if (!full) break;  // stopping
+    agg_->finishUpdate();
+    lock.unlock();
     train::CollectInfo info = assembler.info();
     info.seconds = ros::WallTime::now().toSec() - t0;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      chunks_stale_ += stale;
-      chunks_used_ += uint64_t(assembler.chunks());
-      update_min_version_ = assembler.minVersion();
-      update_max_version_ = assembler.maxVersion();
-      update_workers_ = assembler.workers();
-      chunk_delay_s_ = delay_count_ > 0 ? delay_sum_s_ / delay_count_ : kNaN;
-      delay_sum_s_ = 0;
-      delay_count_ = 0;
-      learning_version_ = current;
-    }
     publishStatus(fcmnet::TrainerStatus::RUNNING);  // workers: chunks of `current` suffice
     if (!trainer_->stepWith(assembler.storage(), info)) break;
   }
   std::lock_guard<std::mutex> lock(mutex_);
+  const train::AggregatorReport r = agg_->report(ros::WallTime::now().toSec());
   ROS_INFO(
       "trainer: aggregate: %llu chunks received, %llu used, %llu stale, %llu duplicate, %llu out "
-      "of order, %llu missing, %llu malformed, %llu local; %d worker sessions; %u bytes per chunk; "
-      "mean delay (stamp -> arrival) %.2f ms",
-      static_cast<unsigned long long>(chunks_received_),
-      static_cast<unsigned long long>(chunks_used_), static_cast<unsigned long long>(chunks_stale_),
-      static_cast<unsigned long long>(chunks_duplicate_),
-      static_cast<unsigned long long>(chunks_out_of_order_),
-      static_cast<unsigned long long>(ledger_.missing()),
-      static_cast<unsigned long long>(chunks_malformed_),
-      static_cast<unsigned long long>(chunks_local_), ledger_.sessions(), chunk_bytes_,
-      delay_total_n_ ? 1e3 * delay_total_s_ / double(delay_total_n_) : kNaN);
+      "of order, %llu missing, %llu malformed, %llu oversized, %llu unauthenticated, %llu of "
+      "other runs, %llu replayed, %llu local; %u worker sessions; %u bytes per chunk; mean delay "
+      "(stamp -> arrival) %.2f ms",
+      static_cast<unsigned long long>(r.received), static_cast<unsigned long long>(r.used),
+      static_cast<unsigned long long>(r.stale), static_cast<unsigned long long>(r.duplicate),
+      static_cast<unsigned long long>(r.out_of_order), static_cast<unsigned long long>(r.missing),
+      static_cast<unsigned long long>(r.malformed), static_cast<unsigned long long>(r.oversized),
+      static_cast<unsigned long long>(r.unauthenticated),
+      static_cast<unsigned long long>(r.other_run), static_cast<unsigned long long>(r.replayed),
+      static_cast<unsigned long long>(r.local), r.worker_sessions, r.chunk_bytes,
+      1e3 * agg_->meanDelay());
 }
 
 void TrainerNode::onUpdate(const train::UpdateStats& st) {
   // Trainer thread, between updates: the parameters are not changing.
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    learning_version_ = 0;
+    agg_->updateLearned();
     if (std::isfinite(st.eval_episode_length)) {
       last_eval_length_ = st.eval_episode_length;
       last_eval_success_ = st.eval_success_rate;
@@ -493,9 +327,11 @@ void TrainerNode::publishWeights() {
       msg->value_norm.assign(vn.begin(), vn.end());
     }
   }
+  if (opt_.training_key) tagWorkerWeights(*opt_.training_key, run_, *msg);
   msg->header.stamp = wallStamp();
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    agg_->setPublishedVersion(version);
     version_ = version;
     weights_bytes_ = static_cast<uint32_t>(msg->data.size());
   }
@@ -535,14 +371,15 @@ void TrainerNode::publishStatus(uint8_t state, const std::string& message) {
     s->eval_success_rate = have_eval ? last_eval_success_ : kNaN;
     s->mode = toString(opt_.mode);
     s->max_policy_lag = uint32_t(opt_.max_policy_lag);
-    s->learning_version = learning_version_;
-    s->chunks_used = chunks_used_;
-    s->chunks_local = chunks_local_;
-    s->update_min_version = update_min_version_;
-    s->update_max_version = update_max_version_;
+    const train::AggregatorReport r = agg_->report(ros::WallTime::now().toSec());
+    s->learning_version = r.learning_version;
+    s->chunks_used = r.used;
+    s->chunks_local = r.local;
+    s->update_min_version = r.update_min_version;
+    s->update_max_version = r.update_max_version;
     s->update_workers.clear();  // ids from the chunks: untrusted
-    for (const std::string& w : update_workers_) s->update_workers.push_back(clipUntrusted(w));
-    s->chunk_delay_s = chunks_used_ > 0 ? chunk_delay_s_ : kNaN;
+    for (const std::string& w : r.update_workers) s->update_workers.push_back(clipUntrusted(w));
+    s->chunk_delay_s = r.chunk_delay_s;
     fillReceptionLocked(*s);
   }
   sendStatusLocked(s);
@@ -563,22 +400,29 @@ void TrainerNode::onStatusTimer(const ros::SteadyTimerEvent&) {
 }
 
 void TrainerNode::fillReceptionLocked(fcmnet::TrainerStatus& s) const {
-  s.chunks_received = chunks_received_;
-  s.chunks_stale = chunks_stale_;
-  s.chunks_duplicate = chunks_duplicate_;
-  s.chunks_out_of_order = chunks_out_of_order_;
-  s.chunks_missing = ledger_.missing();
-  s.chunks_malformed = chunks_malformed_;
-  s.workers = static_cast<uint32_t>(
-      ledger_.activeSessions(ros::WallTime::now().toSec(), opt_.worker_timeout_s));
-  s.worker_sessions = static_cast<uint32_t>(ledger_.sessions());
-  s.chunk_bytes = chunk_bytes_;
+  const train::AggregatorReport r = agg_->report(ros::WallTime::now().toSec());
+  s.chunks_received = r.received;
+  s.chunks_stale = r.stale;
+  s.chunks_duplicate = r.duplicate;
+  s.chunks_out_of_order = r.out_of_order;
+  s.chunks_missing = r.missing;
+  s.chunks_malformed = r.malformed;
+  s.chunks_oversized = r.oversized;
+  s.chunks_unauthenticated = r.unauthenticated;
+  s.chunks_other_run = r.other_run;
+  s.chunks_replayed = r.replayed;
+  s.workers = r.workers;
+  s.worker_sessions = r.worker_sessions;
+  s.chunk_bytes = r.chunk_bytes;
 }
 
 void TrainerNode::sendStatusLocked(const boost::shared_ptr<fcmnet::TrainerStatus>& s) {
   // Under status_mutex_, so that statuses go out in the order they are made: a periodic copy never
   // follows a newer status.
   s->header.stamp = wallStamp();
+  s->sequence = status_sequence_++;
+  s->authenticated = opt_.training_key != nullptr;
+  if (opt_.training_key) tagTrainerStatus(*opt_.training_key, run_, *s);
   last_status_ = s;
   last_status_s_ = steadyNow();
   status_pub_.publish(s);

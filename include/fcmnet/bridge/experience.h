@@ -13,18 +13,14 @@
 #include <vector>
 
 #include "fcmnet/ExperienceChunk.h"
+#include "fcmnet/train/experience_aggregator.h"
 #include "fcmnet/train/rollout.h"
 #include "fcmnet/train/rollout_collector.h"
 
 namespace fcmnet::bridge {
 
-/// Identity of a chunk: who sent it, which of its sequence, acted by which weights version.
-struct ChunkId {
-  std::string worker;
-  uint64_t session = 0;
-  uint64_t sequence = 0;
-  uint32_t policy_version = 0;
-};
+/// Identity of a chunk (who sent it, which of its sequence, which version acted).
+using train::ChunkId;
 
 /// A chunk message from collected experience (`r` complete, T = r.shape().steps) and its info.
 void fillExperienceChunk(const train::RolloutStorage& r, const train::CollectInfo& info,
@@ -58,44 +54,20 @@ std::string describeChunk(const fcmnet::ExperienceChunk& msg);
 /// is wrong (the first problem found).
 std::string validateExperienceChunk(const fcmnet::ExperienceChunk& msg, const ChunkShape& shape,
                                     uint32_t newest_version);
+/// The two halves of validateExperienceChunk, for a trainer that checks a tag in between (sizes
+/// before the cost of a tag, values after): the worker id, the version, the header fields and
+/// every array's size (the episode lists at most one episode per arena and step) ...
+std::string checkChunkShape(const fcmnet::ExperienceChunk& msg, const ChunkShape& shape,
+                            uint32_t newest_version);
+/// ... and the values of a chunk whose shape passed.
+std::string checkChunkValues(const fcmnet::ExperienceChunk& msg, const ChunkShape& shape);
+/// The largest serialized size a chunk of `shape` can have (E = the update's, the longest worker
+/// id, an episode ending in every arena at every step, a tag) [bytes]: a larger one is oversized.
+uint64_t maxChunkBytes(const ChunkShape& shape);
 
-/// The trainer's bookkeeping of worker sequences (ROS 1 delivers one publisher's messages in order
-/// over one TCPROS connection, so anything else means a replay or a misbehaving sender).
-class ChunkLedger {
- public:
-  enum class Verdict {
-    kFresh,       ///< the next (or a later: gaps counted) sequence number of its session
-    kDuplicate,   ///< a sequence number already seen from that session
-    kOutOfOrder,  ///< lower than one seen, and not seen itself
-  };
-  /// Records chunk `id` (a new session of a worker replaces the old one: a restart).
-  Verdict record(const ChunkId& id, double now_s);
-  /// Sequence numbers skipped so far (chunks that never arrived).
-  uint64_t missing() const { return missing_; }
-  /// Sessions that sent a chunk within `window_s` of `now_s`.
-  int activeSessions(double now_s, double window_s) const;
-  /// Sessions seen so far.
-  int sessions() const { return sessions_; }
-
- private:
-  struct Session {
-    uint64_t session = 0;
-    uint64_t last = 0;
-    double last_seen_s = 0;
-    std::set<uint64_t> seen;  // the last kSeen sequence numbers
-  };
-  std::map<std::string, Session> workers_;
-  uint64_t missing_ = 0;
-  int sessions_ = 0;
-};
-
-/// Whether a chunk acted by `chunk_version` may train the update that starts from weights
-/// `current_version`: current - max_lag <= chunk <= current (the PPO ratio is then taken against
-/// the chunk's behaviour log-probs).
-inline bool withinLag(uint32_t chunk_version, uint32_t current_version, int max_lag) {
-  return chunk_version <= current_version &&
-         int64_t(current_version) - int64_t(chunk_version) <= int64_t(max_lag);
-}
+/// The trainer's bookkeeping of worker sequences and the lag rule (ROS-free, in src/train).
+using train::ChunkLedger;
+using train::withinLag;
 
 /// Fills one update's experience from chunks, arena block by arena block, in arrival order.
 class ExperienceAssembler {

@@ -12,7 +12,13 @@
 /// Every step of a chunk is acted by one weights version; new weights are installed between
 /// chunks, or, with ~abandon_stale (default), at once, dropping the chunk in progress (which the
 /// trainer would discard as stale anyway). Collection runs in a thread of its own; the weights
-/// callback only stores the newest message.
+/// callback only stores the newest message. When to collect and when to wait is
+/// train::WorkerPacing's (ROS-free, fcmnet/train/worker_pacing.h).
+///
+/// Authenticated training (~training_key_file, docs/security.md): the worker follows the run
+/// announced in the trainer's tagged status (TrainerStatusFilter: an untagged, forged or replayed
+/// status is ignored and counted), installs only weights whose training tag verifies for that run,
+/// and tags its chunks and statuses with it.
 
 #include <ros/ros.h>
 
@@ -27,10 +33,12 @@
 #include "fcmnet/TrainerStatus.h"
 #include "fcmnet/Weights.h"
 #include "fcmnet/bridge/params.h"
+#include "fcmnet/bridge/training_auth.h"
 #include "fcmnet/core/parameters.h"
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/train_options.h"
 #include "fcmnet/train/value_norm.h"
+#include "fcmnet/train/worker_pacing.h"
 
 namespace fcmnet::bridge {
 
@@ -46,6 +54,10 @@ struct RolloutWorkerOptions {
   /// new weights arrive.
   bool pause_while_learning = true;
   int64_t max_chunks = 0;  ///< stop sending after this many chunks (0 = never; benchmarks)
+  /// Authenticated training (docs/security.md): the trainer's training key file and the key read
+  /// from it at start-up; "" = unauthenticated (as before).
+  std::string training_key_file;
+  std::shared_ptr<const TeamKey> training_key;
 
   /// The node's parameters (rollout_worker.cpp; the defaults are the initialisers above).
   static const ParamTable<RolloutWorkerOptions>& paramTable();
@@ -81,7 +93,6 @@ class RolloutWorker {
  private:
   void onWeights(const fcmnet::Weights::ConstPtr& msg);
   void onTrainerStatus(const fcmnet::TrainerStatus::ConstPtr& msg);
-  bool learningFrom(uint32_t version) const;
   void loop();
   bool installNewest();
   void publishStatus();
@@ -93,11 +104,16 @@ class RolloutWorker {
   ros::Subscriber weights_sub_, status_sub_;
   ros::Publisher chunk_pub_, status_pub_;
 
-  std::mutex mutex_;                  // guards newest_
+  std::mutex mutex_;                  // guards newest_, held_, filter_, run_
   fcmnet::Weights::ConstPtr newest_;  // not yet installed
+  fcmnet::Weights::ConstPtr held_;    // with a key: failed its tag (it may be of a run to adopt)
   std::atomic<bool> has_new_{false};
-  std::atomic<uint32_t> trainer_learning_{0};  // the trainer's learning_version at lag 0, else 0
-  std::atomic<uint32_t> trainer_lag_{0};       // the trainer's ~max_policy_lag (status)
+  train::WorkerPacing pacing_;
+  TrainerStatusFilter filter_;
+  RunIdentity run_;  // the run followed (with a key; copied from filter_)
+  std::atomic<uint32_t> statuses_ignored_{0};
+  std::mutex status_mutex_;  // the status's sequence and publication
+  uint64_t status_sequence_ = 0;
 
   // Collection thread only.
   std::unique_ptr<WorkerWeights> weights_;

@@ -21,6 +21,14 @@
 /// ~max_policy_lag of the weights being trained (0: only the current one), then runs
 /// Trainer::stepWith. Rejected chunks are counted in the status and warned about (throttled).
 /// Workers may come and go at any time: that changes how fast updates fill, not what they hold.
+/// What is decided about chunks (accepted or why not, the queue, an update's fill, the counters)
+/// is train::ExperienceAggregator's (ROS-free, fcmnet/train/experience_aggregator.h); the node
+/// converts, checks (checkIncomingChunk), schedules and publishes.
+///
+/// Authenticated training (~training_key_file, docs/security.md): the node draws a run identity
+/// at start (a random nonce and its namespace), announces it in its tagged, latched status, tags
+/// every status and the workers' part of every weights message, and drops (and counts) chunks
+/// that are untagged or forged, of another run, replayed or oversized.
 
 #include <ros/ros.h>
 
@@ -38,7 +46,10 @@
 #include "fcmnet/TrainerStatus.h"
 #include "fcmnet/bridge/experience.h"
 #include "fcmnet/bridge/params.h"
+#include "fcmnet/core/run_auth.h"
+#include "fcmnet/core/team_auth.h"
 #include "fcmnet/core/weights_signing.h"
+#include "fcmnet/train/experience_aggregator.h"
 #include "fcmnet/train/trainer.h"
 
 namespace fcmnet::bridge {
@@ -80,6 +91,11 @@ struct TrainerNodeOptions {
   /// weights message is signed with, and the key read from it at start-up; "" = unsigned.
   std::string weights_secret_key_file;
   std::shared_ptr<const WeightsSecretKey> weights_secret_key;
+  /// Authenticated training (docs/security.md): the key file (the team key or a training key of
+  /// its own, 32 raw bytes, mode 0600) that chunks, statuses and the workers' weights are tagged
+  /// with, and the key read from it at start-up; "" = unauthenticated (as before).
+  std::string training_key_file;
+  std::shared_ptr<const TeamKey> training_key;
 
   /// The node's parameters (trainer_node.cpp; the defaults are the initialisers above).
   static const ParamTable<TrainerNodeOptions>& paramTable();
@@ -134,6 +150,7 @@ class TrainerNode {
 
   ros::NodeHandle nh_;
   TrainerNodeOptions opt_;
+  RunIdentity run_;  // nonce 0 without a training key
   std::unique_ptr<std::streambuf> log_buf_;
   std::unique_ptr<std::ostream> log_;
   std::unique_ptr<train::Trainer> trainer_;
@@ -151,6 +168,7 @@ class TrainerNode {
   std::mutex status_mutex_;  // taken before mutex_
   boost::shared_ptr<fcmnet::TrainerStatus> last_status_;
   double last_status_s_ = 0;
+  uint64_t status_sequence_ = 0;
   ros::SteadyTimer status_timer_;
 
   std::mutex mutex_;  // guards the fields below
@@ -160,20 +178,7 @@ class TrainerNode {
   uint32_t version_ = 0;
   uint32_t weights_bytes_ = 0;
   double last_eval_length_ = 0, last_eval_success_ = 0;
-  // Aggregate mode: chunks waiting for the training thread, and the counts of the status.
-  std::deque<fcmnet::ExperienceChunk::ConstPtr> pending_;
-  ChunkLedger ledger_;
-  uint64_t chunks_received_ = 0, chunks_used_ = 0, chunks_stale_ = 0, chunks_duplicate_ = 0,
-           chunks_out_of_order_ = 0, chunks_malformed_ = 0, chunks_local_ = 0;
-  uint32_t update_min_version_ = 0, update_max_version_ = 0;
-  uint32_t learning_version_ = 0;
-  std::vector<std::string> update_workers_;
-  uint32_t chunk_bytes_ = 0;
-  double delay_sum_s_ = 0;  // since the last update
-  int delay_count_ = 0;
-  double chunk_delay_s_ = 0;  // of the last update (NaN: none)
-  double delay_total_s_ = 0;  // whole run, for the summary line
-  uint64_t delay_total_n_ = 0;
+  std::unique_ptr<train::ExperienceAggregator> agg_;  // aggregate mode: the chunks' decisions
   std::thread thread_;
 };
 
