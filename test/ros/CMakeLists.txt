@@ -68,6 +68,16 @@ target_compile_options(test_trainer_workers PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_trainer_workers fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(trainer_local_worker.test DEPENDENCIES test_trainer_workers)
 
+# Authenticated training under a forger (docs/security.md, "Authenticated training"): two
+# lockstep aggregate runs, one attacked, give the same weights; the training key is the test team
+# key made above.
+add_executable(test_trainer_forged EXCLUDE_FROM_ALL test_trainer_forged.cpp)
+target_compile_options(test_trainer_forged PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_trainer_forged ${GTEST_LIBRARIES} fcmnet_bridge ${catkin_LIBRARIES})
+add_dependencies(tests test_trainer_forged)
+add_rostest(trainer_forged.test ARGS training_key:=${FCMNET_TEST_TEAM_KEY}
+            DEPENDENCIES test_trainer_forged)
+
 # The two aggregate-mode tests each run a trainer flat out and rollout workers at a lower
 # priority: on 2 cores, run side by side, one starved the other's worker past its 60 s bound
 # (seen once in a CI run). ctest runs them one after the other.
