@@ -33,9 +33,6 @@ sim::Pose2 poseOf(const geometry_msgs::Pose& p) {
   return out;
 }
 
-/// How many goal messages per robot are held (a set may arrive before its tick).
-constexpr size_t kMaxHeldGoals = 4;
-
 /// Latency samples kept for the shutdown summary (a day at 10 Hz).
 constexpr size_t kMaxSamples = 864000;
 
@@ -112,6 +109,10 @@ const ParamTable<DeployAdapterOptions>& DeployAdapterOptions::paramTable() {
                  "holonomic, or a differential-drive base steered by its look-ahead point");
     t.real("lookahead_m", FCMNET_PARAM_FIELD(lookahead_m), 1e-3, 100.0,
            "diff: the look-ahead point's distance ahead of the base [m]");
+    t.boolean("goal_auth", FCMNET_PARAM_FIELD(goal_auth),
+              "goals only as whole sets tagged with the team key (goal_set; needs the key)");
+    t.real("goal_max_ahead_s", FCMNET_PARAM_FIELD(goal_max_ahead_s), 0.0, 3600.0,
+           "a goal stamped further ahead of now than this is dropped [s]");
     return t;
   }();
   return table;
@@ -134,8 +135,38 @@ DeployNodeOptions DeployNodeOptions::fromParams(ParamReader& p) {
   DeployNodeOptions o;
   o.deploy = DeployAdapterOptions::fromParams(p);
   o.policy = PolicyNodeOptions::fromParams(p);  // finish(): no unknown parameters
+  o.deploy.team_key = o.policy.team_key;
+  o.deploy.require_auth = o.policy.require_auth;
+  if (o.deploy.goal_auth && !o.deploy.team_key)
+    p.fail("goal_auth", "true",
+           "tagged goal sets need the team key: set ~team_key_file, or ~goal_auth false");
   return o;
 }
+
+std::vector<PinnedSetting> deploySecuritySettings(const DeployAdapterOptions& o) {
+  return {{"goal_auth", o.goal_auth ? "true" : "false", SettingStrength::kTrueIsStronger}};
+}
+
+namespace {
+/// The team's namespace: where robot_<index> lives, e.g. "/" for /robot_2.
+std::string teamNamespace(const ros::NodeHandle& nh, int index) {
+  const std::string mine = "robot_" + std::to_string(index);
+  std::string ns = nh.getNamespace();
+  std::string prefix = "/";
+  if (ns.size() >= mine.size() && ns.compare(ns.size() - mine.size(), mine.size(), mine) == 0)
+    prefix = ns.substr(0, ns.size() - mine.size());
+  if (prefix.empty() || prefix.back() != '/') prefix += '/';
+  return prefix;
+}
+
+sim::GoalBookOptions bookOptions(const DeployAdapterOptions& o, size_t goals) {
+  sim::GoalBookOptions b;
+  b.period_s = 1.0 / o.mapping.rate_hz;
+  b.max_ahead_s = o.goal_max_ahead_s;
+  b.goals = goals;
+  return b;
+}
+}  // namespace
 
 DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
                              const DeployAdapterOptions& options, int index, int robots,
@@ -145,32 +176,41 @@ DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
       index_(index),
       n_(robots),
       policy_(policy),
-      goals_(robots) {
+      // Peers beside this robot's namespace, as PolicyNode finds them.
+      team_ns_(teamNamespace(nh, index)),
+      stop_(options.team_key, options.require_auth, team_ns_, static_cast<uint16_t>(index)) {
   const std::string mine = "robot_" + std::to_string(index_);
   base_frame_ = opt_.base_frame.empty() ? mine + "/base_link" : opt_.base_frame;
-  // Peers beside this robot's namespace, as PolicyNode finds them.
-  std::string ns = nh.getNamespace();
-  std::string prefix = "/";
-  if (ns.size() >= mine.size() && ns.compare(ns.size() - mine.size(), mine.size(), mine) == 0)
-    prefix = ns.substr(0, ns.size() - mine.size());
-  if (prefix.empty() || prefix.back() != '/') prefix += '/';
+  const std::string& prefix = team_ns_;
+  status_pub_ = pnh.advertise<diagnostic_msgs::DiagnosticStatus>("status", 1, true);
 
   tf_listener_ = std::make_unique<tf2_ros::TransformListener>(tf_);
   ros::NodeHandle root("/");
-  for (int j = 0; j < n_; ++j) {
-    if (j == index_) {
-      goal_subs_.emplace_back();  // never its own goal
-      continue;
+  if (opt_.goal_auth) {  // whole tagged sets only
+    books_.emplace_back(bookOptions(opt_, static_cast<size_t>(n_)));
+    goal_set_sub_ = root.subscribe(prefix + "goal_set", 2, &DeployAdapter::onGoalSet, this);
+  } else {
+    for (int j = 0; j < n_; ++j) {
+      books_.emplace_back(bookOptions(opt_, 1));
+      if (j == index_) {
+        goal_subs_.emplace_back();  // never its own goal
+        continue;
+      }
+      const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> cb =
+          [this, j](const geometry_msgs::PoseStamped::ConstPtr& m) { onGoal(j, m); };
+      goal_subs_.push_back(root.subscribe<geometry_msgs::PoseStamped>(
+          prefix + "robot_" + std::to_string(j) + "/goal", 2, cb));
     }
-    const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> cb =
-        [this, j](const geometry_msgs::PoseStamped::ConstPtr& m) { onGoal(j, m); };
-    goal_subs_.push_back(root.subscribe<geometry_msgs::PoseStamped>(
-        prefix + "robot_" + std::to_string(j) + "/goal", 2, cb));
   }
   if (opt_.pose_source == PoseSource::kOdom)
     odom_sub_ =
         nh.subscribe("odom", 10, &DeployAdapter::onOdom, this, ros::TransportHints().tcpNoDelay());
   stop_srv_ = pnh.advertiseService("stop", &DeployAdapter::onStop, this);
+  resume_srv_ = pnh.advertiseService("resume", &DeployAdapter::onResume, this);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    publishStatus(true);
+  }
   cmd_pub_ = nh.advertise<geometry_msgs::Twist>("cmd_vel", 10);
   latency_pub_ = pnh.advertise<fcmnet::DeployLatency>("latency", 50);
   policy_.setStepCallback([this](const fcmnet::PolicyStep& s) { onStep(s); });
@@ -180,6 +220,12 @@ DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
       "m/s, stale after %.2f s",
       index_, n_, toString(opt_.pose_source).c_str(), opt_.world_frame.c_str(), base_frame_.c_str(),
       opt_.mapping.rate_hz, opt_.mapping.scale_m, opt_.mapping.max_speed_mps, opt_.mapping.stale_s);
+  if (opt_.goal_auth)
+    ROS_INFO("deploy %d: goals only as tagged sets on %sgoal_set", index_, prefix.c_str());
+  if (!stop_.untaggedLifts())
+    ROS_INFO("deploy %d: a stop is lifted only by a tagged ~resume (deploy_resume_node)", index_);
+  else
+    ROS_WARN("deploy %d: ~stop false lifts a stop: no team key, or ~require_auth false", index_);
 }
 
 DeployAdapter::~DeployAdapter() {
@@ -193,7 +239,7 @@ void DeployAdapter::shutdown() {
   std::lock_guard<std::mutex> lock(mutex_);
   if (shut_down_) return;
   shut_down_ = true;
-  stopped_ = true;
+  stop_.stop();
   pending_.active = false;
   publishZero();
   logLatencySummary();
@@ -244,33 +290,6 @@ void DeployAdapter::onOdom(const nav_msgs::Odometry::ConstPtr& msg) {
   std::lock_guard<std::mutex> lock(mutex_);
   odom_ = msg;
   odom_rx_ = received;
-}
-
-void DeployAdapter::onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto& q = goals_[j];
-  const double received = ros::Time::now().toSec();
-  for (Goal& g : q)
-    if (g.msg.header.stamp == msg->header.stamp) {  // a re-publication of the same set
-      g.msg = *msg;
-      g.received_s = received;
-      return;
-    }
-  Goal g{*msg, received};
-  auto at = std::find_if(q.begin(), q.end(),
-                         [&](const Goal& x) { return msg->header.stamp < x.msg.header.stamp; });
-  q.insert(at, g);
-  while (q.size() > kMaxHeldGoals) q.pop_front();
-}
-
-bool DeployAdapter::onStop(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  stopped_ = req.data;
-  if (stopped_) publishZero();
-  res.success = true;
-  res.message = stopped_ ? "stopped: zero Twist until resumed" : "resumed";
-  ROS_INFO("deploy %d: %s", index_, res.message.c_str());
-  return true;
 }
 
 bool DeployAdapter::toWorld(const std::string& frame, const ros::Time& at, sim::Pose2* pose) const {
@@ -422,7 +441,7 @@ void DeployAdapter::tick(uint64_t k) {
       ++missed_;
       ROS_WARN_THROTTLE(5.0, "deploy %d: no action for step %u before the next period", index_,
                         pending_.step);
-      if (stopped_ || missed_ >= opt_.max_missed_steps)
+      if (stop_.stopped() || missed_ >= opt_.max_missed_steps)
         publishZero();
       else
         publish(map_.command(pending_.pose, pending_.v_world, 0));
@@ -441,37 +460,14 @@ void DeployAdapter::tick(uint64_t k) {
     ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: %s", index_, why.c_str());
     return;
   }
-  // The goals in effect at this tick: per robot the newest whose set began at or before it.
-  std::vector<sim::Vec2> goals(n_, sim::Vec2::Zero());
+  publishStatus();
+  std::vector<sim::Vec2> goals;
   uint64_t episode_tick = 0;
-  for (int j = 0; j < n_; ++j) {
-    if (j == index_) continue;
-    auto& q = goals_[j];
-    const Goal* g = nullptr;
-    size_t at = 0;
-    for (size_t a = 0; a < q.size(); ++a)
-      if (sim::tickAtOrAfter(q[a].msg.header.stamp.toSec(), map_.period()) <= k) {
-        g = &q[a];
-        at = a;
-      }
-    std::string problem;
-    sim::Pose2 frame;
-    if (!g || map_.goalStale(true, g->received_s, t)) {
-      problem = g ? "is stale (~goal_stale_s)" : "has not arrived";
-    } else if (!toWorld(g->msg.header.frame_id, ros::Time(0), &frame)) {
-      problem = "cannot be transformed from '" + g->msg.header.frame_id + "' to '" +
-                opt_.world_frame + "'";
-    }
-    if (!problem.empty()) {
-      publishZero();
-      ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: robot %d's goal %s", index_, j,
-                        problem.c_str());
-      return;
-    }
-    goals[j] = compose(frame, poseOf(g->msg.pose)).p;
-    episode_tick =
-        std::max(episode_tick, sim::tickAtOrAfter(g->msg.header.stamp.toSec(), map_.period()));
-    q.erase(q.begin(), q.begin() + static_cast<std::ptrdiff_t>(at));  // superseded sets
+  std::string problem;
+  if (!goalsAt(k, t, &goals, &episode_tick, &problem)) {
+    publishZero();
+    ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: %s", index_, problem.c_str());
+    return;
   }
   const sim::TeamStep id = sim::teamStep(k, episode_tick);
   auto obs = boost::make_shared<fcmnet::Observation>();
@@ -503,7 +499,7 @@ void DeployAdapter::onStep(const fcmnet::PolicyStep& s) {
   const bool lost = std::any_of(s.status.begin(), s.status.end(),
                                 [](uint8_t x) { return x == fcmnet::PolicyStep::LOST_DEADLINE; });
   missed_ = lost ? missed_ + 1 : 0;
-  if (stopped_ || missed_ >= opt_.max_missed_steps) {
+  if (stop_.stopped() || missed_ >= opt_.max_missed_steps) {
     if (missed_ == opt_.max_missed_steps)
       ROS_WARN("deploy %d: %d steps in a row lost messages to their deadline: zero Twist", index_,
                missed_);

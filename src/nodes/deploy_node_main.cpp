@@ -5,6 +5,7 @@
 
 #include "fcmnet/bridge/deploy_adapter.h"
 #include "fcmnet/bridge/policy_node.h"
+#include "fcmnet/bridge/settings_pin.h"
 
 namespace {
 volatile std::sig_atomic_t g_quit = 0;
@@ -29,7 +30,11 @@ int main(int argc, char** argv) {
       const std::string name = ros::this_node::getName();
       o.policy.peer_node_name = name.substr(name.find_last_of('/') + 1);
     }
-    ros::AsyncSpinner spinner(1);  // odometry, goals, ~stop
+    // goal_auth beside the policy's settings, which PolicyNode pins (settings_pin.h).
+    fcmnet::bridge::pinSecuritySettings("deploy " + std::to_string(o.policy.index),
+                                        ros::this_node::getName(), nh.getNamespace(),
+                                        fcmnet::bridge::deploySecuritySettings(o.deploy));
+    ros::AsyncSpinner spinner(1);  // odometry, goals, ~stop, ~resume
     spinner.start();
     fcmnet::bridge::PolicyNode policy(nh, o.policy);
     fcmnet::bridge::DeployAdapter adapter(nh, pnh, o.deploy, o.policy.index, o.policy.robots,

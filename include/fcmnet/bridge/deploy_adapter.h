@@ -20,19 +20,27 @@
 /// the set takes effect at the first tick at or after T, k0 = that tick is the episode id and
 /// step = k - k0 (sim::teamStep). Every robot sees at least one goal of the set, so all agree on
 /// (episode, step) without talking, given a common clock; a set published ahead of its stamp
-/// waits in the robot until its tick (at most 4 per robot are held).
+/// waits in the robot until its tick. What an arriving goal may do is sim::GoalBook's rule
+/// (goal_book.h): never replace a held set of its stamp, never push out the set in effect, at
+/// most `~goal_max_ahead_s` ahead. With `~goal_auth` the robot takes goals only as whole sets
+/// tagged with the team key (fcmnet/GoalSet on `goal_set` in the team's namespace, from
+/// goal_relay_node); untagged and forged sets are dropped and counted.
 ///
 /// Safety: a zero Twist (and no observation) when the own pose is older than `~stale_s` or a
 /// needed goal is missing (or, with `~goal_stale_s`, not re-received in time); a zero Twist when
 /// `~max_missed_steps` steps in a row lost a channel message to its deadline or produced no
 /// action before the next tick; a zero Twist while stopped through `~stop` (`std_srvs/SetBool`;
-/// the robot keeps computing its cells, so the team's chain stays whole); and on shutdown.
+/// the robot keeps computing its cells, so the team's chain stays whole); and on shutdown. Anyone
+/// may stop the robot; with a team key only `~resume` (fcmnet/DeployResume) with a tag over the
+/// stop's challenge lifts it (fcmnet::StopLatch, deploy_auth.h); `~stop false` does not.
+/// `~status` (diagnostic_msgs/DiagnosticStatus, latched) counts stops, lifts and goals by verdict.
 ///
 /// Latency: with every cmd_vel that carries a step's action the adapter publishes
 /// `fcmnet/DeployLatency` on `~latency` (the newest pose used arriving -> cmd_vel, the control
 /// tick -> cmd_vel, wall clock) and logs their median and p99 at shutdown
 /// (bench/bench_deploy_latency collects them).
 
+#include <diagnostic_msgs/DiagnosticStatus.h>
 #include <geometry_msgs/PoseStamped.h>
 #include <geometry_msgs/Twist.h>
 #include <nav_msgs/Odometry.h>
@@ -51,10 +59,15 @@
 #include <thread>
 #include <vector>
 
+#include "fcmnet/DeployResume.h"
+#include "fcmnet/GoalSet.h"
 #include "fcmnet/PolicyStep.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/bridge/policy_node.h"
+#include "fcmnet/core/deploy_auth.h"
+#include "fcmnet/core/settings_pin.h"
 #include "fcmnet/sim/deploy_mapping.h"
+#include "fcmnet/sim/goal_book.h"
 
 namespace fcmnet::bridge {
 
@@ -78,6 +91,13 @@ struct DeployAdapterOptions {
   /// base (sim/diff_drive.h), commands linear.x and angular.z.
   Drive drive = Drive::kHolonomic;
   double lookahead_m = 0.2;
+  /// Goals only as whole sets tagged with the team key (fcmnet/GoalSet on goal_set); needs the key.
+  bool goal_auth = false;
+  double goal_max_ahead_s = 10.0;  ///< a goal stamped further ahead of now is dropped [s]
+  /// The team key and require_auth (the policy's: DeployNodeOptions::fromParams): goal tags and
+  /// the stop's lift.
+  std::shared_ptr<const TeamKey> team_key;
+  bool require_auth = false;
 
   /// The adapter's parameters (deploy_adapter.cpp; the defaults are the initialisers above and
   /// sim::DeployMappingOptions').
@@ -92,8 +112,12 @@ struct DeployAdapterOptions {
 struct DeployNodeOptions {
   DeployAdapterOptions deploy;
   PolicyNodeOptions policy;
+  /// Also hands the policy's key to the adapter; ~goal_auth needs it.
   static DeployNodeOptions fromParams(ParamReader& params);
 };
+
+/// The deploy adapter's security settings beside the policy's (settings_pin.h): goal_auth.
+std::vector<PinnedSetting> deploySecuritySettings(const DeployAdapterOptions& o);
 
 class DeployAdapter {
  public:
@@ -110,10 +134,6 @@ class DeployAdapter {
   void shutdown();
 
  private:
-  struct Goal {
-    geometry_msgs::PoseStamped msg;
-    double received_s = 0.0;  ///< ros::Time of the last (re-)receipt
-  };
   using SteadyTime = std::chrono::steady_clock::time_point;
   struct Pending {  ///< the step whose action is awaited
     bool active = false;
@@ -128,8 +148,19 @@ class DeployAdapter {
   };
 
   void onOdom(const nav_msgs::Odometry::ConstPtr& msg);
+  // deploy_inputs.cpp: goals, the stop and ~status.
   void onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg);
+  void onGoalSet(const fcmnet::GoalSet::ConstPtr& msg);
+  /// Logs a goal that was dropped (mutex_ held).
+  void noteGoal(sim::GoalVerdict v, const std::string& from, int64_t stamp_ns);
   bool onStop(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
+  bool onResume(fcmnet::DeployResume::Request& req, fcmnet::DeployResume::Response& res);
+  /// The others' goals (world frame) in effect at tick k (time t) and the tick their set began;
+  /// false with `problem` when one is missing, stale or cannot be transformed (mutex_ held).
+  bool goalsAt(uint64_t k, double t, std::vector<sim::Vec2>* goals, uint64_t* episode_tick,
+               std::string* problem);
+  /// Publishes ~status when a counter or the stop changed (mutex_ held).
+  void publishStatus(bool force = false);
   void onStep(const fcmnet::PolicyStep& s);
   void controlLoop();
   void tick(uint64_t k);
@@ -156,7 +187,9 @@ class DeployAdapter {
   std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
   ros::Subscriber odom_sub_;
   std::vector<ros::Subscriber> goal_subs_;
-  ros::ServiceServer stop_srv_;
+  ros::Subscriber goal_set_sub_;
+  ros::ServiceServer stop_srv_, resume_srv_;
+  ros::Publisher status_pub_;
   ros::Publisher cmd_pub_;
   ros::Publisher latency_pub_;
 
@@ -164,8 +197,10 @@ class DeployAdapter {
   nav_msgs::Odometry::ConstPtr odom_;
   SteadyTime odom_rx_;                             ///< odom_'s receipt
   std::vector<double> from_pose_s_, from_tick_s_;  ///< latency samples (at most kMaxSamples)
-  std::vector<std::deque<Goal>> goals_;            ///< [j]: by stamp, oldest first
-  bool stopped_ = false;
+  std::string team_ns_;                            ///< the team's namespace ("/" or "/team_a/")
+  std::vector<sim::GoalBook> books_;  ///< [j]: robot j's goal topic; [0] alone: goal_set
+  StopLatch stop_;
+  std::string status_sig_;  ///< what ~status last said
   int missed_ = 0;
   Pending pending_;
   bool have_prev_tf_ = false;  ///< tf mode: the pose at the previous tick, for the velocity
