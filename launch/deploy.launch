@@ -5,6 +5,9 @@
        /clock); sim:=false starts only the robots, for real bases (README "Run it on robots").
        relay:=true (default) adds goal_relay_node: rviz's per-robot goal tools (robot_<i>/goal_tool)
        become whole goal sets with one stamp, and robot -> goal markers on /goal_relay/markers.
+       goal_auth:=true: the relay tags its sets with the team key and the robots take only those
+       (goals:= gives the relay its first set, also with sim:=true). A stop (~stop true) is
+       lifted by `rosrun fcmnet deploy_resume_node _robot:=I _team_key_file:=KEY`.
        Example: roslaunch fcmnet deploy.launch sim:=true rviz:=true -->
   <arg name="robots" default="5" doc="team size n, 2..16 (the weights' team size)"/>
   <!-- The shipped team of each size (as in team.launch; the gtest
@@ -50,6 +53,8 @@
   <arg name="require_auth" default="true" doc="false: unauthenticated robots (a warning at start-up)"/>
   <arg name="key_file" value="$(eval team_key_file if team_key_file != '' else ((optenv('ROS_HOME', env('HOME') + '/.ros') + '/fcmnet_team.key') if require_auth else ''))"/>
   <arg name="make_key" value="$(eval team_key_file == '' and require_auth)"/>
+  <arg name="goal_auth" default="false" doc="the robots take goals only as whole sets tagged with the team key (goal_set), which the relay issues: ~goals or its tool goals; needs require_auth (docs/security.md)"/>
+  <arg name="goal_max_ahead_s" default="10.0" doc="a goal stamped further ahead of now than this is dropped [s]"/>
 
   <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
@@ -80,7 +85,9 @@
 
   <node if="$(arg relay)" pkg="fcmnet" type="goal_relay_node" name="goal_relay" output="screen">
     <param name="robots" value="$(arg robots)"/>
-    <param unless="$(arg sim)" name="goals" value="$(arg goals)"/>
+    <param if="$(eval not sim or goal_auth)" name="goals" value="$(arg goals)"/>
+    <param if="$(arg goal_auth)" name="team_key_file" value="$(arg key_file)"/>
+    <param if="$(arg goal_auth)" name="make_team_key" value="$(arg make_key)"/>
     <param name="success_radius" value="$(arg success_radius)"/>
     <param name="goal_rate_hz" value="$(arg goal_rate_hz)"/>
     <param name="world_frame" value="$(arg world_frame)"/>
@@ -114,6 +121,8 @@
     <arg name="team_key_file" value="$(arg key_file)"/>
     <arg name="make_team_key" value="$(arg make_key)"/>
     <arg name="require_auth" value="$(arg require_auth)"/>
+    <arg name="goal_auth" value="$(arg goal_auth)"/>
+    <arg name="goal_max_ahead_s" value="$(arg goal_max_ahead_s)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(arg rviz_config)"/>

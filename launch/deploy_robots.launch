@@ -24,6 +24,8 @@
   <arg name="team_key_file" default="" doc="the team key file (docs/security.md); empty: unauthenticated"/>
   <arg name="make_team_key" default="false" doc="make the key file when it is missing"/>
   <arg name="require_auth" default="$(eval team_key_file != '')"/>
+  <arg name="goal_auth" default="false" doc="goals only as tagged sets on goal_set (needs the key)"/>
+  <arg name="goal_max_ahead_s" default="10.0"/>
 
   <group ns="robot_$(arg i)">
     <node pkg="fcmnet" type="deploy_node" name="deploy" output="log">
@@ -50,6 +52,8 @@
       <param if="$(eval team_key_file != '')" name="team_key_file" value="$(arg team_key_file)"/>
       <param name="make_team_key" value="$(arg make_team_key)"/>
       <param name="require_auth" value="$(arg require_auth)"/>
+      <param name="goal_auth" value="$(arg goal_auth)"/>
+      <param name="goal_max_ahead_s" value="$(arg goal_max_ahead_s)"/>
     </node>
   </group>
 
@@ -77,5 +81,7 @@
     <arg name="team_key_file" value="$(arg team_key_file)"/>
     <arg name="make_team_key" value="$(arg make_team_key)"/>
     <arg name="require_auth" value="$(arg require_auth)"/>
+    <arg name="goal_auth" value="$(arg goal_auth)"/>
+    <arg name="goal_max_ahead_s" value="$(arg goal_max_ahead_s)"/>
   </include>
 </launch>

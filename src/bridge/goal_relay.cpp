@@ -8,6 +8,7 @@
 #include <string>
 
 #include "fcmnet/bridge/base_sim.h"
+#include "fcmnet/core/deploy_auth.h"
 
 namespace fcmnet::bridge {
 
@@ -39,6 +40,10 @@ const ParamTable<GoalRelayNodeOptions>& GoalRelayNodeOptions::paramTable() {
            "markers this often (0: none) [Hz]");
     t.real("success_radius", FCMNET_PARAM_FIELD(success_radius), 1e-3, 10.0,
            "the goal discs' radius [arena units]");
+    t.string("team_key_file", FCMNET_PARAM_FIELD(team_key_file),
+             "tag the sets it issues with this team key, on goal_set (\"\": untagged only)");
+    t.boolean("make_team_key", FCMNET_PARAM_FIELD(make_team_key),
+              "make the key file (mode 0600) when it does not exist");
     return t;
   }();
   return table;
@@ -63,6 +68,16 @@ GoalRelayNodeOptions GoalRelayNodeOptions::fromParams(ParamReader& p) {
   o.relay.period_s = 1.0 / o.mapping.rate_hz;
   checkWorldFrame(p, o);
   checkToolTopic(p, o);
+  if (o.make_team_key && o.team_key_file.empty())
+    p.fail("make_team_key", "true", "makes ~team_key_file, which is not set");
+  if (!o.team_key_file.empty()) {
+    try {
+      o.team_key = std::make_shared<const TeamKey>(
+          o.make_team_key ? loadOrMakeTeamKey(o.team_key_file) : loadTeamKey(o.team_key_file));
+    } catch (const TeamAuthError& e) {
+      p.fail("team_key_file", "'" + o.team_key_file + "'", e.what());
+    }
+  }
   p.finish();
   return o;
 }
@@ -87,12 +102,19 @@ GoalRelayNode::GoalRelayNode(ros::NodeHandle nh, ros::NodeHandle pnh,
     for (const sim::Vec2& g : loadGoalSets(opt_.goals, n_).front().goals)
       initial_.push_back(map_.arenaToWorld(g));
   tf_listener_ = std::make_unique<tf2_ros::TransformListener>(tf_);
+  team_ns_ = nh.getNamespace();
+  if (team_ns_.empty() || team_ns_.back() != '/') team_ns_ += '/';
+  if (opt_.team_key) {
+    goal_set_pub_ = nh.advertise<fcmnet::GoalSet>("goal_set", 1, true);
+    goal_set_sub_ = nh.subscribe("goal_set", 10, &GoalRelayNode::onGoalSet, this);
+  }
   for (int i = 0; i < n_; ++i) {
     const std::string robot = "robot_" + std::to_string(i);
     goal_pub_.push_back(nh.advertise<geometry_msgs::PoseStamped>(robot + "/goal", 1, true));
     const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_goal =
         [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) { onGoal(i, m); };
-    goal_sub_.push_back(nh.subscribe<geometry_msgs::PoseStamped>(robot + "/goal", 10, on_goal));
+    if (!opt_.team_key)  // with a key: only tagged sets are followed
+      goal_sub_.push_back(nh.subscribe<geometry_msgs::PoseStamped>(robot + "/goal", 10, on_goal));
     const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_tool =
         [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) { onTool(i, m); };
     tool_sub_.push_back(
@@ -104,6 +126,28 @@ GoalRelayNode::GoalRelayNode(ros::NodeHandle nh, ros::NodeHandle pnh,
   ROS_INFO("goal_relay: %d robots, tool goals on robot_<i>/%s, sets on robot_<j>/goal (%s)%s", n_,
            opt_.tool_topic.c_str(), opt_.world_frame.c_str(),
            initial_.empty() ? "" : ", an initial set from ~goals");
+  if (opt_.team_key)
+    ROS_INFO("goal_relay: sets also tagged with the team key on %sgoal_set", team_ns_.c_str());
+}
+
+void GoalRelayNode::onGoalSet(const fcmnet::GoalSet::ConstPtr& msg) {
+  if (msg->goals.size() != static_cast<size_t>(n_) || msg->mac.empty()) return;
+  std::vector<double> xy;
+  sim::StampedGoalSet set;
+  set.stamp_s = msg->header.stamp.toSec();
+  for (const geometry_msgs::Point& g : msg->goals) {
+    xy.push_back(g.x);
+    xy.push_back(g.y);
+    set.goals.emplace_back(g.x, g.y);
+  }
+  if (!verifyGoalSet(*opt_.team_key,
+                     encodeGoalSet(team_ns_, msg->header.stamp.sec, msg->header.stamp.nsec,
+                                   msg->header.frame_id, xy),
+                     msg->mac.data(), msg->mac.size()) ||
+      msg->header.frame_id != opt_.world_frame)
+    return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (relay_.adopt(set)) own_ = false;  // another tagged issuer's newer set
 }
 
 bool GoalRelayNode::toWorld(const geometry_msgs::PoseStamped& msg, sim::Vec2* out) const {
@@ -167,6 +211,25 @@ void GoalRelayNode::publishSet(const sim::StampedGoalSet& set) {
     g.pose.position.y = set.goals[j].y();
     g.pose.orientation.w = 1.0;
     goal_pub_[j].publish(g);
+  }
+  if (opt_.team_key) {
+    fcmnet::GoalSet m;
+    m.header.stamp = ros::Time(set.stamp_s);
+    m.header.frame_id = opt_.world_frame;
+    std::vector<double> xy;
+    for (const sim::Vec2& v : set.goals) {
+      geometry_msgs::Point p;
+      p.x = v.x();
+      p.y = v.y();
+      m.goals.push_back(p);
+      xy.push_back(p.x);
+      xy.push_back(p.y);
+    }
+    const AuthTag tag = tagGoalSet(
+        *opt_.team_key,
+        encodeGoalSet(team_ns_, m.header.stamp.sec, m.header.stamp.nsec, m.header.frame_id, xy));
+    m.mac.assign(tag.begin(), tag.end());
+    goal_set_pub_.publish(m);
   }
   last_publish_s_ = ros::Time::now().toSec();
 }

@@ -9,11 +9,18 @@
 /// the sets others publish on those topics (base_sim_node's, its own) and can issue an initial
 /// set from a YAML file (`~goals`, base_sim_node's format). It also draws each robot's line to its
 /// goal, a goal sphere and a label on `~markers` (visualization_msgs/MarkerArray).
+///
+/// With `~team_key_file` the relay also publishes each set it issues as one fcmnet/GoalSet on
+/// `goal_set` (latched), tagged with the team key: robots with ~goal_auth take only those
+/// (docs/security.md, "Deploy mode: stop and goals"). It then follows only tagged sets on
+/// goal_set, never the untagged goal topics, so a tool goal never tags a set someone else forged.
 
 #include <geometry_msgs/PoseStamped.h>
+
 #include <ros/ros.h>
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>
+#include "fcmnet/GoalSet.h"
 
 #include <memory>
 #include <mutex>
@@ -21,6 +28,7 @@
 #include <vector>
 
 #include "fcmnet/bridge/params.h"
+#include "fcmnet/core/team_auth.h"
 #include "fcmnet/sim/deploy_mapping.h"
 #include "fcmnet/sim/goal_relay.h"
 
@@ -30,11 +38,14 @@ struct GoalRelayNodeOptions {
   sim::GoalRelayOptions relay;        ///< robots, period (1 / mapping.rate_hz: fromParams), lead
   sim::DeployMappingOptions mapping;  ///< scale and origin: ~goals and the marker sizes
   std::string world_frame = "world";
-  std::string tool_topic = "goal_tool";  ///< robot_<i>/<tool_topic>
-  std::string goals;                     ///< YAML file: its first set is published at start
-  double goal_rate_hz = 1.0;             ///< re-publish the relay's own set; 0: once
-  double marker_rate_hz = 5.0;           ///< 0: no markers
-  double success_radius = 0.1;           ///< arena units: the goal spheres' radius
+  std::string tool_topic = "goal_tool";     ///< robot_<i>/<tool_topic>
+  std::string goals;                        ///< YAML file: its first set is published at start
+  double goal_rate_hz = 1.0;                ///< re-publish the relay's own set; 0: once
+  double marker_rate_hz = 5.0;              ///< 0: no markers
+  double success_radius = 0.1;              ///< arena units: the goal spheres' radius
+  std::string team_key_file;                ///< "": untagged sets only (no goal_set)
+  bool make_team_key = false;               ///< make the key file when missing (the launch default)
+  std::shared_ptr<const TeamKey> team_key;  ///< read by fromParams
 
   /// The node's parameters (goal_relay.cpp; the defaults are the initialisers above and those of
   /// sim::GoalRelayOptions and sim::DeployMappingOptions).
@@ -54,6 +65,8 @@ class GoalRelayNode {
  private:
   void onGoal(int j, const geometry_msgs::PoseStamped::ConstPtr& msg);
   void onTool(int i, const geometry_msgs::PoseStamped::ConstPtr& msg);
+  /// A tagged set on goal_set (with a key): followed when it verifies.
+  void onGoalSet(const fcmnet::GoalSet::ConstPtr& msg);
   void onTimer(const ros::TimerEvent&);
   void publishSet(const sim::StampedGoalSet& set);
   void publishMarkers();
@@ -66,6 +79,9 @@ class GoalRelayNode {
   tf2_ros::Buffer tf_;
   std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
   std::vector<ros::Publisher> goal_pub_;
+  ros::Publisher goal_set_pub_;
+  ros::Subscriber goal_set_sub_;
+  std::string team_ns_;
   std::vector<ros::Subscriber> goal_sub_, tool_sub_;
   ros::Publisher marker_pub_;
   ros::Timer timer_;
