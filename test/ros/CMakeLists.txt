@@ -98,6 +98,10 @@ add_rostest(deploy_wall_clock.test DEPENDENCIES test_deploy)
 add_rostest(deploy_goal_stale.test DEPENDENCIES test_deploy)
 add_rostest(deploy_relay.test DEPENDENCIES test_deploy)
 add_rostest(deploy_diff_drive.test DEPENDENCIES test_deploy)
+# Deploy mode's tagged goals (docs/security.md, "Deploy mode: stop and goals").
+add_rostest_gtest(test_deploy_security deploy_goal_auth.test test_deploy_security.cpp)
+target_compile_options(test_deploy_security PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_deploy_security fcmnet_bridge ${catkin_LIBRARIES})
 
 # The attack suite (test/attack/README.md): a 5-robot team.launch team, clean and under four
 # attacks (spoofed channel messages, injected actions, an action flood, replays), ~1-2 min. Named

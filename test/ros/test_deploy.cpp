@@ -2,7 +2,8 @@
 // parameters:
 //   ~mode            solve: every goal set must be solved within ~max_steps_allowed periods;
 //                    report: the same run, success rate and mean steps only printed;
-//                    safety: ~stop, a stale pose (the sim freezes ~freeze_robot's odometry at
+//                    safety: ~stop (an untagged ~stop false lifts nothing, a tagged ~resume
+//                    does), a stale pose (the sim freezes ~freeze_robot's odometry at
 //                    ~freeze_at_s) and shutdown must give a zero Twist;
 //                    deadline: ~drop_robot sends no messages, so its successors' steps lose
 //                    messages to their deadline: zero Twists after ~max_missed_steps
@@ -34,6 +35,8 @@
 
 #include "fcmnet/BaseSimStatus.h"
 #include "fcmnet/DeployLatency.h"
+#include "fcmnet/DeployResume.h"
+#include "fcmnet/core/deploy_auth.h"
 #include "fcmnet/core/step_key.h"
 
 #include "ros_test_util.h"
@@ -279,6 +282,26 @@ bool waitSimTime(double t, double timeout_s) {
   return waitFor([&] { return ros::Time::now().toSec() >= t; }, timeout_s);
 }
 
+/// Lifts robot i's stop as deploy_resume_node does: the challenge, then the team key's tag over
+/// it (the key file the robot was given).
+bool liftStop(int i, double timeout_s) {
+  const std::string r = "/robot_" + std::to_string(i) + "/deploy";
+  std::string key_file;
+  if (!ros::param::get(r + "/team_key_file", key_file)) return false;
+  const fcmnet::TeamKey key = fcmnet::loadTeamKey(key_file);
+  if (!ros::service::waitForService(r + "/resume", ros::Duration(timeout_s))) return false;
+  fcmnet::DeployResume ask;
+  if (!ros::service::call(r + "/resume", ask) || !ask.response.stopped ||
+      ask.response.challenge.size() != fcmnet::kStopChallengeBytes)
+    return false;
+  fcmnet::StopChallenge c{};
+  std::copy(ask.response.challenge.begin(), ask.response.challenge.end(), c.begin());
+  const fcmnet::AuthTag tag = fcmnet::tagStopLift(key, "/", static_cast<uint16_t>(i), c);
+  fcmnet::DeployResume lift;
+  lift.request.mac.assign(tag.begin(), tag.end());
+  return ros::service::call(r + "/resume", lift) && lift.response.success && !lift.response.stopped;
+}
+
 TEST(Deploy, Safety) {
   Monitor& m = *g_monitor;
   if (m.p_.mode != "safety") GTEST_SKIP() << "mode " << m.p_.mode;
@@ -301,8 +324,17 @@ TEST(Deploy, Safety) {
   const std::vector<Cmd> stopped = cmdsBetween(m, stopper, t_stop + 2 * T, t_stop + 1.0);
   EXPECT_GE(stopped.size(), 5u);
   for (const Cmd& c : stopped) EXPECT_TRUE(c.zero()) << "robot " << stopper << " at " << c.t;
+  // With the team key an untagged ~stop false lifts nothing (docs/security.md): still zero.
   stop.request.data = false;
   ASSERT_TRUE(ros::service::call(stop_srv, stop));
+  EXPECT_FALSE(stop.response.success) << stop.response.message;
+  const double t_refused = ros::Time::now().toSec();
+  ASSERT_TRUE(waitSimTime(t_refused + 1.0, m.p_.timeout_s));
+  const std::vector<Cmd> still = cmdsBetween(m, stopper, t_refused, t_refused + 1.0);
+  EXPECT_GE(still.size(), 5u);
+  for (const Cmd& c : still) EXPECT_TRUE(c.zero()) << "robot " << stopper << " at " << c.t;
+  // ~resume with the key's tag over the stop's challenge lifts it.
+  ASSERT_TRUE(liftStop(stopper, m.p_.timeout_s));
   const double t_resume = ros::Time::now().toSec();
   EXPECT_TRUE(waitFor(
       [&] {
@@ -311,7 +343,7 @@ TEST(Deploy, Safety) {
         return false;
       },
       m.p_.timeout_s))
-      << "robot " << stopper << " did not move again after ~stop false";
+      << "robot " << stopper << " did not move again after a tagged ~resume";
 
   // A stale pose: the sim stops robot f's odometry at freeze_at_s.
   const int f = m.p_.freeze_robot;
