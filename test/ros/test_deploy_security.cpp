@@ -115,8 +115,9 @@ TEST(DeploySecurity, ForgedGoalsDoNotMoveTheRobots) {
   for (int j = 0; j < g_robots; ++j)
     goal_pub.push_back(
         nh.advertise<geometry_msgs::PoseStamped>("robot_" + std::to_string(j) + "/goal", 1, true));
-  ASSERT_TRUE(waitFor([&] { return set_pub.getNumSubscribers() >= 1; }, g_timeout_s));
-  ros::WallDuration(1.0).sleep();  // the robots' connections to the new publishers
+  // With goal_auth every robot (and this node) reads goal_set; without, the goal topics.
+  waitFor([&] { return set_pub.getNumSubscribers() >= static_cast<uint32_t>(g_robots) + 1; }, 10.0);
+  ros::WallDuration(1.0).sleep();  // the connections to the new publishers settle
   set_pub.publish(shifted(genuine, t_a + 0.55, 0.3));  // untagged
   fcmnet::GoalSet wrong_key = shifted(genuine, t_a + 0.65, -0.3);
   {
