@@ -3,11 +3,5 @@
 #include "fcmnet/bridge/policy_node.h"
 
 int main(int argc, char** argv) {
-  return fcmnet::bridge::runNode(
-      argc, argv, "policy", [](ros::NodeHandle& nh, ros::NodeHandle& pnh) {
-        fcmnet::bridge::ParamReader params(pnh);
-        fcmnet::bridge::PolicyNode node(nh, fcmnet::bridge::PolicyNodeOptions::fromParams(params));
-        ros::spin();
-        return 0;
-      });
+  return fcmnet::bridge::runNode(argc, argv, "policy", fcmnet::bridge::runPolicyNode);
 }

@@ -8,17 +8,20 @@
 /// All channels proceed concurrently, event-driven (no busy waiting). When every channel and the
 /// self-memory are done it publishes its action.
 ///
-/// The step state machine is not here: it is fcmnet::ChainProtocol (fcmnet/core/chain_protocol.h,
-/// ROS-free, tested with a fake clock in test/unit/test_protocol_chain.cpp): step ids, which
-/// messages a step needs and from whom, the early-message buffer, the deadlines, the acceptance
-/// rule (sizes, NaN/Inf, channel, receiver, chain slot, step window, and the sender against the
-/// publishing node's caller id, with the team's namespace prefix and, in team_node, the one
-/// process's caller id; with a team key, ~team_key_file, the message's tag: docs/security.md),
-/// abandoning a step, the weights switch at a step boundary and the counters. PolicyNode is its
-/// ROS adapter: it converts messages (conversions.h), calls the protocol under its mutex with the
-/// steady clock's now, and publishes what the protocol decided (messages, then actions and step
-/// reports in order); its deadline thread sleeps until the protocol's next deadline and then calls
-/// ChainProtocol::expire.
+/// What it decides is not here: the step state machine is fcmnet::ChainProtocol
+/// (fcmnet/core/chain_protocol.h): step ids, which messages a step needs and from whom, the
+/// early-message buffer, the deadlines, the acceptance rule (sizes, NaN/Inf, channel, receiver,
+/// chain slot, step window, and the sender against the publishing node's caller id, with the
+/// team's namespace prefix and, in team_node, the one process's caller id; with a team key,
+/// ~team_key_file, the message's tag: docs/security.md), abandoning a step, the weights switch at
+/// a step boundary and the counters; fcmnet::ChainRobot (fcmnet/core/chain_robot.h) runs it as a
+/// node does: its lock and clock, the deadline thread's loop, the order in which decisions are
+/// handed on, the inbox gate of ~callbacks spinner / team, what is ignored before start-up and
+/// after shutdown, and the weights' outcomes. Both are ROS-free, tested with a fake clock
+/// (test/unit/test_protocol_chain_*.cpp). PolicyNode is the ROS adapter: it reads the parameters
+/// (policy_node_params.cpp), converts messages (conversions.h), subscribes, runs the deadline
+/// thread, and publishes what the robot hands it (ChainOutputs: messages, then actions and step
+/// reports in order).
 ///
 /// Deadlines: the message into chain position p must arrive within p · message_deadline_s of the
 /// observation (so a predecessor that gave up on its own input still reaches this robot in time);
@@ -37,12 +40,8 @@
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
 
-#include <atomic>
-#include <chrono>
-#include <condition_variable>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -59,6 +58,7 @@
 #include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/core/chain_protocol.h"
+#include "fcmnet/core/chain_robot.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/team_auth.h"
 #include "fcmnet/core/weights_signing.h"
@@ -116,7 +116,7 @@ struct PolicyNodeOptions {
   /// The key parameters as the world's and the oracle's (message_auth.h).
   TeamAuthOptions auth() const;
 
-  /// The node's parameters (policy_node.cpp; the defaults are the initialisers above).
+  /// The node's parameters (policy_node_params.cpp; the defaults are the initialisers above).
   static const ParamTable<PolicyNodeOptions>& paramTable();
   /// Reads the table, checks the rules across parameters and loads the keys, then finish().
   /// @throw std::invalid_argument naming the parameter, its value and what is allowed.
@@ -138,10 +138,10 @@ ChainProtocolOptions policyProtocolOptions(const std::string& robot_namespace,
                                            const std::string& node_name,
                                            const PolicyNodeOptions& options);
 
-class PolicyNode {
+class PolicyNode : private ChainOutputs {
  public:
   PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options);
-  ~PolicyNode();
+  ~PolicyNode() override;
   PolicyNode(const PolicyNode&) = delete;
   PolicyNode& operator=(const PolicyNode&) = delete;
 
@@ -149,16 +149,13 @@ class PolicyNode {
   /// as the `observation` topic would (from this process: not checked for a tag).
   void observe(const fcmnet::Observation::ConstPtr& msg) { onObservation(msg); }
   /// Called with the report of every step that acts (its action, its channels' statuses), after
-  /// the action is published; with the node's lock held, so it must not call into the node. Set
+  /// the action is published; with the robot's lock held, so it must not call into the node. Set
   /// it before the first observation.
   void setStepCallback(std::function<void(const fcmnet::PolicyStep&)> callback) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    step_callback_ = std::move(callback);
+    robot_.exclusive([&] { step_callback_ = std::move(callback); });
   }
 
  private:
-  using Clock = ChainProtocol::Clock;
-
   /// team_node with a team key: the robots' hops stay in the process and skip the key's work
   /// where it protects nothing (own_messages.h).
   bool ownHops() const { return opt_.peers_in_process && opt_.team_key; }
@@ -168,62 +165,57 @@ class PolicyNode {
     return ownHops() && isOwn(msg);
   }
 
+  // Start-up, in this order (the constructor).
+  void followWeights();          ///< ~weights_topic: its subscription and spinner
+  void loadWeights();            ///< ~weights / ~init_seed, else wait for the topic's
+  void connectInboxes();         ///< the peers' inboxes, this robot's inbox, the step reports
+  void waitForPeers();           ///< ~wait_for_peers_s for the peers' inboxes to connect
+  void subscribeObservations();  ///< the observation topic, then the action topic
+
   void onObservation(const fcmnet::Observation::ConstPtr& msg);
   /// The observation topic: the tag (team key), then onObservation.
   void onObservationTopic(const ros::MessageEvent<const fcmnet::Observation>& event);
   void onMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event);
-  /// ~callbacks spinner / team: the gates in roscpp's receiving thread (handoff.h) that
-  /// authenticate, drop replays and hand a sender's messages over within its share.
+  /// ~callbacks spinner / team: the gates in roscpp's receiving thread (ChainRobot's gate, then
+  /// the sender's share of the hand-off: handoff.h).
   void gateMessage(const ros::MessageEvent<const fcmnet::ChannelMessage>& event);
   void gateObservation(const ros::MessageEvent<const fcmnet::Observation>& event);
-  /// A message the inbox gate handed over (mutex_ not held).
-  void handleMessage(ChainMessage&& m, const std::string& share);
-  /// Adds what the gates dropped to the protocol's counters (mutex_ held).
-  void flushGateCounters();
-  void deadlineLoop();
-  void waitForPeers();
+  /// A message from `publisher` into the robot; logs a refusal.
+  void receive(ChainMessage&& m, const std::string& publisher);
   void onWeights(const fcmnet::Weights::ConstPtr& msg);
-  /// Publishes what the protocol decided (mutex_ held): the messages to send and, in their
-  /// order, the finished steps' actions and reports; then clears `d`.
-  void carryOut(ChainProtocol::Decisions& d);
+
+  // ChainOutputs (under the robot's lock): publish what the robot decided.
+  void send(ChainMessage&& msg) override;
+  void finished(const ChainProtocol::FinishedStep& step) override;
+  void error(const char* doing, const std::exception& e) override;
 
   ros::NodeHandle nh_;
   PolicyNodeOptions opt_;
   int n_;
+  std::string ns_prefix_;  ///< the team's namespace (teamPrefix)
 
   InlineCallbackQueue inline_queue_;  ///< outlives the subscriptions that use it
   TeamAuthOptions auth_;              ///< the key, for observations and actions
-  // The gates (~callbacks spinner / team): where accepted messages go, each sender's share of
-  // that queue, the replay guard of authenticated messages and the newest observation handed
-  // over, and what they dropped (until flushGateCounters).
+  /// ~callbacks spinner / team: where the gates hand accepted messages over, and each sender's
+  /// share of that queue.
   ros::CallbackQueueInterface* handoff_queue_ = nullptr;
   HandoffShares message_shares_, observation_shares_;
-  std::mutex gate_mutex_;  ///< a leaf: nothing else is locked while it is held
-  ReplayGuard gate_replay_;
-  bool gate_have_obs_ = false;
-  uint64_t gate_obs_episode_ = 0;
-  uint32_t gate_obs_step_ = 0;
-  std::atomic<uint64_t> gate_unauthenticated_{0}, gate_stale_{0}, gate_overflow_msgs_{0},
-      gate_overflow_obs_{0}, gate_obs_unauthenticated_{0}, gate_obs_stale_{0};
   ros::Subscriber obs_sub_, inbox_sub_;
   ros::Publisher action_pub_, step_pub_;
   std::vector<ros::Publisher> inbox_pub_;  ///< [j]: robot_<j>/fcmnet/inbox (unused for j = i)
 
-  std::mutex mutex_;  ///< guards protocol_ and decisions_
-  std::condition_variable cv_;
-  bool stop_ = false;
-  std::thread deadline_thread_;
-  /// When the deadline thread wakes up next (min() while it is awake).
-  Clock::time_point armed_until_ = Clock::time_point::min();
-
-  ChainProtocol protocol_;  ///< the step state machine, the model and the counters
-  ChainProtocol::Decisions decisions_;
+  /// The robot: its protocol, its clock, deadlines, gate and weights (the one lock: its own).
+  ChainRobot robot_;
+  std::thread deadline_thread_;                                   ///< ChainRobot::runDeadlines
+  std::function<void(const fcmnet::PolicyStep&)> step_callback_;  ///< under the robot's lock
 
   // Following the weights topic.
   ros::CallbackQueue weights_queue_;
   std::unique_ptr<ros::AsyncSpinner> weights_spinner_;
   ros::Subscriber weights_sub_;
-  std::function<void(const fcmnet::PolicyStep&)> step_callback_;
 };
+
+/// policy_node's main body: the node from its `~` parameters, spun until shutdown.
+int runPolicyNode(ros::NodeHandle& nh, ros::NodeHandle& pnh);
 
 }  // namespace fcmnet::bridge
