@@ -118,9 +118,11 @@ bool DeployAdapter::onResume(fcmnet::DeployResume::Request& req,
                              fcmnet::DeployResume::Response& res) {
   std::lock_guard<std::mutex> lock(mutex_);
   const bool was = stop_.stopped();
-  const StopLatch::Lift l = req.mac.empty() && !stop_.untaggedLifts()
-                                ? StopLatch::Lift::kUntaggedRefused  // asks for the challenge
-                                : stop_.lift(req.mac.data(), req.mac.size());
+  StopLatch::Lift l = StopLatch::Lift::kNotStopped;
+  if (was && req.mac.empty() && !stop_.untaggedLifts())
+    l = StopLatch::Lift::kUntaggedRefused;  // a request for the challenge: not counted
+  else if (was)
+    l = stop_.lift(req.mac.data(), req.mac.size());
   res.success = l == StopLatch::Lift::kLifted || l == StopLatch::Lift::kNotStopped;
   res.stopped = stop_.stopped();
   if (res.stopped) res.challenge.assign(stop_.challenge().begin(), stop_.challenge().end());
