@@ -54,7 +54,7 @@ Rate run(Env& env, double seconds, bool with_obs, uint64_t seed) {
         const uint8_t* m = &mask[size_t(a * env.numActions())];
         int n = 0;
         for (int i = 0; i < env.numActions(); ++i) n += m[i];
-        int pick = int(rng.below(uint64_t(n)));
+        int pick = int(rng.uniformInt(uint64_t(n)));
         for (int i = 0; i < env.numActions(); ++i)
           if (m[i] && pick-- == 0) actions[size_t(a)] = i;
       }

@@ -95,7 +95,7 @@ inline std::vector<int> randomLegalActions(const Env& env, Rng& rng) {
     legal.clear();
     for (int k = 0; k < env.numActions(); ++k)
       if (env.availAction(i, k)) legal.push_back(k);
-    a[size_t(i)] = legal[size_t(rng.below(legal.size()))];
+    a[size_t(i)] = legal[size_t(rng.uniformInt(legal.size()))];
   }
   return a;
 }

@@ -51,7 +51,7 @@ TEST(SmacAlloc, StepObservationsStateAndMasksDoNotAllocate) {
           const uint8_t* m = &mask[size_t(a * env.numActions())];
           int n = 0;
           for (int k = 0; k < env.numActions(); ++k) n += m[k];
-          int pick = int(rng.below(uint64_t(n)));
+          int pick = int(rng.uniformInt(uint64_t(n)));
           for (int k = 0; k < env.numActions(); ++k)
             if (m[k] && pick-- == 0) actions[size_t(a)] = k;
         }

@@ -89,15 +89,18 @@ TEST(SmacData, SevenMapsLoadWithSmacCompositions) {
     EXPECT_NE(std::find(paperMaps().begin(), paperMaps().end(), e.name), paperMaps().end());
   }
   const MapSpec zg = test::shippedMap("2c_vs_64zg", c);
-  EXPECT_DOUBLE_EQ(zg.groups[1].y, 9);
-  EXPECT_DOUBLE_EQ(zg.attack_x, 16);
-  // ravine.slt: its row 19 from the top (y = 12) is a wall from x = 4 to 27.
-  EXPECT_TRUE(zg.isWalkable(3, 12));
-  EXPECT_FALSE(zg.isWalkable(4, 12));
-  EXPECT_FALSE(zg.isWalkable(27, 12));
-  EXPECT_TRUE(zg.isWalkable(28, 12));
+  // The colossi on the west, the zerglings in four groups of 16 over the east, attacking west.
+  ASSERT_EQ(zg.groups.size(), 5u);
+  EXPECT_DOUBLE_EQ(zg.groups[0].x, 8);
+  EXPECT_DOUBLE_EQ(zg.groups[1].x, 22);
+  EXPECT_DOUBLE_EQ(zg.groups[1].y, 8);
+  EXPECT_DOUBLE_EQ(zg.groups[4].y, 24);
+  EXPECT_DOUBLE_EQ(zg.attack_x, 8);
+  // all_green.slt: open between the walls, no ravine wall at y = 12.
+  EXPECT_TRUE(zg.isWalkable(16, 12));
   EXPECT_TRUE(zg.isWalkable(16, 16));
-  EXPECT_FALSE(zg.isWalkable(16, 26));
+  EXPECT_FALSE(zg.isWalkable(1, 16));
+  EXPECT_FALSE(zg.isWalkable(16, 1));
 }
 
 // The terrain's rectangles (SMAClite StaticObstacle.from_terrain) cover exactly the blocked cells.

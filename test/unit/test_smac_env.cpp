@@ -90,13 +90,15 @@ TEST(SmacEnv, PlacementAsSmaclite) {
     EXPECT_EQ(env.unit(u).id_in_side, u % 3);
   }
   Env zg(shippedMap("2c_vs_64zg", c), c, 0);
-  EXPECT_NEAR(zg.ally(0).pos.x, 15, 1e-12);
+  // The colossi (size 2) around (8, 16): the grid is 2 x 2, 4 wide, 2 + 0.05 tall.
+  EXPECT_NEAR(zg.ally(0).pos.x, 7, 1e-12);
   EXPECT_NEAR(zg.ally(0).pos.y, 15.975, 1e-12);
-  EXPECT_NEAR(zg.ally(1).pos.x, 17.05, 1e-12);
-  // 64 zerglings (size 0.75), 8 x 8, mirrored around (16, 9). SMAClite centres a group on its
-  // widest row's sizes alone (8 x 0.75 = 6, no spacing: row_widths) but on its full height (8 x
-  // 0.75 + 7 x 0.05 = 6.35): x from 16 + 3 - 0.375 = 18.625 west in steps of 0.8 to 13.025; y from
-  // 9 + 3.175 - 0.375 = 11.8 south to 6.2.
+  EXPECT_NEAR(zg.ally(1).pos.x, 9.05, 1e-12);
+  // Four groups of 16 zerglings (size 0.75), 4 x 4 each, mirrored around their centres. SMAClite
+  // centres a group on its widest row's sizes alone (4 x 0.75 = 3) and its full height (4 x 0.75 +
+  // 3 x 0.05 = 3.15): the first group, around (22, 8), has x from 22 + 1.5 - 0.375 = 23.125 west in
+  // steps of 0.8 to 20.725 and y from 8 + 1.575 - 0.375 = 9.2 south to 6.8; the last, around
+  // (22, 24), reaches y = 25.2. Every zergling starts east of x = 20, the colossi west of x = 10.
   double lo_x = 1e9, hi_x = -1e9, lo_y = 1e9, hi_y = -1e9;
   for (int j = 0; j < 64; ++j) {
     lo_x = std::min(lo_x, zg.enemy(j).pos.x);
@@ -104,12 +106,14 @@ TEST(SmacEnv, PlacementAsSmaclite) {
     lo_y = std::min(lo_y, zg.enemy(j).pos.y);
     hi_y = std::max(hi_y, zg.enemy(j).pos.y);
   }
-  EXPECT_NEAR(hi_x, 18.625, 1e-9);
-  EXPECT_NEAR(lo_x, 13.025, 1e-9);
-  EXPECT_NEAR(hi_y, 11.8, 1e-9);
-  EXPECT_NEAR(lo_y, 6.2, 1e-9);
-  EXPECT_NEAR(zg.enemy(0).pos.x, 18.625, 1e-9);  // the first unit: the group's north-east corner
-  EXPECT_NEAR(zg.enemy(0).pos.y, 11.8, 1e-9);
+  EXPECT_NEAR(lo_x, 20.725, 1e-9);
+  EXPECT_NEAR(hi_x, 27.125, 1e-9);
+  EXPECT_NEAR(lo_y, 6.8, 1e-9);
+  EXPECT_NEAR(hi_y, 25.2, 1e-9);
+  EXPECT_NEAR(zg.enemy(0).pos.x, 23.125, 1e-9);  // the first unit: its group's north-east corner
+  EXPECT_NEAR(zg.enemy(0).pos.y, 9.2, 1e-9);
+  EXPECT_NEAR(zg.enemy(16).pos.x, 27.125, 1e-9);  // the second group's, around (26, 13)
+  EXPECT_NEAR(zg.enemy(16).pos.y, 14.2, 1e-9);
 }
 
 // SMAC's get_avail_agent_actions: dead -> only no-op; alive -> stop, the moves whose point 1 ahead
@@ -427,6 +431,24 @@ TEST(SmacEnv, SevenMapsRunRandomEpisodesToTheEnd) {
                   e.steps, e.won ? "won" : (e.truncated ? "truncated" : "lost"), e.ret);
     }
   }
+}
+
+// 2c_vs_64zg is not won by chance: colossi taking random legal actions lose to the 64 zerglings
+// (with SMAClite's layout, zerglings piled against the ravine's wall, they won 20 of 20).
+TEST(SmacEnv, RandomPlayRarelyWinsTwoColossiAgainstSixtyFourZerglings) {
+  const UnitCatalog c = shippedUnits();
+  Env env(shippedMap("2c_vs_64zg", c), c, 5);
+  int won = 0, lost = 0;
+  const int episodes = 20;
+  for (int k = 0; k < episodes; ++k) {
+    if (k > 0) env.reset();
+    const Episode e = runEpisode(env, 700 + k);
+    won += e.won ? 1 : 0;
+    lost += (!e.won && !e.truncated) ? 1 : 0;
+  }
+  std::printf("[ smac     ] 2c_vs_64zg, random legal play: %d won, %d lost of %d\n", won, lost,
+              episodes);
+  EXPECT_LE(won, episodes / 4);
 }
 
 // Same seed (and actions) -> bitwise-identical trajectories, on every map. The seed draws only

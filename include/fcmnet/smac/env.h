@@ -49,7 +49,7 @@
 
 #include "fcmnet/smac/data.h"
 #include "fcmnet/smac/orca.h"
-#include "fcmnet/smac/rng.h"
+#include "fcmnet/smac/shuffle.h"
 
 namespace fcmnet::smac {
 
