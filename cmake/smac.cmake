@@ -14,6 +14,8 @@ target_link_libraries(fcmnet_smac PUBLIC nlohmann_json::nlohmann_json)
 # Part of the ROS-free umbrella: what links fcmnet_core (the CLI, the benchmarks, the unit tests of
 # CMakeLists.txt's glob without a library prefix of their own) gets the engine too.
 target_link_libraries(fcmnet_core INTERFACE fcmnet_smac)
+# The trainer's SMAC task (src/train/smac_task.cpp, train/task.h) steps the engine.
+target_link_libraries(fcmnet_train PUBLIC fcmnet_smac)
 
 # The tests and the benchmark. CMakeLists.txt's globs (test/unit/test_*.cpp, bench/bench_*.cpp)
 # already make targets of these files and link them with fcmnet_core, which carries fcmnet_smac

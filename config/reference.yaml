@@ -1,6 +1,7 @@
 # The reference recipe (docs/design.md §4, marmotlab/FCMNet pathfinding branch): MAPPO, 16 arenas x 2048
 # steps, 8 epochs x 8 minibatches, Adam lr 4e-4 decayed linearly to 0 over 1e8 steps.
 # Every (ours) improvement is off. Keys: include/fcmnet/train/train_options.h.
+task: pathfinding                         # the task: pathfinding (the arena) | smac (docs/smac.md)
 model:
   variant: fcmnet
   num_agents: 5
@@ -77,3 +78,7 @@ run:
   max_nonfinite_updates: 5
   stop_at_update: 0                       # stop after this update although total_steps is not reached (0 = off)
   snapshot_every_updates: 0               # write the actor to snapshots/ every this many updates (0 = off)
+smac:                                     # read with task: smac only (docs/smac.md; config/smac/<map>.yaml)
+  map: 3m
+  data_dir: config/smac
+  critic_own_obs: true                    # the critic reads the agent's observation, then the global state (the reference's)

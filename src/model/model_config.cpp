@@ -115,10 +115,12 @@ void ModelConfig::validate() const {
   checkRange("hidden", hidden, 1, 1024);
   checkRange("actor_embed", actor_embed, 1, 4096);
   checkRange("critic_embed", critic_embed, 1, 4096);
-  checkRange("num_actions", num_actions, 2, 64);
+  checkRange("num_actions", num_actions, 2, 128);
   checkRange("bits", bits, 0, 64);
   checkRange("commnet_rounds", commnet_rounds, 1, 16);
   checkRange("input_fourier", input_fourier, 0, 8);
+  checkRange("task_obs_dim", task_obs_dim, 0, 65536);
+  checkRange("task_state_dim", task_state_dim, 0, 65536);
   if (!(loss_prob >= 0.0 && loss_prob < 1.0))
     throw std::invalid_argument("ModelConfig.loss_prob = " + std::to_string(loss_prob) +
                                 ": must be in [0, 1)");
@@ -165,7 +167,8 @@ bool ModelConfig::operator==(const ModelConfig& o) const {
          actor_embed == o.actor_embed && critic_embed == o.critic_embed &&
          num_actions == o.num_actions && order == o.order && loss_prob == o.loss_prob &&
          bits == o.bits && commnet_rounds == o.commnet_rounds && binarizer == o.binarizer &&
-         input_fourier == o.input_fourier && actor_input == o.actor_input;
+         input_fourier == o.input_fourier && actor_input == o.actor_input &&
+         obsDim() == o.obsDim() && stateDim() == o.stateDim();
 }
 
 }  // namespace fcmnet

@@ -163,6 +163,10 @@ void compareConfig(const ModelConfig& got, const ModelConfig& want) {
     mism("input_fourier", std::to_string(got.input_fourier), std::to_string(want.input_fourier));
   if (got.actor_input != want.actor_input)
     mism("actor_input", toString(got.actor_input), toString(want.actor_input));
+  if (got.obsDim() != want.obsDim())
+    mism("obs_dim", std::to_string(got.obsDim()), std::to_string(want.obsDim()));
+  if (got.stateDim() != want.stateDim())
+    mism("state_dim", std::to_string(got.stateDim()), std::to_string(want.stateDim()));
 }
 
 }  // namespace
@@ -222,6 +226,7 @@ std::string saveImpl(const ModelConfig& config, const Parameters<float>& actor,
   // Only when used: files of models without it stay byte for byte what they were.
   if (config.input_fourier > 0) meta["input_fourier"] = std::to_string(config.input_fourier);
   if (config.privileged()) meta["actor_input"] = toString(config.actor_input);
+  if (config.task_obs_dim > 0 || config.task_state_dim > 0) meta["task_dims"] = "1";
   meta[kWeightsCriticKey] = critic ? kWeightsCriticIncluded : kWeightsCriticNone;
   meta["crc32"] = hex8(crc32(data.data(), data.size()));
   meta[kWeightsFileCrcKey] = "00000000";  // sealed below, once the file's bytes are known
@@ -329,6 +334,11 @@ WeightsFile loadWeightsFromBytes(const void* bytes, size_t size, const ModelConf
   if (meta.contains("binarizer")) c.binarizer = metaEnum(meta, "binarizer", parseBinarizer);
   if (meta.contains("input_fourier")) c.input_fourier = metaInt(meta, "input_fourier");
   if (meta.contains("actor_input")) c.actor_input = metaEnum(meta, "actor_input", parseActorInput);
+  // Another task's sizes (ModelConfig::task_obs_dim): obs_dim / state_dim are then the task's.
+  if (meta.contains("task_dims")) {
+    c.task_obs_dim = metaInt(meta, "obs_dim");
+    c.task_state_dim = metaInt(meta, "state_dim");
+  }
   try {
     c.validate();
   } catch (const std::invalid_argument& e) {

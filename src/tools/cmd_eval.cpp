@@ -1,5 +1,6 @@
 // `fcmnet eval`: greedy evaluation of a weight file; prints a JSON summary.
 #include <algorithm>
+#include <filesystem>
 #include <iostream>
 #include <limits>
 #include <string>
@@ -10,14 +11,63 @@
 #include "episode_summary.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
+#include "fcmnet/train/task.h"
 #include "fcmnet/train/trainer.h"
 #include "run_weights.h"
 
 namespace fcmnet::tools {
 namespace {
 
+/// `fcmnet eval --task smac`: greedy episodes on a SMAC map, one per copy of the task; the
+/// summary's keys plus the task's (task, map, episode_limit, win_rate, win_rate_ci95).
+int runEvalSmac(const std::string& path, RunWeights& rw, const train::TrainOptions& task_opts,
+                int episodes, uint64_t seed, int threads, bool brief) {
+  WeightsFile& w = rw.weights;
+  train::TrainOptions o = task_opts;
+  o.task = train::TaskKind::kSmac;
+  o.model.num_agents = w.config.num_agents;
+  auto task = train::makeTask(o, episodes, seed, 0.1);
+  if (task->obsDim() != w.config.obsDim() || task->numActions() != w.config.num_actions)
+    throw UsageError("--map " + o.smac.map + ": " + rw.source + " is a model of observations of " +
+                     std::to_string(w.config.obsDim()) + " and " +
+                     std::to_string(w.config.num_actions) + " actions; the map has " +
+                     std::to_string(task->obsDim()) + " and " + std::to_string(task->numActions()));
+  const train::EvalResult r = train::evaluateGreedyOn(w.config, w.actor, *task, seed, threads);
+  nlohmann::ordered_json j;
+  j["command"] = "eval";
+  j["weights"] = path;
+  j["source"] = rw.source;
+  j["model"] = w.config.describe();
+  j["task"] = "smac";
+  j["map"] = o.smac.map;
+  j["robots"] = w.config.num_agents;
+  j["seed"] = seed;
+  j["max_steps"] = task->episodeLimit();
+  j["episode_limit"] = task->episodeLimit();
+  addEpisodeStats(j, r.lengths, r.success, r.returns);  // success = won
+  j["win_rate"] = j["success_rate"];
+  j["win_rate_ci95"] = j["success_rate_ci95"];
+  if (!brief) {
+    nlohmann::ordered_json per = nlohmann::ordered_json::array();
+    for (size_t e = 0; e < r.lengths.size(); ++e)
+      per.push_back(
+          {{"length", r.lengths[e]}, {"won", bool(r.success[e])}, {"return", r.returns[e]}});
+    j["per_episode"] = per;
+  }
+  std::cout << j.dump(2) << "\n";
+  return std::cout ? 0 : 1;
+}
+
 int runEval(Args& args) {
   const std::string path = args.requiredStr("weights");
+  // The task: --task, else a run directory's own (its options.yaml), else path-finding.
+  train::TrainOptions task_opts;
+  if (std::filesystem::is_regular_file(path + "/options.yaml"))
+    task_opts = train::loadTrainOptions(path + "/options.yaml");
+  const std::string task_word =
+      args.choice("task", train::toString(task_opts.task), {"pathfinding", "smac"});
+  task_opts.smac.map = args.str("map", task_opts.smac.map);
+  task_opts.smac.data_dir = args.str("smac-data-dir", task_opts.smac.data_dir);
   const int episodes = int(args.integer("episodes", 16, 1, 1000000));
   const uint64_t seed = uint64_t(args.integer("seed", 0, 0, std::numeric_limits<int64_t>::max()));
   sim::ArenaOptions arena;
@@ -40,6 +90,7 @@ int runEval(Args& args) {
   args.finish();
 
   RunWeights rw = loadWeightsOrRun(path);
+  if (task_word == "smac") return runEvalSmac(path, rw, task_opts, episodes, seed, threads, brief);
   WeightsFile& w = rw.weights;
   const ModelConfig trained = w.config;
   // Evaluation-time overrides: the layout does not depend on them, only the execution does.
@@ -124,6 +175,7 @@ FCMNET_COMMAND({"eval",
                 "  [--max-steps 1024] [--success-radius 0.1] [--teleport-prob 0.005]\n"
                 "  [--threads 2] [--brief]\n"
                 "  [--binarizer sign|stochastic] [--robots N]\n"
+                "  [--task pathfinding|smac] [--map 3m] [--smac-data-dir config/smac]\n"
                 "  Runs N greedy episodes (argmax actions; binarized messages use the model's\n"
                 "  own binarizer unless --binarizer replaces it: sign(x), or bits sampled as in\n"
                 "  training)\n"
@@ -139,6 +191,10 @@ FCMNET_COMMAND({"eval",
                 "  --teleport-prob: each goal's chance per step to jump to a new place (0: the\n"
                 "  episodes' goals stay, as deploy mode's goal sets; episode e's starts and\n"
                 "  goals do not depend on it).\n"
-                "  Only the actor is used: actor-only files work.",
+                "  Only the actor is used: actor-only files work.\n"
+                "  --task smac (a run directory's options.yaml chooses by default) plays the\n"
+                "  SMAC map --map (docs/smac.md): one greedy episode per copy, masked argmax\n"
+                "  actions; the summary adds task, map, episode_limit, win_rate and\n"
+                "  win_rate_ci95 (= success_rate: the episodes won).",
                 &fcmnet::tools::runEval,
                 {"brief"}});

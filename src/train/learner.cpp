@@ -106,7 +106,8 @@ void PpoLearner::actorStep(const UpdateSchedule& sched, bool first, TrainedNetwo
   const auto ps =
       policyLoss<float>(R, A_, s_.logits.data(), mb_.actions.data(), mb_.logp.data(), s_.adv.data(),
                         float(opts_.ppo.clip_ratio), float(sched.entropy_coef), s_.dlogits.data(),
-                        s_.new_logp.data());
+                        s_.new_logp.data(), mb_.avail.empty() ? nullptr : mb_.avail.data(),
+                        mb_.active.empty() ? nullptr : mb_.active.data());
   // The imitation term: measured always (cross-entropy, agreement), and its gradient
   // teach·∂CE/∂z added to the policy gradient when the teacher is on.
   const auto is =
@@ -168,7 +169,8 @@ void PpoLearner::criticStep(const UpdateSchedule& sched, const ValueNormalizer& 
     vnorm.normalize(s_.old_values.data(), size_t(R));
   }
   const auto vs = valueLoss<float>(R, s_.values.data(), s_.old_values.data(), s_.ret.data(),
-                                   float(opts_.ppo.clip_value), s_.dvalues.data());
+                                   float(opts_.ppo.clip_value), s_.dvalues.data(),
+                                   mb_.active.empty() ? nullptr : mb_.active.data());
   fillZero(pfor_, critic.grad.data(), critic.grad.size());
   BackwardArgs<float> bc;
   bc.d_head = s_.dvalues.data();

@@ -11,7 +11,7 @@ namespace fcmnet::train {
 
 RolloutStorage::RolloutStorage(const RolloutShape& s) : shape_(s) {
   if (s.steps < 1 || s.arenas < 1 || s.agents < 1 || s.obs_dim < 0 || s.state_dim < 0 ||
-      s.actor_hidden < 0 || s.critic_hidden < 0)
+      s.actor_hidden < 0 || s.critic_hidden < 0 || s.masked_actions < 0)
     throw std::invalid_argument("RolloutStorage: bad shape (T=" + std::to_string(s.steps) + ", E=" +
                                 std::to_string(s.arenas) + ", n=" + std::to_string(s.agents) + ")");
   const size_t te = size_t(s.steps) * s.arenas;
@@ -34,6 +34,10 @@ RolloutStorage::RolloutStorage(const RolloutShape& s) : shape_(s) {
   last_values.assign(size_t(s.arenas) * s.agents, 0.0f);
   advantages.assign(ten, 0.0f);
   returns.assign(ten, 0.0f);
+  if (s.masked_actions > 0) {
+    avail.assign(ten * s.masked_actions, 1);
+    active.assign(ten, 1);
+  }
 }
 
 void RolloutStorage::computeAdvantages(const GaeParams& p) {
@@ -107,7 +111,9 @@ void gatherMinibatch(const RolloutStorage& r, const int32_t* indices, int count,
       rows(r.actor_h, n * s.actor_hidden, out->actor_h),
       rows(r.actor_c, n * s.actor_hidden, out->actor_c),
       rows(r.critic_h, n * s.critic_hidden, out->critic_h),
-      rows(r.critic_c, n * s.critic_hidden, out->critic_c), rows(r.keys, 1, out->keys));
+      rows(r.critic_c, n * s.critic_hidden, out->critic_c), rows(r.keys, 1, out->keys),
+      rows(r.avail, n * s.masked_actions, out->avail),
+      rows(r.active, s.masked_actions > 0 ? n : 0, out->active));
   std::apply([&](const auto&... f) { (f.resize(count), ...); }, fields);
   // The samples cut into 8 ranges (4 per thread at 2 threads); each copies its rows of every field.
   parallelRanges(pf, size_t(count), 8, 1, [&](size_t b0, size_t b1) {

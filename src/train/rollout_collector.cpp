@@ -8,9 +8,10 @@
 
 #include "fcmnet/core/policy.h"
 #include "fcmnet/core/weights_file.h"
-#include "fcmnet/sim/oracle.h"
 #include "fcmnet/sim/vec_arena.h"
+#include "fcmnet/train/masked_policy.h"
 #include "fcmnet/train/run_config.h"
+#include "fcmnet/train/task.h"
 
 namespace fcmnet::train {
 
@@ -70,6 +71,8 @@ RolloutShape rolloutShapeFor(const TrainOptions& o, int arenas) {
   shape.state_dim = cfg.stateDim() + (o.ppo.critic_time_input ? 1 : 0);
   shape.actor_hidden = cfg.hidden;
   shape.critic_hidden = cfg.hidden;
+  if (o.task != TaskKind::kPathfinding && taskSizes(o).masks)
+    shape.masked_actions = cfg.num_actions;
   return shape;
 }
 
@@ -175,7 +178,8 @@ std::vector<const std::vector<float>*> RolloutCollector::memories() const {
 ForwardArgs<float> RolloutCollector::teacherArgs() {
   ForwardArgs<float> f = deployedActorArgs(teacher_cfg_);
   f.batch = E_;
-  f.input = teacher_cfg_.actorInput(E_ * n_, vec_->observations(), vec_->states(), input_scratch_);
+  f.input =
+      teacher_cfg_.actorInput(E_ * n_, task_->observations(), task_->states(), input_scratch_);
   f.mem_h = teacher_h_.data();
   f.mem_c = teacher_c_.data();
   f.keys = keys_.data();
@@ -189,12 +193,18 @@ ForwardArgs<float> RolloutCollector::teacherArgs() {
 
 RolloutCollector::~RolloutCollector() = default;
 
+const sim::VecArena& RolloutCollector::vecArena() const {
+  if (!task_ || !task_->vecArena())
+    throw std::logic_error("RolloutCollector::vecArena: the task is not the path-finding arena");
+  return *task_->vecArena();
+}
+
 void RolloutCollector::reset(double success_radius_m, uint64_t arena_seed, uint64_t key_seed,
                              int key_arena_offset) {
   radius_ = success_radius_m;
   key_seed_ = key_seed;
   key_offset_ = uint64_t(uint32_t(key_arena_offset)) << 32;
-  vec_ = std::make_unique<sim::VecArena>(arenaOptionsFrom(opts_, radius_), E_, arena_seed, 1);
+  task_ = makeTask(opts_, E_, arena_seed, radius_);
   std::fill(actor_h_.begin(), actor_h_.end(), 0.0f);
   std::fill(actor_c_.begin(), actor_c_.end(), 0.0f);
   std::fill(critic_h_.begin(), critic_h_.end(), 0.0f);
@@ -209,7 +219,7 @@ constexpr uint32_t kCollectorTeacherMagic = 0x324C4F43;  // "COL2": with the tea
 }  // namespace
 
 std::string RolloutCollector::saveState() const {
-  if (!vec_) throw std::logic_error("RolloutCollector::saveState before reset()");
+  if (!task_) throw std::logic_error("RolloutCollector::saveState before reset()");
   std::string out;
   auto put = [&out](const void* p, size_t n) { out.append(static_cast<const char*>(p), n); };
   const uint32_t head[4] = {teacher_ ? kCollectorTeacherMagic : kCollectorMagic, uint32_t(E_),
@@ -219,7 +229,7 @@ std::string RolloutCollector::saveState() const {
   put(&key_seed_, sizeof(key_seed_));
   put(&key_offset_, sizeof(key_offset_));
   for (const auto* v : memories()) put(v->data(), v->size() * sizeof(float));
-  out += vec_->saveState();
+  out += task_->saveState();
   return out;
 }
 
@@ -251,7 +261,7 @@ void RolloutCollector::restoreState(const std::string& bytes) {
   at += sizeof(key_offset);
   // Arenas with the saved radius, then their saved state (validated before the memory is set).
   reset(radius, 0, key_seed, int(key_offset >> 32));
-  vec_->restoreState(bytes.substr(fixed));
+  task_->restoreState(bytes.substr(fixed));
   for (auto* v : mems) {
     std::memcpy(v->data(), bytes.data() + at, v->size() * sizeof(float));
     at += v->size() * sizeof(float);
@@ -274,7 +284,7 @@ void RolloutCollector::valuesOf(const Parameters<float>& critic, const ValueNorm
 }
 
 StepKey RolloutCollector::keyOf(int e) const {
-  return {key_seed_, vec_->episodeId(e) + key_offset_, uint64_t(vec_->stepCount(e))};
+  return {key_seed_, task_->episodeId(e) + key_offset_, uint64_t(task_->stepCount(e))};
 }
 
 void RolloutCollector::fillStates(const float* src, float* dst, bool terminal) const {
@@ -282,10 +292,10 @@ void RolloutCollector::fillStates(const float* src, float* dst, bool terminal) c
     std::memcpy(dst, src, sizeof(float) * size_t(E_) * n_ * raw_state_dim_);
     return;
   }
-  const double T = opts_.arena.max_steps;
+  const double T = task_->episodeLimit();
   for (int e = 0; e < E_; ++e) {
     const float remaining =
-        terminal ? 0.0f : static_cast<float>(1.0 - double(vec_->stepCount(e)) / T);
+        terminal ? 0.0f : static_cast<float>(1.0 - double(task_->stepCount(e)) / T);
     for (int i = 0; i < n_; ++i) {
       const size_t r = size_t(e) * n_ + i;
       std::memcpy(dst + r * state_dim_, src + r * raw_state_dim_, sizeof(float) * raw_state_dim_);
@@ -297,7 +307,7 @@ void RolloutCollector::fillStates(const float* src, float* dst, bool terminal) c
 bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<float>& critic,
                                const ValueNormalizer& vnorm, RolloutStorage* out, CollectInfo* info,
                                const std::function<bool()>& abort) {
-  if (!vec_) throw std::logic_error("RolloutCollector::collect before reset()");
+  if (!task_) throw std::logic_error("RolloutCollector::collect before reset()");
   const RolloutShape& s = out->shape();
   if (s.arenas != E_ || s.agents != n_ || s.obs_dim != obs_dim_ || s.state_dim != state_dim_ ||
       s.actor_hidden != H_ || s.critic_hidden != H_)
@@ -333,9 +343,15 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     std::copy(keys_.begin(), keys_.end(), st.keysAt(t));
     // The actor's input: the robots' observations or, for a privileged actor, their states.
     std::memcpy(st.obsAt(t),
-                cfg_.actorInput(int(rows), vec_->observations(), vec_->states(), input_scratch_),
+                cfg_.actorInput(int(rows), task_->observations(), task_->states(), input_scratch_),
                 sizeof(float) * rows * obs_dim_);
-    fillStates(vec_->states(), st.statesAt(t), false);
+    fillStates(task_->states(), st.statesAt(t), false);
+    // A task with masks: what each agent may do now, and who acts (the loss's weights).
+    const uint8_t* avail = task_->availActions();
+    if (avail) {
+      std::memcpy(st.availAt(t), avail, rows * A_);
+      std::memcpy(st.activeAt(t), task_->alive(), rows);
+    }
     std::memcpy(st.actorHAt(t), actor_h_.data(), sizeof(float) * mem);
     std::memcpy(st.actorCAt(t), actor_c_.data(), sizeof(float) * mem);
     std::memcpy(st.criticHAt(t), critic_h_.data(), sizeof(float) * mem);
@@ -388,13 +404,16 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
         for (int i = 0; i < n_; ++i) {
           const size_t r = size_t(e) * n_ + i;
           const float* z = logits_.data() + r * A_;
-          const int a = sampleAction(z, A_, actionUniform(keys_[e], i));
+          const double u = actionUniform(keys_[e], i);
+          const uint8_t* av = avail ? avail + r * A_ : nullptr;
+          const int a = av ? maskedSampleAction(z, av, A_, u) : sampleAction(z, A_, u);
           actions_[r] = a;
           act[r] = a;
-          lp[r] = logProb(z, A_, a);
+          lp[r] = av ? maskedLogProb(z, av, A_, a) : logProb(z, A_, a);
           if (teacher_) teach[r] = argmaxAction(teacher_logits_.data() + r * A_, A_);
         }
-        if (oracle) sim::oracleActions(vec_->arena(e), teach + size_t(e) * n_);
+        if (oracle && !task_->expertActions(e, teach + size_t(e) * n_))
+          std::fill_n(teach + size_t(e) * n_, n_, -1);
       }
     });
     if (vn) vnorm.denormalize(values_.data(), rows);
@@ -407,28 +426,28 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
     }
 
     const double ta = now();
-    vec_->step(actions_.data());
+    task_->step(actions_.data());
     info->arena_seconds += now() - ta;
 
-    const float* rw = vec_->rewards();
+    const float* rw = task_->rewards();
     float* rs = st.rewardsAt(t);
     for (size_t r = 0; r < rows; ++r) rs[r] = rw[r] * scale;
-    std::memcpy(st.donesAt(t), vec_->dones(), E_);
-    std::memcpy(st.timeoutsAt(t), vec_->timeouts(), E_);
+    std::memcpy(st.donesAt(t), task_->dones(), E_);
+    std::memcpy(st.timeoutsAt(t), task_->timeouts(), E_);
     std::fill_n(st.terminalValuesAt(t), rows, 0.0f);  // read only at time-outs
     bool any_timeout = false;
-    for (int e = 0; e < E_; ++e) any_timeout |= vec_->timeouts()[e] != 0;
+    for (int e = 0; e < E_; ++e) any_timeout |= task_->timeouts()[e] != 0;
     if (boot && any_timeout) {
       // V of the state the time limit cut off, with the critic memory it would have had.
-      fillStates(vec_->terminalStates(), term_states_.data(), true);
+      fillStates(task_->terminalStates(), term_states_.data(), true);
       valuesOf(critic, vnorm, next_keys_.data(), term_values_.data());
       float* tv = st.terminalValuesAt(t);
       for (int e = 0; e < E_; ++e)
-        if (vec_->timeouts()[e])
+        if (task_->timeouts()[e])
           for (int i = 0; i < n_; ++i) tv[size_t(e) * n_ + i] = term_values_[size_t(e) * n_ + i];
     }
     for (int e = 0; e < E_; ++e) {
-      if (!vec_->dones()[e]) continue;
+      if (!task_->dones()[e]) continue;
       const size_t off = size_t(e) * n_ * H_;
       std::fill_n(actor_h_.begin() + off, size_t(n_) * H_, 0.0f);
       std::fill_n(actor_c_.begin() + off, size_t(n_) * H_, 0.0f);
@@ -440,15 +459,15 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
         std::fill_n(teacher_c_.begin() + toff, size_t(n_) * teacher_cfg_.hidden, 0.0f);
       }
     }
-    for (const auto& rec : vec_->finished()) info->finished.push_back({rec.length, rec.success});
+    for (const auto& rec : task_->finished()) info->finished.push_back({rec.length, rec.success});
     for (int e = 0; e < E_; ++e)
-      for (int i = 0; i < n_; ++i) info->sq_dist_sum += vec_->arena(e).squaredDistance(i);
+      for (int i = 0; i < n_; ++i) info->sq_dist_sum += task_->squaredGoalDistance(e, i);
     info->steps = t + 1;
   }
 
   // V(s_T) for the last step's successors.
   for (int e = 0; e < E_; ++e) keys_[e] = keyOf(e);
-  fillStates(vec_->states(), term_states_.data(), false);
+  fillStates(task_->states(), term_states_.data(), false);
   valuesOf(critic, vnorm, keys_.data(), st.last_values.data());
   info->seconds = now() - t0;
   return true;

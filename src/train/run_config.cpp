@@ -1,5 +1,7 @@
 #include "fcmnet/train/run_config.h"
 
+#include "fcmnet/train/task.h"
+
 namespace fcmnet::train {
 
 ModelConfig modelConfigFrom(const TrainOptions& o) {
@@ -17,6 +19,12 @@ ModelConfig modelConfigFrom(const TrainOptions& o) {
   c.binarizer = o.model.binarizer;
   c.input_fourier = o.model.input_fourier;
   c.actor_input = o.model.actor_input;
+  if (o.task != TaskKind::kPathfinding) {  // the task's sizes (its map's, for SMAC)
+    const TaskSizes z = taskSizes(o);
+    c.num_actions = z.num_actions;
+    c.task_obs_dim = z.obs_dim;
+    c.task_state_dim = z.state_dim;
+  }
   c.validate();
   return c;
 }

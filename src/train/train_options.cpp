@@ -5,6 +5,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -18,297 +19,13 @@
 #include <utility>
 
 #include "fcmnet/core/io.h"
+#include "option_table.h"
 
 namespace fcmnet::train {
 
+using namespace option_table;  // NOLINT: the table's types and helpers
+
 namespace {
-
-enum class Kind { kInt, kReal, kBool, kChoice, kEnum, kString };
-
-/// One configuration key: its dotted name, type, range and how to reach it in TrainOptions.
-struct Field {
-  std::string key;  // "section.name"
-  Kind kind;
-  double min = 0, max = 0;           // kInt / kReal, inclusive
-  bool min_open = false;             // kReal: (min, max]
-  std::vector<std::string> choices;  // kChoice, kEnum: the allowed words
-  std::function<void*(TrainOptions&)> ref;
-  std::string doc;
-  bool is64 = false;  // kInt: int64_t (else int)
-  // kEnum: sets the field from its word (false for a word that is not one of `choices`), and
-  // spells it.
-  std::function<bool(TrainOptions&, const std::string&)> set_enum = nullptr;
-  std::function<std::string(const TrainOptions&)> get_enum = nullptr;
-};
-
-std::string formatReal(double v) {
-  // Shortest representation that reads back to the same double.
-  char buf[64];
-  for (int prec = 1; prec <= 17; ++prec) {
-    std::snprintf(buf, sizeof(buf), "%.*g", prec, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  std::string s = buf;
-  // Make it look like a real (so a reader sees the type): 16 -> 16.0.
-  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
-  return s;
-}
-
-std::string formatRange(const Field& f) {
-  auto num = [&](double x) {
-    if (f.kind == Kind::kInt) return std::to_string(static_cast<int64_t>(x));
-    return formatReal(x);
-  };
-  return std::string(f.min_open ? "(" : "[") + num(f.min) + ", " + num(f.max) + "]";
-}
-
-template <typename Getter>
-Field intField(const std::string& key, Getter get, int64_t min, int64_t max, std::string doc) {
-  using T = std::remove_reference_t<decltype(get(std::declval<TrainOptions&>()))>;
-  static_assert(std::is_same_v<T, int> || std::is_same_v<T, int64_t>, "integer field type");
-  Field f{key, Kind::kInt, double(min), double(max), false, {}, nullptr, std::move(doc)};
-  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
-  f.is64 = std::is_same_v<T, int64_t>;
-  return f;
-}
-template <typename Getter>
-Field realField(const std::string& key, Getter get, double min, double max, std::string doc,
-                bool min_open = false) {
-  Field f{key, Kind::kReal, min, max, min_open, {}, nullptr, std::move(doc)};
-  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
-  return f;
-}
-template <typename Getter>
-Field boolField(const std::string& key, Getter get, std::string doc) {
-  Field f{key, Kind::kBool, 0, 0, false, {}, nullptr, std::move(doc)};
-  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
-  return f;
-}
-template <typename Getter>
-Field choiceField(const std::string& key, Getter get, std::vector<std::string> choices,
-                  std::string doc) {
-  Field f{key, Kind::kChoice, 0, 0, false, std::move(choices), nullptr, std::move(doc)};
-  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
-  return f;
-}
-
-/// A choice held as an enum E: `values` in the order messages list them, each written as
-/// toString(value) and read back by `parse`.
-template <typename Getter, typename E>
-Field enumField(const std::string& key, Getter get,
-                E (*parse)(std::string_view, const std::string&), const std::vector<E>& values,
-                std::string doc) {
-  std::vector<std::string> words;
-  for (const E e : values) words.push_back(toString(e));
-  Field f{key, Kind::kEnum, 0, 0, false, std::move(words), nullptr, std::move(doc)};
-  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
-  f.set_enum = [get, parse, key](TrainOptions& o, const std::string& s) {
-    try {
-      get(o) = parse(key, s);
-      return true;
-    } catch (const std::invalid_argument&) {
-      return false;
-    }
-  };
-  f.get_enum = [get](const TrainOptions& o) { return toString(get(const_cast<TrainOptions&>(o))); };
-  return f;
-}
-
-/// Free text (a file path); written double-quoted by toYaml.
-template <typename Getter>
-Field stringField(const std::string& key, Getter get, std::string doc) {
-  Field f{key, Kind::kString, 0, 0, false, {}, nullptr, std::move(doc)};
-  f.ref = [get](TrainOptions& o) -> void* { return &get(o); };
-  return f;
-}
-
-#define FCMNET_GET(sec, name)     \
-  [](TrainOptions & o) -> auto& { \
-    return o.sec.name;            \
-  }
-
-const std::vector<Field>& fields() {
-  static const std::vector<Field> table = [] {
-    const double kInf = 1e300;
-    std::vector<Field> f;
-    // model
-    f.push_back(enumField("model.variant", FCMNET_GET(model, variant), parseVariant,
-                          {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet},
-                          "network variant (docs/design.md §2)"));
-    f.push_back(
-        intField("model.num_agents", FCMNET_GET(model, num_agents), 2, 16, "robots per team, n"));
-    f.push_back(intField("model.hidden", FCMNET_GET(model, hidden), 1, 1024, "LSTM size H"));
-    f.push_back(enumField("model.order", FCMNET_GET(model, order), parseMessageOrder,
-                          {MessageOrder::kFixed, MessageOrder::kRandom},
-                          "channel order: fixed (ref) or a random permutation per step"));
-    f.push_back(enumField("model.train_order", FCMNET_GET(model, train_order), parseTrainOrder,
-                          {TrainOrder::kSame, TrainOrder::kRandom},
-                          "channel order while training only: same (= model.order) or random; "
-                          "evaluation and weights keep model.order"));
-    f.push_back(enumField("model.critic_variant", FCMNET_GET(model, critic_variant),
-                          parseCriticVariant, {CriticVariant::kSame, CriticVariant::kNocomm},
-                          "the critic's network: same (= model.variant, ref) or nocomm (one LSTM "
-                          "per robot on the centralized state; its cost grows as n, not n^2)"));
-    f.push_back(realField("model.loss_prob", FCMNET_GET(model, loss_prob), 0.0, 0.999,
-                          "probability that an actor message is dropped"));
-    f.push_back(intField("model.bits", FCMNET_GET(model, bits), 0, 64,
-                         "0: real messages; >0: binarized messages with this many bits"));
-    f.push_back(enumField("model.train_binarizer", FCMNET_GET(model, train_binarizer),
-                          parseBinarizer, {Binarizer::kStochastic, Binarizer::kSign},
-                          "binarizer while training: stochastic (docs/design.md §2) or sign "
-                          "(straight-through); acting greedily uses model.binarizer"));
-    f.push_back(
-        enumField("model.binarizer", FCMNET_GET(model, binarizer), parseBinarizer,
-                  {Binarizer::kSign, Binarizer::kStochastic},
-                  "binarizer the model acts with (evaluation, robots; stored in the "
-                  "weights): sign (docs/design.md §2) or stochastic (sampled from the step key)"));
-    f.push_back(enumField("model.actor_input", FCMNET_GET(model, actor_input), parseActorInput,
-                          {ActorInput::kObservation, ActorInput::kState, ActorInput::kOwnState},
-                          "(ours) what the actor reads: observation (a robot policy), state or "
-                          "own_state (privileged: a learned teacher, never a robot's)"));
-    f.push_back(intField("model.input_fourier", FCMNET_GET(model, input_fourier), 0, 8,
-                         "(ours) actor input: sin/cos(2^k pi o) of every observation value, "
-                         "k < K (0 = the raw observation)"));
-    f.push_back(intField("model.commnet_rounds", FCMNET_GET(model, commnet_rounds), 1, 16,
-                         "commnet only: communication rounds per step"));
-    f.push_back(intField("model.actor_embed", FCMNET_GET(model, actor_embed), 1, 4096,
-                         "actor encoder width"));
-    f.push_back(intField("model.critic_embed", FCMNET_GET(model, critic_embed), 1, 4096,
-                         "critic encoder width"));
-    // arena
-    f.push_back(choiceField("arena.preset", FCMNET_GET(arena, preset),
-                            {"reference", "bullet_contacts"}, "arena preset (docs/design.md §3)"));
-    f.push_back(intField("arena.max_steps", FCMNET_GET(arena, max_steps), 1, 1000000,
-                         "episode time limit [steps]"));
-    f.push_back(realField("arena.success_radius_m", FCMNET_GET(arena, success_radius_m), 0.0, 10.0,
-                          "success radius [m]", true));
-    // ppo
-    f.push_back(
-        intField("ppo.num_arenas", FCMNET_GET(ppo, num_arenas), 1, 4096, "arenas per update, E"));
-    f.push_back(intField("ppo.rollout_steps", FCMNET_GET(ppo, rollout_steps), 1, 1000000,
-                         "steps per arena per update, T"));
-    f.push_back(intField("ppo.epochs", FCMNET_GET(ppo, epochs), 1, 1000, "epochs per update"));
-    f.push_back(intField("ppo.minibatches", FCMNET_GET(ppo, minibatches), 1, 1000000,
-                         "minibatches per epoch"));
-    f.push_back(realField("ppo.actor_lr", FCMNET_GET(ppo, actor_lr), 0.0, 1.0,
-                          "initial actor learning rate", true));
-    f.push_back(realField("ppo.critic_lr", FCMNET_GET(ppo, critic_lr), 0.0, 1.0,
-                          "initial critic learning rate", true));
-    f.push_back(enumField("ppo.lr_schedule", FCMNET_GET(ppo, lr_schedule), parseSchedule,
-                          {Schedule::kLinear, Schedule::kConstant},
-                          "learning-rate schedule over total_steps"));
-    f.push_back(realField("ppo.lr_final_fraction", FCMNET_GET(ppo, lr_final_fraction), 0.0, 1.0,
-                          "final learning rate / initial (linear schedule)"));
-    f.push_back(
-        realField("ppo.adam_eps", FCMNET_GET(ppo, adam_eps), 0.0, 1.0, "Adam epsilon", true));
-    f.push_back(
-        realField("ppo.adam_beta1", FCMNET_GET(ppo, adam_beta1), 0.0, 0.999999, "Adam beta1"));
-    f.push_back(
-        realField("ppo.adam_beta2", FCMNET_GET(ppo, adam_beta2), 0.0, 0.99999999, "Adam beta2"));
-    f.push_back(realField("ppo.clip_ratio", FCMNET_GET(ppo, clip_ratio), 0.0, 1.0,
-                          "PPO ratio clip epsilon", true));
-    f.push_back(realField("ppo.clip_value", FCMNET_GET(ppo, clip_value), 0.0, kInf,
-                          "value clip (0 = off)"));
-    f.push_back(realField("ppo.max_grad_norm", FCMNET_GET(ppo, max_grad_norm), 0.0, kInf,
-                          "global gradient-norm clip per network (0 = off)"));
-    f.push_back(realField("ppo.entropy_coef", FCMNET_GET(ppo, entropy_coef), 0.0, 10.0,
-                          "entropy bonus coefficient"));
-    f.push_back(enumField("ppo.entropy_schedule", FCMNET_GET(ppo, entropy_schedule), parseSchedule,
-                          {Schedule::kConstant, Schedule::kLinear},
-                          "entropy coefficient schedule"));
-    f.push_back(realField("ppo.entropy_coef_final", FCMNET_GET(ppo, entropy_coef_final), 0.0, 10.0,
-                          "entropy coefficient at the end (linear schedule)"));
-    f.push_back(realField("ppo.gamma", FCMNET_GET(ppo, gamma), 0.0, 1.0, "discount"));
-    f.push_back(realField("ppo.gae_lambda", FCMNET_GET(ppo, gae_lambda), 0.0, 1.0, "GAE lambda"));
-    f.push_back(boolField("ppo.normalize_advantages", FCMNET_GET(ppo, normalize_advantages),
-                          "normalise advantages per minibatch"));
-    f.push_back(boolField("ppo.value_normalization", FCMNET_GET(ppo, value_normalization),
-                          "(ours) running normalisation of the critic's targets"));
-    f.push_back(realField("ppo.value_norm_beta", FCMNET_GET(ppo, value_norm_beta), 0.0, 0.99999999,
-                          "decay of the value normaliser's moments", true));
-    f.push_back(realField("ppo.reward_scale", FCMNET_GET(ppo, reward_scale), 0.0, 1e6,
-                          "(ours) reward multiplier", true));
-    f.push_back(boolField("ppo.bootstrap_timeouts", FCMNET_GET(ppo, bootstrap_timeouts),
-                          "(ours) bootstrap through time-limit ends"));
-    f.push_back(boolField("ppo.critic_time_input", FCMNET_GET(ppo, critic_time_input),
-                          "(ours) time remaining as a critic input"));
-    f.push_back(enumField("ppo.teacher", FCMNET_GET(ppo, teacher), parseTeacher,
-                          {Teacher::kOracle, Teacher::kLearned, Teacher::kNone},
-                          "(ours) who labels the visited states for imitation: oracle (the "
-                          "scripted expert), learned (ppo.teacher_weights) or none"));
-    f.push_back(stringField("ppo.teacher_weights", FCMNET_GET(ppo, teacher_weights),
-                            "(ours) ppo.teacher = learned: weight file of a privileged actor"));
-    f.push_back(realField("ppo.teacher_coef", FCMNET_GET(ppo, teacher_coef), 0.0, 1e3,
-                          "(ours) weight of the imitation loss on the actor (0 = off)"));
-    f.push_back(intField("ppo.teacher_decay_steps", FCMNET_GET(ppo, teacher_decay_steps), 0,
-                         int64_t(1) << 50,
-                         "(ours) teacher_coef decays linearly to 0 at this many env steps "
-                         "(0 = constant)"));
-    f.push_back(realField("ppo.codec_recon_coef", FCMNET_GET(ppo, codec_recon_coef), 0.0, 1e3,
-                          "(ours) binarized messages: weight of the codec reconstruction loss "
-                          "(0 = off)"));
-    f.push_back(intField("ppo.bit_dropout_keep", FCMNET_GET(ppo, bit_dropout_keep), 0, 64,
-                         "(ours) binarized messages: bits from this index on are dropped with a "
-                         "rising probability (0 = off)"));
-    f.push_back(intField("ppo.bit_dropout_steps", FCMNET_GET(ppo, bit_dropout_steps), 0,
-                         int64_t(1) << 50,
-                         "(ours) env steps over which the bit-dropout probability rises 0 -> 1 "
-                         "(0 = 1 at once)"));
-    f.push_back(realField("ppo.goal_aux_coef", FCMNET_GET(ppo, goal_aux_coef), 0.0, 1e3,
-                          "(ours) weight of the goal probe's loss back-propagated into the actor "
-                          "(0 = the probe only measures)"));
-    f.push_back(realField("ppo.bit_noise_coef", FCMNET_GET(ppo, bit_noise_coef), 0.0, 1e3,
-                          "(ours) binarized messages: weight of the bit-noise penalty, the mean "
-                          "variance of the sampled bits (0 = off)"));
-    f.push_back(intField("ppo.bit_noise_start_steps", FCMNET_GET(ppo, bit_noise_start_steps), 0,
-                         int64_t(1) << 50,
-                         "(ours) env step at which the bit-noise penalty starts (0 before it)"));
-    f.push_back(intField("ppo.bit_noise_ramp_steps", FCMNET_GET(ppo, bit_noise_ramp_steps), 0,
-                         int64_t(1) << 50,
-                         "(ours) env steps over which bit_noise_coef then rises from 0 (0 = at "
-                         "once)"));
-    // curriculum
-    f.push_back(boolField("curriculum.enabled", FCMNET_GET(curriculum, enabled),
-                          "(ours) success-radius curriculum"));
-    f.push_back(realField("curriculum.start_radius_m", FCMNET_GET(curriculum, start_radius_m), 0.0,
-                          10.0, "initial success radius [m]", true));
-    f.push_back(realField("curriculum.shrink_factor", FCMNET_GET(curriculum, shrink_factor), 0.0,
-                          1.0, "radius multiplier on promotion", true));
-    f.push_back(realField("curriculum.success_threshold", FCMNET_GET(curriculum, success_threshold),
-                          0.0, 1.0, "success fraction that promotes", true));
-    f.push_back(intField("curriculum.window_episodes", FCMNET_GET(curriculum, window_episodes), 1,
-                         1000000, "episodes in the success window"));
-    // run
-    f.push_back(intField("run.seed", FCMNET_GET(run, seed), 0, INT64_MAX / 2, "master seed"));
-    f.push_back(intField("run.threads", FCMNET_GET(run, threads), 1, 256, "worker threads"));
-    f.push_back(intField("run.pool_spin_us", FCMNET_GET(run, pool_spin_us), 0,
-                         kMaxPoolSpinMicroseconds,
-                         "idle worker threads poll this long before sleeping [us] (0 = sleep)"));
-    f.push_back(intField("run.total_steps", FCMNET_GET(run, total_steps), 1, int64_t(1) << 50,
-                         "arena steps of the run"));
-    f.push_back(intField("run.eval_interval_steps", FCMNET_GET(run, eval_interval_steps), 1,
-                         int64_t(1) << 50, "evaluate every this many arena steps"));
-    f.push_back(intField("run.eval_episodes", FCMNET_GET(run, eval_episodes), 0, 1000000,
-                         "greedy episodes per evaluation (0 = no evaluation)"));
-    f.push_back(intField("run.checkpoint_every_updates", FCMNET_GET(run, checkpoint_every_updates),
-                         1, 1000000, "checkpoint every this many updates"));
-    f.push_back(intField("run.keep_checkpoints", FCMNET_GET(run, keep_checkpoints), 1, 1000,
-                         "checkpoints kept"));
-    f.push_back(intField("run.plot_every_updates", FCMNET_GET(run, plot_every_updates), 1, 1000000,
-                         "redraw the learning curve every this many updates"));
-    f.push_back(intField("run.max_nonfinite_updates", FCMNET_GET(run, max_nonfinite_updates), 1,
-                         1000000, "stop after this many consecutive NaN/Inf updates"));
-    f.push_back(intField("run.stop_at_update", FCMNET_GET(run, stop_at_update), 0, int64_t(1) << 40,
-                         "stop after this update although total_steps is not reached (0 = off)"));
-    f.push_back(intField("run.snapshot_every_updates", FCMNET_GET(run, snapshot_every_updates), 0,
-                         1000000,
-                         "write the actor to snapshots/ every this many updates (0 = off)"));
-    return f;
-  }();
-  return table;
-}
-
-#undef FCMNET_GET
 
 size_t editDistance(const std::string& a, const std::string& b) {
   std::vector<size_t> prev(b.size() + 1), cur(b.size() + 1);
@@ -451,14 +168,22 @@ std::string lineOf(const YAML::Node& n) {
   return m.line >= 0 ? "line " + std::to_string(m.line + 1) : std::string("?");
 }
 
+/// A key written at the top level, without a section (`task`).
+bool isTopLevelKey(const std::string& key) {
+  for (const auto& f : fields())
+    if (f.key == key && f.key.find('.') == std::string::npos) return true;
+  return false;
+}
+
 void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& source) {
   // Text without a single key (an empty file, comments only) is refused: a run would otherwise
   // start from the built-in defaults while its user believes it runs the file. No file at all is
   // loadTrainOptions("").
   if (!root || root.IsNull())
-    throw ConfigError(source +
-                      ": holds no options (empty, or comments only); give at least one section "
-                      "(model, arena, ppo, curriculum, run), or no options file for the defaults");
+    throw ConfigError(
+        source +
+        ": holds no options (empty, or comments only); give at least one section "
+        "(model, arena, ppo, curriculum, run, smac), or no options file for the defaults");
   if (!root.IsMap()) throw ConfigError(source + ": top level must be a map of sections");
   // yaml-cpp keeps every entry of a map whose key repeats (the last would win): each repeated
   // section or key is an error naming both places.
@@ -470,6 +195,13 @@ void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& sourc
       throw ConfigError(source + ": section '" + sname + "' is given twice (" + lineOf(sec.first) +
                         ", first at " + seen->second + "): merge them into one");
     sections_seen[sname] = lineOf(sec.first);
+    if (sname.find('.') == std::string::npos && isTopLevelKey(sname)) {  // `task: smac`
+      if (!body.IsScalar())
+        throw ConfigError(source + ": " + sname + ": expected a scalar value (" +
+                          lineOf(sec.first) + ")");
+      setField(o, findField(sname, source), body.Scalar(), source);
+      continue;
+    }
     bool known = false;
     for (const auto& f : fields())
       if (f.key.compare(0, sname.size() + 1, sname + ".") == 0) known = true;
@@ -478,8 +210,9 @@ void applyYaml(TrainOptions& o, const YAML::Node& root, const std::string& sourc
       std::string hint;
       for (const auto& f : fields())
         if (f.key.substr(f.key.find('.') + 1) == sname) hint = " (did you mean '" + f.key + "'?)";
-      throw ConfigError(source + ": unknown section '" + sname +
-                        "' (sections: model, arena, ppo, curriculum, run)" + hint);
+      throw ConfigError(
+          source + ": unknown section '" + sname +
+          "' (top-level keys: task; sections: model, arena, ppo, curriculum, run, smac)" + hint);
     }
     if (body.IsNull()) continue;
     if (!body.IsMap()) throw ConfigError(source + ": section '" + sname + "' must be a map");
@@ -563,6 +296,20 @@ CriticVariant parseCriticVariant(std::string_view field, const std::string& s) {
   return parseEnum(field, s, {CriticVariant::kSame, CriticVariant::kNocomm});
 }
 
+std::string toString(TaskKind t) {
+  switch (t) {
+    case TaskKind::kPathfinding:
+      return "pathfinding";
+    case TaskKind::kSmac:
+      return "smac";
+  }
+  throw std::invalid_argument("not a TaskKind value: " + std::to_string(static_cast<int>(t)));
+}
+
+TaskKind parseTaskKind(std::string_view field, const std::string& s) {
+  return parseEnum(field, s, {TaskKind::kPathfinding, TaskKind::kSmac});
+}
+
 void applyOverride(TrainOptions& opts, const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)
@@ -621,6 +368,27 @@ void validate(const TrainOptions& o) {
   if (o.model.order == MessageOrder::kRandom && o.model.variant != Variant::kFcmnet)
     throw ConfigError("model.order = random: needs model.variant = fcmnet, not " +
                       toString(o.model.variant));
+  if (o.task == TaskKind::kSmac) {
+    const std::string& m = o.smac.map;
+    const bool word = !m.empty() && std::all_of(m.begin(), m.end(), [](char ch) {
+      return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_';
+    });
+    if (!word)
+      throw ConfigError("smac.map = '" + m +
+                        "': expected a map name (letters, digits, _), e.g. 3m or 3s_vs_3z");
+    if (o.smac.data_dir.empty())
+      throw ConfigError("smac.data_dir = '': expected the folder of units.json and maps/");
+    if (o.ppo.teacher != Teacher::kNone)
+      throw ConfigError("ppo.teacher = " + toString(o.ppo.teacher) +
+                        ": task smac has no scripted or learned teacher; allowed: none");
+    if (o.model.actor_input != ActorInput::kObservation)
+      throw ConfigError("model.actor_input = " + toString(o.model.actor_input) +
+                        ": task smac: allowed: observation");
+    if (o.curriculum.enabled)
+      throw ConfigError(
+          "curriculum.enabled = true: task smac has no success radius; allowed: "
+          "false");
+  }
   if (o.model.train_order == TrainOrder::kRandom && o.model.variant != Variant::kFcmnet)
     throw ConfigError("model.train_order = random: needs model.variant = fcmnet, not " +
                       toString(o.model.variant));
@@ -663,6 +431,12 @@ std::string toYaml(const TrainOptions& opts) {
   os << "# fcmnet training options (section.key; see include/fcmnet/train/train_options.h)\n";
   std::string section;
   for (const auto& f : fields()) {
+    if (f.key.find('.') == std::string::npos) {  // a top-level key (task)
+      std::string line = f.key + ": " + getField(opts, f);
+      if (line.size() < 40) line += std::string(40 - line.size(), ' ');
+      os << line << "  # " << f.doc << "\n";
+      continue;
+    }
     const std::string sec = f.key.substr(0, f.key.find('.'));
     if (sec != section) {
       os << sec << ":\n";

@@ -1,5 +1,7 @@
 #include "fcmnet/train/trainer.h"
 
+#include "fcmnet/train/task.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -153,6 +155,11 @@ TrainOptions Trainer::resumeOptions(const std::string& run_dir,
 }
 
 EvalResult Trainer::evaluate(int episodes) {
+  if (opts_.task != TaskKind::kPathfinding) {  // one copy of the task per episode
+    if (episodes <= 0) return EvalResult{};
+    auto task = makeTask(opts_, episodes, evalSeed(opts_), opts_.arena.success_radius_m);
+    return evaluateGreedyOn(cfg_, state_.actor.params, *task, evalSeed(opts_), opts_.run.threads);
+  }
   const auto arena = arenaOptionsFrom(opts_, opts_.arena.success_radius_m);
   if (const int keep = opts_.ppo.bit_dropout_keep; keep > 0) {
     // bit dropout: evaluate the model it trains towards, the first `keep` bits alone

@@ -143,8 +143,12 @@ TEST(TrainOptions, ReferenceConfigNamesEveryKey) {
   // The reference recipe is written out in full: no key silently falls back to a default.
   const std::string text = fcmnet::readFile("config/reference.yaml");
   for (const auto& k : fcmnet::train::trainOptionKeys()) {
+    if (k.find('.') == std::string::npos) {  // a top-level key (task)
+      EXPECT_NE(text.find("\n" + k + ": "), std::string::npos) << k;
+      continue;
+    }
     const std::string section = k.substr(0, k.find('.')), leaf = k.substr(k.find('.') + 1);
-    EXPECT_NE(text.find("\n" + section + ":\n"), std::string::npos) << section;
+    EXPECT_NE(text.find("\n" + section + ":"), std::string::npos) << section;
     EXPECT_NE(text.find("\n  " + leaf + ": "), std::string::npos) << k;
   }
 }
@@ -291,6 +295,11 @@ TEST(TrainOptions, ToYamlRoundTrips) {
   EXPECT_EQ(back.run.total_steps, 123456789);
   // Every key is written.
   for (const auto& k : fcmnet::train::trainOptionKeys()) {
+    if (k.find('.') == std::string::npos) {  // a top-level key (task)
+      EXPECT_EQ(y.find("\n" + k + ": ") != std::string::npos || y.rfind(k + ": ", 0) == 0, true)
+          << k;
+      continue;
+    }
     const std::string leaf = k.substr(k.find('.') + 1);
     EXPECT_NE(y.find("  " + leaf + ":"), std::string::npos) << k;
   }

@@ -39,7 +39,7 @@ struct ModelConfig {
   int hidden = 64;                            ///< H of every LSTM cell, [1, 1024]
   int actor_embed = 128;                      ///< actor encoder width, [1, 4096]
   int critic_embed = 256;                     ///< critic encoder width, [1, 4096]
-  int num_actions = 5;                        ///< categorical actions, [2, 64]
+  int num_actions = 5;                        ///< categorical actions, [2, 128]
   MessageOrder order = MessageOrder::kFixed;  ///< random: one permutation per (seed, episode, step)
   double loss_prob = 0.0;                     ///< probability that an actor message is lost, [0, 1)
   int bits = 0;            ///< 0: real-valued messages; 1..64: binarized actor messages
@@ -63,12 +63,19 @@ struct ModelConfig {
   /// *privileged* actor: a learned teacher for training (ppo.teacher = learned), never a robot's
   /// policy: RobotStep and the ROS nodes refuse it.
   ActorInput actor_input = ActorInput::kObservation;
+  /// Another task's observation and critic-state sizes per agent (train/task.h: e.g. a SMAC
+  /// map's), [0, 65536]; 0 (the default) = the path-finding arena's, the formulas below. Written
+  /// to the weight file's obs_dim / state_dim as before, read back when they differ from the
+  /// formulas.
+  int task_obs_dim = 0;
+  int task_state_dim = 0;
 
-  /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1).
-  int obsDim() const { return 4 + 2 * (num_agents - 1); }
+  /// Observation size of one robot: own position (2), velocity (2), other robots' goals 2(n-1)
+  /// (or task_obs_dim).
+  int obsDim() const { return task_obs_dim > 0 ? task_obs_dim : 4 + 2 * (num_agents - 1); }
   /// Critic state size of one robot: own position, goal, velocity (6), all positions, goals,
-  /// velocities (6n).
-  int stateDim() const { return 6 + 6 * num_agents; }
+  /// velocities (6n) (or task_state_dim).
+  int stateDim() const { return task_state_dim > 0 ? task_state_dim : 6 + 6 * num_agents; }
   /// Size of one robot's actor input: obsDim() or, for a privileged actor, stateDim().
   int actorInDim() const {
     return actor_input == ActorInput::kState      ? stateDim()

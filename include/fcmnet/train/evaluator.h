@@ -33,4 +33,14 @@ struct EvalResult {
 EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
                           const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads);
 
+class Task;
+/// Greedy evaluation on any task (train/task.h): the first episode of each of `task`'s copies
+/// (one per episode; make it with makeTask(opts, episodes, seed, ...)), keys (seed, episode id,
+/// step) as evaluateGreedy's; actions are the argmax over the available actions (masks), a dead
+/// agent's its no-op. `success` is the task's (SMAC: the episode was won, so success_rate is
+/// the win rate); `arrivals` stays empty.
+/// @throw std::invalid_argument when `actor` or the task does not match the config.
+EvalResult evaluateGreedyOn(const ModelConfig& config, const Parameters<float>& actor, Task& task,
+                            uint64_t seed, int threads);
+
 }  // namespace fcmnet::train

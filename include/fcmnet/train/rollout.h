@@ -25,6 +25,10 @@ struct RolloutShape {
   int state_dim = 0;      ///< critic input per robot (36 for n = 5, +1 with critic_time_input)
   int actor_hidden = 0;   ///< actor self-memory size H
   int critic_hidden = 0;  ///< critic self-memory size H
+  /// A task with action masks (train/task.h: SMAC): its A, and the storage holds `avail` and
+  /// `active`; 0 (path-finding): every action always available, every robot always acting, and
+  /// both vectors stay empty.
+  int masked_actions = 0;
 };
 
 /// What keys everything random inside the actor at one team step (docs/design.md §4): (run seed,
@@ -60,6 +64,11 @@ class RolloutStorage {
   std::vector<float> last_values;         ///< [E][n] V(s_T)
   std::vector<float> advantages;          ///< [T][E][n], filled by computeAdvantages
   std::vector<float> returns;             ///< [T][E][n], filled by computeAdvantages
+  /// With shape().masked_actions = A > 0 only (else empty): the actions available at t
+  /// [T][E][n][A] (1 = available) and whether the agent acted (was alive) at t [T][E][n]; a
+  /// step with active 0 carries no loss.
+  std::vector<uint8_t> avail;
+  std::vector<uint8_t> active;
 
   float* obsAt(int t) { return obs.data() + rowOffset(t) * shape_.obs_dim; }
   float* statesAt(int t) { return states.data() + rowOffset(t) * shape_.state_dim; }
@@ -76,6 +85,8 @@ class RolloutStorage {
   float* criticHAt(int t) { return critic_h.data() + rowOffset(t) * shape_.critic_hidden; }
   float* criticCAt(int t) { return critic_c.data() + rowOffset(t) * shape_.critic_hidden; }
   StepKey* keysAt(int t) { return keys.data() + size_t(t) * shape_.arenas; }
+  uint8_t* availAt(int t) { return avail.data() + rowOffset(t) * shape_.masked_actions; }
+  uint8_t* activeAt(int t) { return active.data() + rowOffset(t); }
 
   /// GAE over the stored rewards/values/dones (values and last_values must be raw, i.e.
   /// denormalised, values here). Fills `advantages` and `returns`.
@@ -104,7 +115,8 @@ struct Minibatch {
   std::vector<int32_t> teacher_actions;
   std::vector<float> logp, values, advantages, returns;
   std::vector<float> actor_h, actor_c, critic_h, critic_c;
-  std::vector<StepKey> keys;  ///< [B]
+  std::vector<StepKey> keys;           ///< [B]
+  std::vector<uint8_t> avail, active;  ///< [B][n][A], [B][n]; empty without masks
 };
 
 /// Copies samples `indices[0..count)` of `r` into `out`, resizing its vectors (capacity is kept,

@@ -30,6 +30,9 @@
 namespace fcmnet::sim {
 class VecArena;
 }
+namespace fcmnet::train {
+class Task;
+}
 
 namespace fcmnet::train {
 
@@ -111,7 +114,10 @@ class RolloutCollector {
 
   int arenas() const { return E_; }
   double successRadius() const { return radius_; }
-  const sim::VecArena& vecArena() const { return *vec_; }
+  /// The path-finding arenas (task pathfinding). @throw std::logic_error for another task.
+  const sim::VecArena& vecArena() const;
+  /// The task the collector steps (train/task.h).
+  const Task& task() const { return *task_; }
 
  private:
   int bit_drop_from_ = 0;
@@ -134,7 +140,7 @@ class RolloutCollector {
   /// a rollout step's forward is only E x n rows, where Eigen's GEMM would re-pack every weight
   /// matrix on every call (~20 % of the rollout inference).
   std::vector<float> actor_packed_, critic_packed_;
-  std::unique_ptr<sim::VecArena> vec_;
+  std::unique_ptr<Task> task_;
   // Acting state [E][n][H] and scratch.
   std::vector<float> actor_h_, actor_c_, critic_h_, critic_c_;
   std::vector<float> logits_, values_, term_states_, term_values_;

@@ -3,12 +3,13 @@
 /// Every hyper-parameter of a training run (docs/design.md §4), typed, documented and loaded from
 /// YAML.
 ///
-/// Scheme: the YAML file has five sections, `model:`, `arena:`, `ppo:`, `curriculum:` and `run:`,
-/// each a map of scalar keys (see config/reference.yaml). Command-line overrides name a key by its
-/// dotted path, `section.key=value`, e.g. `ppo.clip_ratio=0.1`. Keys a file leaves out keep the
-/// defaults below, which are the reference recipe *(ref)*; every *(ours)* improvement is off by
-/// default. Unknown sections or keys are errors (they are typos), as are values of the wrong type
-/// or outside the allowed range; the message names the key, the value and what is allowed.
+/// Scheme: the YAML file has the top-level key `task:` and the sections `model:`, `arena:`, `ppo:`,
+/// `curriculum:`, `run:` and `smac:`, each a map of scalar keys (see config/reference.yaml).
+/// Command-line overrides name a key by its dotted path, `section.key=value`, e.g.
+/// `ppo.clip_ratio=0.1`. Keys a file leaves out keep the defaults below, which are the reference
+/// recipe *(ref)*; every *(ours)* improvement is off by default. Unknown sections or keys are
+/// errors (they are typos), as are values of the wrong type or outside the allowed range; the
+/// message names the key, the value and what is allowed.
 ///
 /// Value syntax (files and overrides alike): integers as `16`, `100000` or an exactly integral
 /// `1e8`; reals as any finite decimal (`4e-4`); booleans `true` / `false`; choices as one of the
@@ -30,15 +31,19 @@ enum class TrainOrder { kSame, kRandom };
 enum class Teacher { kOracle, kLearned, kNone };
 /// The critic's network (ModelSection::critic_variant): same (= model.variant) | nocomm.
 enum class CriticVariant { kSame, kNocomm };
+/// The task a run trains on (TrainOptions::task, train/task.h): pathfinding | smac.
+enum class TaskKind { kPathfinding, kSmac };
 
 /// The words of these choices in files and messages, and back (as in core/model_config.h: the
 /// parse functions throw std::invalid_argument naming `field`, the value and what is allowed).
 std::string toString(TrainOrder o);
 std::string toString(Teacher t);
 std::string toString(CriticVariant v);
+std::string toString(TaskKind t);
 TrainOrder parseTrainOrder(std::string_view field, const std::string& s);
 Teacher parseTeacher(std::string_view field, const std::string& s);
 CriticVariant parseCriticVariant(std::string_view field, const std::string& s);
+TaskKind parseTaskKind(std::string_view field, const std::string& s);
 
 /// Thrown for a bad configuration; the message names the source, the key and the value.
 struct ConfigError : std::runtime_error {
@@ -217,13 +222,31 @@ struct RunSection {
   int pool_spin_us = 100;
 };
 
+/// The StarCraft-style micromanagement task (task: smac; docs/smac.md). model.num_agents must be
+/// the map's number of agents; the episode limit is the map's (arena.* is not read).
+struct SmacSection {
+  /// The map: config/smac/maps/<map>.json under data_dir (2m_vs_1z, 3m, 2c_vs_64zg, 3s_vs_3z,
+  /// 3s_vs_4z, 10m_vs_11m, 5m_vs_6m).
+  std::string map = "3m";
+  /// The folder holding units.json and maps/; a relative path is taken from the working
+  /// directory.
+  std::string data_dir = "config/smac";
+  /// The critic state of an agent: its own observation, then the global state (the reference
+  /// FCMNet's, runner.py: concatenate(obs, state)); false: the global state alone (the same for
+  /// every agent).
+  bool critic_own_obs = true;
+};
+
 /// All options of a training run. Defaults: the reference recipe (config/reference.yaml).
 struct TrainOptions {
+  /// The task (a key of the top level, `task: smac`): pathfinding (the arena) | smac.
+  TaskKind task = TaskKind::kPathfinding;
   ModelSection model;
   ArenaSection arena;
   PpoSection ppo;
   CurriculumSection curriculum;
   RunSection run;
+  SmacSection smac;  ///< read with task = smac
 };
 
 /// Loads `yaml_path` (empty: start from the defaults) and then applies `overrides`, each
