@@ -7,8 +7,10 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <numeric>
 #include <set>
 #include <stdexcept>
+#include <string>
 #include <thread>
 #include <type_traits>
 
@@ -16,6 +18,7 @@
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/policy.h"
 #include "fcmnet/core/robot_step.h"
+#include "fcmnet/core/weights_file.h"
 #include "lstm_kernels.h"  // src/model: the model's internal kernels
 #include "model_test_util.h"
 
@@ -62,8 +65,7 @@ struct StepCase {
 };
 
 /// Runs the team through RobotStep (channels in a scrambled order) and the batched forward.
-void compareRobotStep(const StepCase& sc) {
-  const ActorModel model = perturbedActor(sc.config, 5);
+void compareRobotStepOf(const ActorModel& model, const StepCase& sc) {
   const int n = sc.config.num_agents, H = sc.config.hidden, A = sc.config.num_actions;
   const int D = sc.config.obsDim();
   std::vector<RobotStep> robots;
@@ -78,8 +80,9 @@ void compareRobotStep(const StepCase& sc) {
     for (int i = 0; i < n; ++i) robots[i].begin(obs.data() + i * D, key, sc.stochastic);
     // channels in a scrambled order, each chain position by position
     const int K = model.spec().numChannels();
+    const int stride = std::gcd(3, K) == 1 ? 3 : K - 1;  // coprime to K: every channel once
     for (int kk = 0; kk < K; ++kk) {
-      const int k = (kk * 3 + 1) % K;
+      const int k = (kk * stride + 1) % K;
       WireMessage msg;
       int r = -1;
       for (int i = 0; i < n; ++i)
@@ -145,6 +148,10 @@ void compareRobotStep(const StepCase& sc) {
   }
 }
 
+void compareRobotStep(const StepCase& sc) {
+  compareRobotStepOf(perturbedActor(sc.config, 5), sc);
+}
+
 ModelConfig stepConfig() {
   ModelConfig c;  // the real sizes: H = 64, n = 5
   return c;
@@ -152,6 +159,17 @@ ModelConfig stepConfig() {
 
 TEST(NnRobotStep, FixedOrderEqualsBatched) {
   compareRobotStep({stepConfig()});
+}
+
+// Trained weights (the shipped teams) take every path with weights far from the init's.
+TEST(NnRobotStep, ShippedTeamsEqualBatched) {
+  for (const char* w : {"models/fcmnet_fixed.safetensors", "models/fcmnet_n2_noexpert.safetensors",
+                        "models/fcmnet_n3_noexpert.safetensors"}) {
+    SCOPED_TRACE(w);
+    WeightsFile f = loadWeights(w);
+    const StepCase sc{f.config};
+    compareRobotStepOf(ActorModel(f.config, std::move(f.actor)), sc);
+  }
 }
 
 TEST(NnRobotStep, RandomOrderEqualsBatched) {
