@@ -45,6 +45,11 @@ int runEvalSmac(const std::string& path, RunWeights& rw, const train::TrainOptio
   j["max_steps"] = task->episodeLimit();
   j["episode_limit"] = task->episodeLimit();
   addEpisodeStats(j, r.lengths, r.success, r.returns);  // success = won
+  // A lost episode is not a time-out: those are the episodes the limit ended.
+  int truncated = 0;
+  for (size_t e = 0; e < r.lengths.size(); ++e)
+    truncated += (!r.success[e] && r.lengths[e] >= task->episodeLimit()) ? 1 : 0;
+  j["timeouts"] = truncated;
   j["win_rate"] = j["success_rate"];
   j["win_rate_ci95"] = j["success_rate_ci95"];
   if (!brief) {
