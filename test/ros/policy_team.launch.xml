@@ -1,6 +1,7 @@
 <launch>
   <!-- Shared by the policy_*.test files: a team of policy nodes with freshly initialised weights
-       under world_node, and the test node that replays every step centrally. -->
+       (or the weights file `weights`) under world_node, and the test node that replays every step
+       centrally. -->
   <arg name="robots"/>
   <arg name="order" default="fixed"/>
   <arg name="loss" default="-1"/>
@@ -22,13 +23,16 @@
   <arg name="max_rate_hz" default="400"/>
   <arg name="min_steps" default="150"/>
   <arg name="test_name"/>
+  <arg name="weights" default="" doc="a weights file for the team (a shipped team); empty: init_seed 11"/>
+  <arg name="init_seed" value="$(eval 11 if weights == '' else -1)"/>
   <arg name="record_bag" default=""/>
   <arg name="single_process" default="false" doc="the team in one team_node process"/>
   <arg name="team_key_file" default="" doc="the team key file; empty: team.launch's default key"/>
   <include file="$(find fcmnet)/launch/team.launch">
     <arg name="robots" value="$(arg robots)"/>
     <arg name="controller" value="policy"/>
-    <arg name="init_seed" value="11"/>
+    <arg name="init_seed" value="$(arg init_seed)"/>
+    <arg name="weights" value="$(arg weights)"/>
     <arg name="variant" value="$(arg variant)"/>
     <arg name="bits" value="$(arg bits)"/>
     <arg name="binarizer" value="$(arg binarizer)"/>
@@ -47,7 +51,8 @@
   </include>
   <test test-name="$(arg test_name)" pkg="fcmnet" type="test_policy_team" time-limit="150">
     <param name="robots" value="$(arg robots)"/>
-    <param name="init_seed" value="11"/>
+    <param name="init_seed" value="$(arg init_seed)"/>
+    <param name="weights" value="$(arg weights)"/>
     <param name="variant" value="$(arg variant)"/>
     <param name="bits" value="$(arg bits)"/>
     <param name="binarizer" value="$(arg binarizer)"/>

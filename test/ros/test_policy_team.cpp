@@ -7,8 +7,8 @@
 // and logits (|a - b| <= 1e-5 max(1, |b|)).
 //
 // Private parameters (the model ones must match the policy nodes'):
-//   ~robots, ~init_seed, ~variant, ~bits, ~order, ~loss_prob, ~binarizer, ~seed   the team's
-//                     model and keys
+//   ~robots, ~init_seed, ~weights, ~variant, ~bits, ~order, ~loss_prob, ~binarizer, ~seed   the
+//                     team's model (a weights file, else fresh weights from init_seed) and keys
 //   ~min_steps        steps that must be compared within ~timeout_s
 //   ~expect_lost      none | some | from_robot: which lost messages are allowed
 //   ~drop_robot       with from_robot: the robot whose outgoing messages are all dropped
@@ -72,6 +72,7 @@ Params readParams() {
   p.param("seed", seed, seed);
   q.model.robots = robots;
   q.model.init_seed = init_seed;
+  p.param<std::string>("weights", q.model.weights, "");
   q.model.bits = bits;
   q.model.seed = static_cast<uint64_t>(seed);
   std::string variant, order, binarizer;
@@ -341,6 +342,9 @@ class Replayer {
         const double want = logits[size_t(i) * A_ + a];
         const double err = std::fabs(s->logits[a] - want) / std::max(1.0, std::fabs(want));
         max_rel_err_ = std::max(max_rel_err_, err);
+        if (err > 1e-5 && first_bad_.empty())
+          first_bad_ = "episode " + std::to_string(id.first) + " step " +
+                       std::to_string(id.second) + " robot " + std::to_string(i);
       }
       int best = 0;
       for (int a = 1; a < A_; ++a)
@@ -383,6 +387,7 @@ class Replayer {
   std::vector<float> mem_h_, mem_c_;
   int compared_ = 0;
   double max_rel_err_ = 0.0;
+  std::string first_bad_;  ///< the first step whose logits differ (for the failure message)
   int action_mismatches_ = 0, bad_reports_ = 0;
   int sign_differs_ = 0;  // stochastic binarizer: steps whose logits the sign would change
   int lost_total_ = 0, lost_deadline_ = 0, received_total_ = 0;
@@ -405,7 +410,8 @@ TEST(PolicyTeam, DistributedEqualsCentralized) {
   ASSERT_TRUE(ok) << "only " << r.compared_ << " of " << r.p_.min_steps << " steps replayed in "
                   << r.p_.timeout_s << " s";
   EXPECT_EQ(r.action_mismatches_, 0) << "actions differ from the centralized model";
-  EXPECT_LE(r.max_rel_err_, 1e-5) << "logits differ from the centralized model";
+  EXPECT_LE(r.max_rel_err_, 1e-5) << "logits differ from the centralized model, first at "
+                                  << r.first_bad_;
   EXPECT_EQ(r.bad_reports_, 0) << "reports with wrong predecessors, statuses or sizes";
   if (r.p_.model.binarizer == fcmnet::Binarizer::kStochastic) {
     EXPECT_TRUE(r.model_.config().stochasticBits());
