@@ -9,7 +9,7 @@
 namespace fcmnet::train {
 
 namespace {
-constexpr uint32_t kSmacTaskMagic = 0x31434D53;  // "SMC1"
+constexpr uint32_t kSmacTaskMagic = 0x32434D53;  // "SMC2"
 }
 
 SmacTask::SmacTask(const smac::MapSpec& map, const smac::UnitCatalog& units, int envs,
@@ -98,14 +98,15 @@ int SmacTask::stepCount(int e) const {
 }
 
 std::string SmacTask::saveState() const {
-  // Each copy's episode index and the actions of its episode so far: restoring replays them
+  // Each copy's seed, episode index and the actions of its episode so far: restoring replays them
   // from the episode's start, which the engine reproduces bitwise (docs/smac.md).
   std::string out;
   auto put = [&out](const void* p, size_t n) { out.append(static_cast<const char*>(p), n); };
   const uint32_t head[4] = {kSmacTaskMagic, uint32_t(E_), uint32_t(n_), uint32_t(A_)};
   put(head, sizeof(head));
   for (int e = 0; e < E_; ++e) {
-    const uint64_t ep = envs_[e]->episode(), len = history_[e].size();
+    const uint64_t seed = envs_[e]->seed(), ep = envs_[e]->episode(), len = history_[e].size();
+    put(&seed, sizeof(seed));
     put(&ep, sizeof(ep));
     put(&len, sizeof(len));
     put(history_[e].data(), sizeof(int) * len);
@@ -129,14 +130,15 @@ void SmacTask::restoreState(const std::string& bytes) {
   if (head[0] != kSmacTaskMagic || int(head[1]) != E_ || int(head[2]) != n_ || int(head[3]) != A_)
     fail("not a state of this task's shape");
   for (int e = 0; e < E_; ++e) {
-    uint64_t ep = 0, len = 0;
+    uint64_t seed = 0, ep = 0, len = 0;
+    get(&seed, sizeof(seed));
     get(&ep, sizeof(ep));
     get(&len, sizeof(len));
     if (len % uint64_t(n_) != 0 || len > uint64_t(limit_) * n_) fail("a bad action history");
     std::vector<int> h(len);
     get(h.data(), sizeof(int) * len);
     smac::Env& env = *envs_[e];
-    env.reset(env.seed());
+    env.reset(seed);
     for (uint64_t k = 0; k < ep; ++k) env.reset();
     for (uint64_t t = 0; t < len; t += n_) env.step(h.data() + t);
     history_[e] = std::move(h);

@@ -161,7 +161,7 @@ TEST(SmacTask, SavedStateContinuesBitExactly) {
   };
   for (int t = 0; t < 30; ++t) randomStep(*a, rng);
   const std::string saved = a->saveState();
-  auto b = makeTask(o, 2, 4, 0.1);
+  auto b = makeTask(o, 2, 0, 0.1);  // another seed: the state carries the copies' own
   b->restoreState(saved);
   fcmnet::Rng ra(77), rb(77);
   for (int t = 0; t < 200; ++t) {
@@ -227,4 +227,32 @@ TEST(SmacTask, TrainingIsDeterministicAndEvaluatesWinRates) {
   EXPECT_LE(r.success_rate, 1.0);
   std::filesystem::remove_all(d1);
   std::filesystem::remove_all(d2);
+}
+
+// A run stopped after its first update and resumed from the checkpoint equals the uninterrupted
+// one: the checkpoint holds the SMAC copies' seeds, episodes and actions so far.
+TEST(SmacTask, ResumedRunEqualsTheUninterruptedOne) {
+  const TrainOptions o = smacOptions("3m", 3, {"run.checkpoint_every_updates=1"});
+  const std::string base = "/tmp/fcmnet_test_smac_resume_" + std::to_string(::getpid());
+  std::filesystem::remove_all(base);
+  fcmnet::train::Trainer full(o, base + "/full", false);
+  full.run();
+  TrainOptions stop = o;
+  stop.run.stop_at_update = 1;
+  {
+    fcmnet::train::Trainer first(stop, base + "/split", false);
+    first.run();
+    ASSERT_EQ(first.updates(), 1);
+  }
+  fcmnet::train::Trainer second(o, base + "/split", true);
+  second.run();
+  EXPECT_EQ(second.updates(), full.updates());
+  ASSERT_EQ(second.actorParams().size(), full.actorParams().size());
+  EXPECT_EQ(std::memcmp(second.actorParams().data(), full.actorParams().data(),
+                        sizeof(float) * full.actorParams().size()),
+            0);
+  EXPECT_EQ(std::memcmp(second.criticParams().data(), full.criticParams().data(),
+                        sizeof(float) * full.criticParams().size()),
+            0);
+  std::filesystem::remove_all(base);
 }

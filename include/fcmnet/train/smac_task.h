@@ -42,7 +42,8 @@ class SmacTask final : public Task {
   const std::vector<TaskEpisode>& finished() const override { return finished_; }
   uint64_t episodeId(int e) const override;
   int stepCount(int e) const override;
-  /// Each copy's episode index and the actions of its episode so far (restored by replay).
+  /// Each copy's seed, episode index and the actions of its episode so far (restored by replay
+  /// into a task of the same map and E, whatever its own seed).
   std::string saveState() const override;
   void restoreState(const std::string& bytes) override;
 
