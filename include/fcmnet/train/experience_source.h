@@ -3,7 +3,8 @@
 /// Where a Trainer's experience comes from: the narrow interface between the training loop and an
 /// environment. The loop asks it for fresh episodes, for one update's rollout with the current
 /// networks, and for its state (so a resumed run continues exactly); it never sees the arenas.
-/// Today's one implementation is the path-finding arenas of RolloutCollector (arenaExperience).
+/// Its implementation is RolloutCollector over the run's task (arenaExperience: train/task.h,
+/// the path-finding arenas or a SMAC map, as `task:` says).
 
 #include <cstdint>
 #include <memory>
@@ -36,7 +37,8 @@ class ExperienceSource {
   virtual void restoreState(const std::string& bytes) = 0;
 };
 
-/// `arenas` path-finding arenas on `threads` threads (RolloutCollector), keys seeded run.seed.
+/// `arenas` copies of the run's task (makeTask) on `threads` threads (RolloutCollector), keys
+/// seeded run.seed.
 std::unique_ptr<ExperienceSource> arenaExperience(const TrainOptions& opts, int arenas,
                                                   int threads);
 
