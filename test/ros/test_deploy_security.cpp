@@ -3,8 +3,10 @@
 // What only the ROS graph shows: forged goal sets (untagged, tagged with another key, a genuine
 // set altered, untagged goals on every robot_<j>/goal) do not change the episode the robots are
 // on, are counted in each robot's ~status, and a genuine tool goal still starts a new one.
-// With goal_auth:=false (rostest fcmnet deploy_goal_auth.test goal_auth:=false) the forged goals
-// do move the team and the test fails: it can tell. Private parameters: ~robots, ~timeout_s.
+// With goal_auth:=false (rostest fcmnet deploy_goal_auth.test goal_auth:=false) the test fails,
+// but only at its precondition (the relay has no key, so nothing is on goal_set): a variant that
+// shows the untagged goals moving an unauthenticated team is still to be written. Private
+// parameters: ~robots, ~timeout_s.
 #include <diagnostic_msgs/DiagnosticStatus.h>
 #include <geometry_msgs/PoseStamped.h>
 #include <gtest/gtest.h>
