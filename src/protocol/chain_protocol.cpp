@@ -90,13 +90,41 @@ ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uin
   return c;
 }
 
+ObservationWindow::Verdict ObservationWindow::check(uint64_t episode, uint64_t step) {
+  const StepWindow w = stepWindow(have_, episode_, step_, episode, step, max_ahead_);
+  if (w == StepWindow::kAhead) {
+    have_ = true;
+    episode_ = episode;
+    step_ = step;
+    run_ = 0;
+    return kTake;
+  }
+  // Out of the window: does it follow the previous out-of-window one, as a world's steps do?
+  const bool follows = run_ > 0 && stepWindow(true, run_episode_, run_step_, episode, step,
+                                              max_ahead_) == StepWindow::kAhead;
+  run_ = follows ? run_ + 1 : 1;
+  run_episode_ = episode;
+  run_step_ = step;
+  if (run_ >= resync_after_) {
+    episode_ = episode;
+    step_ = step;
+    run_ = 0;
+    return kResync;
+  }
+  return w == StepWindow::kTooFar ? kTooFar : kStale;
+}
+
 ChainProtocol::ChainProtocol(const ChainProtocolOptions& options)
     : opt_(options),
       n_(options.robots),
+      obs_window_(kMaxStepsAhead, options.resync_after),
       deadline_(static_cast<size_t>(std::max(n_, 0))),
       status_(deadline_.size()),
       pred_(deadline_.size()),
       drop_rng_(counterHash(options.seed, 0x64726f70ULL, static_cast<uint64_t>(options.index))) {
+  if (opt_.resync_after < 2 || opt_.resync_after > 1000)
+    throw std::invalid_argument("chain protocol: resync_after " +
+                                std::to_string(opt_.resync_after) + " is outside [2, 1000]");
   if (n_ < 1 || opt_.index < 0 || opt_.index >= n_)
     throw std::invalid_argument("chain protocol: robot " + std::to_string(opt_.index) +
                                 " is not in a team of " + std::to_string(n_));
@@ -206,21 +234,28 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
 void ChainProtocol::observe(uint64_t episode, uint32_t step, const float* obs, TimePoint now,
                             Decisions& out) {
   if (!model_) throw std::logic_error("chain protocol: an observation before any weights");
-  const StepId id{episode, step};
+  const ObservationWindow::Verdict v = obs_window_.check(episode, step);
+  if (v == ObservationWindow::kStale) {  // a repeat of the current step or an older one
+    ++counters_.observations_stale;
+    return;
+  }
+  if (v == ObservationWindow::kTooFar) {  // it would make every real observation stale
+    ++counters_.dropped_future;
+    return;
+  }
+  if (v == ObservationWindow::kResync) {
+    // The world restarted (or this robot missed more than the window): what was buffered for the
+    // old numbering means nothing in the new one.
+    early_.clear();
+    have_episode_ = false;  // a new episode: fresh self-memory
+  }
   if (active_) {
-    if (!(current_ < id)) {  // a repeat of the current step or an older one
-      ++counters_.observations_stale;
-      return;
-    }
     // The world moved on without this robot's action: complete the old step with zeros so the
     // self-memory stays consistent, but do not act on it.
     ++counters_.steps_abandoned;
     for (int k = 0; k < channels_; ++k)
       if (channelPending(k)) runChannel(k, nullptr, kLostDeadline, out);
     finishStep(false, out);
-  } else if (have_finished_ && !(finished_ < id)) {
-    ++counters_.observations_stale;
-    return;
   }
   startStep(episode, step, obs, now, out);
 }

@@ -10,11 +10,21 @@ ChainRobot::ChainRobot(const ChainProtocolOptions& options, ChainOutputs& output
       peers_(options.peer_caller_ids),
       key_(options.team_key),
       require_auth_(options.require_auth),
-      protocol_(options) {}
+      protocol_(options),
+      gate_obs_window_(ChainProtocol::kMaxStepsAhead, options.resync_after) {}
+
+void ChainRobot::noteShapes() {
+  if (!protocol_.hasModel()) return;
+  const ModelConfig& c = protocol_.model().config();
+  shape_hidden_ = protocol_.channels() > 0 ? c.hidden : 0;
+  shape_bits_ = c.bits;
+  shape_robots_ = c.num_agents;
+}
 
 void ChainRobot::installModel(std::unique_ptr<ActorModel> model, uint32_t version) {
   std::lock_guard<std::mutex> lock(mutex_);
   protocol_.installModel(std::move(model), version);
+  noteShapes();
   cv_.notify_all();
 }
 
@@ -50,6 +60,9 @@ void ChainRobot::flushGate() {
   if (const uint64_t k = gate_obs_unauthenticated_.exchange(0))
     protocol_.observationUnauthenticated(k);
   if (const uint64_t k = gate_obs_stale_.exchange(0)) protocol_.observationStale(k);
+  if (const uint64_t k = gate_malformed_.exchange(0))
+    protocol_.messageDropped(ChainCheck::kMalformed, k);
+  if (const uint64_t k = gate_obs_future_.exchange(0)) protocol_.observationFuture(k);
 }
 
 void ChainRobot::dispatch() {
@@ -81,12 +94,25 @@ bool ChainRobot::observe(uint64_t episode, uint32_t step, const float* obs) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (stopped_ || !started_) return false;
   decideAndDispatch("handling an observation", [&] {
-    protocol_.observe(episode, step, obs, now_(), decisions_);
-    uint64_t e = 0;
-    uint32_t s = 0;
-    if (gated_ && key_ && protocol_.referenceStep(&e, &s)) {
-      // The gate's replay window follows this robot's steps.
+    if (gated_ && key_) {
+      // The gate re-synced to this observation (a restarted world): so do the protocol and the
+      // replay guard, whose window would otherwise stay at the old numbering.
       std::lock_guard<std::mutex> gate(gate_mutex_);
+      if (gate_resync_ && gate_resync_episode_ == episode && gate_resync_step_ == step) {
+        gate_resync_ = false;
+        protocol_.resyncObservations();
+        gate_replay_ = ReplayGuard();
+      }
+    }
+    uint64_t e0 = 0, e = 0;
+    uint32_t s0 = 0, s = 0;
+    const bool had = protocol_.referenceStep(&e0, &s0);
+    protocol_.observe(episode, step, obs, now_(), decisions_);
+    if (gated_ && key_ && protocol_.referenceStep(&e, &s)) {
+      // The gate's replay window follows this robot's steps (after a re-sync of the protocol
+      // without the gate, from scratch: its old window is of the old numbering).
+      std::lock_guard<std::mutex> gate(gate_mutex_);
+      if (had && (e < e0 || (e == e0 && s < s0))) gate_replay_ = ReplayGuard();
       gate_replay_.advance(e, s);
     }
   });
@@ -119,6 +145,14 @@ ChainCheck ChainRobot::receive(ChainMessage msg) {
 }
 
 GateVerdict ChainRobot::gateMessage(ChainMessage& m, bool own) {
+  // Size before cost: the shape against the model's before any tag is computed.
+  const int robots = shape_robots_;
+  if (gated_ &&
+      (robots == 0 ||
+       !validateChainMessage(m, robots, shape_hidden_, shape_bits_, protocol_.index()).empty())) {
+    ++gate_malformed_;
+    return GateVerdict::kMalformed;
+  }
   const bool claims_peer = m.sender < peers_.size() && m.caller_id == peers_[m.sender];
   if (!claims_peer || !key_) return GateVerdict::kPass;
   // A message that claims to be a peer's (the share one can claim): its tag decides here, so
@@ -150,17 +184,23 @@ GateVerdict ChainRobot::gateObservation(uint64_t episode, uint32_t step, bool ow
   }
   if (!valid) return GateVerdict::kPass;  // untagged, and the team allows it
   // Authentic observations are the world's, one per step in order: pass only a newer one (a
-  // replay is an older step's).
+  // replay is an older step's) within the step window (ObservationWindow, re-sync included).
   std::lock_guard<std::mutex> lock(gate_mutex_);
-  const bool newer = !gate_have_obs_ || episode > gate_obs_episode_ ||
-                     (episode == gate_obs_episode_ && step > gate_obs_step_);
-  if (!newer) {
-    ++gate_obs_stale_;
-    return GateVerdict::kStale;
+  switch (gate_obs_window_.check(episode, step)) {
+    case ObservationWindow::kStale:
+      ++gate_obs_stale_;
+      return GateVerdict::kStale;
+    case ObservationWindow::kTooFar:
+      ++gate_obs_future_;
+      return GateVerdict::kFuture;
+    case ObservationWindow::kResync:
+      gate_resync_ = true;
+      gate_resync_episode_ = episode;
+      gate_resync_step_ = step;
+      return GateVerdict::kPass;
+    case ObservationWindow::kTake:
+      break;
   }
-  gate_have_obs_ = true;
-  gate_obs_episode_ = episode;
-  gate_obs_step_ = step;
   return GateVerdict::kPass;
 }
 
@@ -183,7 +223,10 @@ ChainProtocol::Offer ChainRobot::offerModel(std::unique_ptr<ActorModel> model, u
                                             std::string* why) {
   std::lock_guard<std::mutex> lock(mutex_);
   const ChainProtocol::Offer offer = protocol_.offerModel(std::move(model), version, why);
-  if (offer == ChainProtocol::Offer::kInstalled) cv_.notify_all();
+  if (offer == ChainProtocol::Offer::kInstalled) {
+    noteShapes();
+    cv_.notify_all();
+  }
   return offer;
 }
 

@@ -259,6 +259,91 @@ TEST(CoreChainRobot, TheGatePassesOnlyAuthenticNewerObservations) {
   EXPECT_EQ(r->robot.counters().observations_unauthenticated, 2u);
 }
 
+/// A gated robot's observation as a node hands it on: through the gate (tagged, valid), then in.
+GateVerdict gatedObserve(Robot& r, const Team& team, uint64_t episode, uint32_t step) {
+  const GateVerdict v = r.robot.gateObservation(episode, step, false, true, [] { return true; });
+  if (v == GateVerdict::kPass) r.observe(team, episode, step);
+  return v;
+}
+
+TEST(CoreChainRobot, TheGateBoundsObservationsAndFollowsARestartedWorld) {
+  const auto key = teamKey();
+  Team team(smallConfig(3), 3, key), old_run(smallConfig(3), 3, key),
+      new_run(smallConfig(3), 3, key);
+  auto r = makeRobot(team, 2, key);
+  r->robot.useGate(true);
+  r->robot.start();
+  auto deliver = [&](Team& peers, uint64_t e, uint32_t s) {
+    for (ChainMessage m : messagesForRobot2(peers, e, s, r->now)) {
+      if (r->robot.gateMessage(m, false) == GateVerdict::kPass) r->robot.receive(std::move(m));
+    }
+  };
+  ASSERT_EQ(gatedObserve(*r, team, 50, 0), GateVerdict::kPass);
+  deliver(old_run, 50, 0);
+  ASSERT_EQ(r->out.steps.size(), 1u);
+  // Far ahead: refused by the gate and counted; the next real one is taken and acted on.
+  EXPECT_EQ(gatedObserve(*r, team, 606, 0), GateVerdict::kFuture);
+  ASSERT_EQ(gatedObserve(*r, team, 50, 1), GateVerdict::kPass);
+  deliver(old_run, 50, 1);
+  ASSERT_EQ(r->out.steps.size(), 2u);
+  EXPECT_EQ(r->out.steps[1].step, 1u);
+  EXPECT_EQ(r->robot.counters().dropped_future, 1u);
+  // The world restarts: after resync_after observations that follow one another the gate, the
+  // protocol and the replay guard follow it, and the new run's messages are used.
+  const uint32_t w = options(2, 3).resync_after;
+  for (uint32_t s = 0; s + 1 < w; ++s) {
+    EXPECT_EQ(gatedObserve(*r, team, 0, s), GateVerdict::kStale) << s;
+    messagesForRobot2(new_run, 0, s, r->now);
+  }
+  EXPECT_EQ(gatedObserve(*r, team, 0, w - 1), GateVerdict::kPass);
+  deliver(new_run, 0, w - 1);
+  ASSERT_EQ(r->out.steps.size(), 3u);
+  EXPECT_TRUE(r->out.steps[2].publish_action);
+  EXPECT_EQ(r->out.steps[2].episode, 0u);
+  EXPECT_EQ(r->out.steps[2].status, (std::vector<uint8_t>{1, 1, 1}));  // all three received
+  EXPECT_EQ(gatedObserve(*r, team, 0, w), GateVerdict::kPass);
+  deliver(new_run, 0, w);
+  ASSERT_EQ(r->out.steps.size(), 4u);
+  EXPECT_EQ(r->out.steps[3].status, (std::vector<uint8_t>{1, 1, 1}));
+  EXPECT_EQ(r->robot.counters().observations_stale, w - 1);
+  EXPECT_EQ(r->robot.counters().dropped_stale, 0u);
+}
+
+TEST(CoreChainRobot, TheGateRefusesAnOversizedMessageBeforeItsTag) {
+  const auto key = teamKey();
+  Team team(smallConfig(3), 3, key);
+  auto r = makeRobot(team, 2, key);
+  r->robot.useGate(true);
+  r->robot.start();
+  r->observe(team, 1, 0);
+  const ChainMessage genuine = onChannel(messagesForRobot2(team, 1, 0, t(0)), 0);
+  // 2e6 values instead of the model's hidden size, with a tag that would not verify: refused as
+  // malformed, so the tag was never looked at (else it would be unauthenticated).
+  for (bool h : {true, false}) {
+    ChainMessage big = genuine;
+    (h ? big.payload.h : big.payload.c).assign(2000000, 0.5f);
+    big.mac[0] ^= 1;
+    EXPECT_EQ(r->robot.gateMessage(big, false), GateVerdict::kMalformed) << h;
+    EXPECT_FALSE(big.tag_verified);
+  }
+  // So is anything before the robot has weights (the protocol would drop it as malformed too).
+  Recorder out;
+  ChainProtocolOptions o = options(2, 3);
+  o.team_key = key;
+  ChainRobot bare(o, out);
+  bare.useGate(true);
+  ChainMessage m = genuine;
+  EXPECT_EQ(bare.gateMessage(m, false), GateVerdict::kMalformed);
+  r->robot.expireDue();
+  const auto c = r->robot.counters();
+  EXPECT_EQ(c.dropped_malformed, 2u);
+  EXPECT_EQ(c.dropped_unauthenticated, 0u);
+  EXPECT_EQ(c.messages_received, 2u);
+  // The genuine message still passes.
+  ChainMessage ok = genuine;
+  EXPECT_EQ(r->robot.gateMessage(ok, false), GateVerdict::kPass);
+}
+
 TEST(CoreChainRobot, WeightsOutcomesAreCountedAndEndTheWait) {
   const ModelConfig c = smallConfig(3);
   Recorder out;

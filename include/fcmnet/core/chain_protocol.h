@@ -95,6 +95,35 @@ ChainCheck checkChainMessage(const ChainMessage& msg, const ActorModel& model, u
                              int receiver, const std::vector<std::string>& peer_caller_ids,
                              const TeamKey* team_key = nullptr, bool require_auth = true);
 
+/// The step window of a robot's observations (the same stepWindow() as its channel messages):
+/// against the newest observation it took, one of the current or an older step is stale, one more
+/// than `max_ahead` steps ahead (same episode; in the next episode: its steps below `max_ahead`)
+/// is too far ahead, so that one far-future observation cannot make every real one after it
+/// stale. Re-sync: `resync_after` consecutive out-of-window observations (stale or too far) that
+/// follow one another (each within the window after the one before it, as a world's steps do) are
+/// a world that restarted (episode ids from 0 again) or a robot that missed more than the window:
+/// the last of them is taken and the window follows it. A taken observation breaks the run.
+class ObservationWindow {
+ public:
+  enum Verdict { kTake, kStale, kTooFar, kResync };
+  ObservationWindow(uint64_t max_ahead, uint64_t resync_after)
+      : max_ahead_(max_ahead), resync_after_(resync_after) {}
+  /// The verdict on an observation of (episode, step); kTake and kResync move the window to it.
+  Verdict check(uint64_t episode, uint64_t step);
+  /// Forgets the reference: the next observation is taken whatever its step.
+  void reset() {
+    have_ = false;
+    run_ = 0;
+  }
+
+ private:
+  uint64_t max_ahead_, resync_after_;
+  bool have_ = false;
+  uint64_t episode_ = 0, step_ = 0;  ///< the newest taken
+  uint64_t run_ = 0;                 ///< consecutive out-of-window ones that follow one another
+  uint64_t run_episode_ = 0, run_step_ = 0;  ///< the last of them
+};
+
 struct ChainProtocolOptions {
   int index = 0;                     ///< this robot
   int robots = 5;                    ///< team size n
@@ -113,6 +142,9 @@ struct ChainProtocolOptions {
   /// With a team key: false leaves outgoing messages untagged for the transport to tag where
   /// needed (team_node: only messages someone outside the process may read; own_messages.h).
   bool tag_outgoing = true;
+  /// Observations: this many consecutive out-of-window ones that follow one another re-sync the
+  /// robot to them (ObservationWindow: a restarted world). [2, 1000].
+  uint32_t resync_after = 3;
 };
 
 class ChainProtocol {
@@ -134,7 +166,7 @@ class ChainProtocol {
     uint64_t dropped_spoofed = 0;
     uint64_t dropped_unauthenticated = 0;  ///< no valid tag under the team key
     uint64_t dropped_stale = 0;   ///< late, duplicate, for a finished step or from the past
-    uint64_t dropped_future = 0;  ///< too far ahead, or the early buffer full
+    uint64_t dropped_future = 0;  ///< messages and observations too far ahead, or the buffer full
     uint64_t steps_abandoned = 0;
     uint64_t bytes_sent = 0;
     uint64_t weights_received = 0;
@@ -179,13 +211,16 @@ class ChainProtocol {
     }
   };
 
-  /// Messages may arrive before this robot's own observation of their step: those at most this
-  /// many steps ahead (same episode) or at the start of the next episode are kept, up to
-  /// kMaxBuffered of them, the first one for each (step, channel) (a repeat is stale).
+  /// Messages may arrive before this robot's own observation of their step: those at most
+  /// kMaxStepsAhead steps ahead (same episode) or at the start of the next episode are kept, up to
+  /// kMaxBuffered of them, the first one for each (step, channel) (a repeat is stale). Observations
+  /// have the same window (ObservationWindow), and so has the inbox gate's ReplayGuard: one
+  /// constant, not a parameter, so that the three cannot disagree.
   static constexpr uint64_t kMaxStepsAhead = 2;
   static constexpr size_t kMaxBuffered = 256;
 
-  /// @throw std::invalid_argument for an index outside [0, robots) or peer_caller_ids not of n.
+  /// @throw std::invalid_argument for an index outside [0, robots), peer_caller_ids not of n, or
+  /// resync_after outside [2, 1000].
   explicit ChainProtocol(const ChainProtocolOptions& options);
 
   /// Weights. A model must be installed (installModel) before the first observation.
@@ -214,7 +249,9 @@ class ChainProtocol {
   }
 
   /// This robot's observation of step (episode, step) at `now` (obs_dim floats, already
-  /// validated). A repeat of the current or an older step is ignored (counted stale). A newer one
+  /// validated). Out of the step window (ObservationWindow) it is ignored: a repeat of the current
+  /// or an older step counted stale, one too far ahead counted in dropped_future; a re-sync
+  /// (resync_after of them in a row) is taken as a newer one. A newer one
   /// abandons a step in progress (its pending cells run with zeros, its memory is kept, its action
   /// is not published). Starts the step: first cells, injected losses and buffered messages run at
   /// once.
@@ -227,6 +264,10 @@ class ChainProtocol {
   }
   /// Observations dropped before they reached observe() as repeats of older steps (counted).
   void observationStale(uint64_t count = 1) { counters_.observations_stale += count; }
+  /// Observations dropped before they reached observe() as too far ahead (counted).
+  void observationFuture(uint64_t count = 1) { counters_.dropped_future += count; }
+  /// The next observation is taken whatever its step (the inbox gate re-synced to it).
+  void resyncObservations() { obs_window_.reset(); }
   /// Messages the transport dropped before receive() (the inbox gate: counted as received and by
   /// `verdict`; kAccepted stands for a duplicate or an old step, counted stale).
   void messageDropped(ChainCheck::Verdict verdict, uint64_t count = 1);
@@ -287,6 +328,7 @@ class ChainProtocol {
   std::unique_ptr<ActorModel> next_model_;  ///< accepted during a step: installed at its end
   uint32_t next_version_ = 0;
 
+  ObservationWindow obs_window_;
   bool active_ = false;
   bool have_episode_ = false;
   uint64_t episode_ = 0;

@@ -55,7 +55,7 @@ class ChainOutputs {
 };
 
 /// The inbox gate's verdict on a message or an observation in the receiving thread.
-enum class GateVerdict { kPass, kUnauthenticated, kStale };
+enum class GateVerdict { kPass, kUnauthenticated, kStale, kMalformed, kFuture };
 
 class ChainRobot {
  public:
@@ -102,16 +102,20 @@ class ChainRobot {
   ChainCheck receive(ChainMessage msg);
 
   // The inbox gate (the receiving thread; never takes the robot's lock).
-  /// A message before it takes its sender's share: a message that claims to be a peer's (its
-  /// sender's caller id) must, with a team key, carry a valid tag unless `own` (a peer's object
-  /// handed over in-process: authentic) or untagged messages are allowed; a verified one must
-  /// be new (ReplayGuard: once per sender, step and channel, within the step window). Sets
+  /// A message before it takes its sender's share: first its shape (validateChainMessage against
+  /// the installed model's: sizes, channel, position; kMalformed, counted, before any tag is
+  /// computed; no weights yet: malformed, as the protocol says); then a message that claims to be a
+  /// peer's (its sender's caller id) must, with a team key, carry a valid tag unless `own` (a
+  /// peer's object handed over in-process: authentic) or untagged messages are allowed; a verified
+  /// one must be new (ReplayGuard: once per sender, step and channel, within the step window). Sets
   /// `m.tag_verified` for the protocol. Others pass to the protocol, which counts them.
   GateVerdict gateMessage(ChainMessage& m, bool own);
   /// An observation of step (episode, step) before it takes its share: with a team key it must
   /// be `own` (the world's object, in-process) or carry a tag (`tagged`) that `tag_valid()`
   /// verifies, unless untagged ones are allowed; an authentic one must be newer than the last
-  /// one passed (the world's are one a step, in order: an older one is a replay).
+  /// one passed and within the step window after it (ObservationWindow: kStale for a replay,
+  /// kFuture for one too far ahead, both counted; the re-sync rule lets a restarted world through
+  /// and makes the robot's next observe() of that step re-sync the protocol and the replay guard).
   GateVerdict gateObservation(uint64_t episode, uint32_t step, bool own, bool tagged,
                               const std::function<bool()>& tag_valid);
   /// A message (`message`) or an observation its sender's share of the hand-off had no room for.
@@ -182,11 +186,17 @@ class ChainRobot {
   // and what it refused (until flushGate).
   std::mutex gate_mutex_;
   ReplayGuard gate_replay_;
-  bool gate_have_obs_ = false;
-  uint64_t gate_obs_episode_ = 0;
-  uint32_t gate_obs_step_ = 0;
+  ObservationWindow gate_obs_window_;
+  bool gate_resync_ = false;  ///< the gate re-synced to (gate_resync_episode_, _step_)
+  uint64_t gate_resync_episode_ = 0;
+  uint32_t gate_resync_step_ = 0;
+  /// The model's shapes for the gate's size check (set when weights are installed; robots 0: none).
+  std::atomic<int> shape_robots_{0}, shape_hidden_{0}, shape_bits_{0};
   std::atomic<uint64_t> gate_unauthenticated_{0}, gate_stale_{0}, gate_overflow_msgs_{0},
-      gate_overflow_obs_{0}, gate_obs_unauthenticated_{0}, gate_obs_stale_{0};
+      gate_overflow_obs_{0}, gate_obs_unauthenticated_{0}, gate_obs_stale_{0}, gate_malformed_{0},
+      gate_obs_future_{0};
+  /// Records the installed model's shapes for the gate (mutex_ held).
+  void noteShapes();
 };
 
 }  // namespace fcmnet
