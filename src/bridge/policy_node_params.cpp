@@ -77,6 +77,9 @@ const ParamTable<PolicyNodeOptions>& PolicyNodeOptions::paramTable() {
               "step-key seed (random order, loss, sampling): the same on every robot");
     t.real("message_deadline_s", FCMNET_PARAM_FIELD(message_deadline_s), 1e-5, 10.0,
            "deadline per chain position [s]");
+    t.integer("resync_after", FCMNET_PARAM_FIELD(resync_after), 2, 1000,
+              "out-of-window observations in a row (each following the one before) that "
+              "re-sync the robot to them: a restarted world");
     t.real("wait_for_peers_s", FCMNET_PARAM_FIELD(wait_for_peers_s), 0.0, 600.0,
            "at start, wait for the peers' inboxes [s]");
     t.enumChoice("callbacks", FCMNET_PARAM_FIELD(callbacks),
@@ -259,6 +262,7 @@ ChainProtocolOptions policyProtocolOptions(const std::string& ns, const std::str
   c.robots = o.robots;
   c.seed = o.seed;
   c.message_deadline_s = o.message_deadline_s;
+  c.resync_after = static_cast<uint32_t>(o.resync_after);
   c.drop_outgoing_prob = o.drop_outgoing_prob;
   c.greedy = o.greedy;
   c.team_key = o.team_key;

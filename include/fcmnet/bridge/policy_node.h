@@ -85,8 +85,10 @@ struct PolicyNodeOptions {
   double drop_outgoing_prob = 0.0;     ///< fault injection: this robot fails to send a message
   uint64_t seed = 0;  ///< step-key seed (random order, loss, sampling); same on all robots
   double message_deadline_s = 0.02;  ///< per chain position [s]
-  double wait_for_peers_s = 10.0;    ///< at start, wait for the peers' inboxes to connect [s]
-  bool greedy = true;                ///< argmax (true) or sample from the policy
+  /// Out-of-window observations in a row that re-sync the robot (ChainProtocolOptions).
+  int resync_after = 3;
+  double wait_for_peers_s = 10.0;  ///< at start, wait for the peers' inboxes to connect [s]
+  bool greedy = true;              ///< argmax (true) or sample from the policy
   /// Where observations and channel messages are handled: inline (roscpp's poll thread, as they
   /// are read: no thread hand-off), spinner (the node's own callback queue), team (the process's
   /// team queue: team_queue.h; the default in team_node).
