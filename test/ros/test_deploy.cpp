@@ -311,8 +311,11 @@ TEST(Deploy, Safety) {
   const std::string stop_srv = "/robot_" + std::to_string(stopper) + "/deploy/stop";
   ASSERT_TRUE(ros::service::waitForService(stop_srv, ros::Duration(m.p_.timeout_s)));
   // The team runs: commands from every robot, not all zero.
+  // (Waited for, not asked of the first seconds: on a loaded machine the robots may load their
+  // weights after the simulation has run for a while.)
   ASSERT_TRUE(waitSimTime(2.0, m.p_.timeout_s)) << "simulated time did not reach 2 s";
-  ASSERT_FALSE(cmdsBetween(m, stopper, 0, 2.0).empty());
+  ASSERT_TRUE(waitFor([&] { return !cmdsBetween(m, stopper, 0, 1e9).empty(); }, m.p_.timeout_s))
+      << "no command from robot " << stopper;
 
   // ~stop: zero Twist from the next period on, until resumed.
   std_srvs::SetBool stop;

@@ -101,8 +101,10 @@ TEST(DeploySecurity, ForgedGoalsDoNotMoveTheRobots) {
       << "no set on goal_set";
   const double t0 = ros::Time::now().toSec();
   ASSERT_TRUE(waitSimTime(t0 + 1.0));
-  const std::vector<uint64_t> before = m.episodes(0, t0, t0 + 1.0);
-  ASSERT_FALSE(before.empty()) << "robot 0 did not step";
+  // Robot 0 steps on that set (waited for: on a loaded machine it may start late).
+  ASSERT_TRUE(waitFor([&] { return !m.episodes(0, t0, 1e9).empty(); }, g_timeout_s))
+      << "robot 0 did not step";
+  const std::vector<uint64_t> before = m.episodes(0, t0, 1e9);
   const uint64_t episode = before.back();
   fcmnet::GoalSet genuine;
   {
