@@ -27,6 +27,7 @@
   <arg name="local_wait_s" default="1.0" doc="aggregate with local_envs: wait this long for workers before collecting more of an update itself"/>
   <arg name="weights_secret_key_file" default="" doc="sign the published weights with this secret key file (fcmnet signkey; docs/security.md); empty: unsigned, with a warning"/>
   <arg name="weights_public_key" default="" doc="team: the robots check the weights' signature with this public key file (the secret key's pair)"/>
+  <arg name="training_key_file" default="" doc="authenticated training: the trainer and the workers tag and check chunks, statuses and weights with this key file (fcmnet keygen, mode 0600; docs/security.md); empty: unauthenticated"/>
   <arg name="status_period_s" default="5.0" doc="republish fcmnet/trainer_status when none went out for this long (0: off) [s]"/>
 
   <node pkg="fcmnet" type="trainer_node" name="trainer" output="screen" required="true">
@@ -43,12 +44,15 @@
     <param name="status_period_s" value="$(arg status_period_s)"/>
     <param if="$(eval weights_secret_key_file != '')" name="weights_secret_key_file"
            value="$(arg weights_secret_key_file)"/>
+    <param if="$(eval training_key_file != '')" name="training_key_file"
+           value="$(arg training_key_file)"/>
   </node>
 
   <include if="$(eval workers > 0)" file="$(find fcmnet)/launch/workers.launch">
     <arg name="workers" value="$(arg workers)"/>
     <arg name="envs_per_worker" value="$(arg envs_per_worker)"/>
     <arg name="threads" value="$(arg worker_threads)"/>
+    <arg name="training_key_file" value="$(arg training_key_file)"/>
   </include>
 
   <include if="$(arg team)" file="$(find fcmnet)/launch/team.launch">

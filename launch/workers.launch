@@ -13,6 +13,7 @@
   <arg name="pause_while_learning" default="true" doc="wait while a lag-0 trainer learns from the worker's version"/>
   <arg name="respawn" default="true" doc="restart a worker that dies (it rejoins as a new session)"/>
   <arg name="launch_prefix" default="" doc="e.g. 'nice -n 10'"/>
+  <arg name="training_key_file" default="" doc="authenticated training: the trainer's key file (the same file on every machine); empty: unauthenticated"/>
   <arg name="i" default="$(arg first)"/>
 
   <node if="$(eval workers > 0)" pkg="fcmnet" type="rollout_worker_node" name="worker_$(arg i)"
@@ -21,6 +22,8 @@
     <param name="threads" value="$(arg threads)"/>
     <param name="abandon_stale" value="$(arg abandon_stale)"/>
     <param name="pause_while_learning" value="$(arg pause_while_learning)"/>
+    <param if="$(eval training_key_file != '')" name="training_key_file"
+           value="$(arg training_key_file)"/>
   </node>
 
   <include if="$(eval i + 1 &lt; first + workers)" file="$(find fcmnet)/launch/workers.launch">
@@ -32,6 +35,7 @@
     <arg name="pause_while_learning" value="$(arg pause_while_learning)"/>
     <arg name="respawn" value="$(arg respawn)"/>
     <arg name="launch_prefix" value="$(arg launch_prefix)"/>
+    <arg name="training_key_file" value="$(arg training_key_file)"/>
     <arg name="i" value="$(eval i + 1)"/>
   </include>
 </launch>
