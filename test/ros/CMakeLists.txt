@@ -9,7 +9,8 @@ add_rostest(team_silent_robot.test DEPENDENCIES test_team_node)
 add_rostest(team_contacts.test DEPENDENCIES test_team_node)
 
 # Policy team: distributed == centralized, loss, malformed/spoofed messages, a robot that dies.
-add_rostest_gtest(test_policy_team policy_n5_fixed.test test_policy_team.cpp)
+add_rostest_gtest(test_policy_team policy_n5_fixed.test test_policy_team.cpp
+                  test_policy_team_recovery.cpp)
 target_compile_options(test_policy_team PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_policy_team fcmnet_bridge ${catkin_LIBRARIES})
 foreach(t policy_n2_fixed policy_n2_random policy_n3_fixed policy_n3_random policy_n5_random
