@@ -132,7 +132,7 @@ if(CATKIN_ENABLE_TESTING AND FCMNET_AVX512 AND FCMNET_HAVE_MNO_AVX512F)
 endif()
 fcmnet_core_part(fcmnet_auth src/auth fcmnet_model PkgConfig::SODIUM)
 fcmnet_core_part(fcmnet_protocol src/protocol fcmnet_auth fcmnet_model)
-fcmnet_core_part(fcmnet_sim src/sim ${BULLET_LIBRARIES})
+fcmnet_core_part(fcmnet_sim src/sim fcmnet_model ${BULLET_LIBRARIES})
 fcmnet_core_part(fcmnet_train src/train fcmnet_model fcmnet_sim yaml-cpp)
 add_library(fcmnet_core INTERFACE)
 target_link_libraries(fcmnet_core INTERFACE fcmnet_train fcmnet_protocol fcmnet_auth fcmnet_model

@@ -197,8 +197,19 @@ bool authVerify(const TeamKey& key, const std::vector<uint8_t>& encoded, const u
   return crypto_auth_verify(tag, encoded.data(), encoded.size(), key.data()) == 0;
 }
 
-std::vector<uint8_t> encodeChainMessage(const ChainMessage& m) {
-  AuthEncoder e("fcmnet/ChannelMessage/1");
+namespace {
+/// The run identity every robot-side tag starts with (after the domain): the run nonce and the
+/// team namespace (docs/security.md, "Runs").
+AuthEncoder runEncoder(const char* domain, uint64_t run_nonce, const std::string& team_namespace) {
+  AuthEncoder e(domain);
+  e.u64(run_nonce).bytes(reinterpret_cast<const uint8_t*>(team_namespace.data()),
+                         team_namespace.size());
+  return e;
+}
+}  // namespace
+
+std::vector<uint8_t> encodeChainMessage(const ChainMessage& m, const std::string& team_namespace) {
+  AuthEncoder e = runEncoder("fcmnet/ChannelMessage/2", m.run_nonce, team_namespace);
   e.u64(m.episode).u32(m.step).u8(m.channel).u16(m.sender).u16(m.receiver).u8(m.position);
   e.floats(m.payload.h.data(), m.payload.h.size());
   e.floats(m.payload.c.data(), m.payload.c.size());
@@ -206,32 +217,36 @@ std::vector<uint8_t> encodeChainMessage(const ChainMessage& m) {
   return e.data();
 }
 
-void tagChainMessage(const TeamKey& key, ChainMessage& msg) {
-  const AuthTag t = authTag(key, encodeChainMessage(msg));
+void tagChainMessage(const TeamKey& key, ChainMessage& msg, const std::string& team_namespace) {
+  const AuthTag t = authTag(key, encodeChainMessage(msg, team_namespace));
   msg.mac.assign(t.begin(), t.end());
 }
 
-bool verifyChainMessage(const TeamKey& key, const ChainMessage& msg) {
-  return authVerify(key, encodeChainMessage(msg), msg.mac.data(), msg.mac.size());
+bool verifyChainMessage(const TeamKey& key, const ChainMessage& msg,
+                        const std::string& team_namespace) {
+  return authVerify(key, encodeChainMessage(msg, team_namespace), msg.mac.data(), msg.mac.size());
 }
 
-std::vector<uint8_t> encodeObservation(uint64_t episode, uint32_t step, uint16_t robot,
+std::vector<uint8_t> encodeObservation(uint64_t run_nonce, const std::string& team_namespace,
+                                       uint64_t episode, uint32_t step, uint16_t robot,
                                        uint16_t robots, const float* data, size_t n) {
-  AuthEncoder e("fcmnet/Observation/1");
+  AuthEncoder e = runEncoder("fcmnet/Observation/2", run_nonce, team_namespace);
   e.u64(episode).u32(step).u16(robot).u16(robots).floats(data, n);
   return e.data();
 }
 
-std::vector<uint8_t> encodeAction(uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
+std::vector<uint8_t> encodeAction(uint64_t run_nonce, const std::string& team_namespace,
+                                  uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
                                   const float* logits, size_t n, uint32_t weights_version) {
-  AuthEncoder e("fcmnet/Action/1");
+  AuthEncoder e = runEncoder("fcmnet/Action/2", run_nonce, team_namespace);
   e.u64(episode).u32(step).u16(robot).u8(action).floats(logits, n).u32(weights_version);
   return e.data();
 }
 
-std::vector<uint8_t> encodeCriticState(uint64_t episode, uint32_t step, uint16_t robot,
+std::vector<uint8_t> encodeCriticState(uint64_t run_nonce, const std::string& team_namespace,
+                                       uint64_t episode, uint32_t step, uint16_t robot,
                                        uint16_t robots, const float* data, size_t n) {
-  AuthEncoder e("fcmnet/CriticState/1");
+  AuthEncoder e = runEncoder("fcmnet/CriticState/2", run_nonce, team_namespace);
   e.u64(episode).u32(step).u16(robot).u16(robots).floats(data, n);
   return e.data();
 }

@@ -56,7 +56,8 @@ std::string peerCallerId(const std::string& team_prefix, int j, const std::strin
 
 ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uint64_t seed,
                              int receiver, const std::vector<std::string>& peer_caller_ids,
-                             const TeamKey* team_key, bool require_auth) {
+                             const TeamKey* team_key, bool require_auth,
+                             const std::string& team_namespace, const uint64_t* run_nonce) {
   const ModelConfig& config = model.config();
   const int n = config.num_agents;
   ChainCheck c;
@@ -82,10 +83,19 @@ ChainCheck checkChainMessage(const ChainMessage& m, const ActorModel& model, uin
     return c;
   }
   if (team_key && !m.tag_verified && (require_auth || !m.mac.empty()) &&
-      !verifyChainMessage(*team_key, m)) {
+      !verifyChainMessage(*team_key, m, team_namespace)) {
     c.verdict = ChainCheck::kUnauthenticated;
     c.why = m.mac.empty() ? "no authentication tag (the team requires one)"
                           : "invalid authentication tag from sender " + std::to_string(m.sender);
+    return c;
+  }
+  // Authentic (a valid tag: not an untagged message a team without require_auth lets in): of
+  // this receiver's run?
+  const bool authentic = team_key && (m.tag_verified || !m.mac.empty());
+  if (authentic && run_nonce && m.run_nonce != *run_nonce) {
+    c.verdict = ChainCheck::kOtherRun;
+    c.why = "a message of run " + std::to_string(m.run_nonce) + ", this robot follows run " +
+            std::to_string(*run_nonce);
   }
   return c;
 }
@@ -188,7 +198,8 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
     return {ChainCheck::kMalformed, "no weights yet"};
   }
   ChainCheck check = checkChainMessage(m, *model_, opt_.seed, opt_.index, opt_.peer_caller_ids,
-                                       opt_.team_key.get(), opt_.require_auth);
+                                       opt_.team_key.get(), opt_.require_auth, opt_.team_namespace,
+                                       opt_.check_run ? &run_nonce_ : nullptr);
   if (check.verdict == ChainCheck::kMalformed) {
     ++counters_.dropped_malformed;
     return check;
@@ -199,6 +210,10 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
   }
   if (check.verdict == ChainCheck::kUnauthenticated) {
     ++counters_.dropped_unauthenticated;
+    return check;
+  }
+  if (check.verdict == ChainCheck::kOtherRun) {
+    ++counters_.dropped_other_run;
     return check;
   }
   const StepId id{m.episode, m.step};
@@ -275,7 +290,28 @@ void ChainProtocol::messageDropped(ChainCheck::Verdict verdict, uint64_t count) 
     case ChainCheck::kAccepted:
       counters_.dropped_stale += count;
       break;
+    case ChainCheck::kOtherRun:
+      counters_.dropped_other_run += count;
+      break;
   }
+}
+
+void ChainProtocol::adoptRun(uint64_t run_nonce, Decisions& out) {
+  ++counters_.runs_adopted;
+  if (active_) {
+    // A step of the old run (what it still sends goes out in the old run): its messages will not
+    // come, the peers follow the new run.
+    ++counters_.steps_abandoned;
+    for (int k = 0; k < channels_; ++k)
+      if (channelPending(k)) runChannel(k, nullptr, kLostDeadline, out);
+    finishStep(false, out);
+  }
+  run_nonce_ = run_nonce;
+  // The new run numbers its episodes afresh: no reference step, nothing of the old one buffered.
+  have_finished_ = false;
+  early_.clear();
+  obs_window_.reset();
+  have_episode_ = false;
 }
 
 void ChainProtocol::startStep(uint64_t episode, uint32_t step, const float* obs, TimePoint now,
@@ -336,7 +372,8 @@ void ChainProtocol::runChannel(int k, const WireMessage* in, Status status, Deci
   msg.receiver = static_cast<uint16_t>(succ);
   msg.position = static_cast<uint8_t>(step_->position(k) + 1);
   msg.payload = std::move(wire);
-  if (opt_.team_key && opt_.tag_outgoing) tagChainMessage(*opt_.team_key, msg);
+  msg.run_nonce = run_nonce_;
+  if (opt_.team_key && opt_.tag_outgoing) tagChainMessage(*opt_.team_key, msg, opt_.team_namespace);
   ++counters_.messages_sent;
   counters_.bytes_sent +=
       4 * (msg.payload.h.size() + msg.payload.c.size()) + msg.payload.bits.size();
@@ -359,6 +396,7 @@ void ChainProtocol::finishStep(bool publish_action, Decisions& out) {
   f.predecessor.assign(pred_.begin(), pred_.begin() + channels_);
   f.status.assign(status_.begin(), status_.begin() + channels_);
   f.weights_version = weights_version_;
+  f.run_nonce = run_nonce_;
   f.observed_at = t_obs_;
   f.counters = counters_;
   f.after_sends = out.sends.size();

@@ -10,7 +10,9 @@ ChainRobot::ChainRobot(const ChainProtocolOptions& options, ChainOutputs& output
       peers_(options.peer_caller_ids),
       key_(options.team_key),
       require_auth_(options.require_auth),
+      ns_(options.team_namespace),
       protocol_(options),
+      follower_(options.team_namespace),
       gate_obs_window_(ChainProtocol::kMaxStepsAhead, options.resync_after) {}
 
 void ChainRobot::noteShapes() {
@@ -63,6 +65,9 @@ void ChainRobot::flushGate() {
   if (const uint64_t k = gate_malformed_.exchange(0))
     protocol_.messageDropped(ChainCheck::kMalformed, k);
   if (const uint64_t k = gate_obs_future_.exchange(0)) protocol_.observationFuture(k);
+  if (const uint64_t k = gate_other_run_.exchange(0))
+    protocol_.messageDropped(ChainCheck::kOtherRun, k);
+  if (const uint64_t k = gate_obs_other_run_.exchange(0)) protocol_.observationOtherRun(k);
 }
 
 void ChainRobot::dispatch() {
@@ -135,6 +140,37 @@ void ChainRobot::observationUnauthenticated() {
   protocol_.observationUnauthenticated();
 }
 
+RunFollower::Verdict ChainRobot::offerRunAnnouncement(const RunAnnouncement& a, bool own) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!key_) return RunFollower::Verdict::kUnauthenticated;
+  const RunFollower::Verdict v = follower_.offer(key_.get(), a, own);
+  if (v == RunFollower::Verdict::kAdopted) {
+    decideAndDispatch("adopting a run", [&] {
+      protocol_.adoptRun(a.run_nonce, decisions_);
+      std::lock_guard<std::mutex> gate(gate_mutex_);
+      gate_run_nonce_ = a.run_nonce;
+      gate_replay_ = ReplayGuard();  // of the old run's numbering
+      gate_obs_window_.reset();
+      gate_resync_ = false;
+    });
+  } else if (v != RunFollower::Verdict::kRepeat) {
+    protocol_.announcementRefused();
+  }
+  return v;
+}
+
+uint64_t ChainRobot::runNonce() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return protocol_.runNonce();
+}
+
+bool ChainRobot::observationOfRun(uint64_t run_nonce) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (run_nonce == protocol_.runNonce()) return true;
+  if (!stopped_ && started_) protocol_.observationOtherRun();
+  return false;
+}
+
 ChainCheck ChainRobot::receive(ChainMessage msg) {
   std::lock_guard<std::mutex> lock(mutex_);
   ChainCheck check;
@@ -158,7 +194,7 @@ GateVerdict ChainRobot::gateMessage(ChainMessage& m, bool own) {
   // A message that claims to be a peer's (the share one can claim): its tag decides here, so
   // that a flood of forgeries or replays never takes the peer's share.
   const bool tagged = !m.mac.empty();
-  const bool valid = own || (tagged && verifyChainMessage(*key_, m));
+  const bool valid = own || (tagged && verifyChainMessage(*key_, m, ns_));
   if (!own && !valid && (tagged || require_auth_)) {
     ++gate_unauthenticated_;
     return GateVerdict::kUnauthenticated;
@@ -166,6 +202,10 @@ GateVerdict ChainRobot::gateMessage(ChainMessage& m, bool own) {
   m.tag_verified = valid;
   if (valid) {
     std::lock_guard<std::mutex> lock(gate_mutex_);
+    if (m.run_nonce != gate_run_nonce_) {
+      ++gate_other_run_;  // a replay from another run (or a peer that has not adopted it yet)
+      return GateVerdict::kOtherRun;
+    }
     if (!gate_replay_.accept(m.sender, m.episode, m.step, m.channel)) {
       ++gate_stale_;  // a repeat, or for a step before this robot's
       return GateVerdict::kStale;
@@ -174,7 +214,8 @@ GateVerdict ChainRobot::gateMessage(ChainMessage& m, bool own) {
   return GateVerdict::kPass;
 }
 
-GateVerdict ChainRobot::gateObservation(uint64_t episode, uint32_t step, bool own, bool tagged,
+GateVerdict ChainRobot::gateObservation(uint64_t episode, uint32_t step, uint64_t run_nonce,
+                                        bool own, bool tagged,
                                         const std::function<bool()>& tag_valid) {
   if (!key_) return GateVerdict::kPass;
   const bool valid = own || (tagged && tag_valid());
@@ -186,6 +227,10 @@ GateVerdict ChainRobot::gateObservation(uint64_t episode, uint32_t step, bool ow
   // Authentic observations are the world's, one per step in order: pass only a newer one (a
   // replay is an older step's) within the step window (ObservationWindow, re-sync included).
   std::lock_guard<std::mutex> lock(gate_mutex_);
+  if (run_nonce != gate_run_nonce_) {
+    ++gate_obs_other_run_;
+    return GateVerdict::kOtherRun;
+  }
   switch (gate_obs_window_.check(episode, step)) {
     case ObservationWindow::kStale:
       ++gate_obs_stale_;

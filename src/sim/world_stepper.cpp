@@ -30,6 +30,8 @@ ActionGate::ActionGate(int robots)
   counters_.missed.assign(actions_.size(), 0);
   counters_.rejected.assign(actions_.size(), 0);
   counters_.unauthenticated.assign(actions_.size(), 0);
+  counters_.other_run.assign(actions_.size(), 0);
+  counters_.future.assign(actions_.size(), 0);
 }
 
 void ActionGate::open(uint64_t episode, uint32_t step) {

@@ -150,7 +150,7 @@ TEST(TeamAuth, AnotherKeyFails) {
 TEST(TeamAuth, ObservationAndActionEncodingsBindEveryField) {
   const TeamKey key = randomTeamKey();
   const float data[4] = {0.5f, -1.25f, 3.0f, 0.0f};
-  const auto obs = encodeObservation(7, 3, 2, 5, data, 4);
+  const auto obs = encodeObservation(1, "/", 7, 3, 2, 5, data, 4);
   const AuthTag t = authTag(key, obs);
   EXPECT_TRUE(authVerify(key, obs, t.data(), t.size()));
   EXPECT_FALSE(authVerify(key, obs, t.data(), t.size() - 1));
@@ -158,18 +158,20 @@ TEST(TeamAuth, ObservationAndActionEncodingsBindEveryField) {
   float d2[4];
   std::memcpy(d2, data, sizeof d2);
   flip(d2, 70);
-  for (const auto& changed :
-       {encodeObservation(6, 3, 2, 5, data, 4), encodeObservation(7, 2, 2, 5, data, 4),
-        encodeObservation(7, 3, 3, 5, data, 4), encodeObservation(7, 3, 2, 4, data, 4),
-        encodeObservation(7, 3, 2, 5, data, 3), encodeObservation(7, 3, 2, 5, d2, 4)})
+  for (const auto& changed : {encodeObservation(1, "/", 6, 3, 2, 5, data, 4),
+                              encodeObservation(1, "/", 7, 2, 2, 5, data, 4),
+                              encodeObservation(1, "/", 7, 3, 3, 5, data, 4),
+                              encodeObservation(1, "/", 7, 3, 2, 4, data, 4),
+                              encodeObservation(1, "/", 7, 3, 2, 5, data, 3),
+                              encodeObservation(1, "/", 7, 3, 2, 5, d2, 4)})
     EXPECT_FALSE(authVerify(key, changed, t.data(), t.size()));
-  const auto act = encodeAction(7, 3, 2, 4, data, 4, 9);
+  const auto act = encodeAction(1, "/", 7, 3, 2, 4, data, 4, 9);
   const AuthTag ta = authTag(key, act);
   EXPECT_TRUE(authVerify(key, act, ta.data(), ta.size()));
   for (const auto& changed :
-       {encodeAction(8, 3, 2, 4, data, 4, 9), encodeAction(7, 4, 2, 4, data, 4, 9),
-        encodeAction(7, 3, 1, 4, data, 4, 9), encodeAction(7, 3, 2, 3, data, 4, 9),
-        encodeAction(7, 3, 2, 4, d2, 4, 9), encodeAction(7, 3, 2, 4, data, 4, 8)})
+       {encodeAction(1, "/", 8, 3, 2, 4, data, 4, 9), encodeAction(1, "/", 7, 4, 2, 4, data, 4, 9),
+        encodeAction(1, "/", 7, 3, 1, 4, data, 4, 9), encodeAction(1, "/", 7, 3, 2, 3, data, 4, 9),
+        encodeAction(1, "/", 7, 3, 2, 4, d2, 4, 9), encodeAction(1, "/", 7, 3, 2, 4, data, 4, 8)})
     EXPECT_FALSE(authVerify(key, changed, ta.data(), ta.size()));
   // Domain separation: an observation's tag is not an action's, even over the same bytes.
   AuthEncoder a("fcmnet/Action/1"), o("fcmnet/Observation/1");
@@ -319,7 +321,8 @@ TEST_F(KeyFileTest, LoadOrMakeMakesOnceAndEveryoneReadsTheSameKey) {
 
 TEST(TeamAuth, CriticStateAndObservationEncodingsDiffer) {
   const float data[3] = {1.0f, 2.0f, 3.0f};
-  EXPECT_NE(encodeObservation(1, 2, 0, 3, data, 3), encodeCriticState(1, 2, 0, 3, data, 3));
+  EXPECT_NE(encodeObservation(1, "/", 1, 2, 0, 3, data, 3),
+            encodeCriticState(1, "/", 1, 2, 0, 3, data, 3));
 }
 
 TEST_F(KeyFileTest, Errors) {

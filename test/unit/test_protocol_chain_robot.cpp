@@ -208,7 +208,7 @@ TEST(CoreChainRobot, TheGateRefusesForgeriesAndReplaysAndCountsThemAtTheNextCall
   ChainMessage untagged = messagesForRobot2(plain, 1, 0, t(0))[0];
   EXPECT_EQ(plain_robot->robot.gateMessage(untagged, false), GateVerdict::kPass);
   EXPECT_EQ(plain_robot->robot.gateMessage(untagged, false), GateVerdict::kPass);
-  EXPECT_EQ(plain_robot->robot.gateObservation(1, 0, false, false, [] { return false; }),
+  EXPECT_EQ(plain_robot->robot.gateObservation(1, 0, 0, false, false, [] { return false; }),
             GateVerdict::kPass);
 }
 
@@ -234,7 +234,7 @@ TEST(CoreChainRobot, TheGatePassesOnlyAuthenticNewerObservations) {
            {"the next episode", 2, 0, false, true, true, P},
        }) {
     bool looked = false;
-    EXPECT_EQ(r->robot.gateObservation(c.episode, c.step, c.own, c.tagged,
+    EXPECT_EQ(r->robot.gateObservation(c.episode, c.step, 0, c.own, c.tagged,
                                        [&] {
                                          looked = true;
                                          return c.valid;
@@ -250,8 +250,8 @@ TEST(CoreChainRobot, TheGatePassesOnlyAuthenticNewerObservations) {
   Recorder out;
   ChainRobot lax(o, out);
   for (int k = 0; k < 2; ++k)
-    EXPECT_EQ(lax.gateObservation(1, 0, false, false, [] { return false; }), GateVerdict::kPass);
-  EXPECT_EQ(lax.gateObservation(1, 0, false, true, [] { return false; }),
+    EXPECT_EQ(lax.gateObservation(1, 0, 0, false, false, [] { return false; }), GateVerdict::kPass);
+  EXPECT_EQ(lax.gateObservation(1, 0, 0, false, true, [] { return false; }),
             GateVerdict::kUnauthenticated);
   r->robot.useGate(true);
   r->robot.expireDue();
@@ -261,7 +261,7 @@ TEST(CoreChainRobot, TheGatePassesOnlyAuthenticNewerObservations) {
 
 /// A gated robot's observation as a node hands it on: through the gate (tagged, valid), then in.
 GateVerdict gatedObserve(Robot& r, const Team& team, uint64_t episode, uint32_t step) {
-  const GateVerdict v = r.robot.gateObservation(episode, step, false, true, [] { return true; });
+  const GateVerdict v = r.robot.gateObservation(episode, step, 0, false, true, [] { return true; });
   if (v == GateVerdict::kPass) r.observe(team, episode, step);
   return v;
 }

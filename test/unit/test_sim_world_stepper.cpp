@@ -64,7 +64,7 @@ TEST(SimActionGate, ActionsForAnotherStepAreRejected) {
   EXPECT_EQ(g.offer(0, offer(0, 1, 7, 3), authentic), ActionVerdict::kOtherStep);  // late
   EXPECT_EQ(g.offer(0, offer(0, 1, 7, 5), authentic), ActionVerdict::kOtherStep);  // early
   EXPECT_EQ(g.offer(0, offer(0, 1, 6, 4), authentic), ActionVerdict::kOtherStep);  // old episode
-  EXPECT_EQ(g.offer(1, offer(1, 1, 8, 4), authentic), ActionVerdict::kOtherStep);  // next one
+  EXPECT_EQ(g.offer(1, offer(1, 1, 8, 1), authentic), ActionVerdict::kOtherStep);  // next one
   EXPECT_FALSE(g.complete());
   EXPECT_EQ(g.counters().rejected, (std::vector<uint32_t>{3, 1}));
   std::vector<int> actions;

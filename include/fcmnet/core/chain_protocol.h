@@ -45,6 +45,9 @@ struct ChainMessage {
   uint16_t receiver = 0;
   uint8_t position = 0;
   WireMessage payload;
+  /// The run the sender follows (the world's announced run nonce; docs/security.md, "Runs"):
+  /// inside the tag, and checked against the receiver's run. 0: none adopted.
+  uint64_t run_nonce = 0;
   /// Authentication tag (team_auth.h: crypto_auth over encodeChainMessage); empty: untagged.
   std::vector<uint8_t> mac;
   /// Who sent it, as the transport saw it (ROS: the publishing node's name, its caller id).
@@ -79,7 +82,7 @@ std::string peerCallerId(const std::string& team_prefix, int j, const std::strin
 
 /// What the acceptance rule says about an incoming message.
 struct ChainCheck {
-  enum Verdict { kAccepted, kMalformed, kSpoofed, kUnauthenticated };
+  enum Verdict { kAccepted, kMalformed, kSpoofed, kUnauthenticated, kOtherRun };
   Verdict verdict = kAccepted;
   std::string why;  ///< empty when accepted
   bool accepted() const { return verdict == kAccepted; }
@@ -89,11 +92,16 @@ struct ChainCheck {
 /// sender is the receiver's predecessor at the stated chain position of that step's chain (order
 /// from StepKey{seed, episode, step}), and its caller id is `peer_caller_ids[sender]` (else
 /// spoofed). With a `team_key`, its `mac` must be a valid tag (verifyChainMessage), else
-/// unauthenticated; an untagged message (empty mac) passes only when `require_auth` is false.
-/// Malformed is checked first, then spoofed, then the tag.
+/// unauthenticated; an untagged message (empty mac) passes only when `require_auth` is false. The
+/// tag is checked in the run the message names (its run_nonce) of team `team_namespace`; with
+/// `run_nonce` (the receiver's run), an authentic message (a valid tag, or tag_verified) that names
+/// another run is kOtherRun (a replay from another run; untagged messages have no run to check).
+/// Malformed is checked first, then spoofed, then the tag, then the run.
 ChainCheck checkChainMessage(const ChainMessage& msg, const ActorModel& model, uint64_t seed,
                              int receiver, const std::vector<std::string>& peer_caller_ids,
-                             const TeamKey* team_key = nullptr, bool require_auth = true);
+                             const TeamKey* team_key = nullptr, bool require_auth = true,
+                             const std::string& team_namespace = "/",
+                             const uint64_t* run_nonce = nullptr);
 
 /// The step window of a robot's observations (the same stepWindow() as its channel messages):
 /// against the newest observation it took, one of the current or an older step is stale, one more
@@ -142,6 +150,11 @@ struct ChainProtocolOptions {
   /// With a team key: false leaves outgoing messages untagged for the transport to tag where
   /// needed (team_node: only messages someone outside the process may read; own_messages.h).
   bool tag_outgoing = true;
+  /// The team's namespace (teamPrefix: ends in '/'): part of every tag (docs/security.md, "Runs").
+  std::string team_namespace = "/";
+  /// With a team key: drop authentic messages of another run than the adopted one (adoptRun;
+  /// kOtherRun). false (a bag replay of one recorded run): tags are checked in the run each names.
+  bool check_run = true;
   /// Observations: this many consecutive out-of-window ones that follow one another re-sync the
   /// robot to them (ObservationWindow: a restarted world). [2, 1000].
   uint32_t resync_after = 3;
@@ -174,8 +187,11 @@ class ChainProtocol {
     uint64_t weights_unsigned = 0;  ///< of the rejected: no valid signature (weights public key)
     uint64_t weights_switches = 0;
     uint64_t observations_unauthenticated = 0;  ///< no valid tag under the team key
-    uint64_t observations_stale = 0;  ///< a repeat of the current or an older step (a replay)
-    uint64_t dropped_overflow = 0;    ///< a sender's share of the hand-off queue was full
+    uint64_t observations_stale = 0;     ///< a repeat of the current or an older step (a replay)
+    uint64_t dropped_overflow = 0;       ///< a sender's share of the hand-off queue was full
+    uint64_t dropped_other_run = 0;      ///< authentic messages and observations of another run
+    uint64_t runs_adopted = 0;           ///< runs adopted (adoptRun)
+    uint64_t announcements_refused = 0;  ///< run announcements refused (RunFollower)
   };
 
   /// A cell this robot ran: channel, and what came in (the message, or zeros and why).
@@ -194,6 +210,7 @@ class ChainProtocol {
     std::vector<int16_t> predecessor;  ///< per channel; -1 where first
     std::vector<uint8_t> status;       ///< per channel: Status
     uint32_t weights_version = 0;      ///< of the weights that computed it
+    uint64_t run_nonce = 0;            ///< the run the step was in (its action names it)
     TimePoint observed_at{};           ///< `now` of the step's observation
     Counters counters;                 ///< after this step
     size_t after_sends = 0;  ///< how many of Decisions::sends come before it (publish in order)
@@ -216,7 +233,7 @@ class ChainProtocol {
   /// kMaxBuffered of them, the first one for each (step, channel) (a repeat is stale). Observations
   /// have the same window (ObservationWindow), and so has the inbox gate's ReplayGuard: one
   /// constant, not a parameter, so that the three cannot disagree.
-  static constexpr uint64_t kMaxStepsAhead = 2;
+  static constexpr uint64_t kMaxStepsAhead = kStepWindowAhead;
   static constexpr size_t kMaxBuffered = 256;
 
   /// @throw std::invalid_argument for an index outside [0, robots), peer_caller_ids not of n, or
@@ -268,6 +285,17 @@ class ChainProtocol {
   void observationFuture(uint64_t count = 1) { counters_.dropped_future += count; }
   /// The next observation is taken whatever its step (the inbox gate re-synced to it).
   void resyncObservations() { obs_window_.reset(); }
+  /// Follows run `run_nonce` from now on (a validly tagged, newer announcement: RunFollower): its
+  /// nonce goes into every message sent, and authentic messages of other runs are dropped. A new
+  /// run numbers its episodes afresh: a step in progress is abandoned (not published), the early
+  /// buffer and the self-memory are cleared, and the next observation is taken whatever its step
+  /// (the re-sync without waiting for resync_after). Counted in runs_adopted.
+  void adoptRun(uint64_t run_nonce, Decisions& out);
+  uint64_t runNonce() const { return run_nonce_; }
+  /// Authentic observations of another run dropped before observe() (counted).
+  void observationOtherRun(uint64_t count = 1) { counters_.dropped_other_run += count; }
+  /// A run announcement refused (RunFollower: counted).
+  void announcementRefused(uint64_t count = 1) { counters_.announcements_refused += count; }
   /// Messages the transport dropped before receive() (the inbox gate: counted as received and by
   /// `verdict`; kAccepted stands for a duplicate or an old step, counted stale).
   void messageDropped(ChainCheck::Verdict verdict, uint64_t count = 1);
@@ -329,6 +357,7 @@ class ChainProtocol {
   uint32_t next_version_ = 0;
 
   ObservationWindow obs_window_;
+  uint64_t run_nonce_ = 0;  ///< the run followed (adoptRun); 0: none yet
   bool active_ = false;
   bool have_episode_ = false;
   uint64_t episode_ = 0;

@@ -37,6 +37,7 @@
 #include <string>
 
 #include "fcmnet/core/chain_protocol.h"
+#include "fcmnet/core/run_follow.h"
 #include "fcmnet/core/team_auth.h"
 
 namespace fcmnet {
@@ -55,7 +56,7 @@ class ChainOutputs {
 };
 
 /// The inbox gate's verdict on a message or an observation in the receiving thread.
-enum class GateVerdict { kPass, kUnauthenticated, kStale, kMalformed, kFuture };
+enum class GateVerdict { kPass, kUnauthenticated, kStale, kMalformed, kFuture, kOtherRun };
 
 class ChainRobot {
  public:
@@ -98,6 +99,20 @@ class ChainRobot {
   bool observationMalformed();
   /// An observation without a valid tag under the team key (counted).
   void observationUnauthenticated();
+
+  // The run (docs/security.md, "Runs"; run_follow.h).
+  /// A run announcement (`own`: the world's object in this process): RunFollower's verdict under
+  /// the team key. A newer run is adopted at once (ChainProtocol::adoptRun: its nonce in every
+  /// message from now on, the observations' window and the early buffer start afresh; the gate's
+  /// replay window and observation window too); a refused one is counted. Without a team key
+  /// nothing is adopted (and nothing counted): an unauthenticated robot has no run.
+  RunFollower::Verdict offerRunAnnouncement(const RunAnnouncement& a, bool own);
+  /// The run this robot follows (0: none yet).
+  uint64_t runNonce() const;
+  /// Whether an authentic observation (a valid tag, or the world's own object) of run
+  /// `run_nonce` is of this robot's run; else it is counted (dropped_other_run). Untagged
+  /// observations that the team lets in have no run: do not ask.
+  bool observationOfRun(uint64_t run_nonce);
   /// An incoming message (ChainProtocol::receive). After stop() it is ignored: an accepted check.
   ChainCheck receive(ChainMessage msg);
 
@@ -107,17 +122,19 @@ class ChainRobot {
   /// computed; no weights yet: malformed, as the protocol says); then a message that claims to be a
   /// peer's (its sender's caller id) must, with a team key, carry a valid tag unless `own` (a
   /// peer's object handed over in-process: authentic) or untagged messages are allowed; a verified
-  /// one must be new (ReplayGuard: once per sender, step and channel, within the step window). Sets
-  /// `m.tag_verified` for the protocol. Others pass to the protocol, which counts them.
+  /// one must be of this robot's run (kOtherRun, counted) and new (ReplayGuard: once per sender,
+  /// step and channel, within the step window). Sets `m.tag_verified` for the protocol. Others
+  /// pass to the protocol, which counts them.
   GateVerdict gateMessage(ChainMessage& m, bool own);
   /// An observation of step (episode, step) before it takes its share: with a team key it must
   /// be `own` (the world's object, in-process) or carry a tag (`tagged`) that `tag_valid()`
-  /// verifies, unless untagged ones are allowed; an authentic one must be newer than the last
+  /// verifies, unless untagged ones are allowed; an authentic one must be of this robot's run
+  /// (`run_nonce`; kOtherRun, counted) and newer than the last
   /// one passed and within the step window after it (ObservationWindow: kStale for a replay,
   /// kFuture for one too far ahead, both counted; the re-sync rule lets a restarted world through
   /// and makes the robot's next observe() of that step re-sync the protocol and the replay guard).
-  GateVerdict gateObservation(uint64_t episode, uint32_t step, bool own, bool tagged,
-                              const std::function<bool()>& tag_valid);
+  GateVerdict gateObservation(uint64_t episode, uint32_t step, uint64_t run_nonce, bool own,
+                              bool tagged, const std::function<bool()>& tag_valid);
   /// A message (`message`) or an observation its sender's share of the hand-off had no room for.
   void gateOverflow(bool message);
 
@@ -172,6 +189,7 @@ class ChainRobot {
   const std::vector<std::string> peers_;
   const std::shared_ptr<const TeamKey> key_;
   const bool require_auth_;
+  const std::string ns_;  ///< the team namespace, in every tag
   bool gated_ = false;
 
   mutable std::mutex mutex_;  ///< guards everything below but the gate
@@ -181,20 +199,22 @@ class ChainRobot {
   TimePoint armed_until_ = TimePoint::min();
   ChainProtocol protocol_;
   ChainProtocol::Decisions decisions_;
+  RunFollower follower_;
 
   // The gate: its replay guard and the newest observation it passed (under gate_mutex_, a leaf),
   // and what it refused (until flushGate).
   std::mutex gate_mutex_;
   ReplayGuard gate_replay_;
   ObservationWindow gate_obs_window_;
-  bool gate_resync_ = false;  ///< the gate re-synced to (gate_resync_episode_, _step_)
+  uint64_t gate_run_nonce_ = 0;  ///< the run followed (as the protocol's)
+  bool gate_resync_ = false;     ///< the gate re-synced to (gate_resync_episode_, _step_)
   uint64_t gate_resync_episode_ = 0;
   uint32_t gate_resync_step_ = 0;
   /// The model's shapes for the gate's size check (set when weights are installed; robots 0: none).
   std::atomic<int> shape_robots_{0}, shape_hidden_{0}, shape_bits_{0};
   std::atomic<uint64_t> gate_unauthenticated_{0}, gate_stale_{0}, gate_overflow_msgs_{0},
       gate_overflow_obs_{0}, gate_obs_unauthenticated_{0}, gate_obs_stale_{0}, gate_malformed_{0},
-      gate_obs_future_{0};
+      gate_obs_future_{0}, gate_other_run_{0}, gate_obs_other_run_{0};
   /// Records the installed model's shapes for the gate (mutex_ held).
   void noteShapes();
 };

@@ -65,6 +65,10 @@ double actionUniform(const StepKey& key, int robot);
 /// next episode, or further. The chain protocol's step window (ChainProtocol::receive) and
 /// ReplayGuard's (team_auth.h).
 enum class StepWindow { kPast, kCurrent, kAhead, kTooFar };
+/// The one step window's `max_ahead` of the team's receivers: the robots' channel messages and
+/// observations (ChainProtocol::kMaxStepsAhead), ReplayGuard's and the world's actions
+/// (sim::checkAction). A constant, not a parameter, so that they cannot disagree.
+constexpr uint64_t kStepWindowAhead = 2;
 StepWindow stepWindow(bool have_ref, uint64_t ref_episode, uint64_t ref_step, uint64_t episode,
                       uint64_t step, uint64_t max_ahead);
 

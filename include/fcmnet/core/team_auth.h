@@ -97,24 +97,40 @@ AuthTag authTag(const TeamKey& key, const std::vector<uint8_t>& encoded);
 bool authVerify(const TeamKey& key, const std::vector<uint8_t>& encoded, const uint8_t* tag,
                 size_t tag_len);
 
-/// A channel message's encoding: episode, step, channel, sender, receiver, position, h, c, bits
-/// (not `mac`, not `caller_id`).
-std::vector<uint8_t> encodeChainMessage(const ChainMessage& msg);
-/// Sets msg.mac to the message's tag.
-void tagChainMessage(const TeamKey& key, ChainMessage& msg);
-/// Whether msg.mac is a valid tag of the message under `key`.
-bool verifyChainMessage(const TeamKey& key, const ChainMessage& msg);
+/// Every robot-side encoding below starts, after its domain string (version 2 since the run
+/// identity is in it), with the run identity (docs/security.md, "Runs"): the run nonce (u64, the
+/// message's `run_nonce`: the world's announced run) and the team namespace (length-prefixed
+/// bytes: the receiver's own, e.g. "/" for robots at /robot_<i>, "/team/" under /team; it is not
+/// on the wire). So a tag recorded in one run, or in another team under the same key, does not
+/// verify as a message of this run and team.
+///
+/// A channel message's encoding: domain "fcmnet/ChannelMessage/2", run nonce, namespace, then
+/// episode, step, channel, sender, receiver, position, h, c, bits (not `mac`, not `caller_id`).
+std::vector<uint8_t> encodeChainMessage(const ChainMessage& msg,
+                                        const std::string& team_namespace = "/");
+/// Sets msg.mac to the message's tag (under its msg.run_nonce and `team_namespace`).
+void tagChainMessage(const TeamKey& key, ChainMessage& msg,
+                     const std::string& team_namespace = "/");
+/// Whether msg.mac is a valid tag of the message under `key`, in the run it names (msg.run_nonce)
+/// of team `team_namespace`. Whether that run is the receiver's is a separate check
+/// (checkChainMessage).
+bool verifyChainMessage(const TeamKey& key, const ChainMessage& msg,
+                        const std::string& team_namespace = "/");
 
-/// An observation's encoding (fcmnet/Observation: episode, step, robot, robots, data) and an
-/// action's (fcmnet/Action: episode, step, robot, action, logits, weights_version), for the ROS
-/// side to tag and check.
-std::vector<uint8_t> encodeObservation(uint64_t episode, uint32_t step, uint16_t robot,
+/// An observation's encoding (fcmnet/Observation: domain "fcmnet/Observation/2", run nonce,
+/// namespace, episode, step, robot, robots, data) and an action's (fcmnet/Action:
+/// "fcmnet/Action/2", run nonce, namespace, episode, step, robot, action, logits,
+/// weights_version), for the ROS side to tag and check.
+std::vector<uint8_t> encodeObservation(uint64_t run_nonce, const std::string& team_namespace,
+                                       uint64_t episode, uint32_t step, uint16_t robot,
                                        uint16_t robots, const float* data, size_t n);
-std::vector<uint8_t> encodeAction(uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
+std::vector<uint8_t> encodeAction(uint64_t run_nonce, const std::string& team_namespace,
+                                  uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
                                   const float* logits, size_t n, uint32_t weights_version);
 /// A critic state's (fcmnet/CriticState, world to robot i: the oracle robots' input), as an
-/// observation's but of its own type.
-std::vector<uint8_t> encodeCriticState(uint64_t episode, uint32_t step, uint16_t robot,
+/// observation's but of its own type ("fcmnet/CriticState/2").
+std::vector<uint8_t> encodeCriticState(uint64_t run_nonce, const std::string& team_namespace,
+                                       uint64_t episode, uint32_t step, uint16_t robot,
                                        uint16_t robots, const float* data, size_t n);
 
 /// Replay protection for a stream of tagged messages keyed by (sender, episode, step, channel):

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "fcmnet/core/step_key.h"
 #include "fcmnet/sim/arena.h"
 
 namespace fcmnet::sim {
@@ -30,24 +31,45 @@ struct ActionOffer {
   uint32_t action = 0;  ///< 0..kNumActions-1
   uint64_t episode = 0;
   uint32_t step = 0;
+  uint64_t run_nonce = 0;  ///< the run the action names (fcmnet/Action's run_nonce)
+  /// Its authenticity comes from its tag (or it is this process's own object): its run is
+  /// checked. false: an untagged action that a team without ~require_auth lets in (no run).
+  bool carries_run = false;
 };
 
 /// The world's acceptance rule for an action, in this order: malformed (another robot's index
 /// than the topic's, an action outside 0..4), unauthenticated, for another step (late, early, a
 /// replay of an old step, or none is open), a repeat (this robot's action for the step is already
 /// in: the first one counts).
-enum class ActionVerdict { kAccepted, kMalformed, kUnauthenticated, kOtherStep, kRepeat };
+/// Then (docs/security.md, "Runs"; after the tag): of another run (a tagged action of a run other
+/// than the world's: a replay from an earlier run), too far ahead (beyond the step window,
+/// kStepWindowAhead, after the step the world waits for or last waited for); both before "another
+/// step".
+enum class ActionVerdict {
+  kAccepted,
+  kMalformed,
+  kUnauthenticated,
+  kOtherStep,
+  kRepeat,
+  kOtherRun,
+  kTooFar
+};
 
 /// The rule for an action `a` on robot `robot`'s topic while the world waits for step
 /// (`episode`, `step`) (`open`: it waits at all), `have_action`: robot's action for it is already
 /// in. `authentic()` says whether the action passes the team's authentication (its tag); it is
-/// called only for a well-formed action.
+/// called only for a well-formed action. `run_nonce`: the world's run (0: none, a world without a
+/// team key: no run is checked); (episode, step) are the step last opened when none is open.
 template <class Authentic>
 ActionVerdict checkAction(int robot, const ActionOffer& a, bool open, uint64_t episode,
-                          uint32_t step, bool have_action, Authentic&& authentic) {
+                          uint32_t step, bool have_action, Authentic&& authentic,
+                          uint64_t run_nonce = 0) {
   if (static_cast<int64_t>(a.robot) != robot || a.action >= static_cast<uint32_t>(kNumActions))
     return ActionVerdict::kMalformed;
   if (!authentic()) return ActionVerdict::kUnauthenticated;
+  if (run_nonce != 0 && a.carries_run && a.run_nonce != run_nonce) return ActionVerdict::kOtherRun;
+  if (stepWindow(true, episode, step, a.episode, a.step, kStepWindowAhead) == StepWindow::kTooFar)
+    return ActionVerdict::kTooFar;
   if (!open || a.episode != episode || a.step != step) return ActionVerdict::kOtherStep;
   if (have_action) return ActionVerdict::kRepeat;
   return ActionVerdict::kAccepted;
@@ -66,6 +88,8 @@ class ActionGate {
     std::vector<uint32_t> missed;           ///< the deadline passed without the robot's action
     std::vector<uint32_t> rejected;         ///< malformed, for another step or a repeat
     std::vector<uint32_t> unauthenticated;  ///< no valid tag under the team key
+    std::vector<uint32_t> other_run;        ///< validly tagged, of another run (kOtherRun)
+    std::vector<uint32_t> future;           ///< beyond the step window ahead (kTooFar)
   };
 
   /// @throw std::invalid_argument for robots < 1.
@@ -76,6 +100,10 @@ class ActionGate {
   void open(uint64_t episode, uint32_t step);
   /// The step's actions are due by `deadline`.
   void setDeadline(TimePoint deadline) { deadline_ = deadline; }
+  /// The world's run (its announced nonce; 0, the default: no run is checked): a tagged action
+  /// of another run is kOtherRun.
+  void setRun(uint64_t run_nonce) { run_nonce_ = run_nonce; }
+  uint64_t run() const { return run_nonce_; }
 
   /// An action on robot `robot`'s topic: the verdict (checkAction), counted when it is not
   /// accepted. `authentic()`: as checkAction's. A topic robot outside 0..robots-1 is malformed
@@ -85,9 +113,13 @@ class ActionGate {
     if (robot < 0 || robot >= n_) return ActionVerdict::kMalformed;
     const size_t r = static_cast<size_t>(robot);
     const ActionVerdict v =
-        checkAction(robot, a, open_, episode_, step_, actions_[r] >= 0, authentic);
+        checkAction(robot, a, open_, episode_, step_, actions_[r] >= 0, authentic, run_nonce_);
     if (v == ActionVerdict::kUnauthenticated)
       ++counters_.unauthenticated[r];
+    else if (v == ActionVerdict::kOtherRun)
+      ++counters_.other_run[r];
+    else if (v == ActionVerdict::kTooFar)
+      ++counters_.future[r];
     else if (v != ActionVerdict::kAccepted)
       ++counters_.rejected[r];
     else {
@@ -119,6 +151,7 @@ class ActionGate {
   bool open_ = false;
   uint64_t episode_ = 0;
   uint32_t step_ = 0;
+  uint64_t run_nonce_ = 0;
   TimePoint deadline_ = TimePoint::max();
   std::vector<int> actions_;  ///< -1: none yet for the open step
   int received_ = 0;
