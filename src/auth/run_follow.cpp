@@ -6,14 +6,13 @@ namespace {
 constexpr const char* kAnnouncementDomain = "fcmnet/RunAnnouncement/1";
 }  // namespace
 
-AuthTag runAnnouncementTag(const TeamKey& key, const RunAnnouncement& a) {
+AuthTag runAnnouncementTag(const TeamKey& key, const AnnouncedRun& a) {
   RunTagger t(key, kAnnouncementDomain, RunIdentity{a.run_nonce, a.team_namespace}, a.started_ns);
   return t.finish();
 }
 
-RunAnnouncement makeRunAnnouncement(const TeamKey& key, const RunIdentity& run,
-                                    uint64_t started_ns) {
-  RunAnnouncement a;
+AnnouncedRun makeRunAnnouncement(const TeamKey& key, const RunIdentity& run, uint64_t started_ns) {
+  AnnouncedRun a;
   a.run_nonce = run.nonce;
   a.team_namespace = run.team_namespace;
   a.started_ns = started_ns;
@@ -22,7 +21,7 @@ RunAnnouncement makeRunAnnouncement(const TeamKey& key, const RunIdentity& run,
   return a;
 }
 
-RunFollower::Verdict RunFollower::offer(const TeamKey* key, const RunAnnouncement& a, bool own) {
+RunFollower::Verdict RunFollower::offer(const TeamKey* key, const AnnouncedRun& a, bool own) {
   const Verdict v = judge(key, a, own);
   if (v == Verdict::kRepeat) return v;
   if (v != Verdict::kAdopted) {
@@ -35,8 +34,7 @@ RunFollower::Verdict RunFollower::offer(const TeamKey* key, const RunAnnouncemen
   return v;
 }
 
-RunFollower::Verdict RunFollower::judge(const TeamKey* key, const RunAnnouncement& a,
-                                        bool own) const {
+RunFollower::Verdict RunFollower::judge(const TeamKey* key, const AnnouncedRun& a, bool own) const {
   // The namespace first, before any tag is computed (it is in the tag too).
   if (a.team_namespace != ns_) return Verdict::kOtherTeam;
   if (!key || a.run_nonce == 0) return Verdict::kUnauthenticated;

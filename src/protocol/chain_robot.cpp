@@ -140,7 +140,7 @@ void ChainRobot::observationUnauthenticated() {
   protocol_.observationUnauthenticated();
 }
 
-RunFollower::Verdict ChainRobot::offerRunAnnouncement(const RunAnnouncement& a, bool own) {
+RunFollower::Verdict ChainRobot::offerRunAnnouncement(const AnnouncedRun& a, bool own) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (!key_) return RunFollower::Verdict::kUnauthenticated;
   const RunFollower::Verdict v = follower_.offer(key_.get(), a, own);

@@ -73,8 +73,8 @@ TEST(AuthRunIdentity, ANewerAnnouncementIsAdoptedAnOlderOneRefused) {
   RunFollower f("/team/");
   EXPECT_FALSE(f.run().known());
   const RunIdentity first = newRunIdentity("/team/"), second = newRunIdentity("/team/");
-  const RunAnnouncement a1 = makeRunAnnouncement(key, first, 1000);
-  const RunAnnouncement a2 = makeRunAnnouncement(key, second, 2000);
+  const AnnouncedRun a1 = makeRunAnnouncement(key, first, 1000);
+  const AnnouncedRun a2 = makeRunAnnouncement(key, second, 2000);
   using V = RunFollower::Verdict;
   EXPECT_EQ(f.offer(&key, a1), V::kAdopted);
   EXPECT_EQ(f.run(), first);
@@ -87,13 +87,13 @@ TEST(AuthRunIdentity, ANewerAnnouncementIsAdoptedAnOlderOneRefused) {
   EXPECT_EQ(f.offer(&key, a1), V::kOlder);
   EXPECT_EQ(f.run(), second);
   // ... and its start cannot be moved forward: the start is in the tag.
-  RunAnnouncement bumped = a1;
+  AnnouncedRun bumped = a1;
   bumped.started_ns = 3000;
   EXPECT_EQ(f.offer(&key, bumped), V::kUnauthenticated);
   // Forged (another key), untagged, another team, no key at all.
   EXPECT_EQ(f.offer(&key, makeRunAnnouncement(randomTeamKey(), newRunIdentity("/team/"), 4000)),
             V::kUnauthenticated);
-  RunAnnouncement untagged = makeRunAnnouncement(key, newRunIdentity("/team/"), 5000);
+  AnnouncedRun untagged = makeRunAnnouncement(key, newRunIdentity("/team/"), 5000);
   untagged.mac.clear();
   EXPECT_EQ(f.offer(&key, untagged), V::kUnauthenticated);
   EXPECT_EQ(f.offer(&key, makeRunAnnouncement(key, newRunIdentity("/other/"), 6000)),

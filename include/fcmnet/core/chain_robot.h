@@ -106,7 +106,7 @@ class ChainRobot {
   /// message from now on, the observations' window and the early buffer start afresh; the gate's
   /// replay window and observation window too); a refused one is counted. Without a team key
   /// nothing is adopted (and nothing counted): an unauthenticated robot has no run.
-  RunFollower::Verdict offerRunAnnouncement(const RunAnnouncement& a, bool own);
+  RunFollower::Verdict offerRunAnnouncement(const AnnouncedRun& a, bool own);
   /// The run this robot follows (0: none yet).
   uint64_t runNonce() const;
   /// Whether an authentic observation (a valid tag, or the world's own object) of run

@@ -23,7 +23,7 @@
 namespace fcmnet {
 
 /// fcmnet/RunAnnouncement's fields.
-struct RunAnnouncement {
+struct AnnouncedRun {
   uint64_t run_nonce = 0;
   std::string team_namespace;
   uint64_t started_ns = 0;  ///< the world's start [ns since the epoch, wall clock]
@@ -32,10 +32,9 @@ struct RunAnnouncement {
 
 /// The announcement's tag: RunTagger(key, "fcmnet/RunAnnouncement/1", {run_nonce,
 /// team_namespace}, started_ns) over nothing more (domain, nonce u64, namespace bytes, start u64).
-AuthTag runAnnouncementTag(const TeamKey& key, const RunAnnouncement& a);
+AuthTag runAnnouncementTag(const TeamKey& key, const AnnouncedRun& a);
 /// A tagged announcement of `run` started at `started_ns`.
-RunAnnouncement makeRunAnnouncement(const TeamKey& key, const RunIdentity& run,
-                                    uint64_t started_ns);
+AnnouncedRun makeRunAnnouncement(const TeamKey& key, const RunIdentity& run, uint64_t started_ns);
 
 /// A robot's adoption rule for the announcements it receives.
 class RunFollower {
@@ -53,7 +52,7 @@ class RunFollower {
   /// kUnauthenticated); kAdopted switches run(). Counted unless kAdopted or kRepeat. `own`: the
   /// world's object handed over in this process (team_node; own_messages.h): authentic without a
   /// tag, the other rules apply.
-  Verdict offer(const TeamKey* key, const RunAnnouncement& a, bool own = false);
+  Verdict offer(const TeamKey* key, const AnnouncedRun& a, bool own = false);
   /// The run followed (nonce 0: none yet).
   const RunIdentity& run() const { return run_; }
   uint64_t startedNs() const { return started_ns_; }
@@ -61,7 +60,7 @@ class RunFollower {
   uint64_t refused() const { return refused_; }
 
  private:
-  Verdict judge(const TeamKey* key, const RunAnnouncement& a, bool own) const;
+  Verdict judge(const TeamKey* key, const AnnouncedRun& a, bool own) const;
   std::string ns_;
   RunIdentity run_;
   uint64_t started_ns_ = 0;
