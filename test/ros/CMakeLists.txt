@@ -88,7 +88,8 @@ set_tests_properties(
   PROPERTIES RESOURCE_LOCK fcmnet_aggregate_trainer)
 
 # Deploy mode: deploy_node per robot on base_sim_node's simulated bases (simulated time).
-add_rostest_gtest(test_deploy deploy_solve.test test_deploy.cpp)
+add_rostest_gtest(test_deploy deploy_solve.test test_deploy.cpp test_deploy_safety.cpp
+                  test_deploy_goals.cpp)
 target_compile_options(test_deploy PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_deploy fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(deploy_noise_latency.test DEPENDENCIES test_deploy)
