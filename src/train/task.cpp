@@ -98,10 +98,14 @@ void checkAgents(const TrainOptions& o, int agents) {
 
 }  // namespace
 
+std::unique_ptr<Task> makeArenaTask(const sim::ArenaOptions& arena, int envs, uint64_t seed) {
+  return std::make_unique<ArenaTask>(arena, envs, seed);
+}
+
 std::unique_ptr<Task> makeTask(const TrainOptions& opts, int envs, uint64_t seed,
                                double success_radius_m) {
   if (opts.task == TaskKind::kPathfinding)
-    return std::make_unique<ArenaTask>(arenaOptionsFrom(opts, success_radius_m), envs, seed);
+    return makeArenaTask(arenaOptionsFrom(opts, success_radius_m), envs, seed);
   const SmacData d = loadSmac(opts);
   checkAgents(opts, d.map.num_agents);
   return std::make_unique<SmacTask>(d.map, d.units, envs, seed, opts.smac.critic_own_obs);

@@ -27,7 +27,8 @@
 
 namespace fcmnet::sim {
 class VecArena;
-}
+struct ArenaOptions;
+}  // namespace fcmnet::sim
 
 namespace fcmnet::train {
 
@@ -96,6 +97,10 @@ class Task {
 /// @throw ConfigError (an unknown map, a missing data file) or std::invalid_argument.
 std::unique_ptr<Task> makeTask(const TrainOptions& opts, int envs, uint64_t seed,
                                double success_radius_m);
+
+/// The path-finding arenas as a Task: `envs` arenas of a VecArena seeded `seed` (one thread);
+/// every call forwards to it, so a run through the interface is the run without it, bit for bit.
+std::unique_ptr<Task> makeArenaTask(const sim::ArenaOptions& arena, int envs, uint64_t seed);
 
 /// The sizes of a run's task (observations, states, actions, agents) without building it.
 struct TaskSizes {
