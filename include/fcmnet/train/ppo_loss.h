@@ -61,23 +61,56 @@ inline void logSoftmax(const S* z, int A, S* out) {
   for (int k = 0; k < A; ++k) out[k] = z[k] - lse;
 }
 
-/// policyLoss with masks (its documentation below): the available actions and the active
-/// samples alone.
+/// 1 / (the number of active samples): N without `active`, 0 when none is active.
 template <typename S>
-PolicyLossStats<S> maskedPolicyLoss(int N, int A, const S* logits, const int32_t* actions,
-                                    const S* old_logp, const S* adv, S clip_ratio, S entropy_coef,
-                                    S* dlogits, S* new_logp, const uint8_t* avail,
-                                    const uint8_t* active) {
-  if (N < 1 || A < 1 || A > kMaxActions)
-    throw std::invalid_argument("policyLoss: need N >= 1 and 1 <= A <= 128 (N=" +
-                                std::to_string(N) + ", A=" + std::to_string(A) + ")");
-  PolicyLossStats<S> st;
+inline S inverseActiveCount(int N, const uint8_t* active) {
   int counted = N;
   if (active) {
     counted = 0;
     for (int j = 0; j < N; ++j) counted += active[j] ? 1 : 0;
   }
-  const S inv_n = counted > 0 ? S(1) / S(counted) : S(0);
+  return counted > 0 ? S(1) / S(counted) : S(0);
+}
+
+/// s + a·b rounded once where the target has FMA (as the compiler contracts `s += a * b`
+/// there), else rounded twice: policyLoss's sums as the loss before masks had them.
+template <typename S>
+inline S fusedMulAdd(S a, S b, S s) {
+#ifdef __FMA__
+  return std::fma(a, b, s);
+#else
+  return a * b + s;
+#endif
+}
+
+/// Clipped-surrogate policy loss and its gradient with respect to the logits.
+/// @param logits [N][A]; actions [N] in [0, A); old_logp, adv [N].
+/// @param dlogits [N][A], overwritten with ∂L/∂logits (may be null: loss only).
+/// @param new_logp [N], optional output of log π(a_j) under `logits`.
+/// @throw std::invalid_argument for N < 1, A < 1 (A <= kMaxActions) or an action out of range.
+///
+/// Masks (a task with available actions, train/task.h; both null for the path-finding arena):
+/// with `avail` [N][A] (1 = available) the policy is the softmax over the available actions
+/// alone (masked_policy.h): unavailable actions have probability 0, no entropy and a zero
+/// gradient; with `active` [N] (0 = a dead agent's step) the inactive samples are left out, N
+/// counts the active ones only and their gradient rows are 0 (no active sample: all zeros).
+/// An action must be available.
+template <typename S>
+PolicyLossStats<S> policyLoss(int N, int A, const S* logits, const int32_t* actions,
+                              const S* old_logp, const S* adv, S clip_ratio, S entropy_coef,
+                              S* dlogits, S* new_logp = nullptr, const uint8_t* avail = nullptr,
+                              const uint8_t* active = nullptr) {
+  // One loss with and without masks: the masks enter only per row, by branches, so without them
+  // (path-finding) every row takes the arithmetic of the loss before masks existed, in its order.
+  // The three means are summed with fusedMulAdd: the unmasked loop alone had them contracted
+  // into FMAs by the compiler, the branches of the masks keep it from doing so, and an unfused
+  // sum moves metrics.csv's policy_loss and entropy in their last bits (the weights, whose
+  // gradient has no such sum, do not move). The bitwise checks (docs/design.md §9) hold it.
+  if (N < 1 || A < 1 || A > kMaxActions)
+    throw std::invalid_argument("policyLoss: need N >= 1 and 1 <= A <= 128 (N=" +
+                                std::to_string(N) + ", A=" + std::to_string(A) + ")");
+  PolicyLossStats<S> st;
+  const S inv_n = inverseActiveCount<S>(N, active);
   S lp[kMaxActions];
   for (int j = 0; j < N; ++j) {
     const S* z = logits + size_t(j) * A;
@@ -111,9 +144,9 @@ PolicyLossStats<S> maskedPolicyLoss(int N, int A, const S* logits, const int32_t
     const S clipped = ratio < lo ? lo : (ratio > hi ? hi : ratio);
     const bool use_clipped = (A_j > 0 && ratio > hi) || (A_j < 0 && ratio < lo);
     const S surr = use_clipped ? clipped * A_j : ratio * A_j;
-    st.policy_loss -= surr * inv_n;
-    st.entropy += h * inv_n;
-    st.approx_kl += ((ratio - S(1)) - log_ratio) * inv_n;
+    st.policy_loss = fusedMulAdd(-surr, inv_n, st.policy_loss);
+    st.entropy = fusedMulAdd(h, inv_n, st.entropy);
+    st.approx_kl = fusedMulAdd((ratio - S(1)) - log_ratio, inv_n, st.approx_kl);
     if (std::fabs(ratio - S(1)) > clip_ratio) st.clip_fraction += inv_n;
     if (new_logp) new_logp[j] = lp[a];
     if (dlogits) {
@@ -136,109 +169,6 @@ PolicyLossStats<S> maskedPolicyLoss(int N, int A, const S* logits, const int32_t
   return st;
 }
 
-/// Clipped-surrogate policy loss and its gradient with respect to the logits.
-/// @param logits [N][A]; actions [N] in [0, A); old_logp, adv [N].
-/// @param dlogits [N][A], overwritten with ∂L/∂logits (may be null: loss only).
-/// @param new_logp [N], optional output of log π(a_j) under `logits`.
-/// @throw std::invalid_argument for N < 1, A < 1 (A <= kMaxActions) or an action out of range.
-///
-/// Masks (a task with available actions, train/task.h; both null for the path-finding arena):
-/// with `avail` [N][A] (1 = available) the policy is the softmax over the available actions
-/// alone (masked_policy.h): unavailable actions have probability 0, no entropy and a zero
-/// gradient; with `active` [N] (0 = a dead agent's step) the inactive samples are left out, N
-/// counts the active ones only and their gradient rows are 0 (no active sample: all zeros).
-/// An action must be available.
-template <typename S>
-PolicyLossStats<S> policyLoss(int N, int A, const S* logits, const int32_t* actions,
-                              const S* old_logp, const S* adv, S clip_ratio, S entropy_coef,
-                              S* dlogits, S* new_logp = nullptr, const uint8_t* avail = nullptr,
-                              const uint8_t* active = nullptr) {
-  // With masks, the masked loss; without, the loss exactly as it always was (the path-finding
-  // runs' metrics depend on its floating-point order, fused multiply-adds included).
-  if (avail || active)
-    return maskedPolicyLoss(N, A, logits, actions, old_logp, adv, clip_ratio, entropy_coef, dlogits,
-                            new_logp, avail, active);
-  if (N < 1 || A < 1 || A > kMaxActions)
-    throw std::invalid_argument("policyLoss: need N >= 1 and 1 <= A <= 128 (N=" +
-                                std::to_string(N) + ", A=" + std::to_string(A) + ")");
-  PolicyLossStats<S> st;
-  const S inv_n = S(1) / S(N);
-  S lp[kMaxActions];
-  for (int j = 0; j < N; ++j) {
-    const S* z = logits + size_t(j) * A;
-    const int a = actions[j];
-    if (a < 0 || a >= A)
-      throw std::invalid_argument("policyLoss: action " + std::to_string(a) + " of sample " +
-                                  std::to_string(j) + " out of range [0, " + std::to_string(A) +
-                                  ")");
-    logSoftmax(z, A, lp);
-    S h = 0;
-    for (int k = 0; k < A; ++k) h -= std::exp(lp[k]) * lp[k];
-    const S log_ratio = lp[a] - old_logp[j];
-    const S ratio = std::exp(log_ratio);
-    const S A_j = adv[j];
-    const S lo = S(1) - clip_ratio, hi = S(1) + clip_ratio;
-    const S clipped = ratio < lo ? lo : (ratio > hi ? hi : ratio);
-    const bool use_clipped = (A_j > 0 && ratio > hi) || (A_j < 0 && ratio < lo);
-    const S surr = use_clipped ? clipped * A_j : ratio * A_j;
-    st.policy_loss -= surr * inv_n;
-    st.entropy += h * inv_n;
-    st.approx_kl += ((ratio - S(1)) - log_ratio) * inv_n;
-    if (std::fabs(ratio - S(1)) > clip_ratio) st.clip_fraction += inv_n;
-    if (new_logp) new_logp[j] = lp[a];
-    if (dlogits) {
-      S* g = dlogits + size_t(j) * A;
-      // d(-surr)/d log π = -A·ρ where unclipped; d log π / d z_k = 1[k=a] - p_k.
-      const S dlogpi = use_clipped ? S(0) : -A_j * ratio * inv_n;
-      for (int k = 0; k < A; ++k) {
-        const S p = std::exp(lp[k]);
-        g[k] = dlogpi * ((k == a ? S(1) : S(0)) - p);
-        // -c·∂H/∂z = c·p_k·(log p_k + H) / N
-        g[k] += entropy_coef * inv_n * p * (lp[k] + h);
-      }
-    }
-  }
-  st.loss = st.policy_loss - entropy_coef * st.entropy;
-  return st;
-}
-
-/// valueLoss with `active` (below).
-template <typename S>
-ValueLossStats<S> maskedValueLoss(int N, const S* values, const S* old_values, const S* returns,
-                                  S clip_value, S* dvalues, const uint8_t* active) {
-  if (N < 1) throw std::invalid_argument("valueLoss: need N >= 1");
-  ValueLossStats<S> st;
-  int counted = N;
-  if (active) {
-    counted = 0;
-    for (int j = 0; j < N; ++j) counted += active[j] ? 1 : 0;
-  }
-  const S inv_n = counted > 0 ? S(1) / S(counted) : S(0);
-  for (int j = 0; j < N; ++j) {
-    if (active && !active[j]) {
-      if (dvalues) dvalues[j] = 0;
-      continue;
-    }
-    const S v = values[j];
-    const S e1 = v - returns[j];
-    S l = e1 * e1;
-    bool use_clipped = false;
-    if (clip_value > 0) {
-      S dv = v - old_values[j];
-      dv = dv < -clip_value ? -clip_value : (dv > clip_value ? clip_value : dv);
-      const S e2 = old_values[j] + dv - returns[j];
-      if (e2 * e2 > l) {
-        l = e2 * e2;
-        use_clipped = true;
-      }
-    }
-    st.loss += S(0.5) * l * inv_n;
-    if (use_clipped) st.clip_fraction += inv_n;
-    if (dvalues) dvalues[j] = use_clipped ? S(0) : e1 * inv_n;
-  }
-  return st;
-}
-
 /// Clipped value loss and its gradient with respect to the values.
 /// @param values, old_values, returns [N]; dvalues [N] overwritten (may be null).
 /// With `active` [N] (0 = a dead agent's step; null: all active) the inactive samples are left
@@ -246,11 +176,14 @@ ValueLossStats<S> maskedValueLoss(int N, const S* values, const S* old_values, c
 template <typename S>
 ValueLossStats<S> valueLoss(int N, const S* values, const S* old_values, const S* returns,
                             S clip_value, S* dvalues, const uint8_t* active = nullptr) {
-  if (active) return maskedValueLoss(N, values, old_values, returns, clip_value, dvalues, active);
   if (N < 1) throw std::invalid_argument("valueLoss: need N >= 1");
   ValueLossStats<S> st;
-  const S inv_n = S(1) / S(N);
+  const S inv_n = inverseActiveCount<S>(N, active);
   for (int j = 0; j < N; ++j) {
+    if (active && !active[j]) {
+      if (dvalues) dvalues[j] = 0;
+      continue;
+    }
     const S v = values[j];
     const S e1 = v - returns[j];
     S l = e1 * e1;
