@@ -127,7 +127,9 @@ class Monitor {
             std::lock_guard<std::mutex> lock(mutex_);
             lost_[i][{m->episode, m->step}] = lost;
           };
-      step_subs_.push_back(nh_.subscribe<fcmnet::PolicyStep>(r + "/fcmnet/step", 1000, on_step));
+      // Only where the goal sets are judged: the other modes' timing stays as it was.
+      if (p_.mode == "solve" || p_.mode == "report")
+        step_subs_.push_back(nh_.subscribe<fcmnet::PolicyStep>(r + "/fcmnet/step", 1000, on_step));
       const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_goal =
           [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) {
             std::lock_guard<std::mutex> lock(mutex_);
