@@ -102,12 +102,12 @@ void PpoLearner::actorStep(const UpdateSchedule& sched, bool first, TrainedNetwo
   fa.features = s_.features.data();
   actor_->forward(actor.params.data(), fa);
   std::copy(mb_.advantages.begin(), mb_.advantages.end(), s_.adv.begin());
-  if (opts_.ppo.normalize_advantages) normalizeAdvantages(s_.adv.data(), size_t(R));
+  const uint8_t* active = mb_.active.empty() ? nullptr : mb_.active.data();
+  if (opts_.ppo.normalize_advantages) normalizeAdvantages(s_.adv.data(), size_t(R), active);
   const auto ps =
       policyLoss<float>(R, A_, s_.logits.data(), mb_.actions.data(), mb_.logp.data(), s_.adv.data(),
                         float(opts_.ppo.clip_ratio), float(sched.entropy_coef), s_.dlogits.data(),
-                        s_.new_logp.data(), mb_.avail.empty() ? nullptr : mb_.avail.data(),
-                        mb_.active.empty() ? nullptr : mb_.active.data());
+                        s_.new_logp.data(), mb_.avail.empty() ? nullptr : mb_.avail.data(), active);
   // The imitation term: measured always (cross-entropy, agreement), and its gradient
   // teach·∂CE/∂z added to the policy gradient when the teacher is on.
   const auto is =

@@ -372,17 +372,33 @@ GoalProbeStats<S> goalProbeLoss(int N, int n, int F, const S* W, const S* b, con
 }
 
 /// In-place (x - mean) / (std + eps) with the population std (NumPy's default, as the
-/// reference). N < 2 leaves a single value at 0.
+/// reference). N < 2 leaves a single value at 0. With `active` [N] (0 = a dead agent's step;
+/// null: all active) the mean and the std are those of the active values alone and the inactive
+/// ones are set to 0 (they carry no loss: policyLoss leaves them out), so a dead row's value
+/// cannot move the living rows'; no active value leaves all at 0. Without `active` the
+/// arithmetic is the unmasked one in its order (the path-finding runs stay bit for bit).
 template <typename S>
-void normalizeAdvantages(S* adv, size_t N, double eps = 1e-8) {
+void normalizeAdvantages(S* adv, size_t N, const uint8_t* active = nullptr, double eps = 1e-8) {
   if (N == 0) return;
+  size_t counted = N;
+  if (active) {
+    counted = 0;
+    for (size_t j = 0; j < N; ++j) counted += active[j] ? 1 : 0;
+    if (counted == 0) {
+      std::fill(adv, adv + N, S(0));
+      return;
+    }
+  }
   double mean = 0;
-  for (size_t j = 0; j < N; ++j) mean += double(adv[j]);
-  mean /= double(N);
+  for (size_t j = 0; j < N; ++j)
+    if (!active || active[j]) mean += double(adv[j]);
+  mean /= double(counted);
   double var = 0;
-  for (size_t j = 0; j < N; ++j) var += (double(adv[j]) - mean) * (double(adv[j]) - mean);
-  const double inv = 1.0 / (std::sqrt(var / double(N)) + eps);
-  for (size_t j = 0; j < N; ++j) adv[j] = static_cast<S>((double(adv[j]) - mean) * inv);
+  for (size_t j = 0; j < N; ++j)
+    if (!active || active[j]) var += (double(adv[j]) - mean) * (double(adv[j]) - mean);
+  const double inv = 1.0 / (std::sqrt(var / double(counted)) + eps);
+  for (size_t j = 0; j < N; ++j)
+    adv[j] = (!active || active[j]) ? static_cast<S>((double(adv[j]) - mean) * inv) : S(0);
 }
 
 }  // namespace fcmnet::train
