@@ -35,6 +35,32 @@ void copyBlocks(const std::vector<T>& src, int steps, int chunk_arenas, int upda
                 block * sizeof(T));
 }
 
+/// The masks and alive flags of a chunk whose shape passed and whose actions are in [0, A): flags
+/// 0 or 1, every mask allows some action, and the one taken.
+std::string checkChunkMasks(const fcmnet::ExperienceChunk& m) {
+  const size_t A = m.num_actions;
+  if (A == 0) return "";
+  for (size_t k = 0; k < m.actions.size(); ++k) {
+    const uint8_t* av = m.avail_actions.data() + k * A;
+    bool any = false;
+    for (size_t j = 0; j < A; ++j) {
+      if (av[j] > 1)
+        return "avail_actions must be 0 or 1 (" + std::to_string(av[j]) + " at " +
+               std::to_string(k * A + j) + ")";
+      any = any || av[j];
+    }
+    if (!any) return "the action mask at " + std::to_string(k) + " allows no action";
+    if (!av[m.actions[k]])
+      return "action " + std::to_string(m.actions[k]) + " at " + std::to_string(k) +
+             " is not allowed by its mask";
+  }
+  for (size_t k = 0; k < m.alive.size(); ++k)
+    if (m.alive[k] > 1)
+      return "alive flags must be 0 or 1 (" + std::to_string(m.alive[k]) + " at " +
+             std::to_string(k) + ")";
+  return "";
+}
+
 }  // namespace
 
 void fillExperienceChunk(const train::RolloutStorage& r, const train::CollectInfo& info,
@@ -50,6 +76,9 @@ void fillExperienceChunk(const train::RolloutStorage& r, const train::CollectInf
   msg.obs_dim = uint32_t(s.obs_dim);
   msg.state_dim = uint32_t(s.state_dim);
   msg.hidden = uint32_t(s.actor_hidden);
+  msg.num_actions = uint32_t(s.masked_actions);  // 0 without masks: both vectors below empty
+  msg.avail_actions = r.avail;
+  msg.alive = r.active;
   msg.observations = r.obs;
   msg.states = r.states;
   msg.actions = r.actions;
@@ -91,6 +120,7 @@ ChunkShape ChunkShape::of(const train::RolloutShape& u, int num_actions) {
   c.state_dim = u.state_dim;
   c.hidden = u.actor_hidden;
   c.num_actions = num_actions;
+  c.masked_actions = u.masked_actions;
   return c;
 }
 
@@ -110,7 +140,8 @@ uint64_t maxChunkBytes(const ChunkShape& s) {
   const uint64_t per_robot_step = 4 * (uint64_t(s.obs_dim) + uint64_t(s.state_dim) + 6 +
                                        4 * uint64_t(s.hidden));  // 4 bytes each
   const uint64_t per_arena_step = 2 + 24 + 5;  // done, time-out, key; an episode ended
-  return 4096 + kMaxWorkerIdBytes + ten * per_robot_step + te * per_arena_step +
+  const uint64_t masks = s.masked_actions > 0 ? uint64_t(s.masked_actions) + 1 : 0;  // + alive
+  return 4096 + kMaxWorkerIdBytes + ten * (per_robot_step + masks) + te * per_arena_step +
          4 * uint64_t(s.update_arenas) * uint64_t(s.agents);
 }
 
@@ -137,6 +168,12 @@ std::string checkChunkShape(const fcmnet::ExperienceChunk& m, const ChunkShape& 
            " differ from the trainer's (n=" + std::to_string(s.agents) + ", obs " +
            std::to_string(s.obs_dim) + ", state " + std::to_string(s.state_dim) + ", H " +
            std::to_string(s.hidden) + ")";
+  if (int64_t(m.num_actions) != s.masked_actions)
+    return s.masked_actions > 0 ? "num_actions = " + std::to_string(m.num_actions) +
+                                      ", the trainer's task has action masks over " +
+                                      std::to_string(s.masked_actions) + " actions"
+                                : "num_actions = " + std::to_string(m.num_actions) +
+                                      ": the trainer's task has no action masks (expected 0)";
   const size_t te = size_t(m.steps) * m.arenas, ten = te * m.agents;
   const struct {
     const char* name;
@@ -157,11 +194,16 @@ std::string checkChunkShape(const fcmnet::ExperienceChunk& m, const ChunkShape& 
       {"critic_h", m.critic_h.size(), ten * m.hidden},
       {"critic_c", m.critic_c.size(), ten * m.hidden},
       {"keys", m.keys.size(), te * 3},
+      {"avail_actions", m.avail_actions.size(), ten * m.num_actions},
       {"last_values", m.last_values.size(), size_t(m.arenas) * m.agents},
       {"episode_success", m.episode_success.size(), m.episode_lengths.size()},
   };
   for (const auto& z : sizes)
     if (z.got != z.want) return sizeError(z.name, z.got, z.want);
+  // Alive flags: [T][E][n] with masks, or none (every agent alive); none without masks.
+  if (!m.alive.empty() && m.alive.size() != (m.num_actions > 0 ? ten : 0))
+    return sizeError("alive", m.alive.size(), m.num_actions > 0 ? ten : 0) +
+           (m.num_actions > 0 ? " (or 0: every agent alive)" : " (a task without masks has none)");
   if (m.episode_lengths.size() > te)
     return "episode_lengths has " + std::to_string(m.episode_lengths.size()) +
            " elements, more than the chunk's steps x arenas " + std::to_string(te);
@@ -196,7 +238,7 @@ std::string checkChunkValues(const fcmnet::ExperienceChunk& m, const ChunkShape&
     if (m.dones[k] > 1 || m.timeouts[k] > 1) return "dones / timeouts must be 0 or 1";
     if (m.timeouts[k] && !m.dones[k]) return "a time-out that is not a done";
   }
-  return "";
+  return checkChunkMasks(m);
 }
 
 ExperienceAssembler::ExperienceAssembler(const train::RolloutShape& shape)
@@ -231,6 +273,18 @@ void ExperienceAssembler::add(const fcmnet::ExperienceChunk& m) {
   copyBlocks(m.actor_c, T, ec, E, at, n * shape_.actor_hidden, storage_.actor_c);
   copyBlocks(m.critic_h, T, ec, E, at, n * shape_.critic_hidden, storage_.critic_h);
   copyBlocks(m.critic_c, T, ec, E, at, n * shape_.critic_hidden, storage_.critic_c);
+  if (shape_.masked_actions > 0) {
+    const size_t A = shape_.masked_actions, ten = size_t(T) * ec * n;
+    if (m.num_actions != A || m.avail_actions.size() != ten * A ||
+        (!m.alive.empty() && m.alive.size() != ten))
+      throw std::invalid_argument("ExperienceAssembler::add: a chunk without the update's masks");
+    copyBlocks(m.avail_actions, T, ec, E, at, n * A, storage_.avail);
+    if (!m.alive.empty())
+      copyBlocks(m.alive, T, ec, E, at, n, storage_.active);
+    else  // every agent alive
+      for (int t = 0; t < T; ++t)
+        std::fill_n(storage_.active.data() + (size_t(t) * E + at) * n, size_t(ec) * n, uint8_t(1));
+  }
   for (int t = 0; t < T; ++t)
     for (int e = 0; e < ec; ++e) {
       const size_t k = size_t(t) * ec + e;

@@ -15,6 +15,7 @@ void setMac(const AuthTag& t, std::vector<uint8_t>& mac) {
 void encodeChunk(RunTagger& t, const fcmnet::ExperienceChunk& m) {
   t.text(m.worker).u64(m.session).u32(m.policy_version);
   t.u32(m.steps).u32(m.arenas).u32(m.agents).u32(m.obs_dim).u32(m.state_dim).u32(m.hidden);
+  t.u32(m.num_actions);
   t.floats(m.observations.data(), m.observations.size());
   t.floats(m.states.data(), m.states.size());
   t.i32s(m.actions.data(), m.actions.size());
@@ -30,6 +31,8 @@ void encodeChunk(RunTagger& t, const fcmnet::ExperienceChunk& m) {
   t.floats(m.critic_h.data(), m.critic_h.size());
   t.floats(m.critic_c.data(), m.critic_c.size());
   t.u64s(m.keys.data(), m.keys.size());
+  t.bytes(m.avail_actions.data(), m.avail_actions.size());
+  t.bytes(m.alive.data(), m.alive.size());
   t.floats(m.last_values.data(), m.last_values.size());
   t.u32s(m.episode_lengths.data(), m.episode_lengths.size());
   t.bytes(m.episode_success.data(), m.episode_success.size());
@@ -65,7 +68,7 @@ void encodeWeights(RunTagger& t, const fcmnet::Weights& m) {
   t.bytes(m.value_norm.data(), m.value_norm.size());
 }
 
-constexpr const char* kChunkDomain = "fcmnet/ExperienceChunk/1";
+constexpr const char* kChunkDomain = "fcmnet/ExperienceChunk/2";
 constexpr const char* kTrainerStatusDomain = "fcmnet/TrainerStatus/1";
 constexpr const char* kWorkerStatusDomain = "fcmnet/WorkerStatus/1";
 constexpr const char* kWeightsDomain = "fcmnet/Weights/training/1";

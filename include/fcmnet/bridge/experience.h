@@ -23,11 +23,14 @@ namespace fcmnet::bridge {
 using train::ChunkId;
 
 /// A chunk message from collected experience (`r` complete, T = r.shape().steps) and its info.
+/// With a masked task (r.shape().masked_actions = A > 0) it carries A, the masks and the alive
+/// flags; without, num_actions 0 and both empty.
 void fillExperienceChunk(const train::RolloutStorage& r, const train::CollectInfo& info,
                          const ChunkId& id, fcmnet::ExperienceChunk& msg);
 
 /// What the trainer expects of a chunk: T, the update's E (a chunk's E must divide it), n, the
-/// per-robot dimensions and the number of actions.
+/// per-robot dimensions, the number of actions and, for a task with action masks, that A again
+/// (masked_actions: the chunk must carry masks over A actions; 0: no masks, path-finding).
 struct ChunkShape {
   int steps = 0;
   int update_arenas = 0;
@@ -36,6 +39,8 @@ struct ChunkShape {
   int state_dim = 0;
   int hidden = 0;
   int num_actions = 0;
+  int masked_actions = 0;
+  /// `num_actions` and the update's RolloutShape::masked_actions.
   static ChunkShape of(const train::RolloutShape& update_shape, int num_actions);
 };
 
@@ -50,8 +55,9 @@ std::string describeChunk(const fcmnet::ExperienceChunk& msg);
 /// Checks a chunk's worker id (not empty, at most kMaxWorkerIdBytes), its shape (header fields
 /// against `shape`, every array's size), values (finite
 /// floats, log-probs <= 0, actions in [0, A), dones / time-outs 0 or 1, a time-out is a done,
-/// episode lists of equal length) and its version (1..newest_version). Empty when valid, else what
-/// is wrong (the first problem found).
+/// episode lists of equal length; with masks: num_actions = the trainer's A, masks and alive flags
+/// 0 or 1, every mask allows an action and the action taken) and its version (1..newest_version).
+/// Empty when valid, else what is wrong (the first problem found).
 std::string validateExperienceChunk(const fcmnet::ExperienceChunk& msg, const ChunkShape& shape,
                                     uint32_t newest_version);
 /// The two halves of validateExperienceChunk, for a trainer that checks a tag in between (sizes
@@ -76,8 +82,10 @@ class ExperienceAssembler {
   /// Arenas still to fill.
   int freeArenas() const { return shape_.arenas - filled_; }
   bool full() const { return filled_ == shape_.arenas; }
-  /// Copies a valid chunk (validateExperienceChunk) into the next chunk.arenas free arenas.
-  /// @throw std::invalid_argument when it does not fit (chunk.arenas > freeArenas()).
+  /// Copies a valid chunk (validateExperienceChunk) into the next chunk.arenas free arenas; with
+  /// masks also its masks and alive flags (empty alive flags: every agent alive).
+  /// @throw std::invalid_argument when it does not fit (chunk.arenas > freeArenas()) or its masks
+  /// have another size than the update's.
   void add(const fcmnet::ExperienceChunk& chunk);
   /// Starts a new update (keeps the buffers).
   void clear();
