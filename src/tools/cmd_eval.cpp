@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <iostream>
 #include <limits>
+#include <memory>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -26,7 +27,13 @@ int runEvalSmac(const std::string& path, RunWeights& rw, const train::TrainOptio
   train::TrainOptions o = task_opts;
   o.task = train::TaskKind::kSmac;
   o.model.num_agents = w.config.num_agents;
-  auto task = train::makeTask(o, episodes, seed, 0.1);
+  std::unique_ptr<train::Task> task;
+  try {
+    task = train::makeTask(o, episodes, seed, 0.1);
+  } catch (const train::ConfigError& e) {  // the options' names are --map / --smac-data-dir here
+    throw UsageError("--map " + o.smac.map + " (--smac-data-dir " + o.smac.data_dir +
+                     "): " + e.what());
+  }
   if (task->obsDim() != w.config.obsDim() || task->numActions() != w.config.num_actions)
     throw UsageError("--map " + o.smac.map + ": " + rw.source + " is a model of observations of " +
                      std::to_string(w.config.obsDim()) + " and " +
