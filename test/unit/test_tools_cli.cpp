@@ -21,45 +21,10 @@
 #include "fcmnet/core/team_auth.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/core/weights_signing.h"
+#include "test_tools_cli.h"
 
 namespace fcmnet {
 namespace {
-
-struct Result {
-  int status = -1;
-  std::string out, err;
-};
-
-class ToolsCli : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = ::testing::TempDir() + "fcmnet_tools_cli_" + std::to_string(::getpid());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-
-  /// Runs `fcmnet ARGS` (stdin from `input`, when given).
-  Result run(const std::string& args, const std::string& input = "") {
-    std::string cmd =
-        std::string(FCMNET_TOOL) + " " + args + " >" + dir_ + "/out 2>" + dir_ + "/err";
-    if (!input.empty()) {
-      writeFileAtomic(dir_ + "/in", input);
-      cmd += " <" + dir_ + "/in";
-    } else {
-      cmd += " </dev/null";
-    }
-    Result r;
-    const int s = std::system(cmd.c_str());
-    r.status = WIFEXITED(s) ? WEXITSTATUS(s) : -1;
-    r.out = readFile(dir_ + "/out");
-    r.err = readFile(dir_ + "/err");
-    return r;
-  }
-  std::string path(const std::string& name) const { return dir_ + "/" + name; }
-
-  std::string dir_;
-};
 
 const char* kSmall = "--agents 2 --hidden 8 --actor-embed 16 --critic-embed 16 --seed 4";
 

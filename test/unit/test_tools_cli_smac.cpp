@@ -1,0 +1,72 @@
+// `fcmnet eval --task smac` run as a subprocess (docs/smac.md): a few greedy episodes of a
+// freshly initialised 3m model give a win rate and its 95% half-width in [0, 1] that agree with
+// the episodes; an unknown map is a usage error naming --map, the value and the maps there are.
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "fcmnet/core/init.h"
+#include "fcmnet/core/network.h"
+#include "fcmnet/core/weights_file.h"
+#include "fcmnet/train/run_config.h"
+#include "fcmnet/train/train_options.h"
+#include "test_tools_cli.h"
+
+namespace fcmnet {
+namespace {
+
+/// A small fresh model of 3m's sizes (run from the repository root: config/smac), actor only.
+void write3mModel(const std::string& out) {
+  const train::TrainOptions o =
+      train::loadTrainOptions("", {"task=smac", "smac.map=3m", "model.num_agents=3",
+                                   "model.hidden=8", "model.actor_embed=8", "model.critic_embed=8",
+                                   "ppo.teacher=none", "ppo.teacher_coef=0"});
+  const ModelConfig c = train::modelConfigFrom(o);
+  const NetworkSpec spec = actorSpec(c);
+  Parameters<float> actor(spec.layout());
+  initParameters(spec, actor, 3);
+  saveWeights(out, c, actor);
+}
+
+TEST_F(ToolsCli, EvalSmacReportsAWinRate) {
+  write3mModel(path("3m.st"));
+  const Result r =
+      run("eval --weights " + path("3m.st") + " --task smac --map 3m --episodes 3 --threads 1");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("task"), "smac");
+  EXPECT_EQ(j.at("map"), "3m");
+  ASSERT_TRUE(j.contains("win_rate")) << r.out;
+  ASSERT_TRUE(j.contains("win_rate_ci95")) << r.out;
+  const double win = j["win_rate"].get<double>(), ci = j["win_rate_ci95"].get<double>();
+  EXPECT_GE(win, 0.0);
+  EXPECT_LE(win, 1.0);
+  EXPECT_GE(ci, 0.0);
+  EXPECT_LE(ci, 1.0);
+  // The win rate is the share of the listed episodes won, each within the map's limit.
+  ASSERT_EQ(j.at("per_episode").size(), 3u);
+  int won = 0;
+  for (const auto& e : j["per_episode"]) {
+    won += e.at("won").get<bool>() ? 1 : 0;
+    EXPECT_GE(e.at("length").get<int>(), 1);
+    EXPECT_LE(e.at("length").get<int>(), j.at("episode_limit").get<int>());
+  }
+  EXPECT_DOUBLE_EQ(win, won / 3.0);
+  EXPECT_DOUBLE_EQ(win, j.at("success_rate").get<double>());
+}
+
+TEST_F(ToolsCli, EvalSmacNamesAnUnknownMap) {
+  write3mModel(path("3m.st"));
+  const Result r = run("eval --weights " + path("3m.st") +
+                       " --task smac --map 4m_vs_nothing --episodes 1 --threads 1");
+  EXPECT_NE(r.status, 0);
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_NE(r.err.find("--map"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("4m_vs_nothing"), std::string::npos) << r.err;
+  for (const char* m : {"2m_vs_1z", "3m", "3s_vs_3z", "5m_vs_6m"})  // the maps there are
+    EXPECT_NE(r.err.find(m), std::string::npos) << m << ": " << r.err;
+}
+
+}  // namespace
+}  // namespace fcmnet
