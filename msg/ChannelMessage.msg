@@ -12,6 +12,9 @@ uint8 position       # chain position of the receiving cell, 1..n-1
 float32[] h
 float32[] c
 uint8[] bits
+# The run the sender follows (the world's announced run nonce; docs/security.md, "Runs"): a
+# receiver drops a tagged message of another run (dropped_other_run in fcmnet/PolicyStep).
+uint64 run_nonce
 # Authentication tag (docs/security.md): crypto_auth (HMAC-SHA512-256) under the team key of every
 # field above except the header (fcmnet/core/team_auth.h encodeChainMessage), 32 bytes; empty when
 # the sender has no team key (~team_key_file).

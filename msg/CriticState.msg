@@ -8,5 +8,6 @@ uint32 step
 uint16 robot
 uint16 robots
 float32[] data
+uint64 run_nonce  # the world's run (as Observation's)
 # Authentication tag (docs/security.md): as Observation's (team_auth.h encodeCriticState).
 uint8[] mac

@@ -7,6 +7,9 @@ uint32 step             # step within the episode, 0 = first observation after a
 uint16 robot            # index i of the robot in robot_<i>
 uint16 robots           # team size n
 float32[] data
+# The run (docs/security.md, "Runs"): the world's run nonce, announced on run_announcement; tagged
+# with the rest, so a tag of one run never verifies as another's. 0: untagged (no team key).
+uint64 run_nonce
 # Authentication tag (docs/security.md): crypto_auth (HMAC-SHA512-256) under the team key of every
 # field above except the header (fcmnet/core/team_auth.h encodeObservation), 32 bytes; empty when
 # the world has no team key (~team_key_file).

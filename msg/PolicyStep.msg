@@ -36,3 +36,6 @@ uint64 weights_switches    # switches from one weights version to a newer one (a
 uint64 observations_unauthenticated  # observations without a valid tag under the team key
 uint64 observations_stale  # observations of the current or an older step again (replays)
 uint64 dropped_overflow    # a sender's share of the hand-off queue full (~callbacks spinner/team)
+uint64 dropped_other_run   # tagged messages and observations of another run (docs/security.md, "Runs")
+uint64 runs_adopted        # run announcements adopted (a restarted world is a new run)
+uint64 announcements_refused  # run announcements refused: untagged, forged, other team, not newer

@@ -147,6 +147,8 @@ ReplayReport replayBag(const std::string& bag_path, const PolicyNodeOptions& opt
   ChainProtocolOptions protocol_options = policyProtocolOptions(
       team_prefix + "robot_" + std::to_string(robot), report_caller, robot_options);
   protocol_options.peer_caller_ids = peers;
+  // A bag holds one recorded run: each tag is checked in the run it names (docs/security.md).
+  protocol_options.check_run = false;
   ChainProtocol protocol(protocol_options);
   protocol.installModel(std::make_unique<ActorModel>(loadActorModel(options)), 0);
   const int channels = protocol.channels();

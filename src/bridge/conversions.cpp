@@ -87,6 +87,7 @@ ChainMessage chainFromChannelMessage(const fcmnet::ChannelMessage& msg,
   m.sender = msg.sender;
   m.receiver = msg.receiver;
   m.position = msg.position;
+  m.run_nonce = msg.run_nonce;
   m.payload = wireFromChannelMessage(msg);
   m.mac.assign(msg.mac.begin(), msg.mac.end());
   m.caller_id = caller_id;
@@ -104,6 +105,7 @@ void fillChannelMessage(ChainMessage&& msg, const ros::Time& stamp, fcmnet::Chan
   out.h = std::move(msg.payload.h);
   out.c = std::move(msg.payload.c);
   out.bits = std::move(msg.payload.bits);
+  out.run_nonce = msg.run_nonce;
   out.mac = std::move(msg.mac);
 }
 
@@ -139,6 +141,9 @@ void fillPolicyStep(const ChainProtocol::FinishedStep& f, int robot, const ros::
   s.observations_unauthenticated = c.observations_unauthenticated;
   s.observations_stale = c.observations_stale;
   s.dropped_overflow = c.dropped_overflow;
+  s.dropped_other_run = c.dropped_other_run;
+  s.runs_adopted = c.runs_adopted;
+  s.announcements_refused = c.announcements_refused;
 }
 
 std::string validateChannelMessage(const fcmnet::ChannelMessage& msg, int robots, int hidden,

@@ -2,6 +2,8 @@
 
 #include <ros/console.h>
 
+#include <algorithm>
+
 #include "fcmnet/bridge/conversions.h"
 
 namespace fcmnet::bridge {
@@ -55,15 +57,15 @@ void TeamAuthOptions::logStartup(const std::string& who, const std::string& what
 
 namespace {
 template <class Msg>
-std::vector<uint8_t> encodeStateLike(const Msg& m, bool critic) {
-  return critic
-             ? encodeCriticState(m.episode, m.step, m.robot, m.robots, m.data.data(), m.data.size())
-             : encodeObservation(m.episode, m.step, m.robot, m.robots, m.data.data(),
-                                 m.data.size());
+std::vector<uint8_t> encodeStateLike(const Msg& m, bool critic, const std::string& ns) {
+  return critic ? encodeCriticState(m.run_nonce, ns, m.episode, m.step, m.robot, m.robots,
+                                    m.data.data(), m.data.size())
+                : encodeObservation(m.run_nonce, ns, m.episode, m.step, m.robot, m.robots,
+                                    m.data.data(), m.data.size());
 }
-std::vector<uint8_t> encode(const fcmnet::Action& a) {
-  return encodeAction(a.episode, a.step, a.robot, a.action, a.logits.data(), a.logits.size(),
-                      a.weights_version);
+std::vector<uint8_t> encode(const fcmnet::Action& a, const std::string& ns) {
+  return encodeAction(a.run_nonce, ns, a.episode, a.step, a.robot, a.action, a.logits.data(),
+                      a.logits.size(), a.weights_version);
 }
 template <class Msg>
 void setTag(const AuthTag& t, Msg& m) {
@@ -71,45 +73,63 @@ void setTag(const AuthTag& t, Msg& m) {
 }
 }  // namespace
 
-void tagObservation(const TeamKey& key, fcmnet::Observation& msg) {
-  setTag(authTag(key, encodeStateLike(msg, false)), msg);
+void tagObservation(const TeamKey& key, fcmnet::Observation& msg, const std::string& ns) {
+  setTag(authTag(key, encodeStateLike(msg, false, ns)), msg);
 }
-bool verifyObservation(const TeamKey& key, const fcmnet::Observation& msg) {
-  return authVerify(key, encodeStateLike(msg, false), msg.mac.data(), msg.mac.size());
+bool verifyObservation(const TeamKey& key, const fcmnet::Observation& msg, const std::string& ns) {
+  return authVerify(key, encodeStateLike(msg, false, ns), msg.mac.data(), msg.mac.size());
 }
-void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg) {
-  setTag(authTag(key, encodeStateLike(msg, true)), msg);
+void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg, const std::string& ns) {
+  setTag(authTag(key, encodeStateLike(msg, true, ns)), msg);
 }
-bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg) {
-  return authVerify(key, encodeStateLike(msg, true), msg.mac.data(), msg.mac.size());
+bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg, const std::string& ns) {
+  return authVerify(key, encodeStateLike(msg, true, ns), msg.mac.data(), msg.mac.size());
 }
-void tagAction(const TeamKey& key, fcmnet::Action& msg) {
-  setTag(authTag(key, encode(msg)), msg);
+void tagAction(const TeamKey& key, fcmnet::Action& msg, const std::string& ns) {
+  setTag(authTag(key, encode(msg, ns)), msg);
 }
-bool verifyAction(const TeamKey& key, const fcmnet::Action& msg) {
-  return authVerify(key, encode(msg), msg.mac.data(), msg.mac.size());
+bool verifyAction(const TeamKey& key, const fcmnet::Action& msg, const std::string& ns) {
+  return authVerify(key, encode(msg, ns), msg.mac.data(), msg.mac.size());
 }
 
-void tagChannelMessage(const TeamKey& key, fcmnet::ChannelMessage& msg) {
+void tagChannelMessage(const TeamKey& key, fcmnet::ChannelMessage& msg, const std::string& ns) {
   ChainMessage m = chainFromChannelMessage(msg, "");
-  tagChainMessage(key, m);
+  tagChainMessage(key, m, ns);
   msg.mac = std::move(m.mac);
+}
+
+void tagRunAnnouncement(const TeamKey& key, fcmnet::RunAnnouncement& msg) {
+  const AuthTag t = runAnnouncementTag(key, runAnnouncementFrom(msg));
+  msg.mac.assign(t.begin(), t.end());
+}
+
+AnnouncedRun runAnnouncementFrom(const fcmnet::RunAnnouncement& msg) {
+  AnnouncedRun a;
+  a.run_nonce = msg.run_nonce;
+  a.started_ns = msg.started_ns;
+  // Size before cost: a namespace longer than any team's is compared, never tagged.
+  a.team_namespace = msg.team_namespace.substr(0, kMaxTeamNamespaceBytes + 1);
+  a.mac.assign(msg.mac.begin(), msg.mac.begin() + std::min<size_t>(msg.mac.size(), 64));
+  return a;
 }
 
 bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation& msg, bool own) {
   if (own) return true;
   const bool tagged = !msg.mac.empty();
-  return auth.accepts(tagged, auth.team_key && tagged && verifyObservation(*auth.team_key, msg));
+  return auth.accepts(tagged, auth.team_key && tagged &&
+                                  verifyObservation(*auth.team_key, msg, auth.team_namespace));
 }
 bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState& msg) {
   const bool tagged = !msg.mac.empty();
-  return auth.accepts(tagged, auth.team_key && tagged && verifyCriticState(*auth.team_key, msg));
+  return auth.accepts(tagged, auth.team_key && tagged &&
+                                  verifyCriticState(*auth.team_key, msg, auth.team_namespace));
 }
 
 bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& a, bool own) {
   if (own) return true;
   const bool tagged = !a.mac.empty();
-  return auth.accepts(tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a));
+  return auth.accepts(
+      tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a, auth.team_namespace));
 }
 
 sim::ActionOffer actionOffer(const fcmnet::Action& a) {
@@ -118,14 +138,19 @@ sim::ActionOffer actionOffer(const fcmnet::Action& a) {
   o.action = a.action;
   o.episode = a.episode;
   o.step = a.step;
+  o.run_nonce = a.run_nonce;
+  o.carries_run = !a.mac.empty();
   return o;
 }
 
 ActionVerdict checkWorldAction(const fcmnet::Action& a, int robot, uint64_t wait_episode,
                                uint32_t wait_step, bool have_action, const TeamAuthOptions& auth,
-                               bool own) {
-  return sim::checkAction(robot, actionOffer(a), true, wait_episode, wait_step, have_action,
-                          [&] { return authenticAction(auth, a, own); });
+                               bool own, uint64_t run_nonce) {
+  sim::ActionOffer offer = actionOffer(a);
+  offer.carries_run = offer.carries_run || own;
+  return sim::checkAction(
+      robot, offer, true, wait_episode, wait_step, have_action,
+      [&] { return authenticAction(auth, a, own); }, run_nonce);
 }
 
 }  // namespace fcmnet::bridge

@@ -2,6 +2,7 @@
 
 #include "fcmnet/Action.h"
 #include "fcmnet/bridge/conversions.h"
+#include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/sim/oracle.h"
 
 namespace fcmnet::bridge {
@@ -39,6 +40,7 @@ OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
 }
 
 OracleRobot::OracleRobot(ros::NodeHandle nh, const OracleRobotOptions& options) : opt_(options) {
+  opt_.auth.team_namespace = teamPrefix(nh.getNamespace(), opt_.index);  // in every tag
   // Advertise the action last: the world starts stepping once it sees it (see WorldNode).
   ros::NodeHandle inh(nh);
   inh.setCallbackQueue(&inline_queue_);
@@ -67,7 +69,10 @@ void OracleRobot::onState(const fcmnet::CriticState::ConstPtr& msg) {
       return;
     }
     if (opt_.auth.team_key && !msg->mac.empty()) {
-      // Authentic critic states come one a step, in order: an older step's is a replay.
+      // Authentic critic states come one a step, in order: an older step's is a replay. The oracle
+      // answers in the run its critic state names (the world refuses other runs' actions); a
+      // new run (a restarted world) numbers its steps afresh.
+      if (have_step_ && msg->run_nonce != run_nonce_) have_step_ = false;
       if (have_step_ &&
           (msg->episode < episode_ || (msg->episode == episode_ && msg->step <= step_))) {
         ++stale_;
@@ -76,6 +81,7 @@ void OracleRobot::onState(const fcmnet::CriticState::ConstPtr& msg) {
         return;
       }
       have_step_ = true;
+      run_nonce_ = msg->run_nonce;
       episode_ = msg->episode;
       step_ = msg->step;
     }
@@ -87,7 +93,8 @@ void OracleRobot::onState(const fcmnet::CriticState::ConstPtr& msg) {
     a.step = msg->step;
     a.robot = static_cast<uint16_t>(opt_.index);
     a.action = static_cast<uint8_t>(sim::oracleAction(s.position, s.velocity, s.goal, opt_.arena));
-    if (opt_.auth.team_key) tagAction(*opt_.auth.team_key, a);
+    a.run_nonce = msg->run_nonce;
+    if (opt_.auth.team_key) tagAction(*opt_.auth.team_key, a, opt_.auth.team_namespace);
     action_pub_.publish(a);
     ++sent_;
   } catch (const std::exception& e) {

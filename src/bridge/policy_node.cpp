@@ -29,6 +29,7 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
       observation_shares_(4),
       robot_(policyProtocolOptions(nh.getNamespace(), ros::this_node::getName(), options), *this) {
   pinPolicySettings(nh.getNamespace(), opt_);  // a weakened setting after a respawn: refused
+  auth_.team_namespace = ns_prefix_;
   for (const std::string& id : robot_.peerCallerIds()) message_shares_.reserve(id);
   followWeights();
   loadWeights();
@@ -45,6 +46,7 @@ PolicyNode::PolicyNode(ros::NodeHandle nh, const PolicyNodeOptions& options)
 PolicyNode::~PolicyNode() {
   if (weights_spinner_) weights_spinner_->stop();
   weights_sub_.shutdown();
+  run_sub_.shutdown();
   obs_sub_.shutdown();
   inbox_sub_.shutdown();
   // A callback still running in the poll thread holds the robot's lock; after stop() later ones
@@ -142,6 +144,14 @@ void PolicyNode::subscribeObservations() {
   ros::NodeHandle fast_nh(nh_);
   fast_nh.setCallbackQueue(&inline_queue_);
   const ros::TransportHints fast = ros::TransportHints().tcpNoDelay();
+  if (opt_.team_key) {
+    // The world's run (latched; docs/security.md, "Runs"), before its observations: the world
+    // waits for this subscription too.
+    ros::NodeHandle root("/");
+    root.setCallbackQueue(&inline_queue_);
+    run_sub_ =
+        root.subscribe(ns_prefix_ + "run_announcement", 4, &PolicyNode::onRunAnnouncement, this);
+  }
   obs_sub_ = fast_nh.subscribe(
       "observation", 10,
       handoff_queue_ ? &PolicyNode::gateObservation : &PolicyNode::onObservationTopic, this, fast);
@@ -177,9 +187,9 @@ void PolicyNode::gateMessage(const ros::MessageEvent<const fcmnet::ChannelMessag
 void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observation>& event) {
   try {
     const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
-    const GateVerdict v =
-        robot_.gateObservation(msg->episode, msg->step, ownMessage(msg), !msg->mac.empty(),
-                               [&] { return verifyObservation(*opt_.team_key, *msg); });
+    const GateVerdict v = robot_.gateObservation(
+        msg->episode, msg->step, msg->run_nonce, ownMessage(msg), !msg->mac.empty(),
+        [&] { return verifyObservation(*opt_.team_key, *msg, ns_prefix_); });
     if (v != GateVerdict::kPass) return;
     std::string share;
     if (!observation_shares_.take(event.getPublisherName(), &share))
@@ -198,13 +208,38 @@ void PolicyNode::gateObservation(const ros::MessageEvent<const fcmnet::Observati
 
 void PolicyNode::onObservationTopic(const ros::MessageEvent<const fcmnet::Observation>& event) {
   const fcmnet::Observation::ConstPtr msg = event.getConstMessage();
-  if (!authenticObservation(auth_, *msg, ownMessage(msg))) {
+  const bool own = ownMessage(msg);
+  if (!authenticObservation(auth_, *msg, own)) {
     robot_.observationUnauthenticated();
     ROS_WARN_THROTTLE(5.0, "policy %d: dropped unauthenticated observation (%s, step %u)",
                       opt_.index, clipUntrusted(event.getPublisherName()).c_str(), msg->step);
     return;
   }
+  // An authentic one (tagged or the world's own object) must be of this robot's run.
+  if (opt_.team_key && (own || !msg->mac.empty()) && !robot_.observationOfRun(msg->run_nonce)) {
+    ROS_WARN_THROTTLE(5.0, "policy %d: dropped an observation of another run (%s, step %u)",
+                      opt_.index, clipUntrusted(event.getPublisherName()).c_str(), msg->step);
+    return;
+  }
   onObservation(msg);
+}
+
+void PolicyNode::onRunAnnouncement(const fcmnet::RunAnnouncement::ConstPtr& msg) {
+  try {
+    const RunFollower::Verdict v =
+        robot_.offerRunAnnouncement(runAnnouncementFrom(*msg), ownMessage(msg));
+    if (v == RunFollower::Verdict::kAdopted)
+      ROS_INFO("policy %d: following run %016llx of %s", opt_.index,
+               static_cast<unsigned long long>(msg->run_nonce), ns_prefix_.c_str());
+    else if (v != RunFollower::Verdict::kRepeat)
+      ROS_WARN_THROTTLE(5.0, "policy %d: refused a run announcement (%s)", opt_.index,
+                        v == RunFollower::Verdict::kOlder       ? "not newer than the run followed"
+                        : v == RunFollower::Verdict::kOtherTeam ? "another team's namespace"
+                                                                : "no valid tag");
+  } catch (const std::exception& e) {
+    ROS_ERROR_THROTTLE(5.0, "policy %d: error handling a run announcement: %s", opt_.index,
+                       e.what());
+  }
 }
 
 void PolicyNode::onObservation(const fcmnet::Observation::ConstPtr& msg) {
@@ -282,9 +317,10 @@ void PolicyNode::send(ChainMessage&& c) {
   auto msg = makeMessage<fcmnet::ChannelMessage>(ownHops());
   fillChannelMessage(std::move(c), ros::Time::now(), *msg);
   if (ownHops())
-    publishTaggedWhenSerialized(
-        inbox_pub_[to], msg,
-        [key = opt_.team_key](fcmnet::ChannelMessage& m) { tagChannelMessage(*key, m); });
+    publishTaggedWhenSerialized(inbox_pub_[to], msg,
+                                [key = opt_.team_key, ns = ns_prefix_](fcmnet::ChannelMessage& m) {
+                                  tagChannelMessage(*key, m, ns);
+                                });
   else
     inbox_pub_[to].publish(msg);  // tagged by the protocol (with a key)
 }
@@ -302,7 +338,10 @@ void PolicyNode::finished(const ChainProtocol::FinishedStep& f) {
     a->action = static_cast<uint8_t>(f.action);
     a->logits.assign(f.logits.begin(), f.logits.end());
     a->weights_version = f.weights_version;
-    publishTeamMessage(action_pub_, a, opt_.team_key, ownHops(), tagAction);
+    a->run_nonce = f.run_nonce;
+    publishTeamMessage(
+        action_pub_, a, opt_.team_key, ownHops(),
+        [ns = ns_prefix_](const TeamKey& key, fcmnet::Action& m) { tagAction(key, m, ns); });
   }
   auto s = boost::make_shared<fcmnet::PolicyStep>();
   fillPolicyStep(f, opt_.index, stamp,

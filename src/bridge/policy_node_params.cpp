@@ -271,6 +271,7 @@ ChainProtocolOptions policyProtocolOptions(const std::string& ns, const std::str
   c.tag_outgoing = !o.peers_in_process;
   // Peers live beside this robot's namespace: /robot_<i>/policy -> /robot_<j>/policy.
   const std::string prefix = teamPrefix(ns, o.index);
+  c.team_namespace = prefix;  // in every tag (docs/security.md, "Runs")
   for (int j = 0; j < o.robots; ++j)
     c.peer_caller_ids.push_back(
         peerCallerId(prefix, j, o.peer_node_name, o.peers_in_process, node_name));

@@ -13,6 +13,7 @@
 #include "fcmnet/CriticState.h"
 #include "fcmnet/EpisodeResult.h"
 #include "fcmnet/Observation.h"
+#include "fcmnet/RunAnnouncement.h"
 #include "fcmnet/WorldStats.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/own_messages.h"
@@ -102,6 +103,11 @@ std::string robotNs(int i) {
   return "robot_" + std::to_string(i);
 }
 
+/// The team's namespace as the robots' teamPrefix spells it: the world's, ending in '/'.
+std::string teamNamespace(const std::string& world_ns) {
+  return world_ns.empty() || world_ns.back() != '/' ? world_ns + "/" : world_ns;
+}
+
 /// Seconds from `a` to `b`.
 double secondsBetween(std::chrono::steady_clock::time_point a,
                       std::chrono::steady_clock::time_point b) {
@@ -117,6 +123,11 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
       gate_(n_),
       policy_steps_(n_) {
   ros::NodeHandle pnh("~");
+  // This run (docs/security.md, "Runs"): a fresh nonce, in every tag the world makes and checks.
+  opt_.auth.team_namespace = teamNamespace(nh_.getNamespace());
+  run_ = newRunIdentity(opt_.auth.team_namespace);
+  if (opt_.auth.team_key) gate_.setRun(run_.nonce);
+  announceRun();
   clock_pub_ = nh_.advertise<rosgraph_msgs::Clock>("/clock", 1);
   result_pub_ = nh_.advertise<fcmnet::EpisodeResult>("episode_result", 100);
   stats_pub_ = nh_.advertise<fcmnet::WorldStats>("world_stats", 1000);
@@ -166,15 +177,35 @@ WorldNode::~WorldNode() {
   pause_srv_.shutdown();
 }
 
+void WorldNode::announceRun() {
+  // Latched: a robot that subscribes later (or again, after a restart of this node) gets it.
+  run_pub_ = nh_.advertise<fcmnet::RunAnnouncement>("run_announcement", 1, true);
+  auto a = boost::make_shared<fcmnet::RunAnnouncement>();
+  a->header.stamp = ros::Time::now();
+  a->run_nonce = run_.nonce;
+  a->team_namespace = run_.team_namespace;
+  // The start on the wall clock: a robot adopts only an announcement newer than its run's.
+  a->started_ns = static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                            std::chrono::system_clock::now().time_since_epoch())
+                                            .count());
+  if (opt_.auth.team_key) tagRunAnnouncement(*opt_.auth.team_key, *a);
+  run_pub_.publish(a);
+  if (opt_.auth.team_key)
+    ROS_INFO("world: run %016llx of team %s", static_cast<unsigned long long>(run_.nonce),
+             run_.team_namespace.c_str());
+}
+
 void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action>& event) {
   try {
     const fcmnet::Action::ConstPtr msg = event.getConstMessage();
     const fcmnet::Action& a = *msg;
     // team_node: a robot's action object handed over in-process is authentic (own_messages.h).
     const bool own = opt_.auth.team_key && opt_.team_queue && isOwn(msg);
+    sim::ActionOffer offer = actionOffer(a);
+    offer.carries_run = offer.carries_run || own;
     std::lock_guard<std::mutex> lock(mutex_);
     const sim::ActionVerdict v =
-        gate_.offer(robot, actionOffer(a), [&] { return authenticAction(opt_.auth, a, own); });
+        gate_.offer(robot, offer, [&] { return authenticAction(opt_.auth, a, own); });
     if (v == sim::ActionVerdict::kUnauthenticated) {
       ROS_WARN_THROTTLE(5.0,
                         "world: dropped unauthenticated action on robot_%d/action (from %s, "
@@ -192,7 +223,10 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
                                           std::to_string(gate_.step()))
                                              .c_str()
                                        : "no step",
-                        v == sim::ActionVerdict::kRepeat ? "; a repeat" : "");
+                        v == sim::ActionVerdict::kRepeat     ? "; a repeat"
+                        : v == sim::ActionVerdict::kOtherRun ? "; of another run"
+                        : v == sim::ActionVerdict::kTooFar   ? "; beyond the step window"
+                                                             : "");
       return;
     }
     if (gate_.complete()) cv_.notify_all();
@@ -257,6 +291,8 @@ void WorldNode::waitForRobots() {
     // A recorder of world_stats that registered before us gets every step, too (lockstep runs
     // thousands of steps a second: it would miss the first ones while its link comes up).
     all = all && connected(stats_pub_);
+    // Robots with a key subscribe to the run before their observations: they have it by now.
+    all = all && connected(run_pub_);
     if (all) {
       ROS_INFO("world: all %d robots connected", n_);
       return;
@@ -283,15 +319,24 @@ void WorldNode::publishStep() {
   // recognise them (isOwn) to take them.
   const bool own = opt_.team_queue && opt_.auth.team_key;
   const sim::Arena& arena = stepper_.arena();
+  // With a key every tag names this run (without one the messages stay as they were: run 0).
+  const uint64_t run = opt_.auth.team_key ? run_.nonce : 0;
+  const std::string& ns = opt_.auth.team_namespace;
   for (int i = 0; i < n_; ++i) {
     auto obs = makeMessage<fcmnet::Observation>(own);
     fillObservation(arena, i, stamp, opt_.world_frame, *obs);
-    publishTeamMessage(obs_pub_[i], obs, opt_.auth.team_key, own, tagObservation);
+    obs->run_nonce = run;
+    publishTeamMessage(
+        obs_pub_[i], obs, opt_.auth.team_key, own,
+        [&ns](const TeamKey& k, fcmnet::Observation& m) { tagObservation(k, m, ns); });
   }
   for (int i = 0; i < n_; ++i) {
     auto st = boost::make_shared<fcmnet::CriticState>();
     fillCriticState(arena, i, stamp, opt_.world_frame, *st);
-    publishTeamMessage(state_pub_[i], st, opt_.auth.team_key, own, tagCriticState);
+    st->run_nonce = run;
+    publishTeamMessage(
+        state_pub_[i], st, opt_.auth.team_key, own,
+        [&ns](const TeamKey& k, fcmnet::CriticState& m) { tagCriticState(k, m, ns); });
   }
 }
 
@@ -352,6 +397,8 @@ void WorldNode::publishStats(const sim::StepOutcome& step, double wait_s) {
     stats.missed_actions = gate_.counters().missed;
     stats.rejected_actions = gate_.counters().rejected;
     stats.unauthenticated_actions = gate_.counters().unauthenticated;
+    stats.other_run_actions = gate_.counters().other_run;
+    stats.future_actions = gate_.counters().future;
   }
   stats.last_step_wait_s = wait_s;
   stats.episodes_done = stepper_.episodesDone();

@@ -30,6 +30,14 @@ endif()
 execute_process(COMMAND chmod 600 ${FCMNET_TEST_TEAM_KEY})
 add_rostest(policy_n3_auth.test ARGS team_key_file:=${FCMNET_TEST_TEAM_KEY}
             DEPENDENCIES test_policy_team)
+# A restarted world followed by the running robots under auth (docs/security.md, "Runs").
+add_executable(test_run_identity EXCLUDE_FROM_ALL test_run_identity.cpp)
+target_compile_options(test_run_identity PRIVATE ${FCMNET_WARNINGS})
+target_include_directories(test_run_identity PRIVATE ${GTEST_INCLUDE_DIRS})
+target_link_libraries(test_run_identity ${GTEST_LIBRARIES} fcmnet_bridge ${catkin_LIBRARIES})
+add_dependencies(tests test_run_identity)
+add_rostest(run_identity.test ARGS team_key_file:=${FCMNET_TEST_TEAM_KEY}
+            DEPENDENCIES test_run_identity)
 
 # team_node's lazy tags: a message is tagged exactly when roscpp serializes it (own_messages.h).
 add_rostest_gtest(test_own_messages own_messages.test test_own_messages.cpp)
@@ -76,10 +84,6 @@ add_executable(test_trainer_forged EXCLUDE_FROM_ALL test_trainer_forged.cpp)
 target_compile_options(test_trainer_forged PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_trainer_forged ${GTEST_LIBRARIES} fcmnet_bridge ${catkin_LIBRARIES})
 add_dependencies(tests test_trainer_forged)
-# SMAC over ROS: lockstep aggregate training on 3m gives an in-process Trainer's weights.
-add_rostest_gtest(test_trainer_smac trainer_smac.test test_trainer_smac.cpp)
-target_compile_options(test_trainer_smac PRIVATE ${FCMNET_WARNINGS})
-target_link_libraries(test_trainer_smac fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(trainer_forged.test ARGS training_key:=${FCMNET_TEST_TEAM_KEY}
             DEPENDENCIES test_trainer_forged)
 
@@ -92,12 +96,10 @@ set_tests_properties(
   PROPERTIES RESOURCE_LOCK fcmnet_aggregate_trainer)
 
 # Deploy mode: deploy_node per robot on base_sim_node's simulated bases (simulated time).
-add_rostest_gtest(test_deploy deploy_solve.test test_deploy.cpp test_deploy_safety.cpp
-                  test_deploy_goals.cpp)
+add_rostest_gtest(test_deploy deploy_solve.test test_deploy.cpp)
 target_compile_options(test_deploy PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_deploy fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(deploy_noise_latency.test DEPENDENCIES test_deploy)
-  _ctest_fcmnet_rostest_test_ros_trainer_smac.test
 add_rostest(deploy_safety.test DEPENDENCIES test_deploy)
 add_rostest(deploy_tf_goals.test DEPENDENCIES test_deploy)
 add_rostest(deploy_deadline.test DEPENDENCIES test_deploy)

@@ -15,7 +15,9 @@
 #include "fcmnet/ChannelMessage.h"
 #include "fcmnet/CriticState.h"
 #include "fcmnet/Observation.h"
+#include "fcmnet/RunAnnouncement.h"
 #include "fcmnet/bridge/params.h"
+#include "fcmnet/core/run_follow.h"
 #include "fcmnet/core/team_auth.h"
 #include "fcmnet/sim/world_stepper.h"
 
@@ -33,6 +35,9 @@ struct TeamAuthOptions {
   /// still verify). Without a key it must be false.
   bool require_auth = false;
   std::shared_ptr<const TeamKey> team_key;
+  /// The team's namespace (teamPrefix: ends in '/'), in every tag (docs/security.md, "Runs"):
+  /// not a parameter, the node sets it from its own namespace.
+  std::string team_namespace = "/";
 
   /// The key parameters' rows (teamAuthParamRows), for a node whose table includes them.
   static const ParamTable<TeamAuthOptions>& paramTable();
@@ -70,16 +75,28 @@ void teamAuthParamRows(ParamTable<O>& t, ParamField<G> auth) {
       "with a key: refuse untagged messages; false also accepts them (a wrong tag never)");
 }
 
-/// Tags (mac) and checks of the world's and the robots' messages under `key`.
-void tagObservation(const TeamKey& key, fcmnet::Observation& msg);
-bool verifyObservation(const TeamKey& key, const fcmnet::Observation& msg);
-void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg);
-bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg);
-void tagAction(const TeamKey& key, fcmnet::Action& msg);
-bool verifyAction(const TeamKey& key, const fcmnet::Action& msg);
+/// Tags (mac) and checks of the world's and the robots' messages under `key`, in the run each
+/// names (its run_nonce) of team `team_namespace` (team_auth.h's encodings, version 2). Whether
+/// that run is the receiver's is a separate check.
+void tagObservation(const TeamKey& key, fcmnet::Observation& msg,
+                    const std::string& team_namespace = "/");
+bool verifyObservation(const TeamKey& key, const fcmnet::Observation& msg,
+                       const std::string& team_namespace = "/");
+void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg,
+                    const std::string& team_namespace = "/");
+bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg,
+                       const std::string& team_namespace = "/");
+void tagAction(const TeamKey& key, fcmnet::Action& msg, const std::string& team_namespace = "/");
+bool verifyAction(const TeamKey& key, const fcmnet::Action& msg,
+                  const std::string& team_namespace = "/");
 /// The chain protocol's tag (tagChainMessage) written into a ROS channel message: for team_node,
 /// whose robots leave the tag to the moment roscpp serializes the message (own_messages.h).
-void tagChannelMessage(const TeamKey& key, fcmnet::ChannelMessage& msg);
+void tagChannelMessage(const TeamKey& key, fcmnet::ChannelMessage& msg,
+                       const std::string& team_namespace = "/");
+/// The run announcement's tag (run_follow.h) written into `msg`, and its fields for RunFollower
+/// (a namespace or tag longer than any valid one is cut short, never tagged whole).
+void tagRunAnnouncement(const TeamKey& key, fcmnet::RunAnnouncement& msg);
+AnnouncedRun runAnnouncementFrom(const fcmnet::RunAnnouncement& msg);
 
 /// Whether an incoming observation / critic state / action passes `auth` (verifies the tag only
 /// when there is a key and a tag). `own`: the message is one this process published itself
@@ -101,8 +118,9 @@ sim::ActionOffer actionOffer(const fcmnet::Action& msg);
 /// one counts). `own`: an action this process published itself (own_messages.h), authentic
 /// without a check; the other rules apply as to any action.
 using ActionVerdict = sim::ActionVerdict;
+/// `run_nonce`: the world's run (sim::checkAction; 0: none checked).
 ActionVerdict checkWorldAction(const fcmnet::Action& msg, int robot, uint64_t wait_episode,
                                uint32_t wait_step, bool have_action, const TeamAuthOptions& auth,
-                               bool own = false);
+                               bool own = false, uint64_t run_nonce = 0);
 
 }  // namespace fcmnet::bridge

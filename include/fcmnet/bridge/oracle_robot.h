@@ -39,6 +39,7 @@ class OracleRobot {
   ros::Subscriber state_sub_;
   uint64_t sent_ = 0, dropped_ = 0, unauthenticated_ = 0, stale_ = 0;
   bool have_step_ = false;  ///< the newest authenticated step (older ones are replays)
+  uint64_t run_nonce_ = 0;  ///< the run of that step
   uint64_t episode_ = 0;
   uint32_t step_ = 0;
 };

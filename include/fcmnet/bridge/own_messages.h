@@ -83,10 +83,10 @@ void publishTaggedWhenSerialized(const ros::Publisher& pub, const boost::shared_
 
 /// Publishes `msg` tagged with `tag` under `key` (untagged without a key): with `lazy` (team_node)
 /// only when roscpp serializes it (publishTaggedWhenSerialized), else at once.
-template <class M>
+/// `tag(key, msg)` writes the tag.
+template <class M, class Tag>
 void publishTeamMessage(const ros::Publisher& pub, const boost::shared_ptr<M>& msg,
-                        const std::shared_ptr<const TeamKey>& key, bool lazy,
-                        void (*tag)(const TeamKey&, M&)) {
+                        const std::shared_ptr<const TeamKey>& key, bool lazy, Tag tag) {
   if (key && lazy) {
     publishTaggedWhenSerialized(pub, msg, [key, tag](M& m) { tag(*key, m); });
     return;

@@ -51,6 +51,7 @@
 #include "fcmnet/ChannelMessage.h"
 #include "fcmnet/Observation.h"
 #include "fcmnet/PolicyStep.h"
+#include "fcmnet/RunAnnouncement.h"
 #include "fcmnet/Weights.h"
 #include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/inline_callback_queue.h"
@@ -185,6 +186,8 @@ class PolicyNode : private ChainOutputs {
   /// A message from `publisher` into the robot; logs a refusal.
   void receive(ChainMessage&& m, const std::string& publisher);
   void onWeights(const fcmnet::Weights::ConstPtr& msg);
+  /// The world's run announcement (with a team key): adopted when newer (ChainRobot).
+  void onRunAnnouncement(const fcmnet::RunAnnouncement::ConstPtr& msg);
 
   // ChainOutputs (under the robot's lock): publish what the robot decided.
   void send(ChainMessage&& msg) override;
@@ -202,7 +205,7 @@ class PolicyNode : private ChainOutputs {
   /// share of that queue.
   ros::CallbackQueueInterface* handoff_queue_ = nullptr;
   HandoffShares message_shares_, observation_shares_;
-  ros::Subscriber obs_sub_, inbox_sub_;
+  ros::Subscriber obs_sub_, inbox_sub_, run_sub_;
   ros::Publisher action_pub_, step_pub_;
   std::vector<ros::Publisher> inbox_pub_;  ///< [j]: robot_<j>/fcmnet/inbox (unused for j = i)
 

@@ -89,6 +89,9 @@ class WorldNode {
   void onPolicyStep(int robot, const fcmnet::PolicyStep::ConstPtr& msg);
   bool onReset(std_srvs::Empty::Request&, std_srvs::Empty::Response&);
   bool onPause(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
+  /// Advertises run_announcement (latched) and publishes this run's announcement (tagged with a
+  /// key; docs/security.md, "Runs").
+  void announceRun();
   void waitForRobots();
   /// Waits up to 0.1 s while paused (then false), carries out a reset request and opens the
   /// gate for the arena's current step.
@@ -106,7 +109,8 @@ class WorldNode {
   int n_;
   sim::WorldStepper stepper_;  ///< the loop thread's
 
-  ros::Publisher clock_pub_, result_pub_, stats_pub_, marker_pub_;
+  ros::Publisher clock_pub_, result_pub_, stats_pub_, marker_pub_, run_pub_;
+  RunIdentity run_;  ///< this run (drawn at start; its nonce is in every tag with a key)
   std::vector<ros::Publisher> obs_pub_, state_pub_;
   std::vector<ros::Subscriber> action_sub_, policy_step_sub_;
   ros::ServiceServer reset_srv_, pause_srv_;
