@@ -1,5 +1,6 @@
 #include "fcmnet/bridge/conversions.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -88,8 +89,14 @@ ChainMessage chainFromChannelMessage(const fcmnet::ChannelMessage& msg,
   m.receiver = msg.receiver;
   m.position = msg.position;
   m.run_nonce = msg.run_nonce;
-  m.payload = wireFromChannelMessage(msg);
-  m.mac.assign(msg.mac.begin(), msg.mac.end());
+  // Size before cost: at most kMaxReceivedPayload + 1 elements of each array are copied.
+  auto bounded = [](const auto& from, auto& to) {
+    to.assign(from.begin(), from.begin() + std::min(from.size(), kMaxReceivedPayload + 1));
+  };
+  bounded(msg.h, m.payload.h);
+  bounded(msg.c, m.payload.c);
+  bounded(msg.bits, m.payload.bits);
+  bounded(msg.mac, m.mac);
   m.caller_id = caller_id;
   return m;
 }

@@ -77,18 +77,21 @@ void tagObservation(const TeamKey& key, fcmnet::Observation& msg, const std::str
   setTag(authTag(key, encodeStateLike(msg, false, ns)), msg);
 }
 bool verifyObservation(const TeamKey& key, const fcmnet::Observation& msg, const std::string& ns) {
+  if (msg.data.size() > kMaxReceivedPayload) return false;  // size before cost
   return authVerify(key, encodeStateLike(msg, false, ns), msg.mac.data(), msg.mac.size());
 }
 void tagCriticState(const TeamKey& key, fcmnet::CriticState& msg, const std::string& ns) {
   setTag(authTag(key, encodeStateLike(msg, true, ns)), msg);
 }
 bool verifyCriticState(const TeamKey& key, const fcmnet::CriticState& msg, const std::string& ns) {
+  if (msg.data.size() > kMaxReceivedPayload) return false;  // size before cost
   return authVerify(key, encodeStateLike(msg, true, ns), msg.mac.data(), msg.mac.size());
 }
 void tagAction(const TeamKey& key, fcmnet::Action& msg, const std::string& ns) {
   setTag(authTag(key, encode(msg, ns)), msg);
 }
 bool verifyAction(const TeamKey& key, const fcmnet::Action& msg, const std::string& ns) {
+  if (!actionSized(msg)) return false;  // size before cost
   return authVerify(key, encode(msg, ns), msg.mac.data(), msg.mac.size());
 }
 
@@ -125,8 +128,14 @@ bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState
                                   verifyCriticState(*auth.team_key, msg, auth.team_namespace));
 }
 
+bool actionSized(const fcmnet::Action& a) {
+  return a.logits.empty() || a.logits.size() == static_cast<size_t>(sim::kNumActions);
+}
+
 bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& a, bool own) {
   if (own) return true;
+  // Size before cost: no tag is computed over logits that no robot sends (an 80 MB action).
+  if (!actionSized(a)) return false;
   const bool tagged = !a.mac.empty();
   return auth.accepts(
       tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a, auth.team_namespace));
@@ -138,6 +147,7 @@ sim::ActionOffer actionOffer(const fcmnet::Action& a) {
   o.action = a.action;
   o.episode = a.episode;
   o.step = a.step;
+  o.sized = actionSized(a);
   o.run_nonce = a.run_nonce;
   o.carries_run = !a.mac.empty();
   return o;

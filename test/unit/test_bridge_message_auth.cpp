@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/message_auth.h"
 #include "fcmnet/bridge/own_messages.h"
@@ -143,6 +144,51 @@ TEST(MessageAuth, WorldAcceptsARobotsActionOnlyWithItsTagForTheStepItWaitsFor) {
   EXPECT_EQ(checkWorldAction(other, 1, 7, 3, false, lax), ActionVerdict::kUnauthenticated);
   // Without a key, nothing is checked.
   EXPECT_EQ(checkWorldAction(other, 1, 7, 3, false, TeamAuthOptions{}), ActionVerdict::kAccepted);
+}
+
+TEST(MessageAuth, AnActionOfAnotherSizeIsMalformedBeforeItsTagIsComputed) {
+  // Size before cost (docs/security.md): logits that no robot sends are malformed whatever the
+  // tag (a valid tag of the oversized message included), so the world never computes a tag
+  // over them; a scripted robot's action (no logits) is still well-formed.
+  const TeamAuthOptions auth = keyed();
+  fcmnet::Action big = action(1);
+  big.logits.assign(1 << 20, 0.0f);
+  fcmnet::bridge::tagAction(*auth.team_key, big);
+  EXPECT_FALSE(fcmnet::bridge::actionSized(big));
+  EXPECT_EQ(checkWorldAction(big, 1, 7, 3, false, auth), ActionVerdict::kMalformed);
+  EXPECT_FALSE(fcmnet::bridge::verifyAction(*auth.team_key, big));
+  EXPECT_FALSE(fcmnet::bridge::authenticAction(auth, big));
+  EXPECT_FALSE(fcmnet::bridge::actionOffer(big).sized);
+  fcmnet::Action six = action(1);
+  six.logits.push_back(1.0f);
+  fcmnet::bridge::tagAction(*auth.team_key, six);
+  EXPECT_EQ(checkWorldAction(six, 1, 7, 3, false, auth), ActionVerdict::kMalformed);
+  fcmnet::Action scripted = action(1);
+  scripted.logits.clear();
+  fcmnet::bridge::tagAction(*auth.team_key, scripted);
+  EXPECT_EQ(checkWorldAction(scripted, 1, 7, 3, false, auth), ActionVerdict::kAccepted);
+  // Without a key, or with require_auth false, an oversized action is malformed all the same.
+  EXPECT_EQ(checkWorldAction(big, 1, 7, 3, false, TeamAuthOptions{}), ActionVerdict::kMalformed);
+}
+
+TEST(MessageAuth, AReceivedChannelMessageIsCopiedOnlyUpToTheBound) {
+  // chainFromChannelMessage copies at most kMaxReceivedPayload + 1 elements of each array: the
+  // copy is still of the wrong size for every model, so the message stays malformed.
+  const size_t bound = fcmnet::bridge::kMaxReceivedPayload;
+  fcmnet::ChannelMessage m;
+  m.sender = 0;
+  m.receiver = 1;
+  m.h.assign(4 * bound, 0.5f);
+  m.c.assign(bound, 0.25f);
+  m.mac.assign(2 * bound, 1);
+  const fcmnet::ChainMessage c = fcmnet::bridge::chainFromChannelMessage(m, "/robot_0/policy");
+  EXPECT_EQ(c.payload.h.size(), bound + 1);
+  EXPECT_EQ(c.payload.c.size(), bound);  // within the bound: all of it
+  EXPECT_EQ(c.mac.size(), bound + 1);
+  EXPECT_FALSE(fcmnet::bridge::validateChannelMessage(m, 3, 8, 0, 1).empty());
+  fcmnet::Observation o = observation();
+  o.data.assign(bound + 1, 0.0f);
+  EXPECT_FALSE(fcmnet::bridge::verifyObservation(fcmnet::randomTeamKey(), o));
 }
 
 TEST(MessageAuth, AnOwnActionSkipsOnlyTheTagCheck) {

@@ -46,8 +46,15 @@ OwnState ownStateFromCriticState(const fcmnet::CriticState& msg);
 /// Payload of a channel message <-> the model's wire message (h and c, or packed bits).
 void fillChannelPayload(const WireMessage& wire, fcmnet::ChannelMessage& msg);
 WireMessage wireFromChannelMessage(const fcmnet::ChannelMessage& msg);
+/// The most elements of a received channel message's h, c or bits that chainFromChannelMessage
+/// copies (far above every model's: validateChainMessage then finds the message malformed by its
+/// size), and of an observation's or critic state's data that a tag is computed over: a foreign
+/// 80 MB message costs roscpp's deserialization, not a second copy or a tag.
+constexpr size_t kMaxReceivedPayload = size_t{1} << 16;
 /// A channel message <-> the chain protocol's (fcmnet/core/chain_protocol.h). `caller_id`: the
-/// publishing node's name (ros::MessageEvent::getPublisherName(), a bag's getCallerId()).
+/// publishing node's name (ros::MessageEvent::getPublisherName(), a bag's getCallerId()). Of a
+/// payload array longer than kMaxReceivedPayload only its first kMaxReceivedPayload + 1 elements
+/// are copied (still of the wrong size for every model, so malformed).
 ChainMessage chainFromChannelMessage(const fcmnet::ChannelMessage& msg,
                                      const std::string& caller_id);
 /// Moves the payload out of `msg` (stamp: the header's).

@@ -105,18 +105,23 @@ bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation
                           bool own = false);
 bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState& msg);
 
+/// Whether an action's sizes are an action's: logits empty (a scripted robot) or one per action
+/// (sim::kNumActions). Checked before a tag is computed over them.
+bool actionSized(const fcmnet::Action& msg);
 /// Whether an action passes `auth` (as authenticObservation; `own`: one this process published
-/// itself, own_messages.h, authentic without a check).
+/// itself, own_messages.h, authentic without a check). An action that is not actionSized() does
+/// not (its tag is not computed).
 bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& msg, bool own = false);
 /// An action's fields for the world's acceptance rule (fcmnet/sim/world_stepper.h).
 sim::ActionOffer actionOffer(const fcmnet::Action& msg);
 
 /// The world's acceptance rule (sim::checkAction) for a message on robot_<robot>/action while it
 /// waits for step (wait_episode, wait_step), in this order: malformed (another robot's index, an
-/// action outside 0..4), unauthenticated (authenticAction), for another step (late, early or a
-/// replay of an old step), a repeat (this robot's action for the step is already in: the first
-/// one counts). `own`: an action this process published itself (own_messages.h), authentic
-/// without a check; the other rules apply as to any action.
+/// action outside 0..4, not actionSized(): checked before the tag), unauthenticated
+/// (authenticAction), for another step (late, early or a replay of an old step), a repeat (this
+/// robot's action for the step is already in: the first one counts). `own`: an action this
+/// process published itself (own_messages.h), authentic without a check; the other rules apply
+/// as to any action.
 using ActionVerdict = sim::ActionVerdict;
 /// `run_nonce`: the world's run (sim::checkAction; 0: none checked).
 ActionVerdict checkWorldAction(const fcmnet::Action& msg, int robot, uint64_t wait_episode,

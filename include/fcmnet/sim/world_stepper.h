@@ -31,6 +31,9 @@ struct ActionOffer {
   uint32_t action = 0;  ///< 0..kNumActions-1
   uint64_t episode = 0;
   uint32_t step = 0;
+  /// The message's sizes fit an action (its logits: none or kNumActions): false makes it
+  /// malformed before its tag is computed (size before cost).
+  bool sized = true;
   uint64_t run_nonce = 0;  ///< the run the action names (fcmnet/Action's run_nonce)
   /// Its authenticity comes from its tag (or it is this process's own object): its run is
   /// checked. false: an untagged action that a team without ~require_auth lets in (no run).
@@ -38,9 +41,9 @@ struct ActionOffer {
 };
 
 /// The world's acceptance rule for an action, in this order: malformed (another robot's index
-/// than the topic's, an action outside 0..4), unauthenticated, for another step (late, early, a
-/// replay of an old step, or none is open), a repeat (this robot's action for the step is already
-/// in: the first one counts).
+/// than the topic's, an action outside 0..4, sizes that are not an action's), unauthenticated,
+/// for another step (late, early, a replay of an old step, or none is open), a repeat (this
+/// robot's action for the step is already in: the first one counts).
 /// Then (docs/security.md, "Runs"; after the tag): of another run (a tagged action of a run other
 /// than the world's: a replay from an earlier run), too far ahead (beyond the step window,
 /// kStepWindowAhead, after the step the world waits for or last waited for); both before "another
@@ -64,7 +67,8 @@ template <class Authentic>
 ActionVerdict checkAction(int robot, const ActionOffer& a, bool open, uint64_t episode,
                           uint32_t step, bool have_action, Authentic&& authentic,
                           uint64_t run_nonce = 0) {
-  if (static_cast<int64_t>(a.robot) != robot || a.action >= static_cast<uint32_t>(kNumActions))
+  if (static_cast<int64_t>(a.robot) != robot || a.action >= static_cast<uint32_t>(kNumActions) ||
+      !a.sized)
     return ActionVerdict::kMalformed;
   if (!authentic()) return ActionVerdict::kUnauthenticated;
   if (run_nonce != 0 && a.carries_run && a.run_nonce != run_nonce) return ActionVerdict::kOtherRun;
