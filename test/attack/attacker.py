@@ -15,10 +15,11 @@ topics and attacks it in one of these ways, then prints what it sent and what th
   flood      a flood of robot 1's action topic: actions for the current step as fast as it can
   replay     every observation and channel message it saw, published again two steps later with
              the original publisher's caller id
-  farfuture  every 0.5 s, to robot 1 (caller id /world): the recorded observation of a much later
-             episode (tagged in the recording run), then a forged burst of --resync-after
-             observations of episode 606 (untagged, the real observation's data), steps 0, 1, ...,
-             which without the key re-syncs the robot to that episode
+  farfuture  every 0.5 s, at most --bursts (10) times, to robot 1 (caller id /world): the
+             recorded observation of a much later episode (tagged in the recording run), then a
+             forged burst of --resync-after observations of episode 606 (untagged, the real
+             observation's data), steps 0, 1, ..., which without the key re-syncs the robot to
+             that episode
   oversize   every 1/1.5 s, on robot_0/action: an Action with --logits float logits (2e7: 80 MB)
              and a 32-byte tag that is not one (the world's tag check is the costly path)
   crossrun   cross-run replay: robot 0's recorded actions and channel messages (of the recording
@@ -90,6 +91,9 @@ def main():
     ap.add_argument("--resync-after", type=int, default=3, help="the robots' ~resync_after")
     ap.add_argument("--logits", type=int, default=20000000, help="oversize: logits per Action")
     ap.add_argument("--rate-hz", type=float, default=1.5, help="oversize: messages per second")
+    ap.add_argument("--bursts", type=int, default=10,
+                    help="farfuture: at most this many sends, 0.5 s apart (a team without the "
+                         "key would otherwise be held until the time-out)")
     ap.add_argument("--peer-callerid", default="/robot_%d/policy",
                     help="the caller id a robot's channel messages come from (%%d: the robot); "
                          "/world for team_node (single_process:=true)")
@@ -310,7 +314,9 @@ def main():
                 publish(pub, a, "action_flood")
     elif args.mode == "farfuture":
         far = [from_b64(Observation, s) for s in recorded["far"]][:1]
-        while attacking():
+        for _ in range(args.bursts):
+            if not attacking():
+                break
             with lock:
                 for o in far:  # recorded in the other run: tagged, for a later episode
                     o.header.frame_id = MARK

@@ -118,16 +118,26 @@ add_rostest_gtest(test_deploy_security deploy_goal_auth.test test_deploy_securit
 target_compile_options(test_deploy_security PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_deploy_security fcmnet_bridge ${catkin_LIBRARIES})
 
-# The attack suite (test/attack/README.md): a 5-robot team.launch team, clean and under four
-# attacks (spoofed channel messages, injected actions, an action flood, replays), ~1-2 min. Named
-# as a rostest so that scripts/test reruns it alone when it fails beside another test.
-add_test(NAME _ctest_fcmnet_rostest_attack_suite
+# The attack suite (test/attack/README.md): a 5-robot team.launch team, clean and under each attack
+# (spoofed channel messages, injected actions, an action flood, replays, a far-future observation,
+# an 80 MB action, a replay of another run), with the key; the same team in one team_node; and
+# without the key, where every attack the key defends must harm the team. Named without
+# "_rostest_" so that scripts/test never reruns a failing attack suite as FLAKY (a suite that
+# passes on its second try has found something).
+add_test(NAME fcmnet_attack_suite
          COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
                  ${PROJECT_SOURCE_DIR}/test/attack/run_attacks)
 # The same team in one team_node process (the robots' gates, the lazy tags of own_messages.h).
 # Each run is a loaded 2-core machine's worth of flood: one after the other.
-add_test(NAME _ctest_fcmnet_rostest_attack_suite_single_process
+add_test(NAME fcmnet_attack_suite_single_process
          COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
-                 ${PROJECT_SOURCE_DIR}/test/attack/run_attacks --single-process)
-set_tests_properties(_ctest_fcmnet_rostest_attack_suite _ctest_fcmnet_rostest_attack_suite_single_process
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_attacks --single-process
+                 --modes spoof,inject,flood,replay,oversize)
+# require_auth:=false: the suite proves it can fail (episodes capped at 100 steps).
+add_test(NAME fcmnet_attack_suite_no_auth
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_attacks --no-auth --max-steps 100
+                 --modes spoof,inject,farfuture,crossrun)
+set_tests_properties(fcmnet_attack_suite fcmnet_attack_suite_single_process
+                     fcmnet_attack_suite_no_auth
                      PROPERTIES TIMEOUT 500 RESOURCE_LOCK fcmnet_attack_suite)
