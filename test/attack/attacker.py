@@ -392,6 +392,7 @@ def main():
                                      "observations_unauthenticated":
                                          s.observations_unauthenticated,
                                      "messages_received": s.messages_received,
+                                     "dropped_other_run": getattr(s, "dropped_other_run", 0),
                                      "steps": s.steps}
                             for r, s in sorted(steps.items())}
         out["world_per_robot"] = ({"rejected": list(st.rejected_actions),
