@@ -339,8 +339,12 @@ def main():
                 a.episode, a.step, a.robot, a.action = state["stats"].episode, \
                     state["stats"].step, 0, 1
             t0 = time.time()
-            with lock:
-                publish(action_pub[0], a, "action_oversized")
+            # Not under the lock: writing 80 MB takes as long as the world takes to read it, and
+            # the sniffers' callbacks (the episode end times) must not wait for it.
+            if reaches_team(action_pub[0]):
+                action_pub[0].publish(a)
+                with lock:
+                    count("action_oversized")
             time.sleep(max(0.0, 1.0 / args.rate_hz - (time.time() - t0)))
 
     t_end = time.time() + args.timeout
