@@ -76,6 +76,10 @@ add_rostest_gtest(test_trainer_workers trainer_workers.test test_trainer_workers
 target_compile_options(test_trainer_workers PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_trainer_workers fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(trainer_local_worker.test DEPENDENCIES test_trainer_workers)
+# SMAC over ROS: lockstep aggregate training on 3m gives an in-process Trainer's weights.
+add_rostest_gtest(test_trainer_smac trainer_smac.test test_trainer_smac.cpp)
+target_compile_options(test_trainer_smac PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_trainer_smac fcmnet_bridge ${catkin_LIBRARIES})
 
 # Authenticated training under a forger (docs/security.md, "Authenticated training"): two
 # lockstep aggregate runs, one attacked, give the same weights; the training key is the test team
@@ -84,10 +88,6 @@ add_executable(test_trainer_forged EXCLUDE_FROM_ALL test_trainer_forged.cpp)
 target_compile_options(test_trainer_forged PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_trainer_forged ${GTEST_LIBRARIES} fcmnet_bridge ${catkin_LIBRARIES})
 add_dependencies(tests test_trainer_forged)
-# SMAC over ROS: lockstep aggregate training on 3m gives an in-process Trainer's weights.
-add_rostest_gtest(test_trainer_smac trainer_smac.test test_trainer_smac.cpp)
-target_compile_options(test_trainer_smac PRIVATE ${FCMNET_WARNINGS})
-target_link_libraries(test_trainer_smac fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(trainer_forged.test ARGS training_key:=${FCMNET_TEST_TEAM_KEY}
             DEPENDENCIES test_trainer_forged)
 
@@ -97,6 +97,7 @@ add_rostest(trainer_forged.test ARGS training_key:=${FCMNET_TEST_TEAM_KEY}
 set_tests_properties(
   _ctest_fcmnet_rostest_test_ros_trainer_workers.test
   _ctest_fcmnet_rostest_test_ros_trainer_local_worker.test
+  _ctest_fcmnet_rostest_test_ros_trainer_smac.test
   PROPERTIES RESOURCE_LOCK fcmnet_aggregate_trainer)
 
 # Deploy mode: deploy_node per robot on base_sim_node's simulated bases (simulated time).
@@ -105,7 +106,6 @@ add_rostest_gtest(test_deploy deploy_solve.test test_deploy.cpp test_deploy_safe
 target_compile_options(test_deploy PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_deploy fcmnet_bridge ${catkin_LIBRARIES})
 add_rostest(deploy_noise_latency.test DEPENDENCIES test_deploy)
-  _ctest_fcmnet_rostest_test_ros_trainer_smac.test
 add_rostest(deploy_safety.test DEPENDENCIES test_deploy)
 add_rostest(deploy_tf_goals.test DEPENDENCIES test_deploy)
 add_rostest(deploy_deadline.test DEPENDENCIES test_deploy)
