@@ -12,7 +12,7 @@
   <arg name="robots" default="5" doc="team size n, 2..16 (the weights' team size)"/>
   <!-- The shipped team of each size (as in team.launch; the gtest
        ShippedModels.TheLaunchFilesKnowEveryShippedTeamSize keeps the list equal to models/). -->
-  <arg name="shipped_sizes" value="5 2 3"/>
+  <arg name="shipped_sizes" value="5 2 3 8"/>
   <arg name="weights" default="$(eval (find('fcmnet') + ('/models/fcmnet_fixed.safetensors' if int(robots) == 5 else '/models/fcmnet_n' + str(robots) + '_noexpert.safetensors')) if str(robots) in str(shipped_sizes).split() else '')" doc="weight file (default: the shipped team of this size, n = 5: models/fcmnet_fixed.safetensors, others models/fcmnet_n&lt;N&gt;_noexpert.safetensors; none shipped: give one)"/>
   <arg name="goals" default="" doc="YAML file of goal sets in arena units (e.g. config/deploy_goals.yaml); sim: base_sim's sets (empty: random from seed); sim:=false: the relay's initial set (its first)"/>
   <arg name="sim" default="true" doc="true: base_sim_node + robots on simulated time; false: only the robots"/>

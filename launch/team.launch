@@ -40,7 +40,7 @@
        every other size in shipped_sizes models/fcmnet_n<N>_noexpert.safetensors (the gtest
        ShippedModels.TheLaunchFilesKnowEveryShippedTeamSize keeps the list equal to models/).
        Other team sizes need weights (or init_seed / weights_topic), or controller:=oracle. -->
-  <arg name="shipped_sizes" value="5 2 3"/>
+  <arg name="shipped_sizes" value="5 2 3 8"/>
   <arg name="shipped_weights" value="$(eval (find('fcmnet') + ('/models/fcmnet_fixed.safetensors' if int(robots) == 5 else '/models/fcmnet_n' + str(robots) + '_noexpert.safetensors')) if str(robots) in str(shipped_sizes).split() else '')"/>
   <arg name="default_weights" value="$(eval shipped_weights if (controller == 'policy' and weights == '' and int(init_seed) &lt; 0 and weights_topic == '') else weights)"/>
 

@@ -163,8 +163,9 @@ TEST(NnRobotStep, FixedOrderEqualsBatched) {
 
 // Trained weights (the shipped teams) take every path with weights far from the init's.
 TEST(NnRobotStep, ShippedTeamsEqualBatched) {
-  for (const char* w : {"models/fcmnet_fixed.safetensors", "models/fcmnet_n2_noexpert.safetensors",
-                        "models/fcmnet_n3_noexpert.safetensors"}) {
+  for (const char* w :
+       {"models/fcmnet_fixed.safetensors", "models/fcmnet_n2_noexpert.safetensors",
+        "models/fcmnet_n3_noexpert.safetensors", "models/fcmnet_n8_noexpert.safetensors"}) {
     SCOPED_TRACE(w);
     WeightsFile f = loadWeights(w);
     const StepCase sc{f.config};
