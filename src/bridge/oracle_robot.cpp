@@ -1,6 +1,7 @@
 #include "fcmnet/bridge/oracle_robot.h"
 
 #include "fcmnet/Action.h"
+#include "fcmnet/bridge/bounded_messages.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/sim/oracle.h"
@@ -44,8 +45,13 @@ OracleRobot::OracleRobot(ros::NodeHandle nh, const OracleRobotOptions& options) 
   // Advertise the action last: the world starts stepping once it sees it (see WorldNode).
   ros::NodeHandle inh(nh);
   inh.setCallbackQueue(&inline_queue_);
-  state_sub_ = inh.subscribe("critic_state", 10, &OracleRobot::onState, this,
-                             ros::TransportHints().tcpNoDelay());
+  // The bounded read (bounded_messages.h): an oversized one arrives without data (malformed).
+  state_sub_ = subscribeBounded<fcmnet::CriticState>(
+      inh, "critic_state", 10,
+      [this](const ros::MessageEvent<const fcmnet::CriticState>& e) {
+        onState(e.getConstMessage());
+      },
+      ros::TransportHints().tcpNoDelay());
   action_pub_ = nh.advertise<fcmnet::Action>("action", 10);
   opt_.auth.logStartup("oracle robot " + std::to_string(opt_.index),
                        "critic states and actions are");

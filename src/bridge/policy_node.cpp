@@ -5,6 +5,7 @@
 #include <chrono>
 
 #include "fcmnet/Action.h"
+#include "fcmnet/bridge/bounded_messages.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/settings_pin.h"
@@ -112,9 +113,15 @@ void PolicyNode::connectInboxes() {
   ros::NodeHandle fast_nh(nh_);
   fast_nh.setCallbackQueue(&inline_queue_);
   const ros::TransportHints fast = ros::TransportHints().tcpNoDelay();
-  inbox_sub_ = fast_nh.subscribe("fcmnet/inbox", 8 * n_,
-                                 handoff_queue_ ? &PolicyNode::gateMessage : &PolicyNode::onMessage,
-                                 this, fast);
+  // The bounded read (bounded_messages.h): an array over kMaxReceivedPayload is not allocated;
+  // the message arrives with its arrays empty, malformed by its sizes (dropped_malformed).
+  const auto on_inbox = handoff_queue_ ? &PolicyNode::gateMessage : &PolicyNode::onMessage;
+  inbox_sub_ = subscribeBounded<fcmnet::ChannelMessage>(
+      fast_nh, "fcmnet/inbox", 8 * n_,
+      [this, on_inbox](const ros::MessageEvent<const fcmnet::ChannelMessage>& e) {
+        (this->*on_inbox)(e);
+      },
+      fast);
   step_pub_ = nh_.advertise<fcmnet::PolicyStep>("fcmnet/step", 1000);  // lockstep bursts
 }
 
@@ -152,9 +159,13 @@ void PolicyNode::subscribeObservations() {
     run_sub_ =
         root.subscribe(ns_prefix_ + "run_announcement", 4, &PolicyNode::onRunAnnouncement, this);
   }
-  obs_sub_ = fast_nh.subscribe(
-      "observation", 10,
-      handoff_queue_ ? &PolicyNode::gateObservation : &PolicyNode::onObservationTopic, this, fast);
+  // Bounded as the inbox: an oversized one arrives untagged and without data.
+  const auto on_obs =
+      handoff_queue_ ? &PolicyNode::gateObservation : &PolicyNode::onObservationTopic;
+  obs_sub_ = subscribeBounded<fcmnet::Observation>(
+      fast_nh, "observation", 10,
+      [this, on_obs](const ros::MessageEvent<const fcmnet::Observation>& e) { (this->*on_obs)(e); },
+      fast);
   robot_.exclusive([&] { action_pub_ = nh_.advertise<fcmnet::Action>("action", 10); });
   robot_.start();
 }

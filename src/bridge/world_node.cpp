@@ -15,6 +15,7 @@
 #include "fcmnet/Observation.h"
 #include "fcmnet/RunAnnouncement.h"
 #include "fcmnet/WorldStats.h"
+#include "fcmnet/bridge/bounded_messages.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/own_messages.h"
 #include "fcmnet/bridge/team_queue.h"
@@ -142,8 +143,10 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
         [this, i](const ros::MessageEvent<const fcmnet::Action>& ev) { onAction(i, ev); };
     ros::NodeHandle anh(rnh);
     anh.setCallbackQueue(&inline_queue_);
-    action_sub_.push_back(anh.subscribe<fcmnet::Action>("action", 10, cb, ros::VoidConstPtr(),
-                                                        ros::TransportHints().tcpNoDelay()));
+    // The bounded read (bounded_messages.h): an action from a socket with more logits than an
+    // action has is marked oversized at its length, never allocated (size before cost).
+    action_sub_.push_back(subscribeBounded<fcmnet::Action>(anh, "action", 10, cb,
+                                                           ros::TransportHints().tcpNoDelay()));
     // Policy nodes report which messages flowed into their cells: drawn as links in rviz.
     boost::function<void(const fcmnet::PolicyStep::ConstPtr&)> scb =
         [this, i](const fcmnet::PolicyStep::ConstPtr& m) { onPolicyStep(i, m); };
@@ -203,6 +206,7 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
     const bool own = opt_.auth.team_key && opt_.team_queue && isOwn(msg);
     sim::ActionOffer offer = actionOffer(a);
     offer.carries_run = offer.carries_run || own;
+    offer.sized = offer.sized && !receivedOversized(msg);  // malformed (rejected_actions)
     std::lock_guard<std::mutex> lock(mutex_);
     const sim::ActionVerdict v =
         gate_.offer(robot, offer, [&] { return authenticAction(opt_.auth, a, own); });
