@@ -62,7 +62,9 @@ TEST(RunIdentity, RobotsFollowARestartedWorld) {
   const bool followed = fcmnet::test::waitFor(
       [&] {
         std::lock_guard<std::mutex> lock(w.mutex);
-        if (w.runs.size() < 2) return false;
+        // world_stats comes at an episode's end: the later world's may follow the robots' 30th
+        // step of its run, so it is waited for as well (seen once: asserted before it came).
+        if (w.runs.size() < 2 || !w.have_later_stats) return false;
         for (int i = 0; i < robots; ++i)
           if (w.steps_in_later_run[i] < 30) return false;
         return true;
