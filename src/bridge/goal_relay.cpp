@@ -98,9 +98,12 @@ void deployColor(int i, float* r, float* g, float* b) {
 GoalRelayNode::GoalRelayNode(ros::NodeHandle nh, ros::NodeHandle pnh,
                              const GoalRelayNodeOptions& options)
     : opt_(options), map_(options.mapping), n_(options.relay.robots), relay_(options.relay) {
-  if (!opt_.goals.empty())
-    for (const sim::Vec2& g : loadGoalSets(opt_.goals, n_).front().goals)
-      initial_.push_back(map_.arenaToWorld(g));
+  if (!opt_.goals.empty()) {
+    // Held here: a range-for over loadGoalSets(...).front().goals would read the sets after
+    // the temporary vector is freed (goal 0 then is the allocator's bookkeeping, not the file's).
+    const std::vector<GoalSet> sets = loadGoalSets(opt_.goals, n_);
+    for (const sim::Vec2& g : sets.front().goals) initial_.push_back(map_.arenaToWorld(g));
+  }
   tf_listener_ = std::make_unique<tf2_ros::TransformListener>(tf_);
   team_ns_ = nh.getNamespace();
   if (team_ns_.empty() || team_ns_.back() != '/') team_ns_ += '/';
