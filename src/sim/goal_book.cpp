@@ -77,7 +77,9 @@ uint64_t GoalBook::dropped() const {
 GoalVerdict GoalBook::offer(HeldGoals set, double now_s, bool authentic) {
   if (!authentic) return counted(GoalVerdict::kUnauthenticated);
   bool finite = set.goals.size() == opt_.goals && set.stamp_ns > 0;
-  for (const Vec2& g : set.goals) finite = finite && g.allFinite();
+  // Finite in single precision too: observations are floats, and a double beyond float's range
+  // (1e300) would reach the policy as inf.
+  for (const Vec2& g : set.goals) finite = finite && g.allFinite() && g.cast<float>().allFinite();
   if (!finite) return counted(GoalVerdict::kMalformed);
   if (set.stampSeconds() > now_s + opt_.max_ahead_s) return counted(GoalVerdict::kTooFarAhead);
   if (have_current_ && set.stamp_ns < sets_.front().stamp_ns) return counted(GoalVerdict::kStale);

@@ -142,6 +142,23 @@ TEST(GoalBook, UnauthenticatedAndMalformedSetsAreDroppedAndCounted) {
   EXPECT_EQ(b.dropped(), 4u);
 }
 
+// A goal finite as a double but beyond float's range became inf in the observation (data[5],
+// robot 0's goal y, when goal_relay_node read freed memory for its initial set).
+TEST(GoalBook, GoalsBeyondSinglePrecisionAreMalformed) {
+  GoalBook b(options(3));
+  HeldGoals huge;
+  huge.stamp_ns = 1000000000;
+  huge.frame = "world";
+  huge.goals = {Vec2(0.1, 1e300), Vec2(0.3, 0.4), Vec2(0.5, 0.6)};
+  EXPECT_EQ(b.offer(huge, 0.5), GoalVerdict::kMalformed);
+  huge.goals[0] = Vec2(-4e38, 0.2);  // just past FLT_MAX (3.4e38)
+  EXPECT_EQ(b.offer(huge, 0.5), GoalVerdict::kMalformed);
+  EXPECT_EQ(b.held(), 0u);
+  huge.goals[0] = Vec2(3e38, 0.2);  // within float's range: a goal, however far
+  EXPECT_EQ(b.offer(huge, 0.5), GoalVerdict::kNew);
+  EXPECT_EQ(b.count(GoalVerdict::kMalformed), 2u);
+}
+
 TEST(GoalBook, InvalidOptionsAreRefused) {
   GoalBookOptions o = options();
   o.period_s = 0;

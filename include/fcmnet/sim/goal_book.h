@@ -8,7 +8,8 @@
 /// A set has a stamp T (nanoseconds); it takes effect at the first tick at or after T, and the
 /// newest set whose tick has come is in effect. The book's rules for an arriving set, in order:
 /// - unauthenticated (the caller's verdict: no or a wrong tag where tags are required): dropped;
-/// - malformed (a stamp <= 0, a goal that is not finite, the wrong number of goals): dropped;
+/// - malformed (a stamp <= 0, a goal that is not finite, in double or in single precision as
+///   observations hold it, the wrong number of goals): dropped;
 /// - too far ahead: stamped more than `max_ahead_s` after now: dropped, so a set that would wait
 ///   for hours cannot sit in the book;
 /// - stale: older than the set in effect: dropped;
