@@ -380,6 +380,15 @@ void DeployAdapter::tick(uint64_t k) {
   obs->robots = static_cast<uint16_t>(n_);
   obs->data.resize(sim::obsDim(n_));
   map_.observation(index_, pose.p, v_world, goals, obs->data.data());
+  for (size_t d = 0; d < obs->data.size(); ++d) {
+    if (std::isfinite(obs->data[d])) continue;  // never a step on garbage
+    publishZero();
+    ROS_WARN_THROTTLE(2.0,
+                      "deploy %d: zero Twist: observation data[%zu] is not finite in single "
+                      "precision (own pose, velocity or a goal out of range for the arena scale)",
+                      index_, d);
+    return;
+  }
   pending_.active = true;
   pending_.episode = id.episode;
   pending_.step = id.step;
