@@ -49,6 +49,11 @@ struct Monitor {
           genuine = m;
         }));
   }
+  // The spinner's threads may be in a callback as the test ends: the subscriptions go first
+  // (shutdown waits for a callback in progress), then the members they write.
+  ~Monitor() {
+    for (ros::Subscriber& s : subs) s.shutdown();
+  }
   /// The episodes of robot i's steps with tick times in [from, to).
   std::vector<uint64_t> episodes(int i, double from, double to) {
     std::lock_guard<std::mutex> lock(mutex);
