@@ -138,6 +138,16 @@ add_test(NAME fcmnet_attack_suite_no_auth
          COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
                  ${PROJECT_SOURCE_DIR}/test/attack/run_attacks --no-auth --max-steps 100
                  --modes spoof,inject,farfuture,crossrun)
+# Deploy mode (test/attack/README.md): a deploy.launch team's goals and stop under forged goal
+# sets, goals and stop lifts, with the team key (every attack refused and counted) and without
+# it (every attack must succeed).
+add_test(NAME fcmnet_attack_suite_deploy
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_deploy_attacks)
+add_test(NAME fcmnet_attack_suite_deploy_no_auth
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_deploy_attacks --no-auth)
 set_tests_properties(fcmnet_attack_suite fcmnet_attack_suite_single_process
-                     fcmnet_attack_suite_no_auth
+                     fcmnet_attack_suite_no_auth fcmnet_attack_suite_deploy
+                     fcmnet_attack_suite_deploy_no_auth
                      PROPERTIES TIMEOUT 500 RESOURCE_LOCK fcmnet_attack_suite)
