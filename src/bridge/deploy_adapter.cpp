@@ -8,6 +8,7 @@
 
 #include "fcmnet/DeployLatency.h"
 #include "fcmnet/Observation.h"
+#include "fcmnet/bridge/conversions.h"
 #include "fcmnet/sim/diff_drive.h"
 
 namespace fcmnet::bridge {
@@ -380,13 +381,15 @@ void DeployAdapter::tick(uint64_t k) {
   obs->robots = static_cast<uint16_t>(n_);
   obs->data.resize(sim::obsDim(n_));
   map_.observation(index_, pose.p, v_world, goals, obs->data.data());
-  for (size_t d = 0; d < obs->data.size(); ++d) {
-    if (std::isfinite(obs->data[d])) continue;  // never a step on garbage
+  // Never a step on garbage: the check the policy makes of every observation, here first so
+  // that the robot says why it stands.
+  const std::string bad = validateObservation(*obs, n_, index_);
+  if (!bad.empty()) {
     publishZero();
     ROS_WARN_THROTTLE(2.0,
-                      "deploy %d: zero Twist: observation data[%zu] is not finite in single "
-                      "precision (own pose, velocity or a goal out of range for the arena scale)",
-                      index_, d);
+                      "deploy %d: zero Twist: observation %s in single precision (own pose, "
+                      "velocity or a goal out of range for the arena scale)",
+                      index_, bad.c_str());
     return;
   }
   pending_.active = true;
