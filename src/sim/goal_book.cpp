@@ -76,11 +76,11 @@ uint64_t GoalBook::dropped() const {
 
 GoalVerdict GoalBook::offer(HeldGoals set, double now_s, bool authentic) {
   if (!authentic) return counted(GoalVerdict::kUnauthenticated);
-  bool finite = set.goals.size() == opt_.goals && set.stamp_ns > 0;
-  // Finite in single precision too: observations are floats, and a double beyond float's range
-  // (1e300) would reach the policy as inf.
-  for (const Vec2& g : set.goals) finite = finite && g.allFinite() && g.cast<float>().allFinite();
-  if (!finite) return counted(GoalVerdict::kMalformed);
+  bool well_formed = set.goals.size() == opt_.goals && set.stamp_ns > 0;
+  // Finite in single precision, as observations hold it: a goal that is NaN or inf as a double
+  // is so as a float too, and a double beyond float's range (1e300) becomes inf there.
+  for (const Vec2& g : set.goals) well_formed = well_formed && g.cast<float>().allFinite();
+  if (!well_formed) return counted(GoalVerdict::kMalformed);
   if (set.stampSeconds() > now_s + opt_.max_ahead_s) return counted(GoalVerdict::kTooFarAhead);
   if (have_current_ && set.stamp_ns < sets_.front().stamp_ns) return counted(GoalVerdict::kStale);
   for (HeldGoals& h : sets_) {

@@ -132,14 +132,17 @@ TEST(GoalBook, UnauthenticatedAndMalformedSetsAreDroppedAndCounted) {
   HeldGoals nan = good;
   nan.goals[1].x() = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(b.offer(nan, 0.5), GoalVerdict::kMalformed);
+  HeldGoals inf = good;
+  inf.goals[2].y() = -std::numeric_limits<double>::infinity();
+  EXPECT_EQ(b.offer(inf, 0.5), GoalVerdict::kMalformed);
   HeldGoals unstamped = good;
   unstamped.stamp_ns = 0;
   EXPECT_EQ(b.offer(unstamped, 0.5), GoalVerdict::kMalformed);
   EXPECT_EQ(b.held(), 0u);
   EXPECT_EQ(b.offer(good, 0.5), GoalVerdict::kNew);
   EXPECT_EQ(b.count(GoalVerdict::kUnauthenticated), 1u);
-  EXPECT_EQ(b.count(GoalVerdict::kMalformed), 3u);
-  EXPECT_EQ(b.dropped(), 4u);
+  EXPECT_EQ(b.count(GoalVerdict::kMalformed), 4u);
+  EXPECT_EQ(b.dropped(), 5u);
 }
 
 // A goal finite as a double but beyond float's range became inf in the observation (data[5],
