@@ -70,8 +70,9 @@ void PpoLearner::learn(RolloutStorage& experience, const UpdateSchedule& sched, 
                        GoalProbe& probe, UpdateStats& st) {
   experience.computeAdvantages(
       GaeParams{opts_.ppo.gamma, opts_.ppo.gae_lambda, opts_.ppo.bootstrap_timeouts});
-  if (opts_.ppo.value_normalization)
-    vnorm.update(experience.returns.data(), experience.returns.size());
+  if (opts_.ppo.value_normalization)  // the dead agents' rows (active 0) are left out
+    vnorm.update(experience.returns.data(), experience.returns.size(),
+                 experience.active.empty() ? nullptr : experience.active.data());
   UpdateSums sums;
   bool first = true;
   for (int epoch = 0; epoch < opts_.ppo.epochs; ++epoch) {

@@ -7,15 +7,18 @@
 
 namespace fcmnet::train {
 
-void ValueNormalizer::update(const float* x, size_t n) {
-  if (n == 0) return;
+void ValueNormalizer::update(const float* x, size_t n, const uint8_t* active) {
   double s = 0, s2 = 0;
+  size_t count = 0;
   for (size_t i = 0; i < n; ++i) {
+    if (active && !active[i]) continue;
     s += double(x[i]);
     s2 += double(x[i]) * double(x[i]);
+    ++count;
   }
-  m1_ = beta_ * m1_ + (1 - beta_) * (s / double(n));
-  m2_ = beta_ * m2_ + (1 - beta_) * (s2 / double(n));
+  if (count == 0) return;
+  m1_ = beta_ * m1_ + (1 - beta_) * (s / double(count));
+  m2_ = beta_ * m2_ + (1 - beta_) * (s2 / double(count));
   debias_ = beta_ * debias_ + (1 - beta_);
 }
 

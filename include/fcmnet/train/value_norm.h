@@ -6,6 +6,7 @@
 ///   μ = m1 / max(d, 1e-5);  σ² = max(m2 / max(d, 1e-5) - μ², 1e-2)
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 
 namespace fcmnet::train {
@@ -14,8 +15,11 @@ class ValueNormalizer {
  public:
   explicit ValueNormalizer(double beta = 0.99999) : beta_(beta) {}
 
-  /// Folds a batch of raw targets into the running moments.
-  void update(const float* x, size_t n);
+  /// Folds a batch of raw targets into the running moments. With `active` (n flags, or null
+  /// for all), only the targets whose flag is nonzero count: the batch's means are over those
+  /// alone (SMAC's dead agents' rows are left out, as from the advantage statistics); a batch
+  /// with none leaves the moments as they were. An all-ones `active` is no mask, bit for bit.
+  void update(const float* x, size_t n, const uint8_t* active = nullptr);
   double mean() const;
   double stddev() const;
   /// In place: x ← (x - μ) / σ.
