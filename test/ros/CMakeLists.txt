@@ -147,7 +147,18 @@ add_test(NAME fcmnet_attack_suite_deploy
 add_test(NAME fcmnet_attack_suite_deploy_no_auth
          COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
                  ${PROJECT_SOURCE_DIR}/test/attack/run_deploy_attacks --no-auth)
+# Training (test/attack/README.md): trainer_node (aggregate) and a seeded worker, clean and under
+# forged chunks and statuses; with a training key the weights equal the clean run's and every
+# forgery is counted, without one the forged chunks must change the weights.
+add_test(NAME fcmnet_attack_suite_training
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_training_attacks)
+add_test(NAME fcmnet_attack_suite_training_no_auth
+         COMMAND ${CMAKE_BINARY_DIR}/catkin_generated/env_cached.sh /usr/bin/python3
+                 ${PROJECT_SOURCE_DIR}/test/attack/run_training_attacks --no-auth)
 set_tests_properties(fcmnet_attack_suite fcmnet_attack_suite_single_process
                      fcmnet_attack_suite_no_auth fcmnet_attack_suite_deploy
                      fcmnet_attack_suite_deploy_no_auth
                      PROPERTIES TIMEOUT 500 RESOURCE_LOCK fcmnet_attack_suite)
+set_tests_properties(fcmnet_attack_suite_training fcmnet_attack_suite_training_no_auth
+                     PROPERTIES TIMEOUT 200 RESOURCE_LOCK fcmnet_attack_suite)
