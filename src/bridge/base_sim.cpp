@@ -113,6 +113,8 @@ const ParamTable<BaseSimOptions>& BaseSimOptions::paramTable() {
            "lockstep: wait at most this long, wall clock [s]");
     t.real("wait_for_robots_s", FCMNET_PARAM_FIELD(wait_for_robots_s), 0.0, 600.0,
            "at start, wait this long for every robot's subscriptions [s]");
+    t.integer("wait_for_observers", FCMNET_PARAM_FIELD(wait_for_observers), 0, 64,
+              "at start, also wait for this many other subscribers of every robot_<i>/goal");
     t.boolean("follow_goals", FCMNET_PARAM_FIELD(follow_goals),
               "follow newer complete sets others publish on robot_<i>/goal");
     t.integer("freeze_robot", FCMNET_PARAM_FIELD(freeze_robot), -1, 15,
@@ -239,15 +241,18 @@ void BaseSimNode::waitForRobots() {
     for (int i = 0; i < n_; ++i)
       if (cmd_sub_[i].getNumPublishers() == 0 ||
           static_cast<int>(goal_pub_[i].getNumSubscribers()) <
-              n_ - 1 + (opt_.follow_goals ? 1 : 0))  // the robots (and this node)
+              n_ - 1 + (opt_.follow_goals ? 1 : 0) +
+                  opt_.wait_for_observers)  // the robots (and this node, and observers)
         return false;
     return true;
   };
   while (!quit_ && ros::ok() && ros::WallTime::now() < until && !ready())
     ros::WallDuration(0.01).sleep();
   if (!ready())
-    ROS_WARN("base_sim: not every robot is up after %.1f s (cmd_vel publishers, goal subscribers)",
-             opt_.wait_for_robots_s);
+    ROS_WARN(
+        "base_sim: not every robot is up after %.1f s (cmd_vel publishers, goal subscribers "
+        "and %d observers)",
+        opt_.wait_for_robots_s, opt_.wait_for_observers);
   ros::WallDuration(0.5).sleep();  // latched goals and first connections settle
 }
 

@@ -130,12 +130,27 @@ class Monitor {
       // Only where the goal sets are judged: the other modes' timing stays as it was.
       if (p_.mode == "solve" || p_.mode == "report")
         step_subs_.push_back(nh_.subscribe<fcmnet::PolicyStep>(r + "/fcmnet/step", 1000, on_step));
+    }
+    // The goals last: base_sim_node with ~wait_for_observers 1 (deploy_goal_stale.test) starts
+    // its clock once this node subscribes to every goal topic, and by then this node hears every
+    // robot's commands and steps (the first periods are seen; a node started late on a loaded
+    // machine would miss them).
+    waitFor(
+        [&] {
+          for (int i = 0; i < p_.robots; ++i)
+            if (cmd_subs_[i].getNumPublishers() == 0 || latency_subs_[i].getNumPublishers() == 0)
+              return false;
+          return true;
+        },
+        p_.timeout_s);
+    for (int i = 0; i < p_.robots; ++i) {
       const boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)> on_goal =
           [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) {
             std::lock_guard<std::mutex> lock(mutex_);
             goals_[i].push_back(*m);
           };
-      goal_subs_.push_back(nh_.subscribe<geometry_msgs::PoseStamped>(r + "/goal", 100, on_goal));
+      goal_subs_.push_back(nh_.subscribe<geometry_msgs::PoseStamped>(
+          "robot_" + std::to_string(i) + "/goal", 100, on_goal));
     }
     marker_sub_ = nh_.subscribe<visualization_msgs::MarkerArray>(
         "goal_relay/markers", 10, [this](const visualization_msgs::MarkerArray::ConstPtr& m) {

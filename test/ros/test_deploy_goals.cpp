@@ -36,8 +36,18 @@ TEST(Deploy, StaleGoalsGiveAZeroTwistUntilReceivedAgain) {
   const int n = m.p_.robots;
   const double t_check = stale + 1.5;
   ASSERT_TRUE(waitSimTime(t_check, m.p_.timeout_s)) << "simulated time did not reach " << t_check;
-  // The goals the robots got (latched) arrived before the clock started: at time 0.
+  // The goals the robots got (latched) arrived before the clock started: at time 0 (so did the
+  // monitor's: the sim waits for it, ~wait_for_observers).
   std::vector<geometry_msgs::PoseStamped> set(n);
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(m.mutex_);
+        for (int j = 0; j < n; ++j)
+          if (m.goals_[j].empty()) return false;
+        return true;
+      },
+      m.p_.timeout_s))
+      << "the monitor did not get every robot's goal";
   {
     std::lock_guard<std::mutex> lock(m.mutex_);
     for (int j = 0; j < n; ++j) {

@@ -68,6 +68,10 @@ struct BaseSimOptions {
   bool lockstep = true;
   double lockstep_timeout_s = 1.0;
   double wait_for_robots_s = 30.0;
+  /// At start, also wait for this many subscribers of every robot_<i>/goal besides the robots and
+  /// this node (a test's monitor, a recorder that must see the first period), within
+  /// wait_for_robots_s.
+  int wait_for_observers = 0;
   bool follow_goals = true;  ///< adopt newer complete sets others publish on robot_<i>/goal
   int freeze_robot = -1;     ///< fault injection: this robot's odom and tf stop ...
   double freeze_at_s = 0.0;  ///< ... from this simulated time on
