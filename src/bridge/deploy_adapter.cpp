@@ -80,7 +80,8 @@ DeployAdapter::DeployAdapter(ros::NodeHandle nh, ros::NodeHandle pnh,
       policy_(policy),
       // Peers beside this robot's namespace, as PolicyNode finds them.
       team_ns_(teamNamespace(nh, index)),
-      stop_(options.team_key, options.require_auth, team_ns_, static_cast<uint16_t>(index)) {
+      stop_(options.team_key, options.require_auth, team_ns_, static_cast<uint16_t>(index)),
+      control_(options.max_missed_steps) {
   const std::string mine = "robot_" + std::to_string(index_);
   base_frame_ = opt_.base_frame.empty() ? mine + "/base_link" : opt_.base_frame;
   const std::string& prefix = team_ns_;
@@ -142,7 +143,7 @@ void DeployAdapter::shutdown() {
   if (shut_down_) return;
   shut_down_ = true;
   stop_.stop();
-  pending_.active = false;
+  control_.stepDone(false, true);  // a step in progress: its action never goes out
   publishZero();
   logLatencySummary();
 }
@@ -338,16 +339,12 @@ void DeployAdapter::tick(uint64_t k) {
   {
     // The previous step's action never came: as world_node does, a no-op; repeatedly: stop.
     std::lock_guard<std::mutex> lock(mutex_);
-    if (pending_.active) {
-      pending_.active = false;
-      ++missed_;
+    const DeploySend instead = control_.tickStart(stop_.stopped());
+    if (instead != DeploySend::kNothing)
       ROS_WARN_THROTTLE(5.0, "deploy %d: no action for step %u before the next period", index_,
                         pending_.step);
-      if (stop_.stopped() || missed_ >= opt_.max_missed_steps)
-        publishZero();
-      else
-        publish(map_.command(pending_.pose, pending_.v_world, 0));
-    }
+    if (instead == DeploySend::kZero) publishZero();
+    if (instead == DeploySend::kNoop) publish(map_.command(pending_.pose, pending_.v_world, 0));
   }
   sim::Pose2 pose;
   double stamp = 0;
@@ -357,6 +354,7 @@ void DeployAdapter::tick(uint64_t k) {
   const bool have = ownState(t, tick_start, &pose, &stamp, &v_world, &pose_rx, &why);
   std::unique_lock<std::mutex> lock(mutex_);
   if (!have || map_.poseStale(true, stamp, t)) {
+    control_.observe(DeployInputs::kNone);
     publishZero();
     if (have) why = "own pose is " + std::to_string(t - stamp) + " s old (~stale_s)";
     ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: %s", index_, why.c_str());
@@ -366,11 +364,16 @@ void DeployAdapter::tick(uint64_t k) {
   std::vector<sim::Vec2> goals;
   uint64_t episode_tick = 0;
   std::string problem;
-  if (!goalsAt(k, t, &goals, &episode_tick, &problem)) {
+  const DeployInputs inputs = goalsAt(k, t, &goals, &episode_tick, &problem);
+  if (inputs == DeployInputs::kNone) {
+    control_.observe(inputs);
     publishZero();
     ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: %s", index_, problem.c_str());
     return;
   }
+  // Stale goals: the step runs on the goals held (the chain stays whole), zeros go out.
+  if (inputs == DeployInputs::kHeld)
+    ROS_WARN_THROTTLE(2.0, "deploy %d: zero Twist: %s", index_, problem.c_str());
   const sim::TeamStep id = sim::teamStep(k, episode_tick);
   auto obs = boost::make_shared<fcmnet::Observation>();
   obs->header.stamp = ros::Time(t);
@@ -385,6 +388,7 @@ void DeployAdapter::tick(uint64_t k) {
   // that the robot says why it stands.
   const std::string bad = validateObservation(*obs, n_, index_);
   if (!bad.empty()) {
+    control_.observe(DeployInputs::kNone);
     publishZero();
     ROS_WARN_THROTTLE(2.0,
                       "deploy %d: zero Twist: observation %s in single precision (own pose, "
@@ -392,7 +396,7 @@ void DeployAdapter::tick(uint64_t k) {
                       index_, bad.c_str());
     return;
   }
-  pending_.active = true;
+  control_.observe(inputs);
   pending_.episode = id.episode;
   pending_.step = id.step;
   pending_.pose = pose;
@@ -407,15 +411,13 @@ void DeployAdapter::tick(uint64_t k) {
 
 void DeployAdapter::onStep(const fcmnet::PolicyStep& s) {
   std::lock_guard<std::mutex> lock(mutex_);
-  if (!pending_.active || s.episode != pending_.episode || s.step != pending_.step) return;
-  pending_.active = false;
+  if (!control_.pending() || s.episode != pending_.episode || s.step != pending_.step) return;
   const bool lost = std::any_of(s.status.begin(), s.status.end(),
                                 [](uint8_t x) { return x == fcmnet::PolicyStep::LOST_DEADLINE; });
-  missed_ = lost ? missed_ + 1 : 0;
-  if (stop_.stopped() || missed_ >= opt_.max_missed_steps) {
-    if (missed_ == opt_.max_missed_steps)
+  if (control_.stepDone(lost, stop_.stopped()) != DeploySend::kAction) {
+    if (control_.justReachedLimit())
       ROS_WARN("deploy %d: %d steps in a row lost messages to their deadline: zero Twist", index_,
-               missed_);
+               control_.missed());
     publishZero();
     return;
   }

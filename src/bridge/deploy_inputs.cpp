@@ -67,30 +67,36 @@ void DeployAdapter::onGoalSet(const fcmnet::GoalSet::ConstPtr& msg) {
   noteGoal(books_[0].offer(std::move(h), now, authentic), "goal_set", stamp_ns);
 }
 
-bool DeployAdapter::goalsAt(uint64_t k, double t, std::vector<sim::Vec2>* goals,
-                            uint64_t* episode_tick, std::string* problem) {
+DeployInputs DeployAdapter::goalsAt(uint64_t k, double t, std::vector<sim::Vec2>* goals,
+                                    uint64_t* episode_tick, std::string* problem) {
   goals->assign(n_, sim::Vec2::Zero());
   *episode_tick = 0;
+  DeployInputs inputs = DeployInputs::kFresh;
   const sim::HeldGoals* whole = opt_.goal_auth ? books_[0].atTick(k) : nullptr;
   for (int j = 0; j < n_; ++j) {
     if (j == index_) continue;
     const sim::HeldGoals* g = opt_.goal_auth ? whole : books_[j].atTick(k);
     const std::string whose = "robot " + std::to_string(j) + "'s goal";
-    if (!g || map_.goalStale(true, g->received_s, t)) {
-      *problem = whose + (g ? " is stale (~goal_stale_s)" : " has not arrived");
-      return false;
+    if (!g) {
+      *problem = whose + " has not arrived";
+      return DeployInputs::kNone;
+    }
+    // Stale (not re-received in time): still the set in effect, held for the step's cells.
+    if (inputs == DeployInputs::kFresh && map_.goalStale(true, g->received_s, t)) {
+      *problem = whose + " is stale (~goal_stale_s)";
+      inputs = DeployInputs::kHeld;
     }
     sim::Pose2 frame;
     if (!toWorld(g->frame, ros::Time(0), &frame)) {
       *problem =
           whose + " cannot be transformed from '" + g->frame + "' to '" + opt_.world_frame + "'";
-      return false;
+      return DeployInputs::kNone;
     }
     const sim::Vec2& local = g->goals[opt_.goal_auth ? static_cast<size_t>(j) : 0];
     (*goals)[j] = frame.p + sim::DeployMapping::baseToWorld(local, frame.yaw);
     *episode_tick = std::max(*episode_tick, sim::tickAtOrAfter(g->stampSeconds(), map_.period()));
   }
-  return true;
+  return inputs;
 }
 
 bool DeployAdapter::onStop(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res) {

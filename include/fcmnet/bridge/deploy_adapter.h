@@ -26,11 +26,13 @@
 /// tagged with the team key (fcmnet/GoalSet on `goal_set` in the team's namespace, from
 /// goal_relay_node); untagged and forged sets are dropped and counted.
 ///
-/// Safety: a zero Twist (and no observation) when the own pose is older than `~stale_s` or a
-/// needed goal is missing (or, with `~goal_stale_s`, not re-received in time); a zero Twist when
-/// `~max_missed_steps` steps in a row lost a channel message to its deadline or produced no
-/// action before the next tick; a zero Twist while stopped through `~stop` (`std_srvs/SetBool`;
-/// the robot keeps computing its cells, so the team's chain stays whole); and on shutdown. Anyone
+/// Safety (DeployControl, deploy_control.h): a zero Twist (and no observation) when the own pose
+/// is older than `~stale_s` or a needed goal is missing; a zero Twist when `~max_missed_steps`
+/// steps in a row lost a channel message to its deadline or produced no action before the next
+/// tick; a zero Twist while a goal was not re-received within `~goal_stale_s`, and while stopped
+/// through `~stop` (`std_srvs/SetBool`): in both the robot keeps computing its steps on the goals
+/// it holds, so the team's chain and step window stay whole and it acts at its first tick after
+/// the goals are received again or the stop is lifted; and on shutdown. Anyone
 /// may stop the robot; with a team key only `~resume` (fcmnet/DeployResume) with a tag over the
 /// stop's challenge lifts it (fcmnet::StopLatch, deploy_auth.h); `~stop false` does not.
 /// `~status` (diagnostic_msgs/DiagnosticStatus, latched) counts stops, lifts and goals by verdict.
@@ -62,6 +64,7 @@
 #include "fcmnet/DeployResume.h"
 #include "fcmnet/GoalSet.h"
 #include "fcmnet/PolicyStep.h"
+#include "fcmnet/bridge/deploy_control.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/bridge/policy_node.h"
 #include "fcmnet/core/deploy_auth.h"
@@ -135,8 +138,7 @@ class DeployAdapter {
 
  private:
   using SteadyTime = std::chrono::steady_clock::time_point;
-  struct Pending {  ///< the step whose action is awaited
-    bool active = false;
+  struct Pending {  ///< the step whose action is awaited (while control_.pending())
     uint64_t episode = 0;
     uint32_t step = 0;
     sim::Pose2 pose;
@@ -155,10 +157,11 @@ class DeployAdapter {
   void noteGoal(sim::GoalVerdict v, const std::string& from, int64_t stamp_ns);
   bool onStop(std_srvs::SetBool::Request& req, std_srvs::SetBool::Response& res);
   bool onResume(fcmnet::DeployResume::Request& req, fcmnet::DeployResume::Response& res);
-  /// The others' goals (world frame) in effect at tick k (time t) and the tick their set began;
-  /// false with `problem` when one is missing, stale or cannot be transformed (mutex_ held).
-  bool goalsAt(uint64_t k, double t, std::vector<sim::Vec2>* goals, uint64_t* episode_tick,
-               std::string* problem);
+  /// The others' goals (world frame) in effect at tick k (time t) and the tick their set began:
+  /// kFresh; kHeld with `problem` when one is stale (~goal_stale_s); kNone with `problem` when
+  /// one is missing or cannot be transformed (mutex_ held).
+  DeployInputs goalsAt(uint64_t k, double t, std::vector<sim::Vec2>* goals, uint64_t* episode_tick,
+                       std::string* problem);
   /// Publishes ~status when a counter or the stop changed (mutex_ held).
   void publishStatus(bool force = false);
   void onStep(const fcmnet::PolicyStep& s);
@@ -201,7 +204,7 @@ class DeployAdapter {
   std::vector<sim::GoalBook> books_;  ///< [j]: robot j's goal topic; [0] alone: goal_set
   StopLatch stop_;
   std::string status_sig_;  ///< what ~status last said
-  int missed_ = 0;
+  DeployControl control_;   ///< the step's rules: observe or not, what goes out, missed steps
   Pending pending_;
   bool have_prev_tf_ = false;  ///< tf mode: the pose at the previous tick, for the velocity
   double prev_tf_t_ = 0.0;
