@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "fcmnet/core/settings_pin.h"
+#include "test_util.h"
 
 using fcmnet::PinnedSetting;
 using fcmnet::pinSettings;
@@ -24,10 +25,8 @@ namespace {
 class SettingsPin : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("fcmnet_pin_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
+    dir_ = fcmnet::test::freshTempPath(
+        std::string("pin_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     path_ = (dir_ / "run" / "robot_2-policy.fcmnet_settings.json").string();
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }

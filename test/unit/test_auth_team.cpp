@@ -11,11 +11,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <string>
 
 #include "fcmnet/core/team_auth.h"
+#include "test_util.h"
 
 namespace fcmnet {
 namespace {
@@ -219,17 +221,11 @@ TEST(TeamAuth, StepWindow) {
 class KeyFileTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char tmpl[] = "/tmp/fcmnet_team_auth_XXXXXX";
-    ASSERT_NE(mkdtemp(tmpl), nullptr);
-    dir_ = tmpl;
+    dir_ =
+        fcmnet::test::makeTempDir(std::string("team_auth_") +
+                                  ::testing::UnitTest::GetInstance()->current_test_info()->name());
   }
-  void TearDown() override {
-    for (const char* f : {"key", "short", "open", "link", "dir/x", "made/key", "auto"})
-      std::remove((dir_ + "/" + f).c_str());
-    ::rmdir((dir_ + "/dir").c_str());
-    ::rmdir((dir_ + "/made").c_str());
-    ::rmdir(dir_.c_str());
-  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
   std::string path(const char* f) const { return dir_ + "/" + f; }
   /// The message of the TeamAuthError that `f` throws ("" when it throws none).
   static std::string errorOf(const std::function<void()>& f) {

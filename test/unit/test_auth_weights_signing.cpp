@@ -18,13 +18,14 @@
 #include "fcmnet/core/network.h"
 #include "fcmnet/core/weights_signing.h"
 #include "model_test_util.h"
+#include "test_util.h"
 
 namespace fcmnet {
 namespace {
 
 /// A temporary path of this process alone (ctest may run tests side by side).
 std::string tempPath(const std::string& name) {
-  return ::testing::TempDir() + "/" + std::to_string(::getpid()) + "_sign_" + name;
+  return test::tempPath("sign_" + name);
 }
 
 WeightsFile smallFile(uint64_t seed = 1) {

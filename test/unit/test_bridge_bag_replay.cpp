@@ -24,6 +24,7 @@
 #include "fcmnet/bridge/bag_replay.h"
 #include "fcmnet/bridge/conversions.h"
 #include "fcmnet/bridge/policy_node.h"
+#include "test_util.h"
 
 namespace fcmnet::bridge {
 namespace {
@@ -176,7 +177,7 @@ int recordTeam(const std::string& path, const Layout& layout, int n, int episode
 }
 
 std::string tempBag(const std::string& name) {
-  return "/tmp/fcmnet_test_" + name + "_" + std::to_string(::getpid()) + ".bag";
+  return fcmnet::test::tempPath(name + ".bag");
 }
 
 void expectCompleteReplay(const Layout& layout, const std::string& name) {

@@ -21,6 +21,7 @@
 #include "fcmnet/bridge/untrusted_text.h"
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/trainer.h"
+#include "test_util.h"
 
 using fcmnet::ExperienceChunk;
 using fcmnet::bridge::ChunkId;
@@ -35,13 +36,6 @@ using fcmnet::train::Trainer;
 using fcmnet::train::TrainOptions;
 
 namespace {
-
-std::string tempDir(const std::string& name) {
-  const std::string d =
-      ::testing::TempDir() + "fcmnet_experience_" + name + "_" + std::to_string(::getpid());
-  std::filesystem::remove_all(d);
-  return d;
-}
 
 /// A tiny run with everything the collection can do on: time-outs (bootstrapped), the critic's
 /// time input, value normalisation, reward scaling, random training order and message loss (so
@@ -75,7 +69,7 @@ TrainOptions tiny(std::vector<std::string> extra = {}) {
 
 /// One complete chunk collected by a 2-arena collector of `opts` with fresh weights.
 ExperienceChunk sampleChunk(const TrainOptions& opts, uint32_t version = 1) {
-  Trainer tr(opts, tempDir("sample"), false);
+  Trainer tr(opts, fcmnet::test::freshTempPath("experience_sample"), false);
   RolloutCollector col(opts, 2, 1);
   col.reset(0.1, 5, 5);
   RolloutStorage st(fcmnet::train::rolloutShapeFor(opts, 2));
@@ -288,9 +282,9 @@ TEST(ExperienceChunk, AssemblerFillsArenaBlocksAndRefusesOverflow) {
 // can fail).
 TEST(AggregatedExperience, SameUpdateAsTheEmbeddedTrainer) {
   const TrainOptions opts = tiny();
-  Trainer a(opts, tempDir("embedded"), false);
-  Trainer b(opts, tempDir("aggregate"), false);
-  Trainer c(opts, tempDir("perturbed"), false);
+  Trainer a(opts, fcmnet::test::freshTempPath("experience_embedded"), false);
+  Trainer b(opts, fcmnet::test::freshTempPath("experience_aggregate"), false);
+  Trainer c(opts, fcmnet::test::freshTempPath("experience_perturbed"), false);
   const uint64_t seed = uint64_t(opts.run.seed);
   RolloutCollector w0(opts, 2, 1), w1(opts, 2, 1);
   const double radius = a.successRadius();
@@ -360,14 +354,14 @@ TEST(AggregatedExperience, SameUpdateAsTheEmbeddedTrainer) {
 
 TEST(AggregatedExperience, StepWithRejectsAnotherShape) {
   const TrainOptions opts = tiny();
-  Trainer b(opts, tempDir("shape"), false);
+  Trainer b(opts, fcmnet::test::freshTempPath("experience_shape"), false);
   RolloutStorage wrong(fcmnet::train::rolloutShapeFor(opts, 2));
   EXPECT_THROW(b.stepWith(wrong, CollectInfo{}), std::invalid_argument);
 }
 
 TEST(WorkerWeights, RejectsEmbeddedModeWeightsAndBadExtras) {
   const TrainOptions opts = tiny();
-  Trainer b(opts, tempDir("weights"), false);
+  Trainer b(opts, fcmnet::test::freshTempPath("experience_weights"), false);
   fcmnet::Weights m;
   fcmnet::bridge::fillWeightsMessage(1, fcmnet::bridge::trainerWeightsBytes(b), m);
   EXPECT_THROW(fcmnet::bridge::workerWeightsFromMessage(m), std::runtime_error);  // no options

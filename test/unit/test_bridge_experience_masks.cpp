@@ -18,6 +18,7 @@
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/task.h"
 #include "fcmnet/train/trainer.h"
+#include "test_util.h"
 
 using fcmnet::ExperienceChunk;
 using fcmnet::bridge::ChunkId;
@@ -31,13 +32,6 @@ using fcmnet::train::Trainer;
 using fcmnet::train::TrainOptions;
 
 namespace {
-
-std::string tempDir(const std::string& name) {
-  const std::string d =
-      ::testing::TempDir() + "fcmnet_experience_masks_" + name + "_" + std::to_string(::getpid());
-  std::filesystem::remove_all(d);
-  return d;
-}
 
 TrainOptions smac(std::vector<std::string> extra = {}) {
   std::vector<std::string> o = {"task=smac",
@@ -102,7 +96,7 @@ std::pair<size_t, int> maskedOutAction(const ExperienceChunk& m) {
 
 TEST(MaskedExperience, ChunkCarriesMasksAndEveryInconsistencyIsNamed) {
   const TrainOptions opts = smac();
-  Trainer tr(opts, tempDir("valid"), false);
+  Trainer tr(opts, fcmnet::test::freshTempPath("experience_masks_valid"), false);
   RolloutCollector col(opts, 2, 1);
   col.reset(tr.successRadius(), 5, 5);
   const ExperienceChunk good = collectChunk(opts, tr, col, 1, 0);
@@ -166,7 +160,7 @@ TEST(MaskedExperience, ChunkCarriesMasksAndEveryInconsistencyIsNamed) {
 
 TEST(MaskedExperience, PathfindingChunksCarryNoMasks) {
   const TrainOptions opts = pathfinding();
-  Trainer tr(opts, tempDir("pathfinding"), false);
+  Trainer tr(opts, fcmnet::test::freshTempPath("experience_masks_pathfinding"), false);
   RolloutCollector col(opts, 2, 1);
   col.reset(tr.successRadius(), 5, 5);
   const ExperienceChunk m = collectChunk(opts, tr, col, 1, 0);
@@ -187,7 +181,7 @@ TEST(MaskedExperience, PathfindingChunksCarryNoMasks) {
 
 TEST(MaskedExperience, TheTrainingTagCoversMasksAndAliveFlags) {
   const TrainOptions opts = smac();
-  Trainer tr(opts, tempDir("tag"), false);
+  Trainer tr(opts, fcmnet::test::freshTempPath("experience_masks_tag"), false);
   RolloutCollector col(opts, 2, 1);
   col.reset(tr.successRadius(), 5, 5);
   ExperienceChunk m = collectChunk(opts, tr, col, 1, 0);
@@ -215,9 +209,9 @@ TEST(MaskedExperience, TheTrainingTagCoversMasksAndAliveFlags) {
 // masks reach the update.
 TEST(MaskedExperience, SameUpdateAsTheInProcessTrainer) {
   const TrainOptions opts = smac();
-  Trainer a(opts, tempDir("in_process"), false);
-  Trainer b(opts, tempDir("aggregate"), false);
-  Trainer c(opts, tempDir("widened"), false);
+  Trainer a(opts, fcmnet::test::freshTempPath("experience_masks_in_process"), false);
+  Trainer b(opts, fcmnet::test::freshTempPath("experience_masks_aggregate"), false);
+  Trainer c(opts, fcmnet::test::freshTempPath("experience_masks_widened"), false);
   const uint64_t seed = uint64_t(opts.run.seed);
   RolloutCollector w(opts, opts.ppo.num_arenas, 1);
   w.reset(b.successRadius(), seed, seed);

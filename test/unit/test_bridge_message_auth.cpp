@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -13,6 +14,7 @@
 #include "fcmnet/bridge/handoff.h"
 #include "fcmnet/bridge/message_auth.h"
 #include "fcmnet/bridge/own_messages.h"
+#include "test_util.h"
 
 using fcmnet::TeamKey;
 using fcmnet::bridge::ActionVerdict;
@@ -264,9 +266,7 @@ TEST(MessageAuth, AuthenticObservationFollowsRequireAuth) {
 }
 
 TEST(MessageAuth, KeyParametersMakeTheDefaultKeyOnlyWhenAsked) {
-  char tmpl[] = "/tmp/fcmnet_msgauth_XXXXXX";
-  ASSERT_NE(mkdtemp(tmpl), nullptr);
-  const std::string dir = tmpl, key = dir + "/sub/team.key";
+  const std::string dir = fcmnet::test::makeTempDir("msgauth"), key = dir + "/sub/team.key";
   XmlRpc::XmlRpcValue v;
   v["team_key_file"] = key;
   {
@@ -302,9 +302,7 @@ TEST(MessageAuth, KeyParametersMakeTheDefaultKeyOnlyWhenAsked) {
               std::string::npos)
         << e.what();
   }
-  std::remove(key.c_str());
-  ::rmdir((dir + "/sub").c_str());
-  ::rmdir(dir.c_str());
+  std::filesystem::remove_all(dir);
 }
 
 TEST(Handoff, ASenderFillsOnlyItsOwnShare) {

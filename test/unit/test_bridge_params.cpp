@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <string>
 
 #include "fcmnet/bridge/conversions.h"
@@ -15,6 +16,7 @@
 #include "fcmnet/bridge/world_node.h"
 #include "fcmnet/core/team_auth.h"
 #include "fcmnet/core/weights_signing.h"
+#include "test_util.h"
 
 using fcmnet::bridge::ParamReader;
 
@@ -170,9 +172,8 @@ TEST(PolicyParams, PeerNodeNameMustBeANodeName) {
 // ~team_key_file is read (and checked) at start-up; ~require_auth defaults to whether there is
 // one, and needs one.
 TEST(PolicyParams, TeamKeyFile) {
-  char tmpl[] = "/tmp/fcmnet_params_key_XXXXXX";
-  ASSERT_NE(mkdtemp(tmpl), nullptr);
-  const std::string dir = tmpl, key = dir + "/team.key", open_key = dir + "/open.key";
+  const std::string dir = fcmnet::test::makeTempDir("params_key"), key = dir + "/team.key",
+                    open_key = dir + "/open.key";
   fcmnet::makeTeamKey(key);
   fcmnet::makeTeamKey(open_key);
   ::chmod(open_key.c_str(), 0644);
@@ -214,9 +215,7 @@ TEST(PolicyParams, TeamKeyFile) {
   e = policyErrorOf(v);
   EXPECT_TRUE(contains(e, "require_auth = true is invalid")) << e;
   EXPECT_TRUE(contains(e, "~team_key_file")) << e;
-  std::remove(key.c_str());
-  std::remove(open_key.c_str());
-  ::rmdir(dir.c_str());
+  std::filesystem::remove_all(dir);
 }
 
 // ~wait_for_weights_s bounds the wait for the first weights from ~weights_topic, which only
@@ -244,9 +243,8 @@ TEST(PolicyParams, WaitForWeightsOnlyWhenWaiting) {
 // ~weights_public_key is read and checked at start-up, and only with ~weights_topic (without it
 // there is nothing to check: an ignored parameter is an error).
 TEST(PolicyParams, WeightsPublicKey) {
-  char tmpl[] = "/tmp/fcmnet_params_wkey_XXXXXX";
-  ASSERT_NE(mkdtemp(tmpl), nullptr);
-  const std::string dir = tmpl, sk = dir + "/t.sign", pk = dir + "/t.pub";
+  const std::string dir = fcmnet::test::makeTempDir("params_wkey"), sk = dir + "/t.sign",
+                    pk = dir + "/t.pub";
   const fcmnet::WeightsPublicKey made = fcmnet::makeWeightsKeyPair(sk, pk);
   XmlRpc::XmlRpcValue v = policyParams();
   v["weights_topic"] = true;
@@ -275,9 +273,7 @@ TEST(PolicyParams, WeightsPublicKey) {
   e = policyErrorOf(v);
   EXPECT_TRUE(contains(e, "weights_public_key = '" + pk + "' is invalid")) << e;
   EXPECT_TRUE(contains(e, "~weights_topic, which is off")) << e;
-  std::remove(sk.c_str());
-  std::remove(pk.c_str());
-  ::rmdir(dir.c_str());
+  std::filesystem::remove_all(dir);
 }
 
 // ~init_seed, ~variant and ~bits describe freshly initialised weights: with a weight file they

@@ -12,6 +12,7 @@
 #include "fcmnet/bridge/policy_node.h"
 #include "fcmnet/bridge/trainer_node.h"
 #include "fcmnet/core/init.h"
+#include "test_util.h"
 
 using fcmnet::bridge::ParamReader;
 using fcmnet::bridge::TrainerNodeOptions;
@@ -103,9 +104,7 @@ TEST(TrainerNodeParams, AggregateParametersNeedAggregateMode) {
 
 // ~weights_secret_key_file is read and checked at start-up (a bad file stops the node, named).
 TEST(TrainerNodeParams, WeightsSecretKeyFile) {
-  const std::string dir = ::testing::TempDir() + "fcmnet_trainer_key_" + std::to_string(::getpid());
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
+  const std::string dir = fcmnet::test::makeTempDir("trainer_key");
   const std::string sk = dir + "/t.sign", pk = dir + "/t.pub";
   fcmnet::makeWeightsKeyPair(sk, pk);
   XmlRpc::XmlRpcValue v;
@@ -191,7 +190,7 @@ TEST(TrainerStatusTimer, DueAPeriodAfterTheLastStatus) {
 TEST(TrainerNodeParams, BadTrainingOptionsFailAtStart) {
   TrainerNodeOptions o;
   o.config = "";
-  o.run_dir = ::testing::TempDir() + "fcmnet_tn_none_" + std::to_string(::getpid());
+  o.run_dir = fcmnet::test::freshTempPath("tn_none");
   o.resume = true;
   EXPECT_THROW(fcmnet::bridge::trainOptionsFor(o), fcmnet::train::CheckpointError);
   o.resume = false;
@@ -363,8 +362,7 @@ TEST(WeightsMessage, ActorOnlyFilesAreAccepted) {
   ASSERT_EQ(w.actor.size(), a.size());
   for (size_t k = 0; k < a.size(); ++k) ASSERT_EQ(w.actor.data()[k], a.data()[k]);
   // policy_node's ~weights: an actor-only file gives the same actor model as the full file.
-  const std::string dir = ::testing::TempDir() + "fcmnet_actor_only_" + std::to_string(::getpid());
-  std::filesystem::create_directories(dir);
+  const std::string dir = fcmnet::test::makeTempDir("actor_only");
   fcmnet::bridge::PolicyNodeOptions o;
   o.robots = 2;
   o.weights = dir + "/actor.safetensors";
@@ -377,8 +375,7 @@ TEST(WeightsMessage, ActorOnlyFilesAreAccepted) {
 }
 
 TEST(TrainerWeights, BytesAreTheRunsWeightsFile) {
-  const std::string dir = ::testing::TempDir() + "fcmnet_tn_bytes_" + std::to_string(::getpid());
-  std::filesystem::remove_all(dir);
+  const std::string dir = fcmnet::test::freshTempPath("tn_bytes");
   for (const bool time_input : {false, true}) {
     std::filesystem::remove_all(dir);
     std::vector<std::string> o = {

@@ -19,6 +19,7 @@
 #include "fcmnet/core/weights_file.h"
 #include "lstm_kernels.h"  // src/model: the model's internal kernels
 #include "model_test_util.h"
+#include "test_util.h"
 #include "weights_test_util.h"
 
 namespace fcmnet {
@@ -31,8 +32,8 @@ using test::hex8;
 using test::join;
 using test::make;
 using test::split;
+using test::tempPath;
 using test::toVersion1;
-using test::uniqueTempPath;
 
 TEST(NnWeights, RoundTripEveryVariant) {
   for (const Variant v : {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet}) {
@@ -118,7 +119,7 @@ TEST(NnWeights, ActorOnlyIsMuchSmallerForTheDefaultModel) {
 
 TEST(NnWeights, SaveActorOnlyToDisk) {
   const Fixture f = make(ModelConfig{});
-  const std::string path = uniqueTempPath("fcmnet_weights_actor_only.safetensors");
+  const std::string path = tempPath("weights_actor_only.safetensors");
   saveWeights(path, f.config, f.actor);
   EXPECT_EQ(readFile(path), f.actor_only);
   const WeightsFile w = loadWeights(path, &f.config);
@@ -407,7 +408,7 @@ TEST(NnWeights, FileNamesAndMetadataFollowTheDesign) {
 
 TEST(NnWeights, SaveIsAtomicAndLoadsFromDisk) {
   const Fixture f = make(ModelConfig{});
-  const std::string path = uniqueTempPath("fcmnet_weights_test.safetensors");
+  const std::string path = tempPath("weights_test.safetensors");
   saveWeights(path, f.config, f.actor, f.critic);
   EXPECT_EQ(readFile(path), f.bytes);
   EXPECT_EQ(loadWeights(path).config, f.config);

@@ -30,7 +30,6 @@ using test::join;
 using test::make;
 using test::split;
 using test::toVersion1;
-using test::uniqueTempPath;
 
 // Each case damages a valid file in one way; the error names what is wrong.
 struct DamageCase {

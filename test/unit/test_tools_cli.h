@@ -10,6 +10,7 @@
 #include <string>
 
 #include "fcmnet/core/io.h"
+#include "test_util.h"
 
 namespace fcmnet {
 
@@ -20,11 +21,7 @@ struct Result {
 
 class ToolsCli : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = ::testing::TempDir() + "fcmnet_tools_cli_" + std::to_string(::getpid());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
+  void SetUp() override { dir_ = test::makeTempDir("tools_cli"); }
   void TearDown() override { std::filesystem::remove_all(dir_); }
 
   /// Runs `fcmnet ARGS` (stdin from `input`, when given).

@@ -10,20 +10,13 @@
 
 #include "fcmnet/core/io.h"
 #include "fcmnet/train/checkpoint.h"
+#include "test_util.h"
 
 using fcmnet::train::Checkpoint;
 using fcmnet::train::CheckpointDir;
 using fcmnet::train::CheckpointError;
 
 namespace {
-std::string tempDir(const std::string& name) {
-  const std::string d =
-      ::testing::TempDir() + "fcmnet_ckpt_" + name + "_" + std::to_string(::getpid());
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
-}
-
 Checkpoint sample(int64_t update) {
   Checkpoint c;
   std::string weights(1000, '\0');
@@ -50,7 +43,7 @@ bool exists(const std::string& path) {
 }  // namespace
 
 TEST(Checkpoint, RoundTrip) {
-  const std::string dir = tempDir("rt");
+  const std::string dir = fcmnet::test::makeTempDir("ckpt_rt");
   const Checkpoint c = sample(7);
   c.save(dir + "/c.bin");
   const Checkpoint back = Checkpoint::load(dir + "/c.bin");
@@ -113,7 +106,7 @@ TEST(Checkpoint, EveryBitFlipIsRejected) {
 }
 
 TEST(CheckpointDir, KeepsLastKAndWritesLatest) {
-  const std::string dir = tempDir("keep");
+  const std::string dir = fcmnet::test::makeTempDir("ckpt_keep");
   CheckpointDir cd(dir, 3);
   for (int u = 1; u <= 5; ++u) cd.save(sample(u), u * 10);
   EXPECT_EQ(cd.list(), (std::vector<int64_t>{30, 40, 50}));
@@ -128,7 +121,7 @@ TEST(CheckpointDir, KeepsLastKAndWritesLatest) {
 }
 
 TEST(CheckpointDir, CorruptedNewestFallsBackToPrevious) {
-  const std::string dir = tempDir("fallback");
+  const std::string dir = fcmnet::test::makeTempDir("ckpt_fallback");
   CheckpointDir cd(dir, 3);
   cd.save(sample(1), 1);
   cd.save(sample(2), 2);
@@ -166,7 +159,7 @@ TEST(CheckpointDir, CorruptedNewestFallsBackToPrevious) {
 }
 
 TEST(CheckpointDir, EmptyDirHasNothing) {
-  const std::string dir = tempDir("empty");
+  const std::string dir = fcmnet::test::makeTempDir("ckpt_empty");
   CheckpointDir cd(dir, 2);
   EXPECT_FALSE(cd.loadLatest().has_value());
   std::filesystem::remove_all(dir);
@@ -176,7 +169,7 @@ TEST(CheckpointDir, EmptyDirHasNothing) {
 // `<name>.tmp.<pid>`. Opening the directory removes those of dead writers and keeps those of a
 // live one; none of them, nor a name that only looks like a checkpoint, is ever listed or loaded.
 TEST(CheckpointDir, StaleTemporariesAreRemovedAndNeverLoaded) {
-  const std::string dir = tempDir("stale");
+  const std::string dir = fcmnet::test::makeTempDir("ckpt_stale");
   const std::string dead = std::to_string(deadPid());
   // A complete checkpoint, killed after its write but before the rename.
   sample(9).save(dir + "/ckpt_000009.bin");

@@ -10,21 +10,12 @@
 
 #include "fcmnet/core/io.h"
 #include "fcmnet/train/metrics.h"
+#include "test_util.h"
 
 using fcmnet::train::MetricsCsv;
 
-namespace {
-std::string tempDir(const std::string& name) {
-  const std::string d =
-      ::testing::TempDir() + "fcmnet_metrics_" + name + "_" + std::to_string(::getpid());
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
-}
-}  // namespace
-
 TEST(MetricsCsv, HeaderOnceRowsFlushedAndResumeAppends) {
-  const std::string dir = tempDir("csv");
+  const std::string dir = fcmnet::test::makeTempDir("metrics_csv");
   const std::string path = dir + "/metrics.csv";
   {
     MetricsCsv m(path, {"update", "env_steps", "eval_episode_length"}, false);
@@ -65,7 +56,7 @@ TEST(MetricsCsv, HeaderOnceRowsFlushedAndResumeAppends) {
 }
 
 TEST(MetricsCsv, ReadCsvSkipsTornLinesAndReadsEmptyAsNaN) {
-  const std::string dir = tempDir("read");
+  const std::string dir = fcmnet::test::makeTempDir("metrics_read");
   fcmnet::writeFileAtomic(dir + "/m.csv", std::string("x,y\n1,\n2,3\n4"));
   const auto t = fcmnet::train::readCsv(dir + "/m.csv");
   ASSERT_EQ(t.rows.size(), 2u);
@@ -78,7 +69,7 @@ TEST(MetricsCsv, ReadCsvSkipsTornLinesAndReadsEmptyAsNaN) {
 
 TEST(LearningCurve, PlotsPngAtomically) {
   if (std::system("gnuplot --version > /dev/null 2>&1") != 0) GTEST_SKIP() << "no gnuplot";
-  const std::string dir = tempDir("plot");
+  const std::string dir = fcmnet::test::makeTempDir("metrics_plot");
   {
     MetricsCsv m(
         dir + "/metrics.csv",
@@ -114,7 +105,7 @@ TEST(LearningCurve, PlotsPngAtomically) {
 }
 
 TEST(LearningCurve, FailureIsAWarningNotACrash) {
-  const std::string dir = tempDir("plotfail");
+  const std::string dir = fcmnet::test::makeTempDir("metrics_plotfail");
   std::string warning;
   EXPECT_FALSE(
       fcmnet::train::plotLearningCurve(dir + "/missing.csv", dir + "/c.png", {}, &warning));

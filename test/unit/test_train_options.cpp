@@ -10,6 +10,7 @@
 #include "enum_test_util.h"
 #include "fcmnet/core/io.h"
 #include "fcmnet/train/train_options.h"
+#include "test_util.h"
 
 using fcmnet::train::ConfigError;
 using fcmnet::train::loadTrainOptions;
@@ -250,8 +251,7 @@ TEST(TrainOptions, MissingFileIsAnError) {
 // errors naming the file and the key; no file at all (loadTrainOptions("")) still means the
 // defaults.
 TEST(TrainOptions, EmptyFilesAndDuplicateKeysAreErrors) {
-  const std::string dir = ::testing::TempDir() + "fcmnet_options_" + std::to_string(::getpid());
-  std::filesystem::create_directories(dir);
+  const std::string dir = fcmnet::test::makeTempDir("options");
   const std::string empty = dir + "/empty.yaml", comments = dir + "/comments.yaml";
   fcmnet::writeFileAtomic(empty, "");
   fcmnet::writeFileAtomic(comments, "# ppo:\n#   epochs: 3\n\n");

@@ -15,17 +15,11 @@
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/run_config.h"
 #include "fcmnet/train/trainer_state.h"
+#include "test_util.h"
 
 using namespace fcmnet::train;
 
 namespace {
-
-std::string tempDir(const std::string& name) {
-  const std::string d =
-      ::testing::TempDir() + "fcmnet_parts_" + name + "_" + std::to_string(::getpid());
-  std::filesystem::remove_all(d);
-  return d;
-}
 
 TrainOptions smallRun() {
   TrainOptions o;
@@ -187,7 +181,7 @@ TEST(TrainerState, RestoreRefusesAnotherModelAndBadBlobs) {
 }
 
 TEST(RunDirectory, RemovesTemporariesOfDeadWritersAndWritesItsFiles) {
-  const std::string d = tempDir("rundir");
+  const std::string d = fcmnet::test::freshTempPath("parts_rundir");
   std::filesystem::create_directories(d + "/checkpoints");
   std::filesystem::create_directories(d + "/snapshots");
   // pid 999999999 is no process: its temporaries are stale.

@@ -24,16 +24,15 @@
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/trainer.h"
 #include "rollout_test_util.h"
+#include "test_util.h"
 
 using fcmnet::train::Trainer;
 using fcmnet::train::TrainOptions;
 
 namespace trainer_test {
+/// A fresh temporary path of this process (test_util.h), "trainer_<name>".
 inline std::string tempDir(const std::string& name) {
-  const std::string d =
-      ::testing::TempDir() + "fcmnet_trainer_" + name + "_" + std::to_string(::getpid());
-  std::filesystem::remove_all(d);
-  return d;
+  return fcmnet::test::freshTempPath("trainer_" + name);
 }
 
 inline TrainOptions tiny(std::vector<std::string> extra = {}) {

@@ -2,7 +2,6 @@
 // Helpers of the weights-file tests (test_model_weights*.cpp): a valid file to damage, its
 // error, and the header split and resealed.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cstdio>
 #include <cstring>
@@ -15,12 +14,6 @@
 #include "fcmnet/core/weights_file.h"
 
 namespace fcmnet::test {
-
-/// A temporary file name of this process alone: ctest runs test_model_weights and its
-/// _noavx512 twin at the same time, and a shared name let one remove the other's file.
-inline std::string uniqueTempPath(const std::string& name) {
-  return ::testing::TempDir() + "/" + std::to_string(::getpid()) + "_" + name;
-}
 
 struct Fixture {
   ModelConfig config;
