@@ -33,6 +33,17 @@ bool contains(const std::string& s, const std::string& what) {
   return s.find(what) != std::string::npos;
 }
 
+/// The weights messages' model: two robots, hidden 8, embeddings 16 (validated).
+fcmnet::ModelConfig smallTeamConfig() {
+  fcmnet::ModelConfig c;
+  c.num_agents = 2;
+  c.hidden = 8;
+  c.actor_embed = 16;
+  c.critic_embed = 16;
+  c.validate();
+  return c;
+}
+
 }  // namespace
 
 TEST(TrainerNodeParams, ReadsConfigOverridesRunDirResume) {
@@ -261,12 +272,7 @@ TEST(PolicyNodeParams, EffectiveConfigChecksTeamAndAppliesOverrides) {
 }
 
 TEST(WeightsMessage, RoundTripAndCorruption) {
-  fcmnet::ModelConfig c;
-  c.num_agents = 2;
-  c.hidden = 8;
-  c.actor_embed = 16;
-  c.critic_embed = 16;
-  c.validate();
+  const fcmnet::ModelConfig c = smallTeamConfig();
   fcmnet::Parameters<float> a(fcmnet::actorSpec(c).layout()), cr(fcmnet::criticSpec(c).layout());
   fcmnet::initParameters(fcmnet::actorSpec(c), a, 5);
   fcmnet::initParameters(fcmnet::criticSpec(c), cr, 6);
@@ -304,11 +310,7 @@ TEST(WeightsMessage, RoundTripAndCorruption) {
 // file is signed under the key with the message's version; its other checks still apply after.
 TEST(WeightsMessage, SignatureAndVersionAreChecked) {
   fcmnet::WeightsFile w;
-  w.config.num_agents = 2;
-  w.config.hidden = 8;
-  w.config.actor_embed = 16;
-  w.config.critic_embed = 16;
-  w.config.validate();
+  w.config = smallTeamConfig();
   w.actor = fcmnet::Parameters<float>(fcmnet::actorSpec(w.config).layout());
   w.has_critic = false;
   fcmnet::initParameters(fcmnet::actorSpec(w.config), w.actor, 5);
@@ -347,12 +349,7 @@ TEST(WeightsMessage, SignatureAndVersionAreChecked) {
 }
 
 TEST(WeightsMessage, ActorOnlyFilesAreAccepted) {
-  fcmnet::ModelConfig c;
-  c.num_agents = 2;
-  c.hidden = 8;
-  c.actor_embed = 16;
-  c.critic_embed = 16;
-  c.validate();
+  const fcmnet::ModelConfig c = smallTeamConfig();
   fcmnet::Parameters<float> a(fcmnet::actorSpec(c).layout());
   fcmnet::initParameters(fcmnet::actorSpec(c), a, 5);
   fcmnet::Weights m;

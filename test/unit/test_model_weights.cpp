@@ -35,16 +35,23 @@ using test::split;
 using test::tempPath;
 using test::toVersion1;
 
+/// Variant v with the options a file records beyond the defaults set: fcmnet's bits, random
+/// order and message loss, commnet's rounds.
+ModelConfig variantWithOptions(Variant v) {
+  ModelConfig c;
+  c.variant = v;
+  if (c.variant == Variant::kFcmnet) {
+    c.bits = 20;
+    c.order = MessageOrder::kRandom;
+    c.loss_prob = 0.03;
+  }
+  if (c.variant == Variant::kCommnet) c.commnet_rounds = 2;
+  return c;
+}
+
 TEST(NnWeights, RoundTripEveryVariant) {
   for (const Variant v : {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet}) {
-    ModelConfig c;
-    c.variant = v;
-    if (c.variant == Variant::kFcmnet) {
-      c.bits = 20;
-      c.order = MessageOrder::kRandom;
-      c.loss_prob = 0.03;
-    }
-    if (c.variant == Variant::kCommnet) c.commnet_rounds = 2;
+    ModelConfig c = variantWithOptions(v);
     const Fixture f = make(c);
     const WeightsFile w = loadWeightsFromBytes(f.bytes, &c);
     EXPECT_EQ(w.config, c);
@@ -76,14 +83,7 @@ TEST(NnWeights, EnumWordsRoundTrip) {
 
 TEST(NnWeights, ActorOnlyRoundTripEveryVariant) {
   for (const Variant v : {Variant::kFcmnet, Variant::kNocomm, Variant::kCommnet}) {
-    ModelConfig c;
-    c.variant = v;
-    if (c.variant == Variant::kFcmnet) {
-      c.bits = 20;
-      c.order = MessageOrder::kRandom;
-      c.loss_prob = 0.03;
-    }
-    if (c.variant == Variant::kCommnet) c.commnet_rounds = 2;
+    ModelConfig c = variantWithOptions(v);
     const Fixture f = make(c);
     const WeightsFile w = loadWeightsFromBytes(f.actor_only, &c);
     EXPECT_EQ(w.config, c);
