@@ -112,7 +112,7 @@ def main():
     ap.add_argument("--last-version", type=int, required=True)
     ap.add_argument("--record", default="", help="none: write the chunks here; forge: read")
     ap.add_argument("--timeout", type=float, default=60.0)
-    ap.add_argument("--period-s", type=float, default=0.005, help="forge: between two rounds")
+    ap.add_argument("--period-s", type=float, default=0.02, help="forge: between two rounds")
     ap.add_argument("--count-wait-s", type=float, default=8.0)
     args = ap.parse_args(rospy.myargv()[1:])
     rospy.init_node("attacker", disable_signals=True)
