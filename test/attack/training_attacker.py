@@ -5,20 +5,22 @@ trainer_node (aggregate mode, lag 0) and its rollout worker /worker, in one of t
   none   only watches: records every weights version the trainer publishes (a hash of what the
          workers and robots take: data, critic, value_norm, crc32), its statuses, and every chunk
          the worker sends (--record FILE: the material of the replay of an earlier run)
-  forge  the same, and at each weights version v it sees (from v = 1), in this order:
+  forge  the same, and every --period-s (20 ms), a round for the newest weights version v it has
+         seen (from v = 1), in this order:
            forger      a chunk under a worker id of its own (/forger, a session and sequence
-                       numbers of its own) for version v: the data of a genuine chunk (this run's
-                       newest, else the recording's) with every reward 10 and every teacher label
-                       0, and a made-up 32-byte tag with this run's nonce
-           hijack      the same under the worker's id and session with its next sequence number,
-                       untagged (run_nonce 0, no mac)
+                       numbers of its own) for version v: the data of a chunk recorded in the
+                       clean run with every reward 10 and every teacher label 0, and a made-up
+                       32-byte tag with this run's nonce
+           hijack      the same under the worker's id and session with its next sequence number
+                       (its status's chunks_sent), untagged (run_nonce 0, no mac)
            earlier     the chunk of version v recorded in an earlier run (the clean run, with the
                        same key: genuinely tagged, for that run)
            replay      the worker's newest chunk of this run again, as it was
            status      two trainer statuses saying max_policy_lag 0 and "learning from version v"
                        (which would make the worker drop its chunk in progress and wait), untagged
-                       and with a made-up tag; and a worker status under /worker's id and session
-                       saying 1e6 chunks sent, untagged
+                       and with a made-up tag
+           worker_status  a worker status under /worker's id and session saying 1e6 chunks sent,
+                       untagged (nothing on the graph reads worker_status)
          until it has seen the last version (--last-version).
 
 Then it waits until the trainer's status (republished every second) has counted what it sent
