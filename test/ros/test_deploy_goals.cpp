@@ -125,14 +125,17 @@ TEST(Deploy, AToolGoalBecomesAWholeSetThatTheTeamSolves) {
   map.transform.translation.y = m.p_.tool_frame_dy;
   map.transform.rotation.w = 1.0;
   static_tf.sendTransform(map);
-  // The sim's one set is solved, then held.
+  // The sim's one set is solved, then held (and its latched goals have reached the monitor,
+  // which subscribes to them last: deploy_monitor.h).
   ASSERT_TRUE(waitFor(
       [&] {
         std::lock_guard<std::mutex> lock(m.mutex_);
+        for (int j = 0; j < n; ++j)
+          if (m.goals_[j].empty()) return false;
         return m.finished_;
       },
       m.p_.timeout_s))
-      << "the sim's first set was not solved";
+      << "the sim's first set was not solved, or its goals not seen";
   std::vector<geometry_msgs::PoseStamped> before(n);
   uint32_t episode_before;
   {
