@@ -16,7 +16,8 @@ target_link_libraries(test_policy_team fcmnet_bridge ${catkin_LIBRARIES})
 foreach(t policy_n2_fixed policy_n2_random policy_n3_fixed policy_n3_random policy_n5_random
           policy_drop_robot policy_loss_injected policy_binarized policy_binarized_stochastic
           policy_kill_robot policy_n3_shipped
-          policy_single_n5_fixed policy_single_n3_random policy_single_drop_robot)
+          policy_single_n5_fixed policy_single_n3_random policy_single_drop_robot
+          policy_single_n8_shipped)
   add_rostest(${t}.test DEPENDENCIES test_policy_team)
 endforeach()
 # An authenticated team (docs/security.md), with a test key made here: 32 random characters (a

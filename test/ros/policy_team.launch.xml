@@ -22,6 +22,7 @@
        the n = 2 tests run uncapped (0), as fast as lockstep goes. -->
   <arg name="max_rate_hz" default="400"/>
   <arg name="min_steps" default="150"/>
+  <arg name="logit_rel_tol" default="1.0e-5" doc="largest relative logit difference from the centralized model (float rounding)"/>
   <arg name="test_name"/>
   <arg name="weights" default="" doc="a weights file for the team (a shipped team); empty: init_seed 11"/>
   <arg name="init_seed" value="$(eval 11 if weights == '' else -1)"/>
@@ -60,6 +61,7 @@
     <param name="loss_prob" value="$(arg loss)"/>
     <param name="seed" value="5"/>
     <param name="min_steps" value="$(arg min_steps)"/>
+    <param name="logit_rel_tol" value="$(arg logit_rel_tol)"/>
     <param name="expect_lost" value="$(arg expect_lost)"/>
     <param name="drop_robot" value="$(arg drop_robot)"/>
     <param name="inject_bad" value="$(arg inject_bad)"/>

@@ -63,6 +63,10 @@ struct Params {
   std::string record_bag;
   double timeout_s = 60.0;
   double max_rate_hz = 0.0;  // the world's ~max_rate_hz (0: uncapped)
+  // The largest relative logit difference from the centralized model that is float rounding: the
+  // robots' per-robot kernels and the batched model sum in other orders, and the difference grows
+  // through an episode's memory (the shipped n = 8 team reached 1.4e-5 by step 16).
+  double logit_rel_tol = 1e-5;
 };
 
 inline Params readParams() {
@@ -93,6 +97,7 @@ inline Params readParams() {
   p.param("kill_robot", q.kill_robot, q.kill_robot);
   p.param("timeout_s", q.timeout_s, q.timeout_s);
   p.param("max_rate_hz", q.max_rate_hz, q.max_rate_hz);
+  p.param("logit_rel_tol", q.logit_rel_tol, q.logit_rel_tol);
   p.param<std::string>("record_bag", q.record_bag, "");
   p.param<std::string>("team_key_file", q.model.team_key_file, "");
   if (!q.model.team_key_file.empty()) {
@@ -353,7 +358,7 @@ class Replayer {
         const double want = logits[size_t(i) * A_ + a];
         const double err = std::fabs(s->logits[a] - want) / std::max(1.0, std::fabs(want));
         max_rel_err_ = std::max(max_rel_err_, err);
-        if (err > 1e-5 && first_bad_.empty())
+        if (err > p_.logit_rel_tol && first_bad_.empty())
           first_bad_ = "episode " + std::to_string(id.first) + " step " +
                        std::to_string(id.second) + " robot " + std::to_string(i);
       }

@@ -32,8 +32,8 @@ TEST(PolicyTeam, DistributedEqualsCentralized) {
   ASSERT_TRUE(ok) << "only " << r.compared_ << " of " << r.p_.min_steps << " steps replayed in "
                   << r.p_.timeout_s << " s";
   EXPECT_EQ(r.action_mismatches_, 0) << "actions differ from the centralized model";
-  EXPECT_LE(r.max_rel_err_, 1e-5) << "logits differ from the centralized model, first at "
-                                  << r.first_bad_;
+  EXPECT_LE(r.max_rel_err_, r.p_.logit_rel_tol)
+      << "logits differ from the centralized model, first at " << r.first_bad_;
   EXPECT_EQ(r.bad_reports_, 0) << "reports with wrong predecessors, statuses or sizes";
   if (r.p_.model.binarizer == fcmnet::Binarizer::kStochastic) {
     EXPECT_TRUE(r.model_.config().stochasticBits());
