@@ -235,6 +235,17 @@ std::vector<uint8_t> encodeObservation(uint64_t run_nonce, const std::string& te
   return e.data();
 }
 
+std::vector<uint8_t> encodeObservation(uint64_t run_nonce, const std::string& team_namespace,
+                                       uint64_t episode, uint32_t step, uint16_t robot,
+                                       uint16_t robots, const float* data, size_t n,
+                                       const uint8_t* avail, size_t na) {
+  if (na == 0)
+    return encodeObservation(run_nonce, team_namespace, episode, step, robot, robots, data, n);
+  AuthEncoder e = runEncoder("fcmnet/Observation/3", run_nonce, team_namespace);
+  e.u64(episode).u32(step).u16(robot).u16(robots).floats(data, n).bytes(avail, na);
+  return e.data();
+}
+
 std::vector<uint8_t> encodeAction(uint64_t run_nonce, const std::string& team_namespace,
                                   uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
                                   const float* logits, size_t n, uint32_t weights_version) {

@@ -149,7 +149,7 @@ WireMessage RobotStep::runChannel(int k, const WireMessage* in) {
   return out;
 }
 
-RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
+RobotStep::Result RobotStep::finish(bool greedy, double uniform, const uint8_t* avail) {
   const NetworkSpec& s = model_.spec();
   if (!begun_) throw std::logic_error("RobotStep: finish() before begin()");
   for (int k = 0; k < s.numChannels(); ++k)
@@ -158,8 +158,8 @@ RobotStep::Result RobotStep::finish(bool greedy, double uniform) {
   Result r;
   r.logits.resize(s.out);
   net_.applyHead(model_.params().data(), kn_, 1, head_in_.data(), s.headIn(), r.logits.data());
-  r.action =
-      greedy ? argmaxAction(r.logits.data(), s.out) : sampleAction(r.logits.data(), s.out, uniform);
+  r.action = greedy ? maskedArgmaxAction(r.logits.data(), avail, s.out)
+                    : maskedSampleAction(r.logits.data(), avail, s.out, uniform);
   std::memcpy(mem_h_.data(), head_in_.data() + net_.memOffset(), sizeof(float) * H_);
   mem_c_ = new_c_;
   begun_ = false;

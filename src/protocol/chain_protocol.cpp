@@ -247,7 +247,7 @@ ChainCheck ChainProtocol::receive(ChainMessage m, Decisions& out) {
 }
 
 void ChainProtocol::observe(uint64_t episode, uint32_t step, const float* obs, TimePoint now,
-                            Decisions& out) {
+                            Decisions& out, const uint8_t* avail) {
   if (!model_) throw std::logic_error("chain protocol: an observation before any weights");
   const ObservationWindow::Verdict v = obs_window_.check(episode, step);
   if (v == ObservationWindow::kStale) {  // a repeat of the current step or an older one
@@ -272,6 +272,10 @@ void ChainProtocol::observe(uint64_t episode, uint32_t step, const float* obs, T
       if (channelPending(k)) runChannel(k, nullptr, kLostDeadline, out);
     finishStep(false, out);
   }
+  if (avail)
+    avail_.assign(avail, avail + model_->config().num_actions);
+  else
+    avail_.clear();
   startStep(episode, step, obs, now, out);
 }
 
@@ -382,7 +386,7 @@ void ChainProtocol::runChannel(int k, const WireMessage* in, Status status, Deci
 
 void ChainProtocol::finishStep(bool publish_action, Decisions& out) {
   const double u = actionUniform(key_, opt_.index);
-  RobotStep::Result r = step_->finish(opt_.greedy, u);
+  RobotStep::Result r = step_->finish(opt_.greedy, u, avail_.empty() ? nullptr : avail_.data());
   active_ = false;
   finished_ = current_;
   have_finished_ = true;

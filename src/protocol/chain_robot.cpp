@@ -95,7 +95,7 @@ void ChainRobot::decideAndDispatch(const char* doing, const std::function<void()
   }
 }
 
-bool ChainRobot::observe(uint64_t episode, uint32_t step, const float* obs) {
+bool ChainRobot::observe(uint64_t episode, uint32_t step, const float* obs, const uint8_t* avail) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (stopped_ || !started_) return false;
   decideAndDispatch("handling an observation", [&] {
@@ -112,7 +112,7 @@ bool ChainRobot::observe(uint64_t episode, uint32_t step, const float* obs) {
     uint64_t e0 = 0, e = 0;
     uint32_t s0 = 0, s = 0;
     const bool had = protocol_.referenceStep(&e0, &s0);
-    protocol_.observe(episode, step, obs, now_(), decisions_);
+    protocol_.observe(episode, step, obs, now_(), decisions_, avail);
     if (gated_ && key_ && protocol_.referenceStep(&e, &s)) {
       // The gate's replay window follows this robot's steps (after a re-sync of the protocol
       // without the gate, from scratch: its old window is of the old numbering).
@@ -323,6 +323,13 @@ int ChainRobot::channels() const {
 std::string ChainRobot::describe() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return protocol_.hasModel() ? protocol_.model().config().describe() : "no weights";
+}
+
+std::pair<int, int> ChainRobot::inputSizes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!protocol_.hasModel()) return {0, 0};
+  const ModelConfig& c = protocol_.model().config();
+  return {c.obsDim(), c.num_actions};
 }
 
 ChainProtocol::Counters ChainRobot::counters() const {

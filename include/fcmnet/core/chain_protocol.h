@@ -271,8 +271,10 @@ class ChainProtocol {
   /// (resync_after of them in a row) is taken as a newer one. A newer one
   /// abandons a step in progress (its pending cells run with zeros, its memory is kept, its action
   /// is not published). Starts the step: first cells, injected losses and buffered messages run at
-  /// once.
-  void observe(uint64_t episode, uint32_t step, const float* obs, TimePoint now, Decisions& out);
+  /// once. `avail` [the model's num_actions] (null: every action): the actions the task allows
+  /// this step (train/task.h's mask, e.g. SMAC's); the step's action is chosen among them.
+  void observe(uint64_t episode, uint32_t step, const float* obs, TimePoint now, Decisions& out,
+               const uint8_t* avail = nullptr);
   /// An observation that failed validation (counted as malformed).
   void observationMalformed() { ++counters_.dropped_malformed; }
   /// An observation without a valid tag under the team key (counted).
@@ -350,6 +352,7 @@ class ChainProtocol {
   int n_;
   int channels_ = 0;
   std::unique_ptr<ActorModel> model_;  // replaced only between steps
+  std::vector<uint8_t> avail_;         ///< the current step's action mask (empty: none)
   std::unique_ptr<RobotStep> step_;    // uses *model_
   uint32_t weights_version_ = 0;       ///< of model_
   uint32_t newest_version_ = 0;        ///< newest accepted (== weights_version_ unless pending)

@@ -35,6 +35,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <utility>
 
 #include "fcmnet/core/chain_protocol.h"
 #include "fcmnet/core/run_follow.h"
@@ -94,7 +95,8 @@ class ChainRobot {
   // Inputs (any thread).
   /// A validated observation of step (episode, step): whether it was taken (false: ignored
   /// before start() or after stop()).
-  bool observe(uint64_t episode, uint32_t step, const float* obs);
+  /// `avail`: the step's action mask (ChainProtocol::observe; null: every action).
+  bool observe(uint64_t episode, uint32_t step, const float* obs, const uint8_t* avail = nullptr);
   /// An observation that failed validation: counted (as malformed) unless ignored, as observe.
   bool observationMalformed();
   /// An observation without a valid tag under the team key (counted).
@@ -166,6 +168,8 @@ class ChainRobot {
   uint32_t weightsVersion() const;
   int channels() const;
   std::string describe() const;  ///< the model config in words
+  /// The installed model's observation size and action count (0, 0 without weights).
+  std::pair<int, int> inputSizes() const;
   ChainProtocol::Counters counters() const;
   /// The caller ids of the peers (fixed at construction).
   const std::vector<std::string>& peerCallerIds() const { return peers_; }

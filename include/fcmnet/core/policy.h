@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 namespace fcmnet {
 
@@ -69,6 +70,17 @@ inline void entropyGrad(const T* z, int A, T scale, T* d) {
   }
 }
 
+/// Index of the largest logit among the available actions (avail[j] != 0; the first one on ties),
+/// or argmaxAction(z, A) when `avail` is null: a task's action mask (train/task.h) at execution.
+/// With no available action: 0. The same rule as train::maskedArgmax (the in-process greedy
+/// evaluation), so a ROS team and the evaluator pick the same action from the same logits.
+template <typename T>
+inline int maskedArgmaxAction(const T* z, const uint8_t* avail, int A);
+/// Inverse-CDF sample over the available actions given a uniform u in [0, 1) (sampleAction
+/// when `avail` is null), as train::maskedSampleAction.
+template <typename T>
+inline int maskedSampleAction(const T* z, const uint8_t* avail, int A, double u);
+
 /// Index of the largest logit (the first one on ties).
 template <typename T>
 inline int argmaxAction(const T* z, int A) {
@@ -92,6 +104,35 @@ inline int sampleAction(const T* z, int A, double u) {
     if (target < acc) return j;
   }
   return A - 1;
+}
+
+template <typename T>
+inline int maskedArgmaxAction(const T* z, const uint8_t* avail, int A) {
+  if (!avail) return argmaxAction(z, A);
+  int best = -1;
+  for (int j = 0; j < A; ++j)
+    if (avail[j] && (best < 0 || z[j] > z[best])) best = j;
+  return best < 0 ? 0 : best;
+}
+
+template <typename T>
+inline int maskedSampleAction(const T* z, const uint8_t* avail, int A, double u) {
+  if (!avail) return sampleAction(z, A, u);
+  const int best = maskedArgmaxAction(z, avail, A);
+  const T m = z[best];
+  double s = 0;
+  for (int j = 0; j < A; ++j)
+    if (avail[j]) s += std::exp(static_cast<double>(z[j] - m));
+  const double target = u * s;
+  double acc = 0;
+  int last = best;
+  for (int j = 0; j < A; ++j) {
+    if (!avail[j]) continue;
+    last = j;
+    acc += std::exp(static_cast<double>(z[j] - m));
+    if (target < acc) return j;
+  }
+  return last;
 }
 
 }  // namespace fcmnet

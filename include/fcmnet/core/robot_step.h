@@ -63,9 +63,10 @@ class RobotStep {
     std::vector<float> logits;
     int action = 0;
   };
-  /// Head and action (argmax when greedy, else sampled with `uniform`); commits the new memory.
-  /// @throw std::logic_error when a channel has not run.
-  Result finish(bool greedy, double uniform = 0.0);
+  /// Head and action (argmax when greedy, else sampled with `uniform`) over the actions that
+  /// `avail` [num_actions] marks available (null: all; maskedArgmaxAction / maskedSampleAction of
+  /// core/policy.h); commits the new memory. @throw std::logic_error when a channel has not run.
+  Result finish(bool greedy, double uniform = 0.0, const uint8_t* avail = nullptr);
 
  private:
   const ActorModel& model_;

@@ -124,6 +124,14 @@ bool verifyChainMessage(const TeamKey& key, const ChainMessage& msg,
 std::vector<uint8_t> encodeObservation(uint64_t run_nonce, const std::string& team_namespace,
                                        uint64_t episode, uint32_t step, uint16_t robot,
                                        uint16_t robots, const float* data, size_t n);
+/// An observation with an action mask (fcmnet/Observation's avail_actions, `na` bytes): with
+/// na = 0 the encoding above, bit for bit (path-finding); else domain "fcmnet/Observation/3" and
+/// the mask (length-prefixed bytes) after the data, so a mask cannot be added, removed or
+/// changed without the tag failing.
+std::vector<uint8_t> encodeObservation(uint64_t run_nonce, const std::string& team_namespace,
+                                       uint64_t episode, uint32_t step, uint16_t robot,
+                                       uint16_t robots, const float* data, size_t n,
+                                       const uint8_t* avail, size_t na);
 std::vector<uint8_t> encodeAction(uint64_t run_nonce, const std::string& team_namespace,
                                   uint64_t episode, uint32_t step, uint16_t robot, uint8_t action,
                                   const float* logits, size_t n, uint32_t weights_version);
