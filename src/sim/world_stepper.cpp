@@ -22,11 +22,14 @@ void checkNonNegative(const char* field, double v) {
 }
 }  // namespace
 
-ActionGate::ActionGate(int robots)
-    : n_(robots), actions_(static_cast<size_t>(std::max(robots, 0)), -1) {
+ActionGate::ActionGate(int robots, int num_actions)
+    : n_(robots), A_(num_actions), actions_(static_cast<size_t>(std::max(robots, 0)), -1) {
   if (robots < 1)
     throw std::invalid_argument("action gate: a team of " + std::to_string(robots) +
                                 " robots (at least 1)");
+  if (num_actions < 1)
+    throw std::invalid_argument("action gate: " + std::to_string(num_actions) +
+                                " actions (at least 1)");
   counters_.missed.assign(actions_.size(), 0);
   counters_.rejected.assign(actions_.size(), 0);
   counters_.unauthenticated.assign(actions_.size(), 0);
@@ -43,9 +46,9 @@ void ActionGate::open(uint64_t episode, uint32_t step) {
   received_ = 0;
 }
 
-uint32_t ActionGate::close(std::vector<int>& actions) {
+uint32_t ActionGate::close(std::vector<int>& actions, int missing) {
   if (!open_) throw std::logic_error("action gate: closed with no step open");
-  actions.assign(actions_.size(), 0);
+  actions.assign(actions_.size(), missing);
   uint32_t missed = 0;
   for (size_t i = 0; i < actions_.size(); ++i) {
     if (actions_[i] >= 0) {

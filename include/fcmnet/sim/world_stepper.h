@@ -63,11 +63,12 @@ enum class ActionVerdict {
 /// in. `authentic()` says whether the action passes the team's authentication (its tag); it is
 /// called only for a well-formed action. `run_nonce`: the world's run (0: none, a world without a
 /// team key: no run is checked); (episode, step) are the step last opened when none is open.
+/// `num_actions`: the task's action count (kNumActions in the path-finding arena; a SMAC map's).
 template <class Authentic>
 ActionVerdict checkAction(int robot, const ActionOffer& a, bool open, uint64_t episode,
                           uint32_t step, bool have_action, Authentic&& authentic,
-                          uint64_t run_nonce = 0) {
-  if (static_cast<int64_t>(a.robot) != robot || a.action >= static_cast<uint32_t>(kNumActions) ||
+                          uint64_t run_nonce = 0, int num_actions = kNumActions) {
+  if (static_cast<int64_t>(a.robot) != robot || a.action >= static_cast<uint32_t>(num_actions) ||
       !a.sized)
     return ActionVerdict::kMalformed;
   if (!authentic()) return ActionVerdict::kUnauthenticated;
@@ -96,8 +97,9 @@ class ActionGate {
     std::vector<uint32_t> future;           ///< beyond the step window ahead (kTooFar)
   };
 
-  /// @throw std::invalid_argument for robots < 1.
-  explicit ActionGate(int robots);
+  /// `num_actions`: the task's (checkAction). @throw std::invalid_argument for robots < 1 or
+  /// num_actions < 1.
+  explicit ActionGate(int robots, int num_actions = kNumActions);
 
   /// Waits for step (episode, step) from now on; forgets the actions of the step before. Until
   /// setDeadline, the deadline is TimePoint::max().
@@ -117,7 +119,7 @@ class ActionGate {
     if (robot < 0 || robot >= n_) return ActionVerdict::kMalformed;
     const size_t r = static_cast<size_t>(robot);
     const ActionVerdict v =
-        checkAction(robot, a, open_, episode_, step_, actions_[r] >= 0, authentic, run_nonce_);
+        checkAction(robot, a, open_, episode_, step_, actions_[r] >= 0, authentic, run_nonce_, A_);
     if (v == ActionVerdict::kUnauthenticated)
       ++counters_.unauthenticated[r];
     else if (v == ActionVerdict::kOtherRun)
@@ -142,16 +144,19 @@ class ActionGate {
   uint64_t episode() const { return episode_; }
   uint32_t step() const { return step_; }
 
-  /// Ends the wait: writes the n actions to apply into `actions` (a missing one: 0, the no-op,
-  /// counted as missed) and returns how many were missing. From now on every action is for
-  /// another step, until the next open(). @throw std::logic_error when no step is open.
-  uint32_t close(std::vector<int>& actions);
+  /// Ends the wait: writes the n actions to apply into `actions` (a missing one: `missing`, by
+  /// default 0, the arena's no-op; counted as missed) and returns how many were missing. From now
+  /// on every action is for another step, until the next open(). @throw std::logic_error when no
+  /// step is open.
+  uint32_t close(std::vector<int>& actions, int missing = 0);
 
   const Counters& counters() const { return counters_; }
   int robots() const { return n_; }
+  int numActions() const { return A_; }
 
  private:
   int n_;
+  int A_;
   bool open_ = false;
   uint64_t episode_ = 0;
   uint32_t step_ = 0;
@@ -202,8 +207,36 @@ struct WorldSnapshot {
   uint64_t episodes_done = 0, successes = 0;
 };
 
+/// What the world node's loop asks of the task it steps (the path-finding arena: WorldStepper;
+/// a SMAC map: train::SmacWorldStepper, fcmnet/train/smac_world.h): the step the gate waits for,
+/// the pace, the step itself and the run's results. Each member is WorldStepper's, documented
+/// there. Belongs to one thread.
+class SteppedWorld {
+ public:
+  using Clock = std::chrono::steady_clock;
+  using TimePoint = Clock::time_point;
+  virtual ~SteppedWorld() = default;
+  virtual int numAgents() const = 0;
+  virtual int numActions() const = 0;
+  /// The action stood in for a missing one (ActionGate::close's `missing`).
+  virtual int missingAction() const { return 0; }
+  virtual double simTime() const = 0;
+  virtual uint64_t episodesDone() const = 0;
+  virtual uint64_t successes() const = 0;
+  virtual bool finished() const = 0;
+  virtual void start(TimePoint now) = 0;
+  virtual uint64_t currentEpisode() const = 0;
+  virtual uint32_t currentStep() const = 0;
+  virtual double actionWaitS() const = 0;
+  virtual TimePoint actionDeadline(TimePoint published) const = 0;
+  virtual StepOutcome step(const std::vector<int>& actions, uint32_t missed, TimePoint now) = 0;
+  virtual std::optional<EpisodeEnd> reset(TimePoint now) = 0;
+  virtual TimePoint nextStepAt(TimePoint started, TimePoint now) = 0;
+  virtual std::string summaryJson(const ActionGate::Counters& counters) const = 0;
+};
+
 /// The arena stepped as the world node steps it. Belongs to one thread.
-class WorldStepper {
+class WorldStepper final : public SteppedWorld {
  public:
   using Clock = std::chrono::steady_clock;
   using TimePoint = Clock::time_point;
@@ -212,47 +245,49 @@ class WorldStepper {
   explicit WorldStepper(const WorldStepperOptions& options);
 
   const Arena& arena() const { return arena_; }
+  int numAgents() const override { return arena_.numAgents(); }
+  int numActions() const override { return kNumActions; }
   const WorldStepperOptions& options() const { return opt_; }
   /// The world's time now: total steps · dt [s] (the stamp of what the world publishes).
-  double simTime() const { return static_cast<double>(total_steps_) * opt_.arena.dt_s; }
+  double simTime() const override { return static_cast<double>(total_steps_) * opt_.arena.dt_s; }
   uint64_t totalSteps() const { return total_steps_; }
-  uint64_t episodesDone() const { return episodes_done_; }
-  uint64_t successes() const { return successes_; }
+  uint64_t episodesDone() const override { return episodes_done_; }
+  uint64_t successes() const override { return successes_; }
   /// max_episodes episodes are done.
-  bool finished() const {
+  bool finished() const override {
     return opt_.max_episodes > 0 && episodes_done_ >= static_cast<uint64_t>(opt_.max_episodes);
   }
 
   /// The run (and its first episode's wall time) starts at `now`; a fixed rate's ticks count
   /// from it.
-  void start(TimePoint now);
+  void start(TimePoint now) override;
   /// The step the arena is in: the (episode, step) the gate waits for.
-  uint64_t currentEpisode() const { return arena_.episode(); }
-  uint32_t currentStep() const { return static_cast<uint32_t>(arena_.stepCount()); }
+  uint64_t currentEpisode() const override { return arena_.episode(); }
+  uint32_t currentStep() const override { return static_cast<uint32_t>(arena_.stepCount()); }
   /// How long a step waits for its actions: deadline_s, and at a fixed rate at most one period.
-  double actionWaitS() const {
+  double actionWaitS() const override {
     return period_s_ > 0 ? std::min(opt_.deadline_s, period_s_) : opt_.deadline_s;
   }
   /// The deadline of a step whose observations went out at `published`.
-  TimePoint actionDeadline(TimePoint published) const;
+  TimePoint actionDeadline(TimePoint published) const override;
 
   /// Applies the n `actions` (0..4); `missed`: how many of them stood in for a missing action.
   /// At an episode's end records its result and resets the arena.
-  StepOutcome step(const std::vector<int>& actions, uint32_t missed, TimePoint now);
+  StepOutcome step(const std::vector<int>& actions, uint32_t missed, TimePoint now) override;
   /// A reset request (~reset): ends the current episode as unsuccessful when it has taken a step
   /// (its result), and starts a new one.
-  std::optional<EpisodeEnd> reset(TimePoint now);
+  std::optional<EpisodeEnd> reset(TimePoint now) override;
 
   /// When the next step may start, for a step that started at `started` and ended at `now`: at a
   /// fixed rate the next tick (or `now` when the world is behind: the ticks then count from now),
   /// in capped lockstep `started` + 1 / max_rate_hz, else `now`. Call once per step.
-  TimePoint nextStepAt(TimePoint started, TimePoint now);
+  TimePoint nextStepAt(TimePoint started, TimePoint now) override;
 
   /// Robots, goals, sizes and counts for the markers.
   WorldSnapshot snapshot() const;
   /// The run's summary as one JSON line (docs/training.md, "Episode summaries"; the action
   /// counters summed over the robots).
-  std::string summaryJson(const ActionGate::Counters& counters) const;
+  std::string summaryJson(const ActionGate::Counters& counters) const override;
 
  private:
   EpisodeEnd endEpisode(bool success, TimePoint now);
