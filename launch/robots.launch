@@ -7,6 +7,9 @@
   <arg name="preset" default="reference"/>
   <arg name="skip" default="-1" doc="index of a robot to leave out (tests: a robot that never answers)"/>
   <arg name="weights" default=""/>
+  <arg name="task" default="pathfinding" doc="policy: pathfinding | smac (the world's task)"/>
+  <arg name="map" default="3m" doc="policy, task smac: the map"/>
+  <arg name="smac_data_dir" default="" doc="policy, task smac: units.json and maps/"/>
   <arg name="init_seed" default="-1"/>
   <arg name="weights_topic" default=""/>
   <arg name="weights_public_key" default="" doc="policy: check the signature of weights from weights_topic with this public key file (docs/security.md); empty: unchecked, with a warning"/>
@@ -39,6 +42,9 @@
     <group if="$(eval controller == 'policy')" ns="policy">
       <param name="index" value="$(arg i)"/>
       <param name="robots" value="$(arg robots)"/>
+      <param if="$(eval task == 'smac')" name="task" value="smac"/>
+      <param if="$(eval task == 'smac')" name="map" value="$(arg map)"/>
+      <param if="$(eval task == 'smac')" name="smac_data_dir" value="$(arg smac_data_dir)"/>
       <param name="weights" value="$(arg weights)"/>
       <!-- init_seed, variant and bits describe fresh weights: set only when used (or changed from
            their defaults), since the node refuses them beside a weight file. -->
@@ -72,6 +78,9 @@
     <arg name="preset" value="$(arg preset)"/>
     <arg name="skip" value="$(arg skip)"/>
     <arg name="weights" value="$(arg weights)"/>
+    <arg name="task" value="$(arg task)"/>
+    <arg name="map" value="$(arg map)"/>
+    <arg name="smac_data_dir" value="$(arg smac_data_dir)"/>
     <arg name="init_seed" value="$(arg init_seed)"/>
     <arg name="weights_topic" value="$(arg weights_topic)"/>
     <arg name="weights_public_key" value="$(arg weights_public_key)"/>

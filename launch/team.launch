@@ -1,11 +1,17 @@
 <launch>
-  <!-- A simulated team: world_node (the Bullet arena) plus one controller node per robot, each in
-       its namespace robot_<i>. Example: roslaunch fcmnet team.launch robots:=5 rviz:=true -->
-  <arg name="robots" default="5" doc="team size n, 2..16"/>
+  <!-- A simulated team: world_node (the Bullet arena, or a SMAC map with task:=smac) plus one
+       controller node per robot, each in its namespace robot_<i>.
+       Examples: roslaunch fcmnet team.launch robots:=5 rviz:=true
+                 roslaunch fcmnet team.launch task:=smac map:=3m rviz:=true -->
+  <arg name="task" default="pathfinding" doc="pathfinding (the arena) | smac (a SMAC map: docs/smac.md; controller policy only)"/>
+  <arg name="map" default="3m" doc="task smac: the map (config/smac/maps/&lt;map&gt;.json): 2m_vs_1z, 3m, 2c_vs_64zg, 3s_vs_3z, 3s_vs_4z, 10m_vs_11m, 5m_vs_6m"/>
+  <arg name="smac_data_dir" default="$(find fcmnet)/config/smac" doc="task smac: units.json and maps/"/>
+  <!-- SMAC: the agents are the number the map's name starts with (3m: 3, 10m_vs_11m: 10). -->
+  <arg name="robots" default="$(eval (int(map[:2]) if map[:2].isdigit() else int(map[:1])) if task == 'smac' else 5)" doc="team size n, 2..16 (task smac: the map's agent count)"/>
   <arg name="seed" default="0" doc="arena seed"/>
   <arg name="rviz" default="false" doc="start rviz with rviz/team.rviz"/>
   <arg name="controller" default="policy" doc="policy: FCMNet policy nodes; oracle: scripted robots that know their own goal"/>
-  <arg name="weights" default="" doc="policy: weight file (safetensors); empty, with no init_seed and no weights_topic: the shipped team of this size (n = 5: models/fcmnet_fixed.safetensors; others: models/fcmnet_n&lt;N&gt;_noexpert.safetensors, where shipped)"/>
+  <arg name="weights" default="" doc="policy: weight file (safetensors); task smac: a SMAC run's weights for the map, and without weights, init_seed and weights_topic untrained weights from init_seed 1 (no SMAC team is shipped); path-finding: empty, with no init_seed and no weights_topic: the shipped team of this size (n = 5: models/fcmnet_fixed.safetensors; others: models/fcmnet_n&lt;N&gt;_noexpert.safetensors, where shipped)"/>
   <arg name="init_seed" default="-1" doc="policy without weights: fresh weights from this seed (testing)"/>
   <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm (an error beside weights)"/>
   <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages; an error beside weights)"/>
@@ -42,13 +48,18 @@
        Other team sizes need weights (or init_seed / weights_topic), or controller:=oracle. -->
   <arg name="shipped_sizes" value="5 2 3 8"/>
   <arg name="shipped_weights" value="$(eval (find('fcmnet') + ('/models/fcmnet_fixed.safetensors' if int(robots) == 5 else '/models/fcmnet_n' + str(robots) + '_noexpert.safetensors')) if str(robots) in str(shipped_sizes).split() else '')"/>
-  <arg name="default_weights" value="$(eval shipped_weights if (controller == 'policy' and weights == '' and int(init_seed) &lt; 0 and weights_topic == '') else weights)"/>
+  <arg name="no_weights" value="$(eval controller == 'policy' and weights == '' and int(init_seed) &lt; 0 and weights_topic == '')"/>
+  <arg name="default_weights" value="$(eval (shipped_weights if task != 'smac' else '') if no_weights else weights)"/>
+  <arg name="default_init_seed" value="$(eval 1 if (no_weights and task == 'smac') else init_seed)"/>
 
   <param name="/use_sim_time" value="true"/>
 
   <arg name="world_type" value="$(eval 'team_node' if (single_process and controller == 'policy') else 'world_node')"/>
   <node pkg="fcmnet" type="$(arg world_type)" name="world" output="screen" required="$(arg required)">
     <rosparam command="load" file="$(find fcmnet)/config/world.yaml"/>
+    <param if="$(eval task == 'smac')" name="task" value="smac"/>
+    <param if="$(eval task == 'smac')" name="map" value="$(arg map)"/>
+    <param if="$(eval task == 'smac')" name="smac_data_dir" value="$(arg smac_data_dir)"/>
     <param name="robots" value="$(arg robots)"/>
     <param name="seed" value="$(arg seed)"/>
     <param name="max_steps" value="$(arg max_steps)"/>
@@ -73,7 +84,10 @@
     <arg name="preset" value="$(arg preset)"/>
     <arg name="skip" value="$(arg skip)"/>
     <arg name="weights" value="$(arg default_weights)"/>
-    <arg name="init_seed" value="$(arg init_seed)"/>
+    <arg name="init_seed" value="$(arg default_init_seed)"/>
+    <arg name="task" value="$(arg task)"/>
+    <arg name="map" value="$(arg map)"/>
+    <arg name="smac_data_dir" value="$(arg smac_data_dir)"/>
     <arg name="weights_topic" value="$(arg weights_topic)"/>
     <arg name="weights_public_key" value="$(arg weights_public_key)"/>
     <arg name="variant" value="$(arg variant)"/>

@@ -76,7 +76,8 @@ std::optional<ChainProtocol::FinishedStep> replayStep(ChainProtocol& protocol, u
                                                       uint32_t step, const RecordedStep& s) {
   ChainProtocol::Decisions d;
   const auto t_obs = ChainProtocol::TimePoint{};  // the replay's clock: every step at its start
-  protocol.observe(episode, step, s.obs->data.data(), t_obs, d);
+  protocol.observe(episode, step, s.obs->data.data(), t_obs, d,
+                   s.obs->avail_actions.empty() ? nullptr : s.obs->avail_actions.data());
   for (const auto& [c, caller] : s.inbox)
     if (c->channel < s.report->status.size() &&
         s.report->status[c->channel] == fcmnet::PolicyStep::RECEIVED)

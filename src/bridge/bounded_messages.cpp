@@ -1,6 +1,7 @@
 #include "fcmnet/bridge/bounded_messages.h"
 
 #include <cstring>
+#include <type_traits>
 
 #include "fcmnet/bridge/conversions.h"
 
@@ -36,7 +37,7 @@ bool readHeader(IStream& s, std_msgs::Header& h) {
 
 // Each read: false at the first array over its bound (the fields after it are not read).
 
-/// Observation and CriticState: the same fields.
+/// Observation and CriticState: the same fields, and the observation's action mask after its data.
 template <class M>
 bool readStateLike(IStream& s, M& m) {
   if (!readHeader(s, m.header)) return false;
@@ -45,6 +46,8 @@ bool readStateLike(IStream& s, M& m) {
   s.next(m.robot);
   s.next(m.robots);
   if (!readArray(s, m.data, kBound)) return false;
+  if constexpr (std::is_same_v<M, fcmnet::Observation>)
+    if (!readArray(s, m.avail_actions, kBoundedLogits)) return false;
   s.next(m.run_nonce);
   return readArray(s, m.mac, kBound);
 }
@@ -89,7 +92,7 @@ void readBounded(IStream& s, BoundedChannelMessage& b) {
 }
 void readBounded(IStream& s, BoundedObservation& b) {
   b.oversized = !readStateLike(s, b.msg);
-  if (b.oversized) b.msg.data.clear(), b.msg.mac.clear();
+  if (b.oversized) b.msg.data.clear(), b.msg.avail_actions.clear(), b.msg.mac.clear();
 }
 void readBounded(IStream& s, BoundedCriticState& b) {
   b.oversized = !readStateLike(s, b.msg);

@@ -53,6 +53,21 @@ std::string validateObservation(const fcmnet::Observation& msg, int robots, int 
   return validate(msg, robots, robot, static_cast<size_t>(sim::obsDim(robots)));
 }
 
+std::string validateObservation(const fcmnet::Observation& msg, int robots, int robot, int obs_dim,
+                                int num_actions) {
+  const std::string why = validate(msg, robots, robot, static_cast<size_t>(obs_dim));
+  if (!why.empty() || msg.avail_actions.empty()) return why;
+  if (msg.avail_actions.size() != static_cast<size_t>(num_actions))
+    return "avail_actions has " + std::to_string(msg.avail_actions.size()) + " values, expected " +
+           std::to_string(num_actions) + " or none";
+  bool any = false;
+  for (size_t k = 0; k < msg.avail_actions.size(); ++k) {
+    if (msg.avail_actions[k] > 1) return "avail_actions[" + std::to_string(k) + "] is not 0 or 1";
+    any = any || msg.avail_actions[k] == 1;
+  }
+  return any ? "" : "avail_actions allows no action";
+}
+
 std::string validateCriticState(const fcmnet::CriticState& msg, int robots, int robot) {
   return validate(msg, robots, robot, static_cast<size_t>(sim::stateDim(robots)));
 }

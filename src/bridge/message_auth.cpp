@@ -4,6 +4,7 @@
 
 #include <algorithm>
 
+#include "fcmnet/bridge/bounded_messages.h"
 #include "fcmnet/bridge/conversions.h"
 
 namespace fcmnet::bridge {
@@ -56,12 +57,13 @@ void TeamAuthOptions::logStartup(const std::string& who, const std::string& what
 }
 
 namespace {
-template <class Msg>
-std::vector<uint8_t> encodeStateLike(const Msg& m, bool critic, const std::string& ns) {
-  return critic ? encodeCriticState(m.run_nonce, ns, m.episode, m.step, m.robot, m.robots,
-                                    m.data.data(), m.data.size())
-                : encodeObservation(m.run_nonce, ns, m.episode, m.step, m.robot, m.robots,
-                                    m.data.data(), m.data.size());
+std::vector<uint8_t> encodeStateLike(const fcmnet::CriticState& m, bool, const std::string& ns) {
+  return encodeCriticState(m.run_nonce, ns, m.episode, m.step, m.robot, m.robots, m.data.data(),
+                           m.data.size());
+}
+std::vector<uint8_t> encodeStateLike(const fcmnet::Observation& m, bool, const std::string& ns) {
+  return encodeObservation(m.run_nonce, ns, m.episode, m.step, m.robot, m.robots, m.data.data(),
+                           m.data.size(), m.avail_actions.data(), m.avail_actions.size());
 }
 std::vector<uint8_t> encode(const fcmnet::Action& a, const std::string& ns) {
   return encodeAction(a.run_nonce, ns, a.episode, a.step, a.robot, a.action, a.logits.data(),
@@ -91,7 +93,8 @@ void tagAction(const TeamKey& key, fcmnet::Action& msg, const std::string& ns) {
   setTag(authTag(key, encode(msg, ns)), msg);
 }
 bool verifyAction(const TeamKey& key, const fcmnet::Action& msg, const std::string& ns) {
-  if (!actionSized(msg)) return false;  // size before cost
+  // Size before cost (the world checks the task's count first: actionSized).
+  if (msg.logits.size() > kBoundedLogits) return false;
   return authVerify(key, encode(msg, ns), msg.mac.data(), msg.mac.size());
 }
 
@@ -128,26 +131,27 @@ bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState
                                   verifyCriticState(*auth.team_key, msg, auth.team_namespace));
 }
 
-bool actionSized(const fcmnet::Action& a) {
-  return a.logits.empty() || a.logits.size() == static_cast<size_t>(sim::kNumActions);
+bool actionSized(const fcmnet::Action& a, int num_actions) {
+  return a.logits.empty() || a.logits.size() == static_cast<size_t>(num_actions);
 }
 
-bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& a, bool own) {
+bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& a, bool own,
+                     int num_actions) {
   if (own) return true;
   // Size before cost: no tag is computed over logits that no robot sends (an 80 MB action).
-  if (!actionSized(a)) return false;
+  if (!actionSized(a, num_actions)) return false;
   const bool tagged = !a.mac.empty();
   return auth.accepts(
       tagged, auth.team_key && tagged && verifyAction(*auth.team_key, a, auth.team_namespace));
 }
 
-sim::ActionOffer actionOffer(const fcmnet::Action& a) {
+sim::ActionOffer actionOffer(const fcmnet::Action& a, int num_actions) {
   sim::ActionOffer o;
   o.robot = a.robot;
   o.action = a.action;
   o.episode = a.episode;
   o.step = a.step;
-  o.sized = actionSized(a);
+  o.sized = actionSized(a, num_actions);
   o.run_nonce = a.run_nonce;
   o.carries_run = !a.mac.empty();
   return o;

@@ -255,9 +255,14 @@ void PolicyNode::onRunAnnouncement(const fcmnet::RunAnnouncement::ConstPtr& msg)
 
 void PolicyNode::onObservation(const fcmnet::Observation::ConstPtr& msg) {
   try {
-    const std::string why = validateObservation(*msg, n_, opt_.index);
+    // The task's sizes are the model's (a SMAC map's observation and actions, or the arena's).
+    const auto [obs_dim, num_actions] = robot_.inputSizes();
+    const std::string why = obs_dim > 0
+                                ? validateObservation(*msg, n_, opt_.index, obs_dim, num_actions)
+                                : validateObservation(*msg, n_, opt_.index);
     if (why.empty())
-      robot_.observe(msg->episode, msg->step, msg->data.data());
+      robot_.observe(msg->episode, msg->step, msg->data.data(),
+                     msg->avail_actions.empty() ? nullptr : msg->avail_actions.data());
     else if (robot_.observationMalformed())
       ROS_WARN_THROTTLE(5.0, "policy %d: dropped observation: %s", opt_.index, why.c_str());
   } catch (const std::exception& e) {

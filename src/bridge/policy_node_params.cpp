@@ -6,6 +6,8 @@
 #include "fcmnet/core/init.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/core/weights_signing.h"
+#include "fcmnet/smac/env.h"
+#include "fcmnet/train/smac_world.h"
 
 namespace fcmnet::bridge {
 
@@ -51,6 +53,11 @@ CallbackMode parseCallbackMode(std::string_view field, const std::string& s) {
 const ParamTable<PolicyNodeOptions>& PolicyNodeOptions::paramTable() {
   static const ParamTable<PolicyNodeOptions> table = [] {
     ParamTable<PolicyNodeOptions> t;
+    t.choice("task", FCMNET_PARAM_FIELD(task), {"pathfinding", "smac"},
+             "the task (the world's ~task): sizes ~init_seed's weights, checks the weights'");
+    t.string("map", FCMNET_PARAM_FIELD(smac_map), "smac: the map (the world's ~map)");
+    t.string("smac_data_dir", FCMNET_PARAM_FIELD(smac_data_dir),
+             "smac: the directory of units.json and maps/ (the world's ~smac_data_dir)");
     t.integer("robots", FCMNET_PARAM_FIELD(robots), 2, 16, "team size (must match the weights)");
     t.integer("index", FCMNET_PARAM_FIELD(index), 0, 15, "this robot (< ~robots)").required();
     t.string("weights", FCMNET_PARAM_FIELD(weights), "weight file, full or actor-only");
@@ -165,6 +172,28 @@ void checkPeerNodeName(ParamReader& p, const PolicyNodeOptions& o) {
            "starting with a letter; '/' only between parts");
 }
 
+/// A SMAC team: the map loads, ~robots is its agent count; its sizes are kept for the weights.
+void loadSmacSizes(ParamReader& p, PolicyNodeOptions& o) {
+  if (!o.isSmac()) return;
+  if (o.smac_data_dir.empty())
+    p.fail("smac_data_dir", "''",
+           "the directory of units.json and maps/ with ~task smac (team.launch passes the "
+           "package's config/smac)");
+  smac::Sizes z;
+  try {
+    z = smac::sizesOf(train::loadSmacMap(o.smac_data_dir, o.smac_map).map);
+  } catch (const std::invalid_argument& e) {
+    p.fail("map", o.smac_map, std::string("a map file under ~smac_data_dir (") + e.what() + ")");
+  }
+  if (o.robots != z.n_agents)
+    p.fail("robots", std::to_string(o.robots),
+           std::to_string(z.n_agents) + " (the agents of ~map " + o.smac_map + ")");
+  o.task_obs_dim = z.obs_dim;
+  // The trainer's critic input (smac.critic_own_obs, its default): own observation, then state.
+  o.task_state_dim = z.state_dim + z.obs_dim;
+  o.task_num_actions = z.n_actions;
+}
+
 /// Signed weights (docs/security.md): weights from ~weights_topic must be signed under this key,
 /// read here.
 void readWeightsPublicKey(ParamReader& p, PolicyNodeOptions& o) {
@@ -190,6 +219,7 @@ PolicyNodeOptions PolicyNodeOptions::fromParams(ParamReader& p) {
   checkInitParameters(p, o);
   checkWaitForWeights(p, o);
   checkPeerNodeName(p, o);
+  loadSmacSizes(p, o);
   readWeightsPublicKey(p, o);
   TeamAuthOptions auth = o.auth();
   auth.check(p);
@@ -212,6 +242,13 @@ ModelConfig effectivePolicyConfig(ModelConfig config, const PolicyNodeOptions& o
     throw std::invalid_argument("parameter ~robots = " + std::to_string(o.robots) +
                                 " does not match the weights, which are for " +
                                 std::to_string(config.num_agents) + " robots");
+  if (o.isSmac() && (config.obsDim() != o.task_obs_dim || config.num_actions != o.task_num_actions))
+    throw std::invalid_argument(
+        "parameter ~map = " + o.smac_map + " does not match the weights: the map has " +
+        std::to_string(o.task_obs_dim) + " observation values and " +
+        std::to_string(o.task_num_actions) + " actions, the weights " +
+        std::to_string(config.obsDim()) + " and " + std::to_string(config.num_actions) +
+        " (weights of a run on this map: task smac, smac.map " + o.smac_map + ")");
   if (config.variant == Variant::kCommnet)
     throw std::invalid_argument(
         "the commnet variant's communication is not a chain of messages: run it centrally "
@@ -247,6 +284,11 @@ ActorModel loadActorModel(const PolicyNodeOptions& o) {
     config.variant = o.variant;
     config.num_agents = o.robots;
     config.bits = o.bits;
+    if (o.isSmac()) {
+      config.num_actions = o.task_num_actions;
+      config.task_obs_dim = o.task_obs_dim;
+      config.task_state_dim = o.task_state_dim;
+    }
     config.validate();
     const NetworkSpec spec = actorSpec(config);
     actor = Parameters<float>(spec.layout());

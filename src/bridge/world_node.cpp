@@ -24,81 +24,6 @@
 
 namespace fcmnet::bridge {
 
-const ParamTable<WorldNodeOptions>& WorldNodeOptions::paramTable() {
-  static const ParamTable<WorldNodeOptions> table = [] {
-    ParamTable<WorldNodeOptions> t;
-    t.integer("robots", FCMNET_PARAM_FIELD(arena.num_agents), 2, 16, "team size n");
-    t.choice("preset", FCMNET_PARAM_FIELD(arena.preset), {"reference", "bullet_contacts"},
-             "arena preset");
-    t.integer("max_steps", FCMNET_PARAM_FIELD(arena.max_steps), 1, 1000000,
-              "episode time limit [steps]");
-    t.real("success_radius_m", FCMNET_PARAM_FIELD(arena.success_radius_m), 1e-3, 10.0,
-           "success when every robot is this close to its goal [m]");
-    t.real("goal_teleport_prob", FCMNET_PARAM_FIELD(arena.goal_teleport_prob), 0.0, 1.0,
-           "per goal and step");
-    t.boolean("walls", FCMNET_PARAM_FIELD(arena.walls), "bullet_contacts only: static walls");
-    t.integer("seed", FCMNET_PARAM_FIELD(seed), 0, INT32_MAX, "arena seed");
-    t.real("rate_hz", FCMNET_PARAM_FIELD(rate_hz), 0.0, 10000.0,
-           "0: lockstep; else a fixed control rate [Hz]");
-    t.real("max_rate_hz", FCMNET_PARAM_FIELD(max_rate_hz), 0.0, 100000.0,
-           "lockstep only: start a step at most this often, wall clock (0: no cap) [Hz]");
-    t.real("deadline_s", FCMNET_PARAM_FIELD(deadline_s), 1e-4, 60.0,
-           "wait at most this long for a step's actions [s]");
-    t.real("wait_for_robots_s", FCMNET_PARAM_FIELD(wait_for_robots_s), 0.0, 600.0,
-           "at start, wait this long for all robots to connect [s]");
-    t.integer("max_episodes", FCMNET_PARAM_FIELD(max_episodes), 0, INT32_MAX,
-              "exit after this many episodes (0: forever)");
-    t.string("world_frame", FCMNET_PARAM_FIELD(world_frame), "fixed frame (not empty)");
-    t.boolean("publish_markers", FCMNET_PARAM_FIELD(publish_markers), "markers for rviz");
-    t.real("marker_rate_hz", FCMNET_PARAM_FIELD(marker_rate_hz), 0.0, 10000.0,
-           "markers at most this often, wall clock (0: every step) [Hz]");
-    teamAuthParamRows(t, FCMNET_PARAM_FIELD(auth));
-    t.boolean("enable_services", FCMNET_PARAM_FIELD(enable_services),
-              "offer ~pause and ~reset (unauthenticated)");
-    return t;
-  }();
-  return table;
-}
-
-namespace {
-// The rules across world_node's parameters.
-
-void checkWorldFrame(const WorldNodeOptions& o) {
-  if (o.world_frame.empty())
-    throw std::invalid_argument("parameter ~world_frame must not be empty");
-}
-
-/// A fixed rate already paces the world; the cap is for lockstep.
-void checkRateCap(ParamReader& p, const WorldNodeOptions& o) {
-  if (o.rate_hz > 0 && o.max_rate_hz > 0)
-    p.fail(
-        "max_rate_hz", WorldNodeOptions::paramTable().row("max_rate_hz").value(o),
-        "0 when ~rate_hz is set (a fixed rate already paces the world; the cap is for lockstep)");
-}
-}  // namespace
-
-WorldNodeOptions WorldNodeOptions::fromParams(ParamReader& p) {
-  WorldNodeOptions o;
-  paramTable().read(p, o);
-  checkWorldFrame(o);
-  o.auth.check(p);
-  p.finish();
-  checkRateCap(p, o);
-  o.arena.validate();
-  return o;
-}
-
-sim::WorldStepperOptions WorldNodeOptions::stepper() const {
-  sim::WorldStepperOptions s;
-  s.arena = arena;
-  s.seed = seed;
-  s.rate_hz = rate_hz;
-  s.max_rate_hz = max_rate_hz;
-  s.deadline_s = deadline_s;
-  s.max_episodes = max_episodes;
-  return s;
-}
-
 namespace {
 std::string robotNs(int i) {
   return "robot_" + std::to_string(i);
@@ -120,8 +45,10 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
     : nh_(nh),
       opt_(options),
       n_(options.arena.num_agents),
-      stepper_(options.stepper()),
-      gate_(n_),
+      world_(options.makeWorld()),
+      arena_(dynamic_cast<sim::WorldStepper*>(world_.get())),
+      smac_(dynamic_cast<train::SmacWorldStepper*>(world_.get())),
+      gate_(n_, world_->numActions()),
       policy_steps_(n_) {
   ros::NodeHandle pnh("~");
   // This run (docs/security.md, "Runs"): a fresh nonce, in every tag the world makes and checks.
@@ -167,9 +94,9 @@ WorldNode::WorldNode(ros::NodeHandle nh, const WorldNodeOptions& options)
     pace << "lockstep, at most " << opt_.max_rate_hz << " Hz";
   else
     pace << "lockstep";
-  ROS_INFO("world: %d robots, preset %s, seed %lu, %s, deadline %.3f s", n_,
-           opt_.arena.preset.c_str(), static_cast<unsigned long>(opt_.seed), pace.str().c_str(),
-           opt_.deadline_s);
+  ROS_INFO("world: %d robots, %s %s, seed %lu, %s, deadline %.3f s", n_,
+           smac_ ? "smac map" : "preset", smac_ ? opt_.smac_map.c_str() : opt_.arena.preset.c_str(),
+           static_cast<unsigned long>(opt_.seed), pace.str().c_str(), opt_.deadline_s);
 }
 
 WorldNode::~WorldNode() {
@@ -204,12 +131,12 @@ void WorldNode::onAction(int robot, const ros::MessageEvent<const fcmnet::Action
     const fcmnet::Action& a = *msg;
     // team_node: a robot's action object handed over in-process is authentic (own_messages.h).
     const bool own = opt_.auth.team_key && opt_.team_queue && isOwn(msg);
-    sim::ActionOffer offer = actionOffer(a);
+    sim::ActionOffer offer = actionOffer(a, gate_.numActions());
     offer.carries_run = offer.carries_run || own;
     offer.sized = offer.sized && !receivedOversized(msg);  // malformed (rejected_actions)
     std::lock_guard<std::mutex> lock(mutex_);
-    const sim::ActionVerdict v =
-        gate_.offer(robot, offer, [&] { return authenticAction(opt_.auth, a, own); });
+    const sim::ActionVerdict v = gate_.offer(
+        robot, offer, [&] { return authenticAction(opt_.auth, a, own, gate_.numActions()); });
     if (v == sim::ActionVerdict::kUnauthenticated) {
       ROS_WARN_THROTTLE(5.0,
                         "world: dropped unauthenticated action on robot_%d/action (from %s, "
@@ -310,7 +237,8 @@ void WorldNode::waitForRobots() {
 }
 
 void WorldNode::publishStep() {
-  const ros::Time stamp(stepper_.simTime());
+  if (smac_) return publishSmacStep();
+  const ros::Time stamp(world_->simTime());
   // In team_node the robots stamp their messages in this process: give them this step's time now,
   // not when roscpp's own /clock subscription gets round to it.
   if (opt_.team_queue && ros::Time::isSimTime()) ros::Time::setNow(stamp);
@@ -322,7 +250,7 @@ void WorldNode::publishStep() {
   // own (team_node has none): an in-process reader would get them untagged and would have to
   // recognise them (isOwn) to take them.
   const bool own = opt_.team_queue && opt_.auth.team_key;
-  const sim::Arena& arena = stepper_.arena();
+  const sim::Arena& arena = arena_->arena();
   // With a key every tag names this run (without one the messages stay as they were: run 0).
   const uint64_t run = opt_.auth.team_key ? run_.nonce : 0;
   const std::string& ns = opt_.auth.team_namespace;
@@ -345,11 +273,12 @@ void WorldNode::publishStep() {
 }
 
 void WorldNode::publishForObservers() {
-  const ros::Time stamp(stepper_.simTime());
+  const ros::Time stamp(world_->simTime());
   rosgraph_msgs::Clock clock;
   clock.clock = stamp;
   clock_pub_.publish(clock);
-  const sim::Arena& arena = stepper_.arena();
+  if (smac_) return publishSmacObservers(stamp);
+  const sim::Arena& arena = arena_->arena();
   std::vector<geometry_msgs::TransformStamped> tfs;
   tfs.reserve(2 * n_);
   for (int i = 0; i < n_; ++i) {
@@ -369,7 +298,7 @@ void WorldNode::publishForObservers() {
         std::lock_guard<std::mutex> lock(mutex_);
         reports = policy_steps_;
       }
-      marker_pub_.publish(worldMarkers(stepper_.snapshot(), reports, opt_.world_frame, stamp));
+      marker_pub_.publish(worldMarkers(arena_->snapshot(), reports, opt_.world_frame, stamp));
     }
   }
 }
@@ -405,8 +334,8 @@ void WorldNode::publishStats(const sim::StepOutcome& step, double wait_s) {
     stats.future_actions = gate_.counters().future;
   }
   stats.last_step_wait_s = wait_s;
-  stats.episodes_done = stepper_.episodesDone();
-  stats.successes = stepper_.successes();
+  stats.episodes_done = world_->episodesDone();
+  stats.successes = world_->successes();
   stats_pub_.publish(stats);
 }
 
@@ -417,16 +346,16 @@ bool WorldNode::prepareStep() {
   if (reset_requested_) {
     reset_requested_ = false;
     lock.unlock();
-    if (auto e = stepper_.reset(Clock::now())) publishEpisodeEnd(*e);
+    if (auto e = world_->reset(Clock::now())) publishEpisodeEnd(*e);
     lock.lock();
   }
-  gate_.open(stepper_.currentEpisode(), stepper_.currentStep());
+  gate_.open(world_->currentEpisode(), world_->currentStep());
   return true;
 }
 
 void WorldNode::run() {
   waitForRobots();
-  stepper_.start(Clock::now());
+  world_->start(Clock::now());
   std::unique_ptr<TeamQueueDriver> driver;
   if (opt_.team_queue) driver = std::make_unique<TeamQueueDriver>();
   std::vector<int> actions;
@@ -437,7 +366,7 @@ void WorldNode::run() {
     uint32_t missed = 0;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      gate_.setDeadline(stepper_.actionDeadline(Clock::now()));
+      gate_.setDeadline(world_->actionDeadline(Clock::now()));
       if (driver) {
         // team_node: this thread runs the robots' callbacks itself until the actions are in.
         lock.unlock();
@@ -446,22 +375,22 @@ void WorldNode::run() {
               std::lock_guard<std::mutex> l(mutex_);
               return gate_.due(Clock::now()) || !ros::ok();
             },
-            ros::WallDuration(stepper_.actionWaitS()));
+            ros::WallDuration(world_->actionWaitS()));
         lock.lock();
       } else {
         cv_.wait_until(lock, gate_.deadline(), [&] { return gate_.complete() || !ros::ok(); });
       }
       // Anything arriving from now on is for a finished step.
-      missed = gate_.close(actions);
+      missed = gate_.close(actions, world_->missingAction());
     }
     const double wait_s = secondsBetween(t0, Clock::now());
     if (!ros::ok()) break;
     publishForObservers();  // this step's state, before the arena moves on
-    const sim::StepOutcome step = stepper_.step(actions, missed, Clock::now());
+    const sim::StepOutcome step = world_->step(actions, missed, Clock::now());
     if (step.ended) publishEpisodeEnd(*step.ended);
     publishStats(step, wait_s);
-    if (stepper_.finished()) break;
-    const Clock::time_point next = stepper_.nextStepAt(t0, Clock::now());
+    if (world_->finished()) break;
+    const Clock::time_point next = world_->nextStepAt(t0, Clock::now());
     std::this_thread::sleep_until(next);
   }
 }
@@ -472,7 +401,7 @@ std::string WorldNode::summaryJson() const {
     std::lock_guard<std::mutex> lock(mutex_);
     counters = gate_.counters();
   }
-  return stepper_.summaryJson(counters);
+  return world_->summaryJson(counters);
 }
 
 int runWorldNode(ros::NodeHandle& nh, ros::NodeHandle& pnh) {

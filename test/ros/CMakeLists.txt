@@ -162,3 +162,8 @@ set_tests_properties(fcmnet_attack_suite fcmnet_attack_suite_single_process
                      PROPERTIES TIMEOUT 500 RESOURCE_LOCK fcmnet_attack_suite)
 set_tests_properties(fcmnet_attack_suite_training fcmnet_attack_suite_training_no_auth
                      PROPERTIES TIMEOUT 200 RESOURCE_LOCK fcmnet_attack_suite)
+
+# SMAC on ROS (~task smac): a 3m team's actions are the in-process model's greedy actions.
+add_rostest_gtest(test_smac_team smac_team.test test_smac_team.cpp)
+target_compile_options(test_smac_team PRIVATE ${FCMNET_WARNINGS})
+target_link_libraries(test_smac_team fcmnet_bridge ${catkin_LIBRARIES})

@@ -36,8 +36,9 @@
 
 namespace fcmnet::bridge {
 
-/// An action's logits: empty or one per action (actionSized); more is oversized.
-constexpr uint32_t kBoundedLogits = 5;
+/// An action's logits: empty or one per action (actionSized: 5 in the path-finding arena, a SMAC
+/// map's 6 + enemies); more than any model has (ModelConfig::num_actions' bound) is oversized.
+constexpr uint32_t kBoundedLogits = 128;
 
 template <class M>
 struct Bounded {

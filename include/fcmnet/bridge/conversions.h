@@ -35,6 +35,10 @@ void fillCriticState(const sim::Arena& arena, int i, const ros::Time& stamp,
 /// Checks an incoming observation / critic state: team size, robot index, data size, finite values.
 /// Returns an empty string when valid, else what is wrong.
 std::string validateObservation(const fcmnet::Observation& msg, int robots, int robot);
+/// The same for a task's sizes (a SMAC map's): data of `obs_dim` floats, and avail_actions empty
+/// (every action) or `num_actions` values of 0 / 1 with at least one 1.
+std::string validateObservation(const fcmnet::Observation& msg, int robots, int robot, int obs_dim,
+                                int num_actions);
 std::string validateCriticState(const fcmnet::CriticState& msg, int robots, int robot);
 
 /// The critic state's own position, own goal and own velocity (its first six floats).

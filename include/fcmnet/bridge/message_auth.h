@@ -106,14 +106,17 @@ bool authenticObservation(const TeamAuthOptions& auth, const fcmnet::Observation
 bool authenticCriticState(const TeamAuthOptions& auth, const fcmnet::CriticState& msg);
 
 /// Whether an action's sizes are an action's: logits empty (a scripted robot) or one per action
-/// (sim::kNumActions). Checked before a tag is computed over them.
-bool actionSized(const fcmnet::Action& msg);
+/// (`num_actions`: sim::kNumActions in the path-finding arena, the task's in a SMAC world).
+/// Checked before a tag is computed over them.
+bool actionSized(const fcmnet::Action& msg, int num_actions = sim::kNumActions);
 /// Whether an action passes `auth` (as authenticObservation; `own`: one this process published
 /// itself, own_messages.h, authentic without a check). An action that is not actionSized() does
 /// not (its tag is not computed).
-bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& msg, bool own = false);
-/// An action's fields for the world's acceptance rule (fcmnet/sim/world_stepper.h).
-sim::ActionOffer actionOffer(const fcmnet::Action& msg);
+bool authenticAction(const TeamAuthOptions& auth, const fcmnet::Action& msg, bool own = false,
+                     int num_actions = sim::kNumActions);
+/// An action's fields for the world's acceptance rule (fcmnet/sim/world_stepper.h), its sizes
+/// judged for a task of `num_actions` actions.
+sim::ActionOffer actionOffer(const fcmnet::Action& msg, int num_actions = sim::kNumActions);
 
 /// The world's acceptance rule (sim::checkAction) for a message on robot_<robot>/action while it
 /// waits for step (wait_episode, wait_step), in this order: malformed (another robot's index, an

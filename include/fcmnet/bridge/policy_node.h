@@ -74,6 +74,15 @@ std::string toString(CallbackMode m);
 CallbackMode parseCallbackMode(std::string_view field, const std::string& s);
 
 struct PolicyNodeOptions {
+  /// The task the team acts in (~task: pathfinding | smac; the world's ~task). With smac, the map
+  /// `smac_map` of `smac_data_dir` sizes freshly initialised weights (its observation, state and
+  /// action counts, read at start-up into the task_* fields) and is checked against weights from a
+  /// file or the topic; ~robots must be its agent count.
+  std::string task = "pathfinding";
+  std::string smac_map = "3m";
+  std::string smac_data_dir;
+  int task_obs_dim = 0, task_state_dim = 0, task_num_actions = 0;  ///< smac: the map's
+  bool isSmac() const { return task == "smac"; }
   int index = 0;           ///< this robot, i in robot_<i>
   int robots = 5;          ///< team size n (must match the weights)
   std::string weights;     ///< weight file, full or actor-only; empty: init_seed (testing)

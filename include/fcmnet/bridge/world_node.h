@@ -31,11 +31,19 @@
 #include "fcmnet/bridge/message_auth.h"
 #include "fcmnet/bridge/params.h"
 #include "fcmnet/sim/world_stepper.h"
+#include "fcmnet/train/smac_world.h"
 
 namespace fcmnet::bridge {
 
 /// Start-up options of the world node, filled from `~` parameters in one place.
 struct WorldNodeOptions {
+  /// The task stepped (~task): pathfinding (the arena: `arena`) | smac (the map `smac_map` of
+  /// `smac_data_dir`, loaded at start-up into `smac`; ~robots must be its agent count).
+  std::string task = "pathfinding";
+  std::string smac_map = "3m";
+  std::string smac_data_dir;
+  std::shared_ptr<const train::SmacMapData> smac;
+  bool isSmac() const { return task == "smac"; }
   sim::ArenaOptions arena;
   uint64_t seed = 0;
   double rate_hz = 0.0;  ///< 0: lockstep, step as soon as all actions are in [Hz]
@@ -64,6 +72,8 @@ struct WorldNodeOptions {
   static WorldNodeOptions fromParams(ParamReader& params);
   /// What the ROS-free stepper needs of them.
   sim::WorldStepperOptions stepper() const;
+  /// The task's stepper: a WorldStepper (pathfinding) or a train::SmacWorldStepper (smac).
+  std::unique_ptr<sim::SteppedWorld> makeWorld() const;
 };
 
 class WorldNode {
@@ -98,6 +108,8 @@ class WorldNode {
   bool prepareStep();
   void publishStep();          ///< observations and critic states: starts a step
   void publishForObservers();  ///< clock, tf, markers of the current step
+  void publishSmacStep();      ///< publishStep of a SMAC world (world_node_smac.cpp)
+  void publishSmacObservers(const ros::Time& stamp);  ///< tf and markers of a SMAC world
   void publishEpisodeEnd(const sim::EpisodeEnd& e);
   void publishStats(const sim::StepOutcome& step, double wait_s);
 
@@ -107,7 +119,10 @@ class WorldNode {
   /// and empty of the robot's own action; every message is checked and counted as it is read.
   InlineCallbackQueue inline_queue_;
   int n_;
-  sim::WorldStepper stepper_;  ///< the loop thread's
+  /// The task (the loop thread's): world_ is arena_ or smac_, the other null.
+  std::unique_ptr<sim::SteppedWorld> world_;
+  sim::WorldStepper* arena_ = nullptr;
+  train::SmacWorldStepper* smac_ = nullptr;
 
   ros::Publisher clock_pub_, result_pub_, stats_pub_, marker_pub_, run_pub_;
   RunIdentity run_;  ///< this run (drawn at start; its nonce is in every tag with a key)
