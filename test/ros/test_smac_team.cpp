@@ -68,6 +68,13 @@ class Recorder {
     *act = a->second;
     return true;
   }
+  /// Every subscription has its publisher connected (the world's observations, each robot's
+  /// actions): from now on nothing they publish is missed.
+  bool connected() const {
+    for (const auto& sub : subs_)
+      if (sub.getNumPublishers() == 0) return false;
+    return true;
+  }
   /// Episodes whose first observation came, in arrival order.
   std::vector<uint64_t> starts() {
     std::lock_guard<std::mutex> l(mutex_);
@@ -117,7 +124,9 @@ TEST(SmacTeam, ActionsAreTheInProcessModelsGreedyActions) {
   ros::AsyncSpinner spinner(2);
   spinner.start();
 
-  // A fresh episode from its first step: reset the world once subscribed.
+  // A fresh episode from its first step: reset the world once every link is up.
+  ASSERT_TRUE(fcmnet::test::waitFor([&] { return rec.connected(); }, timeout_s))
+      << "not every observation and action topic connected";
   ASSERT_TRUE(ros::service::waitForService("/world/reset", ros::Duration(timeout_s)));
   ASSERT_TRUE(fcmnet::test::waitFor([&] { return !rec.starts().empty(); }, timeout_s))
       << "the world never started an episode";

@@ -31,8 +31,15 @@ TEST(SmacWorld, StepsTheEngineAsAPlainEnvWithTheSameActions) {
   EXPECT_EQ(w.numAgents(), 3);
   EXPECT_EQ(w.numActions(), 9);  // 6 + 3 enemies
   std::vector<float> a(size_t(ref.obsDim())), b(a.size());
-  const std::vector<int> moves = {smac::kEast, smac::kNorth, smac::kStop};
-  for (int s = 0; s < 12; ++s) {
+  // Walk east (towards the enemies) and attack the first enemy in range: a fight, with deaths.
+  for (int s = 0; s < 40 && !ref.ended(); ++s) {
+    std::vector<int> moves(3);
+    for (int i = 0; i < 3; ++i) {
+      int m = ref.availAction(i, smac::kEast) ? int(smac::kEast) : w.defaultAction(i);
+      for (int j = 2; j >= 0; --j)
+        if (ref.availAction(i, smac::kAttackFirst + j)) m = smac::kAttackFirst + j;
+      moves[size_t(i)] = m;
+    }
     for (int i = 0; i < 3; ++i) {
       w.env().observation(i, a.data());
       ref.observation(i, b.data());
@@ -40,10 +47,13 @@ TEST(SmacWorld, StepsTheEngineAsAPlainEnvWithTheSameActions) {
     }
     const sim::StepOutcome out = w.step(moves, 0, TP());
     ref.step(moves.data());
+    EXPECT_EQ(w.appliedActions(), moves);
     EXPECT_EQ(out.step, uint32_t(s + 1));
     EXPECT_EQ(out.total_steps, uint64_t(s + 1));
     EXPECT_DOUBLE_EQ(out.sim_time_s, 0.5 * (s + 1));  // 8 ticks of 1/16 s per agent step
+    EXPECT_EQ(out.ended.has_value(), ref.ended());
   }
+  EXPECT_EQ(w.unavailableActions(), std::vector<uint32_t>({0, 0, 0}));
 }
 
 TEST(SmacWorld, MissingAndUnavailableActionsBecomeStopAndOnlyTheLatterAreCounted) {
