@@ -1,6 +1,7 @@
 // `fcmnet eval --task smac` run as a subprocess (docs/smac.md): a few greedy episodes of a
 // freshly initialised 3m model give a win rate and its 95% half-width in [0, 1] that agree with
-// the episodes; an unknown map is a usage error naming --map, the value and the maps there are.
+// the episodes; the shipped 3m team wins; an unknown map is a usage error naming --map, the value
+// and the maps there are.
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
@@ -54,6 +55,22 @@ TEST_F(ToolsCli, EvalSmacReportsAWinRate) {
   }
   EXPECT_DOUBLE_EQ(win, won / 3.0);
   EXPECT_DOUBLE_EQ(win, j.at("success_rate").get<double>());
+}
+
+// The shipped 3m team (models/smac_3m_fcmnet, trained by scripts/train_smac 3m: plain MAPPO, no
+// scripted expert) wins its greedy episodes on seeds no training run chose; a fresh model of the
+// same sizes does not, so the check tells a trained team from an untrained one.
+TEST_F(ToolsCli, ShippedSmac3mTeamWinsItsGreedyEpisodes) {
+  const std::string cmd = " --task smac --map 3m --episodes 32 --seed 2000 --threads 1 --brief";
+  const Result r = run("eval --weights models/smac_3m_fcmnet.safetensors" + cmd);
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j.at("episodes").get<int>(), 32);
+  EXPECT_GE(j.at("win_rate").get<double>(), 0.9) << r.out;
+  write3mModel(path("fresh3m.st"));
+  const Result f = run("eval --weights " + path("fresh3m.st") + cmd);
+  ASSERT_EQ(f.status, 0) << f.err;
+  EXPECT_LT(nlohmann::json::parse(f.out).at("win_rate").get<double>(), 0.5) << f.out;
 }
 
 TEST_F(ToolsCli, EvalSmacNamesAnUnknownMap) {
