@@ -11,7 +11,7 @@
   <arg name="seed" default="0" doc="arena seed"/>
   <arg name="rviz" default="false" doc="start rviz with rviz/team.rviz"/>
   <arg name="controller" default="policy" doc="policy: FCMNet policy nodes; oracle: scripted robots that know their own goal"/>
-  <arg name="weights" default="" doc="policy: weight file (safetensors); task smac: a SMAC run's weights for the map, and without weights, init_seed and weights_topic untrained weights from init_seed 1 (no SMAC team is shipped); path-finding: empty, with no init_seed and no weights_topic: the shipped team of this size (n = 5: models/fcmnet_fixed.safetensors; others: models/fcmnet_n&lt;N&gt;_noexpert.safetensors, where shipped)"/>
+  <arg name="weights" default="" doc="policy: weight file (safetensors); task smac: a SMAC run's weights for the map; without weights, init_seed and weights_topic the map's shipped team (3m: models/smac_3m_fcmnet.safetensors), else untrained weights from init_seed 1; path-finding: empty, with no init_seed and no weights_topic: the shipped team of this size (n = 5: models/fcmnet_fixed.safetensors; others: models/fcmnet_n&lt;N&gt;_noexpert.safetensors, where shipped)"/>
   <arg name="init_seed" default="-1" doc="policy without weights: fresh weights from this seed (testing)"/>
   <arg name="variant" default="fcmnet" doc="policy with init_seed: fcmnet | nocomm (an error beside weights)"/>
   <arg name="bits" default="0" doc="policy with init_seed: 0 or 20 (binarized messages; an error beside weights)"/>
@@ -48,9 +48,13 @@
        Other team sizes need weights (or init_seed / weights_topic), or controller:=oracle. -->
   <arg name="shipped_sizes" value="5 2 3 8"/>
   <arg name="shipped_weights" value="$(eval (find('fcmnet') + ('/models/fcmnet_fixed.safetensors' if int(robots) == 5 else '/models/fcmnet_n' + str(robots) + '_noexpert.safetensors')) if str(robots) in str(shipped_sizes).split() else '')"/>
+  <!-- SMAC: the shipped team of a map is models/smac_<map>_fcmnet.safetensors (docs/smac.md);
+       a map without one gets untrained weights from init_seed 1. -->
+  <arg name="shipped_smac_maps" value="3m"/>
+  <arg name="shipped_smac_weights" value="$(eval find('fcmnet') + '/models/smac_' + map + '_fcmnet.safetensors' if map in str(shipped_smac_maps).split() else '')"/>
   <arg name="no_weights" value="$(eval controller == 'policy' and weights == '' and int(init_seed) &lt; 0 and weights_topic == '')"/>
-  <arg name="default_weights" value="$(eval (shipped_weights if task != 'smac' else '') if no_weights else weights)"/>
-  <arg name="default_init_seed" value="$(eval 1 if (no_weights and task == 'smac') else init_seed)"/>
+  <arg name="default_weights" value="$(eval (shipped_weights if task != 'smac' else shipped_smac_weights) if no_weights else weights)"/>
+  <arg name="default_init_seed" value="$(eval 1 if (no_weights and task == 'smac' and shipped_smac_weights == '') else init_seed)"/>
 
   <param name="/use_sim_time" value="true"/>
 
