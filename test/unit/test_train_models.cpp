@@ -286,3 +286,32 @@ TEST(ShippedModels, TheLaunchFilesKnowEveryShippedTeamSize) {
     EXPECT_EQ(text.substr(at + key.size(), end - at - key.size()), want) << f;
   }
 }
+
+TEST(ShippedModels, TheTeamLaunchKnowsEveryShippedSmacMap) {
+  // team.launch task:=smac runs models/smac_<map>_fcmnet.safetensors for the maps it lists in
+  // `shipped_smac_maps`: the list must be the SMAC models present, each with its options file.
+  std::vector<std::string> maps;
+  for (const auto& e : std::filesystem::directory_iterator("models")) {
+    const std::string f = e.path().filename().string();
+    const std::string head = "smac_", tail = "_fcmnet.safetensors";
+    if (f.size() > head.size() + tail.size() && f.rfind(head, 0) == 0 &&
+        f.compare(f.size() - tail.size(), tail.size(), tail) == 0) {
+      const std::string map = f.substr(head.size(), f.size() - head.size() - tail.size());
+      EXPECT_TRUE(std::filesystem::exists("models/smac_" + map + "_fcmnet.yaml")) << map;
+      EXPECT_TRUE(std::filesystem::exists("config/smac/maps/" + map + ".json")) << map;
+      maps.push_back(map);
+    }
+  }
+  std::sort(maps.begin(), maps.end());
+  std::string want;
+  for (const auto& m : maps) want += (want.empty() ? "" : " ") + m;
+  std::ifstream in("launch/team.launch");
+  ASSERT_TRUE(in);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string key = "<arg name=\"shipped_smac_maps\" value=\"";
+  const size_t at = text.find(key);
+  ASSERT_NE(at, std::string::npos) << "team.launch has no shipped_smac_maps argument";
+  const size_t end = text.find('"', at + key.size());
+  EXPECT_EQ(text.substr(at + key.size(), end - at - key.size()), want);
+  EXPECT_FALSE(maps.empty()) << "no SMAC team shipped";
+}
