@@ -93,6 +93,9 @@ DeployNodeOptions DeployNodeOptions::fromParams(ParamReader& p) {
   DeployNodeOptions o;
   o.deploy = DeployAdapterOptions::fromParams(p);
   o.policy = PolicyNodeOptions::fromParams(p);  // finish(): no unknown parameters
+  if (o.policy.isSmac())  // the adapter builds path-finding observations from poses and goals
+    p.fail("task", o.policy.task,
+           "allowed: pathfinding (deploy mode drives bases through the path-finding observation)");
   o.deploy.team_key = o.policy.team_key;
   o.deploy.require_auth = o.policy.require_auth;
   if (o.deploy.goal_auth && !o.deploy.team_key)

@@ -91,6 +91,19 @@ TEST(DeployParams, ErrorsNameParameterValueAndAllowed) {
   EXPECT_FALSE(deployError(robot0()).size());
 }
 
+TEST(DeployParams, RefusesTheSmacTask) {
+  // A policy node's SMAC parameters that are valid for a policy node (3m, its agent count): the
+  // deploy adapter builds path-finding observations, so ~task smac is refused by name.
+  XmlRpc::XmlRpcValue v = robot0();
+  v["robots"] = 3;
+  v["task"] = std::string("smac");
+  v["map"] = std::string("3m");
+  v["smac_data_dir"] = std::string("config/smac");  // tests run from the repository root
+  const std::string e = deployError(v);
+  EXPECT_NE(e.find("/robot_0/deploy/task = smac"), std::string::npos) << e;
+  EXPECT_NE(e.find("pathfinding"), std::string::npos) << e;
+}
+
 TEST(GoalRelayParams, DefaultsAndErrors) {
   XmlRpc::XmlRpcValue v;
   v["robots"] = 3;
