@@ -109,8 +109,7 @@ EvalResult evaluateGreedyOn(const ModelConfig& config, const Parameters<float>& 
     net.forward(actor.data(), fa);
     const uint8_t* avail = task.availActions();
     for (size_t r = 0; r < rows; ++r)
-      actions[r] = avail ? maskedArgmax(logits.data() + r * A, avail + r * A, A)
-                         : argmaxAction(logits.data() + r * A, A);
+      actions[r] = maskedArgmaxAction(logits.data() + r * A, avail ? avail + r * A : nullptr, A);
     task.step(actions.data());
     h.swap(h2);
     c.swap(c2);

@@ -406,7 +406,7 @@ bool RolloutCollector::collect(const Parameters<float>& actor, const Parameters<
           const float* z = logits_.data() + r * A_;
           const double u = actionUniform(keys_[e], i);
           const uint8_t* av = avail ? avail + r * A_ : nullptr;
-          const int a = av ? maskedSampleAction(z, av, A_, u) : sampleAction(z, A_, u);
+          const int a = maskedSampleAction(z, av, A_, u);
           actions_[r] = a;
           act[r] = a;
           lp[r] = av ? maskedLogProb(z, av, A_, a) : logProb(z, A_, a);

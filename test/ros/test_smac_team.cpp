@@ -6,7 +6,7 @@
 //  - every robot's published action is the in-process model's greedy action: the same weights
 //    (bridge::loadActorModel of the same options), the centralized team forward
 //    (fcmnet::TeamForward, Network::forward at batch 1) on the engine's observations with the
-//    robots' step keys, then the evaluator's masked argmax (train::maskedArgmax).
+//    robots' step keys, then the evaluator's masked argmax (maskedArgmaxAction of core/policy.h).
 // It starts from a fresh episode: it calls the world's ~reset once it is subscribed (so it sees
 // that episode from its first step whenever it came up). Equality, not timing: every wait is
 // bounded by ~timeout_s, nothing asserts on the wall clock.
@@ -28,10 +28,10 @@
 #include "fcmnet/Action.h"
 #include "fcmnet/Observation.h"
 #include "fcmnet/bridge/policy_node.h"
+#include "fcmnet/core/policy.h"
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/core/step_key.h"
 #include "fcmnet/smac/env.h"
-#include "fcmnet/train/masked_policy.h"
 #include "fcmnet/train/smac_world.h"
 #include "ros_test_util.h"
 
@@ -177,7 +177,7 @@ TEST(SmacTeam, ActionsAreTheInProcessModelsGreedyActions) {
     mem_h.swap(new_h);
     mem_c.swap(new_c);
     for (int i = 0; i < n; ++i) {
-      greedy[i] = fcmnet::train::maskedArgmax(&logits[size_t(i) * A], &t_avail[size_t(i) * A], A);
+      greedy[i] = fcmnet::maskedArgmaxAction(&logits[size_t(i) * A], &t_avail[size_t(i) * A], A);
       ASSERT_EQ(int(act[i]->action), greedy[i])
           << "episode " << episode << " step " << step << " robot " << i
           << ": the robot's action is not the in-process model's greedy action";

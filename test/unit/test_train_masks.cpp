@@ -7,13 +7,14 @@
 #include <cstdint>
 #include <vector>
 
+#include "fcmnet/core/policy.h"
 #include "fcmnet/core/random.h"
 #include "fcmnet/train/masked_policy.h"
 #include "fcmnet/train/ppo_loss.h"
 
-using fcmnet::train::maskedArgmax;
+using fcmnet::maskedArgmaxAction;
+using fcmnet::maskedSampleAction;
 using fcmnet::train::maskedLogProb;
-using fcmnet::train::maskedSampleAction;
 using fcmnet::train::policyLoss;
 using fcmnet::train::valueLoss;
 
@@ -75,12 +76,12 @@ TEST(MaskedPolicy, SamplesOnlyAvailableActionsInProportion) {
   // Greedy: the best available action, not the best logit (2 is unavailable, 3 wins; with 3
   // masked too, 1).
   const uint8_t av13[4] = {1, 1, 0, 0};
-  EXPECT_EQ(maskedArgmax(z, av, 4), 3);
-  EXPECT_EQ(maskedArgmax(z, av13, 4), 1);
+  EXPECT_EQ(maskedArgmaxAction(z, av, 4), 3);
+  EXPECT_EQ(maskedArgmaxAction(z, av13, 4), 1);
   // A dead agent: only its no-op.
   const uint8_t dead[4] = {1, 0, 0, 0};
   EXPECT_EQ(maskedSampleAction(z, dead, 4, 0.999), 0);
-  EXPECT_EQ(maskedArgmax(z, dead, 4), 0);
+  EXPECT_EQ(maskedArgmaxAction(z, dead, 4), 0);
   EXPECT_EQ(maskedLogProb(z, dead, 4, 0), 0.0);
 }
 

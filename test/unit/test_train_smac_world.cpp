@@ -3,6 +3,7 @@
 // action mask in a robot's step (RobotStep::finish) and in the world's gate.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <vector>
 
@@ -10,7 +11,6 @@
 #include "fcmnet/core/robot_step.h"
 #include "fcmnet/sim/world_stepper.h"
 #include "fcmnet/smac/env.h"
-#include "fcmnet/train/masked_policy.h"
 #include "fcmnet/train/smac_world.h"
 
 namespace fcmnet::train {
@@ -190,16 +190,27 @@ TEST(SmacWorldMask, ARobotsStepChoosesAmongTheAvailableActionsAsTheEvaluator) {
   only[size_t(worst)] = 1;
   EXPECT_EQ(run(only.data(), true, 0).action, worst);
   EXPECT_EQ(run(only.data(), false, 0.99).action, worst);
-  // Every other set: the evaluator's masked argmax of the same logits.
+  // Every other set: the best available logit (greedy), and the available action whose share of
+  // the available probability mass first passes u (sampled), worked out here from the softmax.
   for (int m = 1; m < (1 << 9); m += 37) {
     std::vector<uint8_t> avail(9);
     for (int j = 0; j < 9; ++j) avail[size_t(j)] = (m >> j) & 1;
-    EXPECT_EQ(run(avail.data(), true, 0).action, maskedArgmax(free.logits.data(), avail.data(), 9))
-        << m;
-    for (double u : {0.05, 0.5, 0.95})
-      EXPECT_EQ(run(avail.data(), false, u).action,
-                maskedSampleAction(free.logits.data(), avail.data(), 9, u))
-          << m << " " << u;
+    int best = -1;
+    double mass = 0;
+    for (int j = 0; j < 9; ++j)
+      if (avail[size_t(j)]) {
+        if (best < 0 || free.logits[size_t(j)] > free.logits[size_t(best)]) best = j;
+        mass += std::exp(double(free.logits[size_t(j)]));
+      }
+    EXPECT_EQ(run(avail.data(), true, 0).action, best) << m;
+    for (double u : {0.05, 0.5, 0.95}) {
+      int expected = -1;
+      double acc = 0;
+      for (int j = 0; j < 9 && expected < 0; ++j)
+        if (avail[size_t(j)] && (acc += std::exp(double(free.logits[size_t(j)])) / mass) > u)
+          expected = j;
+      EXPECT_EQ(run(avail.data(), false, u).action, expected) << m << " " << u;
+    }
   }
 }
 

@@ -72,12 +72,13 @@ inline void entropyGrad(const T* z, int A, T scale, T* d) {
 
 /// Index of the largest logit among the available actions (avail[j] != 0; the first one on ties),
 /// or argmaxAction(z, A) when `avail` is null: a task's action mask (train/task.h) at execution.
-/// With no available action: 0. The same rule as train::maskedArgmax (the in-process greedy
-/// evaluation), so a ROS team and the evaluator pick the same action from the same logits.
+/// With no available action: 0. The one implementation: the policy node, the rollout collector and
+/// the evaluator all call it, so a ROS team and the evaluator pick the same action from the same
+/// logits.
 template <typename T>
 inline int maskedArgmaxAction(const T* z, const uint8_t* avail, int A);
 /// Inverse-CDF sample over the available actions given a uniform u in [0, 1) (sampleAction
-/// when `avail` is null), as train::maskedSampleAction.
+/// when `avail` is null): the robots' and the rollout collector's one implementation.
 template <typename T>
 inline int maskedSampleAction(const T* z, const uint8_t* avail, int A, double u);
 
