@@ -7,7 +7,7 @@
   <arg name="preset" default="reference"/>
   <arg name="skip" default="-1" doc="index of a robot to leave out (tests: a robot that never answers)"/>
   <arg name="weights" default=""/>
-  <arg name="task" default="pathfinding" doc="policy: pathfinding | smac (the world's task)"/>
+  <arg name="task" default="pathfinding" doc="pathfinding | smac (the world's task; the oracle refuses smac)"/>
   <arg name="map" default="3m" doc="policy, task smac: the map"/>
   <arg name="smac_data_dir" default="" doc="policy, task smac: units.json and maps/"/>
   <arg name="init_seed" default="-1"/>
@@ -33,6 +33,8 @@
       <param name="index" value="$(arg i)"/>
       <param name="robots" value="$(arg robots)"/>
       <param name="preset" value="$(arg preset)"/>
+      <!-- the oracle refuses task smac by name (it plans path-finding only) -->
+      <param name="task" value="$(arg task)"/>
       <param if="$(eval team_key_file != '')" name="team_key_file" value="$(arg team_key_file)"/>
       <param name="make_team_key" value="$(arg make_team_key)"/>
       <param name="require_auth" value="$(arg require_auth)"/>

@@ -15,6 +15,8 @@ const ParamTable<OracleRobotOptions>& OracleRobotOptions::paramTable() {
     t.integer("index", FCMNET_PARAM_FIELD(index), 0, 15, "this robot (< ~robots)").required();
     t.choice("preset", FCMNET_PARAM_FIELD(arena.preset), {"reference", "bullet_contacts"},
              "the dynamics the oracle plans with");
+    t.choice("task", FCMNET_PARAM_FIELD(task), {"pathfinding"},
+             "the world's task: path-finding only (task smac has no oracle: controller policy)");
     teamAuthParamRows(t, FCMNET_PARAM_FIELD(auth));
     return t;
   }();

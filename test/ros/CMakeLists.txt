@@ -168,3 +168,4 @@ set_tests_properties(fcmnet_attack_suite_training fcmnet_attack_suite_training_n
 add_rostest_gtest(test_smac_team smac_team.test test_smac_team.cpp)
 target_compile_options(test_smac_team PRIVATE ${FCMNET_WARNINGS})
 target_link_libraries(test_smac_team fcmnet_bridge ${catkin_LIBRARIES})
+add_rostest(smac_team_single.test DEPENDENCIES test_smac_team)

@@ -122,6 +122,27 @@ TEST(OracleParams, IndexRequiredAndBelowRobots) {
   EXPECT_EQ(fcmnet::bridge::OracleRobotOptions::fromParams(p).index, 2);
 }
 
+TEST(OracleParams, RefusesTheSmacTask) {
+  // team.launch task:=smac controller:=oracle: there is no scripted SMAC player, so the oracle
+  // refuses the world's task by name, with what it allows.
+  XmlRpc::XmlRpcValue v = dict();
+  v["robots"] = 3;
+  v["index"] = 0;
+  v["task"] = std::string("smac");
+  try {
+    ParamReader p(v, "/robot_0/oracle");
+    fcmnet::bridge::OracleRobotOptions::fromParams(p);
+    FAIL() << "task smac accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("/robot_0/oracle/task = 'smac'"), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("pathfinding"), std::string::npos) << e.what();
+  }
+  v["task"] = std::string("pathfinding");
+  ParamReader p(v, "/robot_0/oracle");
+  EXPECT_EQ(fcmnet::bridge::OracleRobotOptions::fromParams(p).task, "pathfinding");
+}
+
 /// A policy node's parameters: robot 0 of 5 with the given extras.
 XmlRpc::XmlRpcValue policyParams() {
   XmlRpc::XmlRpcValue v;

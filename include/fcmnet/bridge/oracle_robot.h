@@ -6,6 +6,8 @@
 
 #include <ros/ros.h>
 
+#include <string>
+
 #include "fcmnet/CriticState.h"
 #include "fcmnet/bridge/inline_callback_queue.h"
 #include "fcmnet/bridge/message_auth.h"
@@ -18,7 +20,10 @@ struct OracleRobotOptions {
   int index = 0;            ///< this robot's index i (namespace robot_<i>)
   int robots = 5;           ///< team size n
   sim::ArenaOptions arena;  ///< dynamics the oracle plans with
-  TeamAuthOptions auth;     ///< critic states checked, actions tagged (message_auth.h)
+  /// The world's task (~task): the oracle plans path-finding only; there is no scripted SMAC
+  /// player, so `smac` is refused by name at start-up (team.launch passes the launch's task).
+  std::string task = "pathfinding";
+  TeamAuthOptions auth;  ///< critic states checked, actions tagged (message_auth.h)
   /// The node's parameters (oracle_robot.cpp; the defaults are the initialisers above).
   static const ParamTable<OracleRobotOptions>& paramTable();
   /// Reads the table, checks the rules across parameters, loads the key, then finish().
