@@ -12,6 +12,7 @@
 #include "episode_summary.h"
 #include "fcmnet/core/weights_file.h"
 #include "fcmnet/sim/arena.h"
+#include "fcmnet/train/evaluator.h"
 #include "fcmnet/train/task.h"
 #include "fcmnet/train/trainer.h"
 #include "run_weights.h"
@@ -22,7 +23,7 @@ namespace {
 /// `fcmnet eval --task smac`: greedy episodes on a SMAC map, one per copy of the task; the
 /// summary's keys plus the task's (task, map, episode_limit, win_rate, win_rate_ci95).
 int runEvalSmac(const std::string& path, RunWeights& rw, const train::TrainOptions& task_opts,
-                int episodes, uint64_t seed, int threads, bool brief) {
+                int episodes, uint64_t seed, int threads, bool brief, train::EvalActions how) {
   WeightsFile& w = rw.weights;
   train::TrainOptions o = task_opts;
   o.task = train::TaskKind::kSmac;
@@ -39,12 +40,13 @@ int runEvalSmac(const std::string& path, RunWeights& rw, const train::TrainOptio
                      std::to_string(w.config.obsDim()) + " and " +
                      std::to_string(w.config.num_actions) + " actions; the map has " +
                      std::to_string(task->obsDim()) + " and " + std::to_string(task->numActions()));
-  const train::EvalResult r = train::evaluateGreedyOn(w.config, w.actor, *task, seed, threads);
+  const train::EvalResult r = train::evaluateOn(w.config, w.actor, *task, seed, threads, how);
   nlohmann::ordered_json j;
   j["command"] = "eval";
   j["weights"] = path;
   j["source"] = rw.source;
   j["model"] = w.config.describe();
+  j["actions"] = train::toString(how);
   j["task"] = "smac";
   j["map"] = o.smac.map;
   j["robots"] = w.config.num_agents;
@@ -99,10 +101,15 @@ int runEval(Args& args) {
       parseBinarizer("--binarizer", args.choice("binarizer", "sign", {"sign", "stochastic"}));
   const bool has_team_size = args.has("robots");
   const int team_size = int(args.integer("robots", 5, 2, 16));
+  const train::EvalActions how =
+      args.choice("actions", "greedy", {"greedy", "sampled"}) == "sampled"
+          ? train::EvalActions::kSampled
+          : train::EvalActions::kGreedy;
   args.finish();
 
   RunWeights rw = loadWeightsOrRun(path);
-  if (task_word == "smac") return runEvalSmac(path, rw, task_opts, episodes, seed, threads, brief);
+  if (task_word == "smac")
+    return runEvalSmac(path, rw, task_opts, episodes, seed, threads, brief, how);
   WeightsFile& w = rw.weights;
   const ModelConfig trained = w.config;
   // Evaluation-time overrides: the layout does not depend on them, only the execution does.
@@ -123,12 +130,13 @@ int runEval(Args& args) {
   arena.num_agents = w.config.num_agents;
   arena.validate();
   const train::EvalResult r =
-      train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads);
+      train::evaluateGreedy(w.config, w.actor, arena, episodes, seed, threads, how);
   nlohmann::ordered_json j;
   j["command"] = "eval";
   j["weights"] = path;
   j["source"] = rw.source;
   j["model"] = trained.describe();
+  j["actions"] = train::toString(how);
   j["loss_prob"] = w.config.loss_prob;
   j["order"] = toString(w.config.order);
   j["binarizer"] = w.config.bits > 0 ? toString(w.config.binarizer) : "none";
@@ -181,14 +189,18 @@ int runEval(Args& args) {
 }  // namespace fcmnet::tools
 
 FCMNET_COMMAND({"eval",
-                "greedy evaluation of a weight file (JSON summary)",
+                "greedy (or sampled) evaluation of a weight file (JSON summary)",
                 "--weights FILE|RUN_DIR [--episodes 16] [--seed 0]\n"
                 "  [--loss-prob P] [--order fixed|random] [--preset reference|bullet_contacts]\n"
                 "  [--max-steps 1024] [--success-radius 0.1] [--teleport-prob 0.005]\n"
                 "  [--threads 2] [--brief]\n"
                 "  [--binarizer sign|stochastic] [--robots N]\n"
                 "  [--task pathfinding|smac] [--map 3m] [--smac-data-dir config/smac]\n"
-                "  Runs N greedy episodes (argmax actions; binarized messages use the model's\n"
+                "  [--actions greedy|sampled]\n"
+                "  Runs N greedy episodes (argmax actions; --actions sampled draws each action\n"
+                "  from the policy instead, the uniform from the step key as a robot draws it:\n"
+                "  on a SMAC map greedy episodes are nearly one episode, sampled ones differ;\n"
+                "  the summary's \"actions\" says which; binarized messages use the model's\n"
                 "  own binarizer unless --binarizer replaces it: sign(x), or bits sampled as in\n"
                 "  training)\n"
                 "  and prints mean episode length (with a 95% confidence half-width), success\n"

@@ -1,5 +1,5 @@
-// Greedy evaluation (docs/design.md §4, "The trainer's parts"): one loop over a Task, masked
-// greedy actions where the task has masks; the path-finding arrivals as the arena's extras.
+// Evaluation (docs/design.md §4, "The trainer's parts"): one loop over a Task, masked greedy (or
+// sampled) actions where the task has masks; the path-finding arrivals as the arena's extras.
 #include "fcmnet/train/evaluator.h"
 
 #include <algorithm>
@@ -10,7 +10,6 @@
 #include "fcmnet/core/policy.h"
 #include "fcmnet/core/step_key.h"
 #include "fcmnet/sim/vec_arena.h"
-#include "fcmnet/train/masked_policy.h"
 #include "fcmnet/train/rollout_collector.h"
 #include "fcmnet/train/task.h"
 
@@ -56,36 +55,45 @@ class ArrivalSteps final : public EvalExtras {
 
 }  // namespace
 
+const char* toString(EvalActions a) {
+  return a == EvalActions::kSampled ? "sampled" : "greedy";
+}
+
 EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
-                          const sim::ArenaOptions& arena, int episodes, uint64_t seed,
-                          int threads) {
+                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads,
+                          EvalActions actions) {
   if (episodes <= 0) return EvalResult{};
   const auto task = makeArenaTask(arena, episodes, seed);
   ArrivalSteps arrivals;
-  return evaluateGreedyOn(config, actor, *task, seed, threads, &arrivals);
+  return evaluateOn(config, actor, *task, seed, threads, actions, &arrivals);
 }
 
 EvalResult evaluateGreedyOn(const ModelConfig& config, const Parameters<float>& actor, Task& task,
                             uint64_t seed, int threads, EvalExtras* extras) {
+  return evaluateOn(config, actor, task, seed, threads, EvalActions::kGreedy, extras);
+}
+
+EvalResult evaluateOn(const ModelConfig& config, const Parameters<float>& actor, Task& task,
+                      uint64_t seed, int threads, EvalActions how, EvalExtras* extras) {
   EvalResult res;
   const int episodes = task.envs();
   const NetworkSpec spec = actorSpec(config);
   if (actor.size() != spec.layout().size())
-    throw std::invalid_argument("evaluateGreedyOn: actor has " + std::to_string(actor.size()) +
+    throw std::invalid_argument("evaluateOn: actor has " + std::to_string(actor.size()) +
                                 " parameters, the config's layout " +
                                 std::to_string(spec.layout().size()));
   const int n = config.num_agents, H = config.hidden, A = config.num_actions;
   if (task.agents() != n || task.numActions() != A || task.obsDim() != config.obsDim())
     throw std::invalid_argument(
-        "evaluateGreedyOn: task " + task.name() + " has " + std::to_string(task.agents()) +
-        " agents, " + std::to_string(task.numActions()) + " actions and observations of " +
+        "evaluateOn: task " + task.name() + " has " + std::to_string(task.agents()) + " agents, " +
+        std::to_string(task.numActions()) + " actions and observations of " +
         std::to_string(task.obsDim()) + "; the model " + config.describe());
   if (episodes <= 0) return res;
   BatchRunner<float> net(spec, episodes, std::max(1, std::min(threads, episodes)));
   const size_t rows = size_t(episodes) * n;
   std::vector<float> h(rows * H, 0.0f), c(rows * H, 0.0f), h2(rows * H), c2(rows * H),
       logits(rows * A);
-  std::vector<int> actions(rows, 0);
+  std::vector<int> chosen(rows, 0);
   std::vector<float> input_scratch;
   std::vector<StepKey> keys(episodes);
   std::vector<uint8_t> finished(episodes, 0);
@@ -108,9 +116,14 @@ EvalResult evaluateGreedyOn(const ModelConfig& config, const Parameters<float>& 
     fa.new_mem_c = c2.data();
     net.forward(actor.data(), fa);
     const uint8_t* avail = task.availActions();
-    for (size_t r = 0; r < rows; ++r)
-      actions[r] = maskedArgmaxAction(logits.data() + r * A, avail ? avail + r * A : nullptr, A);
-    task.step(actions.data());
+    for (size_t r = 0; r < rows; ++r) {
+      const float* z = logits.data() + r * A;
+      const uint8_t* av = avail ? avail + r * A : nullptr;
+      chosen[r] = how == EvalActions::kSampled
+                      ? maskedSampleAction(z, av, A, actionUniform(keys[r / n], int(r % n)))
+                      : maskedArgmaxAction(z, av, A);
+    }
+    task.step(chosen.data());
     h.swap(h2);
     c.swap(c2);
     const uint8_t* done = task.dones();

@@ -1,10 +1,11 @@
 // `fcmnet eval --task smac` run as a subprocess (docs/smac.md): a few greedy episodes of a
 // freshly initialised 3m model give a win rate and its 95% half-width in [0, 1] that agree with
-// the episodes; the shipped 3m team wins; an unknown map is a usage error naming --map, the value
-// and the maps there are.
+// the episodes; the shipped 3m team wins, greedy and sampled (--actions sampled); an unknown map
+// is a usage error naming --map, the value and the maps there are.
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 
 #include "fcmnet/core/init.h"
@@ -71,6 +72,34 @@ TEST_F(ToolsCli, ShippedSmac3mTeamWinsItsGreedyEpisodes) {
   const Result f = run("eval --weights " + path("fresh3m.st") + cmd);
   ASSERT_EQ(f.status, 0) << f.err;
   EXPECT_LT(nlohmann::json::parse(f.out).at("win_rate").get<double>(), 0.5) << f.out;
+}
+
+// --actions sampled: the shipped 3m team's sampled episodes (the uniforms from the step keys)
+// differ from one another where its greedy ones are one repeated trajectory, still win (its
+// training episodes won 99 %), and the summary says which actions it ran; --actions names its
+// choices when given another.
+TEST_F(ToolsCli, EvalSmacSampledActions) {
+  const std::string cmd = " --task smac --map 3m --episodes 16 --seed 2000 --threads 1";
+  const Result g = run("eval --weights models/smac_3m_fcmnet.safetensors" + cmd);
+  const Result s =
+      run("eval --weights models/smac_3m_fcmnet.safetensors" + cmd + " --actions sampled");
+  ASSERT_EQ(g.status, 0) << g.err;
+  ASSERT_EQ(s.status, 0) << s.err;
+  const auto jg = nlohmann::json::parse(g.out), js = nlohmann::json::parse(s.out);
+  EXPECT_EQ(jg.at("actions"), "greedy");
+  EXPECT_EQ(js.at("actions"), "sampled");
+  // (Every won episode returns the same 20, the scaled maximum: its length tells them apart.)
+  std::set<int> greedy_lengths, sampled_lengths;
+  for (const auto& e : jg.at("per_episode")) greedy_lengths.insert(e.at("length").get<int>());
+  for (const auto& e : js.at("per_episode")) sampled_lengths.insert(e.at("length").get<int>());
+  EXPECT_EQ(greedy_lengths.size(), 1u) << g.out;
+  EXPECT_GE(sampled_lengths.size(), 2u) << s.out;
+  EXPECT_GE(js.at("win_rate").get<double>(), 0.75) << s.out;
+  const Result bad =
+      run("eval --weights models/smac_3m_fcmnet.safetensors" + cmd + " --actions best");
+  EXPECT_NE(bad.status, 0);
+  EXPECT_NE(bad.err.find("--actions"), std::string::npos) << bad.err;
+  EXPECT_NE(bad.err.find("sampled"), std::string::npos) << bad.err;
 }
 
 TEST_F(ToolsCli, EvalSmacNamesAnUnknownMap) {

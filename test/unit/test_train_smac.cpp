@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -255,4 +256,30 @@ TEST(SmacTask, ResumedRunEqualsTheUninterruptedOne) {
                         sizeof(float) * full.criticParams().size()),
             0);
   std::filesystem::remove_all(base);
+}
+
+// Sampled evaluation (EvalActions::kSampled, `fcmnet eval --actions sampled`): on 3m, where the
+// start is fixed and greedy play repeats one trajectory, sampled episodes differ from one another,
+// draw only available actions (the engine refuses others), and repeat exactly with the seed.
+TEST(SmacTask, SampledEvaluationVariesWhereGreedyRepeatsItself) {
+  const TrainOptions o = smacOptions("3m", 3);
+  const std::string d = "/tmp/fcmnet_test_smac_" + std::to_string(::getpid()) + "_eval";
+  std::filesystem::remove_all(d);
+  fcmnet::train::Trainer tr(o, d, false);
+  const fcmnet::ModelConfig cfg = fcmnet::train::modelConfigFrom(o);
+  auto run = [&](fcmnet::train::EvalActions how, uint64_t seed) {
+    auto task = makeTask(o, 16, seed, 0.1);
+    return fcmnet::train::evaluateOn(cfg, tr.actorParams(), *task, seed, 1, how);
+  };
+  auto distinct = [](const std::vector<int>& v) {
+    return std::set<int>(v.begin(), v.end()).size();
+  };
+  const auto greedy = run(fcmnet::train::EvalActions::kGreedy, 2000);
+  const auto sampled = run(fcmnet::train::EvalActions::kSampled, 2000);
+  EXPECT_EQ(distinct(greedy.lengths), 1u);
+  EXPECT_GE(distinct(sampled.lengths), 3u);
+  EXPECT_EQ(run(fcmnet::train::EvalActions::kSampled, 2000).lengths, sampled.lengths);
+  EXPECT_EQ(run(fcmnet::train::EvalActions::kSampled, 2000).returns, sampled.returns);
+  EXPECT_NE(run(fcmnet::train::EvalActions::kSampled, 77).returns, sampled.returns);
+  std::filesystem::remove_all(d);
 }

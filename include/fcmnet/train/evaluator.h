@@ -43,14 +43,25 @@ class EvalExtras {
   virtual void stepped(const Task& task, const uint8_t* finished, EvalResult& res) = 0;
 };
 
+/// How the evaluation loop chooses actions from the logits.
+enum class EvalActions {
+  kGreedy,   ///< the argmax over the available actions (the issue's and the paper's metric)
+  kSampled,  ///< a draw from the policy over the available actions, the uniform from the step
+             ///< key (actionUniform(key, robot), as a robot and the rollout collector draw)
+};
+/// "greedy" / "sampled".
+const char* toString(EvalActions a);
+
 /// Greedy evaluation on the path-finding arena: `episodes` episodes, one per arena of a VecArena
 /// seeded `seed` (makeArenaTask), through evaluateGreedyOn, with each robot's arrival step
 /// (EvalResult::arrivals). Binarized messages take the model's own binarizer (config.binarizer:
 /// sign, or bits sampled from the StepKeys as in training), and message loss (config.loss_prob)
 /// is applied as in execution, drawn from the StepKeys (seed, episode id, step).
 /// @throw std::invalid_argument when `actor` does not match the config's actor layout.
+/// `actions` kSampled draws each action instead (the same episodes, step keys and extras).
 EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& actor,
-                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads);
+                          const sim::ArenaOptions& arena, int episodes, uint64_t seed, int threads,
+                          EvalActions actions = EvalActions::kGreedy);
 
 /// The greedy loop, on any task (train/task.h): the first episode of each of `task`'s copies
 /// (one per episode; make it with makeTask(opts, episodes, seed, ...)), step keys (seed, episode
@@ -60,5 +71,14 @@ EvalResult evaluateGreedy(const ModelConfig& config, const Parameters<float>& ac
 /// @throw std::invalid_argument when `actor` or the task does not match the config.
 EvalResult evaluateGreedyOn(const ModelConfig& config, const Parameters<float>& actor, Task& task,
                             uint64_t seed, int threads, EvalExtras* extras = nullptr);
+
+/// The same loop with the actions chosen as `actions` says. Sampled actions matter where greedy
+/// play repeats one trajectory: on a SMAC map the start is fixed and the engine's only
+/// randomness (the order of units within a tick) rarely changes a fight, so all greedy episodes
+/// are one episode; sampled ones differ, and their win rate is the policy's robustness
+/// (docs/smac.md, "What the runs show so far").
+EvalResult evaluateOn(const ModelConfig& config, const Parameters<float>& actor, Task& task,
+                      uint64_t seed, int threads, EvalActions actions,
+                      EvalExtras* extras = nullptr);
 
 }  // namespace fcmnet::train
