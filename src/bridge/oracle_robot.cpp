@@ -15,8 +15,8 @@ const ParamTable<OracleRobotOptions>& OracleRobotOptions::paramTable() {
     t.integer("index", FCMNET_PARAM_FIELD(index), 0, 15, "this robot (< ~robots)").required();
     t.choice("preset", FCMNET_PARAM_FIELD(arena.preset), {"reference", "bullet_contacts"},
              "the dynamics the oracle plans with");
-    t.choice("task", FCMNET_PARAM_FIELD(task), {"pathfinding"},
-             "the world's task: path-finding only (task smac has no oracle: controller policy)");
+    t.choice("task", FCMNET_PARAM_FIELD(task), {"pathfinding", "smac"},
+             "the world's task; smac is refused (there is no scripted SMAC player)");
     teamAuthParamRows(t, FCMNET_PARAM_FIELD(auth));
     return t;
   }();
@@ -34,6 +34,10 @@ void checkIndexInTeam(const OracleRobotOptions& o) {
 OracleRobotOptions OracleRobotOptions::fromParams(ParamReader& p) {
   OracleRobotOptions o;
   paramTable().read(p, o);
+  if (o.task != "pathfinding")
+    p.fail("task", o.task,
+           "the oracle plays path-finding only; there is no scripted SMAC player (with task smac "
+           "run controller policy)");
   checkIndexInTeam(o);
   o.arena.num_agents = o.robots;
   o.auth.check(p);

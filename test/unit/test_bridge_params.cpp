@@ -134,9 +134,9 @@ TEST(OracleParams, RefusesTheSmacTask) {
     fcmnet::bridge::OracleRobotOptions::fromParams(p);
     FAIL() << "task smac accepted";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("/robot_0/oracle/task = 'smac'"), std::string::npos)
+    EXPECT_NE(std::string(e.what()).find("/robot_0/oracle/task = smac"), std::string::npos)
         << e.what();
-    EXPECT_NE(std::string(e.what()).find("pathfinding"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("path-finding only"), std::string::npos) << e.what();
   }
   v["task"] = std::string("pathfinding");
   ParamReader p(v, "/robot_0/oracle");
