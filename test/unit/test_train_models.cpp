@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <numeric>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -270,20 +271,32 @@ TEST(ShippedModels, EveryTeamSizeSolvesItsEpisodesNearTheOracle) {
   }
 }
 
+namespace {
+
+/// The value of `<arg name="NAME" value="...">` in a launch file; none when the file cannot be
+/// read or has no such argument.
+std::optional<std::string> launchArgValue(const std::string& file, const std::string& name) {
+  std::ifstream in(file);
+  if (!in) return std::nullopt;
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string key = "<arg name=\"" + name + "\" value=\"";
+  const size_t at = text.find(key);
+  if (at == std::string::npos) return std::nullopt;
+  const size_t end = text.find('"', at + key.size());
+  return text.substr(at + key.size(), end - at - key.size());
+}
+
+}  // namespace
+
 TEST(ShippedModels, TheLaunchFilesKnowEveryShippedTeamSize) {
   // team.launch and deploy.launch pick models/fcmnet_n<N>_noexpert.safetensors for the sizes
   // they list in their `shipped_sizes` argument: the list must be the models present (and 5).
   std::string want = "5";
   for (int n : shippedSizes()) want += " " + std::to_string(n);
   for (const char* f : {"launch/team.launch", "launch/deploy.launch"}) {
-    std::ifstream in(f);
-    ASSERT_TRUE(in) << f;
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    const std::string key = "<arg name=\"shipped_sizes\" value=\"";
-    const size_t at = text.find(key);
-    ASSERT_NE(at, std::string::npos) << f << " has no shipped_sizes argument";
-    const size_t end = text.find('"', at + key.size());
-    EXPECT_EQ(text.substr(at + key.size(), end - at - key.size()), want) << f;
+    const std::optional<std::string> v = launchArgValue(f, "shipped_sizes");
+    ASSERT_TRUE(v) << f << " cannot be read or has no shipped_sizes argument";
+    EXPECT_EQ(*v, want) << f;
   }
 }
 
@@ -305,13 +318,8 @@ TEST(ShippedModels, TheTeamLaunchKnowsEveryShippedSmacMap) {
   std::sort(maps.begin(), maps.end());
   std::string want;
   for (const auto& m : maps) want += (want.empty() ? "" : " ") + m;
-  std::ifstream in("launch/team.launch");
-  ASSERT_TRUE(in);
-  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const std::string key = "<arg name=\"shipped_smac_maps\" value=\"";
-  const size_t at = text.find(key);
-  ASSERT_NE(at, std::string::npos) << "team.launch has no shipped_smac_maps argument";
-  const size_t end = text.find('"', at + key.size());
-  EXPECT_EQ(text.substr(at + key.size(), end - at - key.size()), want);
+  const std::optional<std::string> v = launchArgValue("launch/team.launch", "shipped_smac_maps");
+  ASSERT_TRUE(v) << "team.launch cannot be read or has no shipped_smac_maps argument";
+  EXPECT_EQ(*v, want);
   EXPECT_FALSE(maps.empty()) << "no SMAC team shipped";
 }
